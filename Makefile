@@ -53,7 +53,6 @@ PKG_KEY := $(shell { echo $(MSGS_KEY) $(PKG_FILES); cat $(PKG_FILES); } | sha256
 DEPS_STAMP := $(STAMPS)/deps-$(LOCK_KEY)
 MSGS_STAMP := $(STAMPS)/msgs-$(MSGS_KEY)
 PKG_STAMP := $(STAMPS)/pkg-$(PKG_KEY)
-WARM_STAMP := $(STAMPS)/warm-src-$(PKG_KEY)
 
 .PHONY: help setup main test lock check-lock clean distclean
 
@@ -105,7 +104,7 @@ $(PKG_STAMP): $(MSGS_STAMP)
 	$(VPIP) install -q --no-deps --no-build-isolation --use-pep517 .
 	rm -rf $(BUILD)/lib $(BUILD)/bdist.* rover_stability.egg-info
 	@echo "== rover_stability: compiling the model's kernels into the installed package's cache"
-	cd $(BUILD) && $(VPY) -m rover_stability.warm --fresh
+	cd $(BUILD) && $(VPY) -m rover_stability.model.kernel_cache --fresh
 	touch $@
 
 # --- run ---------------------------------------------------------------------------------------
@@ -117,10 +116,9 @@ main: setup
 PYTEST_ARGS ?=
 test: setup
 	@mkdir -p $(ROS_HOME) $(MPLCONFIGDIR)
-	@# the tests import the source tree (its own kernel cache): compile it before the first test
-	@if [ ! -e $(WARM_STAMP) ]; then rm -f $(STAMPS)/warm-src-*; $(VPY) -m rover_stability.warm --fresh && touch $(WARM_STAMP); \
-	else $(VPY) -m rover_stability.warm; fi
-	@rc=0; $(VPY) -m pytest --basetemp=$(BUILD)/pytest $(PYTEST_ARGS) test || rc=$$?; \
+	@# -P: the tests import the installed package (make setup reinstalled it after any change and
+	@# compiled its kernels), never the source tree in the cwd: one kernel cache, no second warm-up.
+	@rc=0; $(VPY) -P -m pytest --basetemp=$(BUILD)/pytest $(PYTEST_ARGS) test || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: FAILED, pytest collected no test" >&2; exit 1; fi; \
 	exit $$rc
 

@@ -44,7 +44,7 @@ setup(
     entry_points={
         "console_scripts": [
             "stability_monitor = rover_stability.ros.node:main",
-            "rover-stability = rover_stability.cli:main",
+            "rover-stability = rover_stability.cli.main:main",
         ],
     },
 )

@@ -2,7 +2,7 @@
 
 The numpy model (params, frames, kinematics, dynamics, contact, stability, model, scenarios)
 imports no ROS; the ROS 2 glue lives in :mod:`rover_stability.ros`, bags in
-:mod:`rover_stability.bags`, the command line in :mod:`rover_stability.cli`.
+:mod:`rover_stability.bag.typestore`, the command line in :mod:`rover_stability.cli.main`.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from rover_stability.bags import typestore
+from rover_stability.bag.typestore import typestore
 
 NODE_NAME = "rsm_test_publisher"
 

@@ -18,11 +18,11 @@ from typing import Any
 import msg_values
 import yaml
 
-from rover_stability.bags import typestore
+from rover_stability.bag.typestore import typestore
 
 #: Run the CLI in a child: ``[sys.executable, "-c", CLI, *args]`` (the venv's python, so the
 #: ROS wheels' bootstrap applies; PYTHONPATH is inherited).
-CLI = "import sys; from rover_stability.cli import main; sys.exit(main())"
+CLI = "import sys; from rover_stability.cli.main import main; sys.exit(main())"
 
 Trees = dict[str, list[tuple[int, dict[str, Any]]]]
 

@@ -5,9 +5,9 @@ import functools
 
 import numpy as np
 
-from rover_stability.model import ModelInput, ModelOutput, RoverModel
-from rover_stability.params import RoverParams, load_params
-from rover_stability.scenarios import ScenarioSeries, generate, get_scenario
+from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
+from rover_stability.model.rover_parameters import RoverParams, load_params
+from rover_stability.scenarios.thesis_scenarios import ScenarioSeries, generate, get_scenario
 
 
 @functools.lru_cache(maxsize=None)

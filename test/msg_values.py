@@ -3,7 +3,7 @@ convert them to/from rclpy, rosbags and mcap-ros2 objects.
 
 A *tree* is the plain-Python form of a message: a dict field -> value, nested messages as dicts,
 arrays as lists of Python scalars. Field definitions come from a rosbags typestore
-(``rover_stability.bags.typestore()``), so the same code serves every message of the package
+(``rover_stability.bag.typestore.typestore()``), so the same code serves every message of the package
 and of the standard Jazzy set.
 
 Used by test_messages.py and by the child publisher _publish_messages.py; other tests may reuse

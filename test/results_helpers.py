@@ -12,10 +12,10 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from model_helpers import params, run
-from rover_stability.frames import EDGES
-from rover_stability.model import ModelOutput, RoverModel
-from rover_stability.results import ResultTable, table_from_model
-from rover_stability.stability import LEVEL_NAMES, UNKNOWN
+from rover_stability.model.frames import EDGES
+from rover_stability.model.rover_model import ModelOutput, RoverModel
+from rover_stability.results.table import ResultTable, table_from_model
+from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 
 #: docs/CONTRACT.md's results columns, typed out again on purpose (the test's own copy).
 CONTRACT_COLUMNS = [
@@ -125,7 +125,7 @@ def write_output_bag(path: Path, t: np.ndarray, out: ModelOutput, levels: np.nda
     the output's attitude (False: NaN, a producer that does not know it)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from rover_stability.bags import typestore
+    from rover_stability.bag.typestore import typestore
 
     store = typestore()
     drop = drop or set()

@@ -17,10 +17,10 @@ from bag_helpers import (assert_bags_close, copy_bag, corrupt, mcap_file, mcap_t
                          run_cli, truncate, write_bag_without)
 from conftest import REPO_ROOT
 
-from rover_stability import bagio
-from rover_stability.frames import JOINTS
-from rover_stability.params import load_params
-from rover_stability.scenarios import generate, get_scenario, list_scenarios
+from rover_stability.bag import bag_io as bagio
+from rover_stability.model.frames import JOINTS
+from rover_stability.model.rover_parameters import load_params
+from rover_stability.scenarios.thesis_scenarios import generate, get_scenario, list_scenarios
 
 THESIS = REPO_ROOT / "bags" / "thesis"
 RATE = 20.0
@@ -218,7 +218,7 @@ def test_read_inputs_gives_pipeline_messages_in_stamp_order() -> None:
 @pytest.fixture
 def small_bag(tmp_path: Path) -> Path:
     """A 2 s slice of Example 1 at 10 Hz (written by the package, broken by the tests)."""
-    from rover_stability.thesis_bags import generate_bags
+    from rover_stability.bag.thesis_bags import generate_bags
 
     generate_bags(tmp_path / "src", rate_hz=10.0, names=["case04_test3"], start=0.0, end=2.0)
     return tmp_path / "src" / "case04_test3"

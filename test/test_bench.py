@@ -24,7 +24,7 @@ MACHINE = ("cpu_model", "cores", "python", "numpy", "blas_env", "model_backend")
 
 def test_bench_short_writes_complete_json(tmp_path: Path, ros_env: dict[str, str]) -> None:
     out = tmp_path / "bench.json"
-    result = subprocess.run([sys.executable, "-m", "rover_stability.cli", "bench", "--short", "--json", str(out)],
+    result = subprocess.run([sys.executable, "-m", "rover_stability.cli.main", "bench", "--short", "--json", str(out)],
                             env=ros_env, cwd=REPO_ROOT, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, f"bench exited {result.returncode}\n{result.stdout}\n{result.stderr}"
     data = json.loads(out.read_text())

@@ -1,4 +1,4 @@
-"""Peer stability criteria and time to tip (rover_stability.criteria), against hand computations.
+"""Peer stability criteria and time to tip (rover_stability.criteria.peer_criteria), against hand computations.
 
 Independent expected values: a rigid box on an incline (closed forms for every criterion), a box
 under a forward acceleration and under a pure couple, the real model on a static rover (level
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from model_helpers import params, run, static_input
-from rover_stability import frames as fr
-from rover_stability.attitude import HINT_CONTACT, HINT_NO_CONTACT
-from rover_stability.criteria import (EDGE_WHEELS, EDGES, CriteriaOutput, TimeToTip, TimeToTipConfig,
+from rover_stability.model import frames as fr
+from rover_stability.model.attitude import HINT_CONTACT, HINT_NO_CONTACT
+from rover_stability.criteria.peer_criteria import (EDGE_WHEELS, EDGES, CriteriaOutput, TimeToTip, TimeToTipConfig,
                                       criteria, edge_wheels, energy_margin_threshold,
                                       force_angle_threshold, support_from_hint, warn_early)
-from rover_stability.model import RoverModel
+from rover_stability.model.rover_model import RoverModel
 
 FRONT, REAR, LEFT, RIGHT = 0, 1, 2, 3
 RF, RR, LF, LR = 0, 1, 2, 3

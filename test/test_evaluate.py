@@ -20,14 +20,14 @@ import yaml
 from bag_helpers import copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
 from conftest import REPO_ROOT
 
-from rover_stability.criteria import TimeToTip, TimeToTipConfig, criteria, support_from_hint
-from rover_stability.frames import EDGES, JOINTS
-from rover_stability.model import ModelInput, RoverModel
-from rover_stability.params import load_params
-from rover_stability.pipeline import StabilityPipeline
-from rover_stability.scenarios import generate, get_scenario
-from rover_stability.stability import LEVEL_NAMES, UNKNOWN
-from rover_stability.thesis_bags import generate_bags, slice_series
+from rover_stability.criteria.peer_criteria import TimeToTip, TimeToTipConfig, criteria, support_from_hint
+from rover_stability.model.frames import EDGES, JOINTS
+from rover_stability.model.rover_model import ModelInput, RoverModel
+from rover_stability.model.rover_parameters import load_params
+from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
+from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
+from rover_stability.bag.thesis_bags import generate_bags, slice_series
 
 EPOCH_NS = 1_700_000_000 * 10**9
 RATE = 20.0
@@ -233,9 +233,9 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
     from builtin_interfaces.msg import Time
     from std_msgs.msg import Header
 
-    from rover_stability import outputs
-    from rover_stability.bagio import read_inputs
-    from rover_stability.bags import typestore
+    from rover_stability.results import messages as outputs
+    from rover_stability.bag.bag_io import read_inputs
+    from rover_stability.bag.typestore import typestore
     from rover_stability.ros import conversions
 
     store = typestore()

@@ -1,9 +1,9 @@
-"""The compiled kernel (fastpath.py, backend "numba") against the numpy path (backend "numpy").
+"""The compiled kernel (kernel.py, backend "numba") against the numpy path (backend "numpy").
 
 Both conventions: every thesis scenario's samples and random states (lost contact, tipping and
 edge fallbacks, turning rovers, kinematic attitude); the same errors; backend selection and the
 environment kill switch. The parallel kernel (fastpath.evaluate_rows_parallel) against the serial
-one: bit for bit; `step` never starts numba's threads. No timing here (rover_stability.bench
+one: bit for bit; `step` never starts numba's threads. No timing here (rover_stability.tools.bench
 measures it).
 """
 from __future__ import annotations
@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from model_helpers import params, scenario, static_input
-from rover_stability import fastpath
-from rover_stability.contact import CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC
-from rover_stability.model import FASTPATH_ENV, InputError, ModelInput, ModelOutput, RoverModel
-from rover_stability.scenarios import list_scenarios
+from rover_stability.model import kernel as fastpath
+from rover_stability.model.contact import CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC
+from rover_stability.model.rover_model import FASTPATH_ENV, InputError, ModelInput, ModelOutput, RoverModel
+from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
 import numba  # noqa: F401,E402 - pinned (requirements/lock.txt): a broken install must fail here, not skip
 
@@ -202,10 +202,10 @@ def test_parallel_kernel_is_bit_identical_on_random_states(convention: str) -> N
 
 _STEP_ONLY = """
 import numba
-from rover_stability import fastpath
-from rover_stability.model import RoverModel
-from rover_stability.params import load_params
-from rover_stability.scenarios import generate, get_scenario
+from rover_stability.model import kernel as fastpath
+from rover_stability.model.rover_model import RoverModel
+from rover_stability.model.rover_parameters import load_params
+from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
 from dataclasses import replace
 
 
@@ -297,8 +297,8 @@ def test_backend_selection() -> None:
 
 
 _SHOW_BACKENDS = """
-from rover_stability.model import RoverModel
-from rover_stability.params import load_params
+from rover_stability.model.rover_model import RoverModel
+from rover_stability.model.rover_parameters import load_params
 p = load_params()
 print(RoverModel(p).backend, RoverModel(p, backend="numba").backend, RoverModel(p, backend="numpy").backend)
 """

@@ -24,7 +24,7 @@ import pytest
 import yaml
 from conftest import REPO_ROOT, TEST_DIR, unique_name
 
-from rover_stability.bags import MSG_PACKAGE, msg_dir, msg_type_names, typestore
+from rover_stability.bag.typestore import MSG_PACKAGE, msg_dir, msg_type_names, typestore
 
 SOURCE_MSG_DIR = REPO_ROOT / "msg_defs" / "msg"
 INSTALLED_SHARE = Path(sys.prefix) / "share" / MSG_PACKAGE

@@ -10,17 +10,17 @@ import pytest
 import yaml
 
 from model_helpers import params, scenario, static_input
-from rover_stability import frames as fr
-from rover_stability.attitude import (QuaternionError, attitude_discrepancy, attitude_to_quaternion_rep,
+from rover_stability.model import frames as fr
+from rover_stability.model.attitude import (QuaternionError, attitude_discrepancy, attitude_to_quaternion_rep,
                                       imu_attitude, kinematic_attitude, quaternion_to_rotation_rep)
-from rover_stability.contact import ContactError
-from rover_stability.dynamics import contact_forces, forward_recursion, joint_torques, link_loads, universal_wrench
-from rover_stability.dynamics_reference import reference_step
-from rover_stability.kinematics import leg_frames, surface_normals
-from rover_stability.model import InputError, ModelInput, RoverModel
-from rover_stability.params import ParameterError, default_config_path, load_params, params_from_dict
-from rover_stability.scenarios import list_scenarios
-from rover_stability.stability import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
+from rover_stability.model.contact import ContactError
+from rover_stability.model.dynamics import contact_forces, forward_recursion, joint_torques, link_loads, universal_wrench
+from rover_stability.model.reference.recursion import reference_step
+from rover_stability.model.kinematics import leg_frames, surface_normals
+from rover_stability.model.rover_model import InputError, ModelInput, RoverModel
+from rover_stability.model.rover_parameters import ParameterError, default_config_path, load_params, params_from_dict
+from rover_stability.scenarios.thesis_scenarios import list_scenarios
+from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 
 
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
@@ -210,8 +210,8 @@ def test_level_monitor_hysteresis_and_minimum_duration() -> None:
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
 def test_outputs_do_not_depend_on_the_heading(convention: str) -> None:
     # the same tilted, accelerating rover turned about the world vertical: identical loads
-    from rover_stability.kinematics import attitude_rotation, rot_x
-    from rover_stability.attitude import rotation_to_attitude
+    from rover_stability.model.kinematics import attitude_rotation, rot_x
+    from rover_stability.model.attitude import rotation_to_attitude
     base = static_input()
     rng = np.random.default_rng(11)
     att0 = np.array([[0.0, 0.12, -0.08]])                     # thesis [psi, phi, theta]

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from model_helpers import params, run, scenario, static_input
-from rover_stability import frames as fr
-from rover_stability.contact import (CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC, CASE_THREE_LEGS)
-from rover_stability.kinematics import leg_frames, rover_centre_of_mass
-from rover_stability.model import RoverModel
-from rover_stability.scenarios import generate, get_scenario, list_scenarios
-from rover_stability.trajectories import jtraj
+from rover_stability.model import frames as fr
+from rover_stability.model.contact import (CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC, CASE_THREE_LEGS)
+from rover_stability.model.kinematics import leg_frames, rover_centre_of_mass
+from rover_stability.model.rover_model import RoverModel
+from rover_stability.scenarios.thesis_scenarios import generate, get_scenario, list_scenarios
+from rover_stability.scenarios.trajectories import jtraj
 
 RF, RR, LF, LR = 0, 1, 2, 3
 #: Flat cases with three or four wheels on the ground in many samples: at 5 m/s^2 (test 3) the
@@ -29,7 +29,7 @@ def _com_acceleration_x(case: int, test: int, t: np.ndarray, h: float = 1e-3) ->
     out = []
     for dt in (-h, 0.0, h):
         tt = np.clip(t + dt, 0.0, spec.duration)
-        from rover_stability.scenarios import configuration
+        from rover_stability.scenarios.thesis_scenarios import configuration
         q, _, _ = jtraj(configuration(spec.conf_start), configuration(spec.conf_end), np.concatenate([[spec.duration], tt]))
         q = q[1:]
         # jtraj normalises by max(t): prepending the duration keeps the time base

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from model_helpers import intervals, params, run, scenario, static_input
-from rover_stability.model import RoverModel
-from rover_stability.trajectories import delay_times
-from rover_stability.scenarios import configuration
+from rover_stability.model.rover_model import RoverModel
+from rover_stability.scenarios.trajectories import delay_times
+from rover_stability.scenarios.thesis_scenarios import configuration
 
 RF, RR, LF, LR = 0, 1, 2, 3
 

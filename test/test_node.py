@@ -264,12 +264,12 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     value equals RoverModel.evaluate on the same inputs (1e-9), the peer criteria equal
     criteria.criteria of that output and the time to tip TimeToTip on its margin series, one margin
     per joint state, and the same results as StabilityPipeline.run_messages on the same messages."""
-    from rover_stability.criteria import TimeToTip, criteria, support_from_hint
-    from rover_stability.model import ModelInput, RoverModel
-    from rover_stability.params import load_params
-    from rover_stability.pipeline import PipelineConfig, StabilityPipeline, sort_messages
+    from rover_stability.criteria.peer_criteria import TimeToTip, criteria, support_from_hint
+    from rover_stability.model.rover_model import ModelInput, RoverModel
+    from rover_stability.model.rover_parameters import load_params
+    from rover_stability.pipeline.stability_pipeline import PipelineConfig, StabilityPipeline, sort_messages
     from rover_stability.ros import conversions
-    from rover_stability.stability import OK, UNKNOWN, LevelConfig
+    from rover_stability.model.margins import OK, UNKNOWN, LevelConfig
 
     mon = monitors(params=implementation)
     d = driver_for(mon)
@@ -429,7 +429,7 @@ def test_late_supervisor_gets_the_latched_margin(monitors: Callable[..., Monitor
 
 def test_bad_inputs_are_unknown_with_reason_then_recover(monitors: Callable[..., Monitor],
                                                          driver_for: Callable[[Monitor], Driver]) -> None:
-    from rover_stability.stability import OK, UNKNOWN
+    from rover_stability.model.margins import OK, UNKNOWN
 
     mon = monitors()
     d = driver_for(mon)
@@ -565,10 +565,10 @@ def test_criterion_parameter_switches_the_driving_criterion(monitors: Callable[.
     on level ground) to ~0.036 m, while the static margin (geometry only) stays 0.2 m. Driven by
     static_margin the level is OK; switched at run time to dynamic_margin it is WARN, with the
     criterion's name in the margin and the reason; a bad name is refused naming the parameter."""
-    from rover_stability.criteria import criteria
-    from rover_stability.model import ModelInput, RoverModel
-    from rover_stability.params import load_params
-    from rover_stability.stability import OK, UNKNOWN, WARN
+    from rover_stability.criteria.peer_criteria import criteria
+    from rover_stability.model.rover_model import ModelInput, RoverModel
+    from rover_stability.model.rover_parameters import load_params
+    from rover_stability.model.margins import OK, UNKNOWN, WARN
 
     a_lat = 2.5
     z4, z3 = np.zeros((1, 4)), np.zeros((1, 3))
@@ -726,7 +726,7 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
 def test_defaults_agree_between_node_pipeline_and_shipped_config() -> None:
     """The node's parameter defaults give PipelineConfig's defaults (the offline tool's), and the
     shipped params file lists every parameter with its default."""
-    from rover_stability.pipeline import PipelineConfig
+    from rover_stability.pipeline.stability_pipeline import PipelineConfig
     from rover_stability.ros.parameters import SPECS, settings_from_values
 
     settings = settings_from_values({s.name: s.default for s in SPECS})
@@ -755,13 +755,14 @@ def test_reused_output_messages_serialize_as_fresh_ones() -> None:
     from builtin_interfaces.msg import Time
     from std_msgs.msg import Header
 
-    from rover_stability import bagio, outputs
-    from rover_stability.bags import typestore
-    from rover_stability.params import load_params
-    from rover_stability.pipeline import CycleResult, StabilityPipeline
+    from rover_stability.bag import bag_io as bagio
+    from rover_stability.results import messages as outputs
+    from rover_stability.bag.typestore import typestore
+    from rover_stability.model.rover_parameters import load_params
+    from rover_stability.pipeline.stability_pipeline import CycleResult, StabilityPipeline
     from rover_stability.ros import conversions as conv
-    from rover_stability.scenarios import generate, get_scenario
-    from rover_stability.stability import UNKNOWN
+    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
+    from rover_stability.model.margins import UNKNOWN
 
     params = load_params()
     series = generate(replace(get_scenario(9, 1), duration=0.5), params, 50.0)

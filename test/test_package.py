@@ -11,7 +11,7 @@ from pathlib import Path
 from conftest import RESERVED_DOMAIN_ID, REPO_ROOT, domain_id_for
 
 import rover_stability
-from rover_stability import cli
+from rover_stability.cli import main as cli
 
 BIN = Path(sys.executable).parent
 SHARE = Path(sys.prefix) / "share"
@@ -44,15 +44,15 @@ def test_share_files_installed() -> None:
 
 def test_installed_package_has_its_kernels_compiled(run_python: Callable[..., subprocess.CompletedProcess[str]],
                                                      tmp_path: Path) -> None:
-    """make setup compiled the numba kernels into the installed copy's cache (rover_stability.warm),
+    """make setup compiled the numba kernels into the installed copy's cache (rover_stability.model.kernel_cache),
     and the installed copy runs the numba backend."""
     installed_only = {"PYTHONPATH": ""}       # the installed copy, also when the tests run with PYTHONPATH=.
     result = run_python("import rover_stability, sys; print(rover_stability.__file__)", cwd=tmp_path,
                         env=installed_only)
     installed = Path(result.stdout.strip()).parent
     assert installed != REPO_ROOT / "rover_stability", "the child imported the source tree"
-    assert sorted((installed / "__pycache__").glob("fastpath.*.nbi")), "no numba cache index in the installed package"
-    warm = run_python("import runpy; runpy.run_module('rover_stability.warm', run_name='__main__')", cwd=tmp_path,
+    assert sorted((installed / "model" / "__pycache__").glob("kernel.*.nbi")), "no numba cache index in the installed package"
+    warm = run_python("import runpy; runpy.run_module('rover_stability.model.kernel_cache', run_name='__main__')", cwd=tmp_path,
                       check=False, env=installed_only)
     assert warm.returncode == 0, warm.stdout + warm.stderr
     assert f"{installed / '__init__.py'}: backend numba" in warm.stdout
@@ -61,7 +61,7 @@ def test_installed_package_has_its_kernels_compiled(run_python: Callable[..., su
 def test_child_processes_import_the_parents_copy(tmp_path: Path, ros_env: dict[str, str]) -> None:
     """node_process.module_command/module_env children import the package the parent imported
     (here the source tree), from any working directory, and never a tree that is merely the cwd."""
-    from rover_stability.node_process import module_command, module_env
+    from rover_stability.ros.node_process import module_command, module_env
 
     decoy = tmp_path / "rover_stability"          # a package folder in the child's cwd: -P ignores it
     decoy.mkdir()

@@ -26,11 +26,11 @@ import pytest
 # Pinocchio (PyPI 'pin', requirements/test.in, pinned): a broken install must fail here, not skip
 import pinocchio as pin  # noqa: E402
 
-from rover_stability import dynamics as dyn  # noqa: E402
-from rover_stability import kinematics as kin  # noqa: E402
-from rover_stability import pinocchio_model as pm  # noqa: E402
-from rover_stability.dynamics_reference import reference_step  # noqa: E402
-from rover_stability.params import load_params  # noqa: E402
+from rover_stability.model import dynamics as dyn  # noqa: E402
+from rover_stability.model import kinematics as kin  # noqa: E402
+from rover_stability.model.reference import pinocchio_model as pm  # noqa: E402
+from rover_stability.model.reference.recursion import reference_step  # noqa: E402
+from rover_stability.model.rover_parameters import load_params  # noqa: E402
 
 N_STATES = 300
 TOL = 1e-9

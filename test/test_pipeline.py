@@ -1,4 +1,4 @@
-"""rover_stability.pipeline (pure numpy, no ROS): estimators, input selection, bad input, offline
+"""rover_stability.pipeline.stability_pipeline (pure numpy, no ROS): estimators, input selection, bad input, offline
 use. Expected numbers are computed independently of the pipeline (closed forms, or the model's
 RoverModel.evaluate on inputs built here by hand)."""
 
@@ -10,14 +10,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rover_stability.attitude import attitude_to_quaternion_rep
-from rover_stability.estimation import JointAccelerationEstimator, StampedBuffer
-from rover_stability.frames import JOINTS, attitude_from_rep
-from rover_stability.model import ModelInput, RoverModel
-from rover_stability.params import load_params
-from rover_stability.pipeline import (ConfigError, CycleResult, PipelineConfig, StabilityPipeline,
+from rover_stability.model.attitude import attitude_to_quaternion_rep
+from rover_stability.pipeline.estimation import JointAccelerationEstimator, StampedBuffer
+from rover_stability.model.frames import JOINTS, attitude_from_rep
+from rover_stability.model.rover_model import ModelInput, RoverModel
+from rover_stability.model.rover_parameters import load_params
+from rover_stability.pipeline.stability_pipeline import (ConfigError, CycleResult, PipelineConfig, StabilityPipeline,
                                       sort_messages)
-from rover_stability.stability import ALARM, OK, UNKNOWN, WARN, LevelConfig
+from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig
 
 PARAMS = load_params()
 G = PARAMS.gravity
@@ -703,7 +703,7 @@ def test_stamped_buffer_prunes_but_keeps_one_older_sample() -> None:
 
 
 # --- peer criteria, the driving criterion and the time to tip ---------------------------------------
-from rover_stability import criteria as crit  # noqa: E402
+from rover_stability.criteria import peer_criteria as crit  # noqa: E402
 
 #: Side margin per weight of Conf_0 at rest (m), and its change per m/s^2 of lateral acceleration:
 #: computed here by the model on hand-built inputs (the margin is linear in the applied load).
@@ -874,7 +874,7 @@ def test_imu_in_heading_frame_scalar_path_is_bit_identical() -> None:
     the array formulation (imu_in_heading_frame_numpy), on scenario and random orientations."""
     import numpy as np
 
-    from rover_stability import estimation as est
+    from rover_stability.pipeline import estimation as est
 
     rng = np.random.default_rng(5)
     for _ in range(500):

@@ -20,8 +20,8 @@ import pytest
 import yaml
 from bag_helpers import CLI, assert_bags_close, mcap_trees, metadata, rosbags_trees, run_cli, write_bag_without
 
-from rover_stability.evaluate import evaluate_bag
-from rover_stability.thesis_bags import generate_bags
+from rover_stability.tools.evaluate import evaluate_bag
+from rover_stability.bag.thesis_bags import generate_bags
 
 SCENARIO = "case04_test3"
 RATE = 20.0
@@ -93,7 +93,7 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert all(set(tree["attitude"]) == {"x", "y", "z"} for _, tree in recorded["/stability/universal_moment"])
     assert_bags_close(offline, recorded, tol=1e-9)
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
-    from rover_stability.results import load_results, read_csv
+    from rover_stability.results.table import load_results, read_csv
 
     table = read_csv(bags["eval_short"].parent / "outputs.csv")
     live = load_results(rec)
@@ -146,11 +146,11 @@ def _messages_in_prefix(path: Path) -> int:
 
 def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], tmp_path: Path,
                                                         ros_env: dict[str, str]) -> None:
-    from rover_stability import outputs
-    from rover_stability.bagio import read_inputs
-    from rover_stability.bags import typestore
-    from rover_stability.evaluate import node_settings
-    from rover_stability.pipeline import StabilityPipeline
+    from rover_stability.results import messages as outputs
+    from rover_stability.bag.bag_io import read_inputs
+    from rover_stability.bag.typestore import typestore
+    from rover_stability.tools.evaluate import node_settings
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
     rec = tmp_path / "cut"
     process = subprocess.Popen([sys.executable, "-c", CLI, "replay", str(bags["long"]), "--fast", "--with-node",

@@ -16,7 +16,9 @@ os.environ.setdefault("MPLCONFIGDIR", str(REPO_ROOT / "build" / "mplconfig"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from results_helpers import cell, csv_rows, example1_table, write_output_bag  # noqa: E402
-from rover_stability import cli, report, results as rs  # noqa: E402
+from rover_stability.cli import main as cli
+from rover_stability.tools import report
+from rover_stability.results import table as rs  # noqa: E402
 
 WHEELS = ("rf", "rr", "lf", "lr")
 EDGES = ("front", "rear", "left", "right")

@@ -12,8 +12,8 @@ import pytest
 
 from conftest import REPO_ROOT
 from results_helpers import CONTRACT_COLUMNS, STAMP0_NS, example1, example1_table, write_output_bag
-from rover_stability import results as rs
-from rover_stability.stability import ALARM, OK, UNKNOWN, WARN
+from rover_stability.results import table as rs
+from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN
 
 CONVENTIONS = ("thesis", "physical")
 UNKNOWN_ROWS = (0, 7, 8, 150)
@@ -276,7 +276,7 @@ def test_output_bag_with_criteria_gives_the_optional_columns(tmp_path: Path) -> 
 def test_output_bag_without_margins(tmp_path: Path) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from rover_stability.bags import typestore
+    from rover_stability.bag.typestore import typestore
 
     bag = tmp_path / "other"
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from rover_stability.model import ModelInput, RoverModel
-from rover_stability.params import load_params
-from rover_stability.scenarios import configuration, generate, get_scenario
-from rover_stability.trajectories import delay_times
+from rover_stability.model.rover_model import ModelInput, RoverModel
+from rover_stability.model.rover_parameters import load_params
+from rover_stability.scenarios.thesis_scenarios import configuration, generate, get_scenario
+from rover_stability.scenarios.trajectories import delay_times
 
 P = load_params()
 RF, RR, LF, LR = 0, 1, 2, 3

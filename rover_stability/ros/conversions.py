@@ -21,9 +21,9 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from rover_stability import outputs
-from rover_stability.frames import JOINTS
-from rover_stability.pipeline import CycleResult
+from rover_stability.results import messages as outputs
+from rover_stability.model.frames import JOINTS
+from rover_stability.pipeline.stability_pipeline import CycleResult
 from rover_stability_msgs.msg import (CriticalMoments, NormalForces, StabilityCriteria, StabilityMargin,
                                       TerrainContact, UniversalMoment)
 

@@ -14,8 +14,8 @@ from typing import Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Header
 
-from rover_stability.pipeline import CycleResult
-from rover_stability.stability import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
+from rover_stability.pipeline.stability_pipeline import CycleResult
+from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
 
 HARDWARE_ID = "rover_stability"
 _DIAG_LEVEL = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ALARM: DiagnosticStatus.ERROR,

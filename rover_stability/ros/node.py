@@ -1,6 +1,6 @@
 """The ``stability_monitor`` node (console script ``stability_monitor``).
 
-A managed (lifecycle) node around :class:`rover_stability.pipeline.StabilityPipeline`: it converts
+A managed (lifecycle) node around :class:`rover_stability.pipeline.stability_pipeline.StabilityPipeline`: it converts
 messages (conversions.py), feeds the pipeline, and publishes each CycleResult. No physics here.
 
 * Inputs (parameters ``*_topic``): sensor_msgs/JointState, sensor_msgs/Imu (REP 145),
@@ -52,14 +52,14 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from rover_stability import outputs
-from rover_stability.pipeline import CycleResult, StabilityPipeline
+from rover_stability.results import messages as outputs
+from rover_stability.pipeline.stability_pipeline import CycleResult, StabilityPipeline
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
 from rover_stability.ros.parameters import SPECS, NodeSettings, ParameterValueError, settings_from_values
 from rover_stability.ros.spinner import create_executor
-from rover_stability.stability import UNKNOWN
-from rover_stability.warm import warm_step
+from rover_stability.model.margins import UNKNOWN
+from rover_stability.model.kernel_cache import warm_step
 from rover_stability_msgs.msg import TerrainContact
 
 NODE_NAME = "stability_monitor"

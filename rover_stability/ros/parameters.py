@@ -13,11 +13,11 @@ from typing import Any, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-from rover_stability.frames import JOINTS
-from rover_stability.model import BACKENDS, CONVENTIONS
-from rover_stability.params import ParameterError, RoverParams, default_config_path, load_params
-from rover_stability.pipeline import ACCELERATION_SOURCES, ATTITUDE_SOURCES, CRITERIA, ConfigError, PipelineConfig
-from rover_stability.stability import LevelConfig
+from rover_stability.model.frames import JOINTS
+from rover_stability.model.rover_model import BACKENDS, CONVENTIONS
+from rover_stability.model.rover_parameters import ParameterError, RoverParams, default_config_path, load_params
+from rover_stability.pipeline.stability_pipeline import ACCELERATION_SOURCES, ATTITUDE_SOURCES, CRITERIA, ConfigError, PipelineConfig
+from rover_stability.model.margins import LevelConfig
 
 CYCLE_MODES = ("on_joint_state", "timer")
 SYNC_POLICIES = ("latest", "stamp")

@@ -1,0 +1,445 @@
+"""rosbag2 (MCAP) input bags: the thesis scenarios written as bags, and bags read back as
+pipeline messages. rosbags 0.11 with :func:`rover_stability.bag.typestore.typestore` (ROS 2 Jazzy plus
+rover_stability_msgs); no ROS graph involved.
+
+Bag layout (every bag this module writes):
+
+* rosbag2 version 9, MCAP storage, zstd chunk compression (rosbags' ``CompressionMode.STORAGE``:
+  each MCAP chunk is zstd-compressed, as rosbag2's ``zstd_fast`` storage preset does, so
+  ``metadata.yaml`` lists no bag-level compression and every MCAP reader decodes it);
+* the offered QoS of each topic in the MCAP channel metadata and in ``metadata.yaml``
+  (:func:`input_qos`: reliable, volatile, keep-last 100);
+* log time = header stamp (ns), so a bag never carries wall time.
+
+Input topics (:data:`INPUT_TOPICS`), kinds as in :mod:`rover_stability.pipeline.stability_pipeline`:
+
+* ``/joint_states`` sensor_msgs/JointState, ``frame_id`` "": ``name`` = frames.JOINTS,
+  ``position`` (rad), ``velocity`` (rad/s), ``effort`` empty;
+* ``/imu/data`` sensor_msgs/Imu (REP 145), ``frame_id`` "base_link": the scenarios' IMU sits at
+  the platform centre with the platform's axes (REP 103), so its frame IS base_link. Orientation
+  (x, y, z, w) of base_link in a gravity-aligned world frame; angular velocity (rad/s) and
+  specific force (m/s^2, gravity included: (0, 0, +g) at rest) in base_link. The readings are
+  exact; the covariances are small nominal diagonal values (:data:`IMU_COVARIANCE`) so that no
+  consumer reads them as "unknown" (all 0) or "not provided" (-1 in element 0);
+* ``/terrain`` rover_stability_msgs/TerrainContact, ``frame_id`` "odom": ground height (m),
+  longitudinal/lateral slope (rad) and contact hint per wheel RF, RR, LF, LR (physical).
+
+Scenario clock: sample k of a scenario at rate R has t = k / R s and header stamp
+``SCENARIO_EPOCH_NS + round(t * 1e9)`` (the epoch is 2023-11-14T22:13:20Z, so no stamp is 0).
+Within one time step the messages are written imu, terrain, joint_states.
+
+Stamps become seconds with :func:`stamp_seconds` (``sec + nanosec * 1e-9``), the one
+conversion the node and the offline tools share.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rover_stability.model import frames as fr
+from rover_stability.bag.typestore import typestore
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Qos
+    from rosbags.typesys.store import Typestore
+
+    from rover_stability.scenarios.thesis_scenarios import ScenarioSeries
+
+#: t = 0 of every scenario bag: 2023-11-14T22:13:20Z (ns since the Unix epoch).
+SCENARIO_EPOCH_NS: int = 1_700_000_000 * 1_000_000_000
+
+#: pipeline kind -> (topic, message type).
+INPUT_TOPICS: dict[str, tuple[str, str]] = {
+    "imu": ("/imu/data", "sensor_msgs/msg/Imu"),
+    "terrain": ("/terrain", "rover_stability_msgs/msg/TerrainContact"),
+    "joint_states": ("/joint_states", "sensor_msgs/msg/JointState"),
+}
+#: Order of the kinds within one time step (and of the connections in a bag).
+KIND_ORDER: tuple[str, ...] = ("imu", "terrain", "joint_states")
+
+IMU_FRAME_ID = "base_link"
+TERRAIN_FRAME_ID = "odom"
+JOINT_STATES_FRAME_ID = ""
+
+#: Diagonal covariances of the scenario IMU (row-major 3x3): orientation 1e-6 rad^2 (0.06 deg
+#: standard deviation), angular velocity 1e-8 (rad/s)^2, linear acceleration 1e-6 (m/s^2)^2.
+IMU_COVARIANCE: dict[str, float] = {
+    "orientation": 1e-6, "angular_velocity": 1e-8, "linear_acceleration": 1e-6,
+}
+
+#: Depth of the offered keep-last history recorded for the input topics.
+INPUT_QOS_DEPTH = 100
+
+
+class BagError(RuntimeError):
+    """A bag cannot be read or written as required; the message names the file and topic."""
+
+
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """builtin_interfaces/Time -> seconds (float): ``sec + nanosec * 1e-9``.
+
+    The ONE conversion of header stamps used by the node, evaluate and replay, so that the
+    pipeline sees bit-identical stamps whichever way the messages came."""
+    return int(sec) + int(nanosec) * 1e-9
+
+
+def split_ns(stamp_ns: int) -> tuple[int, int]:
+    """ns since the epoch -> (sec, nanosec) of builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return sec, nanosec
+
+
+def input_qos() -> Qos:
+    """Offered QoS recorded for the input topics: reliable, volatile, keep-last 100."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    unset = QosTime(0, 0)
+    return Qos(history=QosHistory.KEEP_LAST, depth=INPUT_QOS_DEPTH, reliability=QosReliability.RELIABLE,
+               durability=QosDurability.VOLATILE, deadline=unset, lifespan=unset,
+               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=unset,
+               avoid_ros_namespace_conventions=False)
+
+
+# --- writing ------------------------------------------------------------------------------------
+def _header(store: Typestore, stamp_ns: int, frame_id: str) -> Any:
+    sec, nanosec = split_ns(stamp_ns)
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Header = store.types["std_msgs/msg/Header"]
+    return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def _cov(value: float) -> np.ndarray:
+    return np.diag([value] * 3).reshape(9).astype(np.float64)
+
+
+def scenario_stamps_ns(t: np.ndarray) -> np.ndarray:
+    """Header stamps (ns, int64) of scenario times t (s): SCENARIO_EPOCH_NS + round(t * 1e9)."""
+    return SCENARIO_EPOCH_NS + np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+
+
+def scenario_messages(series: ScenarioSeries, store: Typestore | None = None
+                      ) -> Iterator[tuple[str, int, Any]]:
+    """(kind, stamp ns, rosbags message) for every sample of a scenario, per time step in the
+    order imu, terrain, joint_states (see the module docstring for fields and frames)."""
+    store = typestore() if store is None else store
+    T = store.types
+    Imu, Quaternion, Vector3 = T["sensor_msgs/msg/Imu"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    JointState, Terrain = T["sensor_msgs/msg/JointState"], T["rover_stability_msgs/msg/TerrainContact"]
+    cov_o, cov_w, cov_a = (_cov(IMU_COVARIANCE[k]) for k in ("orientation", "angular_velocity", "linear_acceleration"))
+    names = list(fr.JOINTS)
+    f64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64))
+    for k, stamp in enumerate(scenario_stamps_ns(series.t)):
+        stamp = int(stamp)
+        q = series.imu_orientation[k]
+        w = series.imu_angular_velocity[k]
+        a = series.imu_linear_acceleration[k]
+        yield "imu", stamp, Imu(
+            header=_header(store, stamp, IMU_FRAME_ID),
+            orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+            orientation_covariance=cov_o.copy(),
+            angular_velocity=Vector3(x=float(w[0]), y=float(w[1]), z=float(w[2])),
+            angular_velocity_covariance=cov_w.copy(),
+            linear_acceleration=Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2])),
+            linear_acceleration_covariance=cov_a.copy())
+        yield "terrain", stamp, Terrain(
+            header=_header(store, stamp, TERRAIN_FRAME_ID),
+            ground_height=f64(series.ground_height[k]), slope_longitudinal=f64(series.slope_longitudinal[k]),
+            slope_lateral=f64(series.slope_lateral[k]),
+            contact_hint=np.ascontiguousarray(series.contact_hint[k], dtype=np.uint8))
+        yield "joint_states", stamp, JointState(
+            header=_header(store, stamp, JOINT_STATES_FRAME_ID), name=names,
+            position=f64(series.joint_position[k]), velocity=f64(series.joint_velocity[k]),
+            effort=np.zeros(0, dtype=np.float64))
+
+
+def check_new_output(path: Path) -> None:
+    """BagError if `path` exists: outputs are never overwritten."""
+    if path.exists() or path.is_symlink():
+        raise BagError(f"{path}: exists already; remove it or choose another output")
+
+
+@dataclass
+class StagedOutput:
+    """An output (a directory) built under a temporary parent next to its final place and
+    renamed into place by :meth:`commit`, so that a half-written output never appears under the
+    final name.
+
+    ``staging`` (= ``<parent>/.<name>.partial-XXXX/<name>``) does not exist yet: create it, or
+    let rosbags' Writer create it (the .mcap is then already named after the final directory).
+    Use as a context manager: leaving it without commit (e.g. on an exception) removes the
+    temporary parent."""
+
+    final: Path
+    replace: bool = False
+    staging: Path = field(init=False)
+    _tmp: Path = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.final = Path(self.final)
+        if not self.replace:
+            check_new_output(self.final)
+        parent = self.final.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.final.name}.partial-", dir=parent))
+        self.staging = self._tmp / self.final.name
+
+    def commit(self) -> Path:
+        """Rename the staging directory to the final name (atomic on one file system); with
+        replace=True an existing final directory is swapped out and removed."""
+        old = None
+        if self.final.exists():
+            if not self.replace:
+                raise BagError(f"{self.final}: exists already; remove it or choose another output")
+            old = self._tmp / f"{self.final.name}.old"
+            os.rename(self.final, old)
+        os.rename(self.staging, self.final)
+        shutil.rmtree(self._tmp, ignore_errors=True)
+        return self.final
+
+    def discard(self) -> None:
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __enter__(self) -> StagedOutput:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        self.discard()
+
+
+def open_writer(path: Path, compress: bool = True) -> Any:
+    """A rosbags Writer (version 9, MCAP, zstd chunks when `compress`) for a NEW directory."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compress:
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    return writer
+
+
+def write_bag(path: Path, topics: Sequence[tuple[str, str, str, Sequence[Qos]]],
+              messages: Iterable[tuple[str, int, Any]], store: Typestore | None = None,
+              custom_data: dict[str, str] | None = None) -> dict[str, int]:
+    """Write a bag at the new directory `path` (in place: stage it with StagedOutput).
+
+    topics: (key, topic, msgtype, offered QoS profiles), key an arbitrary label; messages:
+    (key, stamp ns, rosbags message), the stamp is also the log time. Returns the message count
+    per key."""
+    store = typestore() if store is None else store
+    counts = {key: 0 for key, *_ in topics}
+    with open_writer(path) as writer:
+        connections = {key: (writer.add_connection(topic, msgtype, typestore=store,
+                                                   offered_qos_profiles=list(qos)), msgtype)
+                       for key, topic, msgtype, qos in topics}
+        for key, value in (custom_data or {}).items():
+            writer.set_custom_data(key, value)
+        for key, stamp, msg in messages:
+            connection, msgtype = connections[key]
+            writer.write(connection, int(stamp), store.serialize_cdr(msg, msgtype))
+            counts[key] += 1
+    return counts
+
+
+def write_scenario_bag(series: ScenarioSeries, path: Path, rate_hz: float) -> dict[str, int]:
+    """The scenario as an input bag in the NEW directory `path` (written in place; the caller
+    stages it). Returns the message count per kind."""
+    spec = series.spec
+    custom = {"rover_stability.scenario": spec.name, "rover_stability.rate_hz": f"{rate_hz:g}",
+              "rover_stability.epoch_ns": str(SCENARIO_EPOCH_NS)}
+    qos = [input_qos()]
+    topics = [(kind, *INPUT_TOPICS[kind], qos) for kind in KIND_ORDER]
+    return write_bag(Path(path), topics, scenario_messages(series), custom_data=custom)
+
+
+# --- reading ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BagMessage:
+    """One input message: kind (pipeline kind), header stamp (ns), message type, the decoded
+    rosbags message and its serialized CDR bytes (as stored in the bag)."""
+
+    kind: str
+    stamp_ns: int
+    msgtype: str
+    msg: Any
+    data: bytes
+
+    @property
+    def stamp(self) -> float:
+        """Header stamp in seconds (:func:`stamp_seconds`)."""
+        return stamp_seconds(*split_ns(self.stamp_ns))
+
+
+@dataclass
+class InputBag:
+    """The input messages of a bag.
+
+    path: the bag directory; where: the bag and its file(s), for messages; topics: kind ->
+    topic; messages: sorted by header stamp, imu and terrain before joint_states at equal stamps
+    (the order of pipeline.sort_messages, on integer ns stamps); counts: per kind."""
+
+    path: Path
+    where: str
+    topics: dict[str, str]
+    messages: list[BagMessage]
+    counts: dict[str, int]
+
+    @property
+    def first_stamp_ns(self) -> int:
+        return min(m.stamp_ns for m in self.messages)
+
+    def pipeline_messages(self) -> list[tuple[str, float, dict[str, Any]]]:
+        """(kind, stamp s, payload) for StabilityPipeline.run_messages, same order."""
+        return [(m.kind, m.stamp, payload_of(m.kind, m.msg)) for m in self.messages]
+
+    def joint_stamps_ns(self) -> list[int]:
+        """Header stamps (ns) of the joint states, in order: one pipeline cycle each."""
+        return [m.stamp_ns for m in self.messages if m.kind == "joint_states"]
+
+    def steps(self) -> list[list[BagMessage]]:
+        """The messages grouped into time steps, each ending with its joint state (and holding
+        the imu/terrain messages since the previous one); messages after the last joint state
+        form a final step without one."""
+        out: list[list[BagMessage]] = []
+        current: list[BagMessage] = []
+        for m in self.messages:
+            current.append(m)
+            if m.kind == "joint_states":
+                out.append(current)
+                current = []
+        if current:
+            out.append(current)
+        return out
+
+
+def bag_directory(path: Path) -> Path:
+    """The rosbag2 directory of `path` (a bag directory, or the .mcap file inside one)."""
+    p = Path(path)
+    if p.is_file() and p.suffix == ".mcap":
+        p = p.parent
+    if not p.exists():
+        raise BagError(f"{path}: no such bag")
+    if not p.is_dir():
+        raise BagError(f"{path}: not a rosbag2 bag directory (nor an .mcap file in one)")
+    if not (p / "metadata.yaml").is_file():
+        raise BagError(f"{p}: not a rosbag2 bag (no metadata.yaml)")
+    return p
+
+
+def payload_of(kind: str, msg: Any) -> dict[str, Any]:
+    """The pipeline payload (keyword arguments of on_joint_state/on_imu/on_terrain after the
+    stamp) of a decoded message (rosbags or rclpy: attribute access only)."""
+    if kind == "joint_states":
+        return {"names": list(msg.name), "position": np.asarray(msg.position, dtype=float),
+                "velocity": np.asarray(msg.velocity, dtype=float)}
+    if kind == "imu":
+        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+        return {"orientation_xyzw": [float(o.x), float(o.y), float(o.z), float(o.w)],
+                "orientation_covariance0": float(msg.orientation_covariance[0]),
+                "angular_velocity_body": [float(w.x), float(w.y), float(w.z)],
+                "linear_acceleration_body": [float(a.x), float(a.y), float(a.z)]}
+    if kind == "terrain":
+        return {"ground_height": np.asarray(msg.ground_height, dtype=float),
+                "slope_longitudinal": np.asarray(msg.slope_longitudinal, dtype=float),
+                "slope_lateral": np.asarray(msg.slope_lateral, dtype=float),
+                "contact_hint": np.asarray(msg.contact_hint, dtype=np.uint8)}
+    raise ValueError(f"unknown message kind {kind!r}")
+
+
+def _files_of(bag: Path) -> str:
+    return ", ".join(sorted(p.name for p in bag.glob("*.mcap"))) or "no .mcap file"
+
+
+def open_reader(path: Path) -> Any:
+    """An open rosbags rosbag2 Reader of the bag at `path`; BagError naming the file when the
+    bag cannot be opened (missing or bad metadata.yaml, truncated or corrupted MCAP)."""
+    from rosbags.rosbag2 import Reader
+
+    bag = bag_directory(path)
+    try:
+        reader = Reader(bag)
+        reader.open()
+    except Exception as exc:  # rosbags raises ReaderError, but also struct/OS errors on bad files
+        raise BagError(f"{bag} ({_files_of(bag)}): cannot open the bag: {exc}") from None
+    return reader
+
+
+def _check_connection(where: str, topic: str, conn: Any, expected: str, store: Typestore) -> None:
+    if conn.msgtype not in store.types:
+        raise BagError(f"{where}: topic {topic} has the unknown message type {conn.msgtype} "
+                       f"(expected {expected})")
+    if conn.msgtype != expected:
+        raise BagError(f"{where}: topic {topic} has type {conn.msgtype}, expected {expected}")
+    digest = getattr(conn, "digest", "") or ""
+    if digest.startswith("RIHS01_") and digest != store.hash_rihs01(conn.msgtype):
+        raise BagError(f"{where}: topic {topic} records {conn.msgtype} with type hash {digest}, which "
+                       f"differs from this package's definition ({store.hash_rihs01(conn.msgtype)})")
+
+
+_SORT_RANK = {"imu": 0, "terrain": 0, "joint_states": 1}
+
+
+def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
+                required: Sequence[str] = KIND_ORDER) -> InputBag:
+    """Read the input topics of a bag (see :class:`InputBag`).
+
+    topics: kind -> topic (default :data:`INPUT_TOPICS`). Every kind in `required` must be in
+    the bag with its message type (known to the typestore, with the same RIHS01 hash when the
+    bag records one) and at least one message. Other topics are ignored. Raises BagError naming
+    the file and the topic."""
+    bag = bag_directory(path)
+    store = typestore() if store is None else store
+    wanted = {kind: (topics or {}).get(kind, INPUT_TOPICS[kind][0]) for kind in KIND_ORDER}
+    kind_of_topic = {topic: kind for kind, topic in wanted.items()}
+    where = f"{bag} ({_files_of(bag)})"
+    reader = open_reader(bag)
+    try:
+        by_topic: dict[str, list[Any]] = {}
+        for conn in reader.connections:
+            by_topic.setdefault(conn.topic, []).append(conn)
+        selected = []
+        for kind in KIND_ORDER:
+            topic = wanted[kind]
+            conns = by_topic.get(topic, [])
+            if not conns and kind in required:
+                present = ", ".join(sorted(by_topic)) or "none"
+                raise BagError(f"{where}: no topic {topic} ({INPUT_TOPICS[kind][1]}) in the bag "
+                               f"(its topics: {present})")
+            for conn in conns:
+                _check_connection(where, topic, conn, INPUT_TOPICS[kind][1], store)
+                selected.append(conn)
+        out: list[BagMessage] = []
+        counts = {kind: 0 for kind in KIND_ORDER}
+        topic = ""
+        try:
+            for conn, _logtime, data in reader.messages(connections=selected):
+                topic = conn.topic
+                kind = kind_of_topic[topic]
+                try:
+                    msg = store.deserialize_cdr(data, conn.msgtype)
+                except Exception as exc:
+                    raise BagError(f"{where}: topic {topic}: message {counts[kind]} cannot be decoded "
+                                   f"as {conn.msgtype}: {exc}") from None
+                ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                out.append(BagMessage(kind, ns, conn.msgtype, msg, bytes(data)))
+                counts[kind] += 1
+        except BagError:
+            raise
+        except Exception as exc:
+            last = f", the last one on {topic}" if topic else ""
+            raise BagError(f"{where}: reading the messages of {', '.join(wanted.values())} failed after "
+                           f"{len(out)} messages{last} (truncated or corrupted file?): "
+                           f"{type(exc).__name__}: {exc}") from None
+    finally:
+        reader.close()
+    for kind in required:
+        if counts[kind] == 0:
+            raise BagError(f"{where}: topic {wanted[kind]} has no messages")
+    out.sort(key=lambda m: (m.stamp_ns, _SORT_RANK[m.kind]))  # stable: keeps a kind's own order
+    return InputBag(path=bag, where=where, topics=wanted, messages=out, counts=counts)

@@ -1,0 +1,41 @@
+"""``rover-stability bench``: model and node benchmarks (rover_stability/bench.py)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rover_stability.cli.main import register
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--short", action="store_true",
+                        help="CI mode, ~1-2 min: 3 s rate windows, a 30 s memory run (default: 30 s, 10 min)")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
+    parser.add_argument("--params-file", type=Path, default=None,
+                        help="params file of the started node (default: config/stability_monitor.yaml)")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS_DOMAIN_ID of the run (default: the environment's if set and not 0, "
+                             "else one from the process id)")
+    parser.add_argument("--no-node", action="store_true", help="model figures only (node figures NaN)")
+
+
+@register("bench", help="benchmark the model (step, batch, reference recursion, Pinocchio) and the node",
+          arguments=_arguments,
+          description="Time RoverModel.step and evaluate on the thesis scenarios, the plain reference "
+                      "recursion and pin.rnea against the fast path, and the stability_monitor node over "
+                      "localhost DDS (max rate without drops, latency, memory); print a table, --json FILE.")
+def run(args: argparse.Namespace) -> int:
+    from rover_stability.tools.bench import BenchError, BenchOptions, run as run_bench, table
+
+    opts = BenchOptions(short=args.short, json=args.json, params_file=args.params_file,
+                        domain_id=args.domain_id, node=not args.no_node)
+    try:
+        results = run_bench(opts, log=lambda m: print(m, flush=True))
+    except BenchError as exc:
+        print(f"rover-stability bench: {exc}", file=sys.stderr)
+        return 1
+    print(table(results))
+    if args.json is not None:
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,601 @@
+"""The rover stability model: one sample (`RoverModel.step`) or N samples (`RoverModel.evaluate`).
+
+Everything in and out of this module uses REP 103 axes (x forward, y left, z up) in a
+gravity-aligned frame at the platform centre, physical wheel labels (order RF, RR, LF, LR),
+edges FRONT, REAR, LEFT, RIGHT, and the product's joint order (frames.JOINTS). Inside, the model
+follows the thesis in its own frames; frames.py holds the mapping.
+"""
+from __future__ import annotations
+
+import copy
+import functools
+import os
+from dataclasses import dataclass, fields
+from collections.abc import Sequence
+from typing import Optional
+
+import numpy as np
+
+from rover_stability.model import contact as ct
+from rover_stability.model import dynamics as dyn
+from rover_stability.model import frames as fr
+from rover_stability.model import kinematics as kin
+from rover_stability.model import margins as stab
+from rover_stability.model import vec3
+from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude_soa, rotation_to_attitude
+from rover_stability.model.contact import EDGE_PAIRS, EDGE_SPLIT_AXIS
+from rover_stability.model.dynamics import inertial_sign
+from rover_stability.model.kinematics import attitude_rotation
+from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.model.margins import LevelConfig, LevelMonitor
+
+CONVENTIONS = ("physical", "thesis")
+
+
+class InputError(ValueError):
+    """Model input with a wrong shape, a non-finite value or an out-of-range code."""
+
+
+#: ModelInput fields and their widths (columns).
+_WIDTHS: dict[str, int] = {"joint_position": 12, "joint_velocity": 12, "joint_acceleration": 12,
+                           "ground_height": 4, "slope_longitudinal": 4, "slope_lateral": 4, "contact_hint": 4,
+                           "attitude": 3, "angular_velocity": 3, "angular_acceleration": 3,
+                           "linear_acceleration": 3}
+_FLOAT, _UINT8 = np.dtype(float), np.dtype(np.uint8)
+
+
+@dataclass
+class ModelInput:
+    """N samples of model input (leading axis N everywhere).
+
+    joint_position, joint_velocity, joint_acceleration: (N, 12) in frames.JOINTS order (rad,
+      rad/s, rad/s^2); each leg keeps the thesis's DH sign conventions.
+    ground_height: (N, 4) ground elevation under each wheel (m, up); slope_longitudinal,
+      slope_lateral: (N, 4) surface pitch and roll under each wheel (rad, TerrainContact.msg);
+      contact_hint: (N, 4) uint8 0 unknown / 1 contact / 2 no contact. Wheel order RF, RR, LF, LR.
+    attitude: (N, 3) [roll, pitch, yaw] (rad, R = Rx(roll) Ry(pitch) Rz(yaw)) or None for the
+      kinematic attitude from joints and terrain (thesis eqs 2.34-2.60).
+    angular_velocity, angular_acceleration: (N, 3) of the platform in the gravity-aligned frame
+      (rad/s, rad/s^2), or None for zero. Ignored (taken as zero) in the `thesis` convention.
+    linear_acceleration: (N, 3) of the platform centre in the gravity-aligned frame, WITHOUT
+      gravity (m/s^2), or None for the thesis's a4 theta4'' along the platform's forward axis
+      (mean of the two front wheels, left/right signs as in locomotion_DN.m).
+    """
+
+    joint_position: np.ndarray
+    joint_velocity: np.ndarray
+    joint_acceleration: np.ndarray
+    ground_height: np.ndarray
+    slope_longitudinal: np.ndarray
+    slope_lateral: np.ndarray
+    contact_hint: np.ndarray
+    attitude: Optional[np.ndarray] = None
+    angular_velocity: Optional[np.ndarray] = None
+    angular_acceleration: Optional[np.ndarray] = None
+    linear_acceleration: Optional[np.ndarray] = None
+
+    def __len__(self) -> int:
+        return int(np.shape(self.joint_position)[0])
+
+    @staticmethod
+    def concatenate(parts: "Sequence[ModelInput]") -> "ModelInput":
+        """Inputs with the same None fields, one after the other (samples stacked on axis 0)."""
+        kw = {}
+        for f in fields(ModelInput):
+            vals = [getattr(p, f.name) for p in parts]
+            kw[f.name] = None if vals[0] is None else np.concatenate(vals, axis=0)
+        return ModelInput(**kw)
+
+    def sample(self, i: int) -> "ModelInput":
+        """Sample i as a one-sample input."""
+        kw = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            kw[f.name] = None if v is None else np.asarray(v)[i:i + 1]
+        return ModelInput(**kw)
+
+    def validated(self) -> "ModelInput":
+        """A copy with float/uint8 arrays, or InputError naming the first bad field."""
+        fast = self._validated_fast()
+        if fast is not None:
+            return fast
+        n = None
+        out = {}
+        for name, width in _WIDTHS.items():
+            v = getattr(self, name)
+            if v is None:
+                out[name] = None
+                continue
+            try:
+                a = np.asarray(v, dtype=np.uint8 if name == "contact_hint" else float)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"{name}: not numeric ({exc})") from None
+            if a.ndim != 2 or a.shape[1] != width:
+                raise InputError(f"{name}: expected shape (N, {width}), got {np.shape(v)}")
+            if n is None:
+                n = a.shape[0]
+            elif a.shape[0] != n:
+                raise InputError(f"{name}: {a.shape[0]} samples, other fields have {n}")
+            if name == "contact_hint":
+                if np.any(np.asarray(v) > 2) or np.any(np.asarray(v) < 0):
+                    raise InputError("contact_hint: values must be 0 (unknown), 1 (contact) or 2 (no contact)")
+            elif not np.all(np.isfinite(a)):
+                bad = np.argwhere(~np.isfinite(a))[0]
+                raise InputError(f"{name}: non-finite value at sample {bad[0]}, column {bad[1]}")
+            out[name] = a
+        if n == 0:
+            raise InputError("no samples")
+        return ModelInput(**out)
+
+    def _validated_fast(self, check_values: bool = True) -> "ModelInput | None":
+        """`validated` for the common case (float64 / uint8 arrays of the right shapes, all finite,
+        hints <= 2) in a few numpy calls; None when any check fails (then `validated` runs the
+        field-by-field checks that name the problem). Without check_values only the types and
+        shapes are checked (for the kernel, which checks the values per sample)."""
+        n = None
+        floats = []
+        for name, width in _WIDTHS.items():
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if (type(v) is not np.ndarray or v.dtype != (_UINT8 if name == "contact_hint" else _FLOAT)
+                    or v.ndim != 2 or v.shape[1] != width or (n is not None and v.shape[0] != n)):
+                return None
+            n = v.shape[0]
+            if name != "contact_hint":
+                floats.append(v)
+        if not n or self.contact_hint is None:
+            return None
+        if not check_values:
+            return copy.copy(self)
+        if self.contact_hint.max() > 2:
+            return None
+        if not np.isfinite(np.concatenate(floats, axis=1)).all():
+            return None
+        return copy.copy(self)
+
+
+@dataclass
+class ModelOutput:
+    """N samples of model output. REP 103 axes, physical wheel order, edges FRONT, REAR, LEFT, RIGHT.
+
+    attitude: (N, 3) [roll, pitch, yaw] (rad): roll and pitch of the platform in the frame that
+      turns with the rover (the frame of every other output), yaw as given or computed
+      (kinematic: wheel odometry, eqs 2.59-2.60); the loads do not depend on yaw.
+    normal_force: (N, 4) N along each wheel's surface normal; in_contact: (N, 4) bool;
+    contact_case: (N,) uint8 (contact.CASE_*).
+    universal_force, universal_moment: (N, 3) at the platform centre (N, N*m);
+    moment_gravity, moment_inertial, moment_normal, moment_joint_torque: (N, 3) its parts (the
+    links' weights, their inertial forces, the ground normal forces, the links' inertial torques).
+    critical_moments: (N, 4) per edge (N*m; front/rear about y, left/right about x);
+    critical_normal_forces: (N, 4 edges, 4 wheels) normal forces each critical moment assumes.
+    margin: (N, 4) signed margin per edge (N*m, positive = stable); margin_per_weight: (N, 4) m;
+    margin_min, margin_min_per_weight: (N,); min_edge: (N,) edge index.
+    joint_torques: (N, 12) generalized joint torques in frames.JOINTS order (N*m).
+    balance_residual: (N, 3) residuals of the support-plane balance equations (N, N*m, N*m).
+    contact_points: (N, 4, 3) wheel-ground contact points relative to the platform centre (m);
+    surface_normals: (N, 4, 3) unit ground normals under the wheels;
+    centre_of_mass: (N, 3) the rover's centre of mass relative to the platform centre (m);
+    applied_force, applied_moment: (N, 3) the links' weights plus inertial loads (per the
+    convention) and their moment about the platform centre (N, N*m): everything but the ground.
+    weight: the rover's weight (N).
+    """
+
+    attitude: np.ndarray
+    normal_force: np.ndarray
+    in_contact: np.ndarray
+    contact_case: np.ndarray
+    universal_force: np.ndarray
+    universal_moment: np.ndarray
+    moment_gravity: np.ndarray
+    moment_inertial: np.ndarray
+    moment_normal: np.ndarray
+    moment_joint_torque: np.ndarray
+    critical_moments: np.ndarray
+    critical_normal_forces: np.ndarray
+    margin: np.ndarray
+    margin_per_weight: np.ndarray
+    margin_min: np.ndarray
+    margin_min_per_weight: np.ndarray
+    min_edge: np.ndarray
+    joint_torques: np.ndarray
+    balance_residual: np.ndarray
+    contact_points: np.ndarray
+    surface_normals: np.ndarray
+    centre_of_mass: np.ndarray
+    applied_force: np.ndarray
+    applied_moment: np.ndarray
+    weight: float
+
+    def __len__(self) -> int:
+        return int(self.margin.shape[0])
+
+    def sample(self, i: int) -> "ModelOutput":
+        kw = {f.name: (getattr(self, f.name) if f.name == "weight" else getattr(self, f.name)[i:i + 1])
+              for f in fields(self)}
+        return ModelOutput(**kw)
+
+    def reached(self, tolerance: float = 1e-9) -> np.ndarray:
+        """(N,) True where the universal moment has reached a critical moment (margin <= tol)."""
+        return self.margin_min <= tolerance * self.weight
+
+
+class RoverModel:
+    """The stability model for one rover and one dynamics convention.
+
+    backend: "numba" (the compiled per-sample kernel of kernel.py), "numpy" (the vectorised
+    reference, `_evaluate`) or "auto" (numba when it imports and the environment variable
+    ROVER_STABILITY_FASTPATH is not "0"). `self.backend` is the one that runs. Both give the same
+    outputs (to rounding) and raise the same errors: where the kernel meets a sample the numpy
+    path would reject, the numpy path runs on the whole input and raises."""
+
+    def __init__(self, params: RoverParams, convention: str = "physical", backend: str = "auto") -> None:
+        if convention not in CONVENTIONS:
+            raise ValueError(f"unknown dynamics convention {convention!r}; use one of {CONVENTIONS}")
+        inertial_sign(convention)
+        self.params = params
+        self.convention = convention
+        self.backend = _select_backend(backend)
+        self._kernel_params: tuple | None = None
+        if self.backend == "numba":
+            from rover_stability.model import kernel as fastpath
+            self._kernel_params = (*fastpath.param_arrays(params, inertial_sign(convention)), *_kernel_layout())
+
+    def step(self, sample: ModelInput) -> ModelOutput:
+        """One sample (N = 1) through the same computation as `evaluate`."""
+        if len(sample) != 1:
+            raise InputError(f"step takes one sample, got {len(sample)}")
+        if self._kernel_params is not None and _plain_sample(sample):
+            out = self._evaluate_kernel(sample, parallel=False)
+            if out is not None:
+                return out
+        return self.evaluate(sample)
+
+    def evaluate(self, inp: ModelInput) -> ModelOutput:
+        """N samples, vectorised. Raises InputError, AttitudeError or ContactError on bad input.
+
+        Every sample's result depends on that sample only; long inputs run in blocks of
+        EVALUATE_BLOCK samples (the working set then stays in the CPU caches) on the numpy
+        backend, and on all of numba's threads (fastpath.evaluate_rows_parallel, NUMBA_NUM_THREADS)
+        from fastpath.PARALLEL_MIN_SAMPLES samples on with the numba backend."""
+        tried = False
+        if self._kernel_params is not None and inp.attitude is not None:
+            # the kernel checks the values (finite, hints <= 2) itself: only dtypes and shapes here
+            plain = inp._validated_fast(check_values=False)
+            if plain is not None:
+                tried = True
+                out = self._evaluate_kernel(_contiguous(plain))
+                if out is not None:
+                    return out
+        inp = inp.validated()
+        if self._kernel_params is not None and not tried:
+            out = self._evaluate_kernel(_contiguous(inp))
+            if out is not None:
+                return out
+        n = len(inp)
+        if n <= EVALUATE_BLOCK:
+            return self._evaluate(inp)
+        try:
+            parts = [self._evaluate(_rows(inp, slice(i, i + EVALUATE_BLOCK))) for i in range(0, n, EVALUATE_BLOCK)]
+        except ValueError:
+            # report the error as one pass over all samples does (sample numbers, first check)
+            return self._evaluate(inp)
+        return _concatenate(parts)
+
+    def _evaluate_kernel(self, inp: ModelInput, parallel: bool = True) -> ModelOutput | None:
+        """`_evaluate` by the compiled kernel (fastpath.evaluate_rows) on input whose arrays have
+        the validated dtypes and shapes and are C-contiguous (finiteness and hint range are
+        checked in the kernel); None where any sample needs the numpy path (an error to raise).
+        From fastpath.PARALLEL_MIN_SAMPLES samples on (unless not parallel) the parallel kernel
+        runs (the same results bit for bit on numba's threads); `step` never starts threads."""
+        from rover_stability.model import kernel as fastpath
+        p = self.params
+        att = inp.attitude
+        if att is None:
+            att = kinematic_attitude_soa(p, _legs(inp.joint_position), _wheels(inp.ground_height),
+                                         _wheels(inp.slope_longitudinal), _wheels(inp.contact_hint))
+            att = np.ascontiguousarray(att.T.take(_THESIS_ATTITUDE_TO_REP, axis=1))
+        av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
+        n = len(inp)
+        parallel = parallel and n >= fastpath.PARALLEL_MIN_SAMPLES
+        kernel = fastpath.evaluate_rows_parallel if parallel else fastpath.evaluate_rows
+        rows, in_contact, case, status = kernel(
+            inp.joint_position, inp.joint_velocity, inp.joint_acceleration, inp.ground_height,
+            inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint, att,
+            _NO_VECTOR if av is None else av, _NO_VECTOR if aa is None else aa, _NO_VECTOR if la is None else la,
+            av is not None, aa is not None, la is not None, self.convention == "thesis", *self._kernel_params)
+        if status.any():
+            return None
+        if rows.shape[1] == 1:
+            return self._output_one(rows, in_contact, case)
+        return self._output(rows, in_contact, case)
+
+    def _evaluate(self, inp: ModelInput) -> ModelOutput:
+        """`evaluate` of validated input in one pass (numpy)."""
+        return self._output(*self._evaluate_rows(inp))
+
+    def _evaluate_rows(self, inp: ModelInput) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_evaluate` up to the output table: rows (_N_ROWS, N) (layout: _output_layout),
+        in-contact flags (4, N) and contact case (N,). Inside, arrays are component-first and
+        sample-last in the thesis's frames and leg order (vec3.py): vectors (3, ..., N)."""
+        p = self.params
+        n = len(inp)
+        thesis = self.convention == "thesis"
+        q = _legs(inp.joint_position)                                 # (4 legs, 4 joints, N)
+        qd = _legs(inp.joint_velocity)
+        qdd = _legs(inp.joint_acceleration)
+        bz = _wheels(inp.slope_longitudinal)                          # (4, N)
+        by = _wheels(inp.slope_lateral)
+        hint = _wheels(inp.contact_hint)
+        if inp.attitude is None:
+            att = kinematic_attitude_soa(p, q, _wheels(inp.ground_height), bz, hint)   # (3, N)
+        else:
+            att = _vec(inp.attitude, _REP_ATTITUDE_TO_THESIS)
+        yaw_reported = att[0]
+        # The loads do not depend on the rover's heading: compute in the gravity-aligned frame
+        # that turns with the rover (the thesis's yaw psi = 0), so a turning rover (or the
+        # kinematic yaw of eqs 2.59-2.60, which grows with wheel odometry) changes nothing.
+        att, A, heading = _remove_heading(att)
+        zeros = np.zeros((3, n))
+        if thesis or inp.angular_velocity is None:
+            w0 = zeros
+        else:
+            w0 = _rotate_about_vertical(_vec(inp.angular_velocity), heading)
+        if thesis or inp.angular_acceleration is None:
+            wd0 = zeros
+        else:
+            wd0 = _rotate_about_vertical(_vec(inp.angular_acceleration), heading)
+        if inp.linear_acceleration is None:
+            a_fwd = p.a[3] * (qdd[0, 3] - qdd[2, 3]) / 2.0
+            a0 = a_fwd * A[:, 1]
+        else:
+            a0 = _rotate_about_vertical(_vec(inp.linear_acceleration), heading)
+        R, o, com, _ = kin.frames_soa(p, q, bz, att[2], A)
+        ww, a_com = dyn._forward_recursion(R, o, com, qd, qdd, w0, wd0, a0)
+        Y, S = dyn._link_loads(p, R, com, ww, a_com, inertial_sign(self.convention))
+        m_gravity, m_inertial, m_torque, F = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
+        M = m_gravity + m_inertial + m_torque
+        normals = kin.surface_normals_soa(bz, by)                     # (3, 4, N)
+        contact = o[:, :, 4]                                          # (3, 4, N)
+        ct._check_geometry(contact)
+        geo = ct._Geo(contact, normals, F, M)
+        allowed = hint != HINT_NO_CONTACT
+        if thesis:
+            edge_forces = ct._pair_forces(geo, EDGE_PAIRS, EDGE_SPLIT_AXIS)      # (4 edges, 4, N)
+            N, in_contact, case, residual = ct._solve_thesis(geo, allowed, att[1], att[2])
+        else:
+            edge_forces = ct._pair_forces(geo, EDGE_PAIRS, None)
+            N, in_contact, case, residual = ct._solve_general(geo, allowed, edge_forces)
+        f_c = N[None] * normals                                       # contact_forces
+        pxf = vec3.cross(contact, f_c)
+        u_force, m_normal = dyn._universal_wrench(F, M, f_c, pxf)
+        u_moment = M + m_normal
+        Q = dyn._joint_torques(R, o, com, Y[:, 3], Y[:, 2], f_c, pxf)   # (4, 4, N)
+        crit, _ = stab._critical_moments(M, contact, normals, edge_forces)
+        marg = stab._margins(u_moment, crit)                          # (4 edges, N)
+        # the outputs as sample-last rows (layout: _output_layout); the leading block is checked
+        rows = np.concatenate([u_force, u_moment, m_gravity, m_inertial, m_normal, m_torque, N, crit, marg,
+                               Q.reshape(16, n), att, edge_forces.reshape(16, n), residual,
+                               contact.reshape(12, n), normals.reshape(12, n), kin.centre_of_mass_soa(p, com),
+                               F, M])
+        if not np.isfinite(rows[:_CHECKED_ROWS]).all():
+            raise InputError("the model produced a non-finite value (degenerate input)")
+        rows[_OUT_FIRST["attitude"]] = yaw_reported                  # psi as given (or kinematic)
+        return rows, in_contact, case
+
+    def _output(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
+        """ModelOutput from the output table rows (_N_ROWS, N), in-contact flags (4, N) (thesis
+        order) and contact case (N,)."""
+        weight = self.params.weight
+        marg = rows[_OUT_FIRST["margin"]:_OUT_FIRST["margin"] + 4]
+        # the first edge within a rounding tolerance of the minimum (ties, e.g. left = right on
+        # symmetric ground, then give the same edge in step and evaluate)
+        mmin = marg.min(axis=0)
+        min_edge = np.argmax(marg <= mmin + 1e-12 * weight, axis=0)
+        flat = rows.take(_OUT_TAKE, axis=0).T                         # (N, columns of _OUT_FIELDS)
+        out = {name: _field(flat[:, a:b], shape) for name, (a, b, shape) in _OUT_FIELDS.items()}
+        return ModelOutput(
+            **out, margin_per_weight=out["margin"] / weight, margin_min=mmin, margin_min_per_weight=mmin / weight,
+            in_contact=_field(in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).T, (4,)), contact_case=case,
+            min_edge=min_edge.astype(np.uint8), weight=weight,
+        )
+
+    def _output_one(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
+        """`_output` for one sample (rows (_N_ROWS, 1)) with few numpy calls: the same fields,
+        values, dtypes and shapes (views of one contiguous row, as `_output` gives for N = 1)."""
+        weight = self.params.weight
+        flat = rows.take(_OUT_TAKE, axis=0).reshape(1, -1)           # (1, columns of _OUT_FIELDS)
+        out = {name: flat[:, a:b].reshape(shape) for name, a, b, shape in _OUT_FIELDS_ONE}
+        marg = flat[0, _MARGIN_COLUMNS].tolist()
+        mmin = min(marg)
+        tie = mmin + 1e-12 * weight
+        edge = next(e for e, m in enumerate(marg) if m <= tie)
+        return ModelOutput(
+            **out, margin_per_weight=out["margin"] / weight, margin_min=np.array([mmin]),
+            margin_min_per_weight=np.array([mmin / weight]),
+            in_contact=in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).reshape(1, 4), contact_case=case,
+            min_edge=np.array([edge], np.uint8), weight=weight,
+        )
+
+    def levels(self, t: np.ndarray, out: ModelOutput, config: LevelConfig | None = None) -> np.ndarray:
+        """Alarm levels (N,) over a time series (s), with a fresh LevelMonitor."""
+        mon = LevelMonitor(config or LevelConfig())
+        return mon.run(np.asarray(t, float), out.margin_min_per_weight, out.reached())
+
+
+#: Samples per block of `RoverModel.evaluate` (long inputs).
+EVALUATE_BLOCK = 1024
+
+#: Thesis-leg joint layout: _LEG_JOINTS[leg, k] is the column of frames.JOINTS that is joint k
+#: of thesis leg `leg` (frames.joints_to_thesis_legs); _LEGS_TO_JOINTS the way back
+#: (frames.thesis_legs_to_joints) as flat (leg * 4 + k) indices.
+_LEG_JOINTS = fr.joints_to_thesis_legs(np.arange(12.0)).astype(np.intp)
+_LEGS_TO_JOINTS = fr.thesis_legs_to_joints(np.arange(16.0).reshape(4, 4)).astype(np.intp)
+#: REP 103 [roll, pitch, yaw] -> thesis [psi, phi, theta] and back (frames.attitude_from_rep/_to_rep).
+_REP_ATTITUDE_TO_THESIS = fr.REP_ATTITUDE_TO_THESIS
+
+
+def _legs(x: np.ndarray) -> np.ndarray:
+    """Joints (N, 12) in frames.JOINTS order -> per thesis leg, sample-last (4, 4, N)."""
+    return x.T.take(_LEG_JOINTS, axis=0)
+
+
+def _wheels(x: np.ndarray) -> np.ndarray:
+    """Per-wheel values (N, 4) in physical order -> thesis order, sample-last (4, N)."""
+    return x.T.take(fr.PHYSICAL_TO_THESIS, axis=0)
+
+
+def _vec(x: np.ndarray, order: np.ndarray = fr.REP_AXES_TO_THESIS) -> np.ndarray:
+    """REP 103 vectors (N, 3) -> thesis axes, component-first (3, N) (a copy)."""
+    return x.T.take(order, axis=0)
+
+
+def _output_layout() -> tuple[dict[str, int], np.ndarray, dict[str, tuple[int, int, tuple[int, ...]]], int]:
+    """How `_evaluate` assembles ModelOutput from its stacked rows (sample-last, thesis frames
+    and order): the first row of each source, the rows to take for the output columns (REP 103
+    axes, physical wheel order, frames.JOINTS), and each field's columns and per-sample shape.
+    Also the number of leading rows checked for finiteness (those RoverModel has always checked).
+    first["rows"] is the number of rows."""
+    sources = [("universal_force", 3), ("universal_moment", 3), ("moment_gravity", 3), ("moment_inertial", 3),
+               ("moment_normal", 3), ("moment_joint_torque", 3), ("normal_force", 4), ("critical_moments", 4),
+               ("margin", 4), ("joint_torques", 16), ("attitude", 3), ("critical_normal_forces", 16),
+               ("balance_residual", 3), ("contact_points", 12), ("surface_normals", 12), ("centre_of_mass", 3),
+               ("applied_force", 3), ("applied_moment", 3)]
+    first, row = {}, 0
+    for name, k in sources:
+        first[name] = row
+        row += k
+    first["rows"] = row                                           # the table's row count
+    rep, phys = fr.THESIS_AXES_TO_REP, fr.THESIS_TO_PHYSICAL
+    picks: dict[str, tuple[list[int], tuple[int, ...]]] = {
+        "attitude": (list(fr.THESIS_ATTITUDE_TO_REP), (3,)),      # [phi, theta, psi] = [roll, pitch, yaw]
+        "normal_force": (list(phys), (4,)), "critical_moments": (list(range(4)), (4,)),
+        "margin": (list(range(4)), (4,)), "balance_residual": (list(range(3)), (3,)),
+        "joint_torques": (list(_LEGS_TO_JOINTS), (12,)),
+        "critical_normal_forces": ([e * 4 + phys[w] for e in range(4) for w in range(4)], (4, 4)),
+        "contact_points": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
+        "surface_normals": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
+    }
+    take, fields_ = [], {}
+    for name, _ in sources:
+        idx, shape = picks.get(name, (list(rep), (3,)))
+        fields_[name] = (len(take), len(take) + len(idx), shape)
+        take += [first[name] + i for i in idx]
+    return first, np.array(take), fields_, first["attitude"]
+
+
+def _field(cols: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """Columns (N, k) of the output table -> a C-contiguous (N,) + shape array."""
+    return np.ascontiguousarray(cols).reshape((cols.shape[0],) + shape)
+
+
+_OUT_FIRST, _OUT_TAKE, _OUT_FIELDS, _CHECKED_ROWS = _output_layout()
+#: Rows of the output table.
+_N_ROWS = _OUT_FIRST["rows"]
+#: `_OUT_FIELDS` for one sample: (name, first column, end column, (1,) + shape).
+_OUT_FIELDS_ONE = [(name, a, b, (1,) + shape) for name, (a, b, shape) in _OUT_FIELDS.items()]
+_MARGIN_COLUMNS = slice(_OUT_FIELDS["margin"][0], _OUT_FIELDS["margin"][1])
+#: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
+_THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
+
+BACKENDS = ("auto", "numba", "numpy")
+#: Environment variable: "0" makes backend "auto" choose numpy.
+FASTPATH_ENV = "ROVER_STABILITY_FASTPATH"
+
+
+def _select_backend(backend: str) -> str:
+    """The backend that runs for the requested one (see RoverModel)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; use one of {BACKENDS}")
+    if backend == "numpy" or (backend == "auto" and os.environ.get(FASTPATH_ENV) == "0"):
+        return "numpy"
+    try:
+        from rover_stability.model import kernel  # noqa: F401  (numba)
+    except ImportError:
+        if backend == "numba":
+            raise
+        return "numpy"
+    return "numba"
+
+
+@functools.lru_cache(maxsize=1)
+def _kernel_layout() -> tuple:
+    """The layout arguments of fastpath.evaluate_rows: leg sign, joint, wheel, attitude and axis
+    orders, the first row of each of fastpath.ROW_SOURCES, the row count and the checked rows."""
+    from rover_stability.model.kernel import ROW_SOURCES
+    first = np.array([_OUT_FIRST[name] for name in ROW_SOURCES], np.int64)
+    return (np.ascontiguousarray(fr.THESIS_LEG_SIGN, float), _LEG_JOINTS.astype(np.int64),
+            fr.PHYSICAL_TO_THESIS.astype(np.int64), _REP_ATTITUDE_TO_THESIS.astype(np.int64),
+            fr.REP_AXES_TO_THESIS.astype(np.int64), first, _N_ROWS, _CHECKED_ROWS)
+
+
+#: Stand-in for an absent (None) vector input of the kernel (never read).
+_NO_VECTOR = np.zeros((1, 3))
+
+
+def _plain_sample(inp: ModelInput) -> bool:
+    """True when every field of a one-sample input is None (where allowed) or a C-contiguous
+    array of the validated dtype and shape (1, width): the kernel may take it as is."""
+    for name, width in _WIDTHS.items():
+        v = getattr(inp, name)
+        if v is None:
+            if name in _REQUIRED:
+                return False
+            continue
+        if (type(v) is not np.ndarray or v.dtype != (_UINT8 if name == "contact_hint" else _FLOAT)
+                or v.shape != (1, width) or not v.flags.c_contiguous):
+            return False
+    return True
+
+
+#: Fields that may not be None.
+_REQUIRED = frozenset(("joint_position", "joint_velocity", "joint_acceleration", "ground_height",
+                       "slope_longitudinal", "slope_lateral", "contact_hint"))
+
+
+def _contiguous(inp: ModelInput) -> ModelInput:
+    """A validated input with C-contiguous arrays (the kernel's layout)."""
+    return ModelInput(**{f.name: (None if getattr(inp, f.name) is None
+                                  else np.ascontiguousarray(getattr(inp, f.name))) for f in fields(inp)})
+
+
+def _remove_heading(att: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Thesis attitudes (3, N) [psi, phi, theta] -> the same platform orientation seen from the
+    gravity-aligned frame turned about the vertical x_U by the heading h = atan2(-A[1, 2], A[2, 2])
+    (A' = rotx(-h) A), so that psi = 0; the tilt relative to gravity is unchanged. Returns
+    (attitude (3, N) with psi = 0 unless the heading is 0, its A_U_OR (3, 3, N), heading (N,) or
+    None when it is 0 everywhere: every thesis scenario)."""
+    A = kin.attitude_rotation_soa(att.T)
+    h = np.arctan2(-A[1, 2], A[2, 2])
+    if not np.any(h):
+        return att, A, None
+    c, s = np.cos(h), np.sin(h)
+    Rp = A.copy()
+    Rp[1] = c * A[1] + s * A[2]
+    Rp[2] = -s * A[1] + c * A[2]
+    out = np.empty_like(att)
+    out[0] = 0.0
+    out[1] = np.arctan2(-Rp[2, 0], Rp[0, 0])                    # rotation_to_attitude
+    out[2] = np.arctan2(Rp[1, 0], np.hypot(Rp[0, 0], Rp[2, 0]))
+    return out, kin.attitude_rotation_soa(out.T), h
+
+
+def _rotate_about_vertical(v: np.ndarray, heading: np.ndarray | None) -> np.ndarray:
+    """Thesis vectors (3, N) rotated about the vertical x_U by -heading (N,) rad (unchanged for None)."""
+    if heading is None:
+        return v
+    c, s = np.cos(-heading), np.sin(-heading)
+    return np.array([v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]])
+
+
+def _rows(inp: ModelInput, rows: slice) -> ModelInput:
+    """The samples `rows` of a (validated) input."""
+    return ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
+                         for f in fields(inp)})
+
+
+def _concatenate(parts: list[ModelOutput]) -> ModelOutput:
+    """ModelOutputs of consecutive samples -> one."""
+    kw = {f.name: (parts[0].weight if f.name == "weight" else np.concatenate([getattr(x, f.name) for x in parts]))
+          for f in fields(ModelOutput)}
+    return ModelOutput(**kw)

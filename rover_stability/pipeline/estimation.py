@@ -1,0 +1,218 @@
+"""Causal input estimators of the stability pipeline (pure numpy, no ROS).
+
+* :class:`JointAccelerationEstimator`: joint accelerations from a stamped joint-velocity stream
+  (backward difference, optional first-order low-pass);
+* :func:`imu_in_heading_frame` and :class:`AngularAccelerationEstimator`: a REP 145 IMU sample
+  expressed in the model's gravity-aligned, heading-following frame;
+* :class:`StampedBuffer`: the latest sample at or before a stamp.
+
+Times are seconds (float, from header stamps). The model's frame (model.py) is gravity-aligned at
+the platform centre with REP 103 axes; its attitude convention is R = Rx(roll) Ry(pitch) Rz(yaw).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from typing import Generic, Optional, TypeVar
+
+import numpy as np
+
+from rover_stability.model import frames as fr
+from rover_stability.model.attitude import (quaternion_to_rotation_rep, quaternion_to_rotation_rep_one, rotation_rep_to_rep_attitude_one,
+                       rotation_rep_to_thesis, rotation_to_attitude)
+
+
+class JointAccelerationEstimator:
+    """Joint accelerations (rad/s^2) estimated causally from stamped joint velocities (rad/s).
+
+    Filter: for consecutive accepted samples (t_{k-1}, v_{k-1}), (t_k, v_k), dt = t_k - t_{k-1}:
+
+        raw_k = (v_k - v_{k-1}) / dt                      (backward difference)
+        a_k   = raw_k                                     if time_constant == 0 or k is the first
+        a_k   = a_{k-1} + dt / (tau + dt) * (raw_k - a_{k-1})   otherwise (tau = time_constant)
+
+    The low-pass is the backward-Euler discretisation of tau * da/dt + a = raw, started at the
+    first difference, so a constant acceleration (velocity ramp) comes out exactly from the
+    first difference on (DC gain 1). Lag: the backward difference is the exact acceleration at the
+    interval midpoint, i.e. it lags by dt/2 on a smooth signal; the low-pass adds exactly tau on an
+    acceleration ramp (steady state at constant dt), so the estimate is a(t - dt/2 - tau); after a
+    step in acceleration it has covered 1 - (tau / (tau + dt))^k of the step after k samples
+    (63 % after about tau).
+
+    State rules: the first sample (or the first after a reset) gives no acceleration (None); a
+    sample whose stamp is not after the last accepted one is rejected and the state is kept; a
+    gap dt > max_gap resets the estimator (that sample starts it again).
+    """
+
+    def __init__(self, time_constant: float, max_gap: float) -> None:
+        self.time_constant = float(time_constant)
+        self.max_gap = float(max_gap)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history: the next sample gives no acceleration."""
+        self.last_stamp: Optional[float] = None
+        self._last_velocity: Optional[np.ndarray] = None
+        self._accel: Optional[np.ndarray] = None
+
+    def rejects(self, stamp: float) -> bool:
+        """True if a sample at `stamp` would be rejected (stamp not after the last accepted)."""
+        return self.last_stamp is not None and not stamp > self.last_stamp
+
+    def update(self, stamp: float, velocity: np.ndarray) -> tuple[Optional[np.ndarray], str]:
+        """Accept a sample; returns (acceleration (12,) or None, note). The note is empty, or says
+        why there is no acceleration ("first sample", "reset after a gap of X s")."""
+        if self.rejects(stamp):
+            raise ValueError("stamp not after the last accepted sample (call rejects() first)")
+        v = np.array(velocity, dtype=float)
+        note = ""
+        if self.last_stamp is not None and stamp - self.last_stamp > self.max_gap:
+            note = f"estimator reset after a gap of {stamp - self.last_stamp:.3f} s"
+            self.reset()
+        if self.last_stamp is None or self._last_velocity is None:
+            self.last_stamp, self._last_velocity = stamp, v
+            return None, note or "first joint state"
+        dt = stamp - self.last_stamp
+        raw = (v - self._last_velocity) / dt
+        if self.time_constant <= 0.0 or self._accel is None:
+            accel = raw
+        else:
+            accel = self._accel + (dt / (self.time_constant + dt)) * (raw - self._accel)
+        self.last_stamp, self._last_velocity, self._accel = stamp, v, accel
+        return accel.copy(), ""
+
+
+def heading_rotation(R_world_body: np.ndarray) -> np.ndarray:
+    """Rz(psi) (3, 3), world to heading frame, for a body orientation R (body to world, REP 103).
+
+    The heading frame is the gravity-aligned world frame turned about z so that the body's
+    orientation in it reads yaw = 0 in the model's convention, R' = Rz(psi) R = Rx(roll) Ry(pitch):
+    psi = atan2(R[0, 1], R[1, 1]) makes R'[0, 1] = 0 with R'[1, 1] > 0 (|roll| < 90 deg). Its
+    z axis points up (against gravity), its y axis is the horizontal projection of the
+    platform's left (y) axis and x = y cross z (forward). Tilt is unchanged; the IMU's world yaw
+    (heading) drops out, which the model needs: its geometry checks and edge axes take U's
+    x axis as the platform's forward direction.
+    """
+    R = np.asarray(R_world_body, dtype=float)
+    psi = np.arctan2(R[0, 1], R[1, 1])
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class ImuFrameSample:
+    """One IMU sample in the model's frame.
+
+    rotation: (3, 3) body to heading frame (REP 103); attitude: (3,) [roll, pitch, yaw = 0] (rad)
+    in the model's convention; angular_velocity_world: (3,) rad/s in the IMU's world frame (for
+    differencing); to_heading: (3, 3) world to heading frame; angular_velocity: (3,) rad/s and
+    linear_acceleration: (3,) m/s^2 without gravity, both in the heading frame.
+    """
+
+    rotation: np.ndarray
+    attitude: np.ndarray
+    angular_velocity_world: np.ndarray
+    to_heading: np.ndarray
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
+def imu_in_heading_frame(orientation_xyzw: np.ndarray, angular_velocity_body: np.ndarray,
+                         specific_force_body: np.ndarray, gravity: float,
+                         unit_tolerance: float) -> ImuFrameSample:
+    """Convert one REP 145 IMU sample (orientation of the body in a gravity-aligned world frame,
+    angular velocity and specific force in the body frame) to the model's frame.
+
+    omega_world = R omega_body; a_world = R f + (0, 0, -g); both are then turned about z into
+    the heading frame (:func:`heading_rotation`). Raises attitude.QuaternionError for a
+    non-finite, zero or non-unit quaternion.
+
+    One sample: the quaternion -> rotation and the attitude angles in scalar code, the products
+    with numpy's matmul as :func:`imu_in_heading_frame_numpy` (the array formulation) computes
+    them, so both give identical bits (test_pipeline checks it) at a fraction of the per-call
+    overhead (~100 us -> ~15 us per sample).
+    """
+    x, y, z, w = (float(v) for v in orientation_xyzw)
+    R = np.array(quaternion_to_rotation_rep_one(x, y, z, w, unit_tolerance)).reshape(3, 3)
+    psi = np.arctan2(R[0, 1], R[1, 1])                 # heading_rotation, numpy's atan2/cos/sin
+    c, s = np.cos(psi), np.sin(psi)
+    H = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
+    Rh = H @ R
+    w_world = R @ np.asarray(angular_velocity_body, dtype=float)
+    a_world = R @ np.asarray(specific_force_body, dtype=float) + np.array((0.0, 0.0, -gravity))
+    att = np.array(rotation_rep_to_rep_attitude_one(Rh.ravel()))
+    return ImuFrameSample(rotation=Rh, attitude=att, angular_velocity_world=w_world,
+                          to_heading=H, angular_velocity=H @ w_world, linear_acceleration=H @ a_world)
+
+
+def imu_in_heading_frame_numpy(orientation_xyzw: np.ndarray, angular_velocity_body: np.ndarray,
+                               specific_force_body: np.ndarray, gravity: float,
+                               unit_tolerance: float) -> ImuFrameSample:
+    """imu_in_heading_frame with numpy arrays (the reference formulation)."""
+    R = quaternion_to_rotation_rep(np.asarray(orientation_xyzw, dtype=float), unit_tolerance)
+    H = heading_rotation(R)
+    Rh = H @ R
+    w_world = R @ np.asarray(angular_velocity_body, dtype=float)
+    a_world = R @ np.asarray(specific_force_body, dtype=float) + np.array([0.0, 0.0, -gravity])
+    att = fr.attitude_to_rep(rotation_to_attitude(rotation_rep_to_thesis(Rh)))
+    return ImuFrameSample(rotation=Rh, attitude=np.asarray(att, float), angular_velocity_world=w_world,
+                          to_heading=H, angular_velocity=H @ w_world, linear_acceleration=H @ a_world)
+
+
+class AngularAccelerationEstimator:
+    """Platform angular acceleration (rad/s^2) by backward difference of omega_world over
+    consecutive IMU stamps, expressed in the current heading frame; zero for the first sample
+    and after a gap > max_gap (no low-pass: the IMU rate is usually high and its gyro clean)."""
+
+    def __init__(self, max_gap: float) -> None:
+        self.max_gap = float(max_gap)
+        self.last_stamp: Optional[float] = None
+        self._last_w: Optional[np.ndarray] = None
+
+    def update(self, stamp: float, sample: ImuFrameSample) -> np.ndarray:
+        prev_t, prev_w = self.last_stamp, self._last_w
+        self.last_stamp, self._last_w = stamp, sample.angular_velocity_world
+        if prev_t is None or prev_w is None or stamp - prev_t > self.max_gap:
+            return np.zeros(3)
+        return sample.to_heading @ ((sample.angular_velocity_world - prev_w) / (stamp - prev_t))
+
+
+T = TypeVar("T")
+
+
+class StampedBuffer(Generic[T]):
+    """Samples ordered by stamp (appended in increasing stamp order), pruned to `duration` s
+    behind the newest (one older sample is kept so that a lookup just behind still succeeds)."""
+
+    def __init__(self, duration: float, max_len: int = 20000) -> None:
+        self.duration = float(duration)
+        self.max_len = int(max_len)
+        self._stamps: list[float] = []
+        self._items: list[T] = []
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    @property
+    def newest_stamp(self) -> Optional[float]:
+        return self._stamps[-1] if self._stamps else None
+
+    def append(self, stamp: float, item: T) -> None:
+        if self._stamps and stamp < self._stamps[-1]:
+            raise ValueError("StampedBuffer.append: stamps must not decrease")
+        self._stamps.append(stamp)
+        self._items.append(item)
+        horizon = stamp - self.duration
+        cut = bisect.bisect_left(self._stamps, horizon) - 1   # keep one sample before the horizon
+        cut = max(cut, len(self._stamps) - self.max_len)
+        if cut > 0:
+            del self._stamps[:cut]
+            del self._items[:cut]
+
+    def latest_at(self, stamp: float) -> Optional[tuple[float, T]]:
+        """(stamp, item) of the last sample with sample stamp <= `stamp`, or None."""
+        i = bisect.bisect_right(self._stamps, stamp)
+        if i == 0:
+            return None
+        return self._stamps[i - 1], self._items[i - 1]

@@ -1,0 +1,329 @@
+"""The output messages of one stability cycle as plain field values (no ROS import): the ONE
+mapping CycleResult -> /stability/* message fields, shared by the offline writers (evaluate's
+outputs bag, through rosbags: :func:`cycle_fields`) and the node (ros/conversions.py fills its
+rclpy messages with functions generated once from :data:`MESSAGE_FIELDS`, one assignment per
+field, from :func:`cycle_values`). The mapping is :data:`MESSAGE_FIELDS` (every field of each
+message after its header, with its kind) plus :data:`VALUE_FUNCTIONS` (the values, in that order).
+
+It reproduces what ``stability_monitor`` publishes (rover_stability/ros/conversions.py):
+
+* every cycle: /stability/margin StabilityMargin; UNKNOWN cycles carry NaN margins, min_edge 0,
+  min_edge_name "", the level and the reason; time_to_tip = CycleResult.time_to_tip (+inf no
+  crossing predicted, NaN when UNKNOWN); criterion = the driving criterion's name
+  (PipelineConfig.criterion_name, default :data:`CRITERION`); convention as configured; the
+  margin fields are always the thesis margins;
+* known cycles also: /stability/normal_forces NormalForces, /stability/universal_moment
+  UniversalMoment (with the attitude the model used, ModelOutput.attitude: x roll, y pitch,
+  z yaw), /stability/critical_moments CriticalMoments, /stability/joint_torques
+  sensor_msgs/JointState (name = the configured JointState names in frames.JOINTS order,
+  effort = the joint torques (N*m), position and velocity empty), /stability/criteria
+  StabilityCriteria (CycleResult.criteria, the peer criteria per edge and their minima, and the
+  same time_to_tip; left out for a result without criteria);
+* header: stamp = the joint-state stamp of the cycle's inputs (integer ns, never through a
+  float), frame_id = the node's ``frame_id`` (default :data:`DEFAULT_FRAME_ID`).
+
+Published (and written) in the order of :data:`OUTPUT_TOPICS`: the margin comes last, so a
+margin seen means every output of that cycle was sent.
+
+Field values: a message is a dict field -> value; nested messages are dicts (header ->
+{"stamp": {"sec", "nanosec"}, "frame_id"}, Vector3 -> {"x", "y", "z"}); arrays are numpy arrays.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rover_stability.model.contact import CASE_NAMES, CASE_NONE
+from rover_stability.model.frames import EDGES, JOINTS
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+    from rover_stability.pipeline.stability_pipeline import CycleResult
+
+CRITERION = "thesis_moment"
+#: The node's default output frame: gravity-aligned at the platform centre, turned with its heading.
+DEFAULT_FRAME_ID = "base_stabilized"
+
+#: key -> (topic, message type), in publish order (margin last).
+OUTPUT_TOPICS: dict[str, tuple[str, str]] = {
+    "normal_forces": ("/stability/normal_forces", "rover_stability_msgs/msg/NormalForces"),
+    "universal_moment": ("/stability/universal_moment", "rover_stability_msgs/msg/UniversalMoment"),
+    "critical_moments": ("/stability/critical_moments", "rover_stability_msgs/msg/CriticalMoments"),
+    "joint_torques": ("/stability/joint_torques", "sensor_msgs/msg/JointState"),
+    "criteria": ("/stability/criteria", "rover_stability_msgs/msg/StabilityCriteria"),
+    "margin": ("/stability/margin", "rover_stability_msgs/msg/StabilityMargin"),
+}
+MARGIN_KEY = "margin"
+Fields = dict[str, Any]
+
+# --- the mapping --------------------------------------------------------------------------------
+#: Kinds of field value (what the value functions below return, and what each target makes of it):
+#: F64 float; INT integer; STR str; F64_ARRAY a float64 array (a view: the targets copy it);
+#: BOOL_ARRAY a bool array; STR_LIST a list of str; VEC3 a geometry_msgs/Vector3 as 3 floats.
+F64, INT, STR, F64_ARRAY, BOOL_ARRAY, STR_LIST, VEC3 = "f64", "int", "str", "f64[]", "bool[]", "str[]", "vec3"
+
+#: key -> the message's fields after its header, (name, kind), in the order of the values that
+#: the key's value function (:data:`VALUE_FUNCTIONS`) returns. Every field of the message is here.
+MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
+    "normal_forces": (("normal_force", F64_ARRAY), ("in_contact", BOOL_ARRAY), ("contact_case", INT),
+                      ("contact_case_name", STR)),
+    "universal_moment": (("attitude", VEC3), ("force", VEC3), ("moment", VEC3), ("moment_gravity", VEC3),
+                         ("moment_inertial", VEC3), ("moment_normal", VEC3), ("moment_joint_torque", VEC3)),
+    "critical_moments": (("front", F64), ("rear", F64), ("left", F64), ("right", F64),
+                         ("normal_forces_front", F64_ARRAY), ("normal_forces_rear", F64_ARRAY),
+                         ("normal_forces_left", F64_ARRAY), ("normal_forces_right", F64_ARRAY)),
+    "joint_torques": (("name", STR_LIST), ("position", F64_ARRAY), ("velocity", F64_ARRAY),
+                      ("effort", F64_ARRAY)),
+    "criteria": (("force_angle", F64_ARRAY), ("static_margin", F64_ARRAY), ("energy_margin", F64_ARRAY),
+                 ("dynamic_margin", F64_ARRAY), ("force_angle_min", F64), ("static_margin_min", F64),
+                 ("energy_margin_min", F64), ("dynamic_margin_min", F64), ("time_to_tip", F64)),
+    "margin": (("margin", F64_ARRAY), ("margin_per_weight", F64_ARRAY), ("margin_min", F64),
+               ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
+               ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
+               ("convention", STR)),
+}
+
+
+@dataclass(frozen=True)
+class OutputSettings:
+    """The node's settings that enter the messages (besides the header)."""
+
+    convention: str
+    joint_names: tuple[str, ...] = tuple(JOINTS)
+    criterion: str = CRITERION
+
+
+def _time_to_tip(result: CycleResult) -> float:
+    return float(getattr(result, "time_to_tip", math.nan))
+
+
+_NAN4 = np.full(4, math.nan)
+_NAN4.flags.writeable = False
+_EMPTY = np.zeros(0)
+_EMPTY.flags.writeable = False
+
+
+def _margin_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    """StabilityMargin of any cycle (NaN margins, min_edge 0 and an empty name when UNKNOWN)."""
+    out = result.output
+    tail = (_time_to_tip(result), int(result.level), str(result.reason), str(s.criterion), str(s.convention))
+    if out is None:
+        return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail
+    edge = int(out.min_edge[0])
+    return (out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
+            float(out.margin_min_per_weight[0]), edge, EDGES[edge]) + tail
+
+
+def _criteria_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    """StabilityCriteria of a known cycle (ValueError when result.criteria is None)."""
+    peers = getattr(result, "criteria", None)
+    if peers is None:
+        raise ValueError("StabilityCriteria: the cycle has no peer criteria (UNKNOWN)")
+    return (peers.force_angle[0], peers.static_margin[0], peers.energy_margin[0], peers.dynamic_margin[0],
+            float(peers.force_angle_min[0]), float(peers.static_margin_min[0]),
+            float(peers.energy_margin_min[0]), float(peers.dynamic_margin_min[0]), _time_to_tip(result))
+
+
+def _known_output(result: CycleResult) -> Any:
+    out = result.output
+    if out is None:
+        raise ValueError("numeric outputs: the cycle has no model output (UNKNOWN)")
+    return out
+
+
+def _normal_forces_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    out = _known_output(result)
+    case = int(out.contact_case[0])
+    return (out.normal_force[0], out.in_contact[0], case, CASE_NAMES.get(case, CASE_NAMES[CASE_NONE]))
+
+
+def _universal_moment_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    """UniversalMoment, with the attitude the model used (x roll, y pitch, z yaw)."""
+    out = _known_output(result)
+    return (out.attitude[0], out.universal_force[0], out.universal_moment[0], out.moment_gravity[0],
+            out.moment_inertial[0], out.moment_normal[0], out.moment_joint_torque[0])
+
+
+def _critical_moments_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    out = _known_output(result)
+    crit, cnf = out.critical_moments[0].tolist(), out.critical_normal_forces[0]
+    return (crit[0], crit[1], crit[2], crit[3], cnf[0], cnf[1], cnf[2], cnf[3])
+
+
+def _joint_torques_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    """sensor_msgs/JointState: the configured names in frames.JOINTS order, effort = the joint
+    torques (N*m), position and velocity empty."""
+    out = _known_output(result)
+    return (s.joint_names, _EMPTY, _EMPTY, out.joint_torques[0])
+
+
+#: key -> value function (result, settings) -> the values of MESSAGE_FIELDS[key], in that order.
+VALUE_FUNCTIONS: dict[str, Callable[[CycleResult, OutputSettings], tuple[Any, ...]]] = {
+    "normal_forces": _normal_forces_values, "universal_moment": _universal_moment_values,
+    "critical_moments": _critical_moments_values, "joint_torques": _joint_torques_values,
+    "criteria": _criteria_values, "margin": _margin_values,
+}
+
+
+def cycle_values(result: CycleResult, settings: OutputSettings) -> list[tuple[str, tuple[Any, ...]]]:
+    """(key of OUTPUT_TOPICS, values of MESSAGE_FIELDS[key]) of every message a cycle publishes,
+    in publish order (OUTPUT_TOPICS order, the margin last): the numeric topics for a known cycle
+    (the criteria when the result has them), then the margin."""
+    items: list[tuple[str, tuple[Any, ...]]] = []
+    if result.output is not None:
+        items.append(("normal_forces", _normal_forces_values(result, settings)))
+        items.append(("universal_moment", _universal_moment_values(result, settings)))
+        items.append(("critical_moments", _critical_moments_values(result, settings)))
+        items.append(("joint_torques", _joint_torques_values(result, settings)))
+        if getattr(result, "criteria", None) is not None:
+            items.append(("criteria", _criteria_values(result, settings)))
+    items.append((MARGIN_KEY, _margin_values(result, settings)))
+    return items
+
+
+# --- field dicts (the offline writers; fill_message) ---------------------------------------------
+def header_fields(stamp_ns: int, frame_id: str = DEFAULT_FRAME_ID) -> Fields:
+    """std_msgs/Header fields for a stamp in ns since the epoch."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": str(frame_id)}
+
+
+def _field_value(kind: str, v: Any) -> Any:
+    if kind == F64:
+        return float(v)
+    if kind == INT:
+        return int(v)
+    if kind == STR:
+        return str(v)
+    if kind == F64_ARRAY:
+        return np.array(v, dtype=np.float64)
+    if kind == BOOL_ARRAY:
+        return np.array([bool(x) for x in v], dtype=np.bool_)
+    if kind == STR_LIST:
+        return [str(n) for n in v]
+    if kind == VEC3:
+        return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+    raise ValueError(f"unknown field kind {kind!r}")
+
+
+def as_fields(key: str, header: Fields, values: tuple[Any, ...]) -> Fields:
+    """The field dict of message `key` from its values (MESSAGE_FIELDS[key] order)."""
+    fields: Fields = {"header": header}
+    for (name, kind), v in zip(MESSAGE_FIELDS[key], values, strict=True):
+        fields[name] = _field_value(kind, v)
+    return fields
+
+
+
+
+def cycle_fields_with_header(result: CycleResult, header: Fields, convention: str,
+                             joint_names: Sequence[str] = JOINTS,
+                             criterion: str = CRITERION) -> list[tuple[str, Fields]]:
+    """(key of OUTPUT_TOPICS, fields) of every message a cycle publishes, in publish order
+    (OUTPUT_TOPICS order, the margin last), with the given header fields."""
+    settings = OutputSettings(convention, tuple(str(n) for n in joint_names), criterion)
+    return [(key, as_fields(key, header, values)) for key, values in cycle_values(result, settings)]
+
+
+def cycle_fields(result: CycleResult, stamp_ns: int, convention: str, joint_names: Sequence[str] = JOINTS,
+                 frame_id: str = DEFAULT_FRAME_ID, criterion: str = CRITERION) -> list[tuple[str, Fields]]:
+    """(key of OUTPUT_TOPICS, fields) of every message a cycle publishes, in publish order."""
+    return cycle_fields_with_header(result, header_fields(stamp_ns, frame_id), convention, joint_names,
+                                    criterion)
+
+
+# --- building messages ------------------------------------------------------------------------
+def to_rosbags(store: Typestore, msgtype: str, fields: Fields) -> Any:
+    """A rosbags message of `msgtype` from field values (nested dicts become nested messages;
+    arrays get the dtype of the message field)."""
+    import dataclasses
+
+    cls = store.types[msgtype]
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if str(f.type).startswith("ClassVar"):
+            continue
+        if f.name not in fields:
+            raise KeyError(f"{msgtype}: no value for field {f.name!r}")
+        value = fields[f.name]
+        ftype = str(f.type)
+        if isinstance(value, dict):
+            kwargs[f.name] = to_rosbags(store, ftype.replace("__", "/"), value)
+        elif ftype.startswith("np.ndarray"):
+            dtype = ftype.rsplit("np.dtype[", 1)[1].rstrip("]]").replace("np.", "")
+            kwargs[f.name] = np.ascontiguousarray(value, dtype=np.dtype(dtype))
+        else:
+            kwargs[f.name] = value
+    return cls(**kwargs)
+
+
+#: How fill_message sets a field, by (message class, field name): found from the value the
+#: field holds the first time, then reused (a message class's field types do not change).
+_NESTED, _NDARRAY, _ARRAY, _LIST, _SCALAR = range(5)
+_FIELD_KINDS: dict[tuple[type, str], tuple[int, Any]] = {}
+
+
+def _field_kind(msg: Any, name: str) -> tuple[int, Any]:
+    """(kind, detail) of msg's field `name`: detail is the ndarray dtype or the array typecode."""
+    import array
+
+    key = (type(msg), name)
+    kind = _FIELD_KINDS.get(key)
+    if kind is None:
+        current = getattr(msg, name)
+        if isinstance(current, np.ndarray):
+            kind = (_NDARRAY, current.dtype)
+        elif isinstance(current, array.array):
+            kind = (_ARRAY, current.typecode)
+        elif isinstance(current, list):
+            kind = (_LIST, None)
+        elif hasattr(type(current), "get_fields_and_field_types"):
+            kind = (_NESTED, None)
+        else:
+            kind = (_SCALAR, None)
+        _FIELD_KINDS[key] = kind
+    return kind
+
+
+def fill_message(msg: Any, fields: Fields) -> Any:
+    """Set the fields of an existing (e.g. rclpy) message from field values, recursively;
+    returns msg. Sequences become the type the message already holds (array.array, numpy).
+    A value that is not a dict for a nested message field (e.g. an rclpy std_msgs/Header) is
+    set as it is. The field dicts of this module name every field of their message, so a message
+    can be refilled for every cycle (rclpy serializes it on publish)."""
+    import array
+
+    for name, value in fields.items():
+        kind, detail = _field_kind(msg, name)
+        if isinstance(value, dict):
+            fill_message(getattr(msg, name), value)
+        elif kind == _NDARRAY:
+            setattr(msg, name, np.asarray(value, dtype=detail))
+        elif kind == _ARRAY:
+            setattr(msg, name, array.array(detail, [float(v) for v in value]
+                                           if detail in "fd" else [int(v) for v in value]))
+        elif kind == _LIST:
+            setattr(msg, name, [v.item() if isinstance(v, np.generic) else v for v in value])
+        else:
+            setattr(msg, name, value.item() if isinstance(value, np.generic) else value)
+    return msg
+
+
+def offered_qos(key: str, output_depth: int = 10) -> list[Any]:
+    """The QoS the node offers on an output topic, as rosbags Qos profiles (for metadata):
+    RELIABLE, VOLATILE, keep-last `output_depth` (the node's ``output_depth`` parameter); the
+    margin topic RELIABLE, TRANSIENT_LOCAL, keep-last 1."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    unset = QosTime(0, 0)
+    latched = key == MARGIN_KEY
+    return [Qos(history=QosHistory.KEEP_LAST, depth=1 if latched else int(output_depth),
+                reliability=QosReliability.RELIABLE,
+                durability=QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
+                deadline=unset, lifespan=unset, liveliness=QosLiveliness.AUTOMATIC,
+                liveliness_lease_duration=unset, avoid_ros_namespace_conventions=False)]

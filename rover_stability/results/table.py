@@ -1,0 +1,675 @@
+"""The results table: one row per stability cycle (the evaluate CSV and the report's input).
+
+Columns (docs/CONTRACT.md, exactly and in this order; later issues may append, never reorder)::
+
+    t, roll, pitch, yaw, fn_rf, fn_rr, fn_lf, fn_lr, contact_rf, contact_rr, contact_lf,
+    contact_lr, mu_x, mu_y, mu_z, crit_front, crit_rear, crit_left, crit_right,
+    margin_front, margin_rear, margin_left, margin_right, margin_min, level
+
+then, when present, the optional columns in this order: fasm_min, ssm_min, nesm_min, dsm_min,
+time_to_tip. t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
+moments N*m (REP 103 axes, gravity-aligned platform frame); contact 0/1; level by name in the
+CSV (OK/WARN/ALARM/UNKNOWN) and as stability.* uint8 codes in memory. UNKNOWN rows: numeric
+cells empty in the CSV, NaN in memory. fasm_min N, ssm_min, nesm_min, dsm_min m (the peer
+criteria's minima over the edges, criteria.py); time_to_tip s: on a known row an empty cell means
+no crossing is predicted (+inf in memory; written empty, read back as +inf), and NaN (unknown) is
+written ``nan``; on an UNKNOWN row the cell is empty like every numeric cell (NaN in memory).
+
+Sources of a :class:`ResultTable`:
+
+* :func:`table_from_model` — a batch :class:`~rover_stability.model.rover_model.ModelOutput` and its levels;
+* :func:`table_from_cycles` — pipeline CycleResult-like objects (duck-typed: ``stamp``,
+  ``level``, ``output``);
+* :func:`read_csv` — a CSV written by :func:`write_csv` (floats in repr precision: exact);
+* :func:`table_from_output_bag` — an MCAP rosbag2 bag with the /stability/* output topics;
+* :func:`load_results` — any of: an evaluate output DIR, a CSV file, a bag dir or .mcap file.
+
+Malformed input raises :class:`ResultsError` (a ValueError) naming the file.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+
+from rover_stability.model.frames import EDGES, WHEELS
+from rover_stability.results.messages import OUTPUT_TOPICS
+from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
+
+__all__ = [
+    "ATTITUDE_COLUMNS", "COLUMNS", "CONTACT_COLUMNS", "CRITICAL_COLUMNS", "CSV_NAME",
+    "FORCE_COLUMNS", "MARGIN_COLUMNS", "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
+    "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
+    "table_from_cycles", "table_from_model", "table_from_output_bag", "write_csv",
+]
+
+ATTITUDE_COLUMNS: tuple[str, ...] = ("roll", "pitch", "yaw")
+FORCE_COLUMNS: tuple[str, ...] = tuple(f"fn_{w}" for w in WHEELS)
+CONTACT_COLUMNS: tuple[str, ...] = tuple(f"contact_{w}" for w in WHEELS)
+MOMENT_COLUMNS: tuple[str, ...] = ("mu_x", "mu_y", "mu_z")
+CRITICAL_COLUMNS: tuple[str, ...] = tuple(f"crit_{e}" for e in EDGES)
+MARGIN_COLUMNS: tuple[str, ...] = tuple(f"margin_{e}" for e in EDGES)
+
+#: The contract's columns, in order.
+COLUMNS: tuple[str, ...] = (
+    ("t",) + ATTITUDE_COLUMNS + FORCE_COLUMNS + CONTACT_COLUMNS + MOMENT_COLUMNS
+    + CRITICAL_COLUMNS + MARGIN_COLUMNS + ("margin_min", "level")
+)
+#: Columns appended by the peer-criteria work, in order (any subset may be present).
+OPTIONAL_COLUMNS: tuple[str, ...] = ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")
+#: Numeric columns that are NaN on UNKNOWN rows (everything but t and level).
+VALUE_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("t", "level"))
+
+#: Parts of the universal moment (UniversalMoment.msg / ModelOutput), each (N, 3) N*m, REP 103.
+#: Not CSV columns: kept in ResultTable.decomposition when the source provides them.
+MOMENT_PARTS: tuple[str, ...] = ("moment_gravity", "moment_inertial", "moment_normal",
+                                 "moment_joint_torque")
+
+#: Output topics (docs/CONTRACT.md) read by table_from_output_bag.
+TOPICS: dict[str, str] = {key: OUTPUT_TOPICS[key][0]
+                          for key in ("margin", "normal_forces", "universal_moment", "critical_moments")}
+#: Peer-criteria messages (/stability/criteria) are found by type, on any topic.
+CRITERIA_TYPE = OUTPUT_TOPICS["criteria"][1]
+#: Names inside an evaluate output DIR.
+CSV_NAME = "outputs.csv"
+OUTPUT_BAG_NAME = "outputs"
+
+_NAME_TO_LEVEL: dict[str, int] = {name: code for code, name in LEVEL_NAMES.items()}
+
+
+class ResultsError(ValueError):
+    """Malformed or missing results input; the message names the file."""
+
+
+# --- the table ---------------------------------------------------------------------------------
+@dataclass(eq=False)
+class ResultTable:
+    """Columns of the results table (numpy arrays, all of length N).
+
+    The contract's columns are float64 arrays except ``level`` (uint8 stability codes);
+    contact columns hold 0.0/1.0 (NaN on UNKNOWN rows). Optional columns are None when absent.
+    Not columns (never in the CSV): ``name`` (a label for reports), ``source`` (the file read),
+    ``t0`` (absolute stamp of t = 0 in s, NaN if unknown), ``decomposition`` (MOMENT_PARTS ->
+    (N, 3) arrays, or None), ``meta`` (e.g. the margin messages' convention and criterion) and
+    ``notes`` (remarks of the reader, e.g. rows with a missing topic).
+    """
+
+    t: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    yaw: np.ndarray
+    fn_rf: np.ndarray
+    fn_rr: np.ndarray
+    fn_lf: np.ndarray
+    fn_lr: np.ndarray
+    contact_rf: np.ndarray
+    contact_rr: np.ndarray
+    contact_lf: np.ndarray
+    contact_lr: np.ndarray
+    mu_x: np.ndarray
+    mu_y: np.ndarray
+    mu_z: np.ndarray
+    crit_front: np.ndarray
+    crit_rear: np.ndarray
+    crit_left: np.ndarray
+    crit_right: np.ndarray
+    margin_front: np.ndarray
+    margin_rear: np.ndarray
+    margin_left: np.ndarray
+    margin_right: np.ndarray
+    margin_min: np.ndarray
+    level: np.ndarray
+    fasm_min: Optional[np.ndarray] = None
+    ssm_min: Optional[np.ndarray] = None
+    nesm_min: Optional[np.ndarray] = None
+    dsm_min: Optional[np.ndarray] = None
+    time_to_tip: Optional[np.ndarray] = None
+    name: str = ""
+    source: Optional[Path] = None
+    t0: float = math.nan
+    decomposition: Optional[dict[str, np.ndarray]] = None
+    meta: dict[str, str] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        n = None
+        for name in COLUMNS + OPTIONAL_COLUMNS:
+            value = getattr(self, name)
+            if value is None:
+                if name in COLUMNS:
+                    raise ValueError(f"column {name!r} is missing")
+                continue
+            arr = np.asarray(value, dtype=np.uint8 if name == "level" else np.float64)
+            if arr.ndim != 1:
+                raise ValueError(f"column {name!r} must be 1-D, got shape {arr.shape}")
+            if n is None:
+                n = arr.shape[0]
+            elif arr.shape[0] != n:
+                raise ValueError(f"column {name!r} has {arr.shape[0]} rows, 't' has {n}")
+            setattr(self, name, arr)
+        if np.any(self.level > UNKNOWN):
+            raise ValueError(f"level codes must be {sorted(LEVEL_NAMES)}, got {sorted(set(self.level.tolist()))}")
+        if self.decomposition is not None:
+            for part, arr in self.decomposition.items():
+                if part not in MOMENT_PARTS or np.shape(arr) != (n, 3):
+                    raise ValueError(f"decomposition {part!r}: expected one of {MOMENT_PARTS} "
+                                     f"with shape ({n}, 3), got {np.shape(arr)}")
+
+    @classmethod
+    def from_columns(cls, columns: Mapping[str, Any], **meta: Any) -> "ResultTable":
+        """A table from a mapping column name -> values (every contract column, optional ones
+        as present); ``meta`` sets the non-column attributes (name, source, t0, ...)."""
+        unknown = set(columns) - set(COLUMNS) - set(OPTIONAL_COLUMNS)
+        if unknown:
+            raise ValueError(f"unknown columns {sorted(unknown)}")
+        missing = [c for c in COLUMNS if c not in columns]
+        if missing:
+            raise ValueError(f"missing columns {missing}")
+        return cls(**dict(columns), **meta)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def columns(self) -> list[str]:
+        """The column names present, in CSV order."""
+        return list(COLUMNS) + [c for c in OPTIONAL_COLUMNS if getattr(self, c) is not None]
+
+    def column(self, name: str) -> np.ndarray:
+        if name not in self.columns:
+            raise KeyError(f"no column {name!r}; the columns are {self.columns}")
+        return getattr(self, name)
+
+    def to_columns(self) -> dict[str, np.ndarray]:
+        """Column name -> array, in CSV order."""
+        return {c: getattr(self, c) for c in self.columns}
+
+    @property
+    def known(self) -> np.ndarray:
+        """(N,) True where the level is not UNKNOWN."""
+        return self.level != UNKNOWN
+
+    def stack(self, names: Sequence[str]) -> np.ndarray:
+        """Columns side by side (N, len(names)), e.g. ``stack(FORCE_COLUMNS)``."""
+        return np.column_stack([self.column(c) for c in names])
+
+    @property
+    def has_attitude(self) -> bool:
+        return bool(np.any(np.isfinite(self.stack(ATTITUDE_COLUMNS))))
+
+    def equals(self, other: "ResultTable") -> bool:
+        """Exact equality of the columns present (NaN equals NaN; the sign of zero counts)."""
+        if self.columns != other.columns or len(self) != len(other):
+            return False
+        for c in self.columns:
+            a, b = getattr(self, c), getattr(other, c)
+            if c == "level":
+                if not np.array_equal(a, b):
+                    return False
+            elif not (np.array_equal(a, b, equal_nan=True)
+                      and np.array_equal(np.signbit(a), np.signbit(b))):
+                return False
+        return True
+
+
+def _nan_columns(n: int, names: Iterable[str]) -> dict[str, np.ndarray]:
+    return {c: np.full(n, np.nan) for c in names}
+
+
+def _blank_unknown(cols: dict[str, np.ndarray], level: np.ndarray) -> None:
+    """NaN in every numeric cell (but t) of the UNKNOWN rows."""
+    unknown = level == UNKNOWN
+    if np.any(unknown):
+        for c, arr in cols.items():
+            if c not in ("t", "level"):
+                arr[unknown] = np.nan
+
+
+def _check_optional(extra: Optional[Mapping[str, Any]], n: int) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    for name, values in (extra or {}).items():
+        if name not in OPTIONAL_COLUMNS:
+            raise ValueError(f"unknown optional column {name!r}; they are {OPTIONAL_COLUMNS}")
+        arr = np.array(values, dtype=float)
+        if arr.shape != (n,):
+            raise ValueError(f"optional column {name!r}: expected shape ({n},), got {arr.shape}")
+        out[name] = arr
+    return out
+
+
+# --- from the model ----------------------------------------------------------------------------
+def _columns_from_output(out: Any) -> dict[str, np.ndarray]:
+    """Value columns (not t, level) from a ModelOutput-like batch (copies)."""
+    cols: dict[str, np.ndarray] = {}
+    att = np.asarray(out.attitude, float)
+    fn = np.asarray(out.normal_force, float)
+    contact = np.asarray(out.in_contact).astype(float)
+    mu = np.asarray(out.universal_moment, float)
+    crit = np.asarray(out.critical_moments, float)
+    marg = np.asarray(out.margin, float)
+    for k, c in enumerate(ATTITUDE_COLUMNS):
+        cols[c] = att[:, k].copy()
+    for k, c in enumerate(FORCE_COLUMNS):
+        cols[c] = fn[:, k].copy()
+    for k, c in enumerate(CONTACT_COLUMNS):
+        cols[c] = contact[:, k].copy()
+    for k, c in enumerate(MOMENT_COLUMNS):
+        cols[c] = mu[:, k].copy()
+    for k, c in enumerate(CRITICAL_COLUMNS):
+        cols[c] = crit[:, k].copy()
+    for k, c in enumerate(MARGIN_COLUMNS):
+        cols[c] = marg[:, k].copy()
+    cols["margin_min"] = np.array(out.margin_min, dtype=float)
+    return cols
+
+
+def _decomposition_from_output(out: Any, level: np.ndarray) -> dict[str, np.ndarray]:
+    parts = {p: np.array(getattr(out, p), dtype=float) for p in MOMENT_PARTS}
+    for arr in parts.values():
+        arr[level == UNKNOWN] = np.nan
+    return parts
+
+
+def table_from_model(t: Any, out: Any, levels: Any, *,
+                     optional: Optional[Mapping[str, Any]] = None, t0: float = math.nan,
+                     name: str = "") -> ResultTable:
+    """The table of a batch model evaluation.
+
+    t: (N,) s relative to the first stamp; out: a ModelOutput of N samples; levels: (N,)
+    stability codes (e.g. RoverModel.levels); optional: OPTIONAL_COLUMNS name -> (N,) values.
+    Rows whose level is UNKNOWN get NaN in every numeric cell. The moment decomposition is kept
+    in ``decomposition``.
+    """
+    t = np.array(t, dtype=float)
+    level = np.asarray(levels).astype(np.uint8)
+    n = len(out)
+    if t.shape != (n,) or level.shape != (n,):
+        raise ValueError(f"t {t.shape} and levels {level.shape} must both have shape ({n},) of the output")
+    cols = {"t": t, **_columns_from_output(out), "level": level}
+    cols.update(_check_optional(optional, n))
+    _blank_unknown(cols, level)
+    return ResultTable.from_columns(cols, t0=float(t0), name=name,
+                                    decomposition=_decomposition_from_output(out, level))
+
+
+def table_from_cycles(cycles: Iterable[Any], t0: Optional[float] = None, *,
+                      optional: Optional[Mapping[str, Any]] = None, name: str = "") -> ResultTable:
+    """The table of pipeline cycles (CycleResult-like: ``stamp`` s, ``level`` code, ``output`` a
+    one-sample ModelOutput or None). t = stamp - t0 (t0 default: the first cycle's stamp).
+    Cycles without an output, and UNKNOWN cycles, get NaN numeric cells."""
+    cycles = list(cycles)
+    n = len(cycles)
+    stamps = np.array([float(c.stamp) for c in cycles], dtype=float)
+    level = np.array([int(c.level) for c in cycles], dtype=np.uint8)
+    base = float(t0) if t0 is not None else (float(stamps[0]) if n else 0.0)
+    cols: dict[str, np.ndarray] = {"t": stamps - base, **_nan_columns(n, VALUE_COLUMNS), "level": level}
+    parts = {p: np.full((n, 3), np.nan) for p in MOMENT_PARTS}
+    for i, cycle in enumerate(cycles):
+        out = getattr(cycle, "output", None)
+        if out is None or level[i] == UNKNOWN:
+            continue
+        for c, values in _columns_from_output(out).items():
+            cols[c][i] = values[0]
+        for p in MOMENT_PARTS:
+            parts[p][i] = np.asarray(getattr(out, p), float)[0]
+    cols.update(_check_optional(optional, n))
+    _blank_unknown(cols, level)
+    return ResultTable.from_columns(cols, t0=base, name=name, decomposition=parts)
+
+
+# --- CSV ---------------------------------------------------------------------------------------
+def _cell(column: str, value: Any, known: bool = True) -> str:
+    if column == "level":
+        return LEVEL_NAMES[int(value)]
+    v = float(value)
+    if column == "time_to_tip" and known:
+        # known row: empty = no crossing predicted (+inf); an unknown prediction is spelt out
+        if v == math.inf:
+            return ""
+        if math.isnan(v):
+            return "nan"
+    if math.isnan(v):
+        return ""
+    if column in CONTACT_COLUMNS and v in (0.0, 1.0):
+        return "1" if v == 1.0 else "0"
+    return repr(v)
+
+
+def write_csv(table: ResultTable, path: str | Path) -> Path:
+    """Write the table as CSV: header = the column names, floats in repr precision (they read
+    back exactly), NaN as an empty cell, contact as 0/1, level by name; time_to_tip on a known
+    row: +inf (no crossing predicted) empty, NaN ``nan``. Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = table.columns
+    arrays = [getattr(table, c) for c in names]
+    known = table.known
+    with path.open("w", encoding="utf-8", newline="") as stream:
+        stream.write(",".join(names) + "\n")
+        for i in range(len(table)):
+            k = bool(known[i])
+            stream.write(",".join(_cell(c, a[i], k) for c, a in zip(names, arrays)) + "\n")
+    return path
+
+
+def _check_header(path: Path, header: list[str]) -> list[str]:
+    n = len(COLUMNS)
+    if header[:n] != list(COLUMNS):
+        raise ResultsError(f"{path}: the header is not the results table's; expected the columns "
+                           f"{','.join(COLUMNS)} (then optionally {','.join(OPTIONAL_COLUMNS)}), "
+                           f"got {','.join(header)}")
+    rest = header[n:]
+    order = [c for c in OPTIONAL_COLUMNS if c in rest]
+    if rest != order or len(set(rest)) != len(rest):
+        raise ResultsError(f"{path}: unexpected trailing columns {rest}; after the contract's "
+                           f"columns only {list(OPTIONAL_COLUMNS)} may follow, in that order")
+    return header
+
+
+def _parse_value(path: Path, line: int, column: str, text: str) -> float:
+    text = text.strip()
+    if text == "":
+        if column == "t":
+            raise ResultsError(f"{path}:{line}: column 't' is empty")
+        return math.nan
+    try:
+        value = float(text)
+    except ValueError:
+        raise ResultsError(f"{path}:{line}: column {column!r}: {text!r} is not a number") from None
+    if column in CONTACT_COLUMNS and value not in (0.0, 1.0):
+        raise ResultsError(f"{path}:{line}: column {column!r}: contact must be 0 or 1, got {text!r}")
+    return value
+
+
+def read_csv(path: str | Path) -> ResultTable:
+    """Read a results CSV (as written by write_csv); ResultsError names the file and line of
+    any malformed content."""
+    path = Path(path)
+    try:
+        with path.open("r", encoding="utf-8", newline="") as stream:
+            rows = list(csv.reader(stream))
+    except FileNotFoundError:
+        raise ResultsError(f"{path}: no such results file") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ResultsError(f"{path}: cannot read the results CSV ({exc})") from None
+    while rows and not any(cell.strip() for cell in rows[0]):
+        rows = rows[1:]
+    if not rows:
+        raise ResultsError(f"{path}: empty file, expected the header {','.join(COLUMNS)}")
+    header = _check_header(path, [h.strip() for h in rows[0]])
+    body = [(i + 2, r) for i, r in enumerate(rows[1:]) if r]
+    values: dict[str, list[float]] = {c: [] for c in header}
+    for line, row in body:
+        if len(row) != len(header):
+            raise ResultsError(f"{path}:{line}: {len(row)} cells, the header has {len(header)}")
+        for column, text in zip(header, row):
+            if column == "level":
+                name = text.strip()
+                if name not in _NAME_TO_LEVEL:
+                    raise ResultsError(f"{path}:{line}: level {name!r} is not one of {list(_NAME_TO_LEVEL)}")
+                values[column].append(_NAME_TO_LEVEL[name])
+            else:
+                values[column].append(_parse_value(path, line, column, text))
+    cols = {c: np.array(v, dtype=np.uint8 if c == "level" else float) for c, v in values.items()}
+    if "time_to_tip" in cols:
+        # an empty cell on a known row: no crossing predicted
+        empty = np.array([row[header.index("time_to_tip")].strip() == "" for _, row in body], dtype=bool)
+        cols["time_to_tip"][empty & (cols["level"] != UNKNOWN)] = math.inf
+    return ResultTable.from_columns(cols, source=path, name=_default_name(path))
+
+
+# --- MCAP output bag ---------------------------------------------------------------------------
+def _stamp_ns(msg: Any) -> int:
+    stamp = msg.header.stamp
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _vec(v: Any) -> list[float]:
+    return [float(v.x), float(v.y), float(v.z)]
+
+
+def _bag_target(path: Path) -> Path:
+    """What rosbags opens: a bag dir (metadata.yaml) or an .mcap file."""
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file():
+            return path
+        files = sorted(path.glob("*.mcap"))
+        if len(files) == 1:
+            return files[0]
+        raise ResultsError(f"{path}: not a rosbag2 bag (no metadata.yaml"
+                           + (f", {len(files)} .mcap files)" if files else ", no .mcap file)"))
+    if path.suffix != ".mcap":
+        raise ResultsError(f"{path}: not an MCAP file (expected the suffix .mcap)")
+    return path
+
+
+def _read_bag_messages(path: Path) -> tuple[dict[str, list[Any]], list[Any], list[str]]:
+    """Messages of the output topics: topic key -> [msg], the criteria msgs, topics present."""
+    from rosbags.highlevel import AnyReader
+
+    from rover_stability.bag.typestore import typestore
+
+    target = _bag_target(path)
+    found: dict[str, list[Any]] = {key: [] for key in TOPICS}
+    criteria: list[Any] = []
+    by_topic = {topic: key for key, topic in TOPICS.items()}
+    try:
+        with AnyReader([target], default_typestore=typestore()) as reader:
+            present = sorted({c.topic for c in reader.connections})
+            wanted = [c for c in reader.connections
+                      if c.topic in by_topic or c.msgtype == CRITERIA_TYPE]
+            for conn, _, raw in reader.messages(connections=wanted):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.msgtype == CRITERIA_TYPE:
+                    criteria.append(msg)
+                else:
+                    found[by_topic[conn.topic]].append(msg)
+    except ResultsError:
+        raise
+    except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
+        raise ResultsError(f"{path}: cannot read the bag ({type(exc).__name__}: {exc})") from None
+    return found, criteria, present
+
+
+def _queues(msgs: list[Any], extract: Any) -> dict[int, deque]:
+    """stamp (ns) -> queue of extracted values, in bag order (duplicate stamps pair up in order)."""
+    out: dict[int, deque] = {}
+    for msg in msgs:
+        out.setdefault(_stamp_ns(msg), deque()).append(extract(msg))
+    return out
+
+
+def _nf_values(msg: Any) -> list[float]:
+    return [float(v) for v in msg.normal_force] + [1.0 if bool(v) else 0.0 for v in msg.in_contact]
+
+
+def _um_values(msg: Any) -> list[float]:
+    """moment, its four parts, then the attitude (roll, pitch, yaw) from the message's
+    ``geometry_msgs/Vector3 attitude`` field (NaN for a message type without it)."""
+    vals = _vec(msg.moment)
+    for part in MOMENT_PARTS:
+        vals += _vec(getattr(msg, part))
+    attitude = getattr(msg, "attitude", None)
+    return vals + (_vec(attitude) if attitude is not None else [math.nan] * 3)
+
+
+def _cm_values(msg: Any) -> list[float]:
+    return [float(msg.front), float(msg.rear), float(msg.left), float(msg.right)]
+
+
+def _criteria_values(msg: Any) -> list[float]:
+    return [float(msg.force_angle_min), float(msg.static_margin_min), float(msg.energy_margin_min),
+            float(msg.dynamic_margin_min), float(msg.time_to_tip)]
+
+
+#: Numeric topic key -> (extractor, the columns its first values fill).
+_JOINED: dict[str, tuple[Any, tuple[str, ...]]] = {
+    "normal_forces": (_nf_values, FORCE_COLUMNS + CONTACT_COLUMNS),
+    "universal_moment": (_um_values, MOMENT_COLUMNS),
+    "critical_moments": (_cm_values, CRITICAL_COLUMNS),
+}
+
+
+def _margin_columns(margins: list[Any], base_ns: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(stamps ns, columns with t, level and the margins filled, the rest NaN)."""
+    n = len(margins)
+    stamps = np.array([_stamp_ns(m) for m in margins], dtype=np.int64)
+    level = np.array([int(m.level) for m in margins], dtype=np.int64)
+    if np.any((level < 0) | (level > UNKNOWN)):
+        raise ValueError(f"{TOPICS['margin']} level codes {sorted(set(level.tolist()))} outside "
+                         f"{sorted(LEVEL_NAMES)}")
+    cols = {"t": (stamps - base_ns) / 1e9, **_nan_columns(n, VALUE_COLUMNS),
+            "level": level.astype(np.uint8)}
+    for i, m in enumerate(margins):
+        for c, v in zip(MARGIN_COLUMNS, m.margin):
+            cols[c][i] = float(v)
+        cols["margin_min"][i] = float(m.margin_min)
+    return stamps, cols
+
+
+def _join_numeric(found: dict[str, list[Any]], stamps: np.ndarray, cols: dict[str, np.ndarray],
+                  parts: dict[str, np.ndarray]) -> dict[str, int]:
+    """Fill the numeric topics' columns (and the moment's parts, the attitude if carried) of the
+    known rows by header stamp; returns per topic the known rows without a message."""
+    level = cols["level"]
+    missing = {key: 0 for key in _JOINED}
+    for key, (extract, names) in _JOINED.items():
+        queues = _queues(found[key], extract)
+        for i in np.flatnonzero(level != UNKNOWN):
+            queue = queues.get(int(stamps[i]))
+            if not queue:
+                missing[key] += 1
+                continue
+            values = queue.popleft()
+            for c, v in zip(names, values):
+                cols[c][i] = v
+            if key == "universal_moment":
+                for k, part in enumerate(MOMENT_PARTS):
+                    parts[part][i] = values[3 + 3 * k: 6 + 3 * k]
+                for c, v in zip(ATTITUDE_COLUMNS, values[15:18]):
+                    cols[c][i] = v
+    return missing
+
+
+def _join_criteria(criteria: list[Any], stamps: np.ndarray, level: np.ndarray) -> dict[str, np.ndarray]:
+    """The optional columns from StabilityCriteria messages (none when the bag has none)."""
+    if not criteria:
+        return {}
+    queues = _queues(criteria, _criteria_values)
+    out = _nan_columns(len(stamps), OPTIONAL_COLUMNS)
+    for i in np.flatnonzero(level != UNKNOWN):
+        queue = queues.get(int(stamps[i]))
+        if queue:
+            for c, v in zip(OPTIONAL_COLUMNS, queue.popleft()):
+                out[c][i] = v
+    return out
+
+
+def table_from_output_bag(path: str | Path, t0: Optional[float] = None) -> ResultTable:
+    """The table of an MCAP rosbag2 bag (dir or .mcap file) with the output topics.
+
+    One row per /stability/margin message (sorted by header stamp); /stability/normal_forces,
+    /stability/universal_moment and /stability/critical_moments are joined by header stamp
+    (duplicate stamps pair up in bag order). UNKNOWN rows keep NaN numeric cells; a known row
+    lacking one of the numeric topics keeps its level and gets NaN in that topic's columns
+    (counted in ``notes``). t = stamp - t0 (t0 in s; default the first margin stamp).
+    roll/pitch/yaw come from UniversalMoment's ``attitude`` (x roll, y pitch, z yaw in rad; NaN
+    if the decoded message has no such field).
+    ``decomposition`` comes from /stability/universal_moment; the optional columns from
+    StabilityCriteria messages (any topic) when the bag has them; ``meta`` holds the margin
+    messages' convention and criterion.
+    """
+    path = Path(path)
+    found, criteria, present = _read_bag_messages(path)
+    margins = sorted(found["margin"], key=_stamp_ns)
+    if not margins:
+        raise ResultsError(f"{path}: no {TOPICS['margin']} messages (topics in the bag: {present})")
+    base_ns = _stamp_ns(margins[0]) if t0 is None else int(round(float(t0) * 1e9))
+    try:
+        stamps, cols = _margin_columns(margins, base_ns)
+        parts = {p: np.full((len(margins), 3), np.nan) for p in MOMENT_PARTS}
+        missing = _join_numeric(found, stamps, cols, parts)
+        cols.update(_join_criteria(criteria, stamps, cols["level"]))
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise ResultsError(f"{path}: unexpected message content ({exc})") from None
+    _blank_unknown(cols, cols["level"])
+    notes = [f"{count} known row(s) without a {TOPICS[key]} message at their stamp: NaN cells"
+             for key, count in missing.items() if count]
+    known = [m for m in margins if int(m.level) != UNKNOWN] or margins
+    meta = {k: str(getattr(known[0], k, "")) for k in ("convention", "criterion")}
+    return ResultTable.from_columns(cols, source=path, name=_default_name(path), t0=base_ns / 1e9,
+                                    decomposition=parts if found["universal_moment"] else None,
+                                    meta=meta, notes=notes)
+
+
+# --- any results path --------------------------------------------------------------------------
+def _default_name(path: Path) -> str:
+    """A label for a results path: an evaluate DIR's name for its outputs.csv / outputs bag,
+    the bag dir's name for its .mcap file, else the file's stem or the dir's name."""
+    path = Path(path)
+    if path.is_dir() or path.suffix == "":
+        if path.name == OUTPUT_BAG_NAME and (path.parent / CSV_NAME).exists():
+            return path.parent.name
+        return path.name
+    if path.name == CSV_NAME:
+        return path.parent.name or path.stem
+    if path.suffix == ".mcap" and (path.parent / "metadata.yaml").is_file():
+        return _default_name(path.parent)
+    return path.stem
+
+
+def _is_bag(path: Path) -> bool:
+    return path.is_dir() and ((path / "metadata.yaml").is_file() or any(path.glob("*.mcap")))
+
+
+def _attach_decomposition(table: ResultTable, bag: Path) -> None:
+    """Give a CSV table the moment decomposition of the evaluate DIR's outputs bag when the
+    bag's rows are the CSV's (same count, levels and margins); else leave a note."""
+    try:
+        other = table_from_output_bag(bag)
+    except ResultsError as exc:
+        table.notes.append(f"outputs bag not used for the moment decomposition: {exc}")
+        return
+    same = (len(other) == len(table) and np.array_equal(other.level, table.level)
+            and np.allclose(other.margin_min, table.margin_min, rtol=1e-9, atol=1e-12, equal_nan=True))
+    if same and other.decomposition is not None:
+        table.decomposition = other.decomposition
+        table.meta.update(other.meta)
+    elif not same:
+        table.notes.append(f"{bag}: rows differ from {table.source}; its decomposition is not used")
+
+
+def load_results(path: str | Path) -> ResultTable:
+    """Results from an evaluate output DIR (its outputs.csv, with the moment decomposition of
+    its outputs bag when present; else the outputs bag), a CSV file, or an MCAP bag (dir or
+    .mcap file). ResultsError names the path when it is none of these or is malformed."""
+    path = Path(path)
+    if not path.exists():
+        raise ResultsError(f"{path}: no such results file or directory")
+    if path.is_dir():
+        csv_path, bag = path / CSV_NAME, path / OUTPUT_BAG_NAME
+        if csv_path.is_file():
+            table = read_csv(csv_path)
+            if _is_bag(bag):
+                _attach_decomposition(table, bag)
+            table.name = path.name
+            return table
+        if _is_bag(path):
+            return table_from_output_bag(path)
+        if _is_bag(bag):
+            table = table_from_output_bag(bag)
+            table.name = path.name
+            return table
+        raise ResultsError(f"{path}: neither an evaluate output directory ({CSV_NAME} or "
+                           f"{OUTPUT_BAG_NAME}/) nor a rosbag2 bag (metadata.yaml or one .mcap)")
+    if path.suffix == ".csv":
+        return read_csv(path)
+    if path.suffix == ".mcap":
+        return table_from_output_bag(path)
+    raise ResultsError(f"{path}: unknown results format (expected a .csv file, an .mcap file or a directory)")

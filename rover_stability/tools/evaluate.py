@@ -1,0 +1,195 @@
+"""Offline evaluation of an input bag (no DDS): ``rover-stability evaluate BAG --out DIR``.
+
+The bag's /joint_states, /imu/data and /terrain (bagio.read_inputs) become pipeline messages in
+stamp order, :meth:`StabilityPipeline.run_messages` runs them with the node's configuration
+(config/stability_monitor.yaml through the node's own parameter validation,
+ros/parameters.settings_from_values; ``convention`` overridable), and DIR receives
+
+* ``DIR/outputs``: an MCAP rosbag2 bag with the node's output topics and types
+  (outputs.OUTPUT_TOPICS; the same fields as the node publishes, outputs.cycle_fields; header
+  stamps = the joint-state stamps; log time = header stamp; the node's offered QoS);
+* ``DIR/outputs.csv``: the results table of docs/CONTRACT.md (results.write_csv) with the
+  appended columns fasm_min, ssm_min, nesm_min, dsm_min (the peer criteria's minima,
+  CycleResult.criteria) and time_to_tip (CycleResult.time_to_tip; empty on a known row = no
+  crossing predicted, +inf in memory); t = s since the bag's first stamp, from the integer ns
+  stamps.
+
+Model inputs with the default parameters: attitude from the IMU orientation (attitude_source
+imu; the heading drops out), platform linear acceleration from the IMU specific force minus
+gravity (acceleration_source imu), angular velocity from the IMU gyro, angular acceleration by
+backward difference of it; joint accelerations by backward difference of the joint velocities,
+low-passed with joint_accel_time_constant (0.02 s). The first joint state has no acceleration
+yet, so the first cycle is UNKNOWN ("estimating joint accelerations").
+
+DIR must not exist; it is built under a temporary name next to it and renamed at the end, so
+an interrupted or failed run leaves no DIR.
+"""
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rover_stability.bag import bag_io as bagio
+from rover_stability.results import messages as outputs
+
+if TYPE_CHECKING:
+    from rover_stability.pipeline.stability_pipeline import CycleResult
+    from rover_stability.results.table import ResultTable
+    from rover_stability.ros.parameters import NodeSettings
+
+NODE_PARAMS_SECTION = "stability_monitor"
+
+
+def default_params_file() -> Path:
+    """config/stability_monitor.yaml: of the source tree this package is imported from, else
+    the installed share directory (as params.default_config_path does for rover.yaml)."""
+    from rover_stability import repo_root
+    from rover_stability import share_dir
+
+    root = repo_root()
+    if root is not None and (root / "config" / "stability_monitor.yaml").is_file():
+        return root / "config" / "stability_monitor.yaml"
+    return share_dir() / "config" / "stability_monitor.yaml"
+
+
+def params_file_values(path: Path) -> dict[str, Any]:
+    """The ``ros__parameters`` of the stability_monitor section (or ``/**``) of a ROS 2
+    params file."""
+    import yaml
+
+    doc = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
+    for section in (NODE_PARAMS_SECTION, f"/{NODE_PARAMS_SECTION}", "/**"):
+        if isinstance(doc.get(section), dict) and "ros__parameters" in doc[section]:
+            return dict(doc[section]["ros__parameters"] or {})
+    raise ValueError(f"{path}: no '{NODE_PARAMS_SECTION}: ros__parameters:' section")
+
+
+def node_settings(params_file: Path | None = None, overrides: Mapping[str, Any] | None = None) -> NodeSettings:
+    """The node's validated settings: its parameter defaults, then the params file (default
+    :func:`default_params_file`), then `overrides` (parameter name -> value)."""
+    from rover_stability.ros.parameters import SPECS, settings_from_values
+
+    values = {s.name: s.default for s in SPECS}
+    values.update(params_file_values(default_params_file() if params_file is None else params_file))
+    values.update(overrides or {})
+    return settings_from_values(values)
+
+
+def input_topics(settings: NodeSettings) -> dict[str, str]:
+    """kind -> input topic, as the node subscribes them."""
+    return {"joint_states": settings["joint_states_topic"], "imu": settings["imu_topic"],
+            "terrain": settings["terrain_topic"]}
+
+
+@dataclass
+class Evaluation:
+    """An evaluated bag: its inputs, one CycleResult per joint state and the results table."""
+
+    inputs: bagio.InputBag
+    settings: NodeSettings
+    cycles: list[CycleResult]
+    stamps_ns: list[int]
+    elapsed: float
+
+    @property
+    def convention(self) -> str:
+        return str(self.settings["convention"])
+
+    def levels(self) -> Counter:
+        return Counter(c.level_name for c in self.cycles)
+
+    def table(self) -> ResultTable:
+        """The results table (results.table_from_cycles, with t from the integer ns stamps)."""
+        import numpy as np
+
+        from rover_stability.results.table import table_from_cycles
+
+        first = self.inputs.first_stamp_ns
+        table = table_from_cycles(self.cycles, t0=bagio.stamp_seconds(*bagio.split_ns(first)),
+                                  optional=criteria_columns(self.cycles))
+        table.t = (np.asarray(self.stamps_ns, dtype=np.int64) - first) / 1e9
+        return table
+
+    def output_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
+        """(OUTPUT_TOPICS key, stamp ns, fields) of every output message, in publish order."""
+        s = self.settings
+        items = []
+        for cycle, ns in zip(self.cycles, self.stamps_ns):
+            for key, fields in outputs.cycle_fields(cycle, ns, self.convention, s.joint_names, s["frame_id"],
+                                                    s.pipeline.criterion_name):
+                items.append((key, ns, fields))
+        return items
+
+
+def criteria_columns(cycles: list[CycleResult]) -> dict[str, Any]:
+    """The results table's appended columns of pipeline cycles: fasm_min (N), ssm_min, nesm_min,
+    dsm_min (m) from CycleResult.criteria and time_to_tip (s; +inf no crossing), NaN where the
+    cycle has none (UNKNOWN)."""
+    import numpy as np
+
+    n = len(cycles)
+    cols = {name: np.full(n, np.nan) for name in ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")}
+    for i, cycle in enumerate(cycles):
+        peers = cycle.criteria
+        if peers is not None:
+            cols["fasm_min"][i] = peers.force_angle_min[0]
+            cols["ssm_min"][i] = peers.static_margin_min[0]
+            cols["nesm_min"][i] = peers.energy_margin_min[0]
+            cols["dsm_min"][i] = peers.dynamic_margin_min[0]
+        cols["time_to_tip"][i] = cycle.time_to_tip
+    return cols
+
+
+def run_bag(bag: Path, convention: str | None = None, params_file: Path | None = None,
+            overrides: Mapping[str, Any] | None = None) -> Evaluation:
+    """Read a bag and run the pipeline over it (nothing written)."""
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+
+    ov = dict(overrides or {})
+    if convention is not None:
+        ov["convention"] = convention
+    settings = node_settings(params_file, ov)
+    required = ("joint_states", "terrain") + (("imu",) if settings.pipeline.imu_required else ())
+    inputs = bagio.read_inputs(bag, topics=input_topics(settings), required=required)
+    start = time.perf_counter()
+    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
+    elapsed = time.perf_counter() - start
+    stamps = inputs.joint_stamps_ns()
+    if len(cycles) != len(stamps):  # run_messages gives one result per joint state
+        raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")
+    return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed)
+
+
+def write_outputs(ev: Evaluation, out: Path) -> dict[str, int]:
+    """Write DIR/outputs and DIR/outputs.csv into the new directory `out` (staged, renamed at
+    the end). Returns the message count per output topic key."""
+    from rover_stability.bag.typestore import typestore
+    from rover_stability.results.table import CSV_NAME, OUTPUT_BAG_NAME, write_csv
+
+    store = typestore()
+    depth = int(ev.settings["output_depth"])
+    topics = [(key, topic, msgtype, outputs.offered_qos(key, depth))
+              for key, (topic, msgtype) in outputs.OUTPUT_TOPICS.items()]
+    custom = {"rover_stability.source_bag": str(ev.inputs.path), "rover_stability.convention": ev.convention,
+              "rover_stability.producer": "rover-stability evaluate"}
+    msgs = ((key, ns, outputs.to_rosbags(store, outputs.OUTPUT_TOPICS[key][1], fields))
+            for key, ns, fields in ev.output_messages())
+    with bagio.StagedOutput(Path(out)) as staged:
+        staged.staging.mkdir()
+        counts = bagio.write_bag(staged.staging / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+        write_csv(ev.table(), staged.staging / CSV_NAME)
+        staged.commit()
+    return counts
+
+
+def evaluate_bag(bag: Path, out: Path, convention: str | None = None, params_file: Path | None = None,
+                 overrides: Mapping[str, Any] | None = None) -> tuple[Evaluation, dict[str, int]]:
+    """Evaluate `bag` into the new directory `out` (see the module docstring). Raises
+    bagio.BagError (bad bag, or `out` exists) or ValueError (bad parameters)."""
+    bagio.check_new_output(Path(out))
+    ev = run_bag(bag, convention, params_file, overrides)
+    return ev, write_outputs(ev, out)
