@@ -44,6 +44,7 @@ setup(
     entry_points={
         "console_scripts": [
             "stability_monitor = rover_stability.ros.node:main",
+            "stability_supervisor = rover_stability.ros.supervisor_node:main",
             "rover-stability = rover_stability.cli.main:main",
         ],
     },

@@ -12,6 +12,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 
 # Every .msg file in msg/ is an interface of this package.
 file(GLOB _msg_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" CONFIGURE_DEPENDS
@@ -20,7 +21,7 @@ list(SORT _msg_files)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   ${_msg_files}
-  DEPENDENCIES std_msgs geometry_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

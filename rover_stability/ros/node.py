@@ -35,39 +35,48 @@ import signal
 import sys
 import time
 from collections import OrderedDict, deque
+from collections.abc import Callable
 from types import FrameType
-from typing import Any, Callable, Optional
+from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rover_stability_msgs.msg import TerrainContact
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from rover_stability.results import messages as outputs
+from rover_stability.model.kernel_cache import warm_step
+from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.stability_pipeline import CycleResult, StabilityPipeline
+from rover_stability.results import messages as outputs
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
-from rover_stability.ros.parameters import SPECS, NodeSettings, ParameterValueError, settings_from_values
+from rover_stability.ros.parameters import (
+    SPECS,
+    NodeSettings,
+    ParameterValueError,
+    settings_from_values,
+)
+from rover_stability.ros.qos import STATE_QOS, reliable_qos
 from rover_stability.ros.spinner import create_executor
-from rover_stability.model.margins import UNKNOWN
-from rover_stability.model.kernel_cache import warm_step
-from rover_stability_msgs.msg import TerrainContact
 
 NODE_NAME = "stability_monitor"
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
 OUTPUT_TOPICS = {**{key: topic for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}, "diagnostics": "/diagnostics"}
-#: QoS of /stability/margin: the newest state, kept for late subscribers.
-MARGIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: QoS of /stability/margin: the newest state, kept for late subscribers (ros/qos.py).
+MARGIN_QOS = STATE_QOS
 INACTIVE_REASON = "stability_monitor inactive"
 
 
@@ -86,7 +95,7 @@ class StabilityMonitor(LifecycleNode):
         except ParameterValueError as exc:
             raise StartupError(str(exc)) from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.pipeline: Optional[StabilityPipeline] = None
+        self.pipeline: StabilityPipeline | None = None
         self._active = False
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
@@ -97,7 +106,7 @@ class StabilityMonitor(LifecycleNode):
         self._cycles = diag.CycleStats()
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
-        self._out_msgs: Optional[conv.OutputMessages] = None
+        self._out_msgs: conv.OutputMessages | None = None
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -158,8 +167,7 @@ class StabilityMonitor(LifecycleNode):
             self.get_logger().info(f"model ready: backend {self.pipeline.model.backend}, "
                                    f"first step {seconds:.2f} s")
         depth = s["output_depth"]
-        out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+        out_qos = reliable_qos(depth)
         pub = self.create_lifecycle_publisher
         self._pubs = {key: pub(conv.OUTPUT_CLASSES[key], OUTPUT_TOPICS[key],
                                MARGIN_QOS if key == outputs.MARGIN_KEY else out_qos)
@@ -388,7 +396,7 @@ def main(args: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    node: Optional[StabilityMonitor] = None
+    node: StabilityMonitor | None = None
     code = 0
     try:
         try:

@@ -61,14 +61,18 @@ def _ros_value(value: Any) -> str:
 
 
 class NodeProcess:
-    """A stability_monitor child process.
+    """A node child process: the stability_monitor, or another of the package's nodes by
+    `module` (``rover_stability.ros.supervisor_node``: the stability_supervisor).
 
-    params_file: ROS 2 params file (``--params-file``); parameters: ``-p name:=value``
+    params_file: ROS 2 params file (``--params-file``) or None; parameters: ``-p name:=value``
     overrides (after the file, so they win)."""
 
-    def __init__(self, params_file: Path, parameters: Mapping[str, Any] | None = None,
-                 env: Mapping[str, str] | None = None, log_path: Path | None = None) -> None:
-        self.command = module_command("rover_stability.ros.node", "--ros-args", "--params-file", str(params_file))
+    def __init__(self, params_file: Path | None, parameters: Mapping[str, Any] | None = None,
+                 env: Mapping[str, str] | None = None, log_path: Path | None = None, *,
+                 module: str = "rover_stability.ros.node") -> None:
+        self.command = module_command(module, "--ros-args")
+        if params_file is not None:
+            self.command += ["--params-file", str(params_file)]
         for name, value in (parameters or {}).items():
             self.command += ["-p", f"{name}:={_ros_value(value)}"]
         self.env = module_env(env)

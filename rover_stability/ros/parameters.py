@@ -184,12 +184,18 @@ def _check_type(spec: ParamSpec, value: Any) -> None:
         raise ParameterValueError(spec.name, f"must be one of {list(spec.choices)}, got {value!r}")
 
 
-def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
-    """Validate a complete set of parameter values; ParameterValueError names the bad one."""
-    for spec in SPECS:
+def check_values(specs: tuple[ParamSpec, ...], values: Mapping[str, Any]) -> None:
+    """Every spec's value present, of the default's type, finite, in range and among the
+    choices; ParameterValueError names the first bad one (any node's SPECS)."""
+    for spec in specs:
         if spec.name not in values:
             raise ParameterValueError(spec.name, "missing")
         _check_type(spec, values[spec.name])
+
+
+def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
+    """Validate a complete set of parameter values; ParameterValueError names the bad one."""
+    check_values(SPECS, values)
     v = dict(values)
     for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "max_stamp_gap",
                  "quaternion_tolerance", "cycle_rate_hz"):

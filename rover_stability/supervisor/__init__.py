@@ -1,0 +1,1 @@
+"""The stability supervisor: a cmd_vel governor acting on the stability margin (no ROS)."""
