@@ -12,6 +12,9 @@ It reproduces what ``stability_monitor`` publishes (rover_stability/ros/conversi
   crossing predicted, NaN when UNKNOWN); criterion = the driving criterion's name
   (PipelineConfig.criterion_name, default :data:`CRITERION`); convention as configured; the
   margin fields are always the thesis margins;
+* every cycle: /stability/acceleration_limits AccelerationLimits (CycleResult.envelope: the
+  admissible ax, ay ranges, criteria/acceleration_envelope.py; NaN and empty edge names when
+  UNKNOWN), published before the margin, RELIABLE + TRANSIENT_LOCAL depth 1 like the margin;
 * known cycles also: /stability/normal_forces NormalForces, /stability/universal_moment
   UniversalMoment (with the attitude the model used, ModelOutput.attitude: x roll, y pitch,
   z yaw), /stability/critical_moments CriticalMoments, /stability/joint_torques
@@ -56,9 +59,14 @@ OUTPUT_TOPICS: dict[str, tuple[str, str]] = {
     "critical_moments": ("/stability/critical_moments", "rover_stability_msgs/msg/CriticalMoments"),
     "joint_torques": ("/stability/joint_torques", "sensor_msgs/msg/JointState"),
     "criteria": ("/stability/criteria", "rover_stability_msgs/msg/StabilityCriteria"),
+    "acceleration_limits": ("/stability/acceleration_limits", "rover_stability_msgs/msg/AccelerationLimits"),
     "margin": ("/stability/margin", "rover_stability_msgs/msg/StabilityMargin"),
 }
 MARGIN_KEY = "margin"
+LIMITS_KEY = "acceleration_limits"
+#: Outputs published every cycle (also UNKNOWN ones) as state topics: RELIABLE + TRANSIENT_LOCAL,
+#: depth 1 (a late supervisor gets the current values at once).
+STATE_KEYS = frozenset((MARGIN_KEY, LIMITS_KEY))
 Fields = dict[str, Any]
 
 # --- the mapping --------------------------------------------------------------------------------
@@ -82,6 +90,10 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
     "criteria": (("force_angle", F64_ARRAY), ("static_margin", F64_ARRAY), ("energy_margin", F64_ARRAY),
                  ("dynamic_margin", F64_ARRAY), ("force_angle_min", F64), ("static_margin_min", F64),
                  ("energy_margin_min", F64), ("dynamic_margin_min", F64), ("time_to_tip", F64)),
+    "acceleration_limits": (("ax_min", F64), ("ax_max", F64), ("ay_min", F64), ("ay_max", F64),
+                            ("ax_min_edge", STR), ("ax_max_edge", STR), ("ay_min_edge", STR),
+                            ("ay_max_edge", STR), ("measured", VEC3), ("level", F64), ("min_edge", STR),
+                            ("dmargin_dax", F64), ("dmargin_day", F64)),
     "margin": (("margin", F64_ARRAY), ("margin_per_weight", F64_ARRAY), ("margin_min", F64),
                ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
                ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
@@ -162,11 +174,30 @@ def _joint_torques_values(result: CycleResult, s: OutputSettings) -> tuple[Any, 
     return (s.joint_names, _EMPTY, _EMPTY, out.joint_torques[0])
 
 
+_NAN3 = np.full(3, math.nan)
+_NAN3.flags.writeable = False
+
+
+def _limits_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+    """AccelerationLimits of any cycle, from CycleResult.envelope
+    (criteria.acceleration_envelope): NaN bounds and slopes, empty edge names when UNKNOWN (or
+    for a result without an envelope)."""
+    from rover_stability.criteria.acceleration_envelope import edge_name
+
+    env = getattr(result, "envelope", None)
+    if env is None or result.output is None:
+        return (math.nan,) * 4 + ("",) * 4 + (_NAN3, math.nan, "", math.nan, math.nan)
+    x, y = env.x, env.y
+    return (float(x.lo), float(x.hi), float(y.lo), float(y.hi), edge_name(x.edge_lo), edge_name(x.edge_hi),
+            edge_name(y.edge_lo), edge_name(y.edge_hi), env.measured, float(env.level), edge_name(env.min_edge),
+            float(env.slope_x), float(env.slope_y))
+
+
 #: key -> value function (result, settings) -> the values of MESSAGE_FIELDS[key], in that order.
 VALUE_FUNCTIONS: dict[str, Callable[[CycleResult, OutputSettings], tuple[Any, ...]]] = {
     "normal_forces": _normal_forces_values, "universal_moment": _universal_moment_values,
     "critical_moments": _critical_moments_values, "joint_torques": _joint_torques_values,
-    "criteria": _criteria_values, "margin": _margin_values,
+    "criteria": _criteria_values, "acceleration_limits": _limits_values, "margin": _margin_values,
 }
 
 
@@ -182,6 +213,7 @@ def cycle_values(result: CycleResult, settings: OutputSettings) -> list[tuple[st
         items.append(("joint_torques", _joint_torques_values(result, settings)))
         if getattr(result, "criteria", None) is not None:
             items.append(("criteria", _criteria_values(result, settings)))
+    items.append((LIMITS_KEY, _limits_values(result, settings)))
     items.append((MARGIN_KEY, _margin_values(result, settings)))
     return items
 
@@ -321,7 +353,7 @@ def offered_qos(key: str, output_depth: int = 10) -> list[Any]:
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     unset = QosTime(0, 0)
-    latched = key == MARGIN_KEY
+    latched = key in STATE_KEYS
     return [Qos(history=QosHistory.KEEP_LAST, depth=1 if latched else int(output_depth),
                 reliability=QosReliability.RELIABLE,
                 durability=QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,

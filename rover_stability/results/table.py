@@ -7,13 +7,15 @@ Columns (docs/CONTRACT.md, exactly and in this order; later issues may append, n
     margin_front, margin_rear, margin_left, margin_right, margin_min, level
 
 then, when present, the optional columns in this order: fasm_min, ssm_min, nesm_min, dsm_min,
-time_to_tip. t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
+time_to_tip, ax_min, ax_max, ay_min, ay_max. t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
 moments N*m (REP 103 axes, gravity-aligned platform frame); contact 0/1; level by name in the
 CSV (OK/WARN/ALARM/UNKNOWN) and as stability.* uint8 codes in memory. UNKNOWN rows: numeric
 cells empty in the CSV, NaN in memory. fasm_min N, ssm_min, nesm_min, dsm_min m (the peer
 criteria's minima over the edges, criteria.py); time_to_tip s: on a known row an empty cell means
 no crossing is predicted (+inf in memory; written empty, read back as +inf), and NaN (unknown) is
 written ``nan``; on an UNKNOWN row the cell is empty like every numeric cell (NaN in memory).
+ax_min, ax_max, ay_min, ay_max m/s^2: the acceleration envelope (criteria/acceleration_envelope.py;
+``inf``/``-inf`` when unbounded, empty when UNKNOWN or no admissible range).
 
 Sources of a :class:`ResultTable`:
 
@@ -62,7 +64,11 @@ COLUMNS: tuple[str, ...] = (
     + CRITICAL_COLUMNS + MARGIN_COLUMNS + ("margin_min", "level")
 )
 #: Columns appended by the peer-criteria work, in order (any subset may be present).
-OPTIONAL_COLUMNS: tuple[str, ...] = ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")
+CRITERIA_COLUMNS: tuple[str, ...] = ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")
+#: Columns appended by the supervisor issue (14): the acceleration envelope (m/s^2; +-inf
+#: unbounded, NaN when UNKNOWN), /stability/acceleration_limits.
+ENVELOPE_COLUMNS: tuple[str, ...] = ("ax_min", "ax_max", "ay_min", "ay_max")
+OPTIONAL_COLUMNS: tuple[str, ...] = CRITERIA_COLUMNS + ENVELOPE_COLUMNS
 #: Numeric columns that are NaN on UNKNOWN rows (everything but t and level).
 VALUE_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("t", "level"))
 
@@ -73,7 +79,8 @@ MOMENT_PARTS: tuple[str, ...] = ("moment_gravity", "moment_inertial", "moment_no
 
 #: Output topics (docs/CONTRACT.md) read by table_from_output_bag.
 TOPICS: dict[str, str] = {key: OUTPUT_TOPICS[key][0]
-                          for key in ("margin", "normal_forces", "universal_moment", "critical_moments")}
+                          for key in ("margin", "normal_forces", "universal_moment", "critical_moments",
+                                      "acceleration_limits")}
 #: Peer-criteria messages (/stability/criteria) are found by type, on any topic.
 CRITERIA_TYPE = OUTPUT_TOPICS["criteria"][1]
 #: Names inside an evaluate output DIR.
@@ -130,6 +137,10 @@ class ResultTable:
     nesm_min: Optional[np.ndarray] = None
     dsm_min: Optional[np.ndarray] = None
     time_to_tip: Optional[np.ndarray] = None
+    ax_min: Optional[np.ndarray] = None
+    ax_max: Optional[np.ndarray] = None
+    ay_min: Optional[np.ndarray] = None
+    ay_max: Optional[np.ndarray] = None
     name: str = ""
     source: Optional[Path] = None
     t0: float = math.nan
@@ -562,11 +573,25 @@ def _join_criteria(criteria: list[Any], stamps: np.ndarray, level: np.ndarray) -
     if not criteria:
         return {}
     queues = _queues(criteria, _criteria_values)
-    out = _nan_columns(len(stamps), OPTIONAL_COLUMNS)
+    out = _nan_columns(len(stamps), CRITERIA_COLUMNS)
     for i in np.flatnonzero(level != UNKNOWN):
         queue = queues.get(int(stamps[i]))
         if queue:
-            for c, v in zip(OPTIONAL_COLUMNS, queue.popleft()):
+            for c, v in zip(CRITERIA_COLUMNS, queue.popleft()):
+                out[c][i] = v
+    return out
+
+
+def _join_limits(limits: list[Any], stamps: np.ndarray, level: np.ndarray) -> dict[str, np.ndarray]:
+    """The envelope columns from AccelerationLimits messages (none when the bag has none)."""
+    if not limits:
+        return {}
+    queues = _queues(limits, lambda m: [float(m.ax_min), float(m.ax_max), float(m.ay_min), float(m.ay_max)])
+    out = _nan_columns(len(stamps), ENVELOPE_COLUMNS)
+    for i in np.flatnonzero(level != UNKNOWN):
+        queue = queues.get(int(stamps[i]))
+        if queue:
+            for c, v in zip(ENVELOPE_COLUMNS, queue.popleft()):
                 out[c][i] = v
     return out
 
@@ -596,6 +621,7 @@ def table_from_output_bag(path: str | Path, t0: Optional[float] = None) -> Resul
         parts = {p: np.full((len(margins), 3), np.nan) for p in MOMENT_PARTS}
         missing = _join_numeric(found, stamps, cols, parts)
         cols.update(_join_criteria(criteria, stamps, cols["level"]))
+        cols.update(_join_limits(found.get("acceleration_limits", []), stamps, cols["level"]))
     except (AttributeError, TypeError, ValueError) as exc:
         raise ResultsError(f"{path}: unexpected message content ({exc})") from None
     _blank_unknown(cols, cols["level"])

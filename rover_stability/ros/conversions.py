@@ -24,15 +24,16 @@ from std_msgs.msg import Header
 from rover_stability.results import messages as outputs
 from rover_stability.model.frames import JOINTS
 from rover_stability.pipeline.stability_pipeline import CycleResult
-from rover_stability_msgs.msg import (CriticalMoments, NormalForces, StabilityCriteria, StabilityMargin,
-                                      TerrainContact, UniversalMoment)
+from rover_stability_msgs.msg import (AccelerationLimits, CriticalMoments, NormalForces, StabilityCriteria,
+                                      StabilityMargin, TerrainContact, UniversalMoment)
 
 CRITERION = outputs.CRITERION
 Message = tuple[str, float, dict[str, Any]]
 #: rclpy message class of each output (outputs.OUTPUT_TOPICS key).
 OUTPUT_CLASSES: dict[str, type] = {"normal_forces": NormalForces, "universal_moment": UniversalMoment,
                                    "critical_moments": CriticalMoments, "joint_torques": JointState,
-                                   "criteria": StabilityCriteria, "margin": StabilityMargin}
+                                   "criteria": StabilityCriteria, "acceleration_limits": AccelerationLimits,
+                                   "margin": StabilityMargin}
 
 
 def stamp_seconds(stamp: Time) -> float:
@@ -171,4 +172,4 @@ def numeric_msgs(result: CycleResult, header: Header, joint_names: Sequence[str]
         raise ValueError("numeric_msgs: the cycle has no model output (UNKNOWN)")
     return {key: FILLERS[key](OUTPUT_CLASSES[key](), header, values)
             for key, values in outputs.cycle_values(result, _settings("", joint_names, CRITERION))
-            if key != outputs.MARGIN_KEY}
+            if key not in outputs.STATE_KEYS}

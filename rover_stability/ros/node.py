@@ -170,7 +170,7 @@ class StabilityMonitor(LifecycleNode):
         out_qos = reliable_qos(depth)
         pub = self.create_lifecycle_publisher
         self._pubs = {key: pub(conv.OUTPUT_CLASSES[key], OUTPUT_TOPICS[key],
-                               MARGIN_QOS if key == outputs.MARGIN_KEY else out_qos)
+                               MARGIN_QOS if key in outputs.STATE_KEYS else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
         reliability = (ReliabilityPolicy.RELIABLE if s["input_reliability"] == "reliable"

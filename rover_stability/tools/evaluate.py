@@ -127,13 +127,18 @@ class Evaluation:
 
 def criteria_columns(cycles: list[CycleResult]) -> dict[str, Any]:
     """The results table's appended columns of pipeline cycles: fasm_min (N), ssm_min, nesm_min,
-    dsm_min (m) from CycleResult.criteria and time_to_tip (s; +inf no crossing), NaN where the
-    cycle has none (UNKNOWN)."""
+    dsm_min (m) from CycleResult.criteria, time_to_tip (s; +inf no crossing) and ax_min, ax_max,
+    ay_min, ay_max (m/s^2) from CycleResult.envelope, NaN where the cycle has none (UNKNOWN)."""
     import numpy as np
 
     n = len(cycles)
-    cols = {name: np.full(n, np.nan) for name in ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")}
+    names = ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip", "ax_min", "ax_max", "ay_min", "ay_max")
+    cols = {name: np.full(n, np.nan) for name in names}
     for i, cycle in enumerate(cycles):
+        env = getattr(cycle, "envelope", None)
+        if env is not None and cycle.output is not None:
+            cols["ax_min"][i], cols["ax_max"][i] = env.x.lo, env.x.hi
+            cols["ay_min"][i], cols["ay_max"][i] = env.y.lo, env.y.hi
         peers = cycle.criteria
         if peers is not None:
             cols["fasm_min"][i] = peers.force_angle_min[0]
