@@ -31,7 +31,9 @@ def optional_columns_from_doc() -> list[str]:
     text = (REPO_ROOT / "docs" / "CONTRACT.md").read_text(encoding="utf-8")
     match = re.search(r"Appended later by the\s+peer-criteria issue: `([^`]+)`", text)
     assert match, "CONTRACT.md: appended columns not found"
-    return [c.strip() for c in match.group(1).split(",")]
+    envelope = re.search(r"then by the supervisor\s+issue \(14\): `([^`]+)`", text)
+    assert envelope, "CONTRACT.md: the envelope columns not found"
+    return [c.strip() for m in (match, envelope) for c in m.group(1).split(",")]
 
 
 # --- columns -----------------------------------------------------------------------------------
@@ -156,7 +158,8 @@ def test_csv_time_to_tip_cells(tmp_path: Path) -> None:
     assert table.known[[3, 5, 6]].all() and not table.known[7]
     path = rs.write_csv(table, tmp_path / "ttt.csv")
     rows = [line.split(",") for line in path.read_text(encoding="utf-8").splitlines()[1:]]
-    assert [rows[i][-1] for i in (3, 5, 6, 7)] == ["", "0.0", "nan", ""]
+    col = (CONTRACT_COLUMNS + list(rs.OPTIONAL_COLUMNS)).index("time_to_tip")
+    assert [rows[i][col] for i in (3, 5, 6, 7)] == ["", "0.0", "nan", ""]
     back = rs.read_csv(path)
     assert back.equals(table)
     assert back.time_to_tip[3] == math.inf and math.isnan(back.time_to_tip[6]) and math.isnan(back.time_to_tip[7])
@@ -265,11 +268,11 @@ def test_output_bag_row_without_a_numeric_topic(tmp_path: Path) -> None:
 def test_output_bag_with_criteria_gives_the_optional_columns(tmp_path: Path) -> None:
     base, out, levels = example1_table("thesis", UNKNOWN_ROWS)
     table = _with_optional(base)
-    criteria = {c: table.column(c) for c in rs.OPTIONAL_COLUMNS}
+    criteria = {c: table.column(c) for c in rs.CRITERIA_COLUMNS}
     bag = write_output_bag(tmp_path / "crit", table.t, out, levels, "thesis", criteria=criteria)
     got = rs.table_from_output_bag(bag)
-    assert got.columns == CONTRACT_COLUMNS + list(rs.OPTIONAL_COLUMNS)
-    for c in rs.OPTIONAL_COLUMNS:
+    assert got.columns == CONTRACT_COLUMNS + list(rs.CRITERIA_COLUMNS)
+    for c in rs.CRITERIA_COLUMNS:
         np.testing.assert_array_equal(got.column(c), table.column(c))
 
 

@@ -35,6 +35,7 @@ from typing import Any, Optional
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
+from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, acceleration_envelope, unknown_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import QuaternionError, kinematic_attitude, tilt_discrepancy
 from rover_stability.pipeline.estimation import (AngularAccelerationEstimator, ImuFrameSample, JointAccelerationEstimator,
@@ -117,6 +118,9 @@ class PipelineConfig:
       threshold while the prediction is below time_to_tip_warn). 0 (default) = off. Needs a WARN
       band (levels.warn > levels.alarm); without one it has no effect.
     buffer_duration: how far (s) behind the newest sample the IMU/terrain buffers reach.
+    acceleration_envelope: compute CycleResult.envelope every known cycle (the admissible
+      ax, ay ranges keeping margin_min_per_weight above levels.alarm,
+      criteria.acceleration_envelope).
     """
 
     joint_names: Mapping[str, str] = field(default_factory=_identity_joint_names)
@@ -136,6 +140,7 @@ class PipelineConfig:
     time_to_tip_order: int = crit.TimeToTipConfig.order
     time_to_tip_warn: float = 0.0
     buffer_duration: float = 5.0
+    acceleration_envelope: bool = True
 
     def __post_init__(self) -> None:
         self.validate()
@@ -256,6 +261,8 @@ class CycleResult:
       UNKNOWN.
     time_to_tip: predicted time (s) until the driving value reaches zero (criteria.TimeToTip):
       +inf when no crossing is predicted, 0 once reached, NaN when UNKNOWN.
+    envelope: the admissible acceleration envelope of the sample
+      (criteria.acceleration_envelope.AccelerationEnvelope), None when UNKNOWN or not computed.
     """
 
     stamp: float
@@ -267,6 +274,7 @@ class CycleResult:
     attitude_discrepancy: float = _Deferred(math.nan)  # type: ignore[assignment]
     criteria: Optional[crit.CriteriaOutput] = None
     time_to_tip: float = math.nan
+    envelope: Optional[AccelerationEnvelope] = None
 
     def __getstate__(self) -> dict[str, Any]:
         self.attitude_discrepancy  # noqa: B018 - a deferred value is computed before pickling
@@ -575,10 +583,19 @@ class StabilityPipeline:
             return self._unknown(t, str(exc) or type(exc).__name__, inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None))
         level, reason, ttt = self._level(t, out, peers)
+        envelope = self._envelope(inp, out) if c.acceleration_envelope else None
         return CycleResult(stamp=t, level=level, reason=reason, output=out, model_input=inp,
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
-                           criteria=peers, time_to_tip=ttt)
+                           criteria=peers, time_to_tip=ttt, envelope=envelope)
+
+    def _envelope(self, inp: ModelInput, out: ModelOutput) -> AccelerationEnvelope:
+        """The acceleration envelope of a known cycle; all NaN if the model refuses a probe."""
+        try:
+            with np.errstate(all="ignore"):
+                return acceleration_envelope(self.model, inp, self.config.levels.alarm, out=out)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return unknown_envelope(self.config.levels.alarm)
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
         """(the driving criterion's minimum over the edges for sample 0, its edge): m, or rad
