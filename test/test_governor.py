@@ -162,3 +162,16 @@ def test_untrusted_publishers_stop_and_disable_passes_through() -> None:
 def test_config_is_validated(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         Governor(GovernorConfig(**{**CFG.__dict__, field: value}))
+
+
+def test_the_commanded_acceleration_is_timed_by_the_command_stamps() -> None:
+    """A command delivered late (arrival 60 ms after the last, stamps 20 ms apart) is clamped to
+    ax_max x envelope_safety x 20 ms, not x 60 ms."""
+    g = Governor(CFG)
+    t = released(g)
+    g.on_margin(Margin(t, t, OK, 0.2))
+    g.step(t, Twist(), command_time=t)
+    g.on_limits(Limits(t, t, -4.0, 4.0, -2.0, 2.0, "front", "rear", "right", "left"))
+    g.on_margin(Margin(t + 0.06, t + 0.06, OK, 0.2))
+    d = g.step(t + 0.06, Twist((1.0, 0.0, 0.0)), command_time=t + DT)
+    assert d.command is not None and d.command.linear[0] == pytest.approx(0.8 * 4.0 * DT)

@@ -8,7 +8,7 @@
 # no acceleration along that axis is admissible. When the measured state is itself at or below
 # the alarm level, the range is the admissible one nearest to the measured acceleration (then
 # ax_min > measured x or ax_max < measured x shows the direction to go).
-# Edge names (FRONT, REAR, LEFT, RIGHT): the edge whose margin reaches the level at that bound;
+# Edge names (frames.EDGES: front, rear, left, right, as StabilityMargin.min_edge_name): the edge whose margin reaches the level at that bound;
 # "" for an unbounded side or no range.
 
 std_msgs/Header header

@@ -227,7 +227,10 @@ class StabilitySupervisor(LifecycleNode):
 
     # --- cycles ------------------------------------------------------------------------------------
     def _decide(self, msg: Any) -> Decision:
-        d = self.governor.step(self._now(), None if msg is None else twist_of(msg))
+        stamp = None
+        if isinstance(msg, TwistStamped) and (msg.header.stamp.sec or msg.header.stamp.nanosec):
+            stamp = stamp_seconds(msg.header.stamp)
+        d = self.governor.step(self._now(), None if msg is None else twist_of(msg), stamp)
         self._decision = d
         return d
 

@@ -8,7 +8,8 @@ Actions (one enum, :class:`Action`; SupervisorState's constants):
 PASS    margin OK (and released): the command passes unchanged
 SLOW    WARN: linear and angular velocity times a ramp of margin_min/W between level_alarm
         (``slow_scale_min``) and level_warn (1); also the release ramp after a STOP or SLOW
-LIMIT   the envelope changed the command: the change of linear velocity per second clamped to
+LIMIT   the envelope changed the command: the change of linear velocity per second (against the
+        last output, timed by the commands' header stamps when stamped) clamped to
         envelope_safety x [ax_min, ax_max] and the lateral acceleration v*omega to
         envelope_safety x [ay_min, ay_max]; or, with ``allow_recovery``, a command passed in
         ALARM because it raises the limiting edge's margin
@@ -181,6 +182,7 @@ class Governor:
         self._release = _Release()
         self._last_out: Twist = ZERO
         self._last_out_time: float | None = None
+        self._command_time = 0.0
 
     # --- inputs ---------------------------------------------------------------------------------
     def on_margin(self, margin: Margin) -> None:
@@ -281,8 +283,12 @@ class Governor:
             return None
         return lim
 
-    def step(self, now: float, command: Twist | None) -> Decision:
-        """One cycle at time `now` (s): on a new command (`command`) or on the timer (None)."""
+    def step(self, now: float, command: Twist | None, command_time: float | None = None) -> Decision:
+        """One cycle at time `now` (s): on a new command (`command`) or on the timer (None).
+        `command_time`: the command's own time (TwistStamped header stamp, s), which times the
+        commanded change of velocity (its arrival time `now` when None): a command source's
+        intended acceleration does not change when its messages are delayed."""
+        self._command_time = now if command_time is None else command_time
         c = self.config
         m = self.margin
         mstamp = m.stamp if m is not None else math.nan
@@ -333,12 +339,13 @@ class Governor:
     # --- helpers --------------------------------------------------------------------------------
     def _remember(self, now: float, out: Twist | None) -> None:
         if out is not None:
-            self._last_out, self._last_out_time = out, now
+            self._last_out, self._last_out_time = out, self._command_time
 
     def _dt(self, now: float) -> float:
+        """Time from the last output's command to this command (s; at least 1 ms)."""
         if self._last_out_time is None:
             return math.inf
-        return max(now - self._last_out_time, 1e-3)
+        return max(self._command_time - self._last_out_time, 1e-3)
 
     def _clamp(self, now: float, cmd: Twist, accel: tuple[float, float], lateral: tuple[float, float],
                lim: Limits) -> tuple[Twist, bool, str]:
