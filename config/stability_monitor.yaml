@@ -57,3 +57,4 @@ stability_monitor:
     time_to_tip_window: 2.0          # s
     time_to_tip_order: 1             # 1 linear | 2 quadratic
     time_to_tip_warn: 0.0            # s, WARN early below this predicted time to tip (0 = off; e.g. 3.0)
+    acceleration_envelope: true      # publish /stability/acceleration_limits (the supervisor's LIMIT)

@@ -14,7 +14,6 @@ governed command -> plant sample -> the monitor's margin), so the plant's accele
 the governed command's rate over the plant's step."""
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -22,10 +21,19 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from test_node import (
+    JOINTS,
+    Q0,
+    WHEEL_FWD,
+    G,
+    imu_msg,
+    joint_msg,
+    stamp_of,
+    terrain_msg,
+)
 
 from rover_stability.model.rover_parameters import load_params
 from rover_stability.ros.node_process import NodeProcess
-from test_node import JOINTS, Q0, WHEEL_FWD, G, imu_msg, joint_msg, stamp_of, terrain_msg
 
 pytestmark = pytest.mark.ros
 DT = 0.02
@@ -42,10 +50,14 @@ class Loop:
         import rclpy
         from geometry_msgs.msg import TwistStamped
         from rclpy.executors import SingleThreadedExecutor
+        from rover_stability_msgs.msg import (
+            StabilityMargin,
+            SupervisorState,
+            TerrainContact,
+        )
         from sensor_msgs.msg import Imu, JointState
 
         from rover_stability.ros.qos import STATE_QOS, reliable_qos
-        from rover_stability_msgs.msg import StabilityMargin, SupervisorState, TerrainContact
 
         self.node = rclpy.create_node("closed_loop_plant", context=context)
         self.executor = SingleThreadedExecutor(context=context)
@@ -123,7 +135,7 @@ class Loop:
         k = 0
         while k * DT < seconds:
             target = start + k * DT
-            self.spin_until(lambda: time.monotonic() >= target, 1.0)
+            self.spin_until(lambda target=target: time.monotonic() >= target, 1.0)
             v, margin = self.tick(profile(k * DT), supervised)
             out.append((k * DT, v, margin, self.a))
             k += 1

@@ -8,7 +8,14 @@ import math
 import pytest
 
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN
-from rover_stability.supervisor.governor import Action, Governor, GovernorConfig, Limits, Margin, Twist
+from rover_stability.supervisor.governor import (
+    Action,
+    Governor,
+    GovernorConfig,
+    Limits,
+    Margin,
+    Twist,
+)
 
 CFG = GovernorConfig(level_warn=0.05, level_alarm=0.02, level_hysteresis=0.005, slow_scale_min=0.3,
                      margin_timeout=0.2, release_time=0.5, release_ramp=0.2, envelope_safety=0.8)

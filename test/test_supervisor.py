@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from conftest import unique_name
+
 from rover_stability.ros.node_process import NodeProcess
 
 PERIOD = 0.02                    # cmd_vel and margins at 50 Hz
@@ -31,11 +31,11 @@ class Script:
         import rclpy
         from geometry_msgs.msg import TwistStamped
         from rclpy.executors import SingleThreadedExecutor
+        from rover_stability_msgs.msg import StabilityMargin, SupervisorState
         from std_msgs.msg import Bool
 
         from rover_stability.ros.qos import STATE_QOS, reliable_qos
         from rover_stability.ros.spinner import BackgroundSpinner
-        from rover_stability_msgs.msg import StabilityMargin, SupervisorState
 
         self.context, self.prefix = context, prefix
         self.node = rclpy.create_node(monitor_name, context=context)       # the trusted margin publisher
@@ -269,3 +269,14 @@ def test_scripted_margin_stream(script: tuple[Script, NodeProcess]) -> None:
     finally:
         stray.destroy_node()
     assert proc.alive()
+
+
+@pytest.mark.parametrize("param,value", [("slow_scale_min", "1.5"), ("level_alarm", "0.2"), ("envelope_safety", "0.0")])
+def test_bad_startup_parameter_exits_naming_it(tmp_path: Path, param: str, value: str) -> None:
+    proc = NodeProcess(None, None, log_path=tmp_path / "bad.log", module="rover_stability.ros.supervisor_node")
+    proc.command += ["-p", f"{param}:={value}"]
+    proc.start()
+    assert proc.process is not None
+    assert proc.process.wait(timeout=30) == 2
+    assert f"parameter '{param}'" in (tmp_path / "bad.log").read_text()
+    proc.close()

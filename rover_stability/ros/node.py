@@ -17,7 +17,8 @@ messages (conversions.py), feeds the pipeline, and publishes each CycleResult. N
   conversions.OutputMessages from outputs.py's fields (the mapping evaluate uses too):
   every cycle publishes one StabilityMargin (RELIABLE + TRANSIENT_LOCAL, depth 1: a late
   supervisor gets the current state at once; criterion = the ``criterion`` parameter's name,
-  time_to_tip); known cycles also publish NormalForces, UniversalMoment (with the attitude),
+  time_to_tip) and, just before it, one AccelerationLimits (the same QoS; NaN when UNKNOWN);
+  known cycles also publish NormalForces, UniversalMoment (with the attitude),
   CriticalMoments, the joint torques (sensor_msgs/JointState effort) and StabilityCriteria on
   RELIABLE/VOLATILE topics, before the margin; UNKNOWN cycles publish only the margin (level
   UNKNOWN, reason, NaN margins and time_to_tip). /diagnostics every ``diagnostics_period`` s.

@@ -138,6 +138,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("time_to_tip_window", 2.0, "sliding window of the time-to-tip least-squares fit (s)",
               low=0.01, high=3600.0),
     ParamSpec("time_to_tip_order", 1, "order of the time-to-tip fit: 1 linear, 2 quadratic", low=1, high=2),
+    ParamSpec("acceleration_envelope", True, "publish /stability/acceleration_limits: the admissible ax, ay "
+              "ranges keeping margin_min/W above level_alarm (about 8 model calls per cycle); false: NaN limits"),
     ParamSpec("time_to_tip_warn", 0.0, "WARN early when the predicted time to tip is below this and the "
               "level would otherwise be OK (s); 0 = off", low=0.0, high=3600.0),
 )
@@ -220,6 +222,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
                                reached_tolerance=float(v["level_reached_tolerance"])),
             criterion=v["criterion"], time_to_tip_window=float(v["time_to_tip_window"]),
             time_to_tip_order=int(v["time_to_tip_order"]), time_to_tip_warn=float(v["time_to_tip_warn"]),
+            acceleration_envelope=bool(v["acceleration_envelope"]),
             buffer_duration=max(5.0, 2.0 * max(float(v["imu_timeout"]), float(v["terrain_timeout"]))
                                 + 2.0 * float(v["sync_timeout"])),
         )
