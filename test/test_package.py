@@ -132,14 +132,15 @@ def test_stability_monitor_imports_without_ros_path_variables() -> None:
 
 
 def test_package_xml_declares_every_ros_interface_the_package_imports() -> None:
-    """Format 3, and an exec_depend for every ROS interface package imported by the package's
-    modules (``from X.msg import`` / ``from X.srv import``), plus lifecycle_msgs (rclpy.lifecycle)."""
+    """Format 3, and an exec_depend (or a depend, which includes it) for every ROS interface
+    package imported by the package's modules (``from X.msg import`` / ``from X.srv import``),
+    plus lifecycle_msgs (rclpy.lifecycle)."""
     import re
     import xml.etree.ElementTree as ET
 
     root = ET.parse(REPO_ROOT / "package.xml").getroot()
     assert root.tag == "package" and root.get("format") == "3"
-    depends = {e.text for e in root.findall("exec_depend")}
+    depends = {e.text for e in root.findall("exec_depend") + root.findall("depend")}
     imported = set()
     for path in (REPO_ROOT / "rover_stability").rglob("*.py"):
         imported |= set(re.findall(r"^\s*from (\w+)\.(?:msg|srv) import", path.read_text(encoding="utf-8"), re.M))
