@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -37,13 +38,16 @@ COLUMNS = ("t,roll,pitch,yaw,fn_rf,fn_rr,fn_lf,fn_lr,contact_rf,contact_rr,conta
            "mu_z,crit_front,crit_rear,crit_left,crit_right,margin_front,margin_rear,margin_left,margin_right,"
            "margin_min,level").split(",")
 #: Appended after the contract's columns by the peer-criteria issue, in this order.
-APPENDED = ["fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip"]
+APPENDED = ["fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip", "ax_min", "ax_max", "ay_min", "ay_max"]
 OUTPUT_TYPES = {"/stability/normal_forces": "rover_stability_msgs/msg/NormalForces",
                 "/stability/universal_moment": "rover_stability_msgs/msg/UniversalMoment",
                 "/stability/critical_moments": "rover_stability_msgs/msg/CriticalMoments",
                 "/stability/margin": "rover_stability_msgs/msg/StabilityMargin",
                 "/stability/joint_torques": "sensor_msgs/msg/JointState",
-                "/stability/criteria": "rover_stability_msgs/msg/StabilityCriteria"}
+                "/stability/criteria": "rover_stability_msgs/msg/StabilityCriteria",
+                "/stability/acceleration_limits": "rover_stability_msgs/msg/AccelerationLimits"}
+#: Topics with one message per cycle (UNKNOWN cycles too).
+EVERY_CYCLE = ("/stability/margin", "/stability/acceleration_limits")
 
 
 @pytest.fixture(scope="module")
@@ -179,6 +183,28 @@ def test_csv_equals_the_batch_model_on_the_scenario_inputs(evaluated: Path) -> N
     finite = np.isfinite(ttt)
     assert finite.any() and (~finite).any() and np.any(ttt == 0.0)
     np.testing.assert_allclose([float(c) for c in np.array(cells)[finite]], ttt[finite], atol=1e-9, rtol=0)
+    # the envelope columns: on the model, with the platform acceleration's x (y) set to a bound
+    # (the other components as measured), margin_min/W is level_alarm; inside, above it
+    alarm = settings.pipeline.levels.alarm
+    model = RoverModel(settings.rover, settings.pipeline.convention)
+    checked = 0
+    for i in known[::25]:
+        inp_i = cycles[i].model_input
+        a0 = np.array(inp_i.linear_acceleration[0])
+        g0 = float(model.step(inp_i).margin_min_per_weight[0])
+        for axis, (lo_name, hi_name) in enumerate((("ax_min", "ax_max"), ("ay_min", "ay_max"))):
+            lo, hi = cell(rows[i][col[lo_name]]), cell(rows[i][col[hi_name]])
+            if g0 > alarm:
+                assert lo < a0[axis] < hi, (i, lo_name)
+            for bound in (lo, hi):
+                if math.isfinite(bound):
+                    a = a0.copy()
+                    a[axis] = bound
+                    m = float(model.step(replace(inp_i, linear_acceleration=a[None, :])).margin_min_per_weight[0])
+                    assert m == pytest.approx(alarm, abs=1e-7), (i, lo_name, bound)
+                    checked += 1
+    assert checked >= 10
+    assert all(rows[0][col[c]] == "" for c in ("ax_min", "ax_max", "ay_min", "ay_max"))   # UNKNOWN row
     # loss of contact shows in the CSV: some wheel loses contact in the window
     assert min(min(cell(rows[i][col[f"contact_{w}"]]) for i in known) for w in ("rf", "rr", "lf", "lr")) == 0.0
 
@@ -193,6 +219,8 @@ def test_outputs_bag_holds_the_node_topics(evaluated: Path, short_bag: Path) -> 
            for t in info["topics_with_message_count"]}
     assert (qos["/stability/margin"]["durability"], qos["/stability/margin"]["depth"]) == ("transient_local", 1)
     assert qos["/stability/normal_forces"]["reliability"] == "reliable"
+    limits_qos = qos["/stability/acceleration_limits"]
+    assert (limits_qos["reliability"], limits_qos["durability"], limits_qos["depth"]) == ("reliable", "transient_local", 1)
     joint_stamps = [t for t, _ in rosbags_trees(short_bag)["/joint_states"]]
     margins = trees["/stability/margin"]
     assert [t for t, _ in margins] == joint_stamps  # one margin per cycle, log time = header stamp
@@ -203,13 +231,19 @@ def test_outputs_bag_holds_the_node_topics(evaluated: Path, short_bag: Path) -> 
     first = margins[0][1]
     assert first["level"] == UNKNOWN and all(math.isnan(v) for v in first["margin"]) and first["min_edge_name"] == ""
     for topic in OUTPUT_TYPES:
-        if topic != "/stability/margin":
+        if topic not in EVERY_CYCLE:
             assert [t for t, _ in trees[topic]] == joint_stamps[1:], topic  # known cycles only
+    limits = trees["/stability/acceleration_limits"]
+    assert [t for t, _ in limits] == joint_stamps and math.isnan(limits[0][1]["ax_max"])
     header, rows = read_csv_rows(evaluated / "outputs.csv")
     col = {name: i for i, name in enumerate(header)}
     for (_, m), row in zip(margins[1:], rows[1:]):
         assert m["margin"] == [float(row[col[f"margin_{e}"]]) for e in ("front", "rear", "left", "right")]
         assert LEVEL_NAMES[m["level"]] == row[col["level"]]
+    for (_, lim), row in zip(limits[1:], rows[1:]):
+        names = ("ax_min", "ax_max", "ay_min", "ay_max")
+        np.testing.assert_array_equal([lim[c] for c in names], [cell(row[col[c]]) for c in names])
+        assert lim["ax_max_edge"] in (*EDGES, "") and lim["level"] == 0.02
     for (_, nf), row in zip(trees["/stability/normal_forces"], rows[1:]):
         assert nf["normal_force"] == [float(row[col[f"fn_{w}"]]) for w in ("rf", "rr", "lf", "lr")]
     jt = trees["/stability/joint_torques"][0][1]
@@ -246,7 +280,8 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
     assert cycles[0].output is None and cycles[5].output is not None
     for cycle, ns in zip(cycles[:10], stamps):
         header = Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="base_stabilized")
-        node_msgs = {"margin": conversions.margin_msg(cycle, header, "physical", "dynamic_margin")}
+        node_msgs = {"margin": conversions.margin_msg(cycle, header, "physical", "dynamic_margin"),
+                     "acceleration_limits": conversions.limits_msg(cycle, header)}
         if cycle.output is not None:
             node_msgs.update(conversions.numeric_msgs(cycle, header, tuple(JOINTS)))
         published = conversions.output_msgs(cycle, header, "physical", tuple(JOINTS), "dynamic_margin")
@@ -263,6 +298,7 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
         assert (margin.level, margin.reason) == (cycle.level, cycle.reason)
         if cycle.output is None:
             assert all(math.isnan(x) for x in margin.margin) and math.isnan(margin.margin_min)
+            assert math.isnan(node_msgs["acceleration_limits"].ax_max)
         else:
             out = cycle.output
             np.testing.assert_array_equal(node_msgs["normal_forces"].normal_force, out.normal_force[0])
@@ -270,6 +306,9 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
             assert margin.margin_min == out.margin_min[0]
             assert margin.min_edge_name == EDGES[int(out.min_edge[0])]
             np.testing.assert_array_equal(node_msgs["joint_torques"].effort, out.joint_torques[0])
+            lim, env = node_msgs["acceleration_limits"], cycle.envelope
+            assert (lim.ax_min, lim.ax_max, lim.ay_min, lim.ay_max) == (env.x.lo, env.x.hi, env.y.lo, env.y.hi)
+            assert lim.ax_max_edge == (EDGES[env.x.edge_hi] if env.x.edge_hi >= 0 else "")
         for key, published_msg in published:
             typename = outputs.OUTPUT_TOPICS[key][1]
             msg_values.assert_equal_trees(msg_values.to_tree(store, typename, node_msgs[key]),

@@ -164,6 +164,12 @@ def margin_msg(result: CycleResult, header: Header, convention: str, criterion: 
     return FILLERS[outputs.MARGIN_KEY](StabilityMargin(), header, values)
 
 
+def limits_msg(result: CycleResult, header: Header) -> AccelerationLimits:
+    """AccelerationLimits of any cycle: NaN bounds and empty edge names when UNKNOWN."""
+    values = outputs.VALUE_FUNCTIONS[outputs.LIMITS_KEY](result, _settings("", JOINTS, CRITERION))
+    return FILLERS[outputs.LIMITS_KEY](AccelerationLimits(), header, values)
+
+
 def numeric_msgs(result: CycleResult, header: Header, joint_names: Sequence[str] = JOINTS) -> dict[str, Any]:
     """The numeric outputs of a known cycle by outputs.OUTPUT_TOPICS key (normal_forces,
     universal_moment, critical_moments, joint_torques and, when the result has them, criteria);
