@@ -106,6 +106,9 @@ class Script:
         self.margin = None if level is None else (level, value)
         return time.monotonic()
 
+    def first_published(self, since: float, kind: str) -> float:
+        return next(t for t, k, _ in list(self.published) if k == kind and t >= since)
+
     def outputs(self, start: float, end: float = math.inf) -> list[tuple[float, float, float]]:
         with self.lock:
             return [o for o in self.out if start <= o[0] < end]
@@ -177,7 +180,7 @@ def test_scripted_margin_stream(script: tuple[Script, NodeProcess]) -> None:
     outs = s.outputs(t_passing, time.monotonic())
     assert len(outs) > 30 and all(o[1:] == (0.5, 0.2) for o in outs), outs[:5]
     first = next(o for o in s.outputs(t_ok) if o[1] != 0.0)
-    assert first[0] - t_ok == pytest.approx(RELEASE_TIME, abs=PERIOD + SLACK)
+    assert RELEASE_TIME - SLACK <= first[0] - s.first_published(t_ok, "margin") <= RELEASE_TIME + PERIOD + SLACK
     locks = [v for t, v in s.locks if t > t_passing]
     assert 6 <= len(locks) <= 16 and not any(locks)                   # 10 Hz heartbeat, unlocked
 
@@ -217,7 +220,8 @@ def test_scripted_margin_stream(script: tuple[Script, NodeProcess]) -> None:
     t_ok2 = s.set_margin(SM.OK, 0.2)
     time.sleep(RELEASE_TIME + 0.4)
     resumed = next(o for o in s.outputs(t_ok2) if o[1] != 0.0)
-    assert resumed[0] - t_ok2 == pytest.approx(RELEASE_TIME, abs=PERIOD + SLACK)
+    # release_time after the first OK margin, at the next command (one input period)
+    assert RELEASE_TIME - SLACK <= resumed[0] - s.first_published(t_ok2, "margin") <= RELEASE_TIME + PERIOD + SLACK
     assert s.last_state().action == SS.PASS
 
     # a late subscriber gets the current state at once (TRANSIENT_LOCAL depth 1)
