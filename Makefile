@@ -54,7 +54,7 @@ DEPS_STAMP := $(STAMPS)/deps-$(LOCK_KEY)
 MSGS_STAMP := $(STAMPS)/msgs-$(MSGS_KEY)
 PKG_STAMP := $(STAMPS)/pkg-$(PKG_KEY)
 
-.PHONY: help setup main test lock check-lock clean distclean
+.PHONY: help setup main test lint lock check-lock clean distclean
 
 help:
 	@echo "make setup | main | test | lock | clean | distclean   (see README.md)"
@@ -114,13 +114,19 @@ main: setup
 # pytest exits 5 when it collected no test: that is a failure here. Its temporary files go to
 # build/pytest (not /tmp), like every other file a run writes.
 PYTEST_ARGS ?=
-test: setup
+PYTEST_WORKERS ?= 2
+test: setup lint
 	@mkdir -p $(ROS_HOME) $(MPLCONFIGDIR)
 	@# -P: the tests import the installed package (make setup reinstalled it after any change and
 	@# compiled its kernels), never the source tree in the cwd: one kernel cache, no second warm-up.
-	@rc=0; $(VPY) -P -m pytest --basetemp=$(BUILD)/pytest $(PYTEST_ARGS) test || rc=$$?; \
+	@# -n: pytest-xdist workers (most tests wait on processes and DDS discovery).
+	@rc=0; $(VPY) -P -m pytest -n $(PYTEST_WORKERS) --basetemp=$(BUILD)/pytest $(PYTEST_ARGS) test || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: FAILED, pytest collected no test" >&2; exit 1; fi; \
 	exit $$rc
+
+# Lint (pyproject.toml): ruff on the package, the tests and tools/. Its findings fail `make test`.
+lint: setup
+	$(VENV)/bin/ruff check rover_stability test tools setup.py
 
 # --- lock --------------------------------------------------------------------------------------
 # Resolves requirements/*.in in a throw-away venv (build/lockenv) with pip's --report, which lists

@@ -42,6 +42,8 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
+from rover_stability.ros import dds_environment
+
 if TYPE_CHECKING:
     from rclpy.context import Context
 
@@ -49,12 +51,12 @@ REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 TEST_DIR: Path = Path(__file__).resolve().parent
 
 #: The domain .ci/run and the Makefile use for themselves; tests never get it.
-RESERVED_DOMAIN_ID = 42
+RESERVED_DOMAIN_ID = dds_environment.RESERVED_DOMAIN_ID
 #: Domains handed to tests: 1..100 except the reserved one (Fast DDS: ids up to ~101 are safe).
 TEST_DOMAIN_IDS: tuple[int, ...] = tuple(d for d in range(1, 101) if d != RESERVED_DOMAIN_ID)
 
 #: Variables that would make DDS leave localhost or change the middleware.
-_REMOVED_VARIABLES = ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY")
+_REMOVED_VARIABLES = dds_environment.REMOVED_VARIABLES
 
 
 #: Differs between pytest sessions (shared by the xdist workers of one session), so that two
@@ -88,9 +90,7 @@ def child_env(
     ``domain_id`` defaults to the current ``ROS_DOMAIN_ID`` (the test's, inside a test).
     """
     env = dict(os.environ)
-    for name in _REMOVED_VARIABLES:
-        env.pop(name, None)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    dds_environment.localhost_only(env)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     if "ROS_DOMAIN_ID" not in env:

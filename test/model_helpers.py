@@ -10,17 +10,17 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 from rover_stability.scenarios.thesis_scenarios import ScenarioSeries, generate, get_scenario
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def params() -> RoverParams:
     return load_params()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def scenario(case: int, test: int, rate: float = 1.0) -> ScenarioSeries:
     return generate(get_scenario(case, test), params(), rate)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def run(case: int, test: int, convention: str, rate: float = 1.0) -> tuple[ScenarioSeries, ModelOutput]:
     s = scenario(case, test, rate)
     return s, RoverModel(params(), convention).evaluate(s.model_input())

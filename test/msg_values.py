@@ -216,3 +216,56 @@ def assert_equal_trees(expected: Tree, actual: Tree, what: str = "") -> None:
     """Assert two trees are equal; the message lists every differing field."""
     diffs = list(differences(expected, actual))
     assert not diffs, f"{what}: {len(diffs)} field(s) differ:\n  " + "\n  ".join(diffs)
+
+
+# --- rclpy messages from the field dicts of rover_stability.results.messages ---------------
+#: How fill_message sets a field, by (message class, field name): found from the value the
+#: field holds the first time, then reused (a message class's field types do not change).
+_NESTED, _NDARRAY, _ARRAY, _LIST, _SCALAR = range(5)
+_FIELD_KINDS: dict[tuple[type, str], tuple[int, Any]] = {}
+
+
+def _field_kind(msg: Any, name: str) -> tuple[int, Any]:
+    """(kind, detail) of msg's field `name`: detail is the ndarray dtype or the array typecode."""
+    import array
+
+    key = (type(msg), name)
+    kind = _FIELD_KINDS.get(key)
+    if kind is None:
+        current = getattr(msg, name)
+        if isinstance(current, np.ndarray):
+            kind = (_NDARRAY, current.dtype)
+        elif isinstance(current, array.array):
+            kind = (_ARRAY, current.typecode)
+        elif isinstance(current, list):
+            kind = (_LIST, None)
+        elif hasattr(type(current), "get_fields_and_field_types"):
+            kind = (_NESTED, None)
+        else:
+            kind = (_SCALAR, None)
+        _FIELD_KINDS[key] = kind
+    return kind
+
+
+def fill_message(msg: Any, fields: dict[str, Any]) -> Any:
+    """Set the fields of an existing (e.g. rclpy) message from field values, recursively;
+    returns msg. Sequences become the type the message already holds (array.array, numpy).
+    A value that is not a dict for a nested message field (e.g. an rclpy std_msgs/Header) is
+    set as it is. The field dicts of this module name every field of their message, so a message
+    can be refilled for every cycle (rclpy serializes it on publish)."""
+    import array
+
+    for name, value in fields.items():
+        kind, detail = _field_kind(msg, name)
+        if isinstance(value, dict):
+            fill_message(getattr(msg, name), value)
+        elif kind == _NDARRAY:
+            setattr(msg, name, np.asarray(value, dtype=detail))
+        elif kind == _ARRAY:
+            setattr(msg, name, array.array(detail, [float(v) for v in value]
+                                           if detail in "fd" else [int(v) for v in value]))
+        elif kind == _LIST:
+            setattr(msg, name, [v.item() if isinstance(v, np.generic) else v for v in value])
+        else:
+            setattr(msg, name, value.item() if isinstance(value, np.generic) else value)
+    return msg

@@ -6,16 +6,17 @@ from __future__ import annotations
 import csv
 import functools
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Optional
 
 import numpy as np
-
 from model_helpers import params, run
+
 from rover_stability.model.frames import EDGES
+from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 from rover_stability.model.rover_model import ModelOutput, RoverModel
 from rover_stability.results.table import ResultTable, table_from_model
-from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 
 #: docs/CONTRACT.md's results columns, typed out again on purpose (the test's own copy).
 CONTRACT_COLUMNS = [
@@ -27,7 +28,7 @@ STAMP0_NS = 1_700_000_000_250_000_000  # absolute stamp of t = 0 in the bags wri
 CRITERIA_TYPE = "rover_stability_msgs/msg/StabilityCriteria"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def example1(convention: str, rate: float = 1.0) -> tuple[np.ndarray, ModelOutput, np.ndarray]:
     """(t, ModelOutput, levels) of scenario case 4 test 3 (thesis Example 1, 5 m/s^2)."""
     series, out = run(4, 3, convention, rate)

@@ -7,14 +7,23 @@ BagError naming the file and the topic.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from bag_helpers import (assert_bags_close, copy_bag, corrupt, mcap_file, mcap_trees, metadata, rosbags_trees,
-                         run_cli, truncate, write_bag_without)
+from bag_helpers import (
+    assert_bags_close,
+    copy_bag,
+    corrupt,
+    mcap_file,
+    mcap_trees,
+    metadata,
+    rosbags_trees,
+    run_cli,
+    truncate,
+    write_bag_without,
+)
 from conftest import REPO_ROOT
 
 from rover_stability.bag import bag_io as bagio
@@ -206,13 +215,12 @@ def test_read_inputs_gives_pipeline_messages_in_stamp_order() -> None:
     assert inputs.counts == {"imu": 4001, "terrain": 4001, "joint_states": 4001}
     msgs = inputs.pipeline_messages()
     assert [m[0] for m in msgs[:6]] == ["imu", "terrain", "joint_states"] * 2
-    assert msgs[0][1] == 1_700_000_000.0 and msgs[3][1] == 1_700_000_000.05
+    assert msgs[0][1] == EPOCH_NS and msgs[3][1] == EPOCH_NS + 50_000_000   # header stamps, int ns
     assert set(msgs[2][2]) == {"names", "position", "velocity"}
     assert set(msgs[0][2]) == {"orientation_xyzw", "orientation_covariance0", "angular_velocity_body",
                                "linear_acceleration_body"}
     assert inputs.joint_stamps_ns()[:2] == [EPOCH_NS, EPOCH_NS + 50_000_000]
     assert len(inputs.steps()) == 4001 and all(len(s) == 3 for s in inputs.steps())
-    assert bagio.stamp_seconds(1_700_000_000, 50_000_000) == 1_700_000_000 + 50_000_000 * 1e-9
 
 
 @pytest.fixture
@@ -273,4 +281,3 @@ def test_staged_output_never_leaves_a_half_written_directory(tmp_path: Path) -> 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and (final / "whole").is_file()
     with pytest.raises(bagio.BagError, match="exists"):
         bagio.StagedOutput(final)
-    assert math.isfinite(bagio.stamp_seconds(0, 1))

@@ -12,13 +12,23 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-
 from model_helpers import params, run, static_input
+
+from rover_stability.criteria.peer_criteria import (
+    EDGE_WHEELS,
+    CriteriaOutput,
+    TimeToTip,
+    TimeToTipConfig,
+    criteria,
+    edge_wheels,
+    energy_margin_threshold,
+    force_angle_threshold,
+    support_from_hint,
+    warn_early,
+)
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import HINT_CONTACT, HINT_NO_CONTACT
-from rover_stability.criteria.peer_criteria import (EDGE_WHEELS, EDGES, CriteriaOutput, TimeToTip, TimeToTipConfig,
-                                      criteria, edge_wheels, energy_margin_threshold,
-                                      force_angle_threshold, support_from_hint, warn_early)
+from rover_stability.model.frames import EDGES
 from rover_stability.model.rover_model import RoverModel
 
 FRONT, REAR, LEFT, RIGHT = 0, 1, 2, 3
@@ -141,7 +151,7 @@ def test_box_rolled_on_an_incline_closed_forms(alpha: float) -> None:
 
 def test_box_criteria_reach_zero_exactly_at_the_tipping_angle() -> None:
     # tipping angle by hand: atan(half track / height) for roll, atan(half length / height) for pitch
-    for R, tip, edge in ((rot_x(ROLL_TIP), ROLL_TIP, RIGHT), (rot_y(PITCH_TIP), PITCH_TIP, FRONT)):
+    for R, _tip, edge in ((rot_x(ROLL_TIP), ROLL_TIP, RIGHT), (rot_y(PITCH_TIP), PITCH_TIP, FRONT)):
         c = criteria(box(R))
         for name in ("static_margin", "energy_margin", "dynamic_margin", "force_angle"):
             assert abs(getattr(c, name)[0, edge]) < 1e-12 * (100 if name == "force_angle" else 1), name
@@ -270,23 +280,25 @@ def test_static_rover_with_shoulders_asymmetric_fore_aft() -> None:
     side = p[LR] - p[LF]
     cos_psi = math.hypot(side[0], side[1]) / np.linalg.norm(side)
     assert cos_psi < 0.999
-    np.testing.assert_allclose(c.dynamic_margin[0, [LEFT, RIGHT]], c.static_margin[0, [LEFT, RIGHT]] * cos_psi, atol=1e-12)
+    np.testing.assert_allclose(c.dynamic_margin[0, [LEFT, RIGHT]], c.static_margin[0, [LEFT, RIGHT]] * cos_psi, atol=1e-12)  # noqa: E501
     np.testing.assert_allclose(c.dynamic_margin[0, [FRONT, REAR]], out.margin_per_weight[0, [FRONT, REAR]], atol=1e-12)
     np.testing.assert_allclose(c.static_margin[0], out.margin_per_weight[0], atol=1e-12)
 
 
 def test_real_rover_rolled_by_the_imu_tips_at_the_hand_computed_angle() -> None:
     level = _model().evaluate(static_input())
-    half_track = -level.contact_points[0, RF, 1]                     # 0.2 m
+    half_track = -level.contact_points[0, RF, 1]  # 0.2 m
     height = level.centre_of_mass[0, 2] - level.contact_points[0, RF, 2]
     tip = math.atan(half_track / height)
     angles = np.array([0.0, tip / 2, tip - 1e-4, tip, tip + 1e-4])
     inp = static_input(n=len(angles))
-    inp.attitude[:, 0] = angles                                      # roll: right side down
+    inp.attitude[:, 0] = angles  # roll: right side down
     out = _model().evaluate(inp)
     c = criteria(out)
     # the right edge: y' = b cos - h sin, as for the box
-    np.testing.assert_allclose(c.static_margin[:, RIGHT], half_track * np.cos(angles) - height * np.sin(angles), atol=1e-12)
+    np.testing.assert_allclose(
+        c.static_margin[:, RIGHT], half_track * np.cos(angles) - height * np.sin(angles), atol=1e-12
+    )
     for name in ("static_margin", "energy_margin", "dynamic_margin", "force_angle"):
         v = getattr(c, name)[:, RIGHT]
         assert abs(v[3]) < 1e-10, name
@@ -310,7 +322,7 @@ def test_case4_test3_forward_acceleration_tips_backwards_inside_the_polygon() ->
     assert np.all(c.static_margin_min > 0.1)
     assert c.dynamic_margin[i, REAR] <= 1e-9 and c.force_angle[i, REAR] <= 1e-7
     assert np.argmin(c.dynamic_margin[i]) == REAR
-    assert np.all(c.dynamic_margin_min[:i] > 0)      # before it, stable
+    assert np.all(c.dynamic_margin_min[:i] > 0)  # before it, stable
     np.testing.assert_allclose(c.dynamic_margin[:i], out.margin_per_weight[:i], atol=1e-9)
 
 
@@ -346,20 +358,30 @@ def test_two_wheel_support_is_never_stable_and_fewer_is_nan() -> None:
 
 
 def test_criteria_with_the_scenario_hint_shape_and_minima() -> None:
-    s, out = run(5, 1, "physical", 1.0)                 # physical LR off the ground all along
+    s, out = run(5, 1, "physical", 1.0)  # physical LR off the ground all along
     c = criteria(out, support_from_hint(s.contact_hint))
     assert isinstance(c, CriteriaOutput) and len(c) == len(s.t)
     for name in ("force_angle", "static_margin", "energy_margin", "dynamic_margin"):
         v = getattr(c, name)
         assert v.shape == (len(s.t), 4) and np.all(np.isfinite(v))
         np.testing.assert_array_equal(getattr(c, name + "_min"), v.min(axis=1))
-    np.testing.assert_array_equal(c.static_margin[:, REAR], c.static_margin[:, LEFT])   # the diagonal
+    np.testing.assert_array_equal(c.static_margin[:, REAR], c.static_margin[:, LEFT])  # the diagonal
     assert np.all(c.edge_wheels[:, REAR] == [RR, LF])
 
 
-_CRITERIA_FIELDS = ("force_angle", "force_angle_angle", "static_margin", "energy_margin", "dynamic_margin",
-                    "force_angle_min", "static_margin_min", "energy_margin_min", "dynamic_margin_min",
-                    "edge_wheels", "support")
+_CRITERIA_FIELDS = (
+    "force_angle",
+    "force_angle_angle",
+    "static_margin",
+    "energy_margin",
+    "dynamic_margin",
+    "force_angle_min",
+    "static_margin_min",
+    "energy_margin_min",
+    "dynamic_margin_min",
+    "edge_wheels",
+    "support",
+)
 
 
 @pytest.mark.parametrize("case,test", [(1, 1), (4, 3), (5, 1), (9, 1)])
@@ -373,10 +395,18 @@ def test_one_sample_path_gives_the_batch_bits(case: int, test: int) -> None:
     support[::3] = rng.random((len(support[::3]), 4)) < 0.7
     batch = criteria(out, support)
     for i in range(n):
-        one = criteria(Loads(out.contact_points[i:i + 1], out.centre_of_mass[i:i + 1], out.applied_force[i:i + 1],
-                             out.applied_moment[i:i + 1], out.weight), support[i:i + 1])
+        one = criteria(
+            Loads(
+                out.contact_points[i : i + 1],
+                out.centre_of_mass[i : i + 1],
+                out.applied_force[i : i + 1],
+                out.applied_moment[i : i + 1],
+                out.weight,
+            ),
+            support[i : i + 1],
+        )
         for name in _CRITERIA_FIELDS:
-            a, b = getattr(batch, name)[i:i + 1], getattr(one, name)
+            a, b = getattr(batch, name)[i : i + 1], getattr(one, name)
             assert a.shape == b.shape and a.dtype == b.dtype, name
             np.testing.assert_array_equal(a, b, err_msg=f"{name} at sample {i}")
             np.testing.assert_array_equal(np.signbit(a), np.signbit(b), err_msg=f"{name} at sample {i}")
@@ -407,11 +437,12 @@ def test_thresholds_for_comparable_warnings() -> None:
 
 # ----------------------------------------------------------------------------- time to tip
 
+
 def test_time_to_tip_linear_ramp_exact() -> None:
     t = np.arange(0.0, 12.0, 0.1)
-    m = 1.0 - 0.1 * t                                   # crosses at t = 10 s
+    m = 1.0 - 0.1 * t  # crosses at t = 10 s
     ttt = TimeToTip(TimeToTipConfig(window=2.0, min_samples=5)).run(t, m)
-    assert np.all(np.isinf(ttt[:4]))                    # fewer than 5 samples
+    assert np.all(np.isinf(ttt[:4]))  # fewer than 5 samples
     ahead = (t >= 0.4) & (t < 10.0 - 1e-9)
     np.testing.assert_allclose(ttt[ahead], 10.0 - t[ahead], atol=1e-9)
     assert np.all(ttt[t >= 10.0 - 1e-9] == 0.0)
@@ -419,7 +450,7 @@ def test_time_to_tip_linear_ramp_exact() -> None:
 
 def test_time_to_tip_quadratic_exact_with_order_2() -> None:
     t = np.arange(0.0, 10.0, 0.05)
-    m = 0.5 + 0.02 * t - 0.01 * t ** 2                  # root at t = 1 + sqrt(51) = 8.1414 s
+    m = 0.5 + 0.02 * t - 0.01 * t**2  # root at t = 1 + sqrt(51) = 8.1414 s
     root = 1.0 + math.sqrt(51.0)
     ttt = TimeToTip(TimeToTipConfig(window=1.0, min_samples=5, order=2, horizon=100.0)).run(t, m)
     ahead = (t >= 1.0) & (t < root)
@@ -434,9 +465,9 @@ def test_time_to_tip_quadratic_exact_with_order_2() -> None:
 def test_time_to_tip_rising_flat_and_already_reached() -> None:
     t = np.arange(0.0, 5.0, 0.1)
     tt = TimeToTip()
-    assert np.all(np.isinf(tt.run(t, 0.1 + 0.01 * t)))           # rising
-    assert np.all(np.isinf(tt.run(t, np.full_like(t, 0.1))))     # flat
-    assert np.all(tt.run(t, -0.01 - 0.01 * t) == 0.0)            # already <= 0
+    assert np.all(np.isinf(tt.run(t, 0.1 + 0.01 * t)))  # rising
+    assert np.all(np.isinf(tt.run(t, np.full_like(t, 0.1))))  # flat
+    assert np.all(tt.run(t, -0.01 - 0.01 * t) == 0.0)  # already <= 0
     assert np.all(tt.run(t, np.zeros_like(t)) == 0.0)
 
 
@@ -444,13 +475,13 @@ def test_time_to_tip_horizon_and_nan_and_restart() -> None:
     cfg = TimeToTipConfig(window=1.0, min_samples=3, horizon=5.0)
     tt = TimeToTip(cfg)
     t = np.arange(0.0, 3.0, 0.1)
-    assert np.all(np.isinf(tt.run(t, 1.0 - 0.01 * t)[5:]))       # crossing at 100 s > horizon
-    v = tt.run(t, 1.0 - 0.25 * t)                                # crossing at 4 s: within
+    assert np.all(np.isinf(tt.run(t, 1.0 - 0.01 * t)[5:]))  # crossing at 100 s > horizon
+    v = tt.run(t, 1.0 - 0.25 * t)  # crossing at 4 s: within
     np.testing.assert_allclose(v[5:], 4.0 - t[5:], atol=1e-9)
     tt.reset()
     for ti in (0.0, 0.1, 0.2, 0.3):
         tt.update(ti, 1.0 - 0.25 * ti)
-    assert math.isnan(tt.update(0.4, math.nan))                  # UNKNOWN cycle: NaN, not stored
+    assert math.isnan(tt.update(0.4, math.nan))  # UNKNOWN cycle: NaN, not stored
     assert tt.update(0.5, 1.0 - 0.25 * 0.5) == pytest.approx(3.5)
     # time going backwards (replay restarted): a fresh history
     assert math.isinf(tt.update(0.0, 1.0))
@@ -471,9 +502,21 @@ def test_time_to_tip_window_drops_old_samples() -> None:
     assert np.all(np.isinf(v[t >= 6.05]))
 
 
-@pytest.mark.parametrize("kw", [dict(window=0.0), dict(window=-1.0), dict(horizon=math.inf), dict(order=3),
-                                dict(order=0), dict(min_samples=1), dict(min_samples=2, order=2),
-                                dict(min_samples=2.5), dict(warn_time=0.0), dict(window=True)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(window=0.0),
+        dict(window=-1.0),
+        dict(horizon=math.inf),
+        dict(order=3),
+        dict(order=0),
+        dict(min_samples=1),
+        dict(min_samples=2, order=2),
+        dict(min_samples=2.5),
+        dict(warn_time=0.0),
+        dict(window=True),
+    ],
+)
 def test_time_to_tip_parameters_validated(kw: dict) -> None:
     with pytest.raises(ValueError):
         TimeToTip(TimeToTipConfig(**kw))

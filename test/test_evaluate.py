@@ -20,14 +20,14 @@ import yaml
 from bag_helpers import copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
 from conftest import REPO_ROOT
 
+from rover_stability.bag.thesis_bags import generate_bags, slice_series
 from rover_stability.criteria.peer_criteria import TimeToTip, TimeToTipConfig, criteria, support_from_hint
 from rover_stability.model.frames import EDGES, JOINTS
+from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 from rover_stability.model.rover_model import ModelInput, RoverModel
 from rover_stability.model.rover_parameters import load_params
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
-from rover_stability.bag.thesis_bags import generate_bags, slice_series
 
 EPOCH_NS = 1_700_000_000 * 10**9
 RATE = 20.0
@@ -55,7 +55,7 @@ def short_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def node_params(**overrides: Any) -> Any:
     """The node's settings from config/stability_monitor.yaml (its validation, not evaluate's)."""
-    from rover_stability.ros.parameters import SPECS, settings_from_values
+    from rover_stability.pipeline.monitor_settings import SPECS, settings_from_values
 
     doc = yaml.safe_load((REPO_ROOT / "config" / "stability_monitor.yaml").read_text())
     values = {s.name: s.default for s in SPECS}
@@ -64,14 +64,13 @@ def node_params(**overrides: Any) -> Any:
     return settings_from_values(values)
 
 
-def series_messages(series: Any) -> tuple[list[tuple[str, float, dict[str, Any]]], list[int]]:
+def series_messages(series: Any) -> tuple[list[tuple[str, int, dict[str, Any]]], list[int]]:
     """Pipeline messages straight from the scenario series (no bag), and the joint stamps (ns)."""
-    msgs: list[tuple[str, float, dict[str, Any]]] = []
+    msgs: list[tuple[str, int, dict[str, Any]]] = []
     stamps = []
     for k, t in enumerate(series.t):
         ns = EPOCH_NS + int(round(t * 1e9))
-        sec, nanosec = divmod(ns, 10**9)
-        s = sec + nanosec * 1e-9
+        s = ns
         msgs.append(("imu", s, {"orientation_xyzw": series.imu_orientation[k].tolist(),
                                 "orientation_covariance0": 1e-6,
                                 "angular_velocity_body": series.imu_angular_velocity[k].tolist(),
@@ -233,9 +232,9 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
     from builtin_interfaces.msg import Time
     from std_msgs.msg import Header
 
-    from rover_stability.results import messages as outputs
     from rover_stability.bag.bag_io import read_inputs
     from rover_stability.bag.typestore import typestore
+    from rover_stability.results import messages as outputs
     from rover_stability.ros import conversions
 
     store = typestore()
@@ -277,7 +276,7 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
         for key, node_msg in node_msgs.items():
             typename = outputs.OUTPUT_TOPICS[key][1]
             expected = msg_values.to_tree(store, typename, node_msg)
-            rclpy_msg = outputs.fill_message(msg_values.rclpy_class(typename)(), ours[key])
+            rclpy_msg = msg_values.fill_message(msg_values.rclpy_class(typename)(), ours[key])
             rosbags_msg = outputs.to_rosbags(store, typename, ours[key])
             msg_values.assert_equal_trees(expected, msg_values.to_tree(store, typename, rclpy_msg), f"rclpy {key}")
             msg_values.assert_equal_trees(expected, msg_values.to_tree(store, typename, rosbags_msg), f"rosbags {key}")

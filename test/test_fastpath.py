@@ -11,16 +11,15 @@ from __future__ import annotations
 import functools
 from dataclasses import fields, replace
 
+import numba  # noqa: F401,E402 - pinned (requirements/lock.txt): a broken install must fail here, not skip
 import numpy as np
 import pytest
-
 from model_helpers import params, scenario, static_input
+
 from rover_stability.model import kernel as fastpath
 from rover_stability.model.contact import CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC
 from rover_stability.model.rover_model import FASTPATH_ENV, InputError, ModelInput, ModelOutput, RoverModel
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
-
-import numba  # noqa: F401,E402 - pinned (requirements/lock.txt): a broken install must fail here, not skip
 
 CONVENTIONS = ("physical", "thesis")
 #: Fields in metres or radians (compared with an absolute 1e-12); the others are forces and
@@ -30,7 +29,7 @@ _GEOMETRY = {"attitude", "contact_points", "surface_normals", "centre_of_mass", 
 _EXACT = {"in_contact", "contact_case", "min_edge"}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def model(convention: str, backend: str) -> RoverModel:
     m = RoverModel(params(), convention, backend=backend)
     assert m.backend == backend
@@ -85,12 +84,20 @@ def random_states(seed: int, n: int) -> list[ModelInput]:
         hint = rng.choice(np.array([0, 1, 2], np.uint8), size=(1, 4), p=[0.5, 0.3, 0.2])
         big = rng.random() < 0.3
         s = ModelInput(
-            joint_position=q, joint_velocity=rng.normal(0, 1.0, (1, 12)), joint_acceleration=rng.normal(0, 2.0, (1, 12)),
-            ground_height=rng.normal(0, 0.05, (1, 4)), slope_longitudinal=rng.normal(0, 0.15, (1, 4)),
-            slope_lateral=rng.normal(0, 0.15, (1, 4)), contact_hint=hint,
-            attitude=np.array([[rng.normal(0, 0.2), rng.normal(0, 0.2), rng.uniform(-3, 3) if rng.random() < 0.5 else 0.0]]),
-            angular_velocity=rng.normal(0, 1.0, (1, 3)), angular_acceleration=rng.normal(0, 3.0, (1, 3)),
-            linear_acceleration=rng.normal(0, 15.0 if big else 2.0, (1, 3)))
+            joint_position=q,
+            joint_velocity=rng.normal(0, 1.0, (1, 12)),
+            joint_acceleration=rng.normal(0, 2.0, (1, 12)),
+            ground_height=rng.normal(0, 0.05, (1, 4)),
+            slope_longitudinal=rng.normal(0, 0.15, (1, 4)),
+            slope_lateral=rng.normal(0, 0.15, (1, 4)),
+            contact_hint=hint,
+            attitude=np.array(
+                [[rng.normal(0, 0.2), rng.normal(0, 0.2), rng.uniform(-3, 3) if rng.random() < 0.5 else 0.0]]
+            ),
+            angular_velocity=rng.normal(0, 1.0, (1, 3)),
+            angular_acceleration=rng.normal(0, 3.0, (1, 3)),
+            linear_acceleration=rng.normal(0, 15.0 if big else 2.0, (1, 3)),
+        )
         if rng.random() < 0.2:
             s = replace(s, attitude=None)
         if rng.random() < 0.2:
@@ -103,7 +110,7 @@ def random_states(seed: int, n: int) -> list[ModelInput]:
     return keep
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def random_batches() -> list[ModelInput]:
     """Random states grouped by which optional fields they have (kinematic attitude or not, ...)."""
     groups: dict[tuple[bool, ...], list[ModelInput]] = {}
@@ -140,8 +147,11 @@ def test_results_do_not_depend_on_the_block() -> None:
     inp = scenario(3, 2, 100.0).model_input()
     m = model("physical", "numba")
     whole = m.evaluate(inp)
-    part = m.evaluate(ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[1000:1300])
-                                    for f in fields(inp)}))
+    part = m.evaluate(
+        ModelInput(
+            **{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[1000:1300]) for f in fields(inp)}
+        )
+    )
     for f in fields(ModelOutput):
         if f.name != "weight":
             np.testing.assert_array_equal(getattr(part, f.name), getattr(whole, f.name)[1000:1300])
@@ -170,8 +180,12 @@ def assert_parallel_identical(m: RoverModel, inp: ModelInput, what: str) -> None
     args = _kernel_args(m, inp)
     serial = fastpath.evaluate_rows(*args)
     assert not serial[3].any(), what
-    for got in (fastpath.evaluate_rows_parallel(*args), fastpath._rows_parallel(*args, 1),
-                fastpath._rows_parallel(*args, 3), fastpath._rows_parallel(*args, len(inp) + 5)):
+    for got in (
+        fastpath.evaluate_rows_parallel(*args),
+        fastpath._rows_parallel(*args, 1),
+        fastpath._rows_parallel(*args, 3),
+        fastpath._rows_parallel(*args, len(inp) + 5),
+    ):
         for a, b in zip(got, serial):
             assert a.dtype == b.dtype and a.shape == b.shape, what
             np.testing.assert_array_equal(a, b, err_msg=what)
@@ -187,7 +201,7 @@ def assert_parallel_identical(m: RoverModel, inp: ModelInput, what: str) -> None
 @pytest.mark.parametrize("spec", list_scenarios(), ids=lambda s: f"case{s.case}_test{s.test}")
 def test_parallel_kernel_is_bit_identical_on_scenarios(convention: str, spec) -> None:
     inp = scenario(spec.case, spec.test, 20.0).model_input()
-    assert len(inp) >= fastpath.PARALLEL_MIN_SAMPLES      # evaluate runs the parallel kernel here
+    assert len(inp) >= fastpath.PARALLEL_MIN_SAMPLES  # evaluate runs the parallel kernel here
     m = model(convention, "numba")
     assert_parallel_identical(m, inp, f"{spec.case}.{spec.test}")
     kin = replace(inp, attitude=None, angular_velocity=None, angular_acceleration=None)
@@ -261,8 +275,9 @@ def test_non_finite_inputs_raise_the_same_error(convention: str, name: str) -> N
     ref = _errors(lambda: model(convention, "numpy").evaluate(bad))
     assert ref[0] is InputError and name in ref[1]
     assert _errors(lambda: model(convention, "numba").evaluate(bad)) == ref
-    assert _errors(lambda: model(convention, "numba").step(bad.sample(5))) == \
-        _errors(lambda: model(convention, "numpy").step(bad.sample(5)))
+    assert _errors(lambda: model(convention, "numba").step(bad.sample(5))) == _errors(
+        lambda: model(convention, "numpy").step(bad.sample(5))
+    )
 
 
 @pytest.mark.parametrize("convention", CONVENTIONS)
@@ -278,14 +293,16 @@ def test_degenerate_geometry_raises_the_same_error(convention: str, shoulders) -
     q = good.joint_position.copy()
     q[2500] = bad.joint_position[0]
     long = replace(good, joint_position=q)
-    assert _errors(lambda: model(convention, "numba").evaluate(long)) == \
-        _errors(lambda: model(convention, "numpy").evaluate(long))
+    assert _errors(lambda: model(convention, "numba").evaluate(long)) == _errors(
+        lambda: model(convention, "numpy").evaluate(long)
+    )
 
 
 def test_hint_out_of_range_in_step() -> None:
     bad = replace(static_input(), contact_hint=np.full((1, 4), 3, np.uint8))
-    assert _errors(lambda: model("physical", "numba").step(bad)) == \
-        _errors(lambda: model("physical", "numpy").step(bad))
+    assert _errors(lambda: model("physical", "numba").step(bad)) == _errors(
+        lambda: model("physical", "numpy").step(bad)
+    )
 
 
 def test_backend_selection() -> None:

@@ -169,8 +169,7 @@ def test_publish_and_receive_across_processes(
 def test_bag_roundtrip_rosbags_and_mcap(store: Any, tmp_path: Path) -> None:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
-    from rosbags.interfaces import QosTime
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
     from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
     infinite = QosTime(0, 0)  # rosbag2's "default"/unset duration

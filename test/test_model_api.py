@@ -1,26 +1,37 @@
 """The model's API: step vs evaluate, fast path vs reference recursion, bad input, parameters."""
 from __future__ import annotations
 
-import copy
 from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-
 from model_helpers import params, scenario, static_input
+
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import (QuaternionError, attitude_discrepancy, attitude_to_quaternion_rep,
-                                      imu_attitude, kinematic_attitude, quaternion_to_rotation_rep)
+from rover_stability.model.attitude import (
+    QuaternionError,
+    attitude_discrepancy,
+    attitude_to_quaternion_rep,
+    imu_attitude,
+    kinematic_attitude,
+    quaternion_to_rotation_rep,
+)
 from rover_stability.model.contact import ContactError
-from rover_stability.model.dynamics import contact_forces, forward_recursion, joint_torques, link_loads, universal_wrench
-from rover_stability.model.reference.recursion import reference_step
+from rover_stability.model.dynamics import (
+    contact_forces,
+    forward_recursion,
+    joint_torques,
+    link_loads,
+    universal_wrench,
+)
 from rover_stability.model.kinematics import leg_frames, surface_normals
+from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
+from rover_stability.model.reference.recursion import reference_step
 from rover_stability.model.rover_model import InputError, ModelInput, RoverModel
 from rover_stability.model.rover_parameters import ParameterError, default_config_path, load_params, params_from_dict
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
-from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 
 
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
@@ -171,7 +182,7 @@ def test_imu_quaternion_round_trip_and_refusals() -> None:
     # REP 103: a quaternion for pitch = -0.3 about y (nose up) gives thesis theta = -0.3
     q = np.array([0.0, np.sin(-0.15), 0.0, np.cos(-0.15)])
     np.testing.assert_allclose(fr.attitude_to_rep(imu_attitude(q[None]))[0], [0.0, -0.3, 0.0], atol=1e-12)
-    for bad, match in ((np.zeros(4), "zero"), (np.array([0, 0, 0, 1.1]), "not unit"), (np.array([np.nan, 0, 0, 1]), "finite")):
+    for bad, match in ((np.zeros(4), "zero"), (np.array([0, 0, 0, 1.1]), "not unit"), (np.array([np.nan, 0, 0, 1]), "finite")):  # noqa: E501
         with pytest.raises(QuaternionError, match=match):
             quaternion_to_rotation_rep(bad)
     assert attitude_discrepancy(att, att).max() < 1e-7
@@ -195,10 +206,18 @@ def test_kinematic_attitude_matches_an_independent_plane_fit() -> None:
 
 def test_level_monitor_hysteresis_and_minimum_duration() -> None:
     mon = LevelMonitor(LevelConfig(warn=0.05, alarm=0.02, hysteresis=0.01, min_duration=1.0))
-    seq = [(0.0, 0.10, False, OK), (0.1, 0.04, False, WARN), (0.2, 0.055, False, WARN),   # within hysteresis
-           (0.3, 0.07, False, WARN), (1.2, 0.07, False, WARN), (1.31, 0.07, False, OK),     # held 1 s then OK
-           (1.4, 0.01, False, ALARM), (1.5, 0.5, False, ALARM), (2.6, 0.5, False, OK),
-           (2.7, 0.5, True, ALARM)]
+    seq = [
+        (0.0, 0.10, False, OK),
+        (0.1, 0.04, False, WARN),
+        (0.2, 0.055, False, WARN),  # within hysteresis
+        (0.3, 0.07, False, WARN),
+        (1.2, 0.07, False, WARN),
+        (1.31, 0.07, False, OK),  # held 1 s then OK
+        (1.4, 0.01, False, ALARM),
+        (1.5, 0.5, False, ALARM),
+        (2.6, 0.5, False, OK),
+        (2.7, 0.5, True, ALARM),
+    ]
     for t, m, reached, want in seq:
         assert mon.update(t, m, reached) == want, (t, m)
     mon.reset()
@@ -210,21 +229,31 @@ def test_level_monitor_hysteresis_and_minimum_duration() -> None:
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
 def test_outputs_do_not_depend_on_the_heading(convention: str) -> None:
     # the same tilted, accelerating rover turned about the world vertical: identical loads
-    from rover_stability.model.kinematics import attitude_rotation, rot_x
     from rover_stability.model.attitude import rotation_to_attitude
+    from rover_stability.model.kinematics import attitude_rotation, rot_x
+
     base = static_input()
     rng = np.random.default_rng(11)
-    att0 = np.array([[0.0, 0.12, -0.08]])                     # thesis [psi, phi, theta]
+    att0 = np.array([[0.0, 0.12, -0.08]])  # thesis [psi, phi, theta]
     w = rng.normal(size=(1, 3)) * 0.3
     wd = rng.normal(size=(1, 3)) * 0.3
     a = rng.normal(size=(1, 3)) * 0.5
     ref = None
     for h in (0.0, 0.7, 2.5, -3.0, 6.0):
-        Rh = rot_x(np.array([h]))                              # about x_U, the world vertical
+        Rh = rot_x(np.array([h]))  # about x_U, the world vertical
         att = rotation_to_attitude(Rh @ attitude_rotation(att0))
-        rot = lambda v: fr.vec_to_rep(np.einsum("nab,nb->na", Rh, fr.vec_from_rep(v)))
-        inp = _bad(_bad(_bad(_bad(base, "attitude", fr.attitude_to_rep(att)), "angular_velocity", rot(w)),
-                        "angular_acceleration", rot(wd)), "linear_acceleration", rot(a))
+        def rot(v: np.ndarray, Rh: np.ndarray = Rh) -> np.ndarray:
+            return fr.vec_to_rep(np.einsum("nab,nb->na", Rh, fr.vec_from_rep(v)))
+
+        inp = _bad(
+            _bad(
+                _bad(_bad(base, "attitude", fr.attitude_to_rep(att)), "angular_velocity", rot(w)),
+                "angular_acceleration",
+                rot(wd),
+            ),
+            "linear_acceleration",
+            rot(a),
+        )
         out = RoverModel(params(), convention).evaluate(inp)
         if ref is None:
             ref = out

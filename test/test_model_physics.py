@@ -3,13 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from model_helpers import params, run, static_input
 
-from model_helpers import params, run, scenario, static_input
-from rover_stability.model import frames as fr
-from rover_stability.model.contact import (CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC, CASE_THREE_LEGS)
+from rover_stability.model.contact import CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC, CASE_THREE_LEGS
 from rover_stability.model.kinematics import leg_frames, rover_centre_of_mass
 from rover_stability.model.rover_model import RoverModel
-from rover_stability.scenarios.thesis_scenarios import generate, get_scenario, list_scenarios
+from rover_stability.scenarios.thesis_scenarios import get_scenario, list_scenarios
 from rover_stability.scenarios.trajectories import jtraj
 
 RF, RR, LF, LR = 0, 1, 2, 3
@@ -30,12 +29,14 @@ def _com_acceleration_x(case: int, test: int, t: np.ndarray, h: float = 1e-3) ->
     for dt in (-h, 0.0, h):
         tt = np.clip(t + dt, 0.0, spec.duration)
         from rover_stability.scenarios.thesis_scenarios import configuration
-        q, _, _ = jtraj(configuration(spec.conf_start), configuration(spec.conf_end), np.concatenate([[spec.duration], tt]))
+        q, _, _ = jtraj(
+            configuration(spec.conf_start), configuration(spec.conf_end), np.concatenate([[spec.duration], tt])
+        )
         q = q[1:]
         # jtraj normalises by max(t): prepending the duration keeps the time base
         f = leg_frames(params(), q, np.zeros((len(tt), 4)), np.zeros((len(tt), 3)))
         out.append(rover_centre_of_mass(params(), f)[:, 0])
-    return (out[2] - 2 * out[1] + out[0]) / h ** 2
+    return (out[2] - 2 * out[1] + out[0]) / h**2
 
 
 @pytest.mark.parametrize("case,test", FLAT_SOLVED_CASES)
@@ -56,7 +57,7 @@ def test_vertical_balance_on_flat_ground(case: int, test: int) -> None:
     t = s.t[1:-1]
     a_x = _com_acceleration_x(case, test, t)
     m, g = params().total_mass, params().gravity
-    expected = m * (g + a_x)                     # sum_i m_i (g + a_ci,x) = M (g + a_com,x)
+    expected = m * (g + a_x)  # sum_i m_i (g + a_ci,x) = M (g + a_com,x)
     got = out.normal_force[1:-1].sum(axis=1)
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=0)
 
@@ -117,8 +118,8 @@ def test_left_and_right_agree_for_symmetric_configurations(case: int, test: int,
     _, out = run(case, test, convention)
     np.testing.assert_allclose(out.normal_force[:, RF], out.normal_force[:, LF], atol=1e-9)
     np.testing.assert_allclose(out.normal_force[:, RR], out.normal_force[:, LR], atol=1e-9)
-    np.testing.assert_allclose(out.margin[:, 2], out.margin[:, 3], atol=1e-9)   # left = right
-    np.testing.assert_allclose(out.universal_moment[:, 0], 0.0, atol=1e-8)     # no roll moment
+    np.testing.assert_allclose(out.margin[:, 2], out.margin[:, 3], atol=1e-9)  # left = right
+    np.testing.assert_allclose(out.universal_moment[:, 0], 0.0, atol=1e-8)  # no roll moment
 
 
 def test_static_margins_equal_the_lifting_wheels_moments() -> None:
@@ -126,7 +127,9 @@ def test_static_margins_equal_the_lifting_wheels_moments() -> None:
     # (2 x 10.89 N x 0.5657 m) and a side margin the other side's load times the track (0.4 m).
     out = RoverModel(params(), "physical").evaluate(static_input())
     L = 2 * 0.4 * np.cos(np.pi / 4)
-    np.testing.assert_allclose(out.margin[0], [2 * 10.89 * L, 2 * 10.89 * L, 2 * 10.89 * 0.4, 2 * 10.89 * 0.4], atol=1e-9)
+    np.testing.assert_allclose(
+        out.margin[0], [2 * 10.89 * L, 2 * 10.89 * L, 2 * 10.89 * 0.4, 2 * 10.89 * 0.4], atol=1e-9
+    )
     np.testing.assert_allclose(out.margin_per_weight[0], out.margin[0] / (12 * 3.63), atol=1e-12)
 
 

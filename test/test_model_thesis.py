@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from model_helpers import intervals, params, run, static_input
 
-from model_helpers import intervals, params, run, scenario, static_input
 from rover_stability.model.rover_model import RoverModel
-from rover_stability.scenarios.trajectories import delay_times
 from rover_stability.scenarios.thesis_scenarios import configuration
+from rover_stability.scenarios.trajectories import delay_times
 
 RF, RR, LF, LR = 0, 1, 2, 3
 

@@ -118,9 +118,16 @@ class Driver:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from rover_stability_msgs.msg import (CriticalMoments, NormalForces, StabilityCriteria, StabilityMargin,
-                                              TerrainContact, UniversalMoment)
         from sensor_msgs.msg import Imu, JointState
+
+        from rover_stability_msgs.msg import (
+            CriticalMoments,
+            NormalForces,
+            StabilityCriteria,
+            StabilityMargin,
+            TerrainContact,
+            UniversalMoment,
+        )
 
         self.monitor = monitor
         self.node = rclpy.create_node(unique_name("rsm_driver"), context=context)
@@ -265,11 +272,12 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     criteria.criteria of that output and the time to tip TimeToTip on its margin series, one margin
     per joint state, and the same results as StabilityPipeline.run_messages on the same messages."""
     from rover_stability.criteria.peer_criteria import TimeToTip, criteria, support_from_hint
+    from rover_stability.model.margins import OK, UNKNOWN, LevelConfig
     from rover_stability.model.rover_model import ModelInput, RoverModel
     from rover_stability.model.rover_parameters import load_params
-    from rover_stability.pipeline.stability_pipeline import PipelineConfig, StabilityPipeline, sort_messages
+    from rover_stability.pipeline.config import PipelineConfig
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
     from rover_stability.ros import conversions
-    from rover_stability.model.margins import OK, UNKNOWN, LevelConfig
 
     mon = monitors(params=implementation)
     d = driver_for(mon)
@@ -315,10 +323,19 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
 
     # the model on inputs built by hand (cycles 1..n-1)
     z = np.zeros((n - 1, 4))
-    inp = ModelInput(joint_position=np.tile(Q0, (n - 1, 1)), joint_velocity=vel[1:], joint_acceleration=acc[1:],
-                     ground_height=z, slope_longitudinal=z, slope_lateral=z, contact_hint=np.zeros((n - 1, 4), np.uint8),
-                     attitude=att[1:], angular_velocity=np.zeros((n - 1, 3)), angular_acceleration=np.zeros((n - 1, 3)),
-                     linear_acceleration=lin[1:])
+    inp = ModelInput(
+        joint_position=np.tile(Q0, (n - 1, 1)),
+        joint_velocity=vel[1:],
+        joint_acceleration=acc[1:],
+        ground_height=z,
+        slope_longitudinal=z,
+        slope_lateral=z,
+        contact_hint=np.zeros((n - 1, 4), np.uint8),
+        attitude=att[1:],
+        angular_velocity=np.zeros((n - 1, 3)),
+        angular_acceleration=np.zeros((n - 1, 3)),
+        linear_acceleration=lin[1:],
+    )
     params = load_params()
     model = RoverModel(params)
     out = model.evaluate(inp)
@@ -329,12 +346,17 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     cm = by_stamp(d.received["stability/critical_moments"])
     jt = by_stamp(d.received["stability/joint_torques"])
     cr = by_stamp(d.received["stability/criteria"])
-    for topic in ("stability/normal_forces", "stability/universal_moment", "stability/critical_moments",
-                  "stability/joint_torques", "stability/criteria"):
-        assert len(d.received[topic]) == n - 1, topic     # not for the UNKNOWN first cycle
+    for topic in (
+        "stability/normal_forces",
+        "stability/universal_moment",
+        "stability/critical_moments",
+        "stability/joint_torques",
+        "stability/criteria",
+    ):
+        assert len(d.received[topic]) == n - 1, topic  # not for the UNKNOWN first cycle
     peers = criteria(out, support_from_hint(inp.contact_hint))
     ttt = TimeToTip().run(seconds_, out.margin_min_per_weight)
-    assert np.isinf(ttt).any() and np.isfinite(ttt).any()   # +inf at first; the step predicts a crossing
+    assert np.isinf(ttt).any() and np.isfinite(ttt).any()  # +inf at first; the step predicts a crossing
     tol = dict(atol=1e-9, rtol=0)
     for i, m in enumerate(margins[1:]):
         t = seconds(m.header.stamp)
@@ -371,11 +393,19 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     for k in range(1, 10):
         np.testing.assert_allclose(nf[seconds(stamp_of(stamps[k]))].normal_force, [10.89] * 4, atol=1e-9)
     accel = nf[seconds(stamp_of(stamps[15]))].normal_force
-    assert accel[0] < 10.89 < accel[1]     # forward acceleration unloads the front wheels
+    assert accel[0] < 10.89 < accel[1]  # forward acceleration unloads the front wheels
 
     # the offline path on the same messages gives the same results
-    messages = sort_messages([{"joint_states": conversions.joint_state_message, "imu": conversions.imu_message,
-                               "terrain": conversions.terrain_message}[k](msg) for k, msg in d.sent])
+    messages = sort_messages(
+        [
+            {
+                "joint_states": conversions.joint_state_message,
+                "imu": conversions.imu_message,
+                "terrain": conversions.terrain_message,
+            }[k](msg)
+            for k, msg in d.sent
+        ]
+    )
     config = PipelineConfig(joint_accel_time_constant=0.0)
     offline = StabilityPipeline(params, config).run_messages(messages)
     assert len(offline) == n
@@ -384,8 +414,9 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
         if r.output is not None:
             np.testing.assert_allclose(m.margin, r.output.margin[0], atol=1e-12, rtol=0)
             assert m.time_to_tip == r.time_to_tip
-            np.testing.assert_allclose(cr[seconds(m.header.stamp)].dynamic_margin, r.criteria.dynamic_margin[0],
-                                       atol=1e-12, rtol=0)
+            np.testing.assert_allclose(
+                cr[seconds(m.header.stamp)].dynamic_margin, r.criteria.dynamic_margin[0], atol=1e-12, rtol=0
+            )
 
     # diagnostics: rates, ages, compute time, attitude discrepancy (IMU roll 0.1 vs flat kinematics)
     status = {s.name: {kv.key: kv.value for kv in s.values} for s in d.received["diagnostics"][-1].status}
@@ -394,13 +425,16 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
     assert float(stab["compute time mean (ms)"]) > 0
     assert "imu rate (Hz)" in status["stability_monitor: inputs"]
-    print("node compute time per cycle (ms): mean", stab["compute time mean (ms)"], "max", stab["compute time max (ms)"])
+    print(
+        "node compute time per cycle (ms): mean", stab["compute time mean (ms)"], "max", stab["compute time max (ms)"]
+    )
 
 
-def test_late_supervisor_gets_the_latched_margin(monitors: Callable[..., Monitor],
-                                                 driver_for: Callable[[Monitor], Driver],
-                                                 rclpy_context: Any) -> None:
+def test_late_supervisor_gets_the_latched_margin(
+    monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver], rclpy_context: Any
+) -> None:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
     from rover_stability_msgs.msg import StabilityMargin
 
     mon = monitors()
@@ -412,12 +446,18 @@ def test_late_supervisor_gets_the_latched_margin(monitors: Callable[..., Monitor
     d.spin_until(lambda: len(d.margins()) == 4, 10.0, "4 margins")
     latched: list[Any] = []
     volatile: list[Any] = []
-    d.node.create_subscription(StabilityMargin, mon.topic("stability/margin"), latched.append,
-                               QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                          durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    d.node.create_subscription(StabilityMargin, mon.topic("stability/margin"), volatile.append,
-                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                          durability=DurabilityPolicy.VOLATILE))
+    d.node.create_subscription(
+        StabilityMargin,
+        mon.topic("stability/margin"),
+        latched.append,
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+    )
+    d.node.create_subscription(
+        StabilityMargin,
+        mon.topic("stability/margin"),
+        volatile.append,
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
+    )
     d.spin_until(lambda: len(latched) == 1, 10.0, "the latched margin")
     assert latched[0].header.stamp == stamp_of(T0 + 3 * DT) and latched[0].level == 0
     d.spin_for(0.3)
@@ -427,8 +467,9 @@ def test_late_supervisor_gets_the_latched_margin(monitors: Callable[..., Monitor
     assert volatile[0].header.stamp == latched[1].header.stamp == stamp_of(T0 + 4 * DT)
 
 
-def test_bad_inputs_are_unknown_with_reason_then_recover(monitors: Callable[..., Monitor],
-                                                         driver_for: Callable[[Monitor], Driver]) -> None:
+def test_bad_inputs_are_unknown_with_reason_then_recover(
+    monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver]
+) -> None:
     from rover_stability.model.margins import OK, UNKNOWN
 
     mon = monitors()
@@ -452,8 +493,10 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(monitors: Callable[...,
     cycle()
     cycle("joint_states position of joint 'shoulder_rf' is not finite", joint=lambda s: joint_msg(s, position=nan_q))
     cycle()
-    cycle("joint_states lacks joint 'wheel_lr'",
-          joint=lambda s: joint_msg(s, position=Q0[:11], velocity=np.zeros(11), names=JOINTS[:11]))
+    cycle(
+        "joint_states lacks joint 'wheel_lr'",
+        joint=lambda s: joint_msg(s, position=Q0[:11], velocity=np.zeros(11), names=JOINTS[:11]),
+    )
     cycle()
     cycle("joint_states has no velocity", joint=lambda s: joint_msg(s, velocity=[]))
     cycle()
@@ -468,7 +511,7 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(monitors: Callable[...,
     cycle()
     cycle("joint_states stamp went backwards", stamp=t - 3 * DT, imu=False)
     cycle()
-    t += 0.3 - DT                                          # the IMU stops for 0.3 s: stale
+    t += 0.3 - DT  # the IMU stops for 0.3 s: stale
     cycle("imu older than 0.2 s", imu=False)
     cycle()
     cycle()
@@ -485,8 +528,12 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(monitors: Callable[...,
             assert all(math.isfinite(x) for x in m.margin)
     # no numeric output for an UNKNOWN cycle
     known = [m.header.stamp for m in margins if m.level != UNKNOWN]
-    for topic in ("stability/normal_forces", "stability/universal_moment", "stability/critical_moments",
-                  "stability/joint_torques"):
+    for topic in (
+        "stability/normal_forces",
+        "stability/universal_moment",
+        "stability/critical_moments",
+        "stability/joint_torques",
+    ):
         assert [x.header.stamp for x in d.received[topic]] == known, topic
     assert mon.process.poll() is None, "the node survived"
     log = mon.log()
@@ -512,32 +559,52 @@ def test_clean_shutdown_on_signal(monitors: Callable[..., Monitor], signum: int)
     print(f"shutdown on {signal.Signals(signum).name}: {elapsed * 1e3:.0f} ms")
 
 
-@pytest.mark.parametrize("params,name", [
-    ({"imu_timeout": -1.0}, "imu_timeout"),
-    ({"cycle_mode": "sometimes"}, "cycle_mode"),
-    ({"terrain_timeout": 2}, "terrain_timeout"),
-    ({"level_alarm": 0.1, "level_warn": 0.05}, "level_alarm"),
-    ({"joint_names": ["a", "b"]}, "joint_names"),
-    ({"rover_config": "/nonexistent/rover.yaml"}, "rover_config"),
-    ({"criterion": "zmp"}, "criterion"),
-    ({"time_to_tip_order": 3}, "time_to_tip_order"),
-    ({"model_backend": "cuda"}, "model_backend"),
-    ({"executor": "multi_threaded"}, "executor"),
-], ids=["negative", "choice", "int_for_double", "alarm_above_warn", "joint_names", "rover_config", "criterion",
-        "time_to_tip_order", "model_backend", "executor"])
-def test_bad_startup_parameter_exits_naming_it(tmp_path: Path, ros_env: dict[str, str], params: dict[str, Any],
-                                               name: str) -> None:
+@pytest.mark.parametrize(
+    "params,name",
+    [
+        ({"imu_timeout": -1.0}, "imu_timeout"),
+        ({"cycle_mode": "sometimes"}, "cycle_mode"),
+        ({"terrain_timeout": 2}, "terrain_timeout"),
+        ({"level_alarm": 0.1, "level_warn": 0.05}, "level_alarm"),
+        ({"joint_names": ["a", "b"]}, "joint_names"),
+        ({"rover_config": "/nonexistent/rover.yaml"}, "rover_config"),
+        ({"criterion": "zmp"}, "criterion"),
+        ({"time_to_tip_order": 3}, "time_to_tip_order"),
+        ({"model_backend": "cuda"}, "model_backend"),
+        ({"executor": "multi_threaded"}, "executor"),
+    ],
+    ids=[
+        "negative",
+        "choice",
+        "int_for_double",
+        "alarm_above_warn",
+        "joint_names",
+        "rover_config",
+        "criterion",
+        "time_to_tip_order",
+        "model_backend",
+        "executor",
+    ],
+)
+def test_bad_startup_parameter_exits_naming_it(
+    tmp_path: Path, ros_env: dict[str, str], params: dict[str, Any], name: str
+) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
-    result = subprocess.run([str(BIN), "--ros-args", "--params-file", str(path), "-r",
-                             f"__node:={unique_name('rsm_bad')}"],
-                            env=ros_env, capture_output=True, text=True, timeout=30)
+    result = subprocess.run(
+        [str(BIN), "--ros-args", "--params-file", str(path), "-r", f"__node:={unique_name('rsm_bad')}"],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert result.returncode == 2, result.stdout + result.stderr
     assert f"parameter '{name}'" in result.stderr, result.stderr
 
 
-def test_runtime_parameter_changes_are_validated(monitors: Callable[..., Monitor],
-                                                 driver_for: Callable[[Monitor], Driver]) -> None:
+def test_runtime_parameter_changes_are_validated(
+    monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver]
+) -> None:
     mon = monitors()
     d = driver_for(mon)
     mon.wait_for_log("active")
@@ -559,26 +626,41 @@ def test_runtime_parameter_changes_are_validated(monitors: Callable[..., Monitor
     assert d.margins()[-1].level == 0
 
 
-def test_criterion_parameter_switches_the_driving_criterion(monitors: Callable[..., Monitor],
-                                                            driver_for: Callable[[Monitor], Driver]) -> None:
+def test_criterion_parameter_switches_the_driving_criterion(
+    monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver]
+) -> None:
     """A lateral acceleration of 2.5 m/s^2 brings the thesis margin (and the dynamic margin, equal
     on level ground) to ~0.036 m, while the static margin (geometry only) stays 0.2 m. Driven by
     static_margin the level is OK; switched at run time to dynamic_margin it is WARN, with the
     criterion's name in the margin and the reason; a bad name is refused naming the parameter."""
     from rover_stability.criteria.peer_criteria import criteria
+    from rover_stability.model.margins import OK, UNKNOWN, WARN
     from rover_stability.model.rover_model import ModelInput, RoverModel
     from rover_stability.model.rover_parameters import load_params
-    from rover_stability.model.margins import OK, UNKNOWN, WARN
 
     a_lat = 2.5
     z4, z3 = np.zeros((1, 4)), np.zeros((1, 3))
-    out = RoverModel(load_params()).evaluate(ModelInput(
-        joint_position=Q0[None, :], joint_velocity=np.zeros((1, 12)), joint_acceleration=np.zeros((1, 12)),
-        ground_height=z4, slope_longitudinal=z4, slope_lateral=z4, contact_hint=np.zeros((1, 4), np.uint8),
-        attitude=z3, angular_velocity=z3, angular_acceleration=z3, linear_acceleration=np.array([[0.0, a_lat, 0.0]])))
+    out = RoverModel(load_params()).evaluate(
+        ModelInput(
+            joint_position=Q0[None, :],
+            joint_velocity=np.zeros((1, 12)),
+            joint_acceleration=np.zeros((1, 12)),
+            ground_height=z4,
+            slope_longitudinal=z4,
+            slope_lateral=z4,
+            contact_hint=np.zeros((1, 4), np.uint8),
+            attitude=z3,
+            angular_velocity=z3,
+            angular_acceleration=z3,
+            linear_acceleration=np.array([[0.0, a_lat, 0.0]]),
+        )
+    )
     peers = criteria(out)
-    thesis, dsm, ssm = float(out.margin_min_per_weight[0]), float(peers.dynamic_margin_min[0]), \
-        float(peers.static_margin_min[0])
+    thesis, dsm, ssm = (
+        float(out.margin_min_per_weight[0]),
+        float(peers.dynamic_margin_min[0]),
+        float(peers.static_margin_min[0]),
+    )
     assert 0.02 < thesis < 0.05 and dsm == pytest.approx(thesis, abs=1e-12) and ssm > 0.1
 
     mon = monitors(params={"criterion": "static_margin"})
@@ -590,13 +672,14 @@ def test_criterion_parameter_switches_the_driving_criterion(monitors: Callable[.
     for _ in range(4):
         send_cycle(d, t, imu=imu_msg(t, f=(0.0, a_lat, G)))
         t += DT
-    d.spin_until(lambda: len(d.margins()) == 4 and len(d.received["stability/criteria"]) == 3, 10.0,
-                 "4 margins, 3 criteria")
+    d.spin_until(
+        lambda: len(d.margins()) == 4 and len(d.received["stability/criteria"]) == 3, 10.0, "4 margins, 3 criteria"
+    )
     first = d.margins()
     assert [m.level for m in first] == [UNKNOWN, OK, OK, OK]
     assert {m.criterion for m in first} == {"static_margin"}
     for m in first[1:]:
-        assert m.margin_min_per_weight == pytest.approx(thesis, abs=1e-9)   # the thesis margins, always
+        assert m.margin_min_per_weight == pytest.approx(thesis, abs=1e-9)  # the thesis margins, always
     crit_msgs = d.received["stability/criteria"]
     assert len(crit_msgs) == 3 and crit_msgs[-1].static_margin_min == pytest.approx(ssm, abs=1e-9)
 
@@ -610,12 +693,12 @@ def test_criterion_parameter_switches_the_driving_criterion(monitors: Callable[.
         t += DT
     d.spin_until(lambda: len(d.margins()) == 8, 10.0, "4 more margins")
     second = d.margins()[4:]
-    assert [m.level for m in second] == [UNKNOWN, WARN, WARN, WARN]   # the pipeline restarted
+    assert [m.level for m in second] == [UNKNOWN, WARN, WARN, WARN]  # the pipeline restarted
     assert {m.criterion for m in second} == {"dynamic_margin"}
     for m in second[1:]:
         value = f"{dsm:.4f}"
         assert m.reason == f"minimum dynamic_margin {value} m at the right edge", m.reason
-        assert math.isinf(m.time_to_tip) or m.time_to_tip > 0     # constant margin: no crossing once fitted
+        assert math.isinf(m.time_to_tip) or m.time_to_tip > 0  # constant margin: no crossing once fitted
 
 
 def test_lifecycle_without_autostart(monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver]) -> None:
@@ -656,8 +739,15 @@ def test_lifecycle_without_autostart(monitors: Callable[..., Monitor], driver_fo
 def test_timer_cycle_mode(monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver]) -> None:
     """Cycles at 20 Hz on ROS time, stamped with the latest joint state; once the joint states
     stop (their stamps are ROS time here), the cycles turn UNKNOWN 'joint_states older than'."""
-    mon = monitors(params={"cycle_mode": "timer", "cycle_rate_hz": 20.0, "sync_policy": "latest",
-                           "imu_timeout": 1.0, "joint_timeout": 0.3})
+    mon = monitors(
+        params={
+            "cycle_mode": "timer",
+            "cycle_rate_hz": 20.0,
+            "sync_policy": "latest",
+            "imu_timeout": 1.0,
+            "joint_timeout": 0.3,
+        }
+    )
     d = driver_for(mon)
     mon.wait_for_log("active")
     d.wait_connected()
@@ -673,7 +763,7 @@ def test_timer_cycle_mode(monitors: Callable[..., Monitor], driver_for: Callable
             sent.add((stamp_of(now).sec, stamp_of(now).nanosec))
             d.spin_for(0.03)
 
-    send_for(20.0, until=lambda: any(m.level == 0 for m in d.margins()))   # discovery, first cycles
+    send_for(20.0, until=lambda: any(m.level == 0 for m in d.margins()))  # discovery, first cycles
     before = len(d.margins())
     start = time.monotonic()
     send_for(1.0)
@@ -682,7 +772,7 @@ def test_timer_cycle_mode(monitors: Callable[..., Monitor], driver_for: Callable
     ok = [m for m in d.margins()[before:] if m.level == 0]
     assert len(ok) >= 10
     assert all((m.header.stamp.sec, m.header.stamp.nanosec) in sent for m in ok)
-    assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in ok}) >= 5   # follows new joint states
+    assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in ok}) >= 5  # follows new joint states
     # the joint states stopped: within joint_timeout (0.3 s) plus a cycle the margins turn UNKNOWN
     d.spin_until(lambda: d.margins()[-1].level == 3, 5.0, "an UNKNOWN margin after the joint states stopped")
     last = d.margins()[-1]
@@ -726,15 +816,29 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
 def test_defaults_agree_between_node_pipeline_and_shipped_config() -> None:
     """The node's parameter defaults give PipelineConfig's defaults (the offline tool's), and the
     shipped params file lists every parameter with its default."""
-    from rover_stability.pipeline.stability_pipeline import PipelineConfig
-    from rover_stability.ros.parameters import SPECS, settings_from_values
+    from rover_stability.pipeline.config import PipelineConfig
+    from rover_stability.pipeline.monitor_settings import SPECS, settings_from_values
 
     settings = settings_from_values({s.name: s.default for s in SPECS})
     default = PipelineConfig()
-    for name in ("joint_names", "attitude_source", "acceleration_source", "convention", "model_backend", "imu_timeout",
-                 "terrain_timeout", "joint_timeout", "quaternion_tolerance", "joint_accel_time_constant",
-                 "max_stamp_gap", "levels", "criterion", "time_to_tip_window", "time_to_tip_order",
-                 "time_to_tip_warn"):
+    for name in (
+        "joint_names",
+        "attitude_source",
+        "acceleration_source",
+        "convention",
+        "model_backend",
+        "imu_timeout",
+        "terrain_timeout",
+        "joint_timeout",
+        "quaternion_tolerance",
+        "joint_accel_time_constant",
+        "max_stamp_gap",
+        "levels",
+        "criterion",
+        "time_to_tip_window",
+        "time_to_tip_order",
+        "time_to_tip_warn",
+    ):
         assert getattr(settings.pipeline, name) == getattr(default, name), name
     shipped = yaml.safe_load((REPO / "config" / "stability_monitor.yaml").read_text())
     values = shipped["stability_monitor"]["ros__parameters"]
@@ -756,31 +860,36 @@ def test_reused_output_messages_serialize_as_fresh_ones() -> None:
     from std_msgs.msg import Header
 
     from rover_stability.bag import bag_io as bagio
-    from rover_stability.results import messages as outputs
     from rover_stability.bag.typestore import typestore
     from rover_stability.model.rover_parameters import load_params
-    from rover_stability.pipeline.stability_pipeline import CycleResult, StabilityPipeline
+    from rover_stability.pipeline.cycle_result import unknown_result
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+    from rover_stability.results import messages as outputs
     from rover_stability.ros import conversions as conv
     from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-    from rover_stability.model.margins import UNKNOWN
 
     params = load_params()
     series = generate(replace(get_scenario(9, 1), duration=0.5), params, 50.0)
-    messages = [(kind, ns * 1e-9, bagio.payload_of(kind, msg)) for kind, ns, msg in bagio.scenario_messages(series)]
+    messages = [(kind, ns, bagio.payload_of(kind, msg)) for kind, ns, msg in bagio.scenario_messages(series)]
     results = StabilityPipeline(params).run_messages(messages)
-    for k in range(3, len(results), 4):                     # UNKNOWN between known cycles
-        results[k] = CycleResult(stamp=results[k].stamp, level=UNKNOWN, reason=f"bad input {k}", output=None,
-                                 model_input=None, compute_time=0.0)
+    for k in range(3, len(results), 4):  # UNKNOWN between known cycles
+        results[k] = unknown_result(results[k].stamp_ns, f"bad input {k}")
     assert sum(r.output is not None for r in results) > 10 and sum(r.output is None for r in results) > 5
     reused = conv.OutputMessages("physical", JOINTS, "dynamic_margin")
     store = typestore()
     for r in results:
-        stamp = conv.seconds_to_stamp(r.stamp)
-        fresh = conv.output_msgs(r, Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id="base_x"),
-                                 "physical", JOINTS, "dynamic_margin")
+        stamp = conv.time_msg(r.stamp_ns)
+        fresh = conv.output_msgs(
+            r,
+            Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id="base_x"),
+            "physical",
+            JOINTS,
+            "dynamic_margin",
+        )
         built = reused.build(r, stamp, "base_x")
         assert [key for key, _ in built] == [key for key, _ in fresh]
         for (key, a), (_, b) in zip(fresh, built):
             typename = outputs.OUTPUT_TOPICS[key][1]
-            msg_values.assert_equal_trees(msg_values.to_tree(store, typename, a),
-                                          msg_values.to_tree(store, typename, b), key)
+            msg_values.assert_equal_trees(
+                msg_values.to_tree(store, typename, a), msg_values.to_tree(store, typename, b), key
+            )

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from conftest import RESERVED_DOMAIN_ID, REPO_ROOT, domain_id_for
+from conftest import REPO_ROOT, RESERVED_DOMAIN_ID, domain_id_for
 
 import rover_stability
 from rover_stability.cli import main as cli
@@ -51,9 +51,15 @@ def test_installed_package_has_its_kernels_compiled(run_python: Callable[..., su
                         env=installed_only)
     installed = Path(result.stdout.strip()).parent
     assert installed != REPO_ROOT / "rover_stability", "the child imported the source tree"
-    assert sorted((installed / "model" / "__pycache__").glob("kernel.*.nbi")), "no numba cache index in the installed package"
-    warm = run_python("import runpy; runpy.run_module('rover_stability.model.kernel_cache', run_name='__main__')", cwd=tmp_path,
-                      check=False, env=installed_only)
+    assert sorted((installed / "model" / "__pycache__").glob("kernel.*.nbi")), (
+        "no numba cache index in the installed package"
+    )
+    warm = run_python(
+        "import runpy; runpy.run_module('rover_stability.model.kernel_cache', run_name='__main__')",
+        cwd=tmp_path,
+        check=False,
+        env=installed_only,
+    )
     assert warm.returncode == 0, warm.stdout + warm.stderr
     assert f"{installed / '__init__.py'}: backend numba" in warm.stdout
 
@@ -63,24 +69,31 @@ def test_child_processes_import_the_parents_copy(tmp_path: Path, ros_env: dict[s
     (here the source tree), from any working directory, and never a tree that is merely the cwd."""
     from rover_stability.ros.node_process import module_command, module_env
 
-    decoy = tmp_path / "rover_stability"          # a package folder in the child's cwd: -P ignores it
+    decoy = tmp_path / "rover_stability"  # a package folder in the child's cwd: -P ignores it
     decoy.mkdir()
     (decoy / "__init__.py").write_text("raise ImportError('the decoy in the cwd was imported')\n")
     probe = tmp_path / "probe"
     probe.mkdir()
     (probe / "where.py").write_text("import rover_stability\nprint(rover_stability.__file__)\n")
     env = module_env({**ros_env, "PYTHONPATH": str(probe)})
-    result = subprocess.run(module_command("where"), env=env, cwd=tmp_path, capture_output=True, text=True,
-                            timeout=60)
+    result = subprocess.run(module_command("where"), env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert Path(result.stdout.strip()) == Path(rover_stability.__file__).resolve()
 
 
-def test_cli_registry_has_every_planned_subcommand() -> None:
+#: The subcommands of docs/CONTRACT.md, each with the module that must provide it.
+CONTRACT_SUBCOMMANDS = {"scenarios": "scenarios", "evaluate": "evaluate", "replay": "replay", "report": "report",
+                        "bench": "bench", "demo": "demo"}
+
+
+def test_cli_registry_has_every_contract_subcommand() -> None:
+    """Each subcommand of the contract is registered by its own module of cli/commands (not a
+    stand-in), and the parser dispatches to it."""
     commands = cli.registered()
-    assert set(cli.PLANNED) <= set(commands)
+    assert set(commands) == set(CONTRACT_SUBCOMMANDS)
     parser = cli.build_parser()
-    for name in cli.PLANNED:
+    for name, module in CONTRACT_SUBCOMMANDS.items():
+        assert commands[name].run.__module__ == f"rover_stability.cli.commands.{module}"
         assert parser.parse_args([name]).command == name
 
 
@@ -106,8 +119,7 @@ def test_child_process_gets_the_test_environment(
     ros_domain_id: int, run_python: Callable[..., subprocess.CompletedProcess[str]]
 ) -> None:
     result = run_python(
-        "import os, sys; print(os.environ['ROS_DOMAIN_ID'], "
-        "os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], sys.prefix)"
+        "import os, sys; print(os.environ['ROS_DOMAIN_ID'], os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], sys.prefix)"
     )
     domain, discovery, prefix = result.stdout.split()
     assert (int(domain), discovery, prefix) == (ros_domain_id, "LOCALHOST", sys.prefix)
@@ -115,16 +127,16 @@ def test_child_process_gets_the_test_environment(
 
 def test_stability_monitor_imports_without_ros_path_variables() -> None:
     """No PYTHONPATH, AMENT_PREFIX_PATH or hand-set LD_LIBRARY_PATH is needed at run time."""
-    code = (
-        "import rclpy, rover_stability_msgs.msg as m, rover_stability.ros.node as n; "
-        "print(m.StabilityMargin.ALARM)"
-    )
+    code = "import rclpy, rover_stability_msgs.msg as m, rover_stability.ros.node as n; print(m.StabilityMargin.ALARM)"
     env = dict(os.environ)
-    for name in ("PYTHONPATH", "AMENT_PREFIX_PATH", "LD_LIBRARY_PATH",
-                 "_ROS_WHEELS_BOOTSTRAP_COMPLETE"):
+    for name in ("PYTHONPATH", "AMENT_PREFIX_PATH", "LD_LIBRARY_PATH", "_ROS_WHEELS_BOOTSTRAP_COMPLETE"):
         env.pop(name, None)
     result = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60,
+        [sys.executable, "-c", code],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
         cwd="/",  # not the repo: the installed copy must import
     )
     assert result.returncode == 0, result.stderr

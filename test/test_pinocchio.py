@@ -21,10 +21,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 # Pinocchio (PyPI 'pin', requirements/test.in, pinned): a broken install must fail here, not skip
 import pinocchio as pin  # noqa: E402
+import pytest
 
 from rover_stability.model import dynamics as dyn  # noqa: E402
 from rover_stability.model import kinematics as kin  # noqa: E402

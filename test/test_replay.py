@@ -20,8 +20,8 @@ import pytest
 import yaml
 from bag_helpers import CLI, assert_bags_close, mcap_trees, metadata, rosbags_trees, run_cli, write_bag_without
 
-from rover_stability.tools.evaluate import evaluate_bag
 from rover_stability.bag.thesis_bags import generate_bags
+from rover_stability.tools.evaluate import evaluate_bag
 
 SCENARIO = "case04_test3"
 RATE = 20.0
@@ -101,7 +101,7 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     for name in ("roll", "pitch", "yaw", "margin_min", "fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip"):
         np.testing.assert_allclose(live.column(name), table.column(name), atol=1e-9, rtol=0, err_msg=name)
     # log time = header stamp, and the independent reader agrees
-    for topic, items in recorded.items():
+    for items in recorded.values():
         for logtime, tree in items:
             assert logtime == tree["header"]["stamp"]["sec"] * 10**9 + tree["header"]["stamp"]["nanosec"]
     by_mcap, channels = mcap_trees(rec)
@@ -146,11 +146,11 @@ def _messages_in_prefix(path: Path) -> int:
 
 def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], tmp_path: Path,
                                                         ros_env: dict[str, str]) -> None:
-    from rover_stability.results import messages as outputs
     from rover_stability.bag.bag_io import read_inputs
     from rover_stability.bag.typestore import typestore
-    from rover_stability.tools.evaluate import node_settings
+    from rover_stability.pipeline.monitor_settings import node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+    from rover_stability.results import messages as outputs
 
     rec = tmp_path / "cut"
     process = subprocess.Popen([sys.executable, "-c", CLI, "replay", str(bags["long"]), "--fast", "--with-node",

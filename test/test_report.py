@@ -9,16 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO_ROOT
 
 os.environ.setdefault("MPLCONFIGDIR", str(REPO_ROOT / "build" / "mplconfig"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from results_helpers import cell, csv_rows, example1_table, write_output_bag  # noqa: E402
+
 from rover_stability.cli import main as cli
-from rover_stability.tools import report
 from rover_stability.results import table as rs  # noqa: E402
+from rover_stability.tools import report
 
 WHEELS = ("rf", "rr", "lf", "lr")
 EDGES = ("front", "rear", "left", "right")
@@ -231,7 +231,7 @@ def test_contact_loss_intervals_unit() -> None:
 # --- command line ------------------------------------------------------------------------------
 def test_report_is_registered() -> None:
     sub = cli.registered()["report"]
-    assert not sub.placeholder
+    assert sub.run.__module__ == "rover_stability.cli.commands.report"
 
 
 def test_cli_report(runs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

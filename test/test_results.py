@@ -9,11 +9,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from conftest import REPO_ROOT
 from results_helpers import CONTRACT_COLUMNS, STAMP0_NS, example1, example1_table, write_output_bag
-from rover_stability.results import table as rs
+
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN
+from rover_stability.results import table as rs
 
 CONVENTIONS = ("thesis", "physical")
 UNKNOWN_ROWS = (0, 7, 8, 150)
@@ -93,18 +93,19 @@ def test_table_from_cycles_equals_table_from_model() -> None:
     t, out, levels = example1("physical")
     levels = levels.copy()
     levels[list(UNKNOWN_ROWS)] = UNKNOWN
-    stamp0 = 1234.5
-    cycles = [SimpleNamespace(stamp=stamp0 + float(t[i]), level=int(levels[i]),
+    stamp0_ns = 1_234_500_000_000
+    cycles = [SimpleNamespace(stamp_ns=stamp0_ns + round(float(t[i]) * 1e9), level=int(levels[i]),
                               output=None if levels[i] == UNKNOWN else out.sample(i), reason="")
               for i in range(len(t))]
     table = rs.table_from_cycles(cycles)
-    expected = rs.table_from_model((stamp0 + t) - stamp0, out, levels)
+    t_ns = np.array([c.stamp_ns for c in cycles]) - stamp0_ns       # the integer-ns time axis
+    expected = rs.table_from_model(t_ns / 1e9, out, levels)
     assert table.equals(expected)
-    assert table.t0 == stamp0
+    assert table.t0 == stamp0_ns * 1e-9
     for part in rs.MOMENT_PARTS:
         np.testing.assert_array_equal(table.decomposition[part], expected.decomposition[part])
-    shifted = rs.table_from_cycles(cycles, t0=stamp0 - 10.0)
-    np.testing.assert_allclose(shifted.t, t + 10.0, atol=1e-12)
+    shifted = rs.table_from_cycles(cycles, t0_ns=stamp0_ns - 10_000_000_000)
+    np.testing.assert_allclose(shifted.t, t + 10.0, atol=1e-9)
 
 
 # --- CSV round trip ----------------------------------------------------------------------------

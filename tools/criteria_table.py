@@ -14,12 +14,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rover_stability.criteria.peer_criteria import (TimeToTip, TimeToTipConfig, criteria, energy_margin_threshold,
-                                      force_angle_threshold, support_from_hint, warn_early)
+from rover_stability.criteria.peer_criteria import (
+    TimeToTip,
+    TimeToTipConfig,
+    criteria,
+    energy_margin_threshold,
+    force_angle_threshold,
+    support_from_hint,
+    warn_early,
+)
+from rover_stability.model.margins import LevelConfig
 from rover_stability.model.rover_model import ModelInput, RoverModel
 from rover_stability.model.rover_parameters import load_params
 from rover_stability.scenarios.thesis_scenarios import generate, list_scenarios
-from rover_stability.model.margins import LevelConfig
 
 P = load_params()
 WHEELS = ("RF", "RR", "LF", "LR")
@@ -240,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
           + " | ".join(f"{ft(first[k])} / {ft(first['zero_' + k])}" for k in ckeys) + " | "
           + " | ".join(ft(first[k]) for k in tkeys) + " |\n")
 
-    w("\n## Time-to-tip sensitivity (warn below {:g} s unless stated)\n\n".format(ttc.warn_time))
+    w(f"\n## Time-to-tip sensitivity (warn below {ttc.warn_time:g} s unless stated)\n\n")
     w("Median warn lead over the later loss onsets, onsets not warned at (late or missed), and the number "
       "of runs without a loss in which it warned at all.\n\n")
     w("| Driving margin | Order | Window (s) | Warn time (s) | Median lead (s) | Not warned at onset | Runs without loss warned |\n")
@@ -248,8 +255,9 @@ def main(argv: list[str] | None = None) -> int:
     for order in (1, 2):
         for window in (1.0, 2.0, 5.0):
             for wt in (ttc.warn_time, 2 * ttc.warn_time):
-                cfg = TimeToTipConfig(window=window, order=order, warn_time=wt, min_samples=ttc.min_samples,
-                                      horizon=ttc.horizon)
+                cfg = TimeToTipConfig(
+                    window=window, order=order, warn_time=wt, min_samples=ttc.min_samples, horizon=ttc.horizon
+                )
                 for label, col in (("thesis", 1), ("DSM", 2)):
                     leads, notw, quiet_warn = [], 0, 0
                     for item in store:
@@ -259,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
                             quiet_warn += int(flag.any())
                             continue
                         prev = 0
-                        for (i0, i1) in loss_:
+                        for i0, i1 in loss_:
                             x = lead(flag, t_, prev, i0, i1)
                             if x is None or x < 0:
                                 notw += 1
@@ -270,10 +278,14 @@ def main(argv: list[str] | None = None) -> int:
 
     # headline numbers, computed
     w("\n## Summary (computed)\n\n")
-    w(f"{len(events)} loss-of-contact events in {len({e.scenario for e in events})} scenarios; "
-      f"{len(events) - len(later)} start at t = 0, so lead times are informative for the {len(later)} later "
-      "onsets.\n\n")
-    w("| Flag | warned at the onset | median warn lead, later onsets (s) | warned late | missed | at zero at the onset | zero late | zero never |\n")
+    w(
+        f"{len(events)} loss-of-contact events in {len({e.scenario for e in events})} scenarios; "
+        f"{len(events) - len(later)} start at t = 0, so lead times are informative for the {len(later)} later "
+        "onsets.\n\n"
+    )
+    w(
+        "| Flag | warned at the onset | median warn lead, later onsets (s) | warned late | missed | at zero at the onset | zero late | zero never |\n"
+    )
     w("|---|---|---|---|---|---|---|---|\n")
     for k, lab in [(k, lab) for k, lab, _ in CRITERIA] + list(TTT):
         wl = [e.warn_lead[k] for e in events]
@@ -292,8 +304,11 @@ def main(argv: list[str] | None = None) -> int:
         w(f"| {lab} | {on} | {med} | {late} | {miss} | {zon} | {zlate} | {znever} |\n")
     ssm_miss = [e for e in events if e.warn_lead["ssm"] is None or e.warn_lead["ssm"] < 0]
     if ssm_miss:
-        w("\nSSM did not warn at the onset (late or missed) in: "
-          + ", ".join(f"{e.scenario} @ {e.onset:g} s (SSM {e.at_onset['ssm']:.3f} m)" for e in ssm_miss) + ".\n")
+        w(
+            "\nSSM did not warn at the onset (late or missed) in: "
+            + ", ".join(f"{e.scenario} @ {e.onset:g} s (SSM {e.at_onset['ssm']:.3f} m)" for e in ssm_miss)
+            + ".\n"
+        )
     findings(w, events, quiet, extra, ttc, h0, half_length)
     return 0
 
@@ -302,9 +317,11 @@ def warn_m() -> float:
     return LevelConfig().warn
 
 
-def findings(w, events: list[Event], quiet: list, extra: dict, ttc: TimeToTipConfig, h0: float,
-             half_length: float) -> None:
+def findings(
+    w, events: list[Event], quiet: list, extra: dict, ttc: TimeToTipConfig, h0: float, half_length: float
+) -> None:
     """The headline findings, with the numbers looked up in this run's results."""
+
     def ev(name: str, onset: float | None = None) -> Event:
         return next(e for e in events if e.scenario == name and (onset is None or abs(e.onset - onset) < 0.05))
 
@@ -315,64 +332,72 @@ def findings(w, events: list[Event], quiet: list, extra: dict, ttc: TimeToTipCon
     try:
         c4, c3, c1 = ev("case04_test3"), ev("case03_test3"), ev("case01_test3")
         c7 = ev("case07_test3")
-        w(f"1. **The static margin misses acceleration-driven tips.** In case 4 test 3 (Example 1, 5 m/s²) the "
-          f"physical rover's front wheels lift from {c4.onset:g} s: the forward acceleration's d'Alembert load "
-          "acts at the centre of mass above the ground and tips the rover backwards about its rear edge, while "
-          f"the centre of mass's vertical projection stays {c4.at_onset['ssm']:.3f} m inside the polygon (SSM "
-          f"never below {extra['case04_test3']['ssm_min']:.3f} m in the run). Case 1 test 3 (Conf_0, 5 m/s²) "
-          f"tips from the first sample with SSM {c1.at_onset['ssm']:.3f} m; case 3 test 3 from {c3.onset:g} s with "
-          f"SSM {c3.at_onset['ssm']:.3f} m. The same holds for every flat-ground acceleration case, the incline "
-          "climbs of case 7 (there SSM reaches zero only "
-          f"{-c7.zero_lead['ssm']:.1f} s after the front has lifted, when the closing shoulders move the centre "
-          "of mass over the rear edge) and the sinusoid runs of case 9. NESM is as geometric as SSM (it is zero "
-          "exactly where SSM is) and misses the same events. The thesis margin, DSM and FASM include the "
-          f"inertial load: they warn {c4.warn_lead['thesis']:.1f} / {c4.warn_lead['dsm']:.1f} / "
-          f"{c4.warn_lead['fasm']:.1f} s before the loss in case 4 test 3 and are at zero at the onset.\n")
+        w(
+            f"1. **The static margin misses acceleration-driven tips.** In case 4 test 3 (Example 1, 5 m/s²) the "
+            f"physical rover's front wheels lift from {c4.onset:g} s: the forward acceleration's d'Alembert load "
+            "acts at the centre of mass above the ground and tips the rover backwards about its rear edge, while "
+            f"the centre of mass's vertical projection stays {c4.at_onset['ssm']:.3f} m inside the polygon (SSM "
+            f"never below {extra['case04_test3']['ssm_min']:.3f} m in the run). Case 1 test 3 (Conf_0, 5 m/s²) "
+            f"tips from the first sample with SSM {c1.at_onset['ssm']:.3f} m; case 3 test 3 from {c3.onset:g} s with "
+            f"SSM {c3.at_onset['ssm']:.3f} m. The same holds for every flat-ground acceleration case, the incline "
+            "climbs of case 7 (there SSM reaches zero only "
+            f"{-c7.zero_lead['ssm']:.1f} s after the front has lifted, when the closing shoulders move the centre "
+            "of mass over the rear edge) and the sinusoid runs of case 9. NESM is as geometric as SSM (it is zero "
+            "exactly where SSM is) and misses the same events. The thesis margin, DSM and FASM include the "
+            f"inertial load: they warn {c4.warn_lead['thesis']:.1f} / {c4.warn_lead['dsm']:.1f} / "
+            f"{c4.warn_lead['fasm']:.1f} s before the loss in case 4 test 3 and are at zero at the onset.\n"
+        )
     except StopIteration:
         pass
     lvl = [n for n, x in extra.items() if x["surface"] == "flat" and n.split("_")[0] in ("case01", "case03", "case04")]
     if lvl:
         d = max(extra[n]["dsm_vs_thesis"] for n in lvl)
-        w(f"2. **DSM is the thesis margin on a level four-wheel support.** Over cases 1, 3 and 4 (flat, "
-          f"symmetric, level) |DSM − thesis margin/W| ≤ {d:.1e} m on every edge and sample: both are the "
-          "moment of the applied load (weights + inertial forces and torques) about the edge, i.e. the moment "
-          "the lifting wheels' normal forces supply. They part where the thesis uses its fixed lateral and "
-          "longitudinal axes instead of the edge lines (inclined or non-parallel edges), and on three-wheel "
-          "supports; past the tip DSM goes negative while the thesis margin, built from the model's normal "
-          "forces, stays near 0. FASM has the sign "
-          "of DSM by construction (its effective force has the load's moment about each axis), so it reaches "
-          "zero at the same samples. Near zero sin θ = (moment about the axis)/(|f*|·|l|), so β ≈ W·DSM/|l|: "
-          "a fixed β threshold is a DSM threshold proportional to the distance |l| of the centre of mass from "
-          f"the axis. The conversion matched an edge at |l| = sqrt(warn² + h0²) = {np.hypot(warn_m(), h0):.3f} m; "
-          f"Conf_0's front and rear edges lie at {np.hypot(half_length, h0):.3f} m, so there FASM warns as if "
-          f"the DSM threshold were {np.hypot(half_length, h0) / np.hypot(warn_m(), h0):.1f} times larger (the "
-          "earlier FASM warnings in the table).\n")
+        w(
+            f"2. **DSM is the thesis margin on a level four-wheel support.** Over cases 1, 3 and 4 (flat, "
+            f"symmetric, level) |DSM − thesis margin/W| ≤ {d:.1e} m on every edge and sample: both are the "
+            "moment of the applied load (weights + inertial forces and torques) about the edge, i.e. the moment "
+            "the lifting wheels' normal forces supply. They part where the thesis uses its fixed lateral and "
+            "longitudinal axes instead of the edge lines (inclined or non-parallel edges), and on three-wheel "
+            "supports; past the tip DSM goes negative while the thesis margin, built from the model's normal "
+            "forces, stays near 0. FASM has the sign "
+            "of DSM by construction (its effective force has the load's moment about each axis), so it reaches "
+            "zero at the same samples. Near zero sin θ = (moment about the axis)/(|f*|·|l|), so β ≈ W·DSM/|l|: "
+            "a fixed β threshold is a DSM threshold proportional to the distance |l| of the centre of mass from "
+            f"the axis. The conversion matched an edge at |l| = sqrt(warn² + h0²) = {np.hypot(warn_m(), h0):.3f} m; "
+            f"Conf_0's front and rear edges lie at {np.hypot(half_length, h0):.3f} m, so there FASM warns as if "
+            f"the DSM threshold were {np.hypot(half_length, h0) / np.hypot(warn_m(), h0):.1f} times larger (the "
+            "earlier FASM warnings in the table).\n"
+        )
     try:
         n5, n6 = q("case05_test1"), q("case06_test3")
-        w(f"3. **Three-wheel support (cases 5-6, the physical LR wheel lifted).** The peer criteria use the "
-          "triangle of the three supporting wheels, whose diagonal replaces the two edges of the lifted wheel; "
-          f"in case 5 test 1 that diagonal passes {n5[2]['ssm']:.3f} m from the centre of mass (SSM = DSM, "
-          f"warning from t = 0) while the thesis margin, evaluated on its fixed wheel pairs, stays at "
-          f"{n5[2]['thesis']:.4f} m and never warns. In case 6 test 3 (the step run in which the physical left "
-          f"shoulders close to Conf_8 and the roll grows) SSM and DSM go negative from {n6[3]['zero_ssm']:g} s: "
-          f"the centre of mass passes {-n6[2]['ssm'] * 1000:.0f} mm outside the right edge, whose wheels stand "
-          "on the step's slope, while "
-          f"the model keeps all three wheels loaded (thesis margin ≥ {n6[2]['thesis']:.4f} m). Nothing but the "
-          "ground forces of the right wheels (which have no moment about their own edge line) and of the left "
-          "front wheel (which can only push up, tipping further) can balance the load about that line, so the "
-          "rover must tip there unless friction at the left front wheel holds it; the model's frictionless "
-          "support-plane balance (three equations in the mean-normal frame, exact only for coplanar contacts "
-          "with a common normal) does not see it.\n")
+        w(
+            f"3. **Three-wheel support (cases 5-6, the physical LR wheel lifted).** The peer criteria use the "
+            "triangle of the three supporting wheels, whose diagonal replaces the two edges of the lifted wheel; "
+            f"in case 5 test 1 that diagonal passes {n5[2]['ssm']:.3f} m from the centre of mass (SSM = DSM, "
+            f"warning from t = 0) while the thesis margin, evaluated on its fixed wheel pairs, stays at "
+            f"{n5[2]['thesis']:.4f} m and never warns. In case 6 test 3 (the step run in which the physical left "
+            f"shoulders close to Conf_8 and the roll grows) SSM and DSM go negative from {n6[3]['zero_ssm']:g} s: "
+            f"the centre of mass passes {-n6[2]['ssm'] * 1000:.0f} mm outside the right edge, whose wheels stand "
+            "on the step's slope, while "
+            f"the model keeps all three wheels loaded (thesis margin ≥ {n6[2]['thesis']:.4f} m). Nothing but the "
+            "ground forces of the right wheels (which have no moment about their own edge line) and of the left "
+            "front wheel (which can only push up, tipping further) can balance the load about that line, so the "
+            "rover must tip there unless friction at the left front wheel holds it; the model's frictionless "
+            "support-plane balance (three equations in the mean-normal frame, exact only for coplanar contacts "
+            "with a common normal) does not see it.\n"
+        )
     except StopIteration:
         pass
     try:
         e10 = ev("case10_test3", 177.9)
-        w(f"4. **The converse on the random surface.** In case 10 test 3 at {e10.onset:g} s the model lifts the "
-          f"rear wheels for {e10.end - e10.onset + 0.1:.1f} s while DSM stays at {e10.at_onset['dsm']:.3f} m: "
-          "the contacts there are far from coplanar (front and rear wheels 0.3 m apart in height at 48° pitch "
-          "while the listing's surface normals stay vertical), and the horizontal inertial load is reacted "
-          "at a different height in the model's balance than about the real edge line. Where the contact "
-          "points are coplanar the two agree to round-off (test_criteria checks it on flat ground).\n")
+        w(
+            f"4. **The converse on the random surface.** In case 10 test 3 at {e10.onset:g} s the model lifts the "
+            f"rear wheels for {e10.end - e10.onset + 0.1:.1f} s while DSM stays at {e10.at_onset['dsm']:.3f} m: "
+            "the contacts there are far from coplanar (front and rear wheels 0.3 m apart in height at 48° pitch "
+            "while the listing's surface normals stay vertical), and the horizontal inertial load is reacted "
+            "at a different height in the model's balance than about the real edge line. Where the contact "
+            "points are coplanar the two agree to round-off (test_criteria checks it on flat ground).\n"
+        )
     except StopIteration:
         pass
     later = [e for e in events if e.onset > 0]
@@ -380,18 +405,20 @@ def findings(w, events: list[Event], quiet: list, extra: dict, ttc: TimeToTipCon
     thr_ = [e.warn_lead["thesis"] for e in later if e.warn_lead["thesis"] is not None]
     try:
         c4 = ev("case04_test3")
-        w(f"5. **Time to tip.** With the default order-{ttc.order}, {ttc.window:g} s fit, the prediction is "
-          f"accurate where the margin falls steadily (case 4 test 3: {fmt_pred(c4.predicted['ttt_thesis'][5.0])} s "
-          f"predicted 5 s before the loss, {fmt_pred(c4.predicted['ttt_thesis'][2.0])} s at 2 s before) but lags "
-          "where the fall accelerates (case 9 test 3: no crossing predicted 2 s before): a linear fit "
-          "extrapolates the window's mean slope. Its WARN-early rule (below "
-          f"{ttc.warn_time:g} s) fires a median {np.median(lin):.1f} s before the loss against "
-          f"{np.median(thr_):.1f} s for the thesis margin's own {LevelConfig().warn:g} m threshold: in these "
-          "slow scenarios the static threshold already gives more warning, and the time to tip adds lead only "
-          "where the margin crosses the threshold late (case 8 test 2). A quadratic fit over the same window "
-          "(order 2, see the sensitivity table) predicts the smooth scenarios almost exactly and warns a full "
-          f"{ttc.warn_time:g} s ahead with no more warnings in loss-free runs; these margins are noise-free, "
-          "so the default stays linear until it has been checked on measured (noisy) data.\n")
+        w(
+            f"5. **Time to tip.** With the default order-{ttc.order}, {ttc.window:g} s fit, the prediction is "
+            f"accurate where the margin falls steadily (case 4 test 3: {fmt_pred(c4.predicted['ttt_thesis'][5.0])} s "
+            f"predicted 5 s before the loss, {fmt_pred(c4.predicted['ttt_thesis'][2.0])} s at 2 s before) but lags "
+            "where the fall accelerates (case 9 test 3: no crossing predicted 2 s before): a linear fit "
+            "extrapolates the window's mean slope. Its WARN-early rule (below "
+            f"{ttc.warn_time:g} s) fires a median {np.median(lin):.1f} s before the loss against "
+            f"{np.median(thr_):.1f} s for the thesis margin's own {LevelConfig().warn:g} m threshold: in these "
+            "slow scenarios the static threshold already gives more warning, and the time to tip adds lead only "
+            "where the margin crosses the threshold late (case 8 test 2). A quadratic fit over the same window "
+            "(order 2, see the sensitivity table) predicts the smooth scenarios almost exactly and warns a full "
+            f"{ttc.warn_time:g} s ahead with no more warnings in loss-free runs; these margins are noise-free, "
+            "so the default stays linear until it has been checked on measured (noisy) data.\n"
+        )
     except StopIteration:
         pass
 

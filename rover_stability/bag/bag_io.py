@@ -28,8 +28,7 @@ Scenario clock: sample k of a scenario at rate R has t = k / R s and header stam
 ``SCENARIO_EPOCH_NS + round(t * 1e9)`` (the epoch is 2023-11-14T22:13:20Z, so no stamp is 0).
 Within one time step the messages are written imu, terrain, joint_states.
 
-Stamps become seconds with :func:`stamp_seconds` (``sec + nanosec * 1e-9``), the one
-conversion the node and the offline tools share.
+Header stamps are integer ns (pipeline/stamps.py) from the bag to the pipeline and back.
 """
 from __future__ import annotations
 
@@ -43,8 +42,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rover_stability.model import frames as fr
 from rover_stability.bag.typestore import typestore
+from rover_stability.model import frames as fr
+from rover_stability.pipeline.input_stage import KIND_ORDER, STEP_ORDER
+from rover_stability.pipeline.payloads import payload_of
+from rover_stability.pipeline.stamps import split_ns, stamp_ns
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Qos
@@ -61,8 +63,6 @@ INPUT_TOPICS: dict[str, tuple[str, str]] = {
     "terrain": ("/terrain", "rover_stability_msgs/msg/TerrainContact"),
     "joint_states": ("/joint_states", "sensor_msgs/msg/JointState"),
 }
-#: Order of the kinds within one time step (and of the connections in a bag).
-KIND_ORDER: tuple[str, ...] = ("imu", "terrain", "joint_states")
 
 IMU_FRAME_ID = "base_link"
 TERRAIN_FRAME_ID = "odom"
@@ -74,37 +74,17 @@ IMU_COVARIANCE: dict[str, float] = {
     "orientation": 1e-6, "angular_velocity": 1e-8, "linear_acceleration": 1e-6,
 }
 
-#: Depth of the offered keep-last history recorded for the input topics.
-INPUT_QOS_DEPTH = 100
 
 
 class BagError(RuntimeError):
     """A bag cannot be read or written as required; the message names the file and topic."""
 
 
-def stamp_seconds(sec: int, nanosec: int) -> float:
-    """builtin_interfaces/Time -> seconds (float): ``sec + nanosec * 1e-9``.
-
-    The ONE conversion of header stamps used by the node, evaluate and replay, so that the
-    pipeline sees bit-identical stamps whichever way the messages came."""
-    return int(sec) + int(nanosec) * 1e-9
-
-
-def split_ns(stamp_ns: int) -> tuple[int, int]:
-    """ns since the epoch -> (sec, nanosec) of builtin_interfaces/Time."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    return sec, nanosec
-
-
 def input_qos() -> Qos:
     """Offered QoS recorded for the input topics: reliable, volatile, keep-last 100."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rover_stability.results.qos import INPUT_BAG_QOS, to_rosbags
 
-    unset = QosTime(0, 0)
-    return Qos(history=QosHistory.KEEP_LAST, depth=INPUT_QOS_DEPTH, reliability=QosReliability.RELIABLE,
-               durability=QosDurability.VOLATILE, deadline=unset, lifespan=unset,
-               liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=unset,
-               avoid_ros_namespace_conventions=False)
+    return to_rosbags(INPUT_BAG_QOS)
 
 
 # --- writing ------------------------------------------------------------------------------------
@@ -130,33 +110,58 @@ def scenario_messages(series: ScenarioSeries, store: Typestore | None = None
     order imu, terrain, joint_states (see the module docstring for fields and frames)."""
     store = typestore() if store is None else store
     T = store.types
-    Imu, Quaternion, Vector3 = T["sensor_msgs/msg/Imu"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Vector3"]
+    Imu, Quaternion, Vector3 = (
+        T["sensor_msgs/msg/Imu"],
+        T["geometry_msgs/msg/Quaternion"],
+        T["geometry_msgs/msg/Vector3"],
+    )
     JointState, Terrain = T["sensor_msgs/msg/JointState"], T["rover_stability_msgs/msg/TerrainContact"]
     cov_o, cov_w, cov_a = (_cov(IMU_COVARIANCE[k]) for k in ("orientation", "angular_velocity", "linear_acceleration"))
     names = list(fr.JOINTS)
-    f64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64))
+
+    def f64(a: Any) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
     for k, stamp in enumerate(scenario_stamps_ns(series.t)):
         stamp = int(stamp)
         q = series.imu_orientation[k]
         w = series.imu_angular_velocity[k]
         a = series.imu_linear_acceleration[k]
-        yield "imu", stamp, Imu(
-            header=_header(store, stamp, IMU_FRAME_ID),
-            orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
-            orientation_covariance=cov_o.copy(),
-            angular_velocity=Vector3(x=float(w[0]), y=float(w[1]), z=float(w[2])),
-            angular_velocity_covariance=cov_w.copy(),
-            linear_acceleration=Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2])),
-            linear_acceleration_covariance=cov_a.copy())
-        yield "terrain", stamp, Terrain(
-            header=_header(store, stamp, TERRAIN_FRAME_ID),
-            ground_height=f64(series.ground_height[k]), slope_longitudinal=f64(series.slope_longitudinal[k]),
-            slope_lateral=f64(series.slope_lateral[k]),
-            contact_hint=np.ascontiguousarray(series.contact_hint[k], dtype=np.uint8))
-        yield "joint_states", stamp, JointState(
-            header=_header(store, stamp, JOINT_STATES_FRAME_ID), name=names,
-            position=f64(series.joint_position[k]), velocity=f64(series.joint_velocity[k]),
-            effort=np.zeros(0, dtype=np.float64))
+        yield (
+            "imu",
+            stamp,
+            Imu(
+                header=_header(store, stamp, IMU_FRAME_ID),
+                orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+                orientation_covariance=cov_o.copy(),
+                angular_velocity=Vector3(x=float(w[0]), y=float(w[1]), z=float(w[2])),
+                angular_velocity_covariance=cov_w.copy(),
+                linear_acceleration=Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2])),
+                linear_acceleration_covariance=cov_a.copy(),
+            ),
+        )
+        yield (
+            "terrain",
+            stamp,
+            Terrain(
+                header=_header(store, stamp, TERRAIN_FRAME_ID),
+                ground_height=f64(series.ground_height[k]),
+                slope_longitudinal=f64(series.slope_longitudinal[k]),
+                slope_lateral=f64(series.slope_lateral[k]),
+                contact_hint=np.ascontiguousarray(series.contact_hint[k], dtype=np.uint8),
+            ),
+        )
+        yield (
+            "joint_states",
+            stamp,
+            JointState(
+                header=_header(store, stamp, JOINT_STATES_FRAME_ID),
+                name=names,
+                position=f64(series.joint_position[k]),
+                velocity=f64(series.joint_velocity[k]),
+                effort=np.zeros(0, dtype=np.float64),
+            ),
+        )
 
 
 def check_new_output(path: Path) -> None:
@@ -224,9 +229,13 @@ def open_writer(path: Path, compress: bool = True) -> Any:
     return writer
 
 
-def write_bag(path: Path, topics: Sequence[tuple[str, str, str, Sequence[Qos]]],
-              messages: Iterable[tuple[str, int, Any]], store: Typestore | None = None,
-              custom_data: dict[str, str] | None = None) -> dict[str, int]:
+def write_bag(
+    path: Path,
+    topics: Sequence[tuple[str, str, str, Sequence[Qos]]],
+    messages: Iterable[tuple[str, int, Any]],
+    store: Typestore | None = None,
+    custom_data: dict[str, str] | None = None,
+) -> dict[str, int]:
     """Write a bag at the new directory `path` (in place: stage it with StagedOutput).
 
     topics: (key, topic, msgtype, offered QoS profiles), key an arbitrary label; messages:
@@ -235,9 +244,10 @@ def write_bag(path: Path, topics: Sequence[tuple[str, str, str, Sequence[Qos]]],
     store = typestore() if store is None else store
     counts = {key: 0 for key, *_ in topics}
     with open_writer(path) as writer:
-        connections = {key: (writer.add_connection(topic, msgtype, typestore=store,
-                                                   offered_qos_profiles=list(qos)), msgtype)
-                       for key, topic, msgtype, qos in topics}
+        connections = {
+            key: (writer.add_connection(topic, msgtype, typestore=store, offered_qos_profiles=list(qos)), msgtype)
+            for key, topic, msgtype, qos in topics
+        }
         for key, value in (custom_data or {}).items():
             writer.set_custom_data(key, value)
         for key, stamp, msg in messages:
@@ -251,10 +261,13 @@ def write_scenario_bag(series: ScenarioSeries, path: Path, rate_hz: float) -> di
     """The scenario as an input bag in the NEW directory `path` (written in place; the caller
     stages it). Returns the message count per kind."""
     spec = series.spec
-    custom = {"rover_stability.scenario": spec.name, "rover_stability.rate_hz": f"{rate_hz:g}",
-              "rover_stability.epoch_ns": str(SCENARIO_EPOCH_NS)}
+    custom = {
+        "rover_stability.scenario": spec.name,
+        "rover_stability.rate_hz": f"{rate_hz:g}",
+        "rover_stability.epoch_ns": str(SCENARIO_EPOCH_NS),
+    }
     qos = [input_qos()]
-    topics = [(kind, *INPUT_TOPICS[kind], qos) for kind in KIND_ORDER]
+    topics = [(kind, *INPUT_TOPICS[kind], qos) for kind in STEP_ORDER]
     return write_bag(Path(path), topics, scenario_messages(series), custom_data=custom)
 
 
@@ -269,11 +282,6 @@ class BagMessage:
     msgtype: str
     msg: Any
     data: bytes
-
-    @property
-    def stamp(self) -> float:
-        """Header stamp in seconds (:func:`stamp_seconds`)."""
-        return stamp_seconds(*split_ns(self.stamp_ns))
 
 
 @dataclass
@@ -294,9 +302,9 @@ class InputBag:
     def first_stamp_ns(self) -> int:
         return min(m.stamp_ns for m in self.messages)
 
-    def pipeline_messages(self) -> list[tuple[str, float, dict[str, Any]]]:
-        """(kind, stamp s, payload) for StabilityPipeline.run_messages, same order."""
-        return [(m.kind, m.stamp, payload_of(m.kind, m.msg)) for m in self.messages]
+    def pipeline_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
+        """(kind, stamp ns, payload) for StabilityPipeline.run_messages, same order."""
+        return [(m.kind, m.stamp_ns, payload_of(m.kind, m.msg)) for m in self.messages]
 
     def joint_stamps_ns(self) -> list[int]:
         """Header stamps (ns) of the joint states, in order: one pipeline cycle each."""
@@ -332,26 +340,6 @@ def bag_directory(path: Path) -> Path:
     return p
 
 
-def payload_of(kind: str, msg: Any) -> dict[str, Any]:
-    """The pipeline payload (keyword arguments of on_joint_state/on_imu/on_terrain after the
-    stamp) of a decoded message (rosbags or rclpy: attribute access only)."""
-    if kind == "joint_states":
-        return {"names": list(msg.name), "position": np.asarray(msg.position, dtype=float),
-                "velocity": np.asarray(msg.velocity, dtype=float)}
-    if kind == "imu":
-        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-        return {"orientation_xyzw": [float(o.x), float(o.y), float(o.z), float(o.w)],
-                "orientation_covariance0": float(msg.orientation_covariance[0]),
-                "angular_velocity_body": [float(w.x), float(w.y), float(w.z)],
-                "linear_acceleration_body": [float(a.x), float(a.y), float(a.z)]}
-    if kind == "terrain":
-        return {"ground_height": np.asarray(msg.ground_height, dtype=float),
-                "slope_longitudinal": np.asarray(msg.slope_longitudinal, dtype=float),
-                "slope_lateral": np.asarray(msg.slope_lateral, dtype=float),
-                "contact_hint": np.asarray(msg.contact_hint, dtype=np.uint8)}
-    raise ValueError(f"unknown message kind {kind!r}")
-
-
 def _files_of(bag: Path) -> str:
     return ", ".join(sorted(p.name for p in bag.glob("*.mcap"))) or "no .mcap file"
 
@@ -372,21 +360,23 @@ def open_reader(path: Path) -> Any:
 
 def _check_connection(where: str, topic: str, conn: Any, expected: str, store: Typestore) -> None:
     if conn.msgtype not in store.types:
-        raise BagError(f"{where}: topic {topic} has the unknown message type {conn.msgtype} "
-                       f"(expected {expected})")
+        raise BagError(f"{where}: topic {topic} has the unknown message type {conn.msgtype} (expected {expected})")
     if conn.msgtype != expected:
         raise BagError(f"{where}: topic {topic} has type {conn.msgtype}, expected {expected}")
     digest = getattr(conn, "digest", "") or ""
     if digest.startswith("RIHS01_") and digest != store.hash_rihs01(conn.msgtype):
-        raise BagError(f"{where}: topic {topic} records {conn.msgtype} with type hash {digest}, which "
-                       f"differs from this package's definition ({store.hash_rihs01(conn.msgtype)})")
+        raise BagError(
+            f"{where}: topic {topic} records {conn.msgtype} with type hash {digest}, which "
+            f"differs from this package's definition ({store.hash_rihs01(conn.msgtype)})"
+        )
 
 
-_SORT_RANK = {"imu": 0, "terrain": 0, "joint_states": 1}
-
-
-def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
-                required: Sequence[str] = KIND_ORDER) -> InputBag:
+def read_inputs(
+    path: Path,
+    topics: dict[str, str] | None = None,
+    store: Typestore | None = None,
+    required: Sequence[str] = STEP_ORDER,
+) -> InputBag:
     """Read the input topics of a bag (see :class:`InputBag`).
 
     topics: kind -> topic (default :data:`INPUT_TOPICS`). Every kind in `required` must be in
@@ -395,7 +385,7 @@ def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typesto
     the file and the topic."""
     bag = bag_directory(path)
     store = typestore() if store is None else store
-    wanted = {kind: (topics or {}).get(kind, INPUT_TOPICS[kind][0]) for kind in KIND_ORDER}
+    wanted = {kind: (topics or {}).get(kind, INPUT_TOPICS[kind][0]) for kind in STEP_ORDER}
     kind_of_topic = {topic: kind for kind, topic in wanted.items()}
     where = f"{bag} ({_files_of(bag)})"
     reader = open_reader(bag)
@@ -404,42 +394,46 @@ def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typesto
         for conn in reader.connections:
             by_topic.setdefault(conn.topic, []).append(conn)
         selected = []
-        for kind in KIND_ORDER:
+        for kind in STEP_ORDER:
             topic = wanted[kind]
             conns = by_topic.get(topic, [])
             if not conns and kind in required:
                 present = ", ".join(sorted(by_topic)) or "none"
-                raise BagError(f"{where}: no topic {topic} ({INPUT_TOPICS[kind][1]}) in the bag "
-                               f"(its topics: {present})")
+                raise BagError(
+                    f"{where}: no topic {topic} ({INPUT_TOPICS[kind][1]}) in the bag (its topics: {present})"
+                )
             for conn in conns:
                 _check_connection(where, topic, conn, INPUT_TOPICS[kind][1], store)
                 selected.append(conn)
         out: list[BagMessage] = []
-        counts = {kind: 0 for kind in KIND_ORDER}
+        counts = {kind: 0 for kind in STEP_ORDER}
         topic = ""
         try:
             for conn, _logtime, data in reader.messages(connections=selected):
                 topic = conn.topic
                 kind = kind_of_topic[topic]
                 try:
-                    msg = store.deserialize_cdr(data, conn.msgtype)
+                    msg: Any = store.deserialize_cdr(data, conn.msgtype)
                 except Exception as exc:
-                    raise BagError(f"{where}: topic {topic}: message {counts[kind]} cannot be decoded "
-                                   f"as {conn.msgtype}: {exc}") from None
-                ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                    raise BagError(
+                        f"{where}: topic {topic}: message {counts[kind]} cannot be decoded as {conn.msgtype}: {exc}"
+                    ) from None
+                ns = stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
                 out.append(BagMessage(kind, ns, conn.msgtype, msg, bytes(data)))
                 counts[kind] += 1
         except BagError:
             raise
         except Exception as exc:
             last = f", the last one on {topic}" if topic else ""
-            raise BagError(f"{where}: reading the messages of {', '.join(wanted.values())} failed after "
-                           f"{len(out)} messages{last} (truncated or corrupted file?): "
-                           f"{type(exc).__name__}: {exc}") from None
+            raise BagError(
+                f"{where}: reading the messages of {', '.join(wanted.values())} failed after "
+                f"{len(out)} messages{last} (truncated or corrupted file?): "
+                f"{type(exc).__name__}: {exc}"
+            ) from None
     finally:
         reader.close()
     for kind in required:
         if counts[kind] == 0:
             raise BagError(f"{where}: topic {wanted[kind]} has no messages")
-    out.sort(key=lambda m: (m.stamp_ns, _SORT_RANK[m.kind]))  # stable: keeps a kind's own order
+    out.sort(key=lambda m: (m.stamp_ns, KIND_ORDER[m.kind]))  # stable: keeps a kind's own order
     return InputBag(path=bag, where=where, topics=wanted, messages=out, counts=counts)

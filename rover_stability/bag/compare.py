@@ -11,6 +11,7 @@ import numpy as np
 
 from rover_stability.bag.bag_io import open_reader
 from rover_stability.bag.typestore import typestore
+from rover_stability.pipeline.stamps import stamp_ns
 
 
 def decoded_messages(bag: Path) -> dict[str, list[tuple[int, Any]]]:
@@ -20,9 +21,8 @@ def decoded_messages(bag: Path) -> dict[str, list[tuple[int, Any]]]:
     reader = open_reader(bag)
     try:
         for conn, _t, data in reader.messages():
-            msg = store.deserialize_cdr(data, conn.msgtype)
-            stamp = msg.header.stamp
-            out.setdefault(conn.topic, []).append((int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec), msg))
+            msg: Any = store.deserialize_cdr(data, conn.msgtype)
+            out.setdefault(conn.topic, []).append((stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), msg))
     finally:
         reader.close()
     for items in out.values():

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from rover_stability.bag import bag_io as bagio
+from rover_stability.pipeline.stamps import stamp_ns
 
 STATUS_KEY = "rover_stability.recording_status"
 
@@ -29,7 +30,7 @@ def header_stamp_ns(data: bytes) -> int:
         raise ValueError(f"serialized message too short ({len(data)} bytes) for a header")
     little = data[1] & 1  # encapsulation kind: 0x0001 CDR_LE, 0x0000 CDR_BE
     sec, nanosec = struct.unpack_from("<iI" if little else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
+    return stamp_ns(sec, nanosec)
 
 
 def qos_from_rclpy(profile: Any) -> Any:

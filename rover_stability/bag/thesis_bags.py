@@ -17,6 +17,7 @@ import numpy as np
 
 from rover_stability.bag import bag_io as bagio
 from rover_stability.model.rover_parameters import RoverParams, load_params
+from rover_stability.pipeline.input_stage import STEP_ORDER
 from rover_stability.scenarios.thesis_scenarios import ScenarioSeries, ScenarioSpec, generate, list_scenarios
 
 #: Default sample rate (Hz) of the committed bags (bags/thesis): 30 bags x 200 s stay ~ 10 MB.
@@ -62,7 +63,7 @@ def index_entry(series: ScenarioSeries, rate_hz: float, counts: dict[str, int]) 
         "configurations": {"start": f"Conf_{spec.conf_start}", "end": f"Conf_{spec.conf_end}"},
         "duration": float(series.t[-1] - series.t[0]), "rate": float(rate_hz),
         "start_time": float(series.t[0]), "end_time": float(series.t[-1]),
-        "messages": {bagio.INPUT_TOPICS[k][0]: int(counts[k]) for k in bagio.KIND_ORDER},
+        "messages": {bagio.INPUT_TOPICS[k][0]: int(counts[k]) for k in STEP_ORDER},
     }
 
 
@@ -75,7 +76,7 @@ def write_index(path: Path, entries: list[dict[str, Any]], rate_hz: float) -> No
         "epoch_ns": bagio.SCENARIO_EPOCH_NS,
         "epoch": "2023-11-14T22:13:20Z (header stamp of t = 0)",
         "rate": float(rate_hz),
-        "topics": {topic: msgtype for topic, msgtype in (bagio.INPUT_TOPICS[k] for k in bagio.KIND_ORDER)},
+        "topics": {topic: msgtype for topic, msgtype in (bagio.INPUT_TOPICS[k] for k in STEP_ORDER)},
         "frames": {"/imu/data": bagio.IMU_FRAME_ID, "/terrain": bagio.TERRAIN_FRAME_ID,
                    "/joint_states": bagio.JOINT_STATES_FRAME_ID},
         "bags": entries,

@@ -12,7 +12,7 @@ Bag reading/writing helpers are added to this module by the bag work item.
 from __future__ import annotations
 
 import sys
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -57,7 +57,7 @@ def msg_types(directory: Path | None = None) -> Typesdict:
     return types
 
 
-@lru_cache(maxsize=None)
+@cache
 def typestore() -> Typestore:
     """A ROS 2 Jazzy typestore with every rover_stability_msgs type registered.
 

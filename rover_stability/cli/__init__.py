@@ -1,1 +1,2 @@
-"""cli"""
+"""The `rover-stability` command line: a registry of subcommands (`cli.commands`).
+"""

@@ -19,8 +19,6 @@ file:
   Every module of :mod:`rover_stability.cli.commands` is imported when the parser is built
   (``--version`` builds none), so keep module-level imports light (import numpy, rclpy or
   matplotlib inside ``run``).
-* The subcommands planned by the contract (:data:`PLANNED`) get a placeholder until a module
-  registers them; a placeholder prints what the subcommand will do.
 """
 
 from __future__ import annotations
@@ -39,37 +37,6 @@ ArgumentsFunction = Callable[[argparse.ArgumentParser], None]
 
 PROG = "rover-stability"
 
-#: Subcommands the contract plans, with their help line and what they will do. Placeholders
-#: exit with PLACEHOLDER_EXIT_CODE except ``demo`` (``make main`` runs it), which exits 0.
-PLANNED: dict[str, tuple[str, str]] = {
-    "scenarios": (
-        "list or run the built-in terrain/trajectory scenarios",
-        "list the scenarios (surfaces x trajectories) and run one through the model",
-    ),
-    "evaluate": (
-        "evaluate the stability model for a rover state or a scenario",
-        "compute normal forces, universal moment, critical moments and margins",
-    ),
-    "replay": (
-        "replay a rosbag2 (MCAP) bag through the stability model",
-        "read joint states/IMU from a bag in bags/ and recompute the margins",
-    ),
-    "report": (
-        "write plots and tables of a run",
-        "plot margins, normal forces and moments over time (matplotlib)",
-    ),
-    "bench": (
-        "benchmark the model (and the reference dynamics)",
-        "time RoverModel.step against the Pinocchio reference",
-    ),
-    "demo": (
-        "run the end-to-end demo (make main)",
-        "run a tipping scenario through the model and the stability_monitor node on "
-        "localhost DDS, record a bag and write a report",
-    ),
-}
-PLACEHOLDER_EXIT_CODE = 2
-
 #: Package whose modules register subcommands (the hook, see the module docstring).
 COMMANDS_PACKAGE = "rover_stability.cli.commands"
 
@@ -83,7 +50,6 @@ class Subcommand:
     run: RunFunction
     arguments: ArgumentsFunction | None = None
     description: str | None = None
-    placeholder: bool = False
 
 
 _REGISTRY: dict[str, Subcommand] = {}
@@ -98,13 +64,12 @@ def register(
 ) -> Callable[[RunFunction], RunFunction]:
     """Decorator registering ``run(args) -> exit code`` as subcommand ``name``.
 
-    A real subcommand replaces a placeholder of the same name; registering a real one twice
-    raises ValueError.
+    Registering a name twice with another function raises ValueError.
     """
 
     def decorate(run: RunFunction) -> RunFunction:
         existing = _REGISTRY.get(name)
-        if existing is not None and not existing.placeholder and existing.run is not run:
+        if existing is not None and existing.run is not run:
             raise ValueError(f"subcommand {name!r} is already registered by {existing.run!r}")
         _REGISTRY[name] = Subcommand(name, help, run, arguments, description)
         return run
@@ -118,23 +83,11 @@ def registered() -> dict[str, Subcommand]:
     return dict(_REGISTRY)
 
 
-def _placeholder(name: str, plan: str) -> RunFunction:
-    exit_code = 0 if name == "demo" else PLACEHOLDER_EXIT_CODE
-
-    def run(args: argparse.Namespace) -> int:
-        del args
-        print(f"{PROG} {name}: placeholder, not implemented yet.")
-        print(f"  It will {plan}.")
-        return exit_code
-
-    return run
-
-
 _loaded = False
 
 
 def load_subcommands() -> None:
-    """Import every module of :data:`COMMANDS_PACKAGE`, then add placeholders for the rest."""
+    """Import every module of :data:`COMMANDS_PACKAGE` (each registers its subcommand)."""
     global _loaded
     if _loaded:
         return
@@ -143,11 +96,6 @@ def load_subcommands() -> None:
     for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
         if not info.name.startswith("_"):
             importlib.import_module(f"{COMMANDS_PACKAGE}.{info.name}")
-    for name, (help_text, plan) in PLANNED.items():
-        if name not in _REGISTRY:
-            _REGISTRY[name] = Subcommand(
-                name, f"{help_text} [placeholder]", _placeholder(name, plan), placeholder=True
-            )
 
 
 def build_parser() -> argparse.ArgumentParser:

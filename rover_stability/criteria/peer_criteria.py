@@ -95,7 +95,7 @@ from typing import Protocol
 import numpy as np
 
 from rover_stability.model.attitude import HINT_NO_CONTACT
-from rover_stability.model.frames import EDGES, WHEELS
+from rover_stability.model.frames import WHEELS
 
 #: Physical wheel indices in frames.WHEELS order (rf, rr, lf, lr).
 RF, RR, LF, LR = (WHEELS.index(w) for w in ("rf", "rr", "lf", "lr"))

@@ -14,7 +14,7 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model import vec3
-from rover_stability.model.kinematics import R_OR_OL, attitude_rotation_soa, frames_soa, rot_y, rot_z
+from rover_stability.model.kinematics import attitude_rotation_soa, frames_soa, rot_y, rot_z
 from rover_stability.model.rover_parameters import RoverParams
 
 
@@ -129,7 +129,7 @@ def quaternion_to_rotation_rep(q_xyzw: np.ndarray, unit_tolerance: float = 1e-3)
     if np.any(norm < 1e-12):
         raise QuaternionError("orientation quaternion is zero")
     if np.any(np.abs(norm - 1.0) > unit_tolerance):
-        raise QuaternionError(f"orientation quaternion is not unit (|q| = {float(np.max(np.abs(norm - 1.0)) + 1.0):.6f})")
+        raise QuaternionError(f"orientation quaternion is not unit (|q| = {float(np.max(np.abs(norm - 1.0)) + 1.0):.6f})")  # noqa: E501
     q = q / norm[..., None]
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     R = np.empty(q.shape[:-1] + (3, 3))
@@ -139,22 +139,31 @@ def quaternion_to_rotation_rep(q_xyzw: np.ndarray, unit_tolerance: float = 1e-3)
     return R
 
 
-def quaternion_to_rotation_rep_one(x: float, y: float, z: float, w: float,
-                                   unit_tolerance: float = 1e-3) -> tuple[float, ...]:
+def quaternion_to_rotation_rep_one(
+    x: float, y: float, z: float, w: float, unit_tolerance: float = 1e-3
+) -> tuple[float, ...]:
     """quaternion_to_rotation_rep of one quaternion in scalar float arithmetic (the same
     operations in the same order, the norm summed as np.linalg.norm(axis=-1) sums it): the rotation as 9
     floats, row-major. Raises QuaternionError as quaternion_to_rotation_rep does."""
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
         raise QuaternionError("orientation quaternion is not finite")
-    norm = math.sqrt(x * x + y * y + z * z + w * w)   # np.linalg.norm(axis=-1)'s sum, in order
+    norm = math.sqrt(x * x + y * y + z * z + w * w)  # np.linalg.norm(axis=-1)'s sum, in order
     if norm < 1e-12:
         raise QuaternionError("orientation quaternion is zero")
     if abs(norm - 1.0) > unit_tolerance:
         raise QuaternionError(f"orientation quaternion is not unit (|q| = {abs(norm - 1.0) + 1.0:.6f})")
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
+    return (
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - z * w),
+        2 * (x * z + y * w),
+        2 * (x * y + z * w),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - x * w),
+        2 * (x * z - y * w),
+        2 * (y * z + x * w),
+        1 - 2 * (x * x + y * y),
+    )
 
 
 def rotation_rep_to_rep_attitude_one(R: Sequence[float]) -> tuple[float, float, float]:
@@ -190,6 +199,7 @@ def imu_attitude(q_xyzw: np.ndarray, unit_tolerance: float = 1e-3) -> np.ndarray
 def attitude_to_quaternion_rep(attitude: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) x, y, z, w in REP 103 axes for thesis attitudes (..., 3)."""
     from rover_stability.model.kinematics import attitude_rotation
+
     R = P_REP_TO_THESIS.T @ attitude_rotation(attitude) @ P_REP_TO_THESIS
     # Shepperd's method, vectorised.
     m = R
@@ -197,21 +207,51 @@ def attitude_to_quaternion_rep(attitude: np.ndarray) -> np.ndarray:
     cand = np.stack([tr, m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], -1)
     k = np.argmax(cand, axis=-1)
     out = np.empty(R.shape[:-2] + (4,))
+
     def sel(mask: np.ndarray, vals: tuple[np.ndarray, ...]) -> None:
         for i, v in enumerate(vals):
             out[..., i] = np.where(mask, v, out[..., i])
+
     s0 = np.sqrt(np.maximum(1 + tr, 1e-300)) * 2
-    sel(k == 0, ((m[..., 2, 1] - m[..., 1, 2]) / s0, (m[..., 0, 2] - m[..., 2, 0]) / s0,
-                 (m[..., 1, 0] - m[..., 0, 1]) / s0, 0.25 * s0))
+    sel(
+        k == 0,
+        (
+            (m[..., 2, 1] - m[..., 1, 2]) / s0,
+            (m[..., 0, 2] - m[..., 2, 0]) / s0,
+            (m[..., 1, 0] - m[..., 0, 1]) / s0,
+            0.25 * s0,
+        ),
+    )
     s1 = np.sqrt(np.maximum(1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2], 1e-300)) * 2
-    sel(k == 1, (0.25 * s1, (m[..., 0, 1] + m[..., 1, 0]) / s1, (m[..., 0, 2] + m[..., 2, 0]) / s1,
-                 (m[..., 2, 1] - m[..., 1, 2]) / s1))
+    sel(
+        k == 1,
+        (
+            0.25 * s1,
+            (m[..., 0, 1] + m[..., 1, 0]) / s1,
+            (m[..., 0, 2] + m[..., 2, 0]) / s1,
+            (m[..., 2, 1] - m[..., 1, 2]) / s1,
+        ),
+    )
     s2 = np.sqrt(np.maximum(1 + m[..., 1, 1] - m[..., 0, 0] - m[..., 2, 2], 1e-300)) * 2
-    sel(k == 2, ((m[..., 0, 1] + m[..., 1, 0]) / s2, 0.25 * s2, (m[..., 1, 2] + m[..., 2, 1]) / s2,
-                 (m[..., 0, 2] - m[..., 2, 0]) / s2))
+    sel(
+        k == 2,
+        (
+            (m[..., 0, 1] + m[..., 1, 0]) / s2,
+            0.25 * s2,
+            (m[..., 1, 2] + m[..., 2, 1]) / s2,
+            (m[..., 0, 2] - m[..., 2, 0]) / s2,
+        ),
+    )
     s3 = np.sqrt(np.maximum(1 + m[..., 2, 2] - m[..., 0, 0] - m[..., 1, 1], 1e-300)) * 2
-    sel(k == 3, ((m[..., 0, 2] + m[..., 2, 0]) / s3, (m[..., 1, 2] + m[..., 2, 1]) / s3, 0.25 * s3,
-                 (m[..., 1, 0] - m[..., 0, 1]) / s3))
+    sel(
+        k == 3,
+        (
+            (m[..., 0, 2] + m[..., 2, 0]) / s3,
+            (m[..., 1, 2] + m[..., 2, 1]) / s3,
+            0.25 * s3,
+            (m[..., 1, 0] - m[..., 0, 1]) / s3,
+        ),
+    )
     # Canonical sign: w >= 0.
     return out * np.where(out[..., 3:4] < 0, -1.0, 1.0)
 
@@ -220,6 +260,7 @@ def attitude_discrepancy(att_a: np.ndarray, att_b: np.ndarray) -> np.ndarray:
     """Angle (rad) of the rotation between two attitudes (..., 3) -> (...,): a single number
     for how far an IMU attitude and a kinematic attitude disagree (yaw included)."""
     from rover_stability.model.kinematics import attitude_rotation
+
     Ra, Rb = attitude_rotation(att_a), attitude_rotation(att_b)
     rel = np.swapaxes(Ra, -1, -2) @ Rb
     c = (rel[..., 0, 0] + rel[..., 1, 1] + rel[..., 2, 2] - 1.0) / 2.0
@@ -255,12 +296,17 @@ def angular_motion(attitude: np.ndarray, rates: np.ndarray, accels: np.ndarray) 
     ey = np.array([0.0, 1.0, 0.0])
     Ry = rot_y(att[:, 1])
     Rz = rot_z(att[:, 2])
-    u_theta = Ry[:, :, 2]                       # roty(phi) z
-    u_psi = (Ry @ Rz)[:, :, 0]                  # roty(phi) rotz(theta) x
+    u_theta = Ry[:, :, 2]  # roty(phi) z
+    u_psi = (Ry @ Rz)[:, :, 0]  # roty(phi) rotz(theta) x
     w_phi = rt[:, 1:2] * ey
     w_pt = w_phi + rt[:, 2:3] * u_theta
     omega = w_pt + rt[:, 0:1] * u_psi
     # d/dt of the moving axes: d(u_theta)/dt = w_phi x u_theta, d(u_psi)/dt = w_pt x u_psi
-    omega_dot = (ac[:, 1:2] * ey + ac[:, 2:3] * u_theta + rt[:, 2:3] * np.cross(w_phi, u_theta)
-                 + ac[:, 0:1] * u_psi + rt[:, 0:1] * np.cross(w_pt, u_psi))
+    omega_dot = (
+        ac[:, 1:2] * ey
+        + ac[:, 2:3] * u_theta
+        + rt[:, 2:3] * np.cross(w_phi, u_theta)
+        + ac[:, 0:1] * u_psi
+        + rt[:, 0:1] * np.cross(w_pt, u_psi)
+    )
     return omega, omega_dot

@@ -24,6 +24,7 @@ Two solvers, selected by the dynamics convention:
 """
 from __future__ import annotations
 
+import enum
 import functools
 from dataclasses import dataclass
 
@@ -37,14 +38,23 @@ class ContactError(ValueError):
     """The contact geometry is degenerate (coincident contacts, crossed legs, no support plane)."""
 
 
-# Contact cases (values of NormalForces.msg CASE_*).
-CASE_NONE, CASE_FOUR_SYMMETRIC, CASE_FOUR_GENERAL, CASE_THREE_LEGS = 0, 1, 2, 3
-CASE_TWO_LEGS_SIDE, CASE_TWO_LEGS_OTHER, CASE_ONE_LEG, CASE_NO_CONTACT = 4, 5, 6, 7
-CASE_NAMES: dict[int, str] = {
-    CASE_NONE: "none", CASE_FOUR_SYMMETRIC: "four_symmetric", CASE_FOUR_GENERAL: "four_general",
-    CASE_THREE_LEGS: "three_legs", CASE_TWO_LEGS_SIDE: "two_legs_side",
-    CASE_TWO_LEGS_OTHER: "two_legs_other", CASE_ONE_LEG: "one_leg", CASE_NO_CONTACT: "no_contact",
-}
+class ContactCase(enum.IntEnum):
+    """The contact case of a sample (the CASE_* constants of NormalForces.msg; tested equal)."""
+
+    NONE = 0
+    FOUR_SYMMETRIC = 1
+    FOUR_GENERAL = 2
+    THREE_LEGS = 3
+    TWO_LEGS_SIDE = 4
+    TWO_LEGS_OTHER = 5
+    ONE_LEG = 6
+    NO_CONTACT = 7
+
+
+# Plain ints of the cases, for the tables and the compiled kernel.
+(CASE_NONE, CASE_FOUR_SYMMETRIC, CASE_FOUR_GENERAL, CASE_THREE_LEGS, CASE_TWO_LEGS_SIDE, CASE_TWO_LEGS_OTHER,
+ CASE_ONE_LEG, CASE_NO_CONTACT) = (int(case) for case in ContactCase)
+CASE_NAMES: dict[int, str] = {int(case): case.name.lower() for case in ContactCase}
 
 #: Edges in the thesis's terms, with their wheel pairs (thesis order) and the U axis index of the
 #: moment component that splits the load between the two (1 = y_U longitudinal, 2 = z_U lateral).
@@ -81,7 +91,7 @@ class ContactGeometry:
         force at wheel w (the thesis's B, C, D, E vectors)."""
         return vec3.aos(self._soa().G)
 
-    def _soa(self) -> "_Geo":
+    def _soa(self) -> _Geo:
         return _Geo(*(vec3.soa(np.asarray(x, float)) for x in (self.p, self.n, self.F, self.M)))
 
 
@@ -96,7 +106,7 @@ class _Geo:
     def size(self) -> int:
         return self.p.shape[-1]
 
-    def subset(self, idx: np.ndarray) -> "_Geo":
+    def subset(self, idx: np.ndarray) -> _Geo:
         """The samples idx (indices into the last axis)."""
         return _Geo(self.p[..., idx], self.n[..., idx], self.F[..., idx], self.M[..., idx])
 
@@ -194,7 +204,7 @@ def pair_forces(geo: ContactGeometry, pairs: np.ndarray, axes: np.ndarray | None
     return _pair_forces(geo._soa(), pairs, axes).transpose(2, 0, 1)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _pair_layout(pairs: tuple[tuple[int, int], ...]) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """For pairs ((a, b), ...): wheels `this` = (a..., b...) and `other` = (b..., a...) (2P,),
     and the (pair, wheel) positions of the 2P results in the (P, 4, N) output."""

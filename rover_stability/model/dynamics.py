@@ -15,8 +15,8 @@ The ground pushes each wheel with N n at the contact point. Balance of the whole
 """
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
@@ -25,10 +25,17 @@ from rover_stability.model.frames import THESIS_LEG_FRONT, THESIS_LEG_SIDE
 from rover_stability.model.kinematics import LegFrames
 from rover_stability.model.rover_parameters import RoverParams
 
-Convention = Literal["physical", "thesis"]
+
+class Convention(enum.StrEnum):
+    """The dynamics convention: `physical` (d'Alembert inertial terms, the product's default) or
+    `thesis` (the listing's opposite sign, kept to reproduce the printed numbers)."""
+
+    PHYSICAL = "physical"
+    THESIS = "thesis"
+
 
 #: Inertial sign k per convention (see the module docstring).
-INERTIAL_SIGN: dict[str, float] = {"physical": -1.0, "thesis": 1.0}
+INERTIAL_SIGN: dict[str, float] = {Convention.PHYSICAL: -1.0, Convention.THESIS: 1.0}
 
 #: Which (leg, link) entries are distinct bodies: the platform once (leg 0), the differential
 #: and conjunctional links once per side (front legs 0 and 2), shoulders and wheels per leg.
@@ -55,7 +62,8 @@ def inertial_sign(convention: str) -> float:
     try:
         return INERTIAL_SIGN[convention]
     except KeyError:
-        raise ValueError(f"unknown dynamics convention {convention!r}; use 'physical' or 'thesis'") from None
+        raise ValueError(f"unknown dynamics convention {convention!r}; use one of "
+                         f"{[str(c) for c in Convention]}") from None
 
 
 @dataclass(frozen=True)

@@ -36,14 +36,23 @@ import numba as nb
 import numpy as np
 
 from rover_stability.model.attitude import HINT_NO_CONTACT
-from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.model.contact import (
-    DIAGONAL_PAIRS, EDGE_PAIRS, EDGE_SPLIT_AXIS, THESIS_TOL, _CANDIDATE_USES, _CASE_TABLE, _MINOR_COLUMNS,
+    _CANDIDATE_USES,
+    _CASE_TABLE,
+    _MINOR_COLUMNS,
+    _SYM_A,
+    _SYM_B,
+    DIAGONAL_PAIRS,
+    EDGE_PAIRS,
+    EDGE_SPLIT_AXIS,
+    THESIS_TOL,
+)
+from rover_stability.model.contact import (
     _MINOR_SIGN as _MINOR_SIGN_COLUMN,
-    _SYM_A, _SYM_B,
 )
 from rover_stability.model.dynamics import _ARM_LINK, _BODIES, _FRONT, _PARENT, _REAR, _SIDE
 from rover_stability.model.margins import EDGE_MOMENT_AXIS, EDGE_SIGMA
+from rover_stability.model.rover_parameters import RoverParams
 
 #: Per-sample status (0: computed; otherwise the numpy path must run and raise).
 STATUS_OK, STATUS_INPUT, STATUS_GEOMETRY, STATUS_CONTACT, STATUS_NON_FINITE = 0, 1, 2, 3, 4

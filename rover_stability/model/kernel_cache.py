@@ -77,7 +77,9 @@ def _without_attitude(inp: ModelInput) -> ModelInput:
 def main(argv: list[str] | None = None) -> int:
     import rover_stability
 
-    parser = argparse.ArgumentParser(prog="python -m rover_stability.model.kernel_cache", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m rover_stability.model.kernel_cache", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--fresh", action="store_true", help="remove the cached kernels first (compile anew)")
     args = parser.parse_args(argv)
     removed = remove_cached_kernels() if args.fresh else []

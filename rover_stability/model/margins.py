@@ -15,12 +15,12 @@ wheels' load times the wheelbase for the front edge) and is zero when they have 
 """
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
 
 from rover_stability.model import vec3
-from rover_stability.model.contact import EDGE_PAIRS
 
 #: U axis index of each edge's tipping moment (front, rear: z_U; thesis-right/left: y_U).
 EDGE_MOMENT_AXIS: np.ndarray = np.array([2, 2, 1, 1])
@@ -29,9 +29,17 @@ EDGE_MOMENT_AXIS: np.ndarray = np.array([2, 2, 1, 1])
 #: -> -; thesis-L wheels (z < 0) for the thesis-right edge -> -; thesis-R wheels -> +.
 EDGE_SIGMA: np.ndarray = np.array([1.0, -1.0, -1.0, 1.0])
 
-#: Levels (StabilityMargin.msg).
-OK, WARN, ALARM, UNKNOWN = 0, 1, 2, 3
-LEVEL_NAMES: dict[int, str] = {OK: "OK", WARN: "WARN", ALARM: "ALARM", UNKNOWN: "UNKNOWN"}
+class Level(enum.IntEnum):
+    """The alarm level (the LEVEL_* constants of StabilityMargin.msg; tested equal)."""
+
+    OK = 0
+    WARN = 1
+    ALARM = 2
+    UNKNOWN = 3
+
+
+OK, WARN, ALARM, UNKNOWN = Level.OK, Level.WARN, Level.ALARM, Level.UNKNOWN
+LEVEL_NAMES: dict[int, str] = {level: level.name for level in Level}
 
 
 def critical_moments(applied_moment: np.ndarray, contact_points: np.ndarray, normals: np.ndarray,

@@ -8,10 +8,11 @@ follows the thesis in its own frames; frames.py holds the mapping.
 from __future__ import annotations
 
 import copy
+import enum
 import functools
 import os
-from dataclasses import dataclass, fields
 from collections.abc import Sequence
+from dataclasses import dataclass, fields
 from typing import Optional
 
 import numpy as np
@@ -22,14 +23,13 @@ from rover_stability.model import frames as fr
 from rover_stability.model import kinematics as kin
 from rover_stability.model import margins as stab
 from rover_stability.model import vec3
-from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude_soa, rotation_to_attitude
+from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude_soa
 from rover_stability.model.contact import EDGE_PAIRS, EDGE_SPLIT_AXIS
-from rover_stability.model.dynamics import inertial_sign
-from rover_stability.model.kinematics import attitude_rotation
-from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.model.dynamics import Convention, inertial_sign
 from rover_stability.model.margins import LevelConfig, LevelMonitor
+from rover_stability.model.rover_parameters import RoverParams
 
-CONVENTIONS = ("physical", "thesis")
+CONVENTIONS: tuple[str, ...] = tuple(Convention)
 
 
 class InputError(ValueError):
@@ -78,7 +78,7 @@ class ModelInput:
         return int(np.shape(self.joint_position)[0])
 
     @staticmethod
-    def concatenate(parts: "Sequence[ModelInput]") -> "ModelInput":
+    def concatenate(parts: Sequence[ModelInput]) -> ModelInput:
         """Inputs with the same None fields, one after the other (samples stacked on axis 0)."""
         kw = {}
         for f in fields(ModelInput):
@@ -86,7 +86,7 @@ class ModelInput:
             kw[f.name] = None if vals[0] is None else np.concatenate(vals, axis=0)
         return ModelInput(**kw)
 
-    def sample(self, i: int) -> "ModelInput":
+    def sample(self, i: int) -> ModelInput:
         """Sample i as a one-sample input."""
         kw = {}
         for f in fields(self):
@@ -94,7 +94,7 @@ class ModelInput:
             kw[f.name] = None if v is None else np.asarray(v)[i:i + 1]
         return ModelInput(**kw)
 
-    def validated(self) -> "ModelInput":
+    def validated(self) -> ModelInput:
         """A copy with float/uint8 arrays, or InputError naming the first bad field."""
         fast = self._validated_fast()
         if fast is not None:
@@ -127,7 +127,7 @@ class ModelInput:
             raise InputError("no samples")
         return ModelInput(**out)
 
-    def _validated_fast(self, check_values: bool = True) -> "ModelInput | None":
+    def _validated_fast(self, check_values: bool = True) -> ModelInput | None:
         """`validated` for the common case (float64 / uint8 arrays of the right shapes, all finite,
         hints <= 2) in a few numpy calls; None when any check fails (then `validated` runs the
         field-by-field checks that name the problem). Without check_values only the types and
@@ -210,7 +210,7 @@ class ModelOutput:
     def __len__(self) -> int:
         return int(self.margin.shape[0])
 
-    def sample(self, i: int) -> "ModelOutput":
+    def sample(self, i: int) -> ModelOutput:
         kw = {f.name: (getattr(self, f.name) if f.name == "weight" else getattr(self, f.name)[i:i + 1])
               for f in fields(self)}
         return ModelOutput(**kw)
@@ -498,7 +498,16 @@ _MARGIN_COLUMNS = slice(_OUT_FIELDS["margin"][0], _OUT_FIELDS["margin"][1])
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
 
-BACKENDS = ("auto", "numba", "numpy")
+class Backend(enum.StrEnum):
+    """RoverModel's implementation: `numba` (the compiled kernel), `numpy` (the vectorised
+    reference) or `auto` (numba unless ROVER_STABILITY_FASTPATH=0 or numba is missing)."""
+
+    AUTO = "auto"
+    NUMBA = "numba"
+    NUMPY = "numpy"
+
+
+BACKENDS: tuple[str, ...] = tuple(Backend)
 #: Environment variable: "0" makes backend "auto" choose numpy.
 FASTPATH_ENV = "ROVER_STABILITY_FASTPATH"
 

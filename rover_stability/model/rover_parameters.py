@@ -8,9 +8,10 @@ shared by the front and rear legs of that side), four shoulders and four wheels.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

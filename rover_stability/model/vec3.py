@@ -11,10 +11,12 @@ RoverModel.evaluate, stream through memory). `soa`/`aos` convert between the two
 views (no copy): swapping the first and the last axis.
 
 Everything here is elementwise multiply/add/subtract with sums in a fixed order (left to
-right over the summed index: numpy reduces fewer than 8 terms in order; see `sum_axis` for more). No BLAS (matmul) and no einsum: their kernels may fuse
+right over the summed index: numpy reduces fewer than 8 terms in order; see `sum_axis` for
+more). No BLAS (matmul) and no einsum: their kernels may fuse
 multiply-adds or reorder sums depending on array sizes, and the model must give the same numbers
 for one sample as for many.
 """
+
 from __future__ import annotations
 
 import functools
@@ -76,8 +78,7 @@ def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.nda
     The expression of numpy.cross: (a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0).
     """
     if a.size <= _SMALL and b.size <= _SMALL:
-        return np.subtract(a.take(_ROLL1, 0) * b.take(_ROLL2, 0), a.take(_ROLL2, 0) * b.take(_ROLL1, 0),
-                           out=out)
+        return np.subtract(a.take(_ROLL1, 0) * b.take(_ROLL2, 0), a.take(_ROLL2, 0) * b.take(_ROLL1, 0), out=out)
     if out is None:
         out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     a0, a1, a2 = a
@@ -116,8 +117,7 @@ def sum_axis(x: np.ndarray, axis: int) -> np.ndarray:
     k = x.shape[axis]
     if k < 8:
         return np.add.reduce(x, axis=axis)
-    parts = [np.add.reduce(x[(slice(None),) * (axis % x.ndim) + (slice(i, i + 7),)], axis=axis)
-             for i in range(0, k, 7)]
+    parts = [np.add.reduce(x[(slice(None),) * (axis % x.ndim) + (slice(i, i + 7),)], axis=axis) for i in range(0, k, 7)]
     out = parts[0]
     for part in parts[1:]:
         out += part

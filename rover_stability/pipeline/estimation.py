@@ -6,21 +6,27 @@
   expressed in the model's gravity-aligned, heading-following frame;
 * :class:`StampedBuffer`: the latest sample at or before a stamp.
 
-Times are seconds (float, from header stamps). The model's frame (model.py) is gravity-aligned at
+Stamps are header stamps in integer nanoseconds (pipeline/stamps.py); durations (dt, gaps,
+time constants) are seconds. The model's frame (model.py) is gravity-aligned at
 the platform centre with REP 103 axes; its attitude convention is R = Rx(roll) Ry(pitch) Rz(yaw).
 """
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass
 from typing import Generic, Optional, TypeVar
 
 import numpy as np
 
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import (quaternion_to_rotation_rep, quaternion_to_rotation_rep_one, rotation_rep_to_rep_attitude_one,
-                       rotation_rep_to_thesis, rotation_to_attitude)
+from rover_stability.model.attitude import (
+    quaternion_to_rotation_rep,
+    quaternion_to_rotation_rep_one,
+    rotation_rep_to_rep_attitude_one,
+    rotation_rep_to_thesis,
+    rotation_to_attitude,
+)
+from rover_stability.pipeline.stamps import ns_from_seconds, seconds
 
 
 class JointAccelerationEstimator:
@@ -52,28 +58,28 @@ class JointAccelerationEstimator:
 
     def reset(self) -> None:
         """Forget the history: the next sample gives no acceleration."""
-        self.last_stamp: Optional[float] = None
+        self.last_stamp: Optional[int] = None
         self._last_velocity: Optional[np.ndarray] = None
         self._accel: Optional[np.ndarray] = None
 
-    def rejects(self, stamp: float) -> bool:
+    def rejects(self, stamp: int) -> bool:
         """True if a sample at `stamp` would be rejected (stamp not after the last accepted)."""
         return self.last_stamp is not None and not stamp > self.last_stamp
 
-    def update(self, stamp: float, velocity: np.ndarray) -> tuple[Optional[np.ndarray], str]:
-        """Accept a sample; returns (acceleration (12,) or None, note). The note is empty, or says
+    def update(self, stamp: int, velocity: np.ndarray) -> tuple[Optional[np.ndarray], str]:
+        """Accept a sample at `stamp` (ns); returns (acceleration (12,) or None, note). The note is empty, or says
         why there is no acceleration ("first sample", "reset after a gap of X s")."""
         if self.rejects(stamp):
             raise ValueError("stamp not after the last accepted sample (call rejects() first)")
         v = np.array(velocity, dtype=float)
         note = ""
-        if self.last_stamp is not None and stamp - self.last_stamp > self.max_gap:
-            note = f"estimator reset after a gap of {stamp - self.last_stamp:.3f} s"
+        if self.last_stamp is not None and seconds(stamp - self.last_stamp) > self.max_gap:
+            note = f"estimator reset after a gap of {seconds(stamp - self.last_stamp):.3f} s"
             self.reset()
         if self.last_stamp is None or self._last_velocity is None:
             self.last_stamp, self._last_velocity = stamp, v
             return None, note or "first joint state"
-        dt = stamp - self.last_stamp
+        dt = seconds(stamp - self.last_stamp)
         raw = (v - self._last_velocity) / dt
         if self.time_constant <= 0.0 or self._accel is None:
             accel = raw
@@ -167,50 +173,52 @@ class AngularAccelerationEstimator:
 
     def __init__(self, max_gap: float) -> None:
         self.max_gap = float(max_gap)
-        self.last_stamp: Optional[float] = None
+        self.last_stamp: Optional[int] = None
         self._last_w: Optional[np.ndarray] = None
 
-    def update(self, stamp: float, sample: ImuFrameSample) -> np.ndarray:
+    def update(self, stamp: int, sample: ImuFrameSample) -> np.ndarray:
+        """The angular acceleration (3,) rad/s^2 at `stamp` (ns), in the sample's heading frame."""
         prev_t, prev_w = self.last_stamp, self._last_w
         self.last_stamp, self._last_w = stamp, sample.angular_velocity_world
-        if prev_t is None or prev_w is None or stamp - prev_t > self.max_gap:
+        if prev_t is None or prev_w is None or seconds(stamp - prev_t) > self.max_gap:
             return np.zeros(3)
-        return sample.to_heading @ ((sample.angular_velocity_world - prev_w) / (stamp - prev_t))
+        return sample.to_heading @ ((sample.angular_velocity_world - prev_w) / seconds(stamp - prev_t))
 
 
 T = TypeVar("T")
 
 
 class StampedBuffer(Generic[T]):
-    """Samples ordered by stamp (appended in increasing stamp order), pruned to `duration` s
+    """Samples ordered by stamp (ns, appended in increasing stamp order), pruned to `duration` s
     behind the newest (one older sample is kept so that a lookup just behind still succeeds)."""
 
     def __init__(self, duration: float, max_len: int = 20000) -> None:
         self.duration = float(duration)
+        self._duration_ns = ns_from_seconds(duration)
         self.max_len = int(max_len)
-        self._stamps: list[float] = []
+        self._stamps: list[int] = []
         self._items: list[T] = []
 
     def __len__(self) -> int:
         return len(self._items)
 
     @property
-    def newest_stamp(self) -> Optional[float]:
+    def newest_stamp(self) -> Optional[int]:
         return self._stamps[-1] if self._stamps else None
 
-    def append(self, stamp: float, item: T) -> None:
+    def append(self, stamp: int, item: T) -> None:
         if self._stamps and stamp < self._stamps[-1]:
             raise ValueError("StampedBuffer.append: stamps must not decrease")
         self._stamps.append(stamp)
         self._items.append(item)
-        horizon = stamp - self.duration
+        horizon = stamp - self._duration_ns
         cut = bisect.bisect_left(self._stamps, horizon) - 1   # keep one sample before the horizon
         cut = max(cut, len(self._stamps) - self.max_len)
         if cut > 0:
             del self._stamps[:cut]
             del self._items[:cut]
 
-    def latest_at(self, stamp: float) -> Optional[tuple[float, T]]:
+    def latest_at(self, stamp: int) -> Optional[tuple[int, T]]:
         """(stamp, item) of the last sample with sample stamp <= `stamp`, or None."""
         i = bisect.bisect_right(self._stamps, stamp)
         if i == 0:

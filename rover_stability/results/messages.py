@@ -39,11 +39,12 @@ import numpy as np
 
 from rover_stability.model.contact import CASE_NAMES, CASE_NONE
 from rover_stability.model.frames import EDGES, JOINTS
+from rover_stability.pipeline.stamps import split_ns
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-    from rover_stability.pipeline.stability_pipeline import CycleResult
+    from rover_stability.pipeline.cycle_result import CycleResult
 
 CRITERION = "thesis_moment"
 #: The node's default output frame: gravity-aligned at the platform centre, turned with its heading.
@@ -186,10 +187,10 @@ def cycle_values(result: CycleResult, settings: OutputSettings) -> list[tuple[st
     return items
 
 
-# --- field dicts (the offline writers; fill_message) ---------------------------------------------
+# --- field dicts (the offline writers) ---------------------------------------------
 def header_fields(stamp_ns: int, frame_id: str = DEFAULT_FRAME_ID) -> Fields:
     """std_msgs/Header fields for a stamp in ns since the epoch."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nanosec = split_ns(stamp_ns)
     return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": str(frame_id)}
 
 
@@ -245,7 +246,7 @@ def to_rosbags(store: Typestore, msgtype: str, fields: Fields) -> Any:
 
     cls = store.types[msgtype]
     kwargs: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]  # rosbags message classes are dataclasses
         if str(f.type).startswith("ClassVar"):
             continue
         if f.name not in fields:
@@ -255,75 +256,17 @@ def to_rosbags(store: Typestore, msgtype: str, fields: Fields) -> Any:
         if isinstance(value, dict):
             kwargs[f.name] = to_rosbags(store, ftype.replace("__", "/"), value)
         elif ftype.startswith("np.ndarray"):
-            dtype = ftype.rsplit("np.dtype[", 1)[1].rstrip("]]").replace("np.", "")
+            dtype = ftype.rsplit("np.dtype[", 1)[1].rstrip("]").replace("np.", "")
             kwargs[f.name] = np.ascontiguousarray(value, dtype=np.dtype(dtype))
         else:
             kwargs[f.name] = value
     return cls(**kwargs)
 
 
-#: How fill_message sets a field, by (message class, field name): found from the value the
-#: field holds the first time, then reused (a message class's field types do not change).
-_NESTED, _NDARRAY, _ARRAY, _LIST, _SCALAR = range(5)
-_FIELD_KINDS: dict[tuple[type, str], tuple[int, Any]] = {}
-
-
-def _field_kind(msg: Any, name: str) -> tuple[int, Any]:
-    """(kind, detail) of msg's field `name`: detail is the ndarray dtype or the array typecode."""
-    import array
-
-    key = (type(msg), name)
-    kind = _FIELD_KINDS.get(key)
-    if kind is None:
-        current = getattr(msg, name)
-        if isinstance(current, np.ndarray):
-            kind = (_NDARRAY, current.dtype)
-        elif isinstance(current, array.array):
-            kind = (_ARRAY, current.typecode)
-        elif isinstance(current, list):
-            kind = (_LIST, None)
-        elif hasattr(type(current), "get_fields_and_field_types"):
-            kind = (_NESTED, None)
-        else:
-            kind = (_SCALAR, None)
-        _FIELD_KINDS[key] = kind
-    return kind
-
-
-def fill_message(msg: Any, fields: Fields) -> Any:
-    """Set the fields of an existing (e.g. rclpy) message from field values, recursively;
-    returns msg. Sequences become the type the message already holds (array.array, numpy).
-    A value that is not a dict for a nested message field (e.g. an rclpy std_msgs/Header) is
-    set as it is. The field dicts of this module name every field of their message, so a message
-    can be refilled for every cycle (rclpy serializes it on publish)."""
-    import array
-
-    for name, value in fields.items():
-        kind, detail = _field_kind(msg, name)
-        if isinstance(value, dict):
-            fill_message(getattr(msg, name), value)
-        elif kind == _NDARRAY:
-            setattr(msg, name, np.asarray(value, dtype=detail))
-        elif kind == _ARRAY:
-            setattr(msg, name, array.array(detail, [float(v) for v in value]
-                                           if detail in "fd" else [int(v) for v in value]))
-        elif kind == _LIST:
-            setattr(msg, name, [v.item() if isinstance(v, np.generic) else v for v in value])
-        else:
-            setattr(msg, name, value.item() if isinstance(value, np.generic) else value)
-    return msg
-
-
 def offered_qos(key: str, output_depth: int = 10) -> list[Any]:
     """The QoS the node offers on an output topic, as rosbags Qos profiles (for metadata):
     RELIABLE, VOLATILE, keep-last `output_depth` (the node's ``output_depth`` parameter); the
     margin topic RELIABLE, TRANSIENT_LOCAL, keep-last 1."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rover_stability.results.qos import MARGIN_QOS, output_qos, to_rosbags
 
-    unset = QosTime(0, 0)
-    latched = key == MARGIN_KEY
-    return [Qos(history=QosHistory.KEEP_LAST, depth=1 if latched else int(output_depth),
-                reliability=QosReliability.RELIABLE,
-                durability=QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
-                deadline=unset, lifespan=unset, liveliness=QosLiveliness.AUTOMATIC,
-                liveliness_lease_duration=unset, avoid_ros_namespace_conventions=False)]
+    return [to_rosbags(MARGIN_QOS if key == MARGIN_KEY else output_qos(output_depth))]

@@ -39,8 +39,9 @@ from typing import Any, Optional
 import numpy as np
 
 from rover_stability.model.frames import EDGES, WHEELS
-from rover_stability.results.messages import OUTPUT_TOPICS
 from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
+from rover_stability.pipeline.stamps import stamp_ns
+from rover_stability.results.messages import OUTPUT_TOPICS
 
 __all__ = [
     "ATTITUDE_COLUMNS", "COLUMNS", "CONTACT_COLUMNS", "CRITICAL_COLUMNS", "CSV_NAME",
@@ -162,7 +163,7 @@ class ResultTable:
                                      f"with shape ({n}, 3), got {np.shape(arr)}")
 
     @classmethod
-    def from_columns(cls, columns: Mapping[str, Any], **meta: Any) -> "ResultTable":
+    def from_columns(cls, columns: Mapping[str, Any], **meta: Any) -> ResultTable:
         """A table from a mapping column name -> values (every contract column, optional ones
         as present); ``meta`` sets the non-column attributes (name, source, t0, ...)."""
         unknown = set(columns) - set(COLUMNS) - set(OPTIONAL_COLUMNS)
@@ -203,7 +204,7 @@ class ResultTable:
     def has_attitude(self) -> bool:
         return bool(np.any(np.isfinite(self.stack(ATTITUDE_COLUMNS))))
 
-    def equals(self, other: "ResultTable") -> bool:
+    def equals(self, other: ResultTable) -> bool:
         """Exact equality of the columns present (NaN equals NaN; the sign of zero counts)."""
         if self.columns != other.columns or len(self) != len(other):
             return False
@@ -298,17 +299,17 @@ def table_from_model(t: Any, out: Any, levels: Any, *,
                                     decomposition=_decomposition_from_output(out, level))
 
 
-def table_from_cycles(cycles: Iterable[Any], t0: Optional[float] = None, *,
+def table_from_cycles(cycles: Iterable[Any], t0_ns: Optional[int] = None, *,
                       optional: Optional[Mapping[str, Any]] = None, name: str = "") -> ResultTable:
-    """The table of pipeline cycles (CycleResult-like: ``stamp`` s, ``level`` code, ``output`` a
-    one-sample ModelOutput or None). t = stamp - t0 (t0 default: the first cycle's stamp).
-    Cycles without an output, and UNKNOWN cycles, get NaN numeric cells."""
+    """The table of pipeline cycles (CycleResult-like: ``stamp_ns`` int ns, ``level`` code,
+    ``output`` a one-sample ModelOutput or None). t = (stamp_ns - t0_ns) / 1e9 s (t0_ns default:
+    the first cycle's stamp). Cycles without an output, and UNKNOWN cycles, get NaN numeric cells."""
     cycles = list(cycles)
     n = len(cycles)
-    stamps = np.array([float(c.stamp) for c in cycles], dtype=float)
+    stamps = np.array([int(c.stamp_ns) for c in cycles], dtype=np.int64)
     level = np.array([int(c.level) for c in cycles], dtype=np.uint8)
-    base = float(t0) if t0 is not None else (float(stamps[0]) if n else 0.0)
-    cols: dict[str, np.ndarray] = {"t": stamps - base, **_nan_columns(n, VALUE_COLUMNS), "level": level}
+    base = int(t0_ns) if t0_ns is not None else (int(stamps[0]) if n else 0)
+    cols: dict[str, np.ndarray] = {"t": (stamps - base) / 1e9, **_nan_columns(n, VALUE_COLUMNS), "level": level}
     parts = {p: np.full((n, 3), np.nan) for p in MOMENT_PARTS}
     for i, cycle in enumerate(cycles):
         out = getattr(cycle, "output", None)
@@ -320,7 +321,7 @@ def table_from_cycles(cycles: Iterable[Any], t0: Optional[float] = None, *,
             parts[p][i] = np.asarray(getattr(out, p), float)[0]
     cols.update(_check_optional(optional, n))
     _blank_unknown(cols, level)
-    return ResultTable.from_columns(cols, t0=base, name=name, decomposition=parts)
+    return ResultTable.from_columns(cols, t0=base * 1e-9, name=name, decomposition=parts)
 
 
 # --- CSV ---------------------------------------------------------------------------------------
@@ -426,8 +427,7 @@ def read_csv(path: str | Path) -> ResultTable:
 
 # --- MCAP output bag ---------------------------------------------------------------------------
 def _stamp_ns(msg: Any) -> int:
-    stamp = msg.header.stamp
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
 
 
 def _vec(v: Any) -> list[float]:

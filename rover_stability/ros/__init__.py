@@ -1,5 +1,3 @@
-"""ROS 2 glue of rover_stability (rclpy node, message conversions).
-
-Everything that imports rclpy or the generated message packages lives below this package, so
-the numpy model in :mod:`rover_stability` stays importable without ROS.
+"""The ROS 2 adapter: the stability_monitor node, message conversions, diagnostics, parameter
+descriptors, QoS profiles, executors, the DDS environment policy and the node as a child process.
 """

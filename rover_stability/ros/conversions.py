@@ -21,53 +21,50 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from rover_stability.results import messages as outputs
 from rover_stability.model.frames import JOINTS
-from rover_stability.pipeline.stability_pipeline import CycleResult
-from rover_stability_msgs.msg import (CriticalMoments, NormalForces, StabilityCriteria, StabilityMargin,
-                                      TerrainContact, UniversalMoment)
+from rover_stability.pipeline import stamps
+from rover_stability.pipeline.cycle_result import CycleResult
+from rover_stability.pipeline.input_stage import MessageKind
+from rover_stability.pipeline.payloads import pipeline_message
+from rover_stability.results import messages as outputs
+from rover_stability_msgs.msg import (
+    CriticalMoments,
+    NormalForces,
+    StabilityCriteria,
+    StabilityMargin,
+    TerrainContact,
+    UniversalMoment,
+)
 
 CRITERION = outputs.CRITERION
-Message = tuple[str, float, dict[str, Any]]
+Message = tuple[str, int, dict[str, Any]]
 #: rclpy message class of each output (outputs.OUTPUT_TOPICS key).
 OUTPUT_CLASSES: dict[str, type] = {"normal_forces": NormalForces, "universal_moment": UniversalMoment,
                                    "critical_moments": CriticalMoments, "joint_torques": JointState,
                                    "criteria": StabilityCriteria, "margin": StabilityMargin}
 
 
-def stamp_seconds(stamp: Time) -> float:
-    """builtin_interfaces/Time -> seconds (float64: ~0.2-0.5 us resolution at current epoch times)."""
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+def stamp_ns_of(stamp: Time) -> int:
+    """builtin_interfaces/Time -> int ns (exact; pipeline/stamps.py)."""
+    return stamps.stamp_ns(stamp.sec, stamp.nanosec)
 
 
-def seconds_to_stamp(t: float) -> Time:
-    """Seconds -> builtin_interfaces/Time (nearest nanosecond)."""
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def time_msg(stamp_ns: int) -> Time:
+    """int ns -> builtin_interfaces/Time (exact)."""
+    sec, nanosec = stamps.split_ns(stamp_ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def joint_state_message(msg: JointState) -> Message:
-    return ("joint_states", stamp_seconds(msg.header.stamp),
-            {"names": list(msg.name), "position": np.asarray(msg.position, dtype=float),
-             "velocity": np.asarray(msg.velocity, dtype=float)})
+    return pipeline_message(MessageKind.JOINT_STATES, msg)
 
 
 def imu_message(msg: Imu) -> Message:
-    o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
-    return ("imu", stamp_seconds(msg.header.stamp),
-            {"orientation_xyzw": [o.x, o.y, o.z, o.w],
-             "orientation_covariance0": float(msg.orientation_covariance[0]),
-             "angular_velocity_body": [w.x, w.y, w.z], "linear_acceleration_body": [a.x, a.y, a.z]})
+    return pipeline_message(MessageKind.IMU, msg)
 
 
 def terrain_message(msg: TerrainContact) -> Message:
-    return ("terrain", stamp_seconds(msg.header.stamp),
-            {"ground_height": np.asarray(msg.ground_height, dtype=float),
-             "slope_longitudinal": np.asarray(msg.slope_longitudinal, dtype=float),
-             "slope_lateral": np.asarray(msg.slope_lateral, dtype=float),
-             "contact_hint": np.asarray(msg.contact_hint, dtype=float)})
-
-
+    return pipeline_message(MessageKind.TERRAIN, msg)
 
 
 def _filler_source(key: str, cls: type) -> str:

@@ -14,11 +14,12 @@ from typing import Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Header
 
-from rover_stability.pipeline.stability_pipeline import CycleResult
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
+from rover_stability.pipeline.cycle_result import CycleResult
+from rover_stability.pipeline.stamps import seconds
 
 HARDWARE_ID = "rover_stability"
-_DIAG_LEVEL = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ALARM: DiagnosticStatus.ERROR,
+_DIAG_LEVEL: dict[int, bytes] = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ALARM: DiagnosticStatus.ERROR,
                UNKNOWN: DiagnosticStatus.STALE}
 
 
@@ -29,10 +30,10 @@ class InputStats:
     count: int = 0             # since the last report
     total: int = 0
     bad: int = 0               # messages the pipeline refused (since start)
-    newest_stamp: Optional[float] = None
+    newest_stamp: Optional[int] = None
     last_arrival: Optional[float] = None  # monotonic wall time
 
-    def arrived(self, stamp: float, problem: str = "") -> None:
+    def arrived(self, stamp: int, problem: str = "") -> None:
         self.count += 1
         self.total += 1
         if problem:
@@ -57,7 +58,7 @@ class CycleStats:
     def discrepancy(self) -> float:
         """The latest cycle's attitude discrepancy (rad; NaN before the first): read here, once
         per report, so the pipeline computes it only for the cycles reported."""
-        return math.nan if self.latest is None else self.latest.attitude_discrepancy
+        return math.nan if self.latest is None else float(self.latest.attitude_discrepancy)  # type: ignore[arg-type]
 
     def add(self, result: CycleResult) -> None:
         self.count += 1
@@ -77,13 +78,13 @@ def _kv(key: str, value: object) -> KeyValue:
     return KeyValue(key=key, value=text)
 
 
-def build(now: float, period: float, inputs: dict[str, InputStats], cycles: CycleStats,
+def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: CycleStats,
           required: tuple[str, ...], held: int, header: Header) -> DiagnosticArray:
-    """The DiagnosticArray of one period (now: ROS time in s); resets the per-period counters."""
+    """The DiagnosticArray of one period (now_ns: ROS time in ns); resets the per-period counters."""
     status_in = DiagnosticStatus(name="stability_monitor: inputs", hardware_id=HARDWARE_ID)
     missing = []
     for name, st in inputs.items():
-        age = math.nan if st.newest_stamp is None else now - st.newest_stamp
+        age = math.nan if st.newest_stamp is None else seconds(now_ns - st.newest_stamp)
         status_in.values += [_kv(f"{name} rate (Hz)", st.count / period), _kv(f"{name} age (s)", age),
                              _kv(f"{name} received", st.total), _kv(f"{name} refused", st.bad)]
         if st.count == 0 and (name in required or name == "joint_states"):

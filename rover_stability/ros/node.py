@@ -29,17 +29,15 @@ messages (conversions.py), feeds the pipeline, and publishes each CycleResult. N
 """
 from __future__ import annotations
 
-import math
+import functools
 import re
 import signal
 import sys
-import time
-from collections import OrderedDict, deque
+from collections.abc import Callable
 from types import FrameType
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -47,27 +45,36 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
+from rover_stability.model.kernel_cache import warm_step
+from rover_stability.model.margins import UNKNOWN
+from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
+from rover_stability.pipeline.input_stage import MessageKind
+from rover_stability.pipeline.monitor_settings import (
+    NODE_NAME,
+    SPECS,
+    CycleMode,
+    NodeSettings,
+    ParameterValueError,
+    SyncPolicy,
+    settings_from_values,
+)
+from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+from rover_stability.pipeline.stamp_sync import StampSynchronizer
 from rover_stability.results import messages as outputs
-from rover_stability.pipeline.stability_pipeline import CycleResult, StabilityPipeline
+from rover_stability.results.qos import MARGIN_QOS, input_qos, output_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
-from rover_stability.ros.parameters import SPECS, NodeSettings, ParameterValueError, settings_from_values
+from rover_stability.ros.parameters import descriptor
+from rover_stability.ros.qos import to_rclpy
 from rover_stability.ros.spinner import create_executor
-from rover_stability.model.margins import UNKNOWN
-from rover_stability.model.kernel_cache import warm_step
 from rover_stability_msgs.msg import TerrainContact
 
-NODE_NAME = "stability_monitor"
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
 OUTPUT_TOPICS = {**{key: topic for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}, "diagnostics": "/diagnostics"}
-#: QoS of /stability/margin: the newest state, kept for late subscribers.
-MARGIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INACTIVE_REASON = "stability_monitor inactive"
 
 
@@ -91,9 +98,8 @@ class StabilityMonitor(LifecycleNode):
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
         self._timers: list[Any] = []
-        self._held: deque[tuple[float, dict[str, Any], float]] = deque()
-        self._stamps: OrderedDict[float, Time] = OrderedDict()
-        self._inputs = {k: diag.InputStats() for k in ("joint_states", "imu", "terrain")}
+        self._sync = StampSynchronizer(self.settings["sync_timeout"])
+        self._inputs: dict[str, diag.InputStats] = {k: diag.InputStats() for k in MessageKind}
         self._cycles = diag.CycleStats()
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
@@ -103,7 +109,7 @@ class StabilityMonitor(LifecycleNode):
     def _declare_parameters(self) -> None:
         for spec in SPECS:
             try:
-                self.declare_parameter(spec.name, spec.default, spec.descriptor())
+                self.declare_parameter(spec.name, spec.default, descriptor(spec))
             except InvalidParameterTypeException as exc:
                 raise StartupError(f"parameter '{spec.name}': wrong type ({exc}); the default is "
                                    f"{spec.default!r}") from None
@@ -131,7 +137,7 @@ class StabilityMonitor(LifecycleNode):
         if self.pipeline is not None:
             # the pipeline restarts (estimators, buffers, level monitor) with the new values
             self.pipeline = StabilityPipeline(settings.rover, settings.pipeline)
-            self._held.clear()
+            self._sync = StampSynchronizer(settings["sync_timeout"])
             self.get_logger().info("parameters changed: pipeline restarted")
         return SetParametersResult(successful=True)
 
@@ -157,18 +163,13 @@ class StabilityMonitor(LifecycleNode):
         else:
             self.get_logger().info(f"model ready: backend {self.pipeline.model.backend}, "
                                    f"first step {seconds:.2f} s")
-        depth = s["output_depth"]
-        out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+        out_qos = to_rclpy(output_qos(s["output_depth"]))
         pub = self.create_lifecycle_publisher
         self._pubs = {key: pub(conv.OUTPUT_CLASSES[key], OUTPUT_TOPICS[key],
-                               MARGIN_QOS if key == outputs.MARGIN_KEY else out_qos)
+                               to_rclpy(MARGIN_QOS) if key == outputs.MARGIN_KEY else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
-        reliability = (ReliabilityPolicy.RELIABLE if s["input_reliability"] == "reliable"
-                       else ReliabilityPolicy.BEST_EFFORT)
-        in_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=s["input_depth"], reliability=reliability,
-                            durability=DurabilityPolicy.VOLATILE)
+        in_qos = to_rclpy(input_qos(s["input_reliability"], s["input_depth"]))
         self._subs = [
             self.create_subscription(JointState, s["joint_states_topic"], self._on_joint_state, in_qos),
             self.create_subscription(Imu, s["imu_topic"], self._on_imu, in_qos),
@@ -184,9 +185,9 @@ class StabilityMonitor(LifecycleNode):
         ret = super().on_activate(state)
         s = self.settings
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
-        if s["cycle_mode"] == "timer":
+        if s["cycle_mode"] == CycleMode.TIMER:
             self._timers.append(self.create_timer(1.0 / s["cycle_rate_hz"], self._on_cycle_timer))
-        elif s["sync_policy"] == "stamp":
+        elif s["sync_policy"] == SyncPolicy.STAMP:
             self._timers.append(self.create_timer(max(0.002, min(0.02, s["sync_timeout"] / 4)), self._drain))
         self._active = True
         self.get_logger().info("active")
@@ -196,7 +197,7 @@ class StabilityMonitor(LifecycleNode):
         self._publish_inactive()
         self._active = False
         self._destroy_timers()
-        self._held.clear()
+        self._sync.clear()
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -230,16 +231,13 @@ class StabilityMonitor(LifecycleNode):
             return
         kind, stamp, payload = conv.joint_state_message(msg)
         self._inputs[kind].arrived(stamp)
-        self._stamps[stamp] = msg.header.stamp
-        while len(self._stamps) > 1000:
-            self._stamps.popitem(last=False)
         s = self.settings
-        if s["cycle_mode"] == "timer":
+        if s["cycle_mode"] == CycleMode.TIMER:
             self._guard("joint_states", lambda: self._ingest_joint(stamp, payload))
-        elif s["sync_policy"] == "latest":
+        elif s["sync_policy"] == SyncPolicy.LATEST:
             self._guard("cycle", lambda: self._process(stamp, payload))
         else:
-            self._held.append((stamp, payload, time.monotonic()))
+            self._sync.hold(stamp, payload)
             self._drain()
 
     def _on_imu(self, msg: Imu) -> None:
@@ -253,23 +251,23 @@ class StabilityMonitor(LifecycleNode):
             return
         kind, stamp, payload = message
         pipeline = self.pipeline
-        handler = pipeline.on_imu if kind == "imu" else pipeline.on_terrain
+        handler = pipeline.on_imu if kind == MessageKind.IMU else pipeline.on_terrain
         problem = self._guard(kind, lambda: handler(stamp, **payload)) or ""
         self._inputs[kind].arrived(stamp, problem)
         if problem:
             self._warn(problem, f"bad {kind} message: {problem}")
-        if self._held:
+        if len(self._sync):
             self._drain()
 
-    def _ingest_joint(self, stamp: float, payload: dict[str, Any]) -> str:
+    def _ingest_joint(self, stamp: int, payload: dict[str, Any]) -> str:
         assert self.pipeline is not None
         problem = self.pipeline.on_joint_state(stamp, **payload)
         if problem and not problem.startswith("estimating"):
-            self._inputs["joint_states"].bad += 1
+            self._inputs[MessageKind.JOINT_STATES].bad += 1
             self._warn(problem, f"bad joint_states message: {problem}")
         return problem
 
-    def _process(self, stamp: float, payload: dict[str, Any]) -> None:
+    def _process(self, stamp: int, payload: dict[str, Any]) -> None:
         assert self.pipeline is not None
         self._ingest_joint(stamp, payload)
         self._publish(self.pipeline.cycle(stamp))
@@ -279,21 +277,14 @@ class StabilityMonitor(LifecycleNode):
         if not self._active or self.pipeline is None:
             return
         pipeline = self.pipeline
-        timeout = self.settings["sync_timeout"]
-        kinds = pipeline.required_kinds()
-        while self._held:
-            stamp, payload, arrived = self._held[0]
-            ready = all((pipeline.latest_stamp(k) or -math.inf) >= stamp for k in kinds)
-            if not ready and time.monotonic() - arrived < timeout:
-                break
-            self._held.popleft()
-            self._guard("cycle", lambda: self._process(stamp, payload))
+        for stamp, payload in self._sync.release(pipeline.latest_stamp, pipeline.required_kinds()):
+            self._guard("cycle", functools.partial(self._process, stamp, payload))
 
     def _on_cycle_timer(self) -> None:
         if not self._active or self.pipeline is None:
             return
         pipeline = self.pipeline
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = self.get_clock().now().nanoseconds
         self._guard("cycle", lambda: self._publish(pipeline.cycle(now)))
 
     def _guard(self, what: str, fn: Callable[[], Any]) -> Any:
@@ -306,19 +297,13 @@ class StabilityMonitor(LifecycleNode):
             self.get_logger().error(reason, throttle_duration_sec=self.settings["warning_throttle"])
             stamp = self.pipeline.latest_joint_stamp if self.pipeline is not None else None
             if stamp is None:
-                stamp = self.get_clock().now().nanoseconds * 1e-9
+                stamp = self.get_clock().now().nanoseconds
             if self.pipeline is not None:
                 self.pipeline.restart_monitors()
-            self._publish(CycleResult(stamp=stamp, level=UNKNOWN, reason=reason, output=None,
-                                      model_input=None, compute_time=0.0))
+            self._publish(unknown_result(stamp, reason))
             return None
 
     # --- outputs ------------------------------------------------------------------------------------
-    def _header_stamp(self, stamp: float) -> Time:
-        """Output header stamp: the joint state's own stamp when known, else stamp (s)."""
-        t = self._stamps.get(stamp)
-        return t if t is not None else conv.seconds_to_stamp(stamp)
-
     def _publish(self, result: CycleResult) -> None:
         if not self._pubs:
             return
@@ -326,7 +311,7 @@ class StabilityMonitor(LifecycleNode):
         out = self._out_msgs
         if out is None:                                  # dropped when the parameters change
             out = self._out_msgs = conv.OutputMessages(s["convention"], s.joint_names, s.pipeline.criterion_name)
-        for key, msg in out.build(result, self._header_stamp(result.stamp), s["frame_id"]):
+        for key, msg in out.build(result, conv.time_msg(result.stamp_ns), s["frame_id"]):
             self._pubs[key].publish(msg)
         self._cycles.add(result)
         if result.level == UNKNOWN and not result.reason.startswith("estimating"):
@@ -340,11 +325,9 @@ class StabilityMonitor(LifecycleNode):
     def _publish_inactive(self) -> None:
         if "margin" not in self._pubs:
             return
-        stamp = self.get_clock().now().nanoseconds * 1e-9
-        self._pubs["margin"].publish(conv.margin_msg(
-            CycleResult(stamp=stamp, level=UNKNOWN, reason=INACTIVE_REASON, output=None, model_input=None,
-                        compute_time=0.0), Header(stamp=self.get_clock().now().to_msg(),
-                                                  frame_id=self.settings["frame_id"]),
+        result = unknown_result(self.get_clock().now().nanoseconds, INACTIVE_REASON)
+        self._pubs[outputs.MARGIN_KEY].publish(conv.margin_msg(
+            result, Header(stamp=conv.time_msg(result.stamp_ns), frame_id=self.settings["frame_id"]),
             self.settings["convention"], self.settings.pipeline.criterion_name))
 
     def _publish_diagnostics(self) -> None:
@@ -352,8 +335,8 @@ class StabilityMonitor(LifecycleNode):
             return
         now = self.get_clock().now()
         header = Header(stamp=now.to_msg(), frame_id=self.settings["frame_id"])
-        arr = diag.build(now.nanoseconds * 1e-9, self.settings["diagnostics_period"], self._inputs, self._cycles,
-                         self.pipeline.required_kinds(), len(self._held), header)
+        arr = diag.build(now.nanoseconds, self.settings["diagnostics_period"], self._inputs, self._cycles,
+                         self.pipeline.required_kinds(), len(self._sync), header)
         self._pubs["diagnostics"].publish(arr)
 
     # --- throttled warnings ------------------------------------------------------------------------

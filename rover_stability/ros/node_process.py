@@ -18,6 +18,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, Any
 
+from rover_stability.ros import dds_environment
+
 
 def _die_with_parent() -> None:
     """preexec_fn: the child gets SIGTERM when the parent dies (Linux prctl PR_SET_PDEATHSIG),
@@ -72,7 +74,7 @@ class NodeProcess:
         for name, value in (parameters or {}).items():
             self.command += ["-p", f"{name}:={_ros_value(value)}"]
         self.env = module_env(env)
-        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        dds_environment.localhost_only(self.env)
         self.env["PYTHONUNBUFFERED"] = "1"
         self._log: IO[bytes]
         if log_path is None:

@@ -1,230 +1,26 @@
-"""Parameters of the ``stability_monitor`` node: declarations with descriptors, and validation.
+"""rcl_interfaces descriptors of the ``stability_monitor`` node's parameters.
 
-:data:`SPECS` is the single list (name, default, description, range/choices, read-only) that the
-node declares, that :func:`settings_from_values` validates and that the README's Parameters
-table documents. Validation errors name the parameter (:class:`ParameterValueError`).
+The parameters themselves (specs, validation, params files) are ROS-free:
+:mod:`rover_stability.pipeline.monitor_settings`.
 """
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, Optional
-
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-from rover_stability.model.frames import JOINTS
-from rover_stability.model.rover_model import BACKENDS, CONVENTIONS
-from rover_stability.model.rover_parameters import ParameterError, RoverParams, default_config_path, load_params
-from rover_stability.pipeline.stability_pipeline import ACCELERATION_SOURCES, ATTITUDE_SOURCES, CRITERIA, ConfigError, PipelineConfig
-from rover_stability.model.margins import LevelConfig
-
-CYCLE_MODES = ("on_joint_state", "timer")
-SYNC_POLICIES = ("latest", "stamp")
-RELIABILITIES = ("best_effort", "reliable")
-#: Values of the `executor` parameter (ros/spinner.create_executor).
-EXECUTORS = ("events", "single_threaded")
+from rover_stability.pipeline.monitor_settings import ParamSpec
 
 
-class ParameterValueError(ValueError):
-    """A node parameter holds a bad value; `name` is the parameter."""
-
-    def __init__(self, name: str, detail: str) -> None:
-        super().__init__(f"parameter '{name}': {detail}")
-        self.name = name
-        self.detail = detail
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One node parameter. `low`/`high`: inclusive range (numbers); `choices`: allowed strings."""
-
-    name: str
-    default: Any
-    description: str
-    read_only: bool = False
-    low: Optional[float] = None
-    high: Optional[float] = None
-    choices: tuple[str, ...] = ()
-
-    def descriptor(self) -> ParameterDescriptor:
-        d = ParameterDescriptor(name=self.name, description=self.description, read_only=self.read_only)
-        if self.low is not None and self.high is not None:
-            if isinstance(self.default, bool):
-                pass
-            elif isinstance(self.default, int):
-                d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=1)]
-            elif isinstance(self.default, float):
-                d.floating_point_range = [FloatingPointRange(from_value=float(self.low),
-                                                             to_value=float(self.high), step=0.0)]
-        if self.choices:
-            d.additional_constraints = "one of: " + ", ".join(self.choices)
-        return d
-
-
-def _default_rover_config() -> str:
-    try:
-        return str(default_config_path())
-    except ParameterError:
-        return ""
-
-
-SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("autostart", True, "configure and activate the lifecycle node at start; false: wait for a "
-              "lifecycle manager (change_state service)", read_only=True),
-    ParamSpec("joint_states_topic", "/joint_states", "input sensor_msgs/JointState topic", read_only=True),
-    ParamSpec("imu_topic", "/imu/data", "input sensor_msgs/Imu topic (REP 145)", read_only=True),
-    ParamSpec("terrain_topic", "/terrain", "input rover_stability_msgs/TerrainContact topic", read_only=True),
-    ParamSpec("input_reliability", "best_effort", "reliability of the input subscriptions (best_effort = "
-              "sensor-data QoS; reliable for replay)", read_only=True, choices=RELIABILITIES),
-    ParamSpec("input_depth", 5, "history depth of the input subscriptions (keep last)", read_only=True,
-              low=1, high=100000),
-    ParamSpec("output_depth", 10, "history depth of the RELIABLE numeric output topics (the margin topic "
-              "is TRANSIENT_LOCAL with depth 1)", read_only=True, low=1, high=100000),
-    ParamSpec("frame_id", "base_stabilized", "header.frame_id of the outputs: gravity-aligned frame at the "
-              "platform centre, REP 103 axes, turned with the platform's heading", read_only=True),
-    ParamSpec("cycle_mode", "on_joint_state", "when to run a cycle: on every joint state, or on a timer",
-              read_only=True, choices=CYCLE_MODES),
-    ParamSpec("cycle_rate_hz", 50.0, "cycle rate when cycle_mode = timer (Hz)", read_only=True,
-              low=0.1, high=1000.0),
-    ParamSpec("sync_policy", "latest", "latest: process a joint state at once; stamp: hold it until every "
-              "needed input has a message stamped at or after it, or sync_timeout passed (replay)",
-              read_only=True, choices=SYNC_POLICIES),
-    ParamSpec("sync_timeout", 0.1, "longest wall time a joint state is held under sync_policy = stamp (s)",
-              read_only=True, low=0.0, high=10.0),
-    ParamSpec("diagnostics_period", 1.0, "period of /diagnostics (s)", read_only=True, low=0.05, high=60.0),
-    ParamSpec("executor", "events", "rclpy executor of the node: events (rclpy.experimental.EventsExecutor, "
-              "the fastest) or single_threaded (rclpy's SingleThreadedExecutor)", read_only=True,
-              choices=EXECUTORS),
-    ParamSpec("warning_throttle", 2.0, "a warning about one kind of bad input is logged at most once per "
-              "this many seconds (s)", read_only=True, low=0.0, high=3600.0),
-    ParamSpec("rover_config", _default_rover_config(), "rover parameter YAML (default: the installed "
-              "config/rover.yaml)"),
-    ParamSpec("gravity", 0.0, "gravity override (m/s^2); 0 = the rover_config value", low=0.0, high=100.0),
-    ParamSpec("joint_names", list(JOINTS), "the 12 sensor_msgs/JointState names, in the order "
-              + ", ".join(JOINTS)),
-    ParamSpec("attitude_source", "imu", "platform attitude from the IMU or from joints + terrain "
-              "(kinematic)", choices=ATTITUDE_SOURCES),
-    ParamSpec("acceleration_source", "imu", "platform linear acceleration from the IMU or from the front "
-              "wheels' acceleration (wheels)", choices=ACCELERATION_SOURCES),
-    ParamSpec("convention", "physical", "dynamics convention of the model", choices=CONVENTIONS),
-    ParamSpec("model_backend", "auto", "implementation of the model: numba (the compiled kernel), numpy (the "
-              "vectorised reference, no numba loaded) or auto (numba unless ROVER_STABILITY_FASTPATH=0); same "
-              "results", read_only=True, choices=BACKENDS),
-    ParamSpec("imu_timeout", 0.2, "max age of the IMU sample behind the joint-state stamp (s)",
-              low=0.0, high=3600.0),
-    ParamSpec("terrain_timeout", 1.0, "max age of the terrain sample behind the joint-state stamp (s)",
-              low=0.0, high=3600.0),
-    ParamSpec("joint_timeout", 0.2, "max age of the joint state behind the cycle time in timer mode (s)",
-              low=0.0, high=3600.0),
-    ParamSpec("quaternion_tolerance", 1e-3, "accepted deviation of the IMU quaternion's norm from 1",
-              low=0.0, high=0.5),
-    ParamSpec("joint_accel_time_constant", 0.02, "time constant of the joint-acceleration low-pass (s); "
-              "0 = raw backward difference (lag tau + dt/2)", low=0.0, high=10.0),
-    ParamSpec("max_stamp_gap", 0.5, "a gap between consecutive joint states / IMU samples above this "
-              "restarts the acceleration estimators (s)", low=0.0, high=3600.0),
-    ParamSpec("level_warn", 0.05, "WARN at or below this minimum margin per weight (m)", low=0.0, high=100.0),
-    ParamSpec("level_alarm", 0.02, "ALARM at or below this minimum margin per weight (m)", low=0.0, high=100.0),
-    ParamSpec("level_hysteresis", 0.005, "a level is left only this far above its threshold (m)",
-              low=0.0, high=100.0),
-    ParamSpec("level_min_duration", 0.5, "a lower level is entered only after holding this long (s)",
-              low=0.0, high=3600.0),
-    ParamSpec("level_reached_tolerance", 1e-9, "minimum margin per weight (m) at or below which the universal "
-              "moment has reached a critical moment (ALARM)", low=0.0, high=1.0),
-    ParamSpec("criterion", "thesis", "what drives the level and time_to_tip: the thesis margin per weight, or "
-              "the minimum of a peer criterion (dynamic_margin, static_margin, energy_margin in m; "
-              "force_angle divided by the weight, rad) against the same level_* thresholds",
-              choices=CRITERIA),
-    ParamSpec("time_to_tip_window", 2.0, "sliding window of the time-to-tip least-squares fit (s)",
-              low=0.01, high=3600.0),
-    ParamSpec("time_to_tip_order", 1, "order of the time-to-tip fit: 1 linear, 2 quadratic", low=1, high=2),
-    ParamSpec("time_to_tip_warn", 0.0, "WARN early when the predicted time to tip is below this and the "
-              "level would otherwise be OK (s); 0 = off", low=0.0, high=3600.0),
-)
-
-#: PipelineConfig field (ConfigError.field prefix) -> node parameter.
-_FIELD_TO_PARAM = {"levels.warn": "level_warn", "levels.alarm": "level_alarm",
-                   "levels.hysteresis": "level_hysteresis", "levels.min_duration": "level_min_duration",
-                   "levels.reached_tolerance": "level_reached_tolerance", "levels": "level_warn"}
-
-
-@dataclass(frozen=True)
-class NodeSettings:
-    """Validated parameter values: the raw values, the pipeline config and the rover."""
-
-    values: Mapping[str, Any]
-    pipeline: PipelineConfig
-    rover: RoverParams
-    joint_names: tuple[str, ...]
-
-    def __getitem__(self, name: str) -> Any:
-        return self.values[name]
-
-
-def _check_type(spec: ParamSpec, value: Any) -> None:
-    d = spec.default
-    if isinstance(d, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(d, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(d, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    elif isinstance(d, str):
-        ok = isinstance(value, str)
-    else:
-        ok = isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
-    if not ok:
-        raise ParameterValueError(spec.name, f"expected {type(d).__name__}, got {value!r}")
-    if isinstance(d, (int, float)) and not isinstance(d, bool):
-        if not math.isfinite(float(value)):
-            raise ParameterValueError(spec.name, f"must be finite, got {value!r}")
-        if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
-            raise ParameterValueError(spec.name, f"must be in [{spec.low:g}, {spec.high:g}], got {value!r}")
-    if spec.choices and value not in spec.choices:
-        raise ParameterValueError(spec.name, f"must be one of {list(spec.choices)}, got {value!r}")
-
-
-def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
-    """Validate a complete set of parameter values; ParameterValueError names the bad one."""
-    for spec in SPECS:
-        if spec.name not in values:
-            raise ParameterValueError(spec.name, "missing")
-        _check_type(spec, values[spec.name])
-    v = dict(values)
-    for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "max_stamp_gap",
-                 "quaternion_tolerance", "cycle_rate_hz"):
-        if v[name] <= 0:
-            raise ParameterValueError(name, f"must be positive, got {v[name]!r}")
-    names = tuple(v["joint_names"])
-    if len(names) != len(JOINTS):
-        raise ParameterValueError("joint_names", f"must list {len(JOINTS)} names (for {', '.join(JOINTS)}), "
-                                  f"got {len(names)}")
-    try:
-        config = PipelineConfig(
-            joint_names=dict(zip(JOINTS, names)),
-            attitude_source=v["attitude_source"], acceleration_source=v["acceleration_source"],
-            convention=v["convention"], model_backend=v["model_backend"], imu_timeout=float(v["imu_timeout"]),
-            terrain_timeout=float(v["terrain_timeout"]), joint_timeout=float(v["joint_timeout"]),
-            quaternion_tolerance=float(v["quaternion_tolerance"]),
-            joint_accel_time_constant=float(v["joint_accel_time_constant"]),
-            max_stamp_gap=float(v["max_stamp_gap"]),
-            levels=LevelConfig(warn=float(v["level_warn"]), alarm=float(v["level_alarm"]),
-                               hysteresis=float(v["level_hysteresis"]),
-                               min_duration=float(v["level_min_duration"]),
-                               reached_tolerance=float(v["level_reached_tolerance"])),
-            criterion=v["criterion"], time_to_tip_window=float(v["time_to_tip_window"]),
-            time_to_tip_order=int(v["time_to_tip_order"]), time_to_tip_warn=float(v["time_to_tip_warn"]),
-            buffer_duration=max(5.0, 2.0 * max(float(v["imu_timeout"]), float(v["terrain_timeout"]))
-                                + 2.0 * float(v["sync_timeout"])),
-        )
-    except ConfigError as exc:
-        field = exc.field
-        name = "joint_names" if field.startswith("joint_names") else _FIELD_TO_PARAM.get(field, field)
-        raise ParameterValueError(name, exc.detail if name == field else f"{field}: {exc.detail}") from None
-    path = v["rover_config"] or None
-    gravity = float(v["gravity"]) if v["gravity"] > 0 else None
-    try:
-        rover = load_params(path, gravity=gravity)
-    except (ParameterError, OSError) as exc:
-        raise ParameterValueError("rover_config", str(exc)) from None
-    return NodeSettings(values=v, pipeline=config, rover=rover, joint_names=names)
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor of a spec: description, read-only, range, choices."""
+    d = ParameterDescriptor(name=spec.name, description=spec.description, read_only=spec.read_only)
+    if spec.low is not None and spec.high is not None:
+        if isinstance(spec.default, bool):
+            pass
+        elif isinstance(spec.default, int):
+            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+        elif isinstance(spec.default, float):
+            d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                         to_value=float(spec.high), step=0.0)]
+    if spec.choices:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    return d

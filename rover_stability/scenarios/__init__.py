@@ -1,1 +1,2 @@
-"""scenarios"""
+"""The thesis scenarios (menu cases x tests): surfaces, joint trajectories, input time series.
+"""

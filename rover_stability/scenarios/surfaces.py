@@ -79,43 +79,51 @@ def sinusoid(t: np.ndarray, delay_r: float, delay_l: float, base_r: float, base_
     h[:, 2] = 3 + amplitude * np.sin(np.pi * (t + tl / 2) / (n * tl))
     h[:, 3] = 3 + amplitude * np.sin(np.pi * (t - tl / 2) / (n * tl))
     bz = np.empty((len(t), 4))
-    bz[:, 0] = np.arcsin((amplitude * np.sin(np.pi * t / (n * tr)) - amplitude * np.sin(np.pi * (t + tr) / (n * tr))) / base_r)
-    bz[:, 1] = np.arcsin((amplitude * np.sin(np.pi * (t - tr) / (n * tr)) - amplitude * np.sin(np.pi * t / (n * tr))) / base_r)
-    bz[:, 2] = np.arcsin((amplitude * np.sin(np.pi * t / (n * tl)) - amplitude * np.sin(np.pi * (t + tl) / (n * tl))) / base_l)
-    bz[:, 3] = np.arcsin((amplitude * np.sin(np.pi * (t - tl) / (n * tl)) - amplitude * np.sin(np.pi * t / (n * tl))) / base_l)
+    bz[:, 0] = np.arcsin(
+        (amplitude * np.sin(np.pi * t / (n * tr)) - amplitude * np.sin(np.pi * (t + tr) / (n * tr))) / base_r
+    )
+    bz[:, 1] = np.arcsin(
+        (amplitude * np.sin(np.pi * (t - tr) / (n * tr)) - amplitude * np.sin(np.pi * t / (n * tr))) / base_r
+    )
+    bz[:, 2] = np.arcsin(
+        (amplitude * np.sin(np.pi * t / (n * tl)) - amplitude * np.sin(np.pi * (t + tl) / (n * tl))) / base_l
+    )
+    bz[:, 3] = np.arcsin(
+        (amplitude * np.sin(np.pi * (t - tl) / (n * tl)) - amplitude * np.sin(np.pi * t / (n * tl))) / base_l
+    )
     return h, bz, np.zeros((len(t), 4))
 
 
 def _gg11_front() -> list[float]:
     v = [3.20] * 17
-    v += [round(3.24 + 0.04 * i, 2) for i in range(17)]                    # 3.24 .. 3.88
-    v += [3.95] + [round(4.00 + 0.05 * i, 2) for i in range(16)]           # 3.95, 4.00 .. 4.75
-    v += [round(4.80 + 0.10 * i, 2) for i in range(17)]                    # 4.80 .. 6.40
-    v += [round(6.60 + 0.20 * i, 2) for i in range(17)]                    # 6.60 .. 9.80
-    v += [round(10.0 + 0.4 * i, 1) for i in range(16)]                     # 10.0 .. 16.0
-    v += [round(16.2 + 0.2 * i, 1) for i in range(10)]                     # 16.2 .. 18.0
+    v += [round(3.24 + 0.04 * i, 2) for i in range(17)]  # 3.24 .. 3.88
+    v += [3.95] + [round(4.00 + 0.05 * i, 2) for i in range(16)]  # 3.95, 4.00 .. 4.75
+    v += [round(4.80 + 0.10 * i, 2) for i in range(17)]  # 4.80 .. 6.40
+    v += [round(6.60 + 0.20 * i, 2) for i in range(17)]  # 6.60 .. 9.80
+    v += [round(10.0 + 0.4 * i, 1) for i in range(16)]  # 10.0 .. 16.0
+    v += [round(16.2 + 0.2 * i, 1) for i in range(10)]  # 16.2 .. 18.0
     v += [18.0] * 25
-    v += [round(18.05 + 0.05 * i, 2) for i in range(18)]                   # 18.05 .. 18.90
-    v += [round(19.0 + 0.1 * i, 1) for i in range(11)]                     # 19.0 .. 20.0
+    v += [round(18.05 + 0.05 * i, 2) for i in range(18)]  # 18.05 .. 18.90
+    v += [round(19.0 + 0.1 * i, 1) for i in range(11)]  # 19.0 .. 20.0
     v += [20.20, 20.40, 20.60, 20.80, 21.0]
-    v += [round(21.30 + 0.30 * i, 2) for i in range(10)]                   # 21.30 .. 24.0
+    v += [round(21.30 + 0.30 * i, 2) for i in range(10)]  # 21.30 .. 24.0
     v += [24.0] * 21
     return v
 
 
 def _gg11_rear() -> list[float]:
     v = [3.20] * 18
-    v += [round(3.24 + 0.04 * i, 2) for i in range(16)]                    # 3.24 .. 3.84
-    v += [3.88, 3.95] + [round(4.00 + 0.05 * i, 2) for i in range(15)]     # .. 4.70
-    v += [4.75, 4.80] + [round(4.90 + 0.10 * i, 2) for i in range(15)]     # .. 6.30
-    v += [6.40] + [round(6.60 + 0.20 * i, 2) for i in range(16)]           # .. 9.60
-    v += [9.80] + [round(10.0 + 0.4 * i, 1) for i in range(16)]            # .. 16.0
-    v += [round(16.2 + 0.2 * i, 1) for i in range(10)]                     # 16.2 .. 18.0
+    v += [round(3.24 + 0.04 * i, 2) for i in range(16)]  # 3.24 .. 3.84
+    v += [3.88, 3.95] + [round(4.00 + 0.05 * i, 2) for i in range(15)]  # .. 4.70
+    v += [4.75, 4.80] + [round(4.90 + 0.10 * i, 2) for i in range(15)]  # .. 6.30
+    v += [6.40] + [round(6.60 + 0.20 * i, 2) for i in range(16)]  # .. 9.60
+    v += [9.80] + [round(10.0 + 0.4 * i, 1) for i in range(16)]  # .. 16.0
+    v += [round(16.2 + 0.2 * i, 1) for i in range(10)]  # 16.2 .. 18.0
     v += [18.0] * 23
-    v += [round(18.05 + 0.05 * i, 2) for i in range(14)]                   # 18.05 .. 18.70
+    v += [round(18.05 + 0.05 * i, 2) for i in range(14)]  # 18.05 .. 18.70
     v += [18.75, 18.80, 18.85, 18.90] + [round(19.0 + 0.1 * i, 1) for i in range(11)]
     v += [20.20, 20.40, 20.60, 20.80, 21.0]
-    v += [round(21.30 + 0.30 * i, 2) for i in range(10)]                   # 21.30 .. 24.0
+    v += [round(21.30 + 0.30 * i, 2) for i in range(10)]  # 21.30 .. 24.0
     v += [24.0] * 22
     return v
 
@@ -139,7 +147,7 @@ def random_surface(t: np.ndarray, vv: float) -> Terrain:
     grid = np.arange(201, dtype=float)
     t = np.asarray(t, float)
     h = np.stack([np.interp(t, grid, tab[:, k]) for k in range(4)], axis=1)
-    travel = vv * 0.5 * grid ** 2
+    travel = vv * 0.5 * grid**2
     dd = np.diff(travel)
     bz_grid = np.zeros((201, 4))
     bz_grid[:-1] = -np.arcsin(np.diff(tab, axis=0) / dd[:, None])

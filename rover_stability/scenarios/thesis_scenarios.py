@@ -13,11 +13,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_CONTACT, HINT_NO_CONTACT, angular_motion, attitude_to_quaternion_rep, kinematic_attitude
-from rover_stability.model.kinematics import attitude_rotation, leg_frames, rot_z
+from rover_stability.model.attitude import (
+    HINT_CONTACT,
+    HINT_NO_CONTACT,
+    angular_motion,
+    attitude_to_quaternion_rep,
+    kinematic_attitude,
+)
+from rover_stability.model.kinematics import attitude_rotation, leg_frames
 from rover_stability.model.rover_model import ModelInput
 from rover_stability.model.rover_parameters import RoverParams
-from rover_stability.scenarios.surfaces import flat, flat_then_incline, incline, random_surface, sinusoid, step_flat_inclined
+from rover_stability.scenarios.surfaces import (
+    flat,
+    flat_then_incline,
+    incline,
+    random_surface,
+    sinusoid,
+    step_flat_inclined,
+)
 from rover_stability.scenarios.trajectories import delay_times, jtraj, wheel_locomotion
 
 #: Configurations (deg), thesis labels: theta2 (R, L) and theta3 (RF, RR, LF, LR); theta1 = 0,
@@ -72,15 +85,46 @@ _CASES: list[tuple[int, str, str, tuple[int, int, int, int], list[tuple[float, i
     (1, "Wheels motion on flat surface", "flat", (1, 1, 1, 1), [(2, 0, 1), (4, 0, 1), (5, 0, 1)], None),
     (2, "Wheels, RFDJ and RRDJ motion on flat surface", "flat", (1, 1, 1, 1), [(2, 5, 0), (4, 5, 0), (5, 5, 0)], None),
     (3, "Wheels, RCJ and LCJ motion on flat surface", "flat", (1, 1, 1, 1), [(2, 6, 0), (4, 6, 0), (5, 6, 0)], None),
-    (4, "Wheels, RCJ, LCJ, RDJ and LDJ motion on flat surface", "flat", (1, 1, 1, 1),
-     [(2, 7, 0), (4, 7, 0), (5, 7, 0)], 1),
-    (5, "Wheels motion on step flat surface", "step_flat_inclined", (1, 0, 1, 1), [(2, 5, 5), (4, 5, 5), (5, 5, 5)], None),
-    (6, "Wheels, RFDJ and RRDJ motions on step flat surface", "step_flat_inclined", (1, 0, 1, 1),
-     [(2, 0, 1), (2, 0, 9), (2, 0, 8)], 2),
-    (7, "Wheels, RDJ and LDJ motion on inclined surface", "incline", (1, 1, 1, 1),
-     [(2.5, 0, 1), (2.5, 0, 11), (2.5, 0, 10)], 3),
-    (8, "Wheels motion on flat & inclined surface", "flat_then_incline", (1, 1, 1, 1),
-     [(0.5, 0, 0), (0.5, 13, 13), (0.5, 12, 12)], 4),
+    (
+        4,
+        "Wheels, RCJ, LCJ, RDJ and LDJ motion on flat surface",
+        "flat",
+        (1, 1, 1, 1),
+        [(2, 7, 0), (4, 7, 0), (5, 7, 0)],
+        1,
+    ),
+    (
+        5,
+        "Wheels motion on step flat surface",
+        "step_flat_inclined",
+        (1, 0, 1, 1),
+        [(2, 5, 5), (4, 5, 5), (5, 5, 5)],
+        None,
+    ),
+    (
+        6,
+        "Wheels, RFDJ and RRDJ motions on step flat surface",
+        "step_flat_inclined",
+        (1, 0, 1, 1),
+        [(2, 0, 1), (2, 0, 9), (2, 0, 8)],
+        2,
+    ),
+    (
+        7,
+        "Wheels, RDJ and LDJ motion on inclined surface",
+        "incline",
+        (1, 1, 1, 1),
+        [(2.5, 0, 1), (2.5, 0, 11), (2.5, 0, 10)],
+        3,
+    ),
+    (
+        8,
+        "Wheels motion on flat & inclined surface",
+        "flat_then_incline",
+        (1, 1, 1, 1),
+        [(0.5, 0, 0), (0.5, 13, 13), (0.5, 12, 12)],
+        4,
+    ),
     (9, "Wheels motion on sinusoidal surface", "sinusoid", (1, 1, 1, 1), [(1, 15, 15), (2, 15, 15), (3, 15, 15)], 5),
     (10, "Wheels motion on non-uniform surface", "random", (1, 1, 1, 1), [(0.05, 0, 14), (0.05, 0, 14), (1, 0, 14)], 6),
 ]
@@ -138,9 +182,12 @@ class ScenarioSeries:
         'kinematic' lets the model compute the attitude (rates zero)."""
         given = attitude == "given"
         return ModelInput(
-            joint_position=self.joint_position, joint_velocity=self.joint_velocity,
-            joint_acceleration=self.joint_acceleration, ground_height=self.ground_height,
-            slope_longitudinal=self.slope_longitudinal, slope_lateral=self.slope_lateral,
+            joint_position=self.joint_position,
+            joint_velocity=self.joint_velocity,
+            joint_acceleration=self.joint_acceleration,
+            ground_height=self.ground_height,
+            slope_longitudinal=self.slope_longitudinal,
+            slope_lateral=self.slope_lateral,
             contact_hint=self.contact_hint,
             attitude=self.attitude if given else None,
             angular_velocity=self.angular_velocity if given else None,
@@ -162,7 +209,7 @@ def generate(spec: ScenarioSpec, params: RoverParams, rate_hz: float = 1.0) -> S
     n = len(t)
     a3, a4 = float(params.a[2]), float(params.a[3])
     q0, q1 = configuration(spec.conf_start), configuration(spec.conf_end)
-    q, qd, qdd = jtraj(q0, q1, t)                                  # (N, 4, 4)
+    q, qd, qdd = jtraj(q0, q1, t)  # (N, 4, 4)
     ang, vel, acc, travel = wheel_locomotion(np.array(spec.touch), spec.vv, t, a4)
     q[:, :, 3], qd[:, :, 3], qdd[:, :, 3] = ang, vel, acc
     delay_r, delay_l = delay_times(q0[:, 2], a3, spec.vv)
@@ -186,7 +233,7 @@ def generate(spec: ScenarioSpec, params: RoverParams, rate_hz: float = 1.0) -> S
         raise ValueError(f"unknown surface {spec.surface!r}")
     hint_t = np.where(np.array(spec.touch)[None, :] == 1, HINT_CONTACT, HINT_NO_CONTACT).astype(np.uint8)
     hint_t = np.repeat(hint_t, n, axis=0)
-    att = kinematic_attitude(params, q, h, bz, hint_t)            # thesis [psi, phi, theta]
+    att = kinematic_attitude(params, q, h, bz, hint_t)  # thesis [psi, phi, theta]
     dt = 1.0 / rate_hz
     rates = np.gradient(att, dt, axis=0) if n > 2 else np.zeros_like(att)
     accels = np.gradient(rates, dt, axis=0) if n > 2 else np.zeros_like(att)
@@ -201,14 +248,21 @@ def generate(spec: ScenarioSpec, params: RoverParams, rate_hz: float = 1.0) -> S
     w_body_u = np.einsum("nab,nb->na", Rt, w_u)
     att_rep = fr.attitude_to_rep(att)
     return ScenarioSeries(
-        spec=spec, t=t,
-        joint_position=fr.thesis_legs_to_joints(q), joint_velocity=fr.thesis_legs_to_joints(qd),
+        spec=spec,
+        t=t,
+        joint_position=fr.thesis_legs_to_joints(q),
+        joint_velocity=fr.thesis_legs_to_joints(qd),
         joint_acceleration=fr.thesis_legs_to_joints(qdd),
-        ground_height=fr.wheels_to_physical(h) - 0.0, slope_longitudinal=fr.wheels_to_physical(bz),
-        slope_lateral=fr.wheels_to_physical(by), contact_hint=fr.wheels_to_physical(hint_t),
-        attitude=att_rep, angular_velocity=fr.vec_to_rep(w_u), angular_acceleration=fr.vec_to_rep(wd_u),
+        ground_height=fr.wheels_to_physical(h) - 0.0,
+        slope_longitudinal=fr.wheels_to_physical(bz),
+        slope_lateral=fr.wheels_to_physical(by),
+        contact_hint=fr.wheels_to_physical(hint_t),
+        attitude=att_rep,
+        angular_velocity=fr.vec_to_rep(w_u),
+        angular_acceleration=fr.vec_to_rep(wd_u),
         linear_acceleration=fr.vec_to_rep(a0_u),
-        imu_orientation=attitude_to_quaternion_rep(att), imu_angular_velocity=fr.vec_to_rep(w_body_u),
+        imu_orientation=attitude_to_quaternion_rep(att),
+        imu_angular_velocity=fr.vec_to_rep(w_body_u),
         imu_linear_acceleration=fr.vec_to_rep(f_body_u),
         extras={"delay_r": delay_r, "delay_l": delay_l, "travel": travel},
     )

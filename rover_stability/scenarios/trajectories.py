@@ -23,7 +23,9 @@ def jtraj(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np
     return np.asarray(q0, float) + dq * s, dq * sd, dq * sdd
 
 
-def wheel_locomotion(touch: np.ndarray, vv: float, t: np.ndarray, a4: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def wheel_locomotion(
+    touch: np.ndarray, vv: float, t: np.ndarray, a4: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """locomotion_DN.m: wheels accelerate at vv (m/s^2) from rest; the thesis's L wheels turn with
     the opposite sign. touch: (4,) thesis order. Returns wheel angle, rate, acceleration (N, 4)
     (rad, rad/s, rad/s^2) and the wheels' travel d (N, 4) in metres (positive forwards)."""
@@ -31,8 +33,8 @@ def wheel_locomotion(touch: np.ndarray, vv: float, t: np.ndarray, a4: float) -> 
     sign = THESIS_LEG_SIGN * np.asarray(touch, float)
     acc = sign * vv / a4 * np.ones_like(t)
     vel = sign * vv * t / a4
-    ang = sign * vv * 0.5 * t ** 2 / a4
-    travel = np.asarray(touch, float) * vv * 0.5 * t ** 2 * np.ones((1, 4))
+    ang = sign * vv * 0.5 * t**2 / a4
+    travel = np.asarray(touch, float) * vv * 0.5 * t**2 * np.ones((1, 4))
     return ang, vel, acc, travel
 
 

@@ -36,7 +36,7 @@ Figures (JSON keys; the table prints them with their targets):
   receives /stability/margin and /diagnostics.
   ``node_max_rate_hz``: the highest joint-state rate (imu and terrain at the same rate) with zero
   dropped cycles (every joint state answered by a margin with its stamp, none UNKNOWN) over a
-  window of ``node_rate_window_s`` s (30 s; --short: 3 s), searched by doubling then bisecting.
+  window of ``node_rate_window_s`` s (30 s; --short: 2 s), searched by doubling then bisecting.
   ``node_latency_ms_p50/p99``: at 500 Hz, end to end from this process's send time of a joint
   state to its receive time of the margin with the same stamp (both clocks in this process);
   ``node_compute_ms_mean/max``: the node's own compute time per cycle (its /diagnostics: the
@@ -45,7 +45,7 @@ Figures (JSON keys; the table prints them with their targets):
   pipeline, publishing); ``bench_cpu_ms_per_cycle``: this process's.
   ``node_latency_at_max_rate_ms_p50/p99``: the same at node_max_rate_hz.
   ``node_rss_mb``: the node's VmRSS (/proc/<pid>/status) after ``node_rss_duration_s`` s at 500 Hz
-  (600 s; --short: 30 s); ``node_rss_growth_mb``: its growth over that run (from the end of a
+  (600 s; --short: 10 s); ``node_rss_growth_mb``: its growth over that run (from the end of a
   warm-up). ``node_dropped_at_500hz``: cycles without a margin in that run.
 * ``machine``: CPU model, cores, load averages, Python/numpy versions, numpy's SIMD, the
   OPENBLAS_* / *_NUM_THREADS environment.
@@ -56,20 +56,20 @@ import json
 import math
 import os
 import platform
-import random
 import struct
 import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
 
+from rover_stability.model.margins import UNKNOWN
+from rover_stability.pipeline.stamps import split_ns, stamp_ns
 from rover_stability.results.messages import MARGIN_KEY, OUTPUT_TOPICS
-from rover_stability.ros.spinner import BackgroundSpinner, create_executor
 
 #: Targets on the project's 2-core machine (key: (comparison, value)).
 TARGETS: dict[str, tuple[str, float]] = {
@@ -79,18 +79,51 @@ TARGETS: dict[str, tuple[str, float]] = {
 }
 #: Keys every result has (numbers; `machine` is a dict of facts).
 NUMERIC_KEYS: tuple[str, ...] = (
-    "step_us_p50", "step_us_p99", "step_us_mean", "step_cycles", "step_rate_hz", "step_kinematic_us_p50",
-    "batch_samples_per_s", "batch_samples", "batch_threads",
-    "step_numpy_us_p50", "step_numpy_us_p99", "step_numpy_over_step", "numpy_step_every",
-    "batch_one_thread_samples_per_s", "batch_numpy_samples_per_s", "batch_over_numpy", "reference_over_step",
-    "reference_us_per_sample", "fastpath_us_per_sample", "fastpath_batch_us_per_sample",
-    "reference_over_fastpath", "reference_over_fastpath_batch", "reference_samples",
-    "reference_max_abs_diff_random", "reference_max_scaled_diff_scenarios", "reference_max_abs_diff_scenarios",
-    "pinocchio_rnea_us", "fastpath_over_pinocchio",
-    "node_max_rate_hz", "node_rate_window_s", "node_latency_ms_p50", "node_latency_ms_p99",
-    "node_latency_at_max_rate_ms_p50", "node_latency_at_max_rate_ms_p99",
-    "node_compute_ms_mean", "node_compute_ms_max", "node_cpu_ms_per_cycle", "bench_cpu_ms_per_cycle", "node_rss_mb", "node_rss_start_mb", "node_rss_growth_mb",
-    "node_rss_duration_s", "node_dropped_at_500hz", "node_sent_at_500hz", "elapsed_s",
+    "step_us_p50",
+    "step_us_p99",
+    "step_us_mean",
+    "step_cycles",
+    "step_rate_hz",
+    "step_kinematic_us_p50",
+    "batch_samples_per_s",
+    "batch_samples",
+    "batch_threads",
+    "step_numpy_us_p50",
+    "step_numpy_us_p99",
+    "step_numpy_over_step",
+    "numpy_step_every",
+    "batch_one_thread_samples_per_s",
+    "batch_numpy_samples_per_s",
+    "batch_over_numpy",
+    "reference_over_step",
+    "reference_us_per_sample",
+    "fastpath_us_per_sample",
+    "fastpath_batch_us_per_sample",
+    "reference_over_fastpath",
+    "reference_over_fastpath_batch",
+    "reference_samples",
+    "reference_max_abs_diff_random",
+    "reference_max_scaled_diff_scenarios",
+    "reference_max_abs_diff_scenarios",
+    "pinocchio_rnea_us",
+    "fastpath_over_pinocchio",
+    "node_max_rate_hz",
+    "node_rate_window_s",
+    "node_latency_ms_p50",
+    "node_latency_ms_p99",
+    "node_latency_at_max_rate_ms_p50",
+    "node_latency_at_max_rate_ms_p99",
+    "node_compute_ms_mean",
+    "node_compute_ms_max",
+    "node_cpu_ms_per_cycle",
+    "bench_cpu_ms_per_cycle",
+    "node_rss_mb",
+    "node_rss_start_mb",
+    "node_rss_growth_mb",
+    "node_rss_duration_s",
+    "node_dropped_at_500hz",
+    "node_sent_at_500hz",
+    "elapsed_s",
 )
 LATENCY_RATE_HZ = 500.0
 #: The node's margin topic (outputs.OUTPUT_TOPICS) and the standard /diagnostics topic (ros/node.OUTPUT_TOPICS).
@@ -99,8 +132,6 @@ _DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Scenario published to the node (sinusoidal surface, four wheels), its loop length (s).
 NODE_SCENARIO = (9, 1)
 NODE_LOOP_S = 4.0
-#: Reserved domain of .ci/run and `make test` (never used by the benchmark).
-_RESERVED_DOMAIN = 42
 
 
 class BenchError(RuntimeError):
@@ -109,7 +140,7 @@ class BenchError(RuntimeError):
 
 @dataclass
 class BenchOptions:
-    """short: CI mode (~1-2 min); json: output file; params_file: node params (None: the
+    """short: CI mode (under a minute; figures only indicative); json: output file; params_file: node params (None: the
     default config/stability_monitor.yaml); domain_id: None = ROS_DOMAIN_ID if set (not 0),
     else one derived from the process id; node: False skips the node figures (NaN)."""
 
@@ -121,6 +152,7 @@ class BenchOptions:
 
 
 # --- machine ----------------------------------------------------------------------------------
+
 
 def machine_facts() -> dict[str, Any]:
     """CPU, cores, load, Python/numpy versions, BLAS-related environment."""
@@ -136,25 +168,34 @@ def machine_facts() -> dict[str, Any]:
     try:
         from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
 
-        simd = {"baseline": list(__cpu_baseline__),
-                "dispatch_found": [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]}
+        simd = {
+            "baseline": list(__cpu_baseline__),
+            "dispatch_found": [f for f in __cpu_dispatch__ if __cpu_features__.get(f)],
+        }
     except ImportError:
         pass
-    env = {k: os.environ.get(k) for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OPENBLAS_NUM_THREADS",
-                                          "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    env = {
+        k: os.environ.get(k)
+        for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    }
     return {
-        "cpu_model": cpu, "cores": os.cpu_count(),
+        "cpu_model": cpu,
+        "cores": os.cpu_count(),
         "cores_available": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-        "platform": platform.platform(), "python": sys.version.split()[0], "numpy": np.__version__,
-        "numpy_simd": simd, "blas_env": env, "loadavg_start": list(os.getloadavg()),
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "numpy_simd": simd,
+        "blas_env": env,
+        "loadavg_start": list(os.getloadavg()),
     }
 
 
 # --- model --------------------------------------------------------------------------------------
 
+
 def _percentiles(x_us: np.ndarray) -> dict[str, float]:
-    return {"p50": float(np.percentile(x_us, 50)), "p99": float(np.percentile(x_us, 99)),
-            "mean": float(np.mean(x_us))}
+    return {"p50": float(np.percentile(x_us, 50)), "p99": float(np.percentile(x_us, 99)), "mean": float(np.mean(x_us))}
 
 
 def step_samples(params: Any, min_cycles: int = 20000) -> tuple[list[Any], float]:
@@ -182,16 +223,22 @@ def bench_step(model: Any, samples: list[Any], kinematic_every: int = 20) -> dic
         t0 = clock()
         model.step(s)
         t[i] = clock() - t0
-    kin = [replace(s, attitude=None, angular_velocity=None, angular_acceleration=None)
-           for s in samples[::kinematic_every]]
+    kin = [
+        replace(s, attitude=None, angular_velocity=None, angular_acceleration=None) for s in samples[::kinematic_every]
+    ]
     tk = np.empty(len(kin))
     for i, s in enumerate(kin):
         t0 = clock()
         model.step(s)
         tk[i] = clock() - t0
     p = _percentiles(t / 1e3)
-    return {"step_us_p50": p["p50"], "step_us_p99": p["p99"], "step_us_mean": p["mean"],
-            "step_cycles": float(len(samples)), "step_kinematic_us_p50": float(np.percentile(tk / 1e3, 50))}
+    return {
+        "step_us_p50": p["p50"],
+        "step_us_p99": p["p99"],
+        "step_us_mean": p["mean"],
+        "step_cycles": float(len(samples)),
+        "step_kinematic_us_p50": float(np.percentile(tk / 1e3, 50)),
+    }
 
 
 def bench_batch(model: Any, params: Any, rate_hz: float = 100.0) -> dict[str, float]:
@@ -209,15 +256,20 @@ def bench_batch(model: Any, params: Any, rate_hz: float = 100.0) -> dict[str, fl
     return {"batch_samples_per_s": total / elapsed, "batch_samples": float(total)}
 
 
-def bench_backends(params: Any, samples: list[Any], step_p50_us: float, batch_per_s: float,
-                   numpy_step_every: int = 4) -> dict[str, float]:
+def bench_backends(
+    params: Any, samples: list[Any], step_p50_us: float, batch_per_s: float, numpy_step_every: int = 4
+) -> dict[str, float]:
     """The same-run references: the numpy path's step and batch, and the numba batch on one thread."""
     from rover_stability.model.rover_model import RoverModel
 
     numpy_model = RoverModel(params, "physical", backend="numpy")
-    p = bench_step(numpy_model, samples[::numpy_step_every], kinematic_every=10 ** 9)
-    out = {"step_numpy_us_p50": p["step_us_p50"], "step_numpy_us_p99": p["step_us_p99"],
-           "step_numpy_over_step": p["step_us_p50"] / step_p50_us, "numpy_step_every": float(numpy_step_every)}
+    p = bench_step(numpy_model, samples[::numpy_step_every], kinematic_every=10**9)
+    out = {
+        "step_numpy_us_p50": p["step_us_p50"],
+        "step_numpy_us_p99": p["step_us_p99"],
+        "step_numpy_over_step": p["step_us_p50"] / step_p50_us,
+        "numpy_step_every": float(numpy_step_every),
+    }
     out["batch_numpy_samples_per_s"] = bench_batch(numpy_model, params)["batch_samples_per_s"]
     out["batch_over_numpy"] = batch_per_s / out["batch_numpy_samples_per_s"]
     model = RoverModel(params, "physical")
@@ -238,11 +290,17 @@ def _thesis_state(inp: Any) -> dict[str, np.ndarray]:
     """The thesis-frame quantities of ModelInput samples (N, ...) the recursion takes."""
     from rover_stability.model import frames as fr
 
-    return {"q": fr.joints_to_thesis_legs(inp.joint_position), "qd": fr.joints_to_thesis_legs(inp.joint_velocity),
-            "qdd": fr.joints_to_thesis_legs(inp.joint_acceleration),
-            "att": fr.attitude_from_rep(inp.attitude), "w0": fr.vec_from_rep(inp.angular_velocity),
-            "wd0": fr.vec_from_rep(inp.angular_acceleration), "a0": fr.vec_from_rep(inp.linear_acceleration),
-            "bz": fr.wheels_from_physical(inp.slope_longitudinal), "by": fr.wheels_from_physical(inp.slope_lateral)}
+    return {
+        "q": fr.joints_to_thesis_legs(inp.joint_position),
+        "qd": fr.joints_to_thesis_legs(inp.joint_velocity),
+        "qdd": fr.joints_to_thesis_legs(inp.joint_acceleration),
+        "att": fr.attitude_from_rep(inp.attitude),
+        "w0": fr.vec_from_rep(inp.angular_velocity),
+        "wd0": fr.vec_from_rep(inp.angular_acceleration),
+        "a0": fr.vec_from_rep(inp.linear_acceleration),
+        "bz": fr.wheels_from_physical(inp.slope_longitudinal),
+        "by": fr.wheels_from_physical(inp.slope_lateral),
+    }
 
 
 def _fast_path(params: Any, s: dict[str, np.ndarray], fc: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -251,14 +309,15 @@ def _fast_path(params: Any, s: dict[str, np.ndarray], fc: np.ndarray) -> tuple[n
     from rover_stability.model import kinematics as kin
 
     frames = kin.leg_frames(params, s["q"], s["bz"], s["att"])
-    loads = dyn.link_loads(params, frames, dyn.forward_recursion(frames, s["qd"], s["qdd"], s["w0"], s["wd0"], s["a0"]),
-                           "physical")
+    loads = dyn.link_loads(
+        params, frames, dyn.forward_recursion(frames, s["qd"], s["qdd"], s["w0"], s["wd0"], s["a0"]), "physical"
+    )
     uw = dyn.universal_wrench(loads, frames.contact, fc)
     return dyn.joint_torques(frames, loads, fc), uw.force, uw.moment
 
 
 def _rows(s: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
-    return {k: v[i:i + 1] for k, v in s.items()}
+    return {k: v[i : i + 1] for k, v in s.items()}
 
 
 def bench_reference(model: Any, params: Any, samples: list[Any], n: int) -> dict[str, float]:
@@ -271,16 +330,27 @@ def bench_reference(model: Any, params: Any, samples: list[Any], n: int) -> dict
     picked = samples[:: max(1, len(samples) // n)][:n]
     inp = ModelInput.concatenate(picked)
     s = _thesis_state(inp)
-    N = fr.wheels_from_physical(model.evaluate(inp).normal_force)                     # (n, 4) thesis order
+    N = fr.wheels_from_physical(model.evaluate(inp).normal_force)  # (n, 4) thesis order
     fc = N[..., None] * kin.surface_normals(s["bz"], s["by"])
     clock = time.perf_counter_ns
     ref, t_ref, t_fast = [], 0, 0
     for i in range(len(picked)):
         t0 = clock()
-        r = reference_step(params, s["q"][i], s["qd"][i], s["qdd"][i], s["att"][i], s["w0"][i], s["wd0"][i],
-                           s["a0"][i], s["bz"][i], fc[i], -1.0)
+        r = reference_step(
+            params,
+            s["q"][i],
+            s["qd"][i],
+            s["qdd"][i],
+            s["att"][i],
+            s["w0"][i],
+            s["wd0"][i],
+            s["a0"][i],
+            s["bz"][i],
+            fc[i],
+            -1.0,
+        )
         t1 = clock()
-        _fast_path(params, _rows(s, i), fc[i:i + 1])
+        _fast_path(params, _rows(s, i), fc[i : i + 1])
         t_fast += clock() - t1
         t_ref += t1 - t0
         ref.append(r)
@@ -289,22 +359,34 @@ def bench_reference(model: Any, params: Any, samples: list[Any], n: int) -> dict
     t_batch = clock() - t0
     # agreement on the scenario samples, relative to the wheels' centripetal load
     scale = np.maximum(1.0, params.masses[4] * np.max(s["qd"][:, :, 3] ** 2, axis=1) * params.a[3])
-    diff = np.array([max(np.abs(Q[i] - r["Q"]).max(), np.abs(force[i] - r["force"]).max(),
-                         np.abs(moment[i] - r["moment"]).max()) for i, r in enumerate(ref)])
+    diff = np.array(
+        [
+            max(np.abs(Q[i] - r["Q"]).max(), np.abs(force[i] - r["force"]).max(), np.abs(moment[i] - r["moment"]).max())
+            for i, r in enumerate(ref)
+        ]
+    )
     scaled = float(np.max(diff / scale))
     if not scaled <= 1e-12:
-        raise BenchError(f"fast path and reference recursion disagree on the scenario samples: {scaled:.3g} "
-                         "(relative to m4 qd4^2 a4) > 1e-12")
+        raise BenchError(
+            f"fast path and reference recursion disagree on the scenario samples: {scaled:.3g} "
+            "(relative to m4 qd4^2 a4) > 1e-12"
+        )
     random_diff = _reference_random_check(params)
     if not random_diff <= 1e-12:
         raise BenchError(f"fast path and reference recursion disagree on random states: {random_diff:.3g} > 1e-12")
     n_s = len(picked)
     ref_us, fast_us, batch_us = t_ref / n_s / 1e3, t_fast / n_s / 1e3, t_batch / n_s / 1e3
-    return {"reference_us_per_sample": ref_us, "fastpath_us_per_sample": fast_us,
-            "fastpath_batch_us_per_sample": batch_us, "reference_over_fastpath": ref_us / fast_us,
-            "reference_over_fastpath_batch": ref_us / batch_us, "reference_samples": float(n_s),
-            "reference_max_abs_diff_random": random_diff, "reference_max_scaled_diff_scenarios": scaled,
-            "reference_max_abs_diff_scenarios": float(diff.max())}
+    return {
+        "reference_us_per_sample": ref_us,
+        "fastpath_us_per_sample": fast_us,
+        "fastpath_batch_us_per_sample": batch_us,
+        "reference_over_fastpath": ref_us / fast_us,
+        "reference_over_fastpath_batch": ref_us / batch_us,
+        "reference_samples": float(n_s),
+        "reference_max_abs_diff_random": random_diff,
+        "reference_max_scaled_diff_scenarios": scaled,
+        "reference_max_abs_diff_scenarios": float(diff.max()),
+    }
 
 
 def _reference_random_check(params: Any, n: int = 200, seed: int = 7) -> float:
@@ -318,17 +400,30 @@ def _reference_random_check(params: Any, n: int = 200, seed: int = 7) -> float:
     for a in (q, qd, qdd):
         a[:, 1, :2] = a[:, 0, :2]
         a[:, 3, :2] = a[:, 2, :2]
-    s = {"q": q, "qd": qd, "qdd": qdd, "att": rng.normal(size=(n, 3)) * 0.3, "w0": rng.normal(size=(n, 3)),
-         "wd0": rng.normal(size=(n, 3)), "a0": rng.normal(size=(n, 3)), "bz": rng.normal(size=(n, 4)) * 0.3,
-         "by": rng.normal(size=(n, 4)) * 0.3}
+    s = {
+        "q": q,
+        "qd": qd,
+        "qdd": qdd,
+        "att": rng.normal(size=(n, 3)) * 0.3,
+        "w0": rng.normal(size=(n, 3)),
+        "wd0": rng.normal(size=(n, 3)),
+        "a0": rng.normal(size=(n, 3)),
+        "bz": rng.normal(size=(n, 4)) * 0.3,
+        "by": rng.normal(size=(n, 4)) * 0.3,
+    }
     fc = rng.uniform(0, 20, size=(n, 4))[..., None] * kin.surface_normals(s["bz"], s["by"])
     Q, force, moment = _fast_path(params, s, fc)
     worst = 0.0
     for i in range(n):
-        r = reference_step(params, q[i], qd[i], qdd[i], s["att"][i], s["w0"][i], s["wd0"][i], s["a0"][i],
-                           s["bz"][i], fc[i], -1.0)
-        worst = max(worst, np.abs(Q[i] - r["Q"]).max(), np.abs(force[i] - r["force"]).max(),
-                    np.abs(moment[i] - r["moment"]).max())
+        r = reference_step(
+            params, q[i], qd[i], qdd[i], s["att"][i], s["w0"][i], s["wd0"][i], s["a0"][i], s["bz"][i], fc[i], -1.0
+        )
+        worst = max(
+            worst,
+            np.abs(Q[i] - r["Q"]).max(),
+            np.abs(force[i] - r["force"]).max(),
+            np.abs(moment[i] - r["moment"]).max(),
+        )
     return float(worst)
 
 
@@ -351,16 +446,13 @@ def bench_pinocchio(params: Any, fastpath_us: float, calls: int = 20000) -> dict
 
 # --- node -----------------------------------------------------------------------------------------
 
+
 def choose_domain(requested: Optional[int]) -> int:
     """The benchmark's ROS_DOMAIN_ID: requested, else the environment's (when set by a caller,
     e.g. a test fixture, and not 0), else 1..100 from the process id (never 42)."""
-    if requested is not None:
-        return int(requested)
-    env = os.environ.get("ROS_DOMAIN_ID", "")
-    if env.isdigit() and int(env) != 0:
-        return int(env)
-    d = 1 + os.getpid() % 100
-    return d if d != _RESERVED_DOMAIN else 43
+    from rover_stability.ros import dds_environment
+
+    return int(requested) if requested is not None else dds_environment.domain_id()
 
 
 def _cpu_s(pid: int) -> float:
@@ -387,8 +479,11 @@ class _Inputs:
         from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
 
         store = typestore()
-        names = {"imu": "sensor_msgs/msg/Imu", "terrain": "rover_stability_msgs/msg/TerrainContact",
-                 "joint_states": "sensor_msgs/msg/JointState"}
+        names = {
+            "imu": "sensor_msgs/msg/Imu",
+            "terrain": "rover_stability_msgs/msg/TerrainContact",
+            "joint_states": "sensor_msgs/msg/JointState",
+        }
         series = generate(replace(get_scenario(*NODE_SCENARIO), duration=NODE_LOOP_S), params, rate_hz)
         self.msgs: dict[str, list[bytes]] = {k: [] for k in names}
         for kind, _, msg in bagio.scenario_messages(series, store):
@@ -399,7 +494,7 @@ class _Inputs:
     def stamped(self, kind: str, k: int, stamp_ns: int) -> bytes:
         """Message k (looped) of `kind` with header stamp stamp_ns."""
         buf = bytearray(self.msgs[kind][k % self.n])
-        struct.pack_into("<iI", buf, 4, *divmod(stamp_ns, 1_000_000_000))
+        struct.pack_into("<iI", buf, 4, *split_ns(stamp_ns))
         return bytes(buf)
 
 
@@ -410,28 +505,29 @@ class _Client:
     def __init__(self, settings: dict[str, Any]) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Imu, JointState
 
+        from rover_stability.results.qos import input_qos, output_qos
+        from rover_stability.ros.qos import to_rclpy
+        from rover_stability.ros.spinner import BackgroundSpinner, create_executor
         from rover_stability_msgs.msg import StabilityMargin, TerrainContact
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(f"rover_stability_bench_{os.getpid()}", context=self.context)
-        rel = ReliabilityPolicy.BEST_EFFORT if settings["input_reliability"] == "best_effort" else ReliabilityPolicy.RELIABLE
-        in_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(settings["input_depth"]), reliability=rel,
-                            durability=DurabilityPolicy.VOLATILE)
-        self.pubs = {"joint_states": self.node.create_publisher(JointState, settings["joint_states_topic"], in_qos),
-                     "imu": self.node.create_publisher(Imu, settings["imu_topic"], in_qos),
-                     "terrain": self.node.create_publisher(TerrainContact, settings["terrain_topic"], in_qos)}
-        out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100000, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+        in_qos = to_rclpy(input_qos(settings["input_reliability"], settings["input_depth"]))
+        self.pubs = {
+            "joint_states": self.node.create_publisher(JointState, settings["joint_states_topic"], in_qos),
+            "imu": self.node.create_publisher(Imu, settings["imu_topic"], in_qos),
+            "terrain": self.node.create_publisher(TerrainContact, settings["terrain_topic"], in_qos),
+        }
+        out_qos = to_rclpy(output_qos(100000))
         self.lock = threading.Lock()
-        self.received: dict[int, tuple[int, int]] = {}          # stamp ns -> (receive ns, level)
-        self.compute_ms: list[tuple[float, float]] = []         # per diagnostics period: (mean, max)
+        self.received: dict[int, tuple[int, int]] = {}  # stamp ns -> (receive ns, level)
+        self.compute_ms: list[tuple[float, float]] = []  # per diagnostics period: (mean, max)
         self.node.create_subscription(StabilityMargin, _MARGIN_TOPIC, self._on_margin, out_qos)
         self.node.create_subscription(DiagnosticArray, _DIAGNOSTICS_TOPIC, self._on_diagnostics, 10)
-        self.executor = create_executor(context=self.context)     # the node's executor kind
+        self.executor = create_executor(context=self.context)  # the node's executor kind
         self.executor.add_node(self.node)
         self._spinner = BackgroundSpinner(self.executor, "bench-executor")
 
@@ -441,7 +537,7 @@ class _Client:
 
     def _on_margin(self, msg: Any) -> None:
         t = time.perf_counter_ns()
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
         with self.lock:
             self.received[stamp] = (t, int(msg.level))
 
@@ -458,8 +554,10 @@ class _Client:
                         self.compute_ms.append((mean, mx))
 
     def matched(self) -> bool:
-        return (all(p.get_subscription_count() > 0 for p in self.pubs.values())
-                and self.node.count_publishers(_MARGIN_TOPIC) > 0)
+        return (
+            all(p.get_subscription_count() > 0 for p in self.pubs.values())
+            and self.node.count_publishers(_MARGIN_TOPIC) > 0
+        )
 
     def close(self) -> None:
         self._spinner.stop(timeout=5)
@@ -476,8 +574,8 @@ class _RunResult:
     unknown: int
     latencies_ms: np.ndarray
     achieved_hz: float
-    node_cpu_ms_per_cycle: float = math.nan       # the node's CPU time over the window / cycles
-    bench_cpu_ms_per_cycle: float = math.nan      # this process's (publishing, receiving)
+    node_cpu_ms_per_cycle: float = math.nan  # the node's CPU time over the window / cycles
+    bench_cpu_ms_per_cycle: float = math.nan  # this process's (publishing, receiving)
 
     @property
     def dropped(self) -> int:
@@ -492,28 +590,30 @@ class _NodeBench:
     """A started node plus the client; `run(rate, seconds)` publishes and counts."""
 
     def __init__(self, params_file: Path, params: Any, log: Callable[[str], None]) -> None:
-        from rover_stability.tools.evaluate import params_file_values
+        from rover_stability.pipeline.monitor_settings import SPECS, params_file_values
         from rover_stability.ros.node_process import NodeProcess
 
-        from rover_stability.ros.parameters import SPECS
-
         names = ("joint_states_topic", "imu_topic", "terrain_topic", "input_reliability", "input_depth")
-        self.settings = {s.name: s.default for s in SPECS if s.name in names}   # the node's defaults
+        self.settings = {s.name: s.default for s in SPECS if s.name in names}  # the node's defaults
         self.settings.update({k: v for k, v in params_file_values(params_file).items() if k in self.settings})
         self.params = params
         self.log = log
         self.node = NodeProcess(params_file).start()
         self.client = _Client(self.settings)
-        self.k = 0                                              # message index of the scenario loop
-        self.stamp_ns = 1_800_000_000 * 1_000_000_000           # increases by 1/rate per step, across runs
+        self.k = 0  # message index of the scenario loop
+        self.stamp_ns = 1_800_000_000 * 1_000_000_000  # increases by 1/rate per step, across runs
         self._inputs: dict[float, _Inputs] = {}
         deadline = time.monotonic() + 60.0
         while not self.client.matched():
             if not self.node.alive():
-                raise BenchError(f"stability_monitor exited with code {self.node.returncode()}:\n{self.node.log_tail()}")
+                raise BenchError(
+                    f"stability_monitor exited with code {self.node.returncode()}:\n{self.node.log_tail()}"
+                )
             if time.monotonic() > deadline:
-                raise BenchError("stability_monitor not matched on /joint_states, /imu/data, /terrain and "
-                                 f"/stability/margin within 60 s:\n{self.node.log_tail()}")
+                raise BenchError(
+                    "stability_monitor not matched on /joint_states, /imu/data, /terrain and "
+                    f"/stability/margin within 60 s:\n{self.node.log_tail()}"
+                )
             time.sleep(0.05)
 
     @property
@@ -527,8 +627,14 @@ class _NodeBench:
             self._inputs = {rate_hz: _Inputs(rate_hz, self.params)}
         return self._inputs[rate_hz]
 
-    def run(self, rate_hz: float, seconds: float, warmup_s: float = 1.0, drain_s: float = 1.5,
-            on_tick: Optional[Callable[[float], None]] = None) -> _RunResult:
+    def run(
+        self,
+        rate_hz: float,
+        seconds: float,
+        warmup_s: float = 1.0,
+        drain_s: float = 1.5,
+        on_tick: Optional[Callable[[float], None]] = None,
+    ) -> _RunResult:
         """Publish imu, terrain and joint states at rate_hz for warmup_s + seconds; count the
         margins of the joint states of the last `seconds` (after drain_s)."""
         inputs = self.inputs(rate_hz)
@@ -571,7 +677,7 @@ class _NodeBench:
             got = {s: self.client.received[s] for s in sent if s in self.client.received}
             self.client.received.clear()
         lat = np.array([(got[s][0] - sent[s]) / 1e6 for s in got]) if got else np.array([math.nan])
-        unknown = sum(1 for v in got.values() if v[1] == 3)
+        unknown = sum(1 for v in got.values() if v[1] == UNKNOWN)
         return _RunResult(rate_hz, len(sent), len(got), unknown, lat, achieved, node_cpu, own_cpu)
 
     def close(self) -> None:
@@ -581,18 +687,26 @@ class _NodeBench:
             self.node.close()
 
 
-def find_max_rate(bench: _NodeBench, window_s: float, log: Callable[[str], None], start_hz: float = 125.0,
-                  limit_hz: float = 4000.0, bisections: int = 3) -> tuple[float, Optional[_RunResult]]:
+def find_max_rate(
+    bench: _NodeBench,
+    window_s: float,
+    log: Callable[[str], None],
+    start_hz: float = 125.0,
+    limit_hz: float = 4000.0,
+    bisections: int = 3,
+) -> tuple[float, Optional[_RunResult]]:
     """The highest rate with a clean run of window_s: double from start_hz until a run drops a
     cycle, then bisect between the last clean and the first failing rate."""
 
     def attempt(rate: float) -> _RunResult:
         r = bench.run(rate, window_s)
-        log(f"  node at {rate:7.1f} Hz: sent {r.sent}, answered {r.answered}, dropped {r.dropped}, "
+        log(
+            f"  node at {rate:7.1f} Hz: sent {r.sent}, answered {r.answered}, dropped {r.dropped}, "
             f"unknown {r.unknown}, achieved {r.achieved_hz:.1f} Hz, latency p50 "
             f"{np.nanpercentile(r.latencies_ms, 50):.2f} ms, CPU per cycle: node {r.node_cpu_ms_per_cycle:.2f} ms, "
-            f"bench {r.bench_cpu_ms_per_cycle:.2f} ms -> {'ok' if r.clean else 'FAIL'}")
-        time.sleep(1.0)                                         # let a backlog drain
+            f"bench {r.bench_cpu_ms_per_cycle:.2f} ms -> {'ok' if r.clean else 'FAIL'}"
+        )
+        time.sleep(1.0)  # let a backlog drain
         return r
 
     best, best_run = 0.0, None
@@ -622,16 +736,16 @@ def find_max_rate(bench: _NodeBench, window_s: float, log: Callable[[str], None]
 
 def bench_node(opts: BenchOptions, params: Any, log: Callable[[str], None]) -> dict[str, float]:
     """The node figures (see the module docstring)."""
-    from rover_stability.tools.evaluate import default_params_file
+    from rover_stability.pipeline.monitor_settings import default_params_file
 
     params_file = Path(opts.params_file) if opts.params_file is not None else default_params_file()
-    window = 3.0 if opts.short else 30.0
-    rss_duration = 30.0 if opts.short else 600.0
+    window = 2.0 if opts.short else 30.0
+    rss_duration = 10.0 if opts.short else 600.0
     out: dict[str, float] = {"node_rate_window_s": window, "node_rss_duration_s": rss_duration}
     log(f"node: {params_file}, domain {os.environ['ROS_DOMAIN_ID']}")
     bench = _NodeBench(params_file, params, log)
     try:
-        best, best_run = find_max_rate(bench, window, log, bisections=2 if opts.short else 3)
+        best, best_run = find_max_rate(bench, window, log, bisections=1 if opts.short else 3)
         out["node_max_rate_hz"] = best
         lat = best_run.latencies_ms if best_run is not None else np.array([math.nan])
         out["node_latency_at_max_rate_ms_p50"] = float(np.nanpercentile(lat, 50))
@@ -643,7 +757,7 @@ def bench_node(opts: BenchOptions, params: Any, log: Callable[[str], None]) -> d
     # memory and latency at 500 Hz on a fresh node
     bench = _NodeBench(params_file, params, log)
     try:
-        warm = 3.0 if opts.short else 5.0
+        warm = 2.0 if opts.short else 5.0
         bench.run(LATENCY_RATE_HZ, warm, warmup_s=0.5, drain_s=0.5)
         rss0 = _rss_mb(bench.pid)
         samples: list[float] = []
@@ -658,16 +772,23 @@ def bench_node(opts: BenchOptions, params: Any, log: Callable[[str], None]) -> d
         rss1 = _rss_mb(bench.pid)
         with bench.client.lock:
             comp = list(bench.client.compute_ms)
-        log(f"  node at 500 Hz for {rss_duration:.0f} s: sent {r.sent}, answered {r.answered}, dropped {r.dropped}, "
-            f"unknown {r.unknown}, VmRSS {rss0:.1f} -> {rss1:.1f} MB")
-        out.update({
-            "node_latency_ms_p50": float(np.nanpercentile(r.latencies_ms, 50)),
-            "node_latency_ms_p99": float(np.nanpercentile(r.latencies_ms, 99)),
-            "node_compute_ms_mean": float(np.mean([c[0] for c in comp])) if comp else math.nan,
-            "node_compute_ms_max": float(np.max([c[1] for c in comp])) if comp else math.nan,
-            "node_rss_start_mb": rss0, "node_rss_mb": rss1, "node_rss_growth_mb": rss1 - rss0,
-            "node_dropped_at_500hz": float(r.dropped), "node_sent_at_500hz": float(r.sent),
-        })
+        log(
+            f"  node at 500 Hz for {rss_duration:.0f} s: sent {r.sent}, answered {r.answered}, dropped {r.dropped}, "
+            f"unknown {r.unknown}, VmRSS {rss0:.1f} -> {rss1:.1f} MB"
+        )
+        out.update(
+            {
+                "node_latency_ms_p50": float(np.nanpercentile(r.latencies_ms, 50)),
+                "node_latency_ms_p99": float(np.nanpercentile(r.latencies_ms, 99)),
+                "node_compute_ms_mean": float(np.mean([c[0] for c in comp])) if comp else math.nan,
+                "node_compute_ms_max": float(np.max([c[1] for c in comp])) if comp else math.nan,
+                "node_rss_start_mb": rss0,
+                "node_rss_mb": rss1,
+                "node_rss_growth_mb": rss1 - rss0,
+                "node_dropped_at_500hz": float(r.dropped),
+                "node_sent_at_500hz": float(r.sent),
+            }
+        )
     finally:
         bench.close()
     return out
@@ -676,7 +797,8 @@ def bench_node(opts: BenchOptions, params: Any, log: Callable[[str], None]) -> d
 # --- report -------------------------------------------------------------------------------------
 
 _ROWS: list[tuple[str, str, str]] = [
-    ("step_us_p50", "RoverModel.step p50", "us"), ("step_us_p99", "RoverModel.step p99", "us"),
+    ("step_us_p50", "RoverModel.step p50", "us"),
+    ("step_us_p99", "RoverModel.step p99", "us"),
     ("step_kinematic_us_p50", "step, kinematic attitude, p50", "us"),
     ("batch_samples_per_s", "RoverModel.evaluate (all scenarios, 100 Hz)", "samples/s"),
     ("step_numpy_us_p50", "numpy path: step p50", "us"),
@@ -716,8 +838,10 @@ def table(results: dict[str, Any]) -> str:
             target = f"{op} {goal:g}  {'met' if ok else 'MISSED'}"
         lines.append(f"{label:50s} {v:12.4g} {unit:10s} {target}")
     m = results.get("machine", {})
-    lines.append(f"machine: {m.get('cpu_model')}, {m.get('cores')} cores, Python {m.get('python')}, "
-                 f"numpy {m.get('numpy')}, load {m.get('loadavg_start')}")
+    lines.append(
+        f"machine: {m.get('cpu_model')}, {m.get('cores')} cores, Python {m.get('python')}, "
+        f"numpy {m.get('numpy')}, load {m.get('loadavg_start')}"
+    )
     return "\n".join(lines)
 
 
@@ -727,8 +851,9 @@ def run(opts: BenchOptions, log: Callable[[str], None] = print) -> dict[str, Any
     from rover_stability.model.rover_parameters import load_params
 
     t_start = time.monotonic()
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ["ROS_DOMAIN_ID"] = str(choose_domain(opts.domain_id))
+    from rover_stability.ros import dds_environment
+
+    dds_environment.apply(domain=choose_domain(opts.domain_id))
     results: dict[str, Any] = {"short": opts.short, "machine": machine_facts()}
     params = load_params()
     model = RoverModel(params, "physical")

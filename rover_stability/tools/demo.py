@@ -85,10 +85,10 @@ def _input_bag(bag: Path | None, out: Path, log: Callable[[str], None]) -> Path:
 def run_demo(out: Path = DEFAULT_OUT, bag: Path | None = None, log: Callable[[str], None] = print) -> DemoResult:
     """Run the demo (see the module docstring)."""
     from rover_stability.bag import compare as bagcompare
+    from rover_stability.ros import dds_environment
     from rover_stability.tools.replay import ReplayOptions, replay
 
-    os.environ.setdefault("ROS_DOMAIN_ID", str(DEMO_DOMAIN_ID))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    dds_environment.apply(DEMO_DOMAIN_ID)
     out = Path(out)
     _clear(out)
     timings: dict[str, float] = {}
@@ -99,14 +99,20 @@ def run_demo(out: Path = DEFAULT_OUT, bag: Path | None = None, log: Callable[[st
     # the offline evaluation runs in a child process meanwhile (no DDS; a second core)
     log(f"== evaluate {source} offline (no DDS, in a child process) into {evaluation}")
     t_eval = time.perf_counter()
-    evaluator = subprocess.Popen(module_command("rover_stability.cli.main", "evaluate", str(source), "--out", str(evaluation)),
-                                 env=module_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    evaluator = subprocess.Popen(
+        module_command("rover_stability.cli.main", "evaluate", str(source), "--out", str(evaluation)),
+        env=module_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     try:
-        log(f"== replay {source} through a live stability_monitor (--with-node --fast), "
-            f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, localhost only")
+        log(
+            f"== replay {source} through a live stability_monitor (--with-node --fast), "
+            f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, localhost only"
+        )
         t = time.perf_counter()
-        rep = replay(source, ReplayOptions(fast=True, with_node=True, record=recording,
-                                           node_log=out / "node.log"), log)
+        rep = replay(source, ReplayOptions(fast=True, with_node=True, record=recording, node_log=out / "node.log"), log)
         timings["replay"] = time.perf_counter() - t
         for line in rep.lines():
             log(f"   {line}")
@@ -123,21 +129,27 @@ def run_demo(out: Path = DEFAULT_OUT, bag: Path | None = None, log: Callable[[st
 
     diff = bagcompare.max_differences(recording, evaluation / "outputs")
     worst = max(diff.values()) if diff else float("nan")
-    log(f"== live node vs evaluate: largest difference {worst:.3g} over {len(diff)} topics "
-        f"({'equal' if worst <= TOLERANCE else 'DIFFERENT'} within {TOLERANCE:g})")
+    log(
+        f"== live node vs evaluate: largest difference {worst:.3g} over {len(diff)} topics "
+        f"({'equal' if worst <= TOLERANCE else 'DIFFERENT'} within {TOLERANCE:g})"
+    )
+
+    from rover_stability.tools.report import make_report
 
     report_dir = out / "report"
-    summary = None
     t = time.perf_counter()
-    try:
-        from rover_stability.tools.report import make_report
-    except ImportError as exc:  # the report work item not installed: the demo still stands
-        log(f"== report skipped: rover_stability.tools.report is not available ({exc})")
-        report_dir = None
-    else:
-        log(f"== report into {report_dir}")
-        summary = make_report([recording, evaluation], report_dir, labels=["live node (replay)", "offline evaluate"])
+    log(f"== report into {report_dir}")
+    summary = make_report([recording, evaluation], report_dir, labels=["live node (replay)", "offline evaluate"])
     timings["report"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - start
-    return DemoResult(out=out, bag=source, recording=recording, evaluation=evaluation, report=report_dir,
-                      max_difference=diff, timings=timings, summary=summary, replay_ok=rep.ok)
+    return DemoResult(
+        out=out,
+        bag=source,
+        recording=recording,
+        evaluation=evaluation,
+        report=report_dir,
+        max_difference=diff,
+        timings=timings,
+        summary=summary,
+        replay_ok=rep.ok,
+    )

@@ -37,53 +37,9 @@ from rover_stability.bag import bag_io as bagio
 from rover_stability.results import messages as outputs
 
 if TYPE_CHECKING:
-    from rover_stability.pipeline.stability_pipeline import CycleResult
+    from rover_stability.pipeline.cycle_result import CycleResult
+    from rover_stability.pipeline.monitor_settings import NodeSettings
     from rover_stability.results.table import ResultTable
-    from rover_stability.ros.parameters import NodeSettings
-
-NODE_PARAMS_SECTION = "stability_monitor"
-
-
-def default_params_file() -> Path:
-    """config/stability_monitor.yaml: of the source tree this package is imported from, else
-    the installed share directory (as params.default_config_path does for rover.yaml)."""
-    from rover_stability import repo_root
-    from rover_stability import share_dir
-
-    root = repo_root()
-    if root is not None and (root / "config" / "stability_monitor.yaml").is_file():
-        return root / "config" / "stability_monitor.yaml"
-    return share_dir() / "config" / "stability_monitor.yaml"
-
-
-def params_file_values(path: Path) -> dict[str, Any]:
-    """The ``ros__parameters`` of the stability_monitor section (or ``/**``) of a ROS 2
-    params file."""
-    import yaml
-
-    doc = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
-    for section in (NODE_PARAMS_SECTION, f"/{NODE_PARAMS_SECTION}", "/**"):
-        if isinstance(doc.get(section), dict) and "ros__parameters" in doc[section]:
-            return dict(doc[section]["ros__parameters"] or {})
-    raise ValueError(f"{path}: no '{NODE_PARAMS_SECTION}: ros__parameters:' section")
-
-
-def node_settings(params_file: Path | None = None, overrides: Mapping[str, Any] | None = None) -> NodeSettings:
-    """The node's validated settings: its parameter defaults, then the params file (default
-    :func:`default_params_file`), then `overrides` (parameter name -> value)."""
-    from rover_stability.ros.parameters import SPECS, settings_from_values
-
-    values = {s.name: s.default for s in SPECS}
-    values.update(params_file_values(default_params_file() if params_file is None else params_file))
-    values.update(overrides or {})
-    return settings_from_values(values)
-
-
-def input_topics(settings: NodeSettings) -> dict[str, str]:
-    """kind -> input topic, as the node subscribes them."""
-    return {"joint_states": settings["joint_states_topic"], "imu": settings["imu_topic"],
-            "terrain": settings["terrain_topic"]}
-
 
 @dataclass
 class Evaluation:
@@ -104,15 +60,10 @@ class Evaluation:
 
     def table(self) -> ResultTable:
         """The results table (results.table_from_cycles, with t from the integer ns stamps)."""
-        import numpy as np
-
         from rover_stability.results.table import table_from_cycles
 
         first = self.inputs.first_stamp_ns
-        table = table_from_cycles(self.cycles, t0=bagio.stamp_seconds(*bagio.split_ns(first)),
-                                  optional=criteria_columns(self.cycles))
-        table.t = (np.asarray(self.stamps_ns, dtype=np.int64) - first) / 1e9
-        return table
+        return table_from_cycles(self.cycles, t0_ns=first, optional=criteria_columns(self.cycles))
 
     def output_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
         """(OUTPUT_TOPICS key, stamp ns, fields) of every output message, in publish order."""
@@ -147,6 +98,7 @@ def criteria_columns(cycles: list[CycleResult]) -> dict[str, Any]:
 def run_bag(bag: Path, convention: str | None = None, params_file: Path | None = None,
             overrides: Mapping[str, Any] | None = None) -> Evaluation:
     """Read a bag and run the pipeline over it (nothing written)."""
+    from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
     ov = dict(overrides or {})

@@ -36,13 +36,14 @@ from pathlib import Path
 from typing import Any
 
 from rover_stability.bag import bag_io as bagio
-from rover_stability.results import messages as outputs
 from rover_stability.bag.recorder import IncrementalRecorder
-from rover_stability.ros.spinner import BackgroundSpinner
+from rover_stability.model.margins import UNKNOWN
+from rover_stability.pipeline.input_stage import STEP_ORDER
+from rover_stability.results import messages as outputs
+from rover_stability.results.qos import REPLAY_DEPTH, REPLAY_QOS
 
-#: History depth of the replay's publishers and of the recorder's subscriptions.
-REPLAY_DEPTH = 10000
-#: Node parameters a --with-node replay sets on top of the params file.
+#: Node parameters a --with-node replay sets on top of the params file (REPLAY_DEPTH: the history
+#: depth of the replay's publishers and of the recorder's subscriptions).
 NODE_OVERRIDES: dict[str, Any] = {"sync_policy": "stamp", "input_reliability": "reliable",
                                   "input_depth": REPLAY_DEPTH, "output_depth": REPLAY_DEPTH}
 INPUT_MSG_CLASSES = {"joint_states": ("sensor_msgs.msg", "JointState"), "imu": ("sensor_msgs.msg", "Imu"),
@@ -100,14 +101,18 @@ class ReplayReport:
     @property
     def exit_code(self) -> int:
         if self.signal is not None:
-            return EXIT_SIGNAL.get(self.signal, 1)
+            return EXIT_SIGNAL.get(signal.Signals(self.signal), 1)
         return 0 if self.ok else 1
 
     def lines(self) -> list[str]:
-        out = ["in:  " + ", ".join(f"{t} {n}" for t, n in self.published.items())
-               + f" ({self.cycles} cycles in {self.elapsed:.2f} s, {self.cycles / max(self.elapsed, 1e-9):.0f} cycles/s)",
-               "out: " + ", ".join(f"{t} {n}" for t, n in self.received.items())
-               + f" ({self.margins} of {self.cycles} cycles with a margin)"]
+        out = [
+            "in:  "
+            + ", ".join(f"{t} {n}" for t, n in self.published.items())
+            + f" ({self.cycles} cycles in {self.elapsed:.2f} s, {self.cycles / max(self.elapsed, 1e-9):.0f} cycles/s)",
+            "out: "
+            + ", ".join(f"{t} {n}" for t, n in self.received.items())
+            + f" ({self.margins} of {self.cycles} cycles with a margin)",
+        ]
         if self.missing:
             out.append(f"{len(self.missing)} cycle(s) without a margin, first at stamp {self.missing[0]} ns")
         if self.recording is not None:
@@ -162,14 +167,17 @@ class _Session:
 
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from rover_stability.ros.qos import to_rclpy
+        from rover_stability.ros.spinner import BackgroundSpinner
 
         self.node = rclpy.create_node(f"rover_stability_replay_{os.getpid()}", context=context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        qos = to_rclpy(REPLAY_QOS)
         self.topics = topics
-        self.pubs = {kind: self.node.create_publisher(_msg_class(*INPUT_MSG_CLASSES[kind]), topic, qos)
-                     for kind, topic in topics.items()}
+        self.pubs = {
+            kind: self.node.create_publisher(_msg_class(*INPUT_MSG_CLASSES[kind]), topic, qos)
+            for kind, topic in topics.items()
+        }
         self.recorder = recorder
         self.cond = threading.Condition()
         self.margin_stamps: set[int] = set()
@@ -177,9 +185,12 @@ class _Session:
         self.received = {topic: 0 for topic, _ in outputs.OUTPUT_TOPICS.values()}
         self._recording_topics: set[str] = set()
         # volatile: a running node's latched (TRANSIENT_LOCAL) last margin is not replayed to us
-        self.subs = [self.node.create_subscription(_msg_class(*OUTPUT_MSG_CLASSES[key]), topic,
-                                                   self._callback(key, topic), qos, raw=True)
-                     for key, (topic, _) in outputs.OUTPUT_TOPICS.items()]
+        self.subs = [
+            self.node.create_subscription(
+                _msg_class(*OUTPUT_MSG_CLASSES[key]), topic, self._callback(key, topic), qos, raw=True
+            )
+            for key, (topic, _) in outputs.OUTPUT_TOPICS.items()
+        ]
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self._spinner = BackgroundSpinner(self.executor, "replay-executor")
@@ -205,7 +216,8 @@ class _Session:
                 self.received[topic] += 1
                 if key == outputs.MARGIN_KEY:
                     self.margin_stamps.add(ns)
-                    if int(store.deserialize_cdr(data, margin_type).level) != 3:  # not UNKNOWN
+                    margin: Any = store.deserialize_cdr(data, margin_type)
+                    if int(margin.level) != UNKNOWN:
                         self.known_margins += 1
                 self.cond.notify_all()
 
@@ -253,7 +265,8 @@ class _Session:
             last, last_change = progress(), time.monotonic()
             while (stop is None or not stop.set) and self.error is None:
                 done = all(s in self.margin_stamps for s in stamps) and all(
-                    self.received[t] >= self.known_margins for t in numeric)
+                    self.received[t] >= self.known_margins for t in numeric
+                )
                 if done or time.monotonic() - last_change > timeout:
                     return
                 self.cond.wait(0.05)
@@ -277,8 +290,9 @@ class _Session:
         self.node.destroy_node()
 
 
-def _wait_ready(session: _Session, node: Any, timeout: float, settle: float, stop: _Stop,
-                log: Callable[[str], None]) -> None:
+def _wait_ready(
+    session: _Session, node: Any, timeout: float, settle: float, stop: _Stop, log: Callable[[str], None]
+) -> None:
     """Return once every topic has been matched without a break for `settle` s (see the module
     docstring: the node's side of each match may lag ours), or when `stop` is set."""
     deadline = time.monotonic() + timeout
@@ -290,21 +304,27 @@ def _wait_ready(session: _Session, node: Any, timeout: float, settle: float, sto
             matched_since = None
         elif matched_since is None:
             matched_since = now
-        if ok and now - matched_since >= settle:
+        if ok and matched_since is not None and now - matched_since >= settle:
             return
         if node is not None and not node.alive():
-            raise ReplayError(f"stability_monitor exited with code {node.returncode()} before it was up:\n"
-                              f"{node.log_tail()}")
+            raise ReplayError(
+                f"stability_monitor exited with code {node.returncode()} before it was up:\n{node.log_tail()}"
+            )
         if stop.set:
             return
         if now > deadline:
             if ok:  # matched, but the settle time outlasts the startup timeout
                 return
-            hint = ("" if node is not None else
-                    " (start a node, e.g. stability_monitor --ros-args -p sync_policy:=stamp "
-                    "-p input_reliability:=reliable, or use --with-node)")
-            raise ReplayError(f"no stability_monitor matched within {timeout:g} s on ROS_DOMAIN_ID "
-                              f"{_domain()}: nothing on {lacking}{hint}")
+            hint = (
+                ""
+                if node is not None
+                else " (start a node, e.g. stability_monitor --ros-args -p sync_policy:=stamp "
+                "-p input_reliability:=reliable, or use --with-node)"
+            )
+            raise ReplayError(
+                f"no stability_monitor matched within {timeout:g} s on ROS_DOMAIN_ID "
+                f"{_domain()}: nothing on {lacking}{hint}"
+            )
         time.sleep(0.05)
 
 
@@ -314,8 +334,15 @@ def _domain() -> str:
     return os.environ.get("ROS_DOMAIN_ID", "0")
 
 
-def _publish_steps(session: _Session, inputs: bagio.InputBag, opts: ReplayOptions, stop: _Stop,
-                   report: ReplayReport, log: Callable[[str], None], node: Any = None) -> list[int]:
+def _publish_steps(
+    session: _Session,
+    inputs: bagio.InputBag,
+    opts: ReplayOptions,
+    stop: _Stop,
+    report: ReplayReport,
+    log: Callable[[str], None],
+    node: Any = None,
+) -> list[int]:
     """Publish every time step (paced or flow-controlled); returns the joint stamps published."""
     published: list[int] = []
     first = inputs.first_stamp_ns
@@ -343,8 +370,9 @@ def _publish_steps(session: _Session, inputs: bagio.InputBag, opts: ReplayOption
                 timeouts_in_a_row = 0
             elif not stop.set:
                 if node is not None and not node.alive():
-                    raise ReplayError(f"stability_monitor exited with code {node.returncode()} during the "
-                                      f"replay:\n{node.log_tail()}")
+                    raise ReplayError(
+                        f"stability_monitor exited with code {node.returncode()} during the replay:\n{node.log_tail()}"
+                    )
                 timeouts_in_a_row += 1
                 log(f"no margin within {opts.cycle_timeout:g} s for the joint state at {joint.stamp_ns} ns")
                 if timeouts_in_a_row >= 3:
@@ -358,13 +386,12 @@ def _publish_steps(session: _Session, inputs: bagio.InputBag, opts: ReplayOption
 def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -> ReplayReport:
     """Replay `bag` (see the module docstring). Raises ReplayError / bagio.BagError before
     anything is published when the bag, OUT or the node is not usable."""
-    import os
 
     import rclpy
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
 
-    from rover_stability.tools.evaluate import default_params_file, input_topics, node_settings
+    from rover_stability.pipeline.monitor_settings import default_params_file, input_topics, node_settings
     from rover_stability.ros.node_process import NodeProcess
 
     if not opts.fast and not opts.rate > 0:
@@ -379,7 +406,9 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
     required = ("joint_states", "terrain") + (("imu",) if settings.pipeline.imu_required or not opts.with_node else ())
     inputs = bagio.read_inputs(bag, topics=input_topics(settings), required=required)
     report = ReplayReport(bag=inputs.path)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from rover_stability.ros import dds_environment
+
+    dds_environment.localhost_only()
     stop = _Stop()
     stop.install()
     node = None
@@ -390,13 +419,20 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
     try:
         if opts.with_node:
             node = NodeProcess(params_file, overrides, log_path=opts.node_log).start()
-            log(f"started stability_monitor (pid {node.pid}, sync_policy stamp, convention "
-                f"{settings['convention']}) on ROS_DOMAIN_ID {_domain()}")
+            log(
+                f"started stability_monitor (pid {node.pid}, sync_policy stamp, convention "
+                f"{settings['convention']}) on ROS_DOMAIN_ID {_domain()}"
+            )
         if opts.record is not None:
-            recorder = IncrementalRecorder(Path(opts.record), custom_data={
-                "rover_stability.source_bag": str(inputs.path), "rover_stability.producer": "rover-stability replay"})
+            recorder = IncrementalRecorder(
+                Path(opts.record),
+                custom_data={
+                    "rover_stability.source_bag": str(inputs.path),
+                    "rover_stability.producer": "rover-stability replay",
+                },
+            )
             report.recording = Path(opts.record)
-        topics = {kind: inputs.topics[kind] for kind in bagio.KIND_ORDER if inputs.counts.get(kind)}
+        topics = {kind: inputs.topics[kind] for kind in STEP_ORDER if inputs.counts.get(kind)}
         session = _Session(context, topics, recorder)
         _wait_ready(session, node, opts.startup_timeout, opts.discovery_settle, stop, log)
         session.start_recording()
@@ -422,7 +458,7 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
         if session is not None:
             session.stop_receiving()
         if recorder is not None and not recorder.closed:
-            if session is not None and sum(session.received.values()):
+            if session is not None and any(n > 0 for n in session.received.values()):
                 recorder.close(report.status[:200])  # keep what was recorded, marked as failed
             else:
                 recorder.abort()

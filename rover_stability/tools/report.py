@@ -34,9 +34,15 @@ from typing import Any, Optional, Union
 import numpy as np
 
 from rover_stability.model.frames import EDGES, WHEELS
-from rover_stability.results.table import (ATTITUDE_COLUMNS, CONTACT_COLUMNS, MARGIN_COLUMNS, MOMENT_PARTS, ResultTable,
-                      load_results)
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
+from rover_stability.results.table import (
+    ATTITUDE_COLUMNS,
+    CONTACT_COLUMNS,
+    MARGIN_COLUMNS,
+    MOMENT_PARTS,
+    ResultTable,
+    load_results,
+)
 
 __all__ = ["FIGURE_DESCRIPTIONS", "FIGURE_FILES", "RUN_COLOURS", "RunSummary", "SUMMARY_FILE", "Summary",
            "contact_loss_intervals", "make_report", "summarize_run"]
@@ -313,7 +319,7 @@ def _plot_normal_forces(runs: Sequence[_Run], path: Path) -> Path:
 def _style_handles(styles: Sequence[tuple[str, str]]) -> list[Any]:
     from matplotlib.lines import Line2D
 
-    return [Line2D([], [], color="0.35", linestyle=ls, label=label) for ls, label in styles]
+    return [Line2D([], [], color="0.35", linestyle=ls, label=label) for ls, label in styles]  # type: ignore[arg-type]
 
 
 def _plot_moments(runs: Sequence[_Run], path: Path, moment: str, crits: tuple[str, str],
@@ -337,6 +343,7 @@ def _plot_decomposition(runs: Sequence[_Run], path: Path) -> Path:
         for k in range(3):
             ax = axes[k, j]
             for r in runs:
+                assert r.table.decomposition is not None
                 ax.plot(r.table.t, r.table.decomposition[part][:, k], color=r.colour, linewidth=r.width)
             if j == 0:
                 ax.set_ylabel(f"about {AXIS_NAMES[k]}\n(N·m)", fontsize=9)

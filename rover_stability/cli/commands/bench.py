@@ -26,7 +26,8 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                       "recursion and pin.rnea against the fast path, and the stability_monitor node over "
                       "localhost DDS (max rate without drops, latency, memory); print a table, --json FILE.")
 def run(args: argparse.Namespace) -> int:
-    from rover_stability.tools.bench import BenchError, BenchOptions, run as run_bench, table
+    from rover_stability.tools.bench import BenchError, BenchOptions, table
+    from rover_stability.tools.bench import run as run_bench
 
     opts = BenchOptions(short=args.short, json=args.json, params_file=args.params_file,
                         domain_id=args.domain_id, node=not args.no_node)

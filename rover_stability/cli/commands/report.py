@@ -36,8 +36,8 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 @register("report", help="write plots and a summary of one or more runs", arguments=_arguments,
           description=DESCRIPTION)
 def run(args: argparse.Namespace) -> int:
-    from rover_stability.tools.report import make_report
     from rover_stability.results.table import ResultsError
+    from rover_stability.tools.report import make_report
 
     if not args.results or args.out is None:
         print("rover-stability report: error: give one or more RESULTS and --out DIR "

@@ -29,8 +29,8 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                       "with /joint_states, /imu/data and /terrain, plus index.yaml.")
 def run(args: argparse.Namespace) -> int:
     from rover_stability.bag.bag_io import BagError
-    from rover_stability.scenarios.thesis_scenarios import list_scenarios
     from rover_stability.bag.thesis_bags import DEFAULT_RATE_HZ, generate_bags
+    from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
     if args.list:
         for s in list_scenarios():
