@@ -212,3 +212,17 @@ def spawn_python(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.P
         for stream in (process.stdout, process.stderr):
             if stream is not None:
                 stream.close()
+
+
+#: Fixtures that start rclpy or a DDS participant (in this process or a child).
+_DDS_FIXTURES = frozenset({"rclpy_context", "ros_env", "monitors", "driver_for"})
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """One rule for the `ros` marker: every test that uses a DDS fixture or lives in test/ros."""
+    del config
+    ros_dir = TEST_DIR / "ros"
+    for item in items:
+        fixtures = set(getattr(item, "fixturenames", ()))
+        if fixtures & _DDS_FIXTURES or ros_dir in Path(str(item.path)).parents:
+            item.add_marker(pytest.mark.ros)

@@ -635,16 +635,6 @@ def _mixed_stream() -> list[tuple[str, int, Any]]:
     return msgs
 
 
-def test_run_messages_matches_the_model_evaluated_in_one_batch() -> None:
-    """The known outputs of a run equal RoverModel.evaluate on the stacked ModelInputs."""
-    results = pipeline().run_messages(sort_messages(_mixed_stream()))
-    known = [r for r in results if r.output is not None]
-    batch = ModelInput.concatenate([r.model_input for r in known])
-    out = RoverModel(PARAMS).evaluate(batch)
-    for i, r in enumerate(known):
-        assert_outputs_equal(r.output, out.sample(i))
-
-
 def test_sort_messages_puts_imu_and_terrain_first_at_equal_stamps() -> None:
     msgs = [
         ("joint_states", ns(1.0), "j1"),

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import REPO_ROOT
 
 #: The figures the benchmark promises (README "Benchmarks").
@@ -22,6 +23,7 @@ REQUIRED = (
 MACHINE = ("cpu_model", "cores", "python", "numpy", "blas_env", "model_backend")
 
 
+@pytest.mark.slow
 def test_bench_short_writes_complete_json(tmp_path: Path, ros_env: dict[str, str]) -> None:
     out = tmp_path / "bench.json"
     result = subprocess.run([sys.executable, "-m", "rover_stability.cli.main", "bench", "--short", "--json", str(out)],

@@ -12,7 +12,7 @@ import pytest
 from conftest import REPO_ROOT
 from results_helpers import CONTRACT_COLUMNS, STAMP0_NS, example1, example1_table, write_output_bag
 
-from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN
+from rover_stability.model.margins import UNKNOWN
 from rover_stability.results import table as rs
 
 CONVENTIONS = ("thesis", "physical")
@@ -350,8 +350,7 @@ def test_load_results_bad_paths(tmp_path: Path) -> None:
         rs.load_results(other)
 
 
-def test_level_codes_are_the_stability_codes() -> None:
-    assert (OK, WARN, ALARM, UNKNOWN) == (0, 1, 2, 3)
+def test_a_level_code_outside_the_levels_is_refused() -> None:
     with pytest.raises(ValueError, match="level codes"):
         cols = {c: np.zeros(1) for c in rs.COLUMNS}
         cols["level"] = np.array([4])

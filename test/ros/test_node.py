@@ -26,7 +26,7 @@ from conftest import unique_name
 pytestmark = pytest.mark.ros
 
 BIN = Path(sys.executable).parent / "stability_monitor"
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 G = 3.63
 Q0 = np.zeros(12)
 Q0[4:8] = [math.pi / 4, -math.pi / 4, -math.pi / 4, math.pi / 4]
