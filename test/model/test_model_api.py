@@ -36,19 +36,23 @@ from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
 def test_step_equals_evaluate_on_all_scenarios(convention: str) -> None:
+    """All 30 scenarios in one batch (large enough for the parallel kernel on the numba
+    backend) against one step per sample, every 7th sample."""
+    from rover_stability.model import kernel
+
     model = RoverModel(params(), convention)
-    for spec in list_scenarios():
-        s = scenario(spec.case, spec.test)
-        inp = s.model_input()
-        batch = model.evaluate(inp)
-        for i in range(0, len(s.t), 7):
-            one = model.step(inp.sample(i))
-            for f in fields(batch):
-                if f.name == "weight":
-                    continue
-                a, b = getattr(batch, f.name)[i], getattr(one, f.name)[0]
-                np.testing.assert_allclose(np.asarray(b, float), np.asarray(a, float), rtol=0, atol=1e-12,
-                                           err_msg=f"{spec.name} sample {i} field {f.name}")
+    specs = list_scenarios()
+    inp = ModelInput.concatenate([scenario(spec.case, spec.test).model_input() for spec in specs])
+    assert len(inp) >= kernel.PARALLEL_MIN_SAMPLES
+    batch = model.evaluate(inp)
+    for i in range(0, len(inp), 7):
+        one = model.step(inp.sample(i))
+        for f in fields(batch):
+            if f.name == "weight":
+                continue
+            a, b = getattr(batch, f.name)[i], getattr(one, f.name)[0]
+            np.testing.assert_allclose(np.asarray(b, float), np.asarray(a, float), rtol=0, atol=1e-12,
+                                       err_msg=f"sample {i} field {f.name}")
 
 
 def _random_state(rng: np.random.Generator, n: int):
