@@ -586,20 +586,35 @@ def test_clean_shutdown_on_signal(monitors: Callable[..., Monitor], signum: int)
         "executor",
     ],
 )
-def test_bad_startup_parameter_exits_naming_it(
-    tmp_path: Path, ros_env: dict[str, str], params: dict[str, Any], name: str
+def test_bad_startup_parameter_is_refused_naming_it(
+    tmp_path: Path, ros_domain_id: int, params: dict[str, Any], name: str
 ) -> None:
+    """In-process: the node's constructor reads the params file through rclpy's own argument
+    parsing and refuses the bad value with a StartupError naming the parameter."""
+    import rclpy
+
+    from rover_stability.ros.node import StabilityMonitor, StartupError
+
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id, args=["--ros-args", "--params-file", str(path)])
+    try:
+        with pytest.raises(StartupError, match=f"parameter '{name}'"):
+            StabilityMonitor(node_name=unique_name("rsm_bad"), context=context)
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_bad_startup_parameter_exits_2(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    """The console script turns that refusal into exit code 2 and one line on stderr."""
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"imu_timeout": -1.0}}}))
     result = subprocess.run(
         [str(BIN), "--ros-args", "--params-file", str(path), "-r", f"__node:={unique_name('rsm_bad')}"],
-        env=ros_env,
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
+        env=ros_env, capture_output=True, text=True, timeout=30)
     assert result.returncode == 2, result.stdout + result.stderr
-    assert f"parameter '{name}'" in result.stderr, result.stderr
+    assert "parameter 'imu_timeout'" in result.stderr, result.stderr
 
 
 def test_runtime_parameter_changes_are_validated(
