@@ -1,15 +1,25 @@
-"""The QoS profiles of the package's topics, defined once (the monitor's and the supervisor's)."""
+"""rclpy QoS profiles of the product's topics, from their one definition (results/qos.py)."""
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: State topics (/stability/margin, /stability_supervisor/state): the newest message, kept for
-#: late subscribers (RELIABLE + TRANSIENT_LOCAL, depth 1).
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from rover_stability.results.qos import MARGIN_QOS, QosSpec, output_qos
+
+
+def to_rclpy(spec: QosSpec) -> QoSProfile:
+    """The rclpy QoSProfile of a spec (keep-last)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+                      reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                      else DurabilityPolicy.VOLATILE)
+
+
+#: State topics (/stability/margin, /stability/acceleration_limits, /stability_supervisor/state):
+#: the newest message, kept for late subscribers (RELIABLE + TRANSIENT_LOCAL, depth 1).
+STATE_QOS = to_rclpy(MARGIN_QOS)
 
 
 def reliable_qos(depth: int) -> QoSProfile:
-    """RELIABLE, VOLATILE, keep last `depth`: the numeric outputs, /diagnostics, commands."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    """RELIABLE, VOLATILE, keep last `depth` (results.qos.output_qos): the numeric outputs,
+    /diagnostics, the supervisor's commands and lock."""
+    return to_rclpy(output_qos(depth))

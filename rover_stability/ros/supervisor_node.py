@@ -40,23 +40,15 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rover_stability_msgs.msg import (
-    AccelerationLimits,
-    StabilityMargin,
-    SupervisorState,
-)
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import SetBool
 
-from rover_stability.ros.conversions import seconds_to_stamp, stamp_seconds
-from rover_stability.ros.parameters import ParameterValueError
+from rover_stability.pipeline import stamps
+from rover_stability.pipeline.monitor_settings import ParameterValueError
+from rover_stability.ros.conversions import stamp_ns_of, time_msg
+from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.qos import STATE_QOS, reliable_qos
 from rover_stability.ros.spinner import create_executor
-from rover_stability.ros.supervisor_parameters import (
-    SPECS,
-    SupervisorSettings,
-    settings_from_values,
-)
 from rover_stability.supervisor.governor import (
     Action,
     Decision,
@@ -65,10 +57,26 @@ from rover_stability.supervisor.governor import (
     Margin,
     Twist,
 )
+from rover_stability.supervisor.settings import SPECS, SupervisorSettings, settings_from_values
+from rover_stability_msgs.msg import (
+    AccelerationLimits,
+    StabilityMargin,
+    SupervisorState,
+)
 
 NODE_NAME = "stability_supervisor"
 _DIAG_LEVEL = {Action.PASS: DiagnosticStatus.OK, Action.SLOW: DiagnosticStatus.WARN,
                Action.LIMIT: DiagnosticStatus.WARN, Action.STOP: DiagnosticStatus.ERROR}
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time -> s (pipeline/stamps.py)."""
+    return stamps.seconds(stamp_ns_of(stamp))
+
+
+def seconds_to_stamp(t: float) -> Any:
+    """s -> builtin_interfaces/Time (pipeline/stamps.py)."""
+    return time_msg(stamps.ns_from_seconds(t))
 
 
 class StartupError(RuntimeError):
@@ -118,7 +126,7 @@ class StabilitySupervisor(LifecycleNode):
         super().__init__(node_name, **kwargs)
         for spec in SPECS:
             try:
-                self.declare_parameter(spec.name, spec.default, spec.descriptor())
+                self.declare_parameter(spec.name, spec.default, descriptor(spec))
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
                 raise StartupError(f"parameter '{spec.name}': {exc}") from None
         try:

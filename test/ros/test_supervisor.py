@@ -31,11 +31,11 @@ class Script:
         import rclpy
         from geometry_msgs.msg import TwistStamped
         from rclpy.executors import SingleThreadedExecutor
-        from rover_stability_msgs.msg import StabilityMargin, SupervisorState
         from std_msgs.msg import Bool
 
         from rover_stability.ros.qos import STATE_QOS, reliable_qos
         from rover_stability.ros.spinner import BackgroundSpinner
+        from rover_stability_msgs.msg import StabilityMargin, SupervisorState
 
         self.context, self.prefix = context, prefix
         self.node = rclpy.create_node(monitor_name, context=context)       # the trusted margin publisher

@@ -1,12 +1,13 @@
-"""Parameters of the ``stability_supervisor`` node: the specs (parameters.ParamSpec, the same
-declaration and validation mechanism as the monitor's) and the validated settings."""
+"""Parameters of the ``stability_supervisor`` node, ROS-free: the specs (monitor_settings.ParamSpec,
+the same declaration and validation mechanism as the monitor's; ros/parameters.descriptor adds
+the rcl_interfaces descriptors) and the validated settings."""
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from rover_stability.ros.parameters import ParameterValueError, ParamSpec, check_values
+from rover_stability.pipeline.monitor_settings import ParameterValueError, ParamSpec, check_values
 from rover_stability.supervisor.governor import GovernorConfig
 
 SPECS: tuple[ParamSpec, ...] = (

@@ -50,14 +50,14 @@ class Loop:
         import rclpy
         from geometry_msgs.msg import TwistStamped
         from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import Imu, JointState
+
+        from rover_stability.ros.qos import STATE_QOS, reliable_qos
         from rover_stability_msgs.msg import (
             StabilityMargin,
             SupervisorState,
             TerrainContact,
         )
-        from sensor_msgs.msg import Imu, JointState
-
-        from rover_stability.ros.qos import STATE_QOS, reliable_qos
 
         self.node = rclpy.create_node("closed_loop_plant", context=context)
         self.executor = SingleThreadedExecutor(context=context)
