@@ -50,6 +50,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -201,7 +202,8 @@ class _Line:
         a = np.repeat(self.a0[None, :], len(points), axis=0)
         a[:, self.axis] += np.asarray(points)
         n = len(points)
-        kw = {f: (None if getattr(self.inp, f) is None else np.repeat(getattr(self.inp, f), n, axis=0))
+        kw: dict[str, Any] = {
+            f: (None if getattr(self.inp, f) is None else np.repeat(getattr(self.inp, f), n, axis=0))
               for f in ("joint_position", "joint_velocity", "joint_acceleration", "ground_height",
                         "slope_longitudinal", "slope_lateral", "contact_hint", "attitude", "angular_velocity",
                         "angular_acceleration")}

@@ -313,9 +313,8 @@ class Governor:
                 return Decision(command, Action.LIMIT, 1.0, True, f"recovery in ALARM: the command raises the "
                                 f"{edge} edge's margin", edge, margin_stamp=mstamp, margin_level=mlevel,
                                 margin_min_per_weight=mvalue)
-            out = ZERO
-            self._remember(now, out)
-            return Decision(out, Action.STOP, 0.0, True, reason, edge, margin_stamp=mstamp, margin_level=mlevel,
+            self._remember(now, ZERO)
+            return Decision(ZERO, Action.STOP, 0.0, True, reason, edge, margin_stamp=mstamp, margin_level=mlevel,
                             margin_min_per_weight=mvalue)
         scale = min(self._scale_of(held), ramp)
         action = Action.SLOW if scale < 1.0 else Action.PASS
@@ -323,7 +322,7 @@ class Governor:
             reason = f"release ramp: scale {scale:.2f}"
         accel, lateral = (math.nan, math.nan), (math.nan, math.nan)
         limited = False
-        out = None
+        out: Twist | None = None
         if command is not None:
             out = command.scaled(scale) if scale < 1.0 else command
             if lim is not None and c.use_envelope:
