@@ -110,7 +110,7 @@ class Loop:
         cmd.twist.linear.x = float(v_teleop)
         self.pubs["cmd"].publish(cmd)
         if supervised:
-            self.spin_until(lambda: ns in self.governed, 0.05)
+            self.spin_until(lambda: ns in self.governed, 0.3)
             v = self.governed.get(ns, self.v)
         else:
             v = v_teleop
@@ -126,19 +126,22 @@ class Loop:
         self.pubs["terrain"].publish(terrain_msg(t))
         self.pubs["imu"].publish(imu_msg(t, f=(a, 0.0, G)))
         self.pubs["joint_states"].publish(joint_msg(t, position, velocity, JOINTS))
-        self.spin_until(lambda: ns in self.margins, 0.1)
+        self.spin_until(lambda: ns in self.margins, 0.5)     # lockstep: the monitor keeps up
         return v, self.margins.get(ns)
 
     def run(self, profile: Any, seconds: float, supervised: bool) -> list[tuple[float, float, Any, float]]:
+        """Steps at 50 Hz (later when the processes lag: lockstep) with the command profile of
+        the elapsed time; [(elapsed s, velocity followed, margin, plant acceleration)]."""
         out = []
         start = time.monotonic()
         k = 0
-        while k * DT < seconds:
+        while time.monotonic() - start < seconds:
             target = start + k * DT
             self.spin_until(lambda target=target: time.monotonic() >= target, 1.0)
-            v, margin = self.tick(profile(k * DT), supervised)
-            out.append((k * DT, v, margin, self.a))
-            k += 1
+            elapsed = time.monotonic() - start
+            v, margin = self.tick(profile(elapsed), supervised)
+            out.append((elapsed, v, margin, self.a))
+            k = max(k + 1, int(elapsed / DT) + 1)
         return out
 
 
@@ -186,7 +189,7 @@ def test_closed_loop_conf0_step(tmp_path: Path, rclpy_context: Any) -> None:
         n_states = len(loop.states)
         governed = loop.run(step_profile, 1.2, supervised=True)
         margins = [m for _, _, m, _ in governed if m is not None]
-        assert len(margins) >= 0.9 * len(governed)
+        assert len(margins) == len(governed)              # every step's margin (lockstep)
         lowest = min(m.margin_min_per_weight for m in margins)
         assert lowest >= LEVEL_ALARM, f"supervised margin_min/W fell to {lowest}"
         assert all(m.level != SM.ALARM for m in margins)
