@@ -419,7 +419,14 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
             )
 
     # diagnostics: rates, ages, compute time, attitude discrepancy (IMU roll 0.1 vs flat kinematics)
-    status = {s.name: {kv.key: kv.value for kv in s.values} for s in d.received["diagnostics"][-1].status}
+    # (the last diagnostics of a period with cycles: a later period may have had none under load)
+    def status_of(arr: Any) -> dict[str, dict[str, str]]:
+        return {s.name: {kv.key: kv.value for kv in s.values} for s in arr.status}
+
+    with_cycles = [status_of(a) for a in d.received["diagnostics"]
+                   if float(status_of(a)["stability_monitor: stability"]["cycles (Hz)"]) > 0]
+    assert with_cycles
+    status = with_cycles[-1]
     stab = status["stability_monitor: stability"]
     assert stab["level"] == "OK"
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
