@@ -15,8 +15,8 @@
   closed. Without it, a node must be running. Discovery matches the two ends of a topic
   independently (each participant on its own announcement), so the node's writers can match
   our readers some time after our readers see them (hundreds of ms on a loaded machine):
-  the replay waits :attr:`ReplayOptions.discovery_settle` s with everything matched before the
-  first input, or a node's first outputs could go to no reader.
+  with everything matched on our side, the replay sends the handshake's probe (ros/handshake.py)
+  and starts once the node has answered it, or a node's first outputs could go to no reader.
 * ``--record OUT``: every /stability/* output topic into the new bag OUT (recorder.py: written
   as messages arrive, a chunk at least every 0.5 s, the node's offered QoS in the metadata, log
   time = header stamp). SIGINT/SIGTERM stop the replay, close the recording cleanly (status
@@ -42,6 +42,8 @@ from rover_stability.pipeline.input_stage import STEP_ORDER
 from rover_stability.results import messages as outputs
 from rover_stability.results.qos import REPLAY_DEPTH, REPLAY_QOS
 
+#: How long before the bag's first stamp the handshake's probe is stamped (ros/handshake.py).
+PROBE_LEAD_NS = 1_000_000_000
 #: Node parameters a --with-node replay sets on top of the params file (REPLAY_DEPTH: the history
 #: depth of the replay's publishers and of the recorder's subscriptions).
 NODE_OVERRIDES: dict[str, Any] = {"sync_policy": "stamp", "input_reliability": "reliable",
@@ -63,7 +65,7 @@ class ReplayOptions:
     """rate: x real time (paced mode); fast: flow control instead of pacing; with_node: start
     a node; record: output bag; params_file/convention: the started node's parameters;
     timeouts in s (startup: discovery; cycle: one margin in fast mode; drain: the last
-    outputs); discovery_settle: s with every topic matched before the first input."""
+    outputs)."""
 
     rate: float = 1.0
     fast: bool = False
@@ -75,7 +77,6 @@ class ReplayOptions:
     cycle_timeout: float = 10.0
     drain_timeout: float = 10.0
     node_log: Path | None = None
-    discovery_settle: float = 1.0
 
 
 @dataclass
@@ -182,6 +183,8 @@ class _Session:
         self.cond = threading.Condition()
         self.margin_stamps: set[int] = set()
         self.known_margins = 0
+        self.probe_stamp_ns: int | None = None      # the handshake's probe (ros/handshake.py)
+        self.probe_answered = False
         self.received = {topic: 0 for topic, _ in outputs.OUTPUT_TOPICS.values()}
         self._recording_topics: set[str] = set()
         # volatile: a running node's latched (TRANSIENT_LOCAL) last margin is not replayed to us
@@ -205,13 +208,17 @@ class _Session:
         store = typestore()
         margin_type = outputs.OUTPUT_TOPICS["margin"][1]
 
-        def on_message(data: bytes) -> None:
-            if self.recorder is not None and topic in self._recording_topics:
-                ns = self.recorder.write(topic, data)
-            else:
-                from rover_stability.bag.recorder import header_stamp_ns
+        from rover_stability.bag.recorder import header_stamp_ns
 
-                ns = header_stamp_ns(data)
+        def on_message(data: bytes) -> None:
+            ns = header_stamp_ns(data)
+            if ns == self.probe_stamp_ns:              # the handshake's answer: neither kept nor counted
+                with self.cond:
+                    self.probe_answered = True
+                    self.cond.notify_all()
+                return
+            if self.recorder is not None and topic in self._recording_topics:
+                self.recorder.write(topic, data, ns)
             with self.cond:
                 self.received[topic] += 1
                 if key == outputs.MARGIN_KEY:
@@ -235,6 +242,20 @@ class _Session:
             self.recorder.add_topic(topic, msgtype, qos)
         with self.cond:
             self._recording_topics = {topic for topic, _ in outputs.OUTPUT_TOPICS.values()}
+
+    def probe(self, stamp_ns: int, timeout: float) -> bool:
+        """The handshake (ros/handshake.py): publish the probe joint state and wait for the
+        monitor's margin with its stamp; then forget what it produced. True when answered."""
+        from rover_stability.ros.handshake import probe_message
+
+        probe = probe_message(stamp_ns)
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            self.probe_stamp_ns = stamp_ns
+            while not self.probe_answered and time.monotonic() < deadline:  # resent: best effort may lose one
+                self.pubs["joint_states"].publish(probe)
+                self.cond.wait_for(lambda: self.probe_answered, min(0.2, max(0.0, deadline - time.monotonic())))
+            return self.probe_answered
 
     def matched(self) -> tuple[bool, str]:
         """(True, "") when every input publisher has a matched subscriber and every output
@@ -291,21 +312,18 @@ class _Session:
 
 
 def _wait_ready(
-    session: _Session, node: Any, timeout: float, settle: float, stop: _Stop, log: Callable[[str], None]
+    session: _Session, node: Any, timeout: float, probe_stamp_ns: int, stop: _Stop, log: Callable[[str], None]
 ) -> None:
-    """Return once every topic has been matched without a break for `settle` s (see the module
-    docstring: the node's side of each match may lag ours), or when `stop` is set."""
+    """Return once every topic is matched on our side and the monitor has answered the probe
+    (ros/handshake.py: its side of each match may lag ours), or when `stop` is set."""
     deadline = time.monotonic() + timeout
-    matched_since: float | None = None
     while True:
         ok, lacking = session.matched()
         now = time.monotonic()
-        if not ok:
-            matched_since = None
-        elif matched_since is None:
-            matched_since = now
-        if ok and matched_since is not None and now - matched_since >= settle:
+        if ok and session.probe(probe_stamp_ns, min(1.0, max(0.05, deadline - now))):
             return
+        if ok:
+            lacking = "no answer to the probe joint state on /stability/margin"
         if node is not None and not node.alive():
             raise ReplayError(
                 f"stability_monitor exited with code {node.returncode()} before it was up:\n{node.log_tail()}"
@@ -313,8 +331,6 @@ def _wait_ready(
         if stop.set:
             return
         if now > deadline:
-            if ok:  # matched, but the settle time outlasts the startup timeout
-                return
             hint = (
                 ""
                 if node is not None
@@ -434,7 +450,7 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
             report.recording = Path(opts.record)
         topics = {kind: inputs.topics[kind] for kind in STEP_ORDER if inputs.counts.get(kind)}
         session = _Session(context, topics, recorder)
-        _wait_ready(session, node, opts.startup_timeout, opts.discovery_settle, stop, log)
+        _wait_ready(session, node, opts.startup_timeout, inputs.first_stamp_ns - PROBE_LEAD_NS, stop, log)
         session.start_recording()
         if not stop.set:
             published = _publish_steps(session, inputs, opts, stop, report, log, node)

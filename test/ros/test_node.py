@@ -35,6 +35,8 @@ JOINTS = ("differential_r", "differential_l", "conjunctional_r", "conjunctional_
           "shoulder_rr", "shoulder_lf", "shoulder_lr", "wheel_rf", "wheel_rr", "wheel_lf", "wheel_lr")
 T0 = 1000.0
 DT = 0.02
+#: Stamps (s) of the handshake probes, long before any test input.
+PROBE_T0 = 100.0
 
 #: Parameters of the test nodes: replay-style (reliable inputs, stamp sync), raw differences.
 TEST_PARAMS: dict[str, Any] = {
@@ -146,8 +148,15 @@ class Driver:
         for name, cls in types.items():
             self.received[name] = []
             self.subs.append(self.node.create_subscription(
-                cls, monitor.topic(name), lambda msg, name=name: self.received[name].append(msg), qos))
+                cls, monitor.topic(name), lambda msg, name=name: self._keep(name, msg), qos))
         self.sent: list[tuple[str, Any]] = []
+        self.probe_stamps: list[Any] = []     # the handshake's probes: their answers are not kept
+
+    def _keep(self, name: str, msg: Any) -> None:
+        if name == "stability/margin" and msg.header.stamp in self.probe_stamps:
+            self.probe_answered = True
+            return
+        self.received[name].append(msg)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
@@ -166,8 +175,19 @@ class Driver:
     def wait_connected(self) -> None:
         self.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in self.pubs.values())
                         and all(s.get_publisher_count() >= 1 for s in self.subs), 30.0, "the monitor's endpoints")
-        # the monitor's side of each match can lag ours (replay.ReplayOptions.discovery_settle)
-        self.spin_for(1.0)
+        # the monitor's side of each match can lag ours: wait for its answer to the probe
+        from rover_stability.ros.handshake import probe_message
+
+        stamp = stamp_of(PROBE_T0 - len(self.probe_stamps))
+        self.probe_stamps.append(stamp)
+        self.probe_answered = False
+        probe = probe_message(stamp.sec * 10**9 + stamp.nanosec)
+        deadline = time.monotonic() + 10.0
+        while not self.probe_answered:                # resent: best effort may lose one
+            if time.monotonic() > deadline:
+                pytest.fail(f"no answer to the probe\n--- monitor log\n{self.monitor.log()}")
+            self.pubs["joint_states"].publish(probe)
+            self.spin_for(0.2)
 
     def parameter_client(self, node_name: str) -> Callable[..., list[Any]]:
         """`set_params(**values)` -> the SetParameters results of node `node_name` (real service call)."""
