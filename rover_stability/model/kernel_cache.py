@@ -3,41 +3,59 @@
 numba compiles `RoverModel`'s kernels (kernel.py) on their first call and caches the machine
 code in the package's ``__pycache__`` (one cache per installed copy of the package). A cold
 compile takes tens of seconds; with the cache warm, a new process loads the kernels in a fraction
-of a second. `make setup` runs this module after installing the package (and `make test` for the
-source tree the tests import), so no node, test or tool compiles on its first cycle.
+of a second. `make setup` runs this module after installing the package, so no node, test or
+tool compiles on its first cycle.
 
 numba checks a cached kernel against its own source file only, not against the constants it
 takes from other modules (contact.py, dynamics.py, ...). ``--fresh`` therefore first removes the
 package's cached kernels (``__pycache__/kernel.*.nbi|nbc``); `make setup` warms with it after
-every reinstall, `make test` whenever the package's sources changed (a content-keyed stamp).
+every reinstall.
 
-Runs one sample (``step``) and one batch (``evaluate``, above any threshold for a parallel
-kernel) of a thesis scenario in both dynamics conventions, with the attitude given and with
-the kinematic attitude. Prints where the package lives, the backend and the time taken; exit
+Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
+kernel) of Conf_0 at rest (:func:`warm_input`: no scenario needed) in both dynamics conventions,
+with the attitude given and with the kinematic attitude. Prints where the package lives, the backend and the time taken; exit
 code 0, or 1 when the numba backend is not available (the numpy path then serves).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from rover_stability.model.rover_model import ModelInput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams, load_params
-from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
 
-#: A scenario with contact changes (case 4, test 3: Example 1) and the rate of the batch.
-WARM_CASE: tuple[int, int] = (4, 3)
-WARM_RATE_HZ: float = 100.0
+#: Samples of the warm-up batch: enough for the parallel kernel (kernel.PARALLEL_MIN_SAMPLES).
+WARM_SAMPLES = 1024
+#: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
+CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
+
+
+def warm_input(n: int = WARM_SAMPLES) -> ModelInput:
+    """n samples of Conf_0 on flat ground with the attitude given, accelerating forward from 0
+    to 2 m/s^2 (the kernel compiles for the argument types, whatever the values)."""
+    q = np.zeros((n, 12))
+    q[:, 4:8] = CONF0_SHOULDERS
+    z4, z3 = np.zeros((n, 4)), np.zeros((n, 3))
+    a = np.zeros((n, 3))
+    a[:, 0] = np.linspace(0.0, 2.0, n)
+    return ModelInput(joint_position=q, joint_velocity=np.zeros((n, 12)), joint_acceleration=np.zeros((n, 12)),
+                      ground_height=z4, slope_longitudinal=z4, slope_lateral=z4,
+                      contact_hint=np.zeros((n, 4), np.uint8), attitude=z3, angular_velocity=z3,
+                      angular_acceleration=z3, linear_acceleration=a)
 
 
 def warm(params: RoverParams | None = None) -> tuple[str, float]:
-    """Run every kernel once; returns (backend, seconds)."""
+    """Run every kernel once (one step and one batch, attitude given and kinematic, both
+    conventions); returns (backend, seconds)."""
     params = load_params() if params is None else params
-    series = generate(get_scenario(*WARM_CASE), params, WARM_RATE_HZ).model_input()
-    without_attitude = _without_attitude(series)
+    series = warm_input()
+    without_attitude = dataclasses.replace(series, attitude=None)
     t0 = time.perf_counter()
     backend = ""
     for convention in ("physical", "thesis"):
@@ -50,10 +68,10 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
 
 
 def warm_step(model: RoverModel) -> float:
-    """One `model.step` on a sample at rest (the first of the warm scenario at 1 Hz, attitude
-    given), so that the kernel is loaded (or compiled) before the first real cycle; returns
-    the seconds it took. The node calls it while it configures."""
-    sample = generate(get_scenario(*WARM_CASE), model.params, 1.0).model_input().sample(0)
+    """One `model.step` on a sample at rest (attitude given), so that the kernel is loaded (or
+    compiled) before the first real cycle; returns the seconds it took. The node calls it while
+    it configures."""
+    sample = warm_input(1)
     t0 = time.perf_counter()
     model.step(sample)
     return time.perf_counter() - t0
@@ -66,12 +84,6 @@ def remove_cached_kernels() -> list[Path]:
     for path in removed:
         path.unlink(missing_ok=True)
     return removed
-
-
-def _without_attitude(inp: ModelInput) -> ModelInput:
-    import dataclasses
-
-    return dataclasses.replace(inp, attitude=None)
 
 
 def main(argv: list[str] | None = None) -> int:
