@@ -180,6 +180,7 @@ def leg_frames(params: RoverParams, q_legs: np.ndarray, slope_zs: np.ndarray,
     q = np.asarray(q_legs, dtype=float).transpose(1, 2, 0)          # (4 legs, 4 joints, N)
     bz = np.asarray(slope_zs, dtype=float).T                        # (4, N)
     R, o, com, theta = frames_soa(params, q, bz, attitude[:, 2], attitude_rotation_soa(attitude))
+    assert com is not None
     return LegFrames(R=vec3.aos_mat(R), o=vec3.aos(o), com=vec3.aos(com), theta=theta.transpose(2, 0, 1))
 
 

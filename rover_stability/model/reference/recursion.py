@@ -92,16 +92,16 @@ def reference_step(params: RoverParams, q_legs: np.ndarray, qd_legs: np.ndarray,
 
     Q = np.zeros((4, 4))
 
-    def back(leg: dict, j: int, F_in: np.ndarray, T_in: np.ndarray, R_next: np.ndarray,
+    def back(chain: dict[str, list[np.ndarray]], j: int, F_in: np.ndarray, T_in: np.ndarray, R_next: np.ndarray,
              include_link: bool) -> tuple[np.ndarray, np.ndarray]:
         """One backward step at link j (1..4): F_in/T_in are the loads from link j+1 in its frame
         (the moment about o_j), R_next rotates frame j+1 into frame j."""
-        pstar = leg["p"][j]
+        pstar = chain["p"][j]
         T = R_next @ (T_in + np.cross(R_next.T @ pstar, F_in))
         F = R_next @ F_in
         if include_link:
-            T = T + np.cross(pstar + rc[j], leg["f"][j]) + leg["n"][j]
-            F = F + leg["f"][j]
+            T = T + np.cross(pstar + rc[j], chain["f"][j]) + chain["n"][j]
+            F = F + chain["f"][j]
         return F, T
 
     side_loads = []
@@ -109,27 +109,27 @@ def reference_step(params: RoverParams, q_legs: np.ndarray, qd_legs: np.ndarray,
         front, rear = (0, 1) if side == 0 else (2, 3)
         acc = []
         for leg_i in (front, rear):
-            leg = legs[leg_i]
+            chain = legs[leg_i]
             # tip: the ground force on the wheel at o_4, expressed in frame 4
-            F = leg["Rabs"][4].T @ f_contact_u[leg_i]
+            F = chain["Rabs"][4].T @ f_contact_u[leg_i]
             T = np.zeros(3)
-            F, T = back(leg, 4, F, T, np.eye(3), True)            # wheel link
-            Q[leg_i, 3] = -T @ (leg["R"][4].T @ _Z)
-            F, T = back(leg, 3, F, T, leg["R"][4], True)          # shoulder link
-            Q[leg_i, 2] = -T @ (leg["R"][3].T @ _Z)
+            F, T = back(chain, 4, F, T, np.eye(3), True)            # wheel link
+            Q[leg_i, 3] = -T @ (chain["R"][4].T @ _Z)
+            F, T = back(chain, 3, F, T, chain["R"][4], True)          # shoulder link
+            Q[leg_i, 2] = -T @ (chain["R"][3].T @ _Z)
             acc.append((F, T))
-        leg = legs[front]
+        chain = legs[front]
         # conjunctional link: both legs' shoulder loads, the link itself counted once
         F = np.zeros(3)
         T = np.zeros(3)
         for leg_i, (Fi, Ti) in zip((front, rear), acc):
             Fx, Tx = back(legs[leg_i], 2, Fi, Ti, legs[leg_i]["R"][3], False)
             F, T = F + Fx, T + Tx
-        T = T + np.cross(leg["p"][2] + rc[2], leg["f"][2]) + leg["n"][2]
-        F = F + leg["f"][2]
-        Q[front, 1] = Q[rear, 1] = -T @ (leg["R"][2].T @ _Z)
-        F, T = back(leg, 1, F, T, leg["R"][2], True)              # differential link
-        Q[front, 0] = Q[rear, 0] = -T @ (leg["R"][1].T @ _Z)
+        T = T + np.cross(chain["p"][2] + rc[2], chain["f"][2]) + chain["n"][2]
+        F = F + chain["f"][2]
+        Q[front, 1] = Q[rear, 1] = -T @ (chain["R"][2].T @ _Z)
+        F, T = back(chain, 1, F, T, chain["R"][2], True)              # differential link
+        Q[front, 0] = Q[rear, 0] = -T @ (chain["R"][1].T @ _Z)
         side_loads.append((F, T))
     # platform link (frame O_0R): both sides' differential loads; the L side's frame 0 is O_0L
     lr = legs[0]
