@@ -176,6 +176,13 @@ class Driver:
         self.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in self.pubs.values())
                         and all(s.get_publisher_count() >= 1 for s in self.subs), 30.0, "the monitor's endpoints")
         # the monitor's side of each match can lag ours: wait for its answer to the probe
+        self.flush()
+
+    def flush(self) -> None:
+        """Send the handshake's probe (ros/handshake.py) and wait for its answer: the monitor
+        publishes in order on one reliable writer, so every margin it published before has then
+        arrived (a count asserted after this cannot be short of a late message). The probe's
+        answer is not kept; as an UNKNOWN cycle it restarts the level monitor, so flush at the end."""
         from rover_stability.ros.handshake import probe_message
 
         stamp = stamp_of(PROBE_T0 - len(self.probe_stamps))
@@ -330,7 +337,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     d.spin_until(lambda: len(d.margins()) >= n and len(d.received["stability/joint_torques"]) >= n - 1
                  and len(d.received["stability/criteria"]) >= n - 1, 20.0, f"{n} margins")
     d.spin_until(lambda: len(d.received["diagnostics"]) >= 1, 5.0, "diagnostics")
-    d.spin_for(0.2)
+    d.flush()
 
     margins = d.margins()
     assert len(margins) == n, "exactly one margin per joint state"
@@ -536,7 +543,7 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
     cycle()
     cycle()
     d.spin_until(lambda: len(d.margins()) >= len(expected), 20.0, f"{len(expected)} margins")
-    d.spin_for(0.3)
+    d.flush()
     margins = d.margins()
     assert len(margins) == len(expected), [m.reason for m in margins]
     for m, (stamp, level, reason) in zip(margins, expected):
