@@ -34,6 +34,23 @@ def run_cli(args: list[str], env: Mapping[str, str], timeout: float = 300.0,
                           capture_output=True, text=True, timeout=timeout, check=False)
 
 
+def cli_in_process(args: list[Any]) -> subprocess.CompletedProcess[str]:
+    """``rover-stability ARGS`` in this process (the CLI's own main, stdout and stderr captured):
+    for error paths, which need no process of their own."""
+    import contextlib
+    import io
+
+    from rover_stability.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:          # argparse errors
+            code = exc.code if isinstance(exc.code, int) else 1
+    return subprocess.CompletedProcess(["rover-stability", *map(str, args)], code, out.getvalue(), err.getvalue())
+
+
 def stamp_ns(tree: dict[str, Any]) -> int:
     stamp = tree["header"]["stamp"]
     return stamp["sec"] * 1_000_000_000 + stamp["nanosec"]

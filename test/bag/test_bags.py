@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from bag_helpers import (
     assert_bags_close,
+    cli_in_process,
     copy_bag,
     corrupt,
     mcap_file,
@@ -200,11 +201,11 @@ def test_scenarios_cli_slices_keep_the_clock_and_never_overwrite(tmp_path: Path,
     entry = __import__("yaml").safe_load((out / "index.yaml").read_text())["bags"][0]
     assert (entry["start_time"], entry["end_time"], entry["duration"], entry["rate"]) == (50.0, 52.0, 2.0, 10.0)
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
-    again = run_cli(["scenarios", "--out", out, "--only", "case09_test1"], ros_env)
+    again = cli_in_process(["scenarios", "--out", out, "--only", "case09_test1"])
     assert again.returncode != 0
     assert str(out) in again.stderr and "exists" in again.stderr
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
-    bad = run_cli(["scenarios", "--out", tmp_path / "x", "--only", "case99_test1"], ros_env)
+    bad = cli_in_process(["scenarios", "--out", tmp_path / "x", "--only", "case99_test1"])
     assert bad.returncode != 0 and "case99_test1" in bad.stderr
     assert not (tmp_path / "x").exists()
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
+from bag_helpers import cli_in_process, copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
 from conftest import REPO_ROOT
 
 from rover_stability.bag.thesis_bags import generate_bags, slice_series
@@ -296,7 +296,8 @@ def test_thesis_convention(short_bag: Path, evaluated: Path, tmp_path: Path, ros
 
 # --- bad input ----------------------------------------------------------------------------------
 def _fails(args: list[Any], env: dict[str, str], *needles: str) -> str:
-    result = run_cli(args, env)
+    del env                                   # in-process: the error paths start no process
+    result = cli_in_process(args)
     assert result.returncode != 0, result.stdout
     for needle in needles:
         assert needle in result.stderr, (needle, result.stderr)
