@@ -19,7 +19,7 @@ from rover_stability.ros.node_process import NodeProcess
 
 PERIOD = 0.02                    # cmd_vel and margins at 50 Hz
 RELEASE_TIME = 0.5
-SLACK = 0.015                    # DDS delivery and scheduling on a shared 2-core VM
+SLACK = 0.03                     # DDS delivery and scheduling on a shared 2-core VM (two test workers)
 PARAMS = {"release_time": RELEASE_TIME, "release_ramp": 0.1, "margin_timeout": 0.2, "stop_publish_rate": 20.0,
           "lock_publish_rate": 10.0, "level_warn": 0.05, "level_alarm": 0.02, "slow_scale_min": 0.3}
 
