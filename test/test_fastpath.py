@@ -27,7 +27,8 @@ CONVENTIONS = ("physical", "thesis")
 #: moments (compared with 1e-12 of the weight) or exact (flags, codes).
 _GEOMETRY = {"attitude", "contact_points", "surface_normals", "centre_of_mass", "margin_per_weight",
              "margin_min_per_weight"}
-_EXACT = {"in_contact", "contact_case", "min_edge"}
+_EXACT = {"in_contact", "contact_case", "min_edge", "support", "edge_count", "support_count", "margin_min_edge",
+          "tipping"}
 
 
 @functools.lru_cache(maxsize=None)
@@ -39,9 +40,9 @@ def model(convention: str, backend: str) -> RoverModel:
 
 def assert_same(out: ModelOutput, ref: ModelOutput, what: str = "") -> None:
     """All fields agree: dtypes and shapes, flags and codes exactly, numbers to 1e-12 (of the weight)."""
-    assert out.weight == ref.weight
+    assert out.weight == ref.weight and out.convention == ref.convention
     for f in fields(ModelOutput):
-        if f.name == "weight":
+        if f.name in ("weight", "convention"):
             continue
         a, b = getattr(out, f.name), getattr(ref, f.name)
         assert a.dtype == b.dtype and a.shape == b.shape, (what, f.name, a.dtype, b.dtype, a.shape, b.shape)
@@ -143,7 +144,7 @@ def test_results_do_not_depend_on_the_block() -> None:
     part = m.evaluate(ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[1000:1300])
                                     for f in fields(inp)}))
     for f in fields(ModelOutput):
-        if f.name != "weight":
+        if f.name not in ("weight", "convention"):
             np.testing.assert_array_equal(getattr(part, f.name), getattr(whole, f.name)[1000:1300])
 
 
@@ -309,3 +310,15 @@ def test_environment_kill_switch(run_python, value: str, auto: str) -> None:
     result = run_python(_SHOW_BACKENDS, env={FASTPATH_ENV: value})
     assert result.stdout.split() == [auto, "numba", "numpy"]
     assert "Warning" not in result.stderr
+
+
+def test_random_states_cover_every_support() -> None:
+    """The equality tests above see every support polygon: airborne, one wheel, a line, the
+    triangle with its diagonal, the quadrilateral; tipping and balanced states."""
+    outs = [model("physical", "numpy").evaluate(inp) for inp in random_batches()]
+    support = {k for o in outs for k in o.support_count.tolist()}
+    edges = {k for o in outs for k in o.edge_count.tolist()}
+    assert support == {0, 1, 2, 3, 4} and edges >= {0, 1, 3, 4}
+    assert any((~np.isnan(o.edge_margin[:, [2, 3]])).any() for o in outs)          # diagonals
+    tipping = np.concatenate([o.tipping for o in outs])
+    assert tipping.any() and not tipping.all()

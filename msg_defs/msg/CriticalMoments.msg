@@ -3,6 +3,7 @@
 # front/rear: about the lateral axis (REP 103 y, the thesis's z_U);
 # left/right: about the longitudinal axis (REP 103 x, the thesis's y_U).
 # Frame: gravity-aligned at the platform centre, REP 103 axes. Units: N*m.
+# Convention "physical": NaN for a side that is not an edge of the support polygon.
 # header.stamp: the stamp of the inputs this was computed from.
 
 std_msgs/Header header
@@ -17,3 +18,14 @@ float64[4] normal_forces_front
 float64[4] normal_forces_rear
 float64[4] normal_forces_left
 float64[4] normal_forces_right
+
+# The edges of the actual support polygon and the exact moment of the applied load about each
+# (as StabilityMargin: names rf-rr, rf-lf, rf-lr, rr-lf, rr-lr, lf-lr order, those present;
+# N*m and per weight m, positive = restoring), their minimum (N*m), its edge, the level and why.
+string[] edge_names
+float64[] edge_margin
+float64[] edge_margin_per_weight
+float64 margin_min
+string margin_min_edge
+uint8 level
+string reason

@@ -1,29 +1,39 @@
 # Stability margin of the rover against tipping over each edge, and the alarm level.
-# Edge order in every array: FRONT, REAR, LEFT, RIGHT (physical edges of the support polygon).
+# Convention "physical": the margin of an edge is the exact moment of the applied load (weights
+# and d'Alembert loads of every link) about the line through the edge's two wheel contacts,
+# positive when it presses the other wheels onto the ground, for every edge of the actual
+# support polygon (edge_names); the fixed four-element arrays are the rectangle's sides FRONT,
+# REAR, LEFT, RIGHT, NaN when that side is not an edge of the support. Convention "thesis": the
+# listing's four fixed edges (critical minus universal moment), FRONT, REAR, LEFT, RIGHT.
 # header.stamp: the stamp of the inputs this was computed from.
 # header.frame_id: the gravity-aligned platform frame (REP 103 axes).
 
 uint8 OK=0        # every margin above the warning threshold
 uint8 WARN=1      # the minimum margin is below the warning threshold
-uint8 ALARM=2     # below the alarm threshold, or the universal moment has reached a critical moment
+uint8 ALARM=2     # below the alarm threshold, a margin has reached zero, the rover is tipping (no
+                  # non-negative normal-force distribution balances the load), or fewer than three
+                  # wheels may carry load (reason "knife-edge support rf-lr", "no support: 1 wheel",
+                  # "airborne")
 uint8 UNKNOWN=3   # no margin can be stated (bad, missing or stale inputs); see reason
 
 uint8 EDGE_FRONT=0
 uint8 EDGE_REAR=1
 uint8 EDGE_LEFT=2
 uint8 EDGE_RIGHT=3
+uint8 EDGE_NONE=255   # min_edge: the minimum is on a diagonal (see margin_min_edge) or there is no edge
 
 std_msgs/Header header
 
-# Signed margin per edge (N*m): critical moment minus universal moment about that edge's axis;
-# positive = stable, zero = the universal moment has reached the critical moment. NaN only when
-# level == UNKNOWN.
+# Signed margin per named edge (N*m), positive = stable (see above). NaN when level == UNKNOWN
+# and, in the physical convention, for a side that is not an edge of the support polygon.
 float64[4] margin
 
 # The same divided by the rover's weight (m).
 float64[4] margin_per_weight
 
-# Minimum over the edges (N*m and m) and the edge it belongs to (EDGE_*, and its name).
+# Minimum over the edges (N*m and m; physical: over edge_names, 0 with fewer than two supporting
+# wheels, at most 0 when tipping) and the edge it belongs to (EDGE_*, and its name: "front" ...,
+# or the support edge's name when it is a diagonal, "" when there is none).
 float64 margin_min
 float64 margin_min_per_weight
 uint8 min_edge
@@ -43,3 +53,18 @@ string reason
 # above are always the thesis margins.
 string criterion
 string convention
+
+# The support polygon (physical convention; in the thesis convention informational, the level
+# follows the margins above). support: the wheels that may carry load joined by "+", e.g.
+# "rf+rr+lf" ("" when none). edge_names: the polygon's edges named by their wheels, in the order
+# rf-rr, rf-lf, rf-lr, rr-lf, rr-lr, lf-lr (those present: 4 for a quadrilateral, 3 for a
+# triangle, one of them a diagonal, 1 for a two-wheel line, whose margin is minus the absolute
+# moment about it, none below two wheels). edge_margin (N*m) and edge_margin_per_weight (m):
+# the exact edge moments, same order. margin_min_edge: the edge of margin_min ("" when none).
+# tipping: no non-negative normal-force distribution balances the load.
+string support
+string[] edge_names
+float64[] edge_margin
+float64[] edge_margin_per_weight
+string margin_min_edge
+bool tipping

@@ -13,8 +13,11 @@ The edges pair the wheels as contact.py does (front = RF + LF, rear = RR + LR, l
 right = RF + RR). Each edge is the tip-over axis through its two contact points, directed
 CLOCKWISE seen from above (LF -> RF, RR -> LR, LR -> LF, RF -> RR; the numbering of Papadopoulos
 & Rey), so that with the right-hand rule a positive moment about the axis presses the other
-wheels onto the ground (restoring). The polygon is the quadrilateral RF-RR-LR-LF of the
-contact points (convex for the rover's configurations; no hull is taken).
+wheels onto the ground (restoring). The polygon is the model's support polygon
+(model/support.py, the one computation the thesis-margin path uses too): the convex hull of the
+supporting wheels' contacts seen along the support normal. A supporting wheel inside the hull of
+the others (a non-convex footprint, e.g. large conjunctional angles) is left out like a lifted
+wheel: the named edges that used it report the hull's side across it.
 
 Which wheels span the polygon is the ``support`` argument, (N, 4) bool, default all four. Pass
 the wheels that are not known to be off the ground (:func:`support_from_hint`:
@@ -94,6 +97,7 @@ from typing import Protocol
 
 import numpy as np
 
+from rover_stability.model import support as sp
 from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.frames import EDGES, WHEELS
 
@@ -179,6 +183,27 @@ def edge_wheels(support: np.ndarray) -> np.ndarray:
     return out
 
 
+def hull_wheels(out: CriteriaInput, support: np.ndarray) -> np.ndarray:
+    """(N, 4) bool: the supporting wheels that are vertices of the support polygon
+    (support.hull_wheels). A ModelOutput computed with the same support set carries its polygon
+    (edge_margin's edges): taken from there; otherwise computed from the contact points and
+    surface normals (vertical normals when `out` has none)."""
+    em = getattr(out, "edge_margin", None)
+    own = getattr(out, "support", None)
+    if em is not None and own is not None and np.array_equal(own, support):
+        is_edge = ~np.isnan(np.asarray(em))
+        hull = np.zeros(support.shape, bool)
+        for k, (a, b) in enumerate(sp.PAIRS.tolist()):
+            hull[:, a] |= is_edge[:, k]
+            hull[:, b] |= is_edge[:, k]
+        return hull
+    P = np.asarray(out.contact_points, dtype=float)
+    normals = getattr(out, "surface_normals", None)
+    if normals is None:
+        normals = np.broadcast_to(np.array([0.0, 0.0, 1.0]), P.shape)
+    return sp.hull_wheels(P, normals, support)
+
+
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sum(a * b, axis=-1)
 
@@ -206,9 +231,10 @@ def criteria(out: CriteriaInput, support: np.ndarray | None = None) -> CriteriaO
     support = np.asarray(support, dtype=bool)
     if support.shape != (n, 4):
         raise ValueError(f"criteria: support must have shape ({n}, 4), got {support.shape}")
+    hull = hull_wheels(out, support)
     if n == 1:
-        return _criteria_one(P[0], c[0], F[0], Mo[0], W, support)
-    ew = edge_wheels(support)                                  # (N, 4, 2)
+        return _criteria_one(P[0], c[0], F[0], Mo[0], W, support, hull)
+    ew = edge_wheels(hull)                                     # (N, 4, 2)
     defined = ew[:, 0, 0] >= 0
     idx = np.where(ew >= 0, ew, 0)
     rows = np.arange(n)[:, None]
@@ -255,7 +281,7 @@ def criteria(out: CriteriaInput, support: np.ndarray | None = None) -> CriteriaO
     fasm = theta * np.linalg.norm(F, axis=-1)[:, None]
 
     # two supporting wheels: a segment has no inside
-    two = support.sum(axis=1) == 2
+    two = hull.sum(axis=1) == 2
     vals = []
     for v in (fasm, theta, ssm, nesm, dsm):
         v = np.where(two[:, None], -np.abs(v), v)
@@ -356,9 +382,10 @@ def _edge_one(pa: Vec, pb: Vec, c: Vec, F: Vec, Mo: Vec, nc: Vec, W: float, defi
 
 
 def _criteria_one(P: np.ndarray, c: np.ndarray, F: np.ndarray, Mo: np.ndarray, W: float,
-                  support: np.ndarray) -> CriteriaOutput:
-    """criteria() of one sample (P (4, 3), c, F, Mo (3,), support (1, 4)): the same values."""
-    sup = tuple(bool(x) for x in support[0])
+                  support: np.ndarray, hull: np.ndarray) -> CriteriaOutput:
+    """criteria() of one sample (P (4, 3), c, F, Mo (3,), support and its hull wheels (1, 4)):
+    the same values."""
+    sup = tuple(bool(x) for x in hull[0])
     ew = _edge_wheels_one(sup)
     defined = bool(ew[0, 0, 0] >= 0)
     pts = [tuple(p) for p in P.tolist()]

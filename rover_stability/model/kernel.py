@@ -43,7 +43,9 @@ from rover_stability.model.contact import (
     _SYM_A, _SYM_B,
 )
 from rover_stability.model.dynamics import _ARM_LINK, _BODIES, _FRONT, _PARENT, _REAR, _SIDE
+from rover_stability.model.frames import PHYSICAL_TO_THESIS
 from rover_stability.model.margins import EDGE_MOMENT_AXIS, EDGE_SIGMA
+from rover_stability.model.support import PAIRS, SIDE_TOLERANCE
 
 #: Per-sample status (0: computed; otherwise the numpy path must run and raise).
 STATUS_OK, STATUS_INPUT, STATUS_GEOMETRY, STATUS_CONTACT, STATUS_NON_FINITE = 0, 1, 2, 3, 4
@@ -455,9 +457,40 @@ ROW_SOURCES: tuple[str, ...] = (
     "universal_force", "universal_moment", "moment_gravity", "moment_inertial", "moment_normal",
     "moment_joint_torque", "normal_force", "critical_moments", "margin", "joint_torques", "attitude",
     "critical_normal_forces", "balance_residual", "contact_points", "surface_normals", "centre_of_mass",
-    "applied_force", "applied_moment")
+    "applied_force", "applied_moment", "edge_margin", "support")
 (_UF, _UM, _MG, _MI, _MN, _MT, _NF, _CRIT, _MARG, _Q, _ATT, _EF, _RES, _CP, _SN, _COM, _AF,
- _AM) = range(len(ROW_SOURCES))
+ _AM, _EDGE, _SUP) = range(len(ROW_SOURCES))
+#: support.PAIRS in the thesis's leg order (model._THESIS_PAIRS).
+_THESIS_PAIRS = PHYSICAL_TO_THESIS[PAIRS].astype(np.int64)
+
+
+@nb.njit(**_JIT_NO_NRT)
+def _edge_margins(p: np.ndarray, nu: np.ndarray, Mc: np.ndarray, allowed: np.ndarray, rows: np.ndarray,
+                  row: int, i: int, x: np.ndarray, y: np.ndarray) -> None:
+    """support._edge_margins of one sample into rows[row:row + 6, i]: p (4, 3) contacts, nu (3,)
+    the unit support normal, Mc (4, 3) the applied moment about each contact (M - p_a x F),
+    allowed (4,); x, y scratch 3-vectors. The same operations in the same order."""
+    for k in range(_THESIS_PAIRS.shape[0]):
+        a, b = _THESIS_PAIRS[k, 0], _THESIS_PAIRS[k, 1]
+        for c in range(3):
+            x[c] = p[b, c] - p[a, c]
+        right = False
+        left = False
+        for w in range(4):
+            if w == a or w == b:
+                continue
+            for c in range(3):
+                y[c] = p[w, c] - p[a, c]
+            sw = (((y[1] * x[2] - y[2] * x[1]) * nu[0] + (y[2] * x[0] - y[0] * x[2]) * nu[1])
+                  + (y[0] * x[1] - y[1] * x[0]) * nu[2])
+            right = right or (allowed[w] and sw > SIDE_TOLERANCE)
+            left = left or (allowed[w] and sw < -SIDE_TOLERANCE)
+        if not (allowed[a] and allowed[b]) or (right and left):
+            rows[row + k, i] = np.nan
+            continue
+        norm = math.sqrt(_dot(x, x))
+        m = (Mc[a, 0] * (x[0] / norm) + Mc[a, 1] * (x[1] / norm)) + Mc[a, 2] * (x[2] / norm)
+        rows[row + k, i] = m if right else (-m if left else -abs(m))
 
 
 @nb.njit(**_JIT_NO_NRT)
@@ -720,6 +753,9 @@ def _samples(start: int, stop: int, jp: np.ndarray, jv: np.ndarray, ja: np.ndarr
         _put(rows, first[_COM], i, x)
         _put(rows, first[_AF], i, F)
         _put(rows, first[_AM], i, M)
+        _edge_margins(p, nu, Mc, allowed, rows, first[_EDGE], i, x, y)
+        for wl in range(4):
+            rows[first[_SUP] + wl, i] = 1.0 if allowed[wl] else 0.0
         finite = True
         for r in range(n_checked):
             finite = finite and math.isfinite(rows[r, i])

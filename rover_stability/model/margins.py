@@ -1,5 +1,15 @@
 """Critical moments (thesis eqs 5.1-5.12), stability margins and the alarm level.
 
+Two margins, by dynamics convention (rover_model.py chooses):
+
+* `physical`: the exact moment of the applied load about each edge of the actual support
+  polygon (support.py), minimum over the edges; ALARM (reached) whenever the support has fewer
+  than three wheels or no non-negative normal-force distribution balances the load (tipping,
+  `is_tipping`), with the reason of `support_alarm_reason`. The margin is then at most zero, so
+  the rule "reached -> ALARM" below covers it.
+* `thesis`: the listing's four fixed edges and critical moments (below), kept so that every
+  printed chapter-5 number stays.
+
 Thesis frames (U: x up, y forward, z = the thesis's right = physical left) and edges in the
 thesis's terms: front, rear, thesis-right (its R wheels carry the load: the rover tips over the
 PHYSICAL LEFT side), thesis-left (tips over the physical right side). model.py maps them.
@@ -79,6 +89,34 @@ def _margins(universal_moment: np.ndarray, critical: np.ndarray) -> np.ndarray:
 
 
 _EDGE_SIGMA_COLUMN = EDGE_SIGMA[:, None]
+
+
+#: Relative tolerance of `is_tipping`: a balance residual above this times the weight (N, and
+#: N*m per metre for the moment rows) means no non-negative distribution balances the load (the
+#: solver's feasible solutions leave residuals of ~1e-13 of the weight).
+TIPPING_TOLERANCE = 1e-9
+
+
+def is_tipping(balance_residual: np.ndarray, weight: float) -> np.ndarray:
+    """(N,) bool: no non-negative normal-force distribution balances the load, read from the
+    support-plane balance residual (N, 3) (N, N*m, N*m) the contact solver leaves."""
+    r = np.abs(np.asarray(balance_residual, float))
+    return (r > TIPPING_TOLERANCE * weight).any(axis=-1)
+
+
+def support_alarm_reason(n_support: int, tipping: bool, edge: str) -> str:
+    """Why the level is ALARM whatever the thresholds (physical convention), "" when the
+    thresholds decide. n_support: the wheels that may carry load; tipping: `is_tipping`; edge:
+    the name of the edge with the minimum margin (support.PAIR_NAMES, e.g. "rr-lf")."""
+    if n_support == 0:
+        return "airborne"
+    if n_support == 1:
+        return "no support: 1 wheel"
+    if n_support == 2:
+        return f"knife-edge support {edge}"
+    if tipping:
+        return f"tipping about the {edge} edge: no non-negative normal-force distribution balances the load"
+    return ""
 
 
 @dataclass

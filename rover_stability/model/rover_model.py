@@ -21,6 +21,7 @@ from rover_stability.model import dynamics as dyn
 from rover_stability.model import frames as fr
 from rover_stability.model import kinematics as kin
 from rover_stability.model import margins as stab
+from rover_stability.model import support as sp
 from rover_stability.model import vec3
 from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude_soa, rotation_to_attitude
 from rover_stability.model.contact import EDGE_PAIRS, EDGE_SPLIT_AXIS
@@ -162,15 +163,35 @@ class ModelOutput:
     attitude: (N, 3) [roll, pitch, yaw] (rad): roll and pitch of the platform in the frame that
       turns with the rover (the frame of every other output), yaw as given or computed
       (kinematic: wheel odometry, eqs 2.59-2.60); the loads do not depend on yaw.
-    normal_force: (N, 4) N along each wheel's surface normal; in_contact: (N, 4) bool;
+    normal_force: (N, 4) N along each wheel's surface normal; in_contact: (N, 4) bool, the wheel
+      carries load in the minimum-norm non-negative distribution (`physical`: the equal-stiffness
+      unilateral-spring model, KKT N = max(0, A^T lambda)); a wheel it unloads could still carry
+      load in another distribution that balances equally; the margins do not depend on that
+      choice (support.py);
     contact_case: (N,) uint8 (contact.CASE_*).
     universal_force, universal_moment: (N, 3) at the platform centre (N, N*m);
     moment_gravity, moment_inertial, moment_normal, moment_joint_torque: (N, 3) its parts (the
     links' weights, their inertial forces, the ground normal forces, the links' inertial torques).
-    critical_moments: (N, 4) per edge (N*m; front/rear about y, left/right about x);
+    critical_moments: (N, 4) per edge (N*m; front/rear about y, left/right about x; `physical`:
+      NaN where that side is not an edge of the support polygon);
     critical_normal_forces: (N, 4 edges, 4 wheels) normal forces each critical moment assumes.
-    margin: (N, 4) signed margin per edge (N*m, positive = stable); margin_per_weight: (N, 4) m;
-    margin_min, margin_min_per_weight: (N,); min_edge: (N,) edge index.
+    margin: (N, 4) signed margin per named edge FRONT, REAR, LEFT, RIGHT (N*m, positive =
+      stable): `thesis` convention, the listing's sigma (universal - critical) moment; `physical`,
+      the edge margin of that rectangle side (front rf-lf, rear rr-lr, left lf-lr, right rf-rr),
+      NaN when it is not an edge of the support polygon. margin_per_weight: (N, 4) m.
+    margin_min, margin_min_per_weight: (N,) the minimum (N*m, m): `thesis`, over `margin`;
+      `physical`, over edge_margin, 0 when the support has fewer than two wheels, and at most 0
+      when tipping. min_edge: (N,) uint8 index into EDGES of the minimum's edge, or
+      support.NO_EDGE (255) when it is not a rectangle side (a diagonal, or no edge).
+    support: (N, 4) bool, the wheels that may carry load (not hinted NO_CONTACT): they span the
+      support polygon (support.py). support_count: (N,) uint8 their number.
+    edge_margin: (N, 6) the exact moment of the applied load about each edge of the support
+      polygon (N*m, positive = restoring), support.PAIRS order (rf-rr, rf-lf, rf-lr, rr-lf,
+      rr-lr, lf-lr), NaN where the pair is not an edge; edge_margin_per_weight: (N, 6) m;
+      edge_count: (N,) uint8 the number of edges (0 to 4).
+    margin_min_edge: (N,) uint8 index into support.PAIRS of the minimum's edge (NO_EDGE when the
+      support has no edge); tipping: (N,) bool, no non-negative normal-force distribution
+      balances the load (margins.is_tipping of balance_residual).
     joint_torques: (N, 12) generalized joint torques in frames.JOINTS order (N*m).
     balance_residual: (N, 3) residuals of the support-plane balance equations (N, N*m, N*m).
     contact_points: (N, 4, 3) wheel-ground contact points relative to the platform centre (m);
@@ -205,19 +226,49 @@ class ModelOutput:
     centre_of_mass: np.ndarray
     applied_force: np.ndarray
     applied_moment: np.ndarray
+    edge_margin: np.ndarray
+    support: np.ndarray
+    edge_margin_per_weight: np.ndarray
+    edge_count: np.ndarray
+    support_count: np.ndarray
+    margin_min_edge: np.ndarray
+    tipping: np.ndarray
     weight: float
+    convention: str = "physical"
 
     def __len__(self) -> int:
         return int(self.margin.shape[0])
 
     def sample(self, i: int) -> "ModelOutput":
-        kw = {f.name: (getattr(self, f.name) if f.name == "weight" else getattr(self, f.name)[i:i + 1])
+        kw = {f.name: (getattr(self, f.name) if f.name in _SCALAR_FIELDS else getattr(self, f.name)[i:i + 1])
               for f in fields(self)}
         return ModelOutput(**kw)
 
     def reached(self, tolerance: float = 1e-9) -> np.ndarray:
-        """(N,) True where the universal moment has reached a critical moment (margin <= tol)."""
-        return self.margin_min <= tolerance * self.weight
+        """(N,) True where the margin has reached zero (margin_min <= tol * weight) and, in the
+        `physical` convention, also where the rover is tipping or fewer than three wheels may
+        carry load (margins.support_alarm_reason): the level is ALARM there whatever the
+        thresholds (LevelMonitor)."""
+        reached = self.margin_min <= tolerance * self.weight
+        if self.convention == "thesis":
+            return reached
+        return reached | self.tipping | (self.support_count < 3)
+
+    def alarm_reason(self, i: int = 0) -> str:
+        """margins.support_alarm_reason of sample i ("" when the thresholds decide; always ""
+        in the `thesis` convention, whose margins are the listing's)."""
+        if self.convention == "thesis":
+            return ""
+        return stab.support_alarm_reason(int(self.support_count[i]), bool(self.tipping[i]),
+                                         sp.pair_name(int(self.margin_min_edge[i])))
+
+    def margin_min_edge_name(self, i: int = 0) -> str:
+        """The name of sample i's minimum edge (support.PAIR_NAMES; "" when there is none)."""
+        return sp.pair_name(int(self.margin_min_edge[i]))
+
+
+#: ModelOutput fields that are not per-sample arrays.
+_SCALAR_FIELDS = frozenset(("weight", "convention"))
 
 
 class RoverModel:
@@ -373,11 +424,12 @@ class RoverModel:
         Q = dyn._joint_torques(R, o, com, Y[:, 3], Y[:, 2], f_c, pxf)   # (4, 4, N)
         crit, _ = stab._critical_moments(M, contact, normals, edge_forces)
         marg = stab._margins(u_moment, crit)                          # (4 edges, N)
+        edge_marg = sp._edge_margins(contact, geo.nu, F, M, allowed, _THESIS_PAIRS)   # (6 pairs, N)
         # the outputs as sample-last rows (layout: _output_layout); the leading block is checked
         rows = np.concatenate([u_force, u_moment, m_gravity, m_inertial, m_normal, m_torque, N, crit, marg,
                                Q.reshape(16, n), att, edge_forces.reshape(16, n), residual,
                                contact.reshape(12, n), normals.reshape(12, n), kin.centre_of_mass_soa(p, com),
-                               F, M])
+                               F, M, edge_marg, allowed.astype(float)])
         if not np.isfinite(rows[:_CHECKED_ROWS]).all():
             raise InputError("the model produced a non-finite value (degenerate input)")
         rows[_OUT_FIRST["attitude"]] = yaw_reported                  # psi as given (or kinematic)
@@ -386,35 +438,52 @@ class RoverModel:
     def _output(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
         """ModelOutput from the output table rows (_N_ROWS, N), in-contact flags (4, N) (thesis
         order) and contact case (N,)."""
-        weight = self.params.weight
-        marg = rows[_OUT_FIRST["margin"]:_OUT_FIRST["margin"] + 4]
-        # the first edge within a rounding tolerance of the minimum (ties, e.g. left = right on
-        # symmetric ground, then give the same edge in step and evaluate)
-        mmin = marg.min(axis=0)
-        min_edge = np.argmax(marg <= mmin + 1e-12 * weight, axis=0)
         flat = rows.take(_OUT_TAKE, axis=0).T                         # (N, columns of _OUT_FIELDS)
         out = {name: _field(flat[:, a:b], shape) for name, (a, b, shape) in _OUT_FIELDS.items()}
-        return ModelOutput(
-            **out, margin_per_weight=out["margin"] / weight, margin_min=mmin, margin_min_per_weight=mmin / weight,
-            in_contact=_field(in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).T, (4,)), contact_case=case,
-            min_edge=min_edge.astype(np.uint8), weight=weight,
-        )
+        return self._finish(out, _field(in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).T, (4,)), case)
 
     def _output_one(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
-        """`_output` for one sample (rows (_N_ROWS, 1)) with few numpy calls: the same fields,
-        values, dtypes and shapes (views of one contiguous row, as `_output` gives for N = 1)."""
-        weight = self.params.weight
+        """`_output` for one sample (rows (_N_ROWS, 1)): the same fields, values, dtypes and
+        shapes (views of one contiguous row, as `_output` gives for N = 1)."""
         flat = rows.take(_OUT_TAKE, axis=0).reshape(1, -1)           # (1, columns of _OUT_FIELDS)
         out = {name: flat[:, a:b].reshape(shape) for name, a, b, shape in _OUT_FIELDS_ONE}
-        marg = flat[0, _MARGIN_COLUMNS].tolist()
-        mmin = min(marg)
-        tie = mmin + 1e-12 * weight
-        edge = next(e for e, m in enumerate(marg) if m <= tie)
+        return self._finish(out, in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).reshape(1, 4), case)
+
+    def _finish(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
+        """ModelOutput from the table's fields (REP 103, physical order): the margins by
+        convention (see ModelOutput), their minimum and its edge, the support and tipping flags."""
+        weight = self.params.weight
+        n = out["margin"].shape[0]
+        edge = out["edge_margin"]                                     # (N, 6)
+        support = out.pop("support") > 0.5
+        is_edge = ~np.isnan(edge)
+        tipping = stab.is_tipping(out["balance_residual"], weight)
+        tie = 1e-12 * weight
+        if self.convention == "thesis":
+            marg = out["margin"]
+            # the first edge within a rounding tolerance of the minimum (ties, e.g. left = right
+            # on symmetric ground, then give the same edge in step and evaluate)
+            mmin = marg.min(axis=1)
+            min_edge = np.argmax(marg <= (mmin + tie)[:, None], axis=1).astype(np.uint8)
+            min_pair = sp.RECTANGLE_PAIRS[min_edge].astype(np.uint8)
+        else:
+            any_edge = is_edge.any(axis=1)
+            filled = np.where(is_edge, edge, np.inf)
+            mmin = np.where(any_edge, filled.min(axis=1), 0.0)
+            min_pair = np.where(any_edge, np.argmax(filled <= (mmin + tie)[:, None], axis=1),
+                                sp.NO_EDGE).astype(np.uint8)
+            mmin = np.where(tipping, np.minimum(mmin, 0.0), mmin)
+            marg = np.ascontiguousarray(edge[:, sp.RECTANGLE_PAIRS])
+            out["margin"] = marg
+            # a rectangle side that is not an edge of the support has no critical moment either
+            out["critical_moments"] = np.where(np.isnan(marg), np.nan, out["critical_moments"])
+            min_edge = _PAIR_TO_EDGE[min_pair]
         return ModelOutput(
-            **out, margin_per_weight=out["margin"] / weight, margin_min=np.array([mmin]),
-            margin_min_per_weight=np.array([mmin / weight]),
-            in_contact=in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).reshape(1, 4), contact_case=case,
-            min_edge=np.array([edge], np.uint8), weight=weight,
+            **out, margin_per_weight=marg / weight, margin_min=mmin, margin_min_per_weight=mmin / weight,
+            in_contact=in_contact, contact_case=case, min_edge=min_edge, weight=weight,
+            support=support, edge_margin_per_weight=edge / weight,
+            edge_count=is_edge.sum(axis=1).astype(np.uint8), support_count=support.sum(axis=1).astype(np.uint8),
+            margin_min_edge=min_pair, tipping=tipping, convention=self.convention,
         )
 
     def levels(self, t: np.ndarray, out: ModelOutput, config: LevelConfig | None = None) -> np.ndarray:
@@ -460,7 +529,7 @@ def _output_layout() -> tuple[dict[str, int], np.ndarray, dict[str, tuple[int, i
                ("moment_normal", 3), ("moment_joint_torque", 3), ("normal_force", 4), ("critical_moments", 4),
                ("margin", 4), ("joint_torques", 16), ("attitude", 3), ("critical_normal_forces", 16),
                ("balance_residual", 3), ("contact_points", 12), ("surface_normals", 12), ("centre_of_mass", 3),
-               ("applied_force", 3), ("applied_moment", 3)]
+               ("applied_force", 3), ("applied_moment", 3), ("edge_margin", 6), ("support", 4)]
     first, row = {}, 0
     for name, k in sources:
         first[name] = row
@@ -471,6 +540,7 @@ def _output_layout() -> tuple[dict[str, int], np.ndarray, dict[str, tuple[int, i
         "attitude": (list(fr.THESIS_ATTITUDE_TO_REP), (3,)),      # [phi, theta, psi] = [roll, pitch, yaw]
         "normal_force": (list(phys), (4,)), "critical_moments": (list(range(4)), (4,)),
         "margin": (list(range(4)), (4,)), "balance_residual": (list(range(3)), (3,)),
+        "edge_margin": (list(range(6)), (6,)), "support": (list(phys), (4,)),
         "joint_torques": (list(_LEGS_TO_JOINTS), (12,)),
         "critical_normal_forces": ([e * 4 + phys[w] for e in range(4) for w in range(4)], (4, 4)),
         "contact_points": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
@@ -494,7 +564,11 @@ _OUT_FIRST, _OUT_TAKE, _OUT_FIELDS, _CHECKED_ROWS = _output_layout()
 _N_ROWS = _OUT_FIRST["rows"]
 #: `_OUT_FIELDS` for one sample: (name, first column, end column, (1,) + shape).
 _OUT_FIELDS_ONE = [(name, a, b, (1,) + shape) for name, (a, b, shape) in _OUT_FIELDS.items()]
-_MARGIN_COLUMNS = slice(_OUT_FIELDS["margin"][0], _OUT_FIELDS["margin"][1])
+#: Wheel pairs (support.PAIRS) in the thesis's leg order, for the table's edge_margin rows.
+_THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
+#: EDGES index of each support.PAIRS index (and of NO_EDGE at 255): NO_EDGE for the diagonals.
+_PAIR_TO_EDGE = np.full(256, sp.NO_EDGE, np.uint8)
+_PAIR_TO_EDGE[sp.RECTANGLE_PAIRS] = np.arange(4)
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
 
@@ -596,6 +670,7 @@ def _rows(inp: ModelInput, rows: slice) -> ModelInput:
 
 def _concatenate(parts: list[ModelOutput]) -> ModelOutput:
     """ModelOutputs of consecutive samples -> one."""
-    kw = {f.name: (parts[0].weight if f.name == "weight" else np.concatenate([getattr(x, f.name) for x in parts]))
+    kw = {f.name: (getattr(parts[0], f.name) if f.name in _SCALAR_FIELDS
+                   else np.concatenate([getattr(x, f.name) for x in parts]))
           for f in fields(ModelOutput)}
     return ModelOutput(**kw)

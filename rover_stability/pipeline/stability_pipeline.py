@@ -337,6 +337,15 @@ def _joint_index(names: list[str], wanted: list[str]) -> tuple[str, str, Optiona
     return duplicate, "", np.array([index[name] for name in wanted], dtype=np.intp)
 
 
+def _edge_name(out: ModelOutput, edge: int, criterion: str) -> str:
+    """'<name> edge' of the driving minimum: the support polygon's edge for the thesis criterion
+    in the physical convention (e.g. "front edge (rf-lf)", "rr-lf edge"), else EDGES[edge]."""
+    if criterion != "thesis" or out.convention == "thesis":
+        return f"{fr.EDGES[edge]} edge"
+    name = out.margin_min_edge_name(0)
+    return f"{fr.EDGES[edge]} edge ({name})" if edge < len(fr.EDGES) else f"{name or 'no'} edge"
+
+
 class StabilityPipeline:
     """Stateful pipeline: sensor samples in, one CycleResult per :meth:`cycle`.
 
@@ -612,6 +621,8 @@ class StabilityPipeline:
             reached = bool(out.reached(c.levels.reached_tolerance)[0])
         else:
             reached = value <= c.levels.reached_tolerance
+        support_reason = out.alarm_reason(0)        # tipping or < 3 supporting wheels: ALARM
+        reached = reached or bool(support_reason)
         early = (c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm
                  and bool(crit.warn_early(ttt, c.time_to_tip_warn)))
         level = self.levels.update(t, min(value, c.levels.warn) if early else value, reached)
@@ -619,7 +630,9 @@ class StabilityPipeline:
             return level, "", ttt
         what = "margin" if c.criterion == "thesis" else (
             "force_angle / weight" if c.criterion == "force_angle" else c.criterion)
-        reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {fr.EDGES[edge]} edge"
+        reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {_edge_name(out, edge, c.criterion)}"
+        if support_reason:
+            reason = f"{support_reason}; {reason}"
         if early and level == WARN and value > c.levels.warn:
             reason = f"time to tip {ttt:.2f} s below {c.time_to_tip_warn:g} s; {reason}"
         return level, reason, ttt

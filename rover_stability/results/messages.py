@@ -8,7 +8,7 @@ message after its header, with its kind) plus :data:`VALUE_FUNCTIONS` (the value
 It reproduces what ``stability_monitor`` publishes (rover_stability/ros/conversions.py):
 
 * every cycle: /stability/margin StabilityMargin; UNKNOWN cycles carry NaN margins, min_edge 0,
-  min_edge_name "", the level and the reason; time_to_tip = CycleResult.time_to_tip (+inf no
+  min_edge_name "", empty support edges, the level and the reason; time_to_tip = CycleResult.time_to_tip (+inf no
   crossing predicted, NaN when UNKNOWN); criterion = the driving criterion's name
   (PipelineConfig.criterion_name, default :data:`CRITERION`); convention as configured; the
   margin fields are always the thesis margins;
@@ -39,6 +39,7 @@ import numpy as np
 
 from rover_stability.model.contact import CASE_NAMES, CASE_NONE
 from rover_stability.model.frames import EDGES, JOINTS
+from rover_stability.model.support import PAIR_NAMES, support_name
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -65,7 +66,8 @@ Fields = dict[str, Any]
 #: Kinds of field value (what the value functions below return, and what each target makes of it):
 #: F64 float; INT integer; STR str; F64_ARRAY a float64 array (a view: the targets copy it);
 #: BOOL_ARRAY a bool array; STR_LIST a list of str; VEC3 a geometry_msgs/Vector3 as 3 floats.
-F64, INT, STR, F64_ARRAY, BOOL_ARRAY, STR_LIST, VEC3 = "f64", "int", "str", "f64[]", "bool[]", "str[]", "vec3"
+F64, INT, STR, F64_ARRAY, BOOL_ARRAY, STR_LIST, VEC3, BOOL = (
+    "f64", "int", "str", "f64[]", "bool[]", "str[]", "vec3", "bool")
 
 #: key -> the message's fields after its header, (name, kind), in the order of the values that
 #: the key's value function (:data:`VALUE_FUNCTIONS`) returns. Every field of the message is here.
@@ -76,7 +78,9 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
                          ("moment_inertial", VEC3), ("moment_normal", VEC3), ("moment_joint_torque", VEC3)),
     "critical_moments": (("front", F64), ("rear", F64), ("left", F64), ("right", F64),
                          ("normal_forces_front", F64_ARRAY), ("normal_forces_rear", F64_ARRAY),
-                         ("normal_forces_left", F64_ARRAY), ("normal_forces_right", F64_ARRAY)),
+                         ("normal_forces_left", F64_ARRAY), ("normal_forces_right", F64_ARRAY),
+                         ("edge_names", STR_LIST), ("edge_margin", F64_ARRAY), ("edge_margin_per_weight", F64_ARRAY),
+                         ("margin_min", F64), ("margin_min_edge", STR), ("level", INT), ("reason", STR)),
     "joint_torques": (("name", STR_LIST), ("position", F64_ARRAY), ("velocity", F64_ARRAY),
                       ("effort", F64_ARRAY)),
     "criteria": (("force_angle", F64_ARRAY), ("static_margin", F64_ARRAY), ("energy_margin", F64_ARRAY),
@@ -85,7 +89,8 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
     "margin": (("margin", F64_ARRAY), ("margin_per_weight", F64_ARRAY), ("margin_min", F64),
                ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
                ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
-               ("convention", STR)),
+               ("convention", STR), ("support", STR), ("edge_names", STR_LIST), ("edge_margin", F64_ARRAY),
+               ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL)),
 }
 
 
@@ -109,14 +114,24 @@ _EMPTY.flags.writeable = False
 
 
 def _margin_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
-    """StabilityMargin of any cycle (NaN margins, min_edge 0 and an empty name when UNKNOWN)."""
+    """StabilityMargin of any cycle (NaN margins, min_edge 0, empty names and edges when UNKNOWN)."""
     out = result.output
     tail = (_time_to_tip(result), int(result.level), str(result.reason), str(s.criterion), str(s.convention))
     if out is None:
-        return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail
+        return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False)
     edge = int(out.min_edge[0])
-    return (out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
-            float(out.margin_min_per_weight[0]), edge, EDGES[edge]) + tail
+    names, em, empw = _support_edges(out)
+    return ((out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
+             float(out.margin_min_per_weight[0]), edge, EDGES[edge] if edge < len(EDGES)
+             else out.margin_min_edge_name(0)) + tail
+            + (support_name(out.support[0]), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0])))
+
+
+def _support_edges(out: Any) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """(edge names, margins N*m, per weight m) of sample 0's support polygon (PAIRS order)."""
+    present = ~np.isnan(out.edge_margin[0])
+    names = tuple(n for n, p in zip(PAIR_NAMES, present.tolist()) if p)
+    return names, out.edge_margin[0][present], out.edge_margin_per_weight[0][present]
 
 
 def _criteria_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
@@ -152,7 +167,9 @@ def _universal_moment_values(result: CycleResult, s: OutputSettings) -> tuple[An
 def _critical_moments_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
     out = _known_output(result)
     crit, cnf = out.critical_moments[0].tolist(), out.critical_normal_forces[0]
-    return (crit[0], crit[1], crit[2], crit[3], cnf[0], cnf[1], cnf[2], cnf[3])
+    names, em, empw = _support_edges(out)
+    return (crit[0], crit[1], crit[2], crit[3], cnf[0], cnf[1], cnf[2], cnf[3], names, em, empw,
+            float(out.margin_min[0]), out.margin_min_edge_name(0), int(result.level), str(result.reason))
 
 
 def _joint_torques_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
@@ -200,6 +217,8 @@ def _field_value(kind: str, v: Any) -> Any:
         return int(v)
     if kind == STR:
         return str(v)
+    if kind == BOOL:
+        return bool(v)
     if kind == F64_ARRAY:
         return np.array(v, dtype=np.float64)
     if kind == BOOL_ARRAY:

@@ -7,13 +7,20 @@ Columns (docs/CONTRACT.md, exactly and in this order; later issues may append, n
     margin_front, margin_rear, margin_left, margin_right, margin_min, level
 
 then, when present, the optional columns in this order: fasm_min, ssm_min, nesm_min, dsm_min,
-time_to_tip. t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
+time_to_tip, support, margin_min_edge, tipping. t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
 moments N*m (REP 103 axes, gravity-aligned platform frame); contact 0/1; level by name in the
 CSV (OK/WARN/ALARM/UNKNOWN) and as stability.* uint8 codes in memory. UNKNOWN rows: numeric
 cells empty in the CSV, NaN in memory. fasm_min N, ssm_min, nesm_min, dsm_min m (the peer
 criteria's minima over the edges, criteria.py); time_to_tip s: on a known row an empty cell means
 no crossing is predicted (+inf in memory; written empty, read back as +inf), and NaN (unknown) is
 written ``nan``; on an UNKNOWN row the cell is empty like every numeric cell (NaN in memory).
+The support columns (model/support.py; every source that has them: the model, the cycles, bags
+whose StabilityMargin carries them): support, the wheels that may carry load joined by "+"
+(e.g. ``rf+rr+lf``; empty when none or UNKNOWN), margin_min_edge, the support polygon's edge of
+margin_min (e.g. ``rr-lf``; empty when none or UNKNOWN), tipping 1/0 (no non-negative
+normal-force distribution balances the load; empty when UNKNOWN). In the physical convention
+margin_front ... margin_right (and crit_*) are empty where that side is not an edge of the
+support polygon.
 
 Sources of a :class:`ResultTable`:
 
@@ -44,7 +51,7 @@ from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 
 __all__ = [
     "ATTITUDE_COLUMNS", "COLUMNS", "CONTACT_COLUMNS", "CRITICAL_COLUMNS", "CSV_NAME",
-    "FORCE_COLUMNS", "MARGIN_COLUMNS", "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
+    "FORCE_COLUMNS", "MARGIN_COLUMNS", "CRITERIA_COLUMNS", "SUPPORT_COLUMNS", "TEXT_COLUMNS", "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
     "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
     "table_from_cycles", "table_from_model", "table_from_output_bag", "write_csv",
 ]
@@ -61,8 +68,14 @@ COLUMNS: tuple[str, ...] = (
     ("t",) + ATTITUDE_COLUMNS + FORCE_COLUMNS + CONTACT_COLUMNS + MOMENT_COLUMNS
     + CRITICAL_COLUMNS + MARGIN_COLUMNS + ("margin_min", "level")
 )
-#: Columns appended by the peer-criteria work, in order (any subset may be present).
-OPTIONAL_COLUMNS: tuple[str, ...] = ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")
+#: Columns appended by the peer-criteria work, in order.
+CRITERIA_COLUMNS: tuple[str, ...] = ("fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip")
+#: Columns appended by the support-polygon work (issue 11), in order.
+SUPPORT_COLUMNS: tuple[str, ...] = ("support", "margin_min_edge", "tipping")
+#: Of those, the text columns (str arrays in memory, "" when none or UNKNOWN).
+TEXT_COLUMNS: tuple[str, ...] = ("support", "margin_min_edge")
+#: Optional columns, in order (any subset may be present).
+OPTIONAL_COLUMNS: tuple[str, ...] = CRITERIA_COLUMNS + SUPPORT_COLUMNS
 #: Numeric columns that are NaN on UNKNOWN rows (everything but t and level).
 VALUE_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("t", "level"))
 
@@ -130,6 +143,9 @@ class ResultTable:
     nesm_min: Optional[np.ndarray] = None
     dsm_min: Optional[np.ndarray] = None
     time_to_tip: Optional[np.ndarray] = None
+    support: Optional[np.ndarray] = None
+    margin_min_edge: Optional[np.ndarray] = None
+    tipping: Optional[np.ndarray] = None
     name: str = ""
     source: Optional[Path] = None
     t0: float = math.nan
@@ -145,7 +161,10 @@ class ResultTable:
                 if name in COLUMNS:
                     raise ValueError(f"column {name!r} is missing")
                 continue
-            arr = np.asarray(value, dtype=np.uint8 if name == "level" else np.float64)
+            if name in TEXT_COLUMNS:
+                arr = np.array([str(v) for v in value], dtype=object)
+            else:
+                arr = np.asarray(value, dtype=np.uint8 if name == "level" else np.float64)
             if arr.ndim != 1:
                 raise ValueError(f"column {name!r} must be 1-D, got shape {arr.shape}")
             if n is None:
@@ -209,7 +228,7 @@ class ResultTable:
             return False
         for c in self.columns:
             a, b = getattr(self, c), getattr(other, c)
-            if c == "level":
+            if c == "level" or c in TEXT_COLUMNS:
                 if not np.array_equal(a, b):
                     return False
             elif not (np.array_equal(a, b, equal_nan=True)
@@ -228,7 +247,7 @@ def _blank_unknown(cols: dict[str, np.ndarray], level: np.ndarray) -> None:
     if np.any(unknown):
         for c, arr in cols.items():
             if c not in ("t", "level"):
-                arr[unknown] = np.nan
+                arr[unknown] = "" if c in TEXT_COLUMNS else np.nan
 
 
 def _check_optional(extra: Optional[Mapping[str, Any]], n: int) -> dict[str, np.ndarray]:
@@ -236,7 +255,7 @@ def _check_optional(extra: Optional[Mapping[str, Any]], n: int) -> dict[str, np.
     for name, values in (extra or {}).items():
         if name not in OPTIONAL_COLUMNS:
             raise ValueError(f"unknown optional column {name!r}; they are {OPTIONAL_COLUMNS}")
-        arr = np.array(values, dtype=float)
+        arr = np.array(values, dtype=object if name in TEXT_COLUMNS else float)
         if arr.shape != (n,):
             raise ValueError(f"optional column {name!r}: expected shape ({n},), got {arr.shape}")
         out[name] = arr
@@ -269,6 +288,15 @@ def _columns_from_output(out: Any) -> dict[str, np.ndarray]:
     return cols
 
 
+def _support_columns(out: Any) -> dict[str, np.ndarray]:
+    """SUPPORT_COLUMNS from a ModelOutput-like batch (empty names where there is no edge)."""
+    from rover_stability.model.support import pair_name, support_name
+
+    return {"support": np.array([support_name(m) for m in np.asarray(out.support)], dtype=object),
+            "margin_min_edge": np.array([pair_name(int(k)) for k in np.asarray(out.margin_min_edge)], dtype=object),
+            "tipping": np.asarray(out.tipping).astype(float)}
+
+
 def _decomposition_from_output(out: Any, level: np.ndarray) -> dict[str, np.ndarray]:
     parts = {p: np.array(getattr(out, p), dtype=float) for p in MOMENT_PARTS}
     for arr in parts.values():
@@ -293,6 +321,8 @@ def table_from_model(t: Any, out: Any, levels: Any, *,
         raise ValueError(f"t {t.shape} and levels {level.shape} must both have shape ({n},) of the output")
     cols = {"t": t, **_columns_from_output(out), "level": level}
     cols.update(_check_optional(optional, n))
+    if hasattr(out, "support"):
+        cols.update(_support_columns(out))
     _blank_unknown(cols, level)
     return ResultTable.from_columns(cols, t0=float(t0), name=name,
                                     decomposition=_decomposition_from_output(out, level))
@@ -310,15 +340,24 @@ def table_from_cycles(cycles: Iterable[Any], t0: Optional[float] = None, *,
     base = float(t0) if t0 is not None else (float(stamps[0]) if n else 0.0)
     cols: dict[str, np.ndarray] = {"t": stamps - base, **_nan_columns(n, VALUE_COLUMNS), "level": level}
     parts = {p: np.full((n, 3), np.nan) for p in MOMENT_PARTS}
+    support = {"support": np.full(n, "", dtype=object), "margin_min_edge": np.full(n, "", dtype=object),
+               "tipping": np.full(n, np.nan)}
+    has_support = False
     for i, cycle in enumerate(cycles):
         out = getattr(cycle, "output", None)
         if out is None or level[i] == UNKNOWN:
             continue
         for c, values in _columns_from_output(out).items():
             cols[c][i] = values[0]
+        if hasattr(out, "support"):
+            has_support = True
+            for c, values in _support_columns(out).items():
+                support[c][i] = values[0]
         for p in MOMENT_PARTS:
             parts[p][i] = np.asarray(getattr(out, p), float)[0]
     cols.update(_check_optional(optional, n))
+    if has_support or not n:
+        cols.update(support)
     _blank_unknown(cols, level)
     return ResultTable.from_columns(cols, t0=base, name=name, decomposition=parts)
 
@@ -327,6 +366,8 @@ def table_from_cycles(cycles: Iterable[Any], t0: Optional[float] = None, *,
 def _cell(column: str, value: Any, known: bool = True) -> str:
     if column == "level":
         return LEVEL_NAMES[int(value)]
+    if column in TEXT_COLUMNS:
+        return str(value)
     v = float(value)
     if column == "time_to_tip" and known:
         # known row: empty = no crossing predicted (+inf); an unknown prediction is spelt out
@@ -336,7 +377,7 @@ def _cell(column: str, value: Any, known: bool = True) -> str:
             return "nan"
     if math.isnan(v):
         return ""
-    if column in CONTACT_COLUMNS and v in (0.0, 1.0):
+    if (column in CONTACT_COLUMNS or column == "tipping") and v in (0.0, 1.0):
         return "1" if v == 1.0 else "0"
     return repr(v)
 
@@ -382,8 +423,8 @@ def _parse_value(path: Path, line: int, column: str, text: str) -> float:
         value = float(text)
     except ValueError:
         raise ResultsError(f"{path}:{line}: column {column!r}: {text!r} is not a number") from None
-    if column in CONTACT_COLUMNS and value not in (0.0, 1.0):
-        raise ResultsError(f"{path}:{line}: column {column!r}: contact must be 0 or 1, got {text!r}")
+    if (column in CONTACT_COLUMNS or column == "tipping") and value not in (0.0, 1.0):
+        raise ResultsError(f"{path}:{line}: column {column!r}: must be 0 or 1, got {text!r}")
     return value
 
 
@@ -414,9 +455,12 @@ def read_csv(path: str | Path) -> ResultTable:
                 if name not in _NAME_TO_LEVEL:
                     raise ResultsError(f"{path}:{line}: level {name!r} is not one of {list(_NAME_TO_LEVEL)}")
                 values[column].append(_NAME_TO_LEVEL[name])
+            elif column in TEXT_COLUMNS:
+                values[column].append(text.strip())  # type: ignore[arg-type]
             else:
                 values[column].append(_parse_value(path, line, column, text))
-    cols = {c: np.array(v, dtype=np.uint8 if c == "level" else float) for c, v in values.items()}
+    cols = {c: np.array(v, dtype=np.uint8 if c == "level" else object if c in TEXT_COLUMNS else float)
+            for c, v in values.items()}
     if "time_to_tip" in cols:
         # an empty cell on a known row: no crossing predicted
         empty = np.array([row[header.index("time_to_tip")].strip() == "" for _, row in body], dtype=bool)
@@ -530,6 +574,10 @@ def _margin_columns(margins: list[Any], base_ns: int) -> tuple[np.ndarray, dict[
         for c, v in zip(MARGIN_COLUMNS, m.margin):
             cols[c][i] = float(v)
         cols["margin_min"][i] = float(m.margin_min)
+    if margins and hasattr(margins[0], "support"):
+        cols["support"] = np.array([str(m.support) for m in margins], dtype=object)
+        cols["margin_min_edge"] = np.array([str(m.margin_min_edge) for m in margins], dtype=object)
+        cols["tipping"] = np.array([1.0 if bool(m.tipping) else 0.0 for m in margins])
     return stamps, cols
 
 
@@ -562,11 +610,11 @@ def _join_criteria(criteria: list[Any], stamps: np.ndarray, level: np.ndarray) -
     if not criteria:
         return {}
     queues = _queues(criteria, _criteria_values)
-    out = _nan_columns(len(stamps), OPTIONAL_COLUMNS)
+    out = _nan_columns(len(stamps), CRITERIA_COLUMNS)
     for i in np.flatnonzero(level != UNKNOWN):
         queue = queues.get(int(stamps[i]))
         if queue:
-            for c, v in zip(OPTIONAL_COLUMNS, queue.popleft()):
+            for c, v in zip(CRITERIA_COLUMNS, queue.popleft()):
                 out[c][i] = v
     return out
 

@@ -88,6 +88,8 @@ def _filler_source(key: str, cls: type) -> str:
             lines.append(f"    msg.{name} = int(v[{i}])")
         elif kind == outputs.STR:
             lines.append(f"    msg.{name} = str(v[{i}])")
+        elif kind == outputs.BOOL:
+            lines.append(f"    msg.{name} = bool(v[{i}])")
         elif kind == outputs.F64_ARRAY and ftype.startswith("sequence<"):
             lines.append(f"    msg.{name} = _array('d', v[{i}].tolist())")      # array.array
         elif kind == outputs.F64_ARRAY:

@@ -1,0 +1,367 @@
+"""The margin holds on every support (issue 11): the support polygon, the exact edge moments and
+ALARM when the rover tips, stands on a knife-edge, on one wheel or is airborne.
+
+Every expected edge moment here is computed INDEPENDENTLY of the code under test: the applied
+load (the links' weights and d'Alembert loads) is Pinocchio's whole-body wrench (pin.rnea with
+no contact force: universal wrench = - base wrench, test_pinocchio.py), the contact points
+Pinocchio's frames, the hull a monotone-chain convex hull of the contacts projected onto the
+support plane, and the moment about an edge the triple product (M - p_a x F) . e by hand.
+The named states are /work/shared/cases/reproducers.json, copied to test/data/.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio  # noqa: F401  (pinned; a broken install must fail here, not skip)
+import pytest
+
+from rover_stability.criteria import peer_criteria as crit
+from rover_stability.model import frames as fr
+from rover_stability.model import kinematics as kin
+from rover_stability.model import support as sp
+from rover_stability.model.contact import balance_equations, ContactGeometry
+from rover_stability.model.margins import ALARM, OK, LevelConfig, LevelMonitor
+from rover_stability.model.reference import pinocchio_model as pm
+from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
+from rover_stability.model.rover_parameters import load_params
+
+DATA = Path(__file__).parent / "data" / "reproducers.json"
+CASES = {c["name"]: c for c in json.loads(DATA.read_text())["cases"]}
+#: Tolerance of a model edge moment against the independent one (N*m).
+TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="module")
+def rpm(params):
+    return pm.build_model(params)
+
+
+@pytest.fixture(scope="module", params=["numba", "numpy"])
+def model(request, params):
+    return RoverModel(params, "physical", backend=request.param)
+
+
+def case_input(name: str, **change) -> ModelInput:
+    c = dict(CASES[name], **change)
+    kw = {}
+    for f in ("joint_position", "joint_velocity", "joint_acceleration", "ground_height", "slope_longitudinal",
+              "slope_lateral", "contact_hint", "attitude", "angular_velocity", "angular_acceleration",
+              "linear_acceleration"):
+        v = c.get(f)
+        kw[f] = None if v is None else np.array([v], dtype=np.uint8 if f == "contact_hint" else float)
+    assert c["attitude_source"] == "given"
+    return ModelInput(**kw)
+
+
+# --- the independent computation ------------------------------------------------------------------
+def pinocchio_load(rpm, inp: ModelInput, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(contact points (4, 3) REP 103, physical order; applied force, applied moment about the
+    platform centre (3,) REP 103) of sample i, from Pinocchio alone."""
+    q = fr.joints_to_thesis_legs(inp.joint_position[i])
+    qd = fr.joints_to_thesis_legs(inp.joint_velocity[i])
+    qdd = fr.joints_to_thesis_legs(inp.joint_acceleration[i])
+    zero = np.zeros(3)
+    w0 = zero if inp.angular_velocity is None else fr.vec_from_rep(inp.angular_velocity[i])
+    wd0 = zero if inp.angular_acceleration is None else fr.vec_from_rep(inp.angular_acceleration[i])
+    a0 = fr.vec_from_rep(inp.linear_acceleration[i])
+    r = pm.rover_rnea(rpm, fr.attitude_from_rep(inp.attitude[i]), w0, wd0, a0, q, qd, qdd,
+                      fr.wheels_from_physical(inp.slope_longitudinal[i]), np.zeros((4, 3)))
+    contact = fr.vec_to_rep(r.contact)[fr.PHYSICAL_TO_THESIS]          # thesis legs -> physical order
+    return contact, -fr.vec_to_rep(r.base_force), -fr.vec_to_rep(r.base_moment)
+
+
+def support_normal(out: ModelOutput, i: int) -> np.ndarray:
+    """The support plane's normal (REP 103): the normalised sum of the ground normals under the
+    four wheels (the plane the polygon is seen in; the ground normals are the terrain input)."""
+    nu = out.surface_normals[i].sum(axis=0)
+    return nu / np.linalg.norm(nu)
+
+
+def hull_edges(points: np.ndarray, wheels: list[int], nu: np.ndarray) -> list[tuple[int, int]]:
+    """Edges (a, b) of the convex hull of points[wheels] seen along nu, directed clockwise (the
+    inside on the right), by Andrew's monotone chain."""
+    u = np.cross(nu, [1.0, 0.0, 0.0] if abs(nu[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(nu, u)
+    pts = sorted(wheels, key=lambda w: (points[w] @ u, points[w] @ v))
+
+    def turn(o, a, b):
+        oa, ob = points[a] - points[o], points[b] - points[o]
+        return (oa @ u) * (ob @ v) - (oa @ v) * (ob @ u)
+
+    lower: list[int] = []
+    upper: list[int] = []
+    for w in pts:
+        while len(lower) >= 2 and turn(lower[-2], lower[-1], w) <= 0:
+            lower.pop()
+        lower.append(w)
+    for w in reversed(pts):
+        while len(upper) >= 2 and turn(upper[-2], upper[-1], w) <= 0:
+            upper.pop()
+        upper.append(w)
+    ccw = lower[:-1] + upper[:-1]                                  # counter-clockwise about nu
+    cw = ccw[::-1]
+    return [(cw[k], cw[(k + 1) % len(cw)]) for k in range(len(cw))]
+
+
+def edge_moment(contact: np.ndarray, F: np.ndarray, M: np.ndarray, a: int, b: int) -> float:
+    """The moment of the applied load about the line p_a -> p_b (right-hand rule)."""
+    e = (contact[b] - contact[a]) / np.linalg.norm(contact[b] - contact[a])
+    return float((M - np.cross(contact[a], F)) @ e)
+
+
+def independent_edges(rpm, inp: ModelInput, i: int, out: ModelOutput,
+                      load: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> dict[str, float]:
+    """Pair name -> the moment about that edge of the support polygon (positive = restoring),
+    for the wheels not hinted NO_CONTACT; a two-wheel line gives minus its absolute moment.
+    load: pinocchio_load of the sample (computed if None)."""
+    contact, F, M = pinocchio_load(rpm, inp, i) if load is None else load
+    wheels = [w for w in range(4) if inp.contact_hint[i, w] != 2]
+    if len(wheels) < 2:
+        return {}
+    if len(wheels) == 2:
+        a, b = wheels
+        return {f"{fr.WHEELS[a]}-{fr.WHEELS[b]}": -abs(edge_moment(contact, F, M, a, b))}
+    edges = {}
+    for a, b in hull_edges(contact, wheels, support_normal(out, i)):
+        lo, hi = min(a, b), max(a, b)
+        edges[f"{fr.WHEELS[lo]}-{fr.WHEELS[hi]}"] = edge_moment(contact, F, M, a, b)
+    return edges
+
+
+def model_edges(out: ModelOutput, i: int) -> dict[str, float]:
+    return {name: float(m) for name, m in zip(sp.PAIR_NAMES, out.edge_margin[i]) if not math.isnan(m)}
+
+
+def balanced(inp: ModelInput, out: ModelOutput, i: int) -> bool:
+    """Whether a non-negative distribution N >= 0 (zero on hinted-off wheels) solves the support
+    plane's balance equations A N = b, by enumerating the basic solutions (an LP is feasible iff
+    one of its basic solutions is: at most three non-zero forces), each by least squares."""
+    geo = ContactGeometry(p=fr.vec_from_rep(out.contact_points[i:i + 1])[:, fr.PHYSICAL_TO_THESIS],
+                          n=fr.vec_from_rep(out.surface_normals[i:i + 1])[:, fr.PHYSICAL_TO_THESIS],
+                          F=fr.vec_from_rep(out.applied_force[i:i + 1]), M=fr.vec_from_rep(out.applied_moment[i:i + 1]))
+    A, b, length = (x[0] for x in balance_equations(geo))
+    allowed = [fr.PHYSICAL_TO_THESIS[w] for w in range(4) if inp.contact_hint[i, w] != 2]
+    scale = np.array([1.0, 1.0 / length, 1.0 / length])             # weigh moments by the length
+    W = out.weight
+    subsets = [()] + [(w,) for w in allowed] + [(a, c) for k, a in enumerate(allowed) for c in allowed[k + 1:]]
+    subsets += [tuple(s) for s in _triples(allowed)]
+    for s in subsets:
+        if not s:
+            res = -b
+            x = np.zeros(0)
+        else:
+            x = np.linalg.lstsq(A[:, list(s)] * scale[:, None], b * scale, rcond=None)[0]
+            res = A[:, list(s)] @ x - b
+        if np.all(x >= -1e-9 * W) and np.all(np.abs(res * scale) <= 1e-7 * W):
+            return True
+    return False
+
+
+def _triples(w: list[int]) -> list[tuple[int, int, int]]:
+    return [(w[i], w[j], w[k]) for i in range(len(w)) for j in range(i + 1, len(w)) for k in range(j + 1, len(w))]
+
+
+def level_of(out: ModelOutput, i: int) -> int:
+    """The level a fresh monitor gives sample i (thresholds and `reached`, no hysteresis)."""
+    return LevelMonitor(LevelConfig()).update(0.0, float(out.margin_min_per_weight[i]), bool(out.reached()[i]))
+
+
+# --- the named states ---------------------------------------------------------------------------
+def test_reproducers_copied_from_shared() -> None:
+    assert {"A", "B", "C", "F", "G"} <= set(CASES)
+
+
+@pytest.mark.parametrize("name, support, edges", [
+    ("A", "rf+rr+lf", {"rf-rr", "rf-lf", "rr-lf"}),
+    ("B", "rf+rr+lf+lr", {"rf-rr", "rf-lf", "rr-lr", "lf-lr"}),
+    ("C", "rf+rr+lf+lr", {"rf-rr", "rf-lf", "rr-lr", "lf-lr"}),
+    ("F", "", set()),
+    ("G", "rf+rr+lf+lr", {"rr-lf", "rr-lr", "lf-lr"}),
+])
+def test_named_state_edges_are_the_independent_moments(model, rpm, name, support, edges) -> None:
+    inp = case_input(name)
+    out = model.evaluate(inp)
+    assert sp.support_name(out.support[0]) == support
+    got, ref = model_edges(out, 0), independent_edges(rpm, inp, 0, out)
+    assert set(got) == edges == set(ref)
+    for e in edges:
+        assert got[e] == pytest.approx(ref[e], abs=TOL), e
+    np.testing.assert_allclose(out.edge_margin_per_weight, out.edge_margin / out.weight, rtol=1e-15)
+    assert out.edge_count[0] == len(edges)
+
+
+def test_a_lifted_wheel_tips_over_the_diagonal(model, rpm) -> None:
+    """A: LR hinted off, a = (0.3, -0.3, 0): the triangle's diagonal RR-LF is destabilising."""
+    inp = case_input("A")
+    out = model.evaluate(inp)
+    ref = independent_edges(rpm, inp, 0, out)
+    assert ref["rr-lf"] == pytest.approx(-1.197, abs=5e-4)             # the issue's figure
+    assert out.margin_min[0] == pytest.approx(ref["rr-lf"], abs=TOL)
+    assert out.margin_min_edge_name(0) == "rr-lf" and out.min_edge[0] == sp.NO_EDGE
+    assert out.tipping[0] and not balanced(inp, out, 0)
+    assert out.reached()[0] and level_of(out, 0) == ALARM
+    assert out.alarm_reason(0).startswith("tipping about the rr-lf edge")
+    # the fixed sides: front and right are edges, rear and left are not
+    assert not np.isnan(out.margin[0, [0, 3]]).any() and np.isnan(out.margin[0, [1, 2]]).all()
+    assert np.isnan(out.critical_moments[0, [1, 2]]).all()
+
+
+def test_one_wheel_off_at_rest_is_a_knife_edge(model, rpm) -> None:
+    """A at rest: the centre of mass lies on the RR-LF diagonal (margin 0): ALARM, never OK."""
+    inp = case_input("A", linear_acceleration=[0.0, 0.0, 0.0])
+    out = model.evaluate(inp)
+    ref = independent_edges(rpm, inp, 0, out)
+    assert abs(ref["rr-lf"]) < 1e-9 and abs(out.edge_margin[0, 3]) < 1e-9
+    assert out.edge_margin[0, 3] == pytest.approx(ref["rr-lf"], abs=TOL)
+    assert out.reached()[0] and level_of(out, 0) == ALARM
+
+
+def test_b_four_wheels_tipping_about_the_front(model, rpm) -> None:
+    inp = case_input("B")
+    out = model.evaluate(inp)
+    ref = independent_edges(rpm, inp, 0, out)
+    assert ref["rf-lf"] == pytest.approx(-2.89, abs=5e-3)
+    assert out.margin[0, 0] == pytest.approx(ref["rf-lf"], abs=TOL)    # FRONT = rf-lf
+    assert out.margin_min_edge_name(0) == "rf-lf" and out.min_edge[0] == 0
+    assert out.tipping[0] and not balanced(inp, out, 0)
+    assert out.reached()[0] and level_of(out, 0) == ALARM
+
+
+def test_c_non_coplanar_contacts(model, rpm) -> None:
+    """C: balanced, but the exact moment about the front edge is destabilising: ALARM."""
+    inp = case_input("C")
+    out = model.evaluate(inp)
+    ref = independent_edges(rpm, inp, 0, out)
+    assert ref["rf-lf"] == pytest.approx(-0.305, abs=5e-4)
+    assert out.margin_min[0] == pytest.approx(ref["rf-lf"], abs=TOL)
+    assert not out.tipping[0] and balanced(inp, out, 0)
+    assert out.reached()[0] and level_of(out, 0) == ALARM
+
+
+def test_f_no_support_and_the_knife_edge(model) -> None:
+    out = model.evaluate(case_input("F"))
+    assert out.support_count[0] == 0 and out.edge_count[0] == 0 and out.tipping[0]
+    assert out.margin_min[0] <= 0 and np.isnan(out.margin[0]).all() and out.margin_min_edge[0] == sp.NO_EDGE
+    assert out.alarm_reason(0) == "airborne" and level_of(out, 0) == ALARM
+    one = model.evaluate(case_input("F", contact_hint=[1, 2, 2, 2]))
+    assert one.alarm_reason(0) == "no support: 1 wheel" and level_of(one, 0) == ALARM
+    # two diagonal wheels hinted off (RR and LF): a knife-edge on the RF-LR line
+    two = model.evaluate(case_input("F", contact_hint=[0, 2, 2, 0]))
+    assert two.alarm_reason(0) == "knife-edge support rf-lr" and level_of(two, 0) == ALARM
+    assert two.edge_count[0] == 1 and two.margin_min[0] <= 0
+
+
+def test_g_non_convex_footprint_is_stable(model, rpm) -> None:
+    """G: RF's contact lies inside the triangle LF-RR-LR: the polygon is that triangle, the
+    rover at rest cannot tip, and the peer criteria (same polygon) agree."""
+    inp = case_input("G")
+    out = model.evaluate(inp)
+    assert not out.tipping[0] and (out.edge_margin[0][~np.isnan(out.edge_margin[0])] > 0).all()
+    assert out.margin_min_per_weight[0] == pytest.approx(0.0067, abs=1e-4)
+    assert not out.reached()[0]
+    peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
+    assert peers.force_angle_min[0] == pytest.approx(1.47, abs=0.01)
+    assert peers.static_margin_min[0] == pytest.approx(0.0067, abs=1e-4)
+    assert 0 < peers.energy_margin_min[0] < 3e-4
+    assert peers.dynamic_margin_min[0] == pytest.approx(0.0067, abs=1e-4)
+    # the dynamic margin is the edge moment per weight of the same edges (one polygon)
+    hull_pairs = {tuple(sorted(e)) for e in peers.edge_wheels[0].tolist()}
+    assert hull_pairs == {(1, 2), (1, 3), (2, 3)}
+    assert peers.dynamic_margin_min[0] == pytest.approx(out.margin_min_per_weight[0], abs=1e-12)
+    # the batch path of the criteria (N > 1) gives the same
+    two = crit.criteria(ModelOutput(**{k: (v if k in ("weight", "convention") else np.concatenate([v, v]))
+                                       for k, v in out.__dict__.items()}),
+                        crit.support_from_hint(np.concatenate([inp.contact_hint] * 2)))
+    np.testing.assert_allclose(two.static_margin[0], peers.static_margin[0], atol=1e-15)
+
+
+def test_thesis_convention_keeps_the_listing_margins(params) -> None:
+    """The thesis convention keeps its four critical-moment margins (chapter 5); the support
+    polygon's edges are reported beside them."""
+    inp = case_input("A")
+    out = RoverModel(params, "thesis").evaluate(inp)
+    assert not np.isnan(out.margin).any()
+    assert out.margin_min[0] == out.margin[0].min()
+    assert out.alarm_reason(0) == ""
+    assert set(model_edges(out, 0)) == {"rf-rr", "rf-lf", "rr-lf"}
+
+
+# --- random non-symmetric states ------------------------------------------------------------------
+def random_input(seed: int, n: int) -> ModelInput:
+    """Seeded random states: shoulders in [-80, 80] deg, conjunctionals [-40, 40] deg,
+    differentials [-0.3, 0.3] rad, joint rates, ground heights +-0.1 m, slopes +-15 deg,
+    roll and pitch +-25 deg (yaw 0: the loads do not depend on it, and Pinocchio's frame is then
+    the model's), accelerations +-3 m/s^2, angular rates, random hints."""
+    rng = np.random.default_rng(seed)
+    q = np.zeros((n, 12))
+    q[:, 0:2] = rng.uniform(-0.3, 0.3, (n, 2))
+    q[:, 2:4] = np.radians(rng.uniform(-40, 40, (n, 2)))
+    q[:, 4:8] = np.radians(rng.uniform(-80, 80, (n, 4)))
+    q[:, 8:12] = rng.uniform(-math.pi, math.pi, (n, 4))
+    deg15, deg25 = math.radians(15), math.radians(25)
+    hint = rng.choice(np.array([0, 1, 2], np.uint8), size=(n, 4), p=[0.45, 0.35, 0.2])
+    return ModelInput(
+        joint_position=q, joint_velocity=rng.normal(0, 0.5, (n, 12)), joint_acceleration=rng.normal(0, 1.0, (n, 12)),
+        ground_height=rng.uniform(-0.1, 0.1, (n, 4)), slope_longitudinal=rng.uniform(-deg15, deg15, (n, 4)),
+        slope_lateral=rng.uniform(-deg15, deg15, (n, 4)), contact_hint=hint,
+        attitude=np.column_stack([rng.uniform(-deg25, deg25, n), rng.uniform(-deg25, deg25, n), np.zeros(n)]),
+        angular_velocity=rng.uniform(-0.5, 0.5, (n, 3)), angular_acceleration=rng.uniform(-1.0, 1.0, (n, 3)),
+        linear_acceleration=rng.uniform(-3.0, 3.0, (n, 3)))
+
+
+def valid_states(model: RoverModel, inp: ModelInput) -> tuple[ModelInput, ModelOutput]:
+    """The draws whose geometry the model accepts (contact.check_geometry: front contacts ahead
+    of rear ones, left ones left of right ones, none coincident; legs crossed otherwise), and
+    their outputs, in one batch."""
+    p = kin.leg_frames(model.params, fr.joints_to_thesis_legs(inp.joint_position),
+                       fr.wheels_from_physical(inp.slope_longitudinal), fr.attitude_from_rep(inp.attitude)).contact
+    y, z = p[..., 1], p[..., 2]                                      # thesis axes: y forward, z left
+    d = p[:, :, None] - p[:, None]
+    dist = np.linalg.norm(d, axis=-1) + np.eye(4) * 1.0
+    keep = ((y[:, 0] > y[:, 1]) & (y[:, 2] > y[:, 3]) & (np.minimum(z[:, 0], z[:, 1]) > np.maximum(z[:, 2], z[:, 3]))
+            & (dist.min(axis=(1, 2)) >= 1e-6))
+    good = ModelInput(**{k: (None if v is None else v[keep]) for k, v in inp.__dict__.items()})
+    return good, model.evaluate(good)
+
+
+def test_random_states_never_ok_with_a_destabilising_edge(params, rpm) -> None:
+    model = RoverModel(params, "physical")
+    inp, out = valid_states(model, random_input(20261217, 2400))
+    n = len(inp)
+    assert n > 500, n
+    counts = {"tipping": 0, "few": 0, "ok": 0, "positive": 0}
+    for i in range(n):
+        load = pinocchio_load(rpm, inp, i)
+        np.testing.assert_allclose(out.contact_points[i], load[0], atol=1e-12)     # the same frame
+        ref = independent_edges(rpm, inp, i, out, load)
+        got = model_edges(out, i)
+        assert set(got) == set(ref), (i, got, ref)
+        for e, m in ref.items():
+            assert got[e] == pytest.approx(m, abs=TOL), (i, e)
+        level = level_of(out, i)
+        if out.margin_min[i] > 0:
+            counts["positive"] += 1
+            assert ref and min(ref.values()) > 0, (i, ref)             # every edge restoring
+        if level == OK:
+            counts["ok"] += 1
+            assert len(ref) >= 3 and min(ref.values()) > 0, (i, ref)
+        tipping = not balanced(inp, out, i)
+        assert bool(out.tipping[i]) == tipping, i                      # no non-negative distribution
+        if tipping:
+            counts["tipping"] += 1
+            assert level == ALARM and out.margin_min[i] <= 0, i
+        if int(out.support_count[i]) < 3:
+            counts["few"] += 1
+            assert level == ALARM and out.margin_min[i] <= 0 and out.alarm_reason(i), i
+    # the draws exercise every branch
+    assert min(counts.values()) > 20, counts
+    assert set(out.support_count.tolist()) == {0, 1, 2, 3, 4}
