@@ -23,6 +23,8 @@ CONTRACT_COLUMNS = [
     "contact_lf", "contact_lr", "mu_x", "mu_y", "mu_z", "crit_front", "crit_rear", "crit_left",
     "crit_right", "margin_front", "margin_rear", "margin_left", "margin_right", "margin_min", "level",
 ]
+#: The support polygon's edge names in their documented order (docs/CONTRACT.md), typed out again.
+EDGE_PAIR_NAMES = ("rf-lf", "rr-lr", "lf-lr", "rf-rr", "rf-lr", "rr-lf")
 STAMP0_NS = 1_700_000_000_250_000_000  # absolute stamp of t = 0 in the bags written here
 CRITERIA_TYPE = "rover_stability_msgs/msg/StabilityCriteria"
 
@@ -61,15 +63,22 @@ def _margin_msg(store: Any, out: ModelOutput, i: int, level: int, stamp_ns: int,
     known = level != UNKNOWN
     nan4 = np.full(4, np.nan)
     edge = int(out.min_edge[i])
+    present = ~np.isnan(out.edge_margin[i])
+    names = [n for n, p in zip(EDGE_PAIR_NAMES, present) if p] if known else []
     return cls(
         header=_header(store, stamp_ns),
         margin=np.array(out.margin[i], dtype=np.float64) if known else nan4,
         margin_per_weight=np.array(out.margin_per_weight[i], dtype=np.float64) if known else nan4,
         margin_min=float(out.margin_min[i]) if known else math.nan,
         margin_min_per_weight=float(out.margin_min_per_weight[i]) if known else math.nan,
-        min_edge=edge, min_edge_name=EDGES[edge].upper(), time_to_tip=math.inf if known else math.nan,
+        min_edge=edge, min_edge_name=EDGES[edge].upper() if edge < 4 else "", time_to_tip=math.inf if known else math.nan,
         level=level, reason="" if level == 0 else ("stale imu" if not known else "margin"),
-        criterion="thesis_moment", convention=convention)
+        criterion="thesis_moment", convention=convention,
+        support="+".join(w for w, m in zip(("rf", "rr", "lf", "lr"), out.support[i]) if m) if known else "",
+        edge_names=names, edge_margin=np.array(out.edge_margin[i][present] if known else [], dtype=np.float64),
+        edge_margin_per_weight=np.array(out.edge_margin_per_weight[i][present] if known else [], dtype=np.float64),
+        margin_min_edge=EDGE_PAIR_NAMES[int(out.margin_min_edge[i])] if known and out.margin_min_edge[i] < 6 else "",
+        tipping=bool(out.tipping[i]) if known else False)
 
 
 def _numeric_msgs(store: Any, out: ModelOutput, i: int, stamp_ns: int, attitude: bool = True) -> dict[str, Any]:
@@ -93,7 +102,12 @@ def _numeric_msgs(store: Any, out: ModelOutput, i: int, stamp_ns: int, attitude:
             header=header, front=float(out.critical_moments[i, 0]), rear=float(out.critical_moments[i, 1]),
             left=float(out.critical_moments[i, 2]), right=float(out.critical_moments[i, 3]),
             normal_forces_front=crit_nf[0].copy(), normal_forces_rear=crit_nf[1].copy(),
-            normal_forces_left=crit_nf[2].copy(), normal_forces_right=crit_nf[3].copy()),
+            normal_forces_left=crit_nf[2].copy(), normal_forces_right=crit_nf[3].copy(),
+            edge_names=[n for n, p in zip(EDGE_PAIR_NAMES, ~np.isnan(out.edge_margin[i])) if p],
+            edge_margin=np.array(out.edge_margin[i][~np.isnan(out.edge_margin[i])], dtype=np.float64),
+            edge_margin_per_weight=np.array(out.edge_margin_per_weight[i][~np.isnan(out.edge_margin[i])],
+                                            dtype=np.float64),
+            margin_min=float(out.margin_min[i]), margin_min_edge="", level=0, reason=""),
     }
 
 

@@ -263,16 +263,19 @@ def test_static_conf0_ssm_equals_dsm_equals_thesis_margin_per_weight() -> None:
 
 def test_static_rover_with_shoulders_asymmetric_fore_aft() -> None:
     # front shoulders 30 deg, rear 45 deg: front contacts higher than the rear (side edges
-    # inclined): DSM = SSM cos(psi) on the side edges, the thesis margin (fixed x axis) = SSM there
+    # inclined): DSM = SSM cos(psi) on the side edges, the thesis convention's margin (fixed x
+    # axis) = SSM there, the physical margin (the moment about the edge line) = DSM everywhere
     out = _model().evaluate(static_input((30, -45, -30, 45)))
+    listing = RoverModel(params(), "thesis").evaluate(static_input((30, -45, -30, 45)))
     c = criteria(out)
     p = out.contact_points[0]
     side = p[LR] - p[LF]
     cos_psi = math.hypot(side[0], side[1]) / np.linalg.norm(side)
     assert cos_psi < 0.999
     np.testing.assert_allclose(c.dynamic_margin[0, [LEFT, RIGHT]], c.static_margin[0, [LEFT, RIGHT]] * cos_psi, atol=1e-12)
-    np.testing.assert_allclose(c.dynamic_margin[0, [FRONT, REAR]], out.margin_per_weight[0, [FRONT, REAR]], atol=1e-12)
-    np.testing.assert_allclose(c.static_margin[0], out.margin_per_weight[0], atol=1e-12)
+    np.testing.assert_allclose(c.dynamic_margin[0, [FRONT, REAR]], listing.margin_per_weight[0, [FRONT, REAR]], atol=1e-12)
+    np.testing.assert_allclose(c.static_margin[0], listing.margin_per_weight[0], atol=1e-12)
+    np.testing.assert_allclose(c.dynamic_margin[0], out.margin_per_weight[0], atol=1e-12)
 
 
 def test_real_rover_rolled_by_the_imu_tips_at_the_hand_computed_angle() -> None:

@@ -319,6 +319,6 @@ def test_random_states_cover_every_support() -> None:
     support = {k for o in outs for k in o.support_count.tolist()}
     edges = {k for o in outs for k in o.edge_count.tolist()}
     assert support == {0, 1, 2, 3, 4} and edges >= {0, 1, 3, 4}
-    assert any((~np.isnan(o.edge_margin[:, [2, 3]])).any() for o in outs)          # diagonals
+    assert any((~np.isnan(o.edge_margin[:, [4, 5]])).any() for o in outs)          # diagonals
     tipping = np.concatenate([o.tipping for o in outs])
     assert tipping.any() and not tipping.all()

@@ -33,7 +33,7 @@ def test_step_equals_evaluate_on_all_scenarios(convention: str) -> None:
         for i in range(0, len(s.t), 7):
             one = model.step(inp.sample(i))
             for f in fields(batch):
-                if f.name == "weight":
+                if f.name in ("weight", "convention"):
                     continue
                 a, b = getattr(batch, f.name)[i], getattr(one, f.name)[0]
                 np.testing.assert_allclose(np.asarray(b, float), np.asarray(a, float), rtol=0, atol=1e-12,

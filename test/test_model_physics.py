@@ -68,14 +68,31 @@ def test_balance_equations_hold_in_every_sample(spec) -> None:
     scale = params().weight
     assert np.all(np.abs(out.balance_residual[solved]) <= 1e-9 * scale)
     assert np.all(out.normal_force >= 0)
-    # where two wheels or fewer carry the load, the universal moment has reached (or passed) a
-    # critical moment: the minimum margin is at most zero there, and positive elsewhere
+    # where two wheels or fewer carry the load, the applied moment about an edge of the support
+    # has reached zero or passed it: the minimum margin is at most zero there, and either no
+    # non-negative distribution balances the load (tipping) or the rover is exactly on the edge;
+    # elsewhere it is not negative
     tipping = out.in_contact.sum(axis=1) <= 2
     assert np.all(out.margin_min[tipping] <= 1e-9 * scale)
     all_hinted = (s.contact_hint == 1).all(axis=1)
-    assert np.all(np.abs(out.margin_min[tipping & all_hinted]) <= 1e-9 * scale)
-    assert np.all(out.margin_min[~tipping & all_hinted] >= -1e-9 * scale)
-    assert np.all(np.isfinite(out.margin))
+    on_edge = np.abs(out.margin_min) <= 1e-9 * scale
+    assert np.all((out.tipping | on_edge)[tipping & all_hinted])
+    assert not out.tipping[solved].any()
+    # a balanced rover on a planar support whose ground normals are the plane's presses on every
+    # edge; where the contacts are not coplanar or the ground is not perpendicular to their plane
+    # (Example 6's random heights) an edge line is inclined to the normals and an edge can be
+    # destabilising though the support-plane balance holds (issue 11, reproducer C): ALARM then
+    p = out.contact_points
+    plane = np.cross(p[:, 3] - p[:, 0], p[:, 2] - p[:, 1])
+    plane /= np.linalg.norm(plane, axis=1)[:, None]
+    nu = out.surface_normals.sum(axis=1)
+    nu /= np.linalg.norm(nu, axis=1)[:, None]
+    flat = ((np.abs(np.einsum("ni,ni->n", p[:, 1] - p[:, 0], plane)) < 1e-12)
+            & (np.linalg.norm(np.cross(plane, nu), axis=1) < 1e-9)
+            & (np.abs(out.surface_normals - nu[:, None]).max(axis=(1, 2)) < 1e-12))
+    assert np.all(out.margin_min[~tipping & all_hinted & flat] >= -1e-9 * scale)
+    assert np.all(out.reached()[out.margin_min < 0])
+    assert np.all(np.isfinite(out.margin[all_hinted]))          # the four sides are the polygon's edges
 
 
 def test_forward_acceleration_loads_the_rear_wheels_by_the_pitch_balance() -> None:
@@ -146,14 +163,20 @@ def test_incline_general_case_balances_and_is_left_right_symmetric() -> None:
 
 def test_five_mps2_tips_the_physical_rover_backwards_from_the_start() -> None:
     # Conf_0, flat, a = 5 m/s^2: a h > g L / 2 (h = 0.2386 m, L / 2 = 0.2828 m: 1.19 > 1.03 m^2/s^2),
-    # so the front wheels carry nothing from t = 0 and the rear-edge margin is zero: the rover
-    # rears up (the thesis's braking rover instead loses its rear wheels at 123 s).
+    # so the front wheels carry nothing from t = 0 and the moment about the rear edge is
+    # negative: the rover rears up (the thesis's braking rover instead loses its rear wheels at
+    # 123 s). By hand: about the rear axle the weight restores W L / 2, the d'Alembert loads
+    # overturn by M a h + 4 I_zz alpha (alpha = a / a4, the wheels' spin acceleration).
     h = (4 * (-0.4 * np.cos(np.pi / 4) / 2) + 2 * (-0.4 * np.cos(np.pi / 4))) / 12 + 0.4 * np.cos(np.pi / 4) + 0.05
     assert 5.0 * h > 3.63 * 0.4 * np.cos(np.pi / 4)
     assert 4.0 * h < 3.63 * 0.4 * np.cos(np.pi / 4)
     _, out = run(1, 3, "physical")
     assert np.all(out.normal_force[:, [RF, LF]] == 0.0)
     np.testing.assert_allclose(out.normal_force[:, [RR, LR]], 12 * 3.63 / 2, atol=1e-9)
-    np.testing.assert_allclose(out.margin[:, 1], 0.0, atol=1e-9)
+    L, izz = 2 * 0.4 * np.cos(np.pi / 4), params().inertia[4, 2, 2]
+    by_hand = 12 * 3.63 * L / 2 - (12 * 5.0 * h + 4 * izz * 5.0 / 0.05)
+    assert by_hand < 0
+    np.testing.assert_allclose(out.margin[:, 1], by_hand, atol=1e-9)
+    assert out.tipping.all() and out.reached().all()
     _, out4 = run(1, 2, "physical")
     assert np.all(out4.normal_force > 0)

@@ -220,8 +220,8 @@ def test_one_wheel_off_at_rest_is_a_knife_edge(model, rpm) -> None:
     inp = case_input("A", linear_acceleration=[0.0, 0.0, 0.0])
     out = model.evaluate(inp)
     ref = independent_edges(rpm, inp, 0, out)
-    assert abs(ref["rr-lf"]) < 1e-9 and abs(out.edge_margin[0, 3]) < 1e-9
-    assert out.edge_margin[0, 3] == pytest.approx(ref["rr-lf"], abs=TOL)
+    assert abs(ref["rr-lf"]) < 1e-9 and abs(out.edge_margin[0, 5]) < 1e-9
+    assert out.edge_margin[0, 5] == pytest.approx(ref["rr-lf"], abs=TOL)
     assert out.reached()[0] and level_of(out, 0) == ALARM
 
 

@@ -20,7 +20,7 @@ float64[4] normal_forces_left
 float64[4] normal_forces_right
 
 # The edges of the actual support polygon and the exact moment of the applied load about each
-# (as StabilityMargin: names rf-rr, rf-lf, rf-lr, rr-lf, rr-lr, lf-lr order, those present;
+# (as StabilityMargin: names in the order rf-lf, rr-lr, lf-lr, rf-rr, rf-lr, rr-lf, those present;
 # N*m and per weight m, positive = restoring), their minimum (N*m), its edge, the level and why.
 string[] edge_names
 float64[] edge_margin

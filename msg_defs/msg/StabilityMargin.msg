@@ -57,7 +57,7 @@ string convention
 # The support polygon (physical convention; in the thesis convention informational, the level
 # follows the margins above). support: the wheels that may carry load joined by "+", e.g.
 # "rf+rr+lf" ("" when none). edge_names: the polygon's edges named by their wheels, in the order
-# rf-rr, rf-lf, rf-lr, rr-lf, rr-lr, lf-lr (those present: 4 for a quadrilateral, 3 for a
+# rf-lf (front), rr-lr (rear), lf-lr (left), rf-rr (right), rf-lr, rr-lf (those present: 4 for a quadrilateral, 3 for a
 # triangle, one of them a diagonal, 1 for a two-wheel line, whose margin is minus the absolute
 # moment about it, none below two wheels). edge_margin (N*m) and edge_margin_per_weight (m):
 # the exact edge moments, same order. margin_min_edge: the edge of margin_min ("" when none).

@@ -43,9 +43,8 @@ from rover_stability.model.contact import (
     _SYM_A, _SYM_B,
 )
 from rover_stability.model.dynamics import _ARM_LINK, _BODIES, _FRONT, _PARENT, _REAR, _SIDE
-from rover_stability.model.frames import PHYSICAL_TO_THESIS
 from rover_stability.model.margins import EDGE_MOMENT_AXIS, EDGE_SIGMA
-from rover_stability.model.support import PAIRS, SIDE_TOLERANCE
+from rover_stability.model.support import SIDE_TOLERANCE
 
 #: Per-sample status (0: computed; otherwise the numpy path must run and raise).
 STATUS_OK, STATUS_INPUT, STATUS_GEOMETRY, STATUS_CONTACT, STATUS_NON_FINITE = 0, 1, 2, 3, 4
@@ -460,18 +459,17 @@ ROW_SOURCES: tuple[str, ...] = (
     "applied_force", "applied_moment", "edge_margin", "support")
 (_UF, _UM, _MG, _MI, _MN, _MT, _NF, _CRIT, _MARG, _Q, _ATT, _EF, _RES, _CP, _SN, _COM, _AF,
  _AM, _EDGE, _SUP) = range(len(ROW_SOURCES))
-#: support.PAIRS in the thesis's leg order (model._THESIS_PAIRS).
-_THESIS_PAIRS = PHYSICAL_TO_THESIS[PAIRS].astype(np.int64)
 
 
 @nb.njit(**_JIT_NO_NRT)
-def _edge_margins(p: np.ndarray, nu: np.ndarray, Mc: np.ndarray, allowed: np.ndarray, rows: np.ndarray,
-                  row: int, i: int, x: np.ndarray, y: np.ndarray) -> None:
-    """support._edge_margins of one sample into rows[row:row + 6, i]: p (4, 3) contacts, nu (3,)
+def _edge_margins(p: np.ndarray, nu: np.ndarray, Mc: np.ndarray, allowed: np.ndarray, pairs: np.ndarray,
+                  rows: np.ndarray, row: int, i: int, x: np.ndarray, y: np.ndarray) -> None:
+    """support._edge_margins of one sample into rows[row:row + P, i]: p (4, 3) contacts, nu (3,)
     the unit support normal, Mc (4, 3) the applied moment about each contact (M - p_a x F),
-    allowed (4,); x, y scratch 3-vectors. The same operations in the same order."""
-    for k in range(_THESIS_PAIRS.shape[0]):
-        a, b = _THESIS_PAIRS[k, 0], _THESIS_PAIRS[k, 1]
+    allowed (4,), pairs (P, 2) wheel pairs (thesis leg order); x, y scratch 3-vectors. The same
+    operations in the same order."""
+    for k in range(pairs.shape[0]):
+        a, b = pairs[k, 0], pairs[k, 1]
         for c in range(3):
             x[c] = p[b, c] - p[a, c]
         right = False
@@ -505,7 +503,7 @@ def _samples(start: int, stop: int, jp: np.ndarray, jv: np.ndarray, ja: np.ndarr
              aa: np.ndarray, la: np.ndarray, has_av: bool, has_aa: bool, has_la: bool, thesis: bool,
              dh: np.ndarray, rc: np.ndarray, masses: np.ndarray, inertia: np.ndarray, scal: np.ndarray,
              leg_sign: np.ndarray, leg_joints: np.ndarray, wheel_perm: np.ndarray, att_perm: np.ndarray,
-             vec_perm: np.ndarray, first: np.ndarray, n_checked: int,
+             vec_perm: np.ndarray, first: np.ndarray, edge_pairs: np.ndarray, n_checked: int,
              rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray, status: np.ndarray, ws: tuple) -> None:
     """The samples start <= i < stop of `evaluate_rows` (see there) one by one, writing rows[:, i],
     in_contact[:, i], case[i] and status[i]; ws: the scratch arrays (`_workspace`), allocated once
@@ -753,7 +751,7 @@ def _samples(start: int, stop: int, jp: np.ndarray, jv: np.ndarray, ja: np.ndarr
         _put(rows, first[_COM], i, x)
         _put(rows, first[_AF], i, F)
         _put(rows, first[_AM], i, M)
-        _edge_margins(p, nu, Mc, allowed, rows, first[_EDGE], i, x, y)
+        _edge_margins(p, nu, Mc, allowed, edge_pairs, rows, first[_EDGE], i, x, y)
         for wl in range(4):
             rows[first[_SUP] + wl, i] = 1.0 if allowed[wl] else 0.0
         finite = True
@@ -844,7 +842,7 @@ def evaluate_rows(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarray
                   la: np.ndarray, has_av: bool, has_aa: bool, has_la: bool, thesis: bool,
                   dh: np.ndarray, rc: np.ndarray, masses: np.ndarray, inertia: np.ndarray, scal: np.ndarray,
                   leg_sign: np.ndarray, leg_joints: np.ndarray, wheel_perm: np.ndarray, att_perm: np.ndarray,
-                  vec_perm: np.ndarray, first: np.ndarray, n_rows: int, n_checked: int
+                  vec_perm: np.ndarray, first: np.ndarray, edge_pairs: np.ndarray, n_rows: int, n_checked: int
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`RoverModel._evaluate` up to its output table, sample by sample.
 
@@ -855,8 +853,10 @@ def evaluate_rows(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarray
     array, e.g. zeros, where has_* is False); thesis: the `thesis` convention (else `physical`).
     Parameters (`prepare`): dh (5, 4) rows theta_offset, a, d, cos(alpha), sin(alpha); rc (5, 3);
     masses (5,); inertia (5, 3, 3); scal [gravity, inertial sign k, total mass]; the layouts
-    leg_sign (4,), leg_joints (4, 4), wheel_perm (4,), att_perm (3,), vec_perm (3,), first (18,)
-    (the first row of each of ROW_SOURCES), n_rows, n_checked (rows checked for finiteness).
+    leg_sign (4,), leg_joints (4, 4), wheel_perm (4,), att_perm (3,), vec_perm (3,), first (20,)
+    (the first row of each of ROW_SOURCES), edge_pairs (6, 2) support.PAIRS in thesis leg order
+    (an argument, not a global: numba's cache would keep a changed global of another module),
+    n_rows, n_checked (rows checked for finiteness).
 
     Returns rows (n_rows, N) (thesis frames and order, the attitude's psi as given), in_contact
     (4, N) bool (thesis order), case (N,) uint8 and status (N,) int8 (STATUS_*; where it is not 0
@@ -868,7 +868,7 @@ def evaluate_rows(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarray
     status = np.empty(n, np.int8)
     _samples(0, n, jp, jv, ja, gh, sl, sla, hint, att, av, aa, la, has_av, has_aa, has_la, thesis,
              dh, rc, masses, inertia, scal, leg_sign, leg_joints, wheel_perm, att_perm, vec_perm,
-             first, n_checked, rows, in_contact, case, status, _workspace())
+             first, edge_pairs, n_checked, rows, in_contact, case, status, _workspace())
     return rows, in_contact, case, status
 
 
@@ -913,7 +913,7 @@ def _rows_parallel(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarra
                    dh: np.ndarray, rc: np.ndarray, masses: np.ndarray, inertia: np.ndarray,
                    scal: np.ndarray, leg_sign: np.ndarray, leg_joints: np.ndarray,
                    wheel_perm: np.ndarray, att_perm: np.ndarray, vec_perm: np.ndarray,
-                   first: np.ndarray, n_rows: int, n_checked: int, chunks: int
+                   first: np.ndarray, edge_pairs: np.ndarray, n_rows: int, n_checked: int, chunks: int
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`evaluate_rows_parallel`: the samples in `chunks` contiguous chunks."""
     n = jp.shape[0]
@@ -930,7 +930,7 @@ def _rows_parallel(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarra
                 in_contact[wl, i] = False
         _samples(lo, hi, jp, jv, ja, gh, sl, sla, hint, att, av, aa, la, has_av, has_aa, has_la, thesis,
                  dh, rc, masses, inertia, scal, leg_sign, leg_joints, wheel_perm, att_perm, vec_perm,
-                 first, n_checked, rows, in_contact, case, status, _workspace())
+                 first, edge_pairs, n_checked, rows, in_contact, case, status, _workspace())
     return rows, in_contact, case, status
 
 

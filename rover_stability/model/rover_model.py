@@ -186,8 +186,8 @@ class ModelOutput:
     support: (N, 4) bool, the wheels that may carry load (not hinted NO_CONTACT): they span the
       support polygon (support.py). support_count: (N,) uint8 their number.
     edge_margin: (N, 6) the exact moment of the applied load about each edge of the support
-      polygon (N*m, positive = restoring), support.PAIRS order (rf-rr, rf-lf, rf-lr, rr-lf,
-      rr-lr, lf-lr), NaN where the pair is not an edge; edge_margin_per_weight: (N, 6) m;
+      polygon (N*m, positive = restoring), support.PAIRS order (rf-lf front, rr-lr rear, lf-lr
+      left, rf-rr right, rf-lr, rr-lf), NaN where the pair is not an edge; edge_margin_per_weight: (N, 6) m;
       edge_count: (N,) uint8 the number of edges (0 to 4).
     margin_min_edge: (N,) uint8 index into support.PAIRS of the minimum's edge (NO_EDGE when the
       support has no edge); tipping: (N,) bool, no non-negative normal-force distribution
@@ -600,7 +600,8 @@ def _kernel_layout() -> tuple:
     first = np.array([_OUT_FIRST[name] for name in ROW_SOURCES], np.int64)
     return (np.ascontiguousarray(fr.THESIS_LEG_SIGN, float), _LEG_JOINTS.astype(np.int64),
             fr.PHYSICAL_TO_THESIS.astype(np.int64), _REP_ATTITUDE_TO_THESIS.astype(np.int64),
-            fr.REP_AXES_TO_THESIS.astype(np.int64), first, _N_ROWS, _CHECKED_ROWS)
+            fr.REP_AXES_TO_THESIS.astype(np.int64), first, np.ascontiguousarray(_THESIS_PAIRS, np.int64),
+            _N_ROWS, _CHECKED_ROWS)
 
 
 #: Stand-in for an absent (None) vector input of the kernel (never read).

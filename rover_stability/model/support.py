@@ -8,9 +8,10 @@ The wheels that may carry load (`may_carry`, (N, 4) bool: not hinted NO_CONTACT,
 ground by the geometry rule that feeds the same mask) span the polygon: the convex hull of their
 contact points seen along the support normal nu (the normalised sum of the wheels' surface
 normals, contact._Geo.nu). Its edges are wheel pairs, always named with the wheels in
-frames.WHEELS order and listed in the order of PAIRS:
+frames.WHEELS order and listed in the order of PAIRS: the rectangle's sides in frames.EDGES
+order, then the diagonals:
 
-    rf-rr (right), rf-lf (front), rf-lr, rr-lf (the diagonals), rr-lr (rear), lf-lr (left).
+    rf-lf (front), rr-lr (rear), lf-lr (left), rf-rr (right), rf-lr, rr-lf.
 
 A pair (a, b) of carrying wheels is an edge when every other carrying wheel lies on one side of
 the line through p_a and p_b (seen along nu, within SIDE_TOLERANCE m^2 of signed area). So four
@@ -47,13 +48,14 @@ import numpy as np
 from rover_stability.model import vec3
 from rover_stability.model.frames import WHEELS
 
-#: The six wheel pairs (physical wheel indices, a < b) in the documented edge order.
-PAIRS: np.ndarray = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+#: The six wheel pairs (physical wheel indices, a < b) in the documented edge order: front,
+#: rear, left, right (frames.EDGES), then the diagonals rf-lr and rr-lf.
+PAIRS: np.ndarray = np.array([[0, 2], [1, 3], [2, 3], [0, 1], [0, 3], [1, 2]])
 #: Their names ("rf-rr", ...).
 PAIR_NAMES: tuple[str, ...] = tuple(f"{WHEELS[a]}-{WHEELS[b]}" for a, b in PAIRS)
 #: The pair of each named edge of the thesis's rectangle, frames.EDGES order (front, rear, left,
-#: right): front = rf-lf, rear = rr-lr, left = lf-lr, right = rf-rr.
-RECTANGLE_PAIRS: np.ndarray = np.array([1, 4, 5, 0])
+#: right): front = rf-lf, rear = rr-lr, left = lf-lr, right = rf-rr (the first four pairs).
+RECTANGLE_PAIRS: np.ndarray = np.array([0, 1, 2, 3])
 #: margin_min_edge value when the support has no edge (fewer than two wheels).
 NO_EDGE = 255
 #: Signed area (m^2) within which a wheel counts as on an edge's line (for the side test).
