@@ -25,6 +25,8 @@ CONTRACT_COLUMNS = [
 ]
 #: The support polygon's edge names in their documented order (docs/CONTRACT.md), typed out again.
 EDGE_PAIR_NAMES = ("rf-lf", "rr-lr", "lf-lr", "rf-rr", "rf-lr", "rr-lf")
+#: The columns issue 11 appends (docs/CONTRACT.md), typed out again.
+SUPPORT_COLUMNS = ["support", "margin_min_edge", "tipping"]
 STAMP0_NS = 1_700_000_000_250_000_000  # absolute stamp of t = 0 in the bags written here
 CRITERIA_TYPE = "rover_stability_msgs/msg/StabilityCriteria"
 

@@ -853,7 +853,7 @@ def test_a_peer_criterion_without_support_polygon_is_alarm() -> None:
                 assert r.reason == "no support polygon (fewer than two wheels can support the rover)"
                 assert r.time_to_tip == 0.0
             else:
-                assert r.reason.startswith("minimum margin")
+                assert r.reason == "no support: 1 wheel"
 
 
 @pytest.mark.parametrize("kwargs,field", [

@@ -123,7 +123,7 @@ def test_figure_is_a_real_image(full_report: report.Summary, key: str) -> None:
 def test_summary_numbers_equal_the_csv(full_report: report.Summary, runs: dict[str, Path],
                                        convention: str) -> None:
     header, rows = csv_rows(runs[f"{convention}_csv"])
-    assert header == list(rs.COLUMNS)
+    assert header == list(rs.COLUMNS) + list(rs.SUPPORT_COLUMNS)
     s = full_report.run(convention)
     assert s.rows == len(rows) == 201
     assert s.known_rows == sum(r["level"] != "UNKNOWN" for r in rows)
@@ -151,10 +151,15 @@ def test_example1_loss_of_contact(full_report: report.Summary, runs: dict[str, P
     assert thesis.contact_loss == {"rf": [], "rr": [(123.0, 200.0)], "lf": [], "lr": [(123.0, 200.0)]}
     assert physical.contact_loss == {"rf": [(123.0, 200.0)], "rr": [], "lf": [(123.0, 200.0)], "lr": []}
     assert bag.contact_loss == physical.contact_loss
-    # tipping over the front edge (thesis) / rear edge (physical): margin 0 from 123 s
+    # tipping over the front edge (thesis: the listing's margin stays 0 from 123 s) / the rear
+    # edge (physical: the moment about it is negative from 123 s and keeps falling to the end)
     assert (thesis.min_margin, thesis.min_margin_edge, thesis.min_margin_time) == (0.0, "front", 123.0)
-    assert (physical.min_margin_edge, physical.min_margin_time) == ("rear", 123.0)
-    assert physical.min_margin == 0.0
+    assert (physical.min_margin_edge, physical.min_margin_time) == ("rear", 200.0) and physical.min_margin < 0
+    _, prow = csv_rows(runs["physical_csv"])
+    tipping = [float(r["t"]) for r in prow if r["level"] != "UNKNOWN" and cell(r, "margin_min") < 0]
+    assert tipping[0] == 123.0 and tipping[-1] == 200.0 and len(tipping) == 78
+    assert all(r["tipping"] == "1" and r["margin_min_edge"] == "rr-lr" for r in prow if float(r["t"]) >= 123)
+    assert physical.first_alarm is not None and physical.first_alarm <= 123.0
     assert thesis.first_alarm is not None and thesis.first_alarm <= 123.0
 
 

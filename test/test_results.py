@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO_ROOT
-from results_helpers import CONTRACT_COLUMNS, STAMP0_NS, example1, example1_table, write_output_bag
+from results_helpers import CONTRACT_COLUMNS, SUPPORT_COLUMNS, STAMP0_NS, example1, example1_table, write_output_bag
 from rover_stability.results import table as rs
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN
 
@@ -31,7 +31,9 @@ def optional_columns_from_doc() -> list[str]:
     text = (REPO_ROOT / "docs" / "CONTRACT.md").read_text(encoding="utf-8")
     match = re.search(r"Appended later by the\s+peer-criteria issue: `([^`]+)`", text)
     assert match, "CONTRACT.md: appended columns not found"
-    return [c.strip() for c in match.group(1).split(",")]
+    support = re.search(r"Appended by the\s+support-polygon issue \(11\): `([^`]+)`", text)
+    assert support, "CONTRACT.md: the support-polygon columns not found"
+    return [c.strip() for c in (match.group(1) + "," + support.group(1)).split(",")]
 
 
 # --- columns -----------------------------------------------------------------------------------
@@ -39,7 +41,7 @@ def test_columns_are_the_contract() -> None:
     assert list(rs.COLUMNS) == CONTRACT_COLUMNS == contract_columns_from_doc()
     assert list(rs.OPTIONAL_COLUMNS) == optional_columns_from_doc()
     table, _, _ = example1_table("thesis")
-    assert table.columns == CONTRACT_COLUMNS
+    assert table.columns == CONTRACT_COLUMNS + SUPPORT_COLUMNS
 
 
 @pytest.mark.parametrize("convention", CONVENTIONS)
@@ -47,7 +49,7 @@ def test_csv_header_is_exactly_the_contract(convention: str, tmp_path: Path) -> 
     table, _, _ = example1_table(convention)
     path = rs.write_csv(table, tmp_path / "outputs.csv")
     first = path.read_text(encoding="utf-8").splitlines()[0]
-    assert first == ",".join(CONTRACT_COLUMNS)
+    assert first == ",".join(CONTRACT_COLUMNS + SUPPORT_COLUMNS)
 
 
 # --- from the model ----------------------------------------------------------------------------
@@ -112,7 +114,7 @@ def _with_optional(table: rs.ResultTable) -> rs.ResultTable:
     n = len(table)
     rng = np.random.default_rng(7)
     cols = table.to_columns()
-    for name in rs.OPTIONAL_COLUMNS:
+    for name in rs.CRITERIA_COLUMNS:
         values = rng.normal(size=n) * 10.0 ** rng.integers(-12, 12, size=n)
         values[~table.known] = np.nan
         cols[name] = values
@@ -127,11 +129,13 @@ def test_csv_round_trip_is_exact(convention: str, tmp_path: Path) -> None:
     table, _, _ = example1_table(convention, UNKNOWN_ROWS)
     back = rs.read_csv(rs.write_csv(table, tmp_path / "outputs.csv"))
     assert back.equals(table)
-    assert back.columns == CONTRACT_COLUMNS
+    assert back.columns == CONTRACT_COLUMNS + SUPPORT_COLUMNS
     # row by row, bit for bit
     for name in table.columns:
         a, b = table.column(name), back.column(name)
-        if name != "level":
+        if name in rs.TEXT_COLUMNS:
+            assert a.tolist() == b.tolist(), name
+        elif name != "level":
             assert a.view(np.uint64).tolist() == b.view(np.uint64).tolist(), name
     assert back.source == tmp_path / "outputs.csv" and back.name == tmp_path.name
 
@@ -156,7 +160,8 @@ def test_csv_time_to_tip_cells(tmp_path: Path) -> None:
     assert table.known[[3, 5, 6]].all() and not table.known[7]
     path = rs.write_csv(table, tmp_path / "ttt.csv")
     rows = [line.split(",") for line in path.read_text(encoding="utf-8").splitlines()[1:]]
-    assert [rows[i][-1] for i in (3, 5, 6, 7)] == ["", "0.0", "nan", ""]
+    ttt = path.read_text(encoding="utf-8").splitlines()[0].split(",").index("time_to_tip")
+    assert [rows[i][ttt] for i in (3, 5, 6, 7)] == ["", "0.0", "nan", ""]
     back = rs.read_csv(path)
     assert back.equals(table)
     assert back.time_to_tip[3] == math.inf and math.isnan(back.time_to_tip[6]) and math.isnan(back.time_to_tip[7])
@@ -168,13 +173,18 @@ def test_csv_cells(tmp_path: Path) -> None:
     lines = rs.write_csv(table, tmp_path / "o.csv").read_text(encoding="utf-8").splitlines()
     rows = [line.split(",") for line in lines[1:]]
     assert len(rows) == 201
+    level = len(CONTRACT_COLUMNS) - 1
     unknown = rows[7]
-    assert unknown[-1] == "UNKNOWN" and unknown[0] == "7.0" and set(unknown[1:-1]) == {""}
+    assert unknown[level] == "UNKNOWN" and unknown[0] == "7.0" and set(unknown[1:level] + unknown[level + 1:]) == {""}
     known = rows[130]
-    assert known[-1] == "ALARM"
+    assert known[level] == "ALARM"
     contact = known[8:12]
     assert contact == ["1", "0", "1", "0"]  # thesis convention: the rear wheels are off at 130 s
-    assert {r[-1] for r in rows} == {"OK", "WARN", "ALARM", "UNKNOWN"}
+    assert {r[level] for r in rows} == {"OK", "WARN", "ALARM", "UNKNOWN"}
+    # the support columns: all four wheels may carry load, the minimum on the front edge, and
+    # tipping (the rear wheels lifted: the front wheels alone cannot balance the load)
+    assert known[level + 1:] == ["rf+rr+lf+lr", "rf-lf", "1"]
+    assert rows[10][level + 1:] == ["rf+rr+lf+lr", "rf-lf", "0"]
 
 
 def test_write_csv_empty_table(tmp_path: Path) -> None:
@@ -265,7 +275,7 @@ def test_output_bag_row_without_a_numeric_topic(tmp_path: Path) -> None:
 def test_output_bag_with_criteria_gives_the_optional_columns(tmp_path: Path) -> None:
     base, out, levels = example1_table("thesis", UNKNOWN_ROWS)
     table = _with_optional(base)
-    criteria = {c: table.column(c) for c in rs.OPTIONAL_COLUMNS}
+    criteria = {c: table.column(c) for c in rs.CRITERIA_COLUMNS}
     bag = write_output_bag(tmp_path / "crit", table.t, out, levels, "thesis", criteria=criteria)
     got = rs.table_from_output_bag(bag)
     assert got.columns == CONTRACT_COLUMNS + list(rs.OPTIONAL_COLUMNS)

@@ -365,3 +365,30 @@ def test_random_states_never_ok_with_a_destabilising_edge(params, rpm) -> None:
     # the draws exercise every branch
     assert min(counts.values()) > 20, counts
     assert set(out.support_count.tolist()) == {0, 1, 2, 3, 4}
+
+
+def test_margins_do_not_depend_on_the_load_distribution(model) -> None:
+    """D: flat, a = (3, -3, 0). The minimum-norm distribution unloads RF, (0, 0.309, 6.598,
+    36.653) N; (0.309, 0, 6.289, 36.962) N balances the load equally. The moment the ground must
+    supply about each edge (by hand from either distribution: minus the other wheels' normal
+    forces' moment about the edge line) is the edge margin, the same for both."""
+    inp = case_input("D")
+    out = model.evaluate(inp)
+    np.testing.assert_allclose(out.normal_force[0], [0.0, 0.309, 6.598, 36.653], atol=5e-4)
+    assert not out.in_contact[0, 0] and not out.tipping[0]
+    shift = out.normal_force[0] + np.array([1.0, -1.0, -1.0, 1.0]) * out.normal_force[0, 1]
+    np.testing.assert_allclose(shift, [0.309, 0.0, 6.289, 36.962], atol=5e-4)
+    p, n = out.contact_points[0], out.surface_normals[0]
+    for N in (out.normal_force[0], shift):
+        f = N[:, None] * n
+        # both balance: the ground forces cancel the applied load along the normal and in moment
+        assert abs(f.sum(axis=0)[2] + out.applied_force[0, 2]) < 1e-9
+        for k, (a, b) in enumerate(sp.PAIRS.tolist()):
+            if np.isnan(out.edge_margin[0, k]):
+                continue
+            e = (p[b] - p[a]) / np.linalg.norm(p[b] - p[a])
+            others = [w for w in range(4) if w not in (a, b)]
+            side = np.cross(p[others[0]] - p[a], e) @ np.array([0.0, 0.0, 1.0])
+            e = e if side > 0 else -e                                   # the others on the right
+            ground = sum(np.cross(p[w] - p[a], f[w]) @ e for w in others)
+            assert out.edge_margin[0, k] == pytest.approx(-ground, abs=1e-9), sp.PAIR_NAMES[k]

@@ -632,7 +632,8 @@ class StabilityPipeline:
             "force_angle / weight" if c.criterion == "force_angle" else c.criterion)
         reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {_edge_name(out, edge, c.criterion)}"
         if support_reason:
-            reason = f"{support_reason}; {reason}"
+            no_edge = c.criterion == "thesis" and not out.margin_min_edge_name(0)
+            reason = support_reason if no_edge else f"{support_reason}; {reason}"
         if early and level == WARN and value > c.levels.warn:
             reason = f"time to tip {ttt:.2f} s below {c.time_to_tip_warn:g} s; {reason}"
         return level, reason, ttt

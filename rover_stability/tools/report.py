@@ -34,6 +34,7 @@ from typing import Any, Optional, Union
 import numpy as np
 
 from rover_stability.model.frames import EDGES, WHEELS
+from rover_stability.model.support import PAIR_NAMES
 from rover_stability.results.table import (ATTITUDE_COLUMNS, CONTACT_COLUMNS, MARGIN_COLUMNS, MOMENT_PARTS, ResultTable,
                       load_results)
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
@@ -92,7 +93,8 @@ class RunSummary:
     contact_loss: wheel (frames.WHEELS) -> closed intervals [t_first, t_last] of consecutive
       rows with contact 0 while the level is not UNKNOWN (an UNKNOWN row ends an interval);
     min_margin: the smallest margin_min (N*m) over the rows, min_margin_edge the edge whose
-      margin it is (frames.EDGES name), min_margin_time its t (the first row when it repeats).
+      margin it is (frames.EDGES name, or the diagonal's name, e.g. rr-lf, when the table's
+      margin_min_edge is a diagonal of the support polygon), min_margin_time its t (the first row when it repeats).
     """
 
     label: str
@@ -208,6 +210,10 @@ def _first_time(t: np.ndarray, mask: np.ndarray) -> Optional[float]:
     return float(t[idx[0]]) if idx.size else None
 
 
+#: The support polygon's diagonals (model/support.py): not one of the named sides.
+DIAGONAL_NAMES = frozenset(PAIR_NAMES[4:])
+
+
 def _min_margin(table: ResultTable) -> tuple[Optional[float], Optional[str], Optional[float]]:
     mm = table.margin_min
     finite = np.isfinite(mm)
@@ -216,6 +222,8 @@ def _min_margin(table: ResultTable) -> tuple[Optional[float], Optional[str], Opt
     i = int(np.flatnonzero(finite)[np.argmin(mm[finite])])
     edges = table.stack(MARGIN_COLUMNS)[i]
     edge = EDGES[int(np.nanargmin(edges))] if np.isfinite(edges).any() else None
+    if table.margin_min_edge is not None and table.margin_min_edge[i] in DIAGONAL_NAMES:
+        edge = str(table.margin_min_edge[i])          # a diagonal of the support polygon
     return float(mm[i]), edge, float(table.t[i])
 
 
@@ -389,8 +397,8 @@ def _plot_margin_edges(runs: Sequence[_Run], path: Path) -> Path:
         axis = "y" if edge in ("front", "rear") else "x"
         ax.set_title(f"tipping over the {edge} edge (about {axis})", fontsize=10)
         ax.set_ylabel("margin (N·m)")
-    return _finish(fig, axes, path, "Stability margin per edge: critical minus universal moment (N·m, "
-                   "positive = stable)", runs)
+    return _finish(fig, axes, path, "Stability margin per side: moment of the load about the edge (physical) or "
+                   "critical minus universal moment (thesis) (N·m, positive = stable)", runs)
 
 
 def _write_figures(runs: Sequence[_Run], out: Path) -> tuple[dict[str, Path], dict[str, str]]:
