@@ -37,7 +37,9 @@ COLUMNS = ("t,roll,pitch,yaw,fn_rf,fn_rr,fn_lf,fn_lr,contact_rf,contact_rr,conta
            "mu_z,crit_front,crit_rear,crit_left,crit_right,margin_front,margin_rear,margin_left,margin_right,"
            "margin_min,level").split(",")
 #: Appended after the contract's columns by the peer-criteria issue, in this order.
-APPENDED = ["fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip"]
+APPENDED = ["fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip", "support", "margin_min_edge", "tipping"]
+#: The support polygon's edges in their documented order (docs/CONTRACT.md), typed out again.
+EDGE_PAIR_NAMES = ("rf-lf", "rr-lr", "lf-lr", "rf-rr", "rf-lr", "rr-lf")
 OUTPUT_TYPES = {"/stability/normal_forces": "rover_stability_msgs/msg/NormalForces",
                 "/stability/universal_moment": "rover_stability_msgs/msg/UniversalMoment",
                 "/stability/critical_moments": "rover_stability_msgs/msg/CriticalMoments",
@@ -173,6 +175,11 @@ def test_csv_equals_the_batch_model_on_the_scenario_inputs(evaluated: Path) -> N
     for name, values in expected.items():
         got = np.array([cell(rows[i][col[name]]) for i in known])
         np.testing.assert_allclose(got, values, atol=1e-9, rtol=0, err_msg=name)
+    # the support columns: every wheel hinted in contact, the batch's minimum edge and tipping flag
+    assert {rows[i][col["support"]] for i in known} == {"rf+rr+lf+lr"}
+    assert [rows[i][col["margin_min_edge"]] for i in known] == [EDGE_PAIR_NAMES[k] for k in batch.margin_min_edge]
+    assert [rows[i][col["tipping"]] for i in known] == ["1" if x else "0" for x in batch.tipping]
+    assert batch.tipping.any() and not batch.tipping.all()
     # time_to_tip: empty on a known row = no crossing predicted (+inf); else the prediction
     cells = [rows[i][col["time_to_tip"]] for i in known]
     assert [c == "" for c in cells] == list(np.isinf(ttt))

@@ -22,7 +22,7 @@ from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
 from rover_stability.model import kinematics as kin
 from rover_stability.model import support as sp
-from rover_stability.model.contact import balance_equations, ContactGeometry
+from rover_stability.model.contact import ContactGeometry, balance_equations
 from rover_stability.model.margins import ALARM, OK, LevelConfig, LevelMonitor
 from rover_stability.model.reference import pinocchio_model as pm
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
@@ -392,3 +392,36 @@ def test_margins_do_not_depend_on_the_load_distribution(model) -> None:
             e = e if side > 0 else -e                                   # the others on the right
             ground = sum(np.cross(p[w] - p[a], f[w]) @ e for w in others)
             assert out.edge_margin[0, k] == pytest.approx(-ground, abs=1e-9), sp.PAIR_NAMES[k]
+
+
+def test_messages_carry_the_support_polygon(params) -> None:
+    """StabilityMargin and CriticalMoments of reproducer A (the one mapping the node and evaluate
+    use), serialised with rosbags from the .msg definitions."""
+    from types import SimpleNamespace
+
+    from rover_stability.bag.typestore import typestore
+    from rover_stability.results import messages as msgs
+
+    out = RoverModel(params, "physical").evaluate(case_input("A"))
+    result = SimpleNamespace(output=out, level=ALARM, reason=out.alarm_reason(0), time_to_tip=0.0, criteria=None)
+    fields = dict(msgs.cycle_fields(result, 1_000_000_123, "physical"))
+    margin, cm = fields["margin"], fields["critical_moments"]
+    assert margin["edge_names"] == ["rf-lf", "rf-rr", "rr-lf"]                 # PAIRS order
+    np.testing.assert_array_equal(margin["edge_margin"], out.edge_margin[0][[0, 3, 5]])
+    np.testing.assert_array_equal(margin["edge_margin_per_weight"], out.edge_margin_per_weight[0][[0, 3, 5]])
+    assert (margin["margin_min_edge"], margin["min_edge"], margin["min_edge_name"]) == ("rr-lf", 255, "rr-lf")
+    assert margin["support"] == "rf+rr+lf" and margin["tipping"] is True
+    assert margin["reason"].startswith("tipping about the rr-lf edge")
+    assert math.isnan(margin["margin"][1]) and math.isnan(margin["margin"][2])     # rear, left: no edges
+    assert cm["edge_names"] == margin["edge_names"] and cm["margin_min"] == margin["margin_min"]
+    assert math.isnan(cm["rear"]) and math.isnan(cm["left"]) and not math.isnan(cm["front"])
+    assert (cm["margin_min_edge"], cm["level"], cm["reason"]) == ("rr-lf", ALARM, margin["reason"])
+    store = typestore()
+    for key in ("margin", "critical_moments"):
+        msgtype = msgs.OUTPUT_TOPICS[key][1]
+        raw = store.serialize_cdr(msgs.to_rosbags(store, msgtype, fields[key]), msgtype)
+        back = store.deserialize_cdr(raw, msgtype)
+        assert list(back.edge_names) == margin["edge_names"]
+    unknown = dict(msgs.cycle_fields(SimpleNamespace(output=None, level=3, reason="stale", time_to_tip=math.nan),
+                                     1, "physical"))["margin"]
+    assert unknown["edge_names"] == [] and unknown["support"] == "" and unknown["tipping"] is False

@@ -101,7 +101,8 @@ def is_tipping(balance_residual: np.ndarray, weight: float) -> np.ndarray:
     """(N,) bool: no non-negative normal-force distribution balances the load, read from the
     support-plane balance residual (N, 3) (N, N*m, N*m) the contact solver leaves."""
     r = np.abs(np.asarray(balance_residual, float))
-    return (r > TIPPING_TOLERANCE * weight).any(axis=-1)
+    out: np.ndarray = (r > TIPPING_TOLERANCE * weight).any(axis=-1)
+    return out
 
 
 def support_alarm_reason(n_support: int, tipping: bool, edge: str) -> str:
