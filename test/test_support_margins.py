@@ -425,3 +425,23 @@ def test_messages_carry_the_support_polygon(params) -> None:
     unknown = dict(msgs.cycle_fields(SimpleNamespace(output=None, level=3, reason="stale", time_to_tip=math.nan),
                                      1, "physical"))["margin"]
     assert unknown["edge_names"] == [] and unknown["support"] == "" and unknown["tipping"] is False
+
+
+@pytest.mark.parametrize("convention", ["physical", "thesis"])
+def test_step_equals_evaluate_on_every_support(params, convention) -> None:
+    """The one-sample path (RoverModel.step, the node's) gives the batch's support fields, over
+    random states with every support size."""
+    from dataclasses import fields
+
+    model = RoverModel(params, convention)
+    inp, out = valid_states(model, random_input(7, 1200))
+    assert set(out.support_count.tolist()) == {0, 1, 2, 3, 4}
+    for i in range(len(inp)):
+        one = model.step(inp.sample(i))
+        for f in fields(ModelOutput):
+            if f.name in ("weight", "convention"):
+                continue
+            a, b = getattr(one, f.name), getattr(out, f.name)[i:i + 1]
+            assert a.dtype == b.dtype and a.shape == b.shape and a.flags.c_contiguous, f.name
+            np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=0, atol=1e-12 * out.weight,
+                                       err_msg=f"{i} {f.name}")

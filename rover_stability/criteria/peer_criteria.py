@@ -183,6 +183,9 @@ def edge_wheels(support: np.ndarray) -> np.ndarray:
     return out
 
 
+_PAIR_LIST: list[tuple[int, int]] = [(int(a), int(b)) for a, b in sp.PAIRS]
+
+
 def hull_wheels(out: CriteriaInput, support: np.ndarray) -> np.ndarray:
     """(N, 4) bool: the supporting wheels that are vertices of the support polygon
     (support.hull_wheels). A ModelOutput computed with the same support set carries its polygon
@@ -190,6 +193,14 @@ def hull_wheels(out: CriteriaInput, support: np.ndarray) -> np.ndarray:
     surface normals (vertical normals when `out` has none)."""
     em = getattr(out, "edge_margin", None)
     own = getattr(out, "support", None)
+    if em is not None and own is not None and support.shape[0] == 1 and own.shape == support.shape:
+        if own[0].tolist() == support[0].tolist():
+            present = [m == m for m in em[0].tolist()]               # not NaN
+            wheels = [False] * 4
+            for (a, b), p in zip(_PAIR_LIST, present):
+                if p:
+                    wheels[a] = wheels[b] = True
+            return np.array([wheels])
     if em is not None and own is not None and np.array_equal(own, support):
         is_edge = ~np.isnan(np.asarray(em))
         hull = np.zeros(support.shape, bool)

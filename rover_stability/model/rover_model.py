@@ -8,6 +8,7 @@ follows the thesis in its own frames; frames.py holds the mapping.
 from __future__ import annotations
 
 import copy
+import math
 import functools
 import os
 from dataclasses import dataclass, fields
@@ -447,7 +448,49 @@ class RoverModel:
         shapes (views of one contiguous row, as `_output` gives for N = 1)."""
         flat = rows.take(_OUT_TAKE, axis=0).reshape(1, -1)           # (1, columns of _OUT_FIELDS)
         out = {name: flat[:, a:b].reshape(shape) for name, a, b, shape in _OUT_FIELDS_ONE}
-        return self._finish(out, in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).reshape(1, 4), case)
+        return self._finish_one(out, in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).reshape(1, 4), case)
+
+    def _finish_one(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
+        """`_finish` for one sample in scalar arithmetic (a cycle of the node): the same values,
+        dtypes and shapes."""
+        weight = self.params.weight
+        edge = out["edge_margin"]
+        edges = edge[0].tolist()
+        support = out.pop("support") > 0.5
+        n_support = int(support.sum())
+        tol = stab.TIPPING_TOLERANCE * weight
+        tipping = any(abs(r) > tol for r in out["balance_residual"][0].tolist())
+        tie = 1e-12 * weight
+        present = [m == m for m in edges]                            # not NaN
+        if self.convention == "thesis":
+            marg = out["margin"]
+            values = marg[0].tolist()
+            mmin = min(values)
+            min_edge = next(e for e, m in enumerate(values) if m <= mmin + tie)
+            min_pair = int(sp.RECTANGLE_PAIRS[min_edge])
+        else:
+            candidates = [m for m, p in zip(edges, present) if p]
+            if candidates:
+                mmin = min(candidates)
+                min_pair = next(k for k, (m, p) in enumerate(zip(edges, present)) if p and m <= mmin + tie)
+            else:
+                mmin, min_pair = 0.0, sp.NO_EDGE
+            if tipping:
+                mmin = min(mmin, 0.0)
+            sides = [edges[k] for k in _RECTANGLE_PAIRS]
+            marg = np.array([sides])
+            out["margin"] = marg
+            crit = out["critical_moments"][0].tolist()
+            out["critical_moments"] = np.array([[c if m == m else math.nan for c, m in zip(crit, sides)]])
+            min_edge = int(_PAIR_TO_EDGE[min_pair])
+        return ModelOutput(
+            **out, margin_per_weight=marg / weight, margin_min=np.array([mmin]),
+            margin_min_per_weight=np.array([mmin / weight]), in_contact=in_contact, contact_case=case,
+            min_edge=np.array([min_edge], np.uint8), weight=weight, support=support,
+            edge_margin_per_weight=edge / weight, edge_count=np.array([sum(present)], np.uint8),
+            support_count=np.array([n_support], np.uint8), margin_min_edge=np.array([min_pair], np.uint8),
+            tipping=np.array([tipping]), convention=self.convention,
+        )
 
     def _finish(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
         """ModelOutput from the table's fields (REP 103, physical order): the margins by
@@ -569,6 +612,7 @@ _THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
 #: EDGES index of each support.PAIRS index (and of NO_EDGE at 255): NO_EDGE for the diagonals.
 _PAIR_TO_EDGE = np.full(256, sp.NO_EDGE, np.uint8)
 _PAIR_TO_EDGE[sp.RECTANGLE_PAIRS] = np.arange(4)
+_RECTANGLE_PAIRS: list[int] = sp.RECTANGLE_PAIRS.tolist()
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
 
