@@ -4,8 +4,9 @@
 computes up to its output table `rows`: kinematics (kinematics.frames_soa), the floating-base
 Newton-Euler recursion (dynamics._forward_recursion, _link_loads, _joint_torques), the contact
 geometry and solvers (contact._check_geometry, _Geo, _pair_forces, _solve_general with _tipping,
-_solve_thesis) and the critical moments and margins (stability._critical_moments, _margins), for
-BOTH dynamics conventions. It works in the thesis's frames and leg order, on the model input's own
+_solve_thesis), the critical moments and margins (stability._critical_moments, _margins) and the
+support polygon's edge margins (support._edge_margins, `_edge_margins` here), for BOTH dynamics
+conventions. It works in the thesis's frames and leg order, on the model input's own
 arrays (sample-first, REP 103 axes, physical wheel order, frames.JOINTS), so the reordering and
 the heading removal of `_evaluate`'s prelude happen here too; only the kinematic attitude
 (ModelInput.attitude None) is computed before, in numpy (attitude.kinematic_attitude_soa).
