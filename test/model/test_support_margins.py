@@ -28,7 +28,7 @@ from rover_stability.model.reference import pinocchio_model as pm
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import load_params
 
-DATA = Path(__file__).parent / "data" / "reproducers.json"
+DATA = Path(__file__).parents[1] / "data" / "reproducers.json"
 CASES = {c["name"]: c for c in json.loads(DATA.read_text())["cases"]}
 #: Tolerance of a model edge moment against the independent one (N*m).
 TOL = 1e-9
