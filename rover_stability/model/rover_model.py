@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import copy
 import enum
-import math
 import functools
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -496,7 +496,6 @@ class RoverModel:
         """ModelOutput from the table's fields (REP 103, physical order): the margins by
         convention (see ModelOutput), their minimum and its edge, the support and tipping flags."""
         weight = self.params.weight
-        n = out["margin"].shape[0]
         edge = out["edge_margin"]                                     # (N, 6)
         support = out.pop("support") > 0.5
         is_edge = ~np.isnan(edge)

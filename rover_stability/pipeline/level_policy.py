@@ -89,7 +89,8 @@ class LevelPolicy:
             return level, "", ttt
         what = "margin" if c.criterion == Criterion.THESIS else (
             "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
-        reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {_edge_name(out, edge, c.criterion)}"
+        where = _edge_name(out, edge, c.criterion)
+        reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {where}"
         if support_reason:
             no_edge = c.criterion == Criterion.THESIS and not out.margin_min_edge_name(0)
             reason = support_reason if no_edge else f"{support_reason}; {reason}"

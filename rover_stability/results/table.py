@@ -7,7 +7,8 @@ Columns (docs/CONTRACT.md, exactly and in this order; later issues may append, n
     margin_front, margin_rear, margin_left, margin_right, margin_min, level
 
 then, when present, the optional columns in this order: fasm_min, ssm_min, nesm_min, dsm_min,
-time_to_tip, support, margin_min_edge, tipping. t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
+time_to_tip, support, margin_min_edge, tipping.
+t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
 moments N*m (REP 103 axes, gravity-aligned platform frame); contact 0/1; level by name in the
 CSV (OK/WARN/ALARM/UNKNOWN) and as stability.* uint8 codes in memory. UNKNOWN rows: numeric
 cells empty in the CSV, NaN in memory. fasm_min N, ssm_min, nesm_min, dsm_min m (the peer
@@ -52,7 +53,8 @@ from rover_stability.results.messages import OUTPUT_TOPICS
 
 __all__ = [
     "ATTITUDE_COLUMNS", "COLUMNS", "CONTACT_COLUMNS", "CRITICAL_COLUMNS", "CSV_NAME",
-    "FORCE_COLUMNS", "MARGIN_COLUMNS", "CRITERIA_COLUMNS", "SUPPORT_COLUMNS", "TEXT_COLUMNS", "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
+    "FORCE_COLUMNS", "MARGIN_COLUMNS", "CRITERIA_COLUMNS", "SUPPORT_COLUMNS", "TEXT_COLUMNS",
+    "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
     "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
     "table_from_cycles", "table_from_model", "table_from_output_bag", "write_csv",
 ]

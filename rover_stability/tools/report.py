@@ -34,8 +34,8 @@ from typing import Any, Optional, Union
 import numpy as np
 
 from rover_stability.model.frames import EDGES, WHEELS
-from rover_stability.model.support import PAIR_NAMES
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
+from rover_stability.model.support import PAIR_NAMES
 from rover_stability.results.table import (
     ATTITUDE_COLUMNS,
     CONTACT_COLUMNS,

@@ -283,7 +283,8 @@ def test_static_rover_with_shoulders_asymmetric_fore_aft() -> None:
     cos_psi = math.hypot(side[0], side[1]) / np.linalg.norm(side)
     assert cos_psi < 0.999
     np.testing.assert_allclose(c.dynamic_margin[0, [LEFT, RIGHT]], c.static_margin[0, [LEFT, RIGHT]] * cos_psi, atol=1e-12)  # noqa: E501
-    np.testing.assert_allclose(c.dynamic_margin[0, [FRONT, REAR]], listing.margin_per_weight[0, [FRONT, REAR]], atol=1e-12)
+    np.testing.assert_allclose(c.dynamic_margin[0, [FRONT, REAR]], listing.margin_per_weight[0, [FRONT, REAR]],
+                               atol=1e-12)
     np.testing.assert_allclose(c.static_margin[0], listing.margin_per_weight[0], atol=1e-12)
     np.testing.assert_allclose(c.dynamic_margin[0], out.margin_per_weight[0], atol=1e-12)
 
