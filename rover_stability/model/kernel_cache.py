@@ -13,8 +13,9 @@ every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
 kernel) of Conf_0 at rest (:func:`warm_input`: no scenario needed) in both dynamics conventions,
-with the attitude given and with the kinematic attitude. Prints where the package lives, the backend and the time taken; exit
-code 0, or 1 when the numba backend is not available (the numpy path then serves).
+with the attitude given and with the kinematic attitude. Prints where the package lives, the
+backend and the time taken; exit code 0, or 1 when the numba backend is not available (the
+numpy path then serves).
 """
 
 from __future__ import annotations
