@@ -56,6 +56,7 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude
+from rover_stability.model.support import PAIR_NAMES, pair_name
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 
 #: Axes of the envelope: index into the linear acceleration (x forward, y left).
@@ -126,8 +127,11 @@ def unknown_envelope(level: float = math.nan) -> AccelerationEnvelope:
 
 
 def edge_name(edge: int) -> str:
-    """Name of an edge index of the envelope ("" for -1)."""
-    return fr.EDGES[edge] if 0 <= edge < len(fr.EDGES) else ""
+    """Name of an edge index of the envelope ("" for -1): the four sides by frames.EDGES (as
+    StabilityMargin.min_edge_name), the diagonals by support.pair_name."""
+    if 0 <= edge < len(fr.EDGES):
+        return fr.EDGES[edge]
+    return pair_name(edge) if 0 <= edge < len(PAIR_NAMES) else ""
 
 
 def _rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -197,6 +201,7 @@ class _Line:
         self.inp = replace(inp.sample(0) if len(inp) != 1 else inp, linear_acceleration=None)
         self.evaluations = 0
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._minimum: dict[float, float] = {}
 
     def _inputs(self, points: list[float]) -> ModelInput:
         a = np.repeat(self.a0[None, :], len(points), axis=0)
@@ -213,13 +218,17 @@ class _Line:
         return sorted({float(p) for p in points if math.isfinite(p) and float(p) not in self._cache})
 
     def store(self, points: list[float], out: ModelOutput, first: int) -> None:
+        """Per point: (g_e per edge (m; +inf where the pair is not an edge of the support), normal
+        forces (N), contact flags with the edge mask appended, g = margin_min_per_weight - level).
+        The edges are the model's: edge_margin_per_weight (the support polygon's, physical) or
+        the four sides' margin_per_weight (thesis)."""
+        per_edge = out.edge_margin_per_weight if self.model.convention == "physical" else out.margin_per_weight
         for i, p in enumerate(points, start=first):
-            self._cache[p] = (np.asarray(out.margin_per_weight[i], dtype=float) - self.level,
-                              np.asarray(out.normal_force[i], dtype=float), np.asarray(out.in_contact[i], dtype=bool))
-
-    def prefetch(self, points: list[float]) -> None:
-        """Evaluate the points not yet cached in one batch."""
-        _prefetch_lines([(self, points)])
+            g = np.asarray(per_edge[i], dtype=float) - self.level
+            edge = np.isfinite(g)
+            self._cache[p] = (np.where(edge, g, math.inf), np.asarray(out.normal_force[i], dtype=float),
+                              np.concatenate([np.asarray(out.in_contact[i], dtype=bool), edge]))
+            self._minimum[p] = float(out.margin_min_per_weight[i]) - self.level
 
     def at(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(g_e per edge (m), normal forces (N), in-contact flags) at a0 + s e_axis."""
@@ -267,7 +276,9 @@ def _narrow(line: _Line, a: float, b: float, keeps: Callable[[float], bool], tol
 
 
 def _g_min(line: _Line, s: float) -> float:
-    return float(np.min(line.at(s)[0]))
+    """margin_min_per_weight - level at s (the model's own minimum)."""
+    line.at(s)
+    return line._minimum[s]
 
 
 def scan_offsets(limit: float) -> list[float]:
@@ -293,7 +304,7 @@ def _brackets(line: _Line, direction: float, limit: float) -> tuple[_Bracket | N
     """(entry, exit) brackets of one direction from the scan: where g > 0 begins (None when it
     holds at 0, or never within the scan) and where it ends after that (None: unbounded)."""
     points = [0.0] + [direction * q for q in scan_offsets(limit)]
-    inside = [bool(np.all(line.at(q)[0] > 0)) for q in points]
+    inside = [_g_min(line, q) > 0 for q in points]
     entry = exit_ = None
     k = 0
     if not inside[0]:
@@ -317,7 +328,7 @@ def _guess(br: _Bracket) -> float:
         return math.nan
     ts = []
     for e in range(len(ga)):
-        if (ga[e] > 0) != (gb[e] > 0):
+        if math.isfinite(ga[e]) and math.isfinite(gb[e]) and (ga[e] > 0) != (gb[e] > 0):
             ts.append(br.a + (br.b - br.a) * float(ga[e]) / float(ga[e] - gb[e]))
     if not ts:
         return math.nan
@@ -330,7 +341,7 @@ def _resolve(br: _Bracket) -> tuple[float, int]:
     outside_point = br.b if br.a_inside else br.a
     if math.isfinite(c):
         g, _, f = line.at(c)
-        if abs(float(np.min(g))) <= MARGIN_TOLERANCE and np.array_equal(f, line.at(br.a)[2]):
+        if abs(_g_min(line, c)) <= MARGIN_TOLERANCE and np.array_equal(f, line.at(br.a)[2]):
             return c, int(np.argmin(g)) if br.a_inside else int(np.argmin(line.at(outside_point)[0]))
     # the support changes inside the cell, or the margin jumps: narrow the bracket on g itself
     a, b = _narrow(line, br.a, br.b, lambda q: (_g_min(line, q) > 0) == br.a_inside, CROSSING_TOLERANCE)
@@ -367,7 +378,7 @@ def acceleration_envelope(model: RoverModel, inp: ModelInput, level: float, *, o
         sides = {}
         for d in (1.0, -1.0):
             entry, exit_ = found[(axis, d)]
-            e = resolved[id(entry)] if entry is not None else ((0.0, -1) if lines[axis].at(0.0)[0].min() > 0
+            e = resolved[id(entry)] if entry is not None else ((0.0, -1) if _g_min(lines[axis], 0.0) > 0
                                                                else (math.nan, -1))
             x = resolved[id(exit_)] if exit_ is not None else ((d * math.inf, -1) if not math.isnan(e[0])
                                                                else (math.nan, -1))

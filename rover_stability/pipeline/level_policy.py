@@ -3,7 +3,9 @@ output and peer criteria to (level, reason, time to tip).
 
 The driving value is the configured criterion's minimum over the edges (config.Criterion); it
 feeds the time-to-tip fit (criteria.TimeToTip) and the level monitor (margins.LevelMonitor, with
-its thresholds, hysteresis and minimum duration). An UNKNOWN cycle restarts both (:meth:`reset`).
+its thresholds, hysteresis and minimum duration). In the physical convention a tipping rover or
+a support of fewer than three wheels is ALARM whatever the criterion (ModelOutput.alarm_reason,
+margins.support_alarm_reason: the reason comes first). An UNKNOWN cycle restarts both (:meth:`reset`).
 """
 from __future__ import annotations
 
@@ -19,6 +21,15 @@ from rover_stability.pipeline.config import CRITERION_UNITS, Criterion, Pipeline
 from rover_stability.pipeline.stamps import seconds
 
 NO_SUPPORT_REASON = "no support polygon (fewer than two wheels can support the rover)"
+
+
+def _edge_name(out: ModelOutput, edge: int, criterion: str) -> str:
+    """'<name> edge' of the driving minimum: the support polygon's edge for the thesis criterion
+    in the physical convention (e.g. "front edge (rf-lf)", "rr-lf edge"), else EDGES[edge]."""
+    if criterion != Criterion.THESIS or out.convention == "thesis":
+        return f"{fr.EDGES[edge]} edge"
+    name = out.margin_min_edge_name(0)
+    return f"{fr.EDGES[edge]} edge ({name})" if edge < len(fr.EDGES) else f"{name or 'no'} edge"
 
 
 class LevelPolicy:
@@ -69,6 +80,8 @@ class LevelPolicy:
             reached = bool(out.reached(c.levels.reached_tolerance)[0])
         else:
             reached = value <= c.levels.reached_tolerance
+        support_reason = out.alarm_reason(0)        # tipping or < 3 supporting wheels: ALARM
+        reached = reached or bool(support_reason)
         early = (c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm
                  and bool(crit.warn_early(ttt, c.time_to_tip_warn)))
         level = self.monitor.update(t, min(value, c.levels.warn) if early else value, reached)
@@ -76,7 +89,11 @@ class LevelPolicy:
             return level, "", ttt
         what = "margin" if c.criterion == Criterion.THESIS else (
             "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
-        reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {fr.EDGES[edge]} edge"
+        where = _edge_name(out, edge, c.criterion)
+        reason = f"minimum {what} {value:.4f} {CRITERION_UNITS[c.criterion]} at the {where}"
+        if support_reason:
+            no_edge = c.criterion == Criterion.THESIS and not out.margin_min_edge_name(0)
+            reason = support_reason if no_edge else f"{support_reason}; {reason}"
         if early and level == WARN and value > c.levels.warn:
             reason = f"time to tip {ttt:.2f} s below {c.time_to_tip_warn:g} s; {reason}"
         return level, reason, ttt
