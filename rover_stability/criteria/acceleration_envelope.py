@@ -56,8 +56,8 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude
-from rover_stability.model.support import PAIR_NAMES, pair_name
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
+from rover_stability.model.support import PAIR_NAMES, pair_name
 
 #: Axes of the envelope: index into the linear acceleration (x forward, y left).
 AXES = ("x", "y")
@@ -229,6 +229,10 @@ class _Line:
             self._cache[p] = (np.where(edge, g, math.inf), np.asarray(out.normal_force[i], dtype=float),
                               np.concatenate([np.asarray(out.in_contact[i], dtype=bool), edge]))
             self._minimum[p] = float(out.margin_min_per_weight[i]) - self.level
+
+    def prefetch(self, points: list[float]) -> None:
+        """Evaluate the points not yet cached in one batch."""
+        _prefetch_lines([(self, points)])
 
     def at(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(g_e per edge (m), normal forces (N), in-contact flags) at a0 + s e_axis."""

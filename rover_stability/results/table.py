@@ -631,6 +631,20 @@ def _join_criteria(criteria: list[Any], stamps: np.ndarray, level: np.ndarray) -
     return out
 
 
+def _join_limits(limits: list[Any], stamps: np.ndarray, level: np.ndarray) -> dict[str, np.ndarray]:
+    """The envelope columns from AccelerationLimits messages (none when the bag has none)."""
+    if not limits:
+        return {}
+    queues = _queues(limits, lambda m: [float(m.ax_min), float(m.ax_max), float(m.ay_min), float(m.ay_max)])
+    out = _nan_columns(len(stamps), ENVELOPE_COLUMNS)
+    for i in np.flatnonzero(level != UNKNOWN):
+        queue = queues.get(int(stamps[i]))
+        if queue:
+            for c, v in zip(ENVELOPE_COLUMNS, queue.popleft()):
+                out[c][i] = v
+    return out
+
+
 def table_from_output_bag(path: str | Path, t0: Optional[float] = None) -> ResultTable:
     """The table of an MCAP rosbag2 bag (dir or .mcap file) with the output topics.
 

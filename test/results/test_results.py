@@ -33,7 +33,9 @@ def optional_columns_from_doc() -> list[str]:
     assert match, "CONTRACT.md: appended columns not found"
     support = re.search(r"Appended by the\s+support-polygon issue \(11\): `([^`]+)`", text)
     assert support, "CONTRACT.md: the support-polygon columns not found"
-    return [c.strip() for c in (match.group(1) + "," + support.group(1)).split(",")]
+    envelope = re.search(r"Then by the supervisor\s+issue \(14\): `([^`]+)`", text)
+    assert envelope, "CONTRACT.md: the envelope columns not found"
+    return [c.strip() for c in ",".join(m.group(1) for m in (match, support, envelope)).split(",")]
 
 
 # --- columns -----------------------------------------------------------------------------------
