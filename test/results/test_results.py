@@ -117,11 +117,12 @@ def _with_optional(table: rs.ResultTable) -> rs.ResultTable:
     n = len(table)
     rng = np.random.default_rng(7)
     cols = table.to_columns()
-    for name in rs.CRITERIA_COLUMNS:
+    for name in rs.CRITERIA_COLUMNS + rs.ENVELOPE_COLUMNS:
         values = rng.normal(size=n) * 10.0 ** rng.integers(-12, 12, size=n)
         values[~table.known] = np.nan
         cols[name] = values
     cols["time_to_tip"][3] = math.inf
+    cols["ax_max"][3], cols["ay_min"][4] = math.inf, -math.inf     # unbounded envelope sides
     cols["dsm_min"][4] = -0.0
     cols["mu_z"][5] = 5e-324  # the smallest subnormal
     return rs.ResultTable.from_columns(cols)
@@ -281,8 +282,9 @@ def test_output_bag_with_criteria_gives_the_optional_columns(tmp_path: Path) -> 
     criteria = {c: table.column(c) for c in rs.CRITERIA_COLUMNS}
     bag = write_output_bag(tmp_path / "crit", table.t, out, levels, "thesis", criteria=criteria)
     got = rs.table_from_output_bag(bag)
-    assert got.columns == CONTRACT_COLUMNS + list(rs.OPTIONAL_COLUMNS)
-    for c in rs.OPTIONAL_COLUMNS:
+    present = [c for c in rs.OPTIONAL_COLUMNS if c not in rs.ENVELOPE_COLUMNS]   # the bag has no limits
+    assert got.columns == CONTRACT_COLUMNS + present
+    for c in present:
         np.testing.assert_array_equal(got.column(c), table.column(c))
 
 
