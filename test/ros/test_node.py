@@ -453,11 +453,11 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     with_cycles = [status_of(a) for a in d.received["diagnostics"]
                    if float(status_of(a)["stability_monitor: stability"]["cycles (Hz)"]) > 0]
     assert with_cycles
-    status = with_cycles[-1]
+    status = status_of(d.received["diagnostics"][-1])
     stab = status["stability_monitor: stability"]
     assert stab["level"] == "OK"
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
-    assert float(stab["compute time mean (ms)"]) > 0
+    assert float(with_cycles[-1]["stability_monitor: stability"]["compute time mean (ms)"]) > 0
     assert "imu rate (Hz)" in status["stability_monitor: inputs"]
     print(
         "node compute time per cycle (ms): mean", stab["compute time mean (ms)"], "max", stab["compute time max (ms)"]
