@@ -450,14 +450,16 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     def status_of(arr: Any) -> dict[str, dict[str, str]]:
         return {s.name: {kv.key: kv.value for kv in s.values} for s in arr.status}
 
+    # (the flush's probe ends the stream with an UNKNOWN cycle: the stream's own last period)
     with_cycles = [status_of(a) for a in d.received["diagnostics"]
-                   if float(status_of(a)["stability_monitor: stability"]["cycles (Hz)"]) > 0]
+                   if float(status_of(a)["stability_monitor: stability"]["cycles (Hz)"]) > 0
+                   and status_of(a)["stability_monitor: stability"]["level"] != "UNKNOWN"]
     assert with_cycles
-    status = status_of(d.received["diagnostics"][-1])
+    status = with_cycles[-1]
     stab = status["stability_monitor: stability"]
     assert stab["level"] == "OK"
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
-    assert float(with_cycles[-1]["stability_monitor: stability"]["compute time mean (ms)"]) > 0
+    assert float(stab["compute time mean (ms)"]) > 0
     assert "imu rate (Hz)" in status["stability_monitor: inputs"]
     print(
         "node compute time per cycle (ms): mean", stab["compute time mean (ms)"], "max", stab["compute time max (ms)"]
