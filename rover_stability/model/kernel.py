@@ -32,6 +32,7 @@ directory, and if neither is writable the kernels compile in memory: `_cache_ava
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -74,11 +75,11 @@ def _cache_available() -> bool:
     return True
 
 
-_JIT = dict(cache=_cache_available(), fastmath=False, error_model="numpy", nogil=True)
+_JIT: dict[str, Any] = dict(cache=_cache_available(), fastmath=False, error_model="numpy", nogil=True)
 #: The per-sample code allocates nothing (the scratch arrays come from `_workspace`): compiled
 #: without numba's reference counting (_nrt=False), which would otherwise cost an atomic
 #: increment and decrement for every array view (about a third of the time).
-_JIT_NO_NRT = dict(_JIT, _nrt=False)
+_JIT_NO_NRT: dict[str, Any] = dict(_JIT, _nrt=False)
 #: Signs of the null vector's minors (contact._MINOR_SIGN) as a flat array.
 _MINOR_SIGN = _MINOR_SIGN_COLUMN[:, 0].copy()
 #: Tipping candidates (contact._CANDIDATE_WHEELS): 4 edges, 2 diagonals, then the 4 single wheels.

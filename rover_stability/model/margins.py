@@ -165,7 +165,7 @@ class LevelMonitor:
         self.reset()
 
     def reset(self) -> None:
-        self.level = UNKNOWN
+        self.level: int = UNKNOWN
         self._pending: int | None = None
         self._pending_since = 0.0
 
