@@ -115,7 +115,7 @@ def test_kinematic_attitude_refuses_impossible_terrain() -> None:
     inp = static_input()
     inp = _bad(inp, "attitude", None)
     inp = _bad(inp, "ground_height", np.array([[0.0, 0.0, 2.0, 0.0]]))   # LF 2 m above LR
-    with pytest.raises(ValueError, match="exceeds"):
+    with pytest.raises(ValueError, match=r"no rest pose.*ground heights RF, RR, LF, LR \[0.0000, 0.0000, 2.0000, 0.0000\] m"):
         RoverModel(params()).evaluate(inp)
 
 
@@ -188,9 +188,9 @@ def test_kinematic_attitude_matches_an_independent_plane_fit() -> None:
         f = leg_frames(p, q, np.full((1, 4), pitch_true * 0), att_true)
         h = f.contact[0, :, 0][None] + 3.0
         att = kinematic_attitude(p, q, h, np.zeros((1, 4)))
-        # pitch follows eq. 2.35 exactly for a pure pitch; with roll the thesis's decoupled
-        # formulas are approximate: check against the plane within the decoupling error
-        assert abs(att[0, 2] - pitch_true) < 0.05 and abs(att[0, 1] - roll_true) < 0.05
+        # the rest pose puts all four contacts on the plane: its tilt exactly (the thesis's
+        # decoupled eqs 2.34-2.56 were within 0.05 rad of it)
+        assert abs(att[0, 2] - pitch_true) < 1e-12 and abs(att[0, 1] - roll_true) < 1e-12
 
 
 def test_level_monitor_hysteresis_and_minimum_duration() -> None:

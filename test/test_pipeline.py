@@ -532,7 +532,7 @@ def test_bad_terrain_is_unknown_then_recovers(case: str) -> None:
 
 def test_model_errors_are_unknown_with_the_model_message_then_recover() -> None:
     """A front/rear elevation difference of 1 m (longer than the leg base) admits no kinematic
-    attitude: the model's AttitudeError message becomes the reason."""
+    attitude (no rest pose): the model's AttitudeError message becomes the reason."""
     p = pipeline(attitude_source="kinematic", acceleration_source="wheels")
     p.on_terrain(0.0, **FLAT)
     p.on_joint_state(0.0, **joint_payload())
@@ -542,7 +542,7 @@ def test_model_errors_are_unknown_with_the_model_message_then_recover() -> None:
     p.on_joint_state(0.04, **joint_payload())
     r = p.cycle(0.04)
     assert r.level == UNKNOWN and r.output is None and r.model_input is not None
-    assert "exceeds the leg base" in r.reason and "no pitch satisfies eq. 2.35" in r.reason
+    assert "admit no rest pose" in r.reason and "RF, RR, LF, LR [0.0000, 1.0000, 0.0000, 1.0000] m" in r.reason
     p.on_terrain(0.05, **FLAT)
     p.on_joint_state(0.06, **joint_payload())
     assert p.cycle(0.06).level == OK

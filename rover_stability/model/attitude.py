@@ -1,4 +1,4 @@
-"""Platform attitude: from joints and per-wheel terrain (thesis eqs 2.34-2.60) or from an IMU.
+"""Platform attitude: from joints and per-wheel terrain (the rest pose, rest_pose.py) or from an IMU.
 
 Thesis frames and leg order (see kinematics.py). The attitude is [psi, phi, theta]:
 psi yaw about x_U (up), phi roll about y_U (forward), theta pitch about z_U, with
@@ -14,34 +14,32 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model import vec3
-from rover_stability.model.kinematics import R_OR_OL, attitude_rotation_soa, frames_soa, rot_y, rot_z
+from rover_stability.model.kinematics import (
+    attitude_rotation_soa,
+    frames_soa,
+    rot_y,
+    rot_z,
+)
+from rover_stability.model.rest_pose import (  # noqa: F401  (re-exported: the model's attitude API)
+    HINT_CONTACT,
+    HINT_NO_CONTACT,
+    HINT_UNKNOWN,
+    AttitudeError,
+    kinematic_attitude_soa,
+)
 from rover_stability.model.rover_parameters import RoverParams
-
-
-class AttitudeError(ValueError):
-    """The joints and terrain admit no attitude (e.g. an elevation step longer than the leg base)."""
-
-
-#: Contact hint values (as in TerrainContact.msg).
-HINT_UNKNOWN, HINT_CONTACT, HINT_NO_CONTACT = 0, 1, 2
 
 
 def kinematic_attitude(params: RoverParams, q_legs: np.ndarray, ground_height: np.ndarray,
                        slope_zs: np.ndarray, contact_hint: np.ndarray | None = None) -> np.ndarray:
-    """Attitude [psi, phi, theta] (N, 3) from joints and terrain (eqs 2.34-2.60, Processes.m).
+    """Attitude [psi, phi, theta] (N, 3) from joints and terrain: the rover's rest pose
+    (rest_pose.kinematic_attitude_soa; it replaces the listing's eqs 2.34-2.56, which hold only
+    for left/right and front/rear symmetric joints: docs/departures.md).
 
     q_legs: (N, 4, 4) per thesis leg [theta1, theta2, theta3, theta4 spin] (rad).
     ground_height: (N, 4) elevation of the ground under each wheel (m, along x_U).
     slope_zs: (N, 4) longitudinal surface angle beta_zs per wheel (rad).
-    contact_hint: (N, 4) hints (HINT_*), used to choose the supporting legs K.
-
-    Pitch (2.34-2.38): (theta1R - theta1L)/2 + asin((h_RR - h_RF) / (a3 (sin theta3RR - sin theta3RF))).
-    Roll (2.39-2.56): the K contacts' height difference must equal the elevation difference:
-    cos(phi) dX + sin(phi) dZ = h_RK - h_LK with (dX, dZ) the K contacts' separation in O_0R,
-    so phi = asin(dh / hypot(dX, dZ)) - atan2(dX, dZ). (The listing writes dZ - 4 d1 with a
-    sign-adjusted atan2; both are the same whenever dZ = 2 d1 or dX = 0, which covers every
-    thesis scenario; see docs/departures.md.)
-    Yaw (2.59-2.60): (-a4 theta4_LK - a4 theta4_RK) / dZ (left wheels turn negative forwards).
+    contact_hint: (N, 4) hints (HINT_*), used to choose the legs of the odometry yaw (2.59-2.60).
     """
     q = np.asarray(q_legs, dtype=float)
     n = q.shape[0]
@@ -52,10 +50,17 @@ def kinematic_attitude(params: RoverParams, q_legs: np.ndarray, ground_height: n
     return np.ascontiguousarray(att.T)
 
 
-def kinematic_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: np.ndarray,
+def listing_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: np.ndarray,
                            hint: np.ndarray) -> np.ndarray:
-    """`kinematic_attitude` on sample-last arrays: q (4 legs, 4 joints, N), h, bz, hint (4, N)
-    -> [psi, phi, theta] (3, N)."""
+    """The listing's kinematic attitude (eqs 2.34-2.60, Processes.m) on sample-last arrays: q (4
+    legs, 4 joints, N), h, bz, hint (4, N) -> [psi, phi, theta] (3, N). Kept only to generate the
+    thesis scenarios as the thesis computed them (scenarios.thesis_scenarios); the model's
+    kinematic attitude is the rest pose (rest_pose.py), which equals this wherever this puts
+    the four wheels on their ground (docs/departures.md).
+
+    Pitch (2.34-2.38): (theta1R - theta1L)/2 + asin((h_RR - h_RF) / (a3 (sin theta3RR - sin theta3RF))).
+    Roll (2.39-2.56): cos(phi) dX + sin(phi) dZ = h_RK - h_LK with (dX, dZ) the K contacts'
+    separation in O_0R. Yaw (2.59-2.60): (-a4 theta4_LK - a4 theta4_RK) / dZ."""
     n = q.shape[-1]
     a3, a4 = params.a[2], params.a[3]
     base = a3 * (np.sin(q[1, 2]) - np.sin(q[0, 2]))

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_CONTACT, HINT_NO_CONTACT, angular_motion, attitude_to_quaternion_rep, kinematic_attitude
+from rover_stability.model.attitude import HINT_CONTACT, HINT_NO_CONTACT, angular_motion, attitude_to_quaternion_rep, listing_attitude_soa
 from rover_stability.model.kinematics import attitude_rotation, leg_frames, rot_z
 from rover_stability.model.rover_model import ModelInput
 from rover_stability.model.rover_parameters import RoverParams
@@ -108,7 +108,7 @@ class ScenarioSeries:
 
     t: (N,) s. joint_position/velocity/acceleration: (N, 12). ground_height,
     slope_longitudinal, slope_lateral: (N, 4); contact_hint: (N, 4) uint8.
-    attitude: (N, 3) [roll, pitch, yaw] (kinematic, eqs 2.34-2.60); angular_velocity,
+    attitude: (N, 3) [roll, pitch, yaw] (the listing's kinematic attitude, eqs 2.34-2.60); angular_velocity,
     angular_acceleration: (N, 3) in the gravity-aligned frame; linear_acceleration: (N, 3) of the
     platform centre without gravity (the thesis's a4 theta4'' along the platform's forward axis).
     imu_orientation: (N, 4) x, y, z, w; imu_angular_velocity: (N, 3) body frame;
@@ -186,7 +186,9 @@ def generate(spec: ScenarioSpec, params: RoverParams, rate_hz: float = 1.0) -> S
         raise ValueError(f"unknown surface {spec.surface!r}")
     hint_t = np.where(np.array(spec.touch)[None, :] == 1, HINT_CONTACT, HINT_NO_CONTACT).astype(np.uint8)
     hint_t = np.repeat(hint_t, n, axis=0)
-    att = kinematic_attitude(params, q, h, bz, hint_t)            # thesis [psi, phi, theta]
+    # thesis [psi, phi, theta] as the thesis computed it (eqs 2.34-2.60); the model's kinematic
+    # attitude is the rest pose, equal to it wherever it puts the four wheels on the ground
+    att = listing_attitude_soa(params, q.transpose(1, 2, 0), h.T, bz.T, hint_t.T).T
     dt = 1.0 / rate_hz
     rates = np.gradient(att, dt, axis=0) if n > 2 else np.zeros_like(att)
     accels = np.gradient(rates, dt, axis=0) if n > 2 else np.zeros_like(att)
