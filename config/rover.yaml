@@ -28,3 +28,37 @@ rover:
   # Inertia tensors about each link's centre of mass, in its DH frame (kg*m^2, 3x3 rows);
   # null = computed as in Dynamics.m / Appendix C.
   inertias: null
+  # Joint limits (rad), [lower, upper] per joint in physical labels (frames.JOINTS); null =
+  # continuous. Checked every cycle: a sample outside them is refused (UNKNOWN, reason naming the
+  # joint, its value and its limits). The defaults keep the contact geometry the model assumes
+  # valid for every joint set inside the box: each wheel centre below the hips (the platform's
+  # centre plane), its axis within 65 deg of lateral, front contacts ahead of rear ones, left
+  # contacts left of right ones, and a rest pose on terrain within +-0.1 m and +-15 deg
+  # (test/test_rest_pose.py samples the box). Each range also holds the thesis's (Conf_0..15).
+  joint_limits:
+    # +-10 deg: the legs of a side turn together (their order is kept); with the shoulders' 65 deg
+    # a leg stays within 75 deg of the vertical: with the splay below, the wheel centre stays
+    # at least a3 cos 75 cos 65 = 0.044 m below the hips. The thesis never moves them (0).
+    differential_r: [-0.17453292519943295, 0.17453292519943295]
+    differential_l: [-0.17453292519943295, 0.17453292519943295]
+    # -10 .. +65 deg: the thesis splays the legs outwards up to 60 deg (Conf_6, Conf_7); at 90 deg
+    # the wheel would lie flat (axis vertical: no rim point below its centre), at 65 deg its axis
+    # is still 25 deg from the vertical. Inwards the track narrows by a3 cos(theta3) sin(theta2) per
+    # side: at -10 deg the contacts stay >= 0.12 m either side of the centre line (never cross).
+    conjunctional_r: [-0.17453292519943295, 1.1344640137963142]
+    conjunctional_l: [-0.17453292519943295, 1.1344640137963142]
+    # Shoulders swing outwards (front legs forward, rear legs back; the DH signs are mirrored:
+    # +theta3 is forward for RF and LR, backward for RR and LF): 9 .. 65 deg from the vertical.
+    # 9 deg: the front and rear wheels of a side (same hip) stay 2 a3 sin 9 = 0.125 m apart, more
+    # than a wheel's diameter 2 a4 = 0.1 m (the thesis uses 10 .. 60 deg); 65 deg: see the
+    # differential (65 + 10 = 75 deg from the vertical).
+    shoulder_rf: [0.15707963267948966, 1.1344640137963142]
+    shoulder_rr: [-1.1344640137963142, -0.15707963267948966]
+    shoulder_lf: [-1.1344640137963142, -0.15707963267948966]
+    shoulder_lr: [0.15707963267948966, 1.1344640137963142]
+    # Wheels spin freely (continuous). Their angles still have to be representable: beyond
+    # rover_model.MAX_JOINT_ANGLE (1e9 rad) a sine/cosine has lost all precision and is refused.
+    wheel_rf: null
+    wheel_rr: null
+    wheel_lf: null
+    wheel_lr: null

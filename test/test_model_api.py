@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,8 @@ from rover_stability.model.dynamics import contact_forces, forward_recursion, jo
 from rover_stability.model.reference.recursion import reference_step
 from rover_stability.model.kinematics import leg_frames, surface_normals
 from rover_stability.model.rover_model import InputError, ModelInput, RoverModel
-from rover_stability.model.rover_parameters import ParameterError, default_config_path, load_params, params_from_dict
+from rover_stability.model.rover_parameters import (ParameterError, continuous_joint_limits, default_config_path, load_params,
+                                                    params_from_dict)
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 
@@ -103,11 +104,16 @@ def test_wrong_shapes_and_codes_are_refused() -> None:
 
 
 def test_degenerate_configurations_raise_a_contact_error() -> None:
+    # the joint limits refuse these joint sets first; without limits the geometry check does,
+    # naming the wheels physically
+    free = replace(params(), joint_limits=continuous_joint_limits())
     # shoulders at 0 deg: every leg straight down, front and rear contacts of a side coincide
-    with pytest.raises((ContactError, ValueError), match="degenerate"):
-        RoverModel(params()).evaluate(static_input((0, 0, 0, 0)))
+    with pytest.raises(ContactError, match="degenerate configuration: the LF and LR contact points coincide"):
+        RoverModel(free).evaluate(static_input((0, 0, 0, 0)))
     # crossed legs: front contacts behind the rear ones
-    with pytest.raises(ContactError, match="degenerate"):
+    with pytest.raises(ContactError, match="the LF contact is not ahead of the LR contact"):
+        RoverModel(free).evaluate(static_input((-45, 45, 45, -45)))
+    with pytest.raises(InputError, match=r"shoulder_rf at -0.7854 rad outside \[0.1571, 1.134\] rad"):
         RoverModel(params()).evaluate(static_input((-45, 45, 45, -45)))
 
 

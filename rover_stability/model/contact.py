@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rover_stability.model import vec3
-from rover_stability.model.frames import THESIS_LEG_FRONT, THESIS_LEG_SIDE
+from rover_stability.model.frames import THESIS_LEG_FRONT, THESIS_LEG_SIDE, THESIS_TO_PHYSICAL, WHEELS
 
 
 class ContactError(ValueError):
@@ -172,15 +172,26 @@ _PAIR_A, _PAIR_B = np.triu_indices(4, 1)
 
 
 def _check_geometry(p: np.ndarray) -> None:
-    """`check_geometry` for contact points (3, 4, N)."""
+    """`check_geometry` for contact points (3, 4, N). Messages name the wheels physically."""
     d = p.take(_PAIR_A, axis=1) - p.take(_PAIR_B, axis=1)
-    if (np.sqrt(vec3.dot(d, d)) < 1e-6).any():
-        raise ContactError("degenerate configuration: two wheel contact points coincide")
+    close = np.sqrt(vec3.dot(d, d)) < 1e-6
+    if close.any():
+        k = int(np.argmax(close.any(axis=-1)))
+        raise ContactError(f"degenerate configuration: the {_wheel(_PAIR_A[k])} and {_wheel(_PAIR_B[k])} "
+                           f"contact points coincide")
     y, z = p[1], p[2]
-    if (y[0] <= y[1]).any() or (y[2] <= y[3]).any():
-        raise ContactError("degenerate configuration: a front contact is not ahead of its rear contact")
+    for front, rear in ((0, 1), (2, 3)):
+        if (y[front] <= y[rear]).any():
+            raise ContactError(f"degenerate configuration: the {_wheel(front)} contact is not ahead of the "
+                               f"{_wheel(rear)} contact (along x, REP 103)")
     if (np.minimum(z[0], z[1]) <= np.maximum(z[2], z[3])).any():
-        raise ContactError("degenerate configuration: the left and right contacts overlap laterally")
+        raise ContactError("degenerate configuration: the left contacts (LF, LR) are not all left of the "
+                           "right contacts (RF, RR) (along y, REP 103)")
+
+
+def _wheel(thesis_leg: int) -> str:
+    """Physical label (RF, RR, LF, LR) of a thesis leg index."""
+    return WHEELS[int(THESIS_TO_PHYSICAL[thesis_leg])].upper()
 
 
 def pair_forces(geo: ContactGeometry, pairs: np.ndarray, axes: np.ndarray | None) -> np.ndarray:
@@ -225,7 +236,8 @@ def _pair_forces(geo: _Geo, pairs: np.ndarray, axes: np.ndarray | None) -> np.nd
     small = np.abs(den) < 1e-12
     if small.any():
         k = int(np.argmax(small.any(axis=-1).reshape(2, n_pairs).any(axis=0)))
-        raise ContactError(f"degenerate configuration: contacts {pairs[k][0]} and {pairs[k][1]} give no lever arm")
+        raise ContactError(f"degenerate configuration: the {_wheel(pairs[k][0])} and {_wheel(pairs[k][1])} "
+                           f"contacts give no lever arm")
     out = np.zeros((n_pairs, 4, geo.size))
     out[out_at] = np.maximum(-num / den, 0.0)
     return out

@@ -44,6 +44,18 @@ _WIDTHS: dict[str, int] = {"joint_position": 12, "joint_velocity": 12, "joint_ac
 _FLOAT, _UINT8 = np.dtype(float), np.dtype(np.uint8)
 
 
+def _column_name(field_name: str, column: int) -> str:
+    """What column `column` of a ModelInput field is: the joint (frames.JOINTS), the wheel
+    (RF, RR, LF, LR) or the REP 103 component (roll/pitch/yaw, x/y/z)."""
+    width = _WIDTHS[field_name]
+    if width == 12:
+        return f"joint {fr.JOINTS[column]}"
+    if width == 4:
+        return f"wheel {fr.WHEELS[column].upper()}"
+    labels = ("roll", "pitch", "yaw") if field_name == "attitude" else ("x", "y", "z")
+    return f"{labels[column]} (REP 103)"
+
+
 @dataclass
 class ModelInput:
     """N samples of model input (leading axis N everywhere).
@@ -121,7 +133,7 @@ class ModelInput:
                     raise InputError("contact_hint: values must be 0 (unknown), 1 (contact) or 2 (no contact)")
             elif not np.all(np.isfinite(a)):
                 bad = np.argwhere(~np.isfinite(a))[0]
-                raise InputError(f"{name}: non-finite value at sample {bad[0]}, column {bad[1]}")
+                raise InputError(f"{name}: non-finite value at sample {bad[0]}, {_column_name(name, int(bad[1]))}")
             out[name] = a
         if n == 0:
             raise InputError("no samples")
@@ -245,6 +257,7 @@ class RoverModel:
         """One sample (N = 1) through the same computation as `evaluate`."""
         if len(sample) != 1:
             raise InputError(f"step takes one sample, got {len(sample)}")
+        check_joint_limits(self.params, sample.joint_position)
         if self._kernel_params is not None and _plain_sample(sample):
             out = self._evaluate_kernel(sample, parallel=False)
             if out is not None:
@@ -258,6 +271,7 @@ class RoverModel:
         EVALUATE_BLOCK samples (the working set then stays in the CPU caches) on the numpy
         backend, and on all of numba's threads (fastpath.evaluate_rows_parallel, NUMBA_NUM_THREADS)
         from fastpath.PARALLEL_MIN_SAMPLES samples on with the numba backend."""
+        check_joint_limits(self.params, inp.joint_position)
         tried = False
         if self._kernel_params is not None and inp.attitude is not None:
             # the kernel checks the values (finite, hints <= 2) itself: only dtypes and shapes here
@@ -421,6 +435,39 @@ class RoverModel:
         """Alarm levels (N,) over a time series (s), with a fresh LevelMonitor."""
         mon = LevelMonitor(config or LevelConfig())
         return mon.run(np.asarray(t, float), out.margin_min_per_weight, out.reached())
+
+
+#: Largest |joint angle| (rad) the model accepts, continuous joints included: at 1e9 rad one ulp is
+#: 1.2e-7 rad (a wheel of radius 0.05 m would have rolled 50 000 km); beyond it a sine or cosine
+#: loses its digits fast (at 1e17 rad one ulp is 16 rad: the angle means nothing).
+MAX_JOINT_ANGLE = 1e9
+
+
+def check_joint_limits(params: RoverParams, joint_position: np.ndarray) -> None:
+    """Raise InputError for the first sample whose joints (N, 12) (frames.JOINTS order, rad) lie
+    outside params.joint_limits or beyond MAX_JOINT_ANGLE, naming the joint, its value and its
+    limits (and the sample when N > 1). Non-finite values and bad shapes pass (ModelInput.validated
+    and the kernel report them)."""
+    q = joint_position
+    if type(q) is not np.ndarray or q.ndim != 2 or q.shape[1] != 12 or q.dtype != _FLOAT:
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            return
+        if q.ndim != 2 or q.shape[1] != 12:
+            return
+    lim = params.joint_limits
+    with np.errstate(invalid="ignore"):
+        bad = (q < lim[:, 0]) | (q > lim[:, 1]) | (np.abs(q) > MAX_JOINT_ANGLE)
+    if not bad.any() or not (bad := bad & np.isfinite(q)).any():
+        return
+    i, j = (int(x) for x in np.argwhere(bad)[0])
+    v, (lo, hi) = float(q[i, j]), lim[j]
+    where = f" (sample {i})" if q.shape[0] > 1 else ""
+    if abs(v) > MAX_JOINT_ANGLE:
+        raise InputError(f"{fr.JOINTS[j]} at {v:.4g} rad: so large that its sine and cosine have lost all "
+                         f"precision (|angle| > {MAX_JOINT_ANGLE:g} rad){where}")
+    raise InputError(f"{fr.JOINTS[j]} at {v:.4g} rad outside [{lo:.4g}, {hi:.4g}] rad{where}")
 
 
 #: Samples per block of `RoverModel.evaluate` (long inputs).

@@ -14,6 +14,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from rover_stability.model.frames import JOINTS
+
 
 class ParameterError(ValueError):
     """A rover parameter file is missing a key or holds a value that cannot be right."""
@@ -30,6 +32,8 @@ class RoverParams:
       masses: (5,) link masses m0..m4 (kg).
       rc: (5, 3) centre of mass of each link in its own DH frame (m).
       inertia: (5, 3, 3) inertia tensor of each link about its centre of mass, in its DH frame.
+      joint_limits: (12, 2) [lower, upper] of each joint in frames.JOINTS order (rad; -inf, +inf
+        for a continuous joint, the wheels): RoverModel refuses samples outside them.
     """
 
     name: str
@@ -43,6 +47,7 @@ class RoverParams:
     inertia: np.ndarray
     platform_half_length: float
     platform_half_thickness: float
+    joint_limits: np.ndarray = field(default_factory=lambda: continuous_joint_limits())
     total_mass: float = field(init=False)
 
     def __post_init__(self) -> None:
@@ -57,6 +62,34 @@ class RoverParams:
     @property
     def wheel_radius(self) -> float:
         return float(self.a[3])
+
+
+def continuous_joint_limits() -> np.ndarray:
+    """(12, 2) limits of twelve continuous joints: [-inf, +inf] each."""
+    return np.tile([-np.inf, np.inf], (len(JOINTS), 1))
+
+
+def joint_limits_from_dict(raw: Any) -> np.ndarray:
+    """(12, 2) joint limits (frames.JOINTS order) from the YAML mapping `rover.joint_limits`:
+    joint name -> [lower, upper] (rad) or null (continuous). Every joint must be listed."""
+    where = "rover.joint_limits"
+    if not isinstance(raw, Mapping):
+        raise ParameterError(f"'{where}' must map each joint of {list(JOINTS)} to [lower, upper] or null")
+    unknown = sorted(set(raw) - set(JOINTS))
+    if unknown:
+        raise ParameterError(f"'{where}' names unknown joints {unknown}; the joints are {list(JOINTS)}")
+    out = continuous_joint_limits()
+    for i, name in enumerate(JOINTS):
+        value = _need(raw, name, where + ".")
+        if value is None:
+            continue
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise ParameterError(f"'{where}.{name}' must be [lower, upper] (rad) or null, got {value!r}")
+        lo, hi = (_number(v, f"{where}.{name}") for v in value)
+        if not lo < hi:
+            raise ParameterError(f"'{where}.{name}': lower limit {lo} must be below upper limit {hi}")
+        out[i] = lo, hi
+    return out
 
 
 def _need(mapping: Mapping[str, Any], key: str, where: str) -> Any:
@@ -168,8 +201,10 @@ def params_from_dict(doc: Mapping[str, Any]) -> RoverParams:
     total = masses[0] + 2 * (masses[1] + masses[2]) + 4 * (masses[3] + masses[4])
     if total <= 0:
         raise ParameterError("the rover's total mass must be positive (zero weight)")
+    limits_raw = r.get("joint_limits")
+    limits = continuous_joint_limits() if limits_raw is None else joint_limits_from_dict(limits_raw)
     return RoverParams(
-        name=str(r.get("name", "rover")), gravity=g,
+        name=str(r.get("name", "rover")), gravity=g, joint_limits=limits,
         d=np.array([d1, 0.0, 0.0, 0.0]), a=np.array([0.0, 0.0, a3, a4]), alpha=alpha,
         theta_offset=np.array([0.0, 0.0, off3, 0.0]), masses=masses, rc=rc, inertia=inertia,
         platform_half_length=half_length, platform_half_thickness=half_thickness,
