@@ -57,3 +57,6 @@ stability_monitor:
     time_to_tip_window: 2.0          # s
     time_to_tip_order: 1             # 1 linear | 2 quadratic
     time_to_tip_warn: 0.0            # s, WARN early below this predicted time to tip (0 = off; e.g. 3.0)
+    # wheel contact from geometry: a wheel more than this above its ground at the cycle's attitude
+    # is off the ground (no load, not in the support polygon; /diagnostics "lifted wheels")
+    contact_height_tolerance: 0.02   # m

@@ -42,7 +42,8 @@ from __future__ import annotations
 import numpy as np
 
 from rover_stability.model import vec3
-from rover_stability.model.frames import THESIS_LEG_SIGN, THESIS_TO_PHYSICAL
+from rover_stability.model.frames import (THESIS_LEG_SIGN, THESIS_TO_PHYSICAL, attitude_from_rep, joints_to_thesis_legs,
+                                          wheels_from_physical, wheels_to_physical)
 from rover_stability.model.kinematics import (
     attitude_rotation_soa,
     centre_of_mass_soa,
@@ -320,7 +321,24 @@ def wheel_clearance_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: n
     return height - height.min(axis=0)
 
 
-def lifted_wheels(clearance: np.ndarray, tolerance: float) -> np.ndarray:
-    """(4, N) bool: the wheels whose clearance exceeds `tolerance` (m): off the ground."""
-    return np.asarray(clearance) > tolerance
+def wheel_clearance(params: RoverParams, joint_position: np.ndarray, ground_height: np.ndarray,
+                    slope_longitudinal: np.ndarray, attitude: np.ndarray | None = None) -> np.ndarray:
+    """Clearance of each wheel above its ground (N, 4), m, physical order RF, RR, LF, LR, from
+    ModelInput-shaped arrays (joints (N, 12) in frames.JOINTS order, per-wheel (N, 4)):
+    with `attitude` (N, 3) [roll, pitch, yaw] (REP 103, e.g. from the IMU) the platform height is
+    fitted so that the rover rests on its lowest contact relative to its ground
+    (`wheel_clearance_soa`); with None the rest pose's (`rest_pose_soa`: three or four wheels at 0;
+    AttitudeError when there is none)."""
+    q = joints_to_thesis_legs(np.asarray(joint_position, dtype=float)).transpose(1, 2, 0)
+    h = wheels_from_physical(np.asarray(ground_height, dtype=float)).T
+    bz = wheels_from_physical(np.asarray(slope_longitudinal, dtype=float)).T
+    if attitude is None:
+        clearance = rest_pose_soa(params, q, h, bz)[3]
+    else:
+        clearance = wheel_clearance_soa(params, q, h, bz, attitude_from_rep(np.asarray(attitude, dtype=float)).T)
+    return np.ascontiguousarray(wheels_to_physical(clearance.T))
 
+
+def lifted_wheels(clearance: np.ndarray, tolerance: float) -> np.ndarray:
+    """(..., 4) bool: the wheels whose clearance (..., 4) exceeds `tolerance` (m): off the ground."""
+    return np.asarray(clearance) > tolerance

@@ -29,17 +29,19 @@ import functools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Optional
 
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import QuaternionError, kinematic_attitude, tilt_discrepancy
+from rover_stability.model.attitude import HINT_NO_CONTACT, QuaternionError, kinematic_attitude, tilt_discrepancy
+from rover_stability.model.rest_pose import lifted_wheels, wheel_clearance
 from rover_stability.pipeline.estimation import (AngularAccelerationEstimator, ImuFrameSample, JointAccelerationEstimator,
                          StampedBuffer, imu_in_heading_frame)
-from rover_stability.model.rover_model import BACKENDS, CONVENTIONS, ModelInput, ModelOutput, RoverModel
+from rover_stability.model.rover_model import (BACKENDS, CONVENTIONS, ModelInput, ModelOutput, RoverModel,
+                                               check_joint_limits)
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 
@@ -117,6 +119,14 @@ class PipelineConfig:
       threshold while the prediction is below time_to_tip_warn). 0 (default) = off. Needs a WARN
       band (levels.warn > levels.alarm); without one it has no effect.
     buffer_duration: how far (s) behind the newest sample the IMU/terrain buffers reach.
+    contact_height_tolerance: wheel contact from geometry (m): at the cycle's attitude (the IMU's,
+      the platform height fitted so that the rover rests on its lowest contact; or the kinematic
+      rest pose) a wheel whose contact point is more than this above its ground is off the
+      ground: its contact hint becomes NO_CONTACT before the model runs, so it leaves the force
+      solution and the support polygon (CycleResult.lifted_wheels, /diagnostics "lifted wheels").
+      Default 0.02 m: above what an IMU's tilt error (0.5-1 deg, a typical MEMS AHRS) makes of
+      the contacts over the rover's 0.57 m wheelbase (5-10 mm) plus a terrain map's height noise
+      (about 1 cm); well below a lifted leg (E2: 6.3 cm; a shoulder lifted 20 deg: 11 cm).
     """
 
     joint_names: Mapping[str, str] = field(default_factory=_identity_joint_names)
@@ -136,6 +146,7 @@ class PipelineConfig:
     time_to_tip_order: int = crit.TimeToTipConfig.order
     time_to_tip_warn: float = 0.0
     buffer_duration: float = 5.0
+    contact_height_tolerance: float = 0.02
 
     def __post_init__(self) -> None:
         self.validate()
@@ -184,6 +195,7 @@ class PipelineConfig:
                      "max_stamp_gap", "buffer_duration"):
             _check_number(name, getattr(self, name), positive=True)
         _check_number("joint_accel_time_constant", self.joint_accel_time_constant, positive=False)
+        _check_number("contact_height_tolerance", self.contact_height_tolerance, positive=False)
         _check_number("time_to_tip_window", self.time_to_tip_window, positive=True)
         _check_number("time_to_tip_warn", self.time_to_tip_warn, positive=False)
         order = self.time_to_tip_order
@@ -256,6 +268,9 @@ class CycleResult:
       UNKNOWN.
     time_to_tip: predicted time (s) until the driving value reaches zero (criteria.TimeToTip):
       +inf when no crossing is predicted, 0 once reached, NaN when UNKNOWN.
+    lifted_wheels: the wheels (physical labels, "RF", "RR", "LF", "LR") the geometry puts more than
+      PipelineConfig.contact_height_tolerance above their ground (their hint was made NO_CONTACT
+      in model_input); empty when none or before the model ran.
     """
 
     stamp: float
@@ -267,6 +282,7 @@ class CycleResult:
     attitude_discrepancy: float = _Deferred(math.nan)  # type: ignore[assignment]
     criteria: Optional[crit.CriteriaOutput] = None
     time_to_tip: float = math.nan
+    lifted_wheels: tuple[str, ...] = ()
 
     def __getstate__(self) -> dict[str, Any]:
         self.attitude_discrepancy  # noqa: B018 - a deferred value is computed before pickling
@@ -567,8 +583,10 @@ class StabilityPipeline:
             return self._unknown(t, "; ".join(reasons), None, start, math.nan)
         assert joint is not None and terrain is not None
         inp = self._model_input(joint, imu, terrain)
+        lifted: tuple[str, ...] = ()
         try:
             with np.errstate(all="ignore"):
+                inp, lifted = self._contact_from_geometry(inp)
                 out = self.model.step(inp)
                 peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -578,7 +596,25 @@ class StabilityPipeline:
         return CycleResult(stamp=t, level=level, reason=reason, output=out, model_input=inp,
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
-                           criteria=peers, time_to_tip=ttt)
+                           criteria=peers, time_to_tip=ttt, lifted_wheels=lifted)
+
+    def _contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, tuple[str, ...]]:
+        """The input with the hints of the wheels the geometry lifts (rest_pose.wheel_clearance
+        above contact_height_tolerance at the cycle's attitude) set to NO_CONTACT, and their
+        labels. Raises AttitudeError (kinematic attitude: no rest pose) or InputError (joints
+        outside their limits, checked first so the model's message is the reason)."""
+        check_joint_limits(self.params, inp.joint_position)
+        if not np.isfinite(inp.joint_position).all() or not np.isfinite(inp.ground_height).all():
+            return inp, ()                                   # the model refuses it by name
+        clearance = wheel_clearance(self.params, inp.joint_position, inp.ground_height,
+                                    inp.slope_longitudinal, inp.attitude)
+        lifted = lifted_wheels(clearance, self.config.contact_height_tolerance)[0]
+        if not lifted.any():
+            return inp, ()
+        hint = inp.contact_hint.copy()
+        hint[0, lifted] = HINT_NO_CONTACT
+        names = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted) if off)
+        return replace(inp, contact_hint=hint), names
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
         """(the driving criterion's minimum over the edges for sample 0, its edge): m, or rad

@@ -103,6 +103,8 @@ def build(now: float, period: float, inputs: dict[str, InputStats], cycles: Cycl
         _kv("attitude discrepancy (rad)", cycles.discrepancy),
         _kv("attitude discrepancy (deg)", math.degrees(cycles.discrepancy)),
         _kv("level", LEVEL_NAMES[cycles.level]), _kv("reason", cycles.reason),
+        _kv("lifted wheels", ", ".join(cycles.latest.lifted_wheels) if cycles.latest is not None
+            and cycles.latest.lifted_wheels else "none"),
     ]
     status_st.level = _DIAG_LEVEL[cycles.level]
     status_st.message = LEVEL_NAMES[cycles.level] + (f": {cycles.reason}" if cycles.reason else "")

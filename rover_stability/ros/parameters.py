@@ -140,6 +140,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("time_to_tip_order", 1, "order of the time-to-tip fit: 1 linear, 2 quadratic", low=1, high=2),
     ParamSpec("time_to_tip_warn", 0.0, "WARN early when the predicted time to tip is below this and the "
               "level would otherwise be OK (s); 0 = off", low=0.0, high=3600.0),
+    ParamSpec("contact_height_tolerance", 0.02, "a wheel whose contact point is more than this above its "
+              "ground at the cycle's attitude (IMU: the rover resting on its lowest contact; kinematic: the "
+              "rest pose) is off the ground: it leaves the force solution and the support polygon (m)",
+              low=0.0, high=1.0),
 )
 
 #: PipelineConfig field (ConfigError.field prefix) -> node parameter.
@@ -214,6 +218,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
                                reached_tolerance=float(v["level_reached_tolerance"])),
             criterion=v["criterion"], time_to_tip_window=float(v["time_to_tip_window"]),
             time_to_tip_order=int(v["time_to_tip_order"]), time_to_tip_warn=float(v["time_to_tip_warn"]),
+            contact_height_tolerance=float(v["contact_height_tolerance"]),
             buffer_duration=max(5.0, 2.0 * max(float(v["imu_timeout"]), float(v["terrain_timeout"]))
                                 + 2.0 * float(v["sync_timeout"])),
         )
