@@ -33,20 +33,26 @@ rover:
   # joint, its value and its limits). The defaults keep the contact geometry the model assumes
   # valid for every joint set inside the box: each wheel centre below the hips (the platform's
   # centre plane), its axis within 65 deg of lateral, front contacts ahead of rear ones, left
-  # contacts left of right ones, and a rest pose on terrain within +-0.1 m and +-15 deg
-  # (test/test_rest_pose.py samples the box). Each range also holds the thesis's (Conf_0..15).
+  # contacts left of right ones (test/test_rest_pose.py checks the box's 256 corners), and a rest
+  # pose on random terrain within +-0.1 m and +-15 deg (a seeded sample of the box). At the
+  # shortest leg base (shoulders at 9 deg: a side's contacts 0.125 m apart) a 0.2 m step between
+  # them admits no rest pose: that is refused with the reason, not guessed. Each range holds the
+  # thesis's own (Conf_0..15).
   joint_limits:
     # +-10 deg: the legs of a side turn together (their order is kept); with the shoulders' 65 deg
-    # a leg stays within 75 deg of the vertical: with the splay below, the wheel centre stays
-    # at least a3 cos 75 cos 65 = 0.044 m below the hips. The thesis never moves them (0).
+    # a leg stays within 75 deg of the vertical. At the box's worst corner (differential 10,
+    # conjunctional 65, shoulder 65 deg) the wheel centre is still 7 mm below the hips, the wheel
+    # then beside the platform (splayed out). The thesis never moves them (0).
     differential_r: [-0.17453292519943295, 0.17453292519943295]
     differential_l: [-0.17453292519943295, 0.17453292519943295]
-    # -10 .. +65 deg: the thesis splays the legs outwards up to 60 deg (Conf_6, Conf_7); at 90 deg
-    # the wheel would lie flat (axis vertical: no rim point below its centre), at 65 deg its axis
-    # is still 25 deg from the vertical. Inwards the track narrows by a3 cos(theta3) sin(theta2) per
-    # side: at -10 deg the contacts stay >= 0.12 m either side of the centre line (never cross).
-    conjunctional_r: [-0.17453292519943295, 1.1344640137963142]
-    conjunctional_l: [-0.17453292519943295, 1.1344640137963142]
+    # 0 .. +65 deg: the thesis splays the legs outwards up to 60 deg (Conf_6, Conf_7); at 90 deg the
+    # wheel would lie flat (axis vertical: no rim point below its centre), at 65 deg its axis is
+    # still 25 deg from the vertical. Inwards (negative) the legs pass under the platform and the
+    # track narrows by a3 cos(theta3) sin(theta2) per side (to 0.24 m at -10 deg, where a rolled
+    # rover's contacts can cross over); the thesis never does it. At 0 the contacts stay d1 = 0.2 m
+    # either side of the centre line whatever the shoulders do.
+    conjunctional_r: [0.0, 1.1344640137963142]
+    conjunctional_l: [0.0, 1.1344640137963142]
     # Shoulders swing outwards (front legs forward, rear legs back; the DH signs are mirrored:
     # +theta3 is forward for RF and LR, backward for RR and LF): 9 .. 65 deg from the vertical.
     # 9 deg: the front and rear wheels of a side (same hip) stay 2 a3 sin 9 = 0.125 m apart, more
