@@ -18,6 +18,7 @@ from model_helpers import params, scenario, static_input
 from rover_stability.model import kernel as fastpath
 from rover_stability.model.contact import CASE_FOUR_GENERAL, CASE_FOUR_SYMMETRIC
 from rover_stability.model.rover_model import FASTPATH_ENV, InputError, ModelInput, ModelOutput, RoverModel
+from rover_stability.model.rover_parameters import continuous_joint_limits
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
 import numba  # noqa: F401,E402 - pinned (requirements/lock.txt): a broken install must fail here, not skip
@@ -268,18 +269,31 @@ def test_non_finite_inputs_raise_the_same_error(convention: str, name: str) -> N
 @pytest.mark.parametrize("convention", CONVENTIONS)
 @pytest.mark.parametrize("shoulders", [(0, 0, 0, 0), (-45, 45, 45, -45)])
 def test_degenerate_geometry_raises_the_same_error(convention: str, shoulders) -> None:
+    """Both backends refuse the same samples with the same message: these joint sets are outside
+    the joint limits (InputError first); without limits the geometry check (ContactError)."""
     bad = static_input(shoulders)
-    ref = _errors(lambda: model(convention, "numpy").evaluate(bad))
+    limited = _errors(lambda: model(convention, "numpy").evaluate(bad))
+    assert limited[0] is InputError and "outside" in limited[1]
+    assert _errors(lambda: model(convention, "numba").evaluate(bad)) == limited
+    assert _errors(lambda: model(convention, "numba").step(bad)) == limited
+    ref = _errors(lambda: free_model(convention, "numpy").evaluate(bad))
     assert "degenerate" in ref[1]
-    assert _errors(lambda: model(convention, "numba").evaluate(bad)) == ref
-    assert _errors(lambda: model(convention, "numba").step(bad)) == ref
+    assert _errors(lambda: free_model(convention, "numba").evaluate(bad)) == ref
+    assert _errors(lambda: free_model(convention, "numba").step(bad)) == ref
     # one bad sample in a long input: the message of the numpy path's pass over all samples
     good = static_input(n=3000)
     q = good.joint_position.copy()
     q[2500] = bad.joint_position[0]
     long = replace(good, joint_position=q)
-    assert _errors(lambda: model(convention, "numba").evaluate(long)) == \
-        _errors(lambda: model(convention, "numpy").evaluate(long))
+    for make in (model, free_model):
+        assert _errors(lambda: make(convention, "numba").evaluate(long)) == \
+            _errors(lambda: make(convention, "numpy").evaluate(long))
+
+
+@functools.lru_cache(maxsize=None)
+def free_model(convention: str, backend: str) -> RoverModel:
+    """`model` without joint limits (every joint continuous)."""
+    return RoverModel(replace(params(), joint_limits=continuous_joint_limits()), convention, backend)
 
 
 def test_hint_out_of_range_in_step() -> None:
