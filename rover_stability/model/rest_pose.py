@@ -65,9 +65,9 @@ TRIPLES: np.ndarray = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
 RESIDUAL_TOL = 1e-11
 #: The fourth wheel is "at or above its ground" down to this clearance (m).
 CLEARANCE_TOL = 1e-9
-#: Newton iterations (quadratic convergence from a level start takes 4-6 on any terrain within
-#: the joint limits; the loop stops as soon as every candidate is converged).
-MAX_ITERATIONS = 30
+#: Newton iterations at most (from the closed form's start 2-3 do; a candidate still moving
+#: after this many is not converging and does not count: its residual decides).
+MAX_ITERATIONS = 12
 #: Largest Newton step per angle (rad): keeps the first steps of a steep start in range.
 MAX_STEP = 0.5
 #: Fixed-point steps of the closed form before Newton (the contact points move on the wheel with
@@ -75,8 +75,9 @@ MAX_STEP = 0.5
 FIXED_POINT_STEPS = 2
 #: A rest pose tilts less than this (rad) about either axis: beyond it the rover is not resting.
 MAX_TILT = 1.2
-#: Newton stops for a candidate when both angle steps are below this (rad).
-STEP_TOL = 1e-15
+#: Newton stops for a candidate after a step below this (rad) in both angles: convergence is
+#: quadratic, so the error left after that step is of order its square (1e-18 rad).
+STEP_TOL = 1e-9
 #: The centre of mass "lies in" a support triangle down to this distance outside it (m).
 EQUILIBRIUM_TOL = 1e-9
 
@@ -337,6 +338,16 @@ def wheel_clearance(params: RoverParams, joint_position: np.ndarray, ground_heig
     else:
         clearance = wheel_clearance_soa(params, q, h, bz, attitude_from_rep(np.asarray(attitude, dtype=float)).T)
     return np.ascontiguousarray(wheels_to_physical(clearance.T))
+
+
+def contact_clearance(contact_height: np.ndarray, ground_height: np.ndarray) -> np.ndarray:
+    """Clearance (N, 4) of contact points at heights contact_height (N, 4) (m, up, relative to the
+    platform centre, e.g. ModelOutput.contact_points[..., 2]) above their ground (N, 4), the
+    platform height fitted so that the lowest contact relative to its ground touches it: the same
+    as `wheel_clearance` for the attitude the contact points were computed at, in three numpy
+    operations (no kinematics)."""
+    d = np.asarray(contact_height, dtype=float) - np.asarray(ground_height, dtype=float)
+    return d - d.min(axis=-1, keepdims=True)
 
 
 def lifted_wheels(clearance: np.ndarray, tolerance: float) -> np.ndarray:

@@ -37,11 +37,10 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import HINT_NO_CONTACT, QuaternionError, kinematic_attitude, tilt_discrepancy
-from rover_stability.model.rest_pose import lifted_wheels, wheel_clearance
+from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.pipeline.estimation import (AngularAccelerationEstimator, ImuFrameSample, JointAccelerationEstimator,
                          StampedBuffer, imu_in_heading_frame)
-from rover_stability.model.rover_model import (BACKENDS, CONVENTIONS, ModelInput, ModelOutput, RoverModel,
-                                               check_joint_limits)
+from rover_stability.model.rover_model import BACKENDS, CONVENTIONS, ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 
@@ -583,11 +582,9 @@ class StabilityPipeline:
             return self._unknown(t, "; ".join(reasons), None, start, math.nan)
         assert joint is not None and terrain is not None
         inp = self._model_input(joint, imu, terrain)
-        lifted: tuple[str, ...] = ()
         try:
             with np.errstate(all="ignore"):
-                inp, lifted = self._contact_from_geometry(inp)
-                out = self.model.step(inp)
+                inp, out, lifted = self._step_with_contact_from_geometry(inp)
                 peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return self._unknown(t, str(exc) or type(exc).__name__, inp, start,
@@ -598,23 +595,23 @@ class StabilityPipeline:
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
                            criteria=peers, time_to_tip=ttt, lifted_wheels=lifted)
 
-    def _contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, tuple[str, ...]]:
-        """The input with the hints of the wheels the geometry lifts (rest_pose.wheel_clearance
-        above contact_height_tolerance at the cycle's attitude) set to NO_CONTACT, and their
-        labels. Raises AttitudeError (kinematic attitude: no rest pose) or InputError (joints
-        outside their limits, checked first so the model's message is the reason)."""
-        check_joint_limits(self.params, inp.joint_position)
-        if not np.isfinite(inp.joint_position).all() or not np.isfinite(inp.ground_height).all():
-            return inp, ()                                   # the model refuses it by name
-        clearance = wheel_clearance(self.params, inp.joint_position, inp.ground_height,
-                                    inp.slope_longitudinal, inp.attitude)
+    def _step_with_contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, ModelOutput, tuple[str, ...]]:
+        """One model step with wheel contact from geometry: at the cycle's attitude (the IMU's, or
+        the kinematic rest pose) the clearance of each wheel's contact point above its ground, the
+        platform height fitted to the lowest (rest_pose.contact_clearance of the step's own contact
+        points); the wheels above contact_height_tolerance get the hint NO_CONTACT and the step
+        runs again without them (the attitude, hence the geometry, does not depend on the hints).
+        Returns the input the model ran on, its output and the lifted wheels' labels."""
+        out = self.model.step(inp)
+        clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
         lifted = lifted_wheels(clearance, self.config.contact_height_tolerance)[0]
         if not lifted.any():
-            return inp, ()
+            return inp, out, ()
         hint = inp.contact_hint.copy()
         hint[0, lifted] = HINT_NO_CONTACT
+        inp = replace(inp, contact_hint=hint)
         names = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted) if off)
-        return replace(inp, contact_hint=hint), names
+        return inp, self.model.step(inp), names
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
         """(the driving criterion's minimum over the edges for sample 0, its edge): m, or rad
