@@ -271,7 +271,11 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     from rover_stability.ros import conversions
     from rover_stability.model.margins import OK, UNKNOWN, LevelConfig
 
-    mon = monitors(params=implementation)
+    # the rolled rover stands on flat ground (terrain heights 0): its left contacts are 0.04 m up,
+    # which the default contact_height_tolerance (0.02 m) would take off the ground; this test
+    # compares node and model on the same four-wheel inputs, so it allows 0.05 m
+    # (test_rest_pose.py tests the geometry rule)
+    mon = monitors(params={**implementation, "contact_height_tolerance": 0.05})
     d = driver_for(mon)
     mon.wait_for_log("active")
     backend = implementation.get("model_backend", "numba")
@@ -376,7 +380,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     # the offline path on the same messages gives the same results
     messages = sort_messages([{"joint_states": conversions.joint_state_message, "imu": conversions.imu_message,
                                "terrain": conversions.terrain_message}[k](msg) for k, msg in d.sent])
-    config = PipelineConfig(joint_accel_time_constant=0.0)
+    config = PipelineConfig(joint_accel_time_constant=0.0, contact_height_tolerance=0.05)
     offline = StabilityPipeline(params, config).run_messages(messages)
     assert len(offline) == n
     for r, m in zip(offline, margins):
@@ -390,7 +394,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     # diagnostics: rates, ages, compute time, attitude discrepancy (IMU roll 0.1 vs flat kinematics)
     status = {s.name: {kv.key: kv.value for kv in s.values} for s in d.received["diagnostics"][-1].status}
     stab = status["stability_monitor: stability"]
-    assert stab["level"] == "OK"
+    assert stab["level"] == "OK" and stab["lifted wheels"] == "none"
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
     assert float(stab["compute time mean (ms)"]) > 0
     assert "imu rate (Hz)" in status["stability_monitor: inputs"]
@@ -456,6 +460,10 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(monitors: Callable[...,
           joint=lambda s: joint_msg(s, position=Q0[:11], velocity=np.zeros(11), names=JOINTS[:11]))
     cycle()
     cycle("joint_states has no velocity", joint=lambda s: joint_msg(s, velocity=[]))
+    cycle()
+    beyond = Q0.copy()
+    beyond[6] = math.pi                                    # shoulder_lf: the wheel above the platform
+    cycle("shoulder_lf at 3.142 rad outside [-1.134, -0.1571] rad", joint=lambda s: joint_msg(s, position=beyond))
     cycle()
     cycle("imu orientation quaternion is zero", imu=imu_msg(t, q=(0, 0, 0, 0)))
     cycle()
