@@ -71,8 +71,8 @@ MAX_ITERATIONS = 12
 #: Largest Newton step per angle (rad): keeps the first steps of a steep start in range.
 MAX_STEP = 0.5
 #: Fixed-point steps of the closed form before Newton (the contact points move on the wheel with
-#: the pitch by a4 / leg length ~ 0.1 of it: two steps bring Newton well inside its basin).
-FIXED_POINT_STEPS = 2
+#: the pitch by a4 / leg length ~ 0.1 of it: one step brings Newton well inside its basin).
+FIXED_POINT_STEPS = 1
 #: A rest pose tilts less than this (rad) about either axis: beyond it the rover is not resting.
 MAX_TILT = 1.2
 #: Newton stops for a candidate after a step below this (rad) in both angles: convergence is
@@ -190,8 +190,12 @@ def rest_pose_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: np.ndar
     (4, N), thesis leg order. Returns roll phi (N,), pitch theta (N,), platform height z (N,) and
     the clearance of each wheel above its ground at that pose (4, N) (m; zero, to RESIDUAL_TOL,
     for the supporting wheels). Raises AttitudeError for a sample with no qualifying pose."""
-    n = q.shape[-1]
-    geo = _LegGeometry(params, q, bz)
+    return _rest_pose(_LegGeometry(params, q, bz), h)
+
+
+def _rest_pose(geo: _LegGeometry, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`rest_pose_soa` of the legs' geometry."""
+    n = h.shape[-1]
     k = len(TRIPLES)
     # (candidate, sample) pairs m = kk * n + s
     cand = np.repeat(np.arange(k), n)
@@ -286,15 +290,18 @@ def kinematic_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz
     by the hints as in section 2.9.1: the front wheel of a side unless it is known off while the
     rear one is not), composed as the module docstring says."""
     n = q.shape[-1]
-    roll, pitch, _, _ = rest_pose_soa(params, q, h, bz)
+    geo = _LegGeometry(params, q, bz)
+    roll, pitch, _, _ = _rest_pose(geo, h)
     off = hint == HINT_NO_CONTACT
     k_r = np.where(off[0] & ~off[1], 1, 0)
     k_l = np.where(off[2] & ~off[3], 3, 2)
     rows = np.arange(n)
-    pk, _ = _LegGeometry(params, q, bz).take(np.arange(4)[None]).at(pitch)   # (3, N, 4) in O_0R
-    dz = pk[2, rows, k_r] - pk[2, rows, k_l]
     a4 = params.a[3]
-    yaw = (-a4 * q[k_l, 3, rows] - a4 * q[k_r, 3, rows]) / dz
+    travel = -a4 * q[k_l, 3, rows] - a4 * q[k_r, 3, rows]
+    if not np.any(travel):
+        return np.array([np.zeros(n), roll, pitch])
+    pk, _ = geo.take(np.arange(4)[None]).at(pitch)            # (3, N, 4) in O_0R
+    yaw = travel / (pk[2, rows, k_r] - pk[2, rows, k_l])
     if not np.any(yaw):
         return np.array([np.zeros(n), roll, pitch])
     tilt = attitude_rotation_soa(np.stack([np.zeros(n), roll, pitch], axis=-1))   # (3, 3, N)
