@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from model_helpers import params, scenario
+
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import AttitudeError, kinematic_attitude, listing_attitude_soa
 from rover_stability.model.kinematics import leg_frames

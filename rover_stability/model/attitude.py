@@ -14,19 +14,12 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model import vec3
-from rover_stability.model.kinematics import (
-    attitude_rotation_soa,
-    frames_soa,
-    rot_y,
-    rot_z,
-)
-from rover_stability.model.rest_pose import (  # noqa: F401  (re-exported: the model's attitude API)
-    HINT_CONTACT,
-    HINT_NO_CONTACT,
-    HINT_UNKNOWN,
-    AttitudeError,
-    kinematic_attitude_soa,
-)
+from rover_stability.model.kinematics import attitude_rotation_soa, frames_soa, rot_y, rot_z
+from rover_stability.model.rest_pose import HINT_CONTACT as HINT_CONTACT  # re-exported: the attitude API
+from rover_stability.model.rest_pose import HINT_NO_CONTACT as HINT_NO_CONTACT
+from rover_stability.model.rest_pose import HINT_UNKNOWN as HINT_UNKNOWN
+from rover_stability.model.rest_pose import AttitudeError as AttitudeError
+from rover_stability.model.rest_pose import kinematic_attitude_soa as kinematic_attitude_soa
 from rover_stability.model.rover_parameters import RoverParams
 
 

@@ -42,8 +42,14 @@ from __future__ import annotations
 import numpy as np
 
 from rover_stability.model import vec3
-from rover_stability.model.frames import (THESIS_LEG_SIGN, THESIS_TO_PHYSICAL, attitude_from_rep, joints_to_thesis_legs,
-                                          wheels_from_physical, wheels_to_physical)
+from rover_stability.model.frames import (
+    THESIS_LEG_SIGN,
+    THESIS_TO_PHYSICAL,
+    attitude_from_rep,
+    joints_to_thesis_legs,
+    wheels_from_physical,
+    wheels_to_physical,
+)
 from rover_stability.model.kinematics import (
     attitude_rotation_soa,
     centre_of_mass_soa,
