@@ -457,6 +457,11 @@ def check_joint_limits(params: RoverParams, joint_position: np.ndarray) -> None:
         if q.ndim != 2 or q.shape[1] != 12:
             return
     lim = params.joint_limits
+    if q.shape[0] == 1:                                   # one sample (step): plain floats are faster
+        row = q[0].tolist()
+        if all(lo <= v <= hi and -MAX_JOINT_ANGLE <= v <= MAX_JOINT_ANGLE
+               for v, (lo, hi) in zip(row, lim.tolist())):
+            return
     with np.errstate(invalid="ignore"):
         bad = (q < lim[:, 0]) | (q > lim[:, 1]) | (np.abs(q) > MAX_JOINT_ANGLE)
     if not bad.any() or not (bad := bad & np.isfinite(q)).any():
