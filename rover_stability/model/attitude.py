@@ -58,12 +58,12 @@ def listing_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: 
     a3, a4 = params.a[2], params.a[3]
     base = a3 * (np.sin(q[1, 2]) - np.sin(q[0, 2]))
     if np.any(np.abs(base) < 1e-9):
-        raise AttitudeError("degenerate configuration: the R side's front and rear contacts coincide "
+        raise AttitudeError("degenerate configuration: the left side's (thesis R) front and rear contacts coincide "
                             "longitudinally (a3 (sin theta3RR - sin theta3RF) = 0)")
     ratio = (h[1] - h[0]) / base
     if np.any(np.abs(ratio) > 1.0):
         i = int(np.argmax(np.abs(ratio) > 1.0))
-        raise AttitudeError(f"sample {i}: the front/rear elevation difference {h[1, i] - h[0, i]:.4f} m "
+        raise AttitudeError(f"sample {i}: the LR - LF elevation difference {h[1, i] - h[0, i]:.4f} m "
                             f"exceeds the leg base {base[i]:.4f} m: no pitch satisfies eq. 2.35")
     pitch = (q[0, 0] - q[2, 0]) / 2.0 + np.arcsin(ratio)
     off = hint == HINT_NO_CONTACT

@@ -66,7 +66,8 @@ class ModelInput:
       slope_lateral: (N, 4) surface pitch and roll under each wheel (rad, TerrainContact.msg);
       contact_hint: (N, 4) uint8 0 unknown / 1 contact / 2 no contact. Wheel order RF, RR, LF, LR.
     attitude: (N, 3) [roll, pitch, yaw] (rad, R = Rx(roll) Ry(pitch) Rz(yaw)) or None for the
-      kinematic attitude from joints and terrain (thesis eqs 2.34-2.60).
+      kinematic attitude from joints and terrain: the rover's rest pose (rest_pose.py; three or
+      four wheels on their ground, none below).
     angular_velocity, angular_acceleration: (N, 3) of the platform in the gravity-aligned frame
       (rad/s, rad/s^2), or None for zero. Ignored (taken as zero) in the `thesis` convention.
     linear_acceleration: (N, 3) of the platform centre in the gravity-aligned frame, WITHOUT
