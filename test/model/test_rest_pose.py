@@ -27,10 +27,12 @@ from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.reference import pinocchio_model as pm
 from rover_stability.model.rest_pose import rest_pose_soa, wheel_clearance
 from rover_stability.model.rover_model import MAX_JOINT_ANGLE, InputError, ModelInput, RoverModel
-from rover_stability.pipeline.stability_pipeline import PipelineConfig, StabilityPipeline
+from rover_stability.pipeline.config import PipelineConfig
+from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+from rover_stability.pipeline.stamps import ns_from_seconds as ns
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
-DATA = Path(__file__).parent / "data" / "geometry_reproducers.json"
+DATA = Path(__file__).parents[1] / "data" / "geometry_reproducers.json"
 REPRODUCERS = {c["name"]: c for c in json.loads(DATA.read_text())["cases"]}
 TOUCH = 1e-9          # m
 
@@ -230,7 +232,7 @@ def _pipeline_cycle(position: np.ndarray, attitude_source: str = "imu", **terrai
     imu = {"orientation_xyzw": [0.0, 0.0, 0.0, 1.0], "orientation_covariance0": 0.0,
            "angular_velocity_body": [0.0, 0.0, 0.0], "linear_acceleration_body": [0.0, 0.0, params().gravity]}
     joints = {"names": list(fr.JOINTS), "position": np.array(position, float), "velocity": np.zeros(12)}
-    for t in (0.0, 0.02):
+    for t in (ns(0.0), ns(0.02)):
         p.on_imu(t, **imu)
         p.on_terrain(t, **ground)
         p.on_joint_state(t, **joints)
