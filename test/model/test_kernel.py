@@ -301,11 +301,11 @@ def test_degenerate_geometry_raises_the_same_error(convention: str, shoulders) -
     q[2500] = bad.joint_position[0]
     long = replace(good, joint_position=q)
     for make in (model, free_model):
-        assert _errors(lambda: make(convention, "numba").evaluate(long)) == \
-            _errors(lambda: make(convention, "numpy").evaluate(long))
+        fast, ref_model = make(convention, "numba"), make(convention, "numpy")
+        assert _errors(lambda: fast.evaluate(long)) == _errors(lambda: ref_model.evaluate(long))  # noqa: B023
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def free_model(convention: str, backend: str) -> RoverModel:
     """`model` without joint limits (every joint continuous)."""
     return RoverModel(replace(params(), joint_limits=continuous_joint_limits()), convention, backend)

@@ -30,8 +30,13 @@ from rover_stability.model.kinematics import leg_frames, surface_normals
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 from rover_stability.model.reference.recursion import reference_step
 from rover_stability.model.rover_model import InputError, ModelInput, RoverModel
-from rover_stability.model.rover_parameters import (ParameterError, continuous_joint_limits, default_config_path, load_params,
-                                                    params_from_dict)
+from rover_stability.model.rover_parameters import (
+    ParameterError,
+    continuous_joint_limits,
+    default_config_path,
+    load_params,
+    params_from_dict,
+)
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
 
@@ -136,7 +141,8 @@ def test_kinematic_attitude_refuses_impossible_terrain() -> None:
     inp = static_input()
     inp = _bad(inp, "attitude", None)
     inp = _bad(inp, "ground_height", np.array([[0.0, 0.0, 2.0, 0.0]]))   # LF 2 m above LR
-    with pytest.raises(ValueError, match=r"no rest pose.*ground heights RF, RR, LF, LR \[0.0000, 0.0000, 2.0000, 0.0000\] m"):
+    heights = r"ground heights RF, RR, LF, LR \[0.0000, 0.0000, 2.0000, 0.0000\] m"
+    with pytest.raises(ValueError, match=r"no rest pose.*" + heights):
         RoverModel(params()).evaluate(inp)
 
 
