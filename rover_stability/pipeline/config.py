@@ -117,6 +117,14 @@ class PipelineConfig:
       threshold while the prediction is below time_to_tip_warn). 0 (default) = off. Needs a WARN
       band (levels.warn > levels.alarm); without one it has no effect.
     buffer_duration: how far (s) behind the newest sample the IMU/terrain buffers reach.
+    contact_height_tolerance: wheel contact from geometry (m): at the cycle's attitude (the IMU's,
+      the platform height fitted so that the rover rests on its lowest contact; or the kinematic
+      rest pose) a wheel whose contact point is more than this above its ground is off the
+      ground: its contact hint becomes NO_CONTACT and the model steps again without it, so it
+      leaves the force solution and the support polygon (CycleResult.lifted_wheels, /diagnostics
+      "lifted wheels"). Default 0.02 m: above what an IMU's tilt error (0.5-1 deg, a typical MEMS
+      AHRS) makes of the contacts over the rover's 0.57 m wheelbase (5-10 mm) plus a terrain map's
+      height noise (about 1 cm); well below a lifted leg (E2: 6.3 cm; a shoulder lifted 20 deg: 11 cm).
     """
 
     joint_names: Mapping[str, str] = field(default_factory=_identity_joint_names)
@@ -136,6 +144,7 @@ class PipelineConfig:
     time_to_tip_order: int = crit.TimeToTipConfig.order
     time_to_tip_warn: float = 0.0
     buffer_duration: float = 5.0
+    contact_height_tolerance: float = 0.02
 
     def __post_init__(self) -> None:
         # strings of a closed vocabulary become its enum member (ConfigError for others)
@@ -190,6 +199,7 @@ class PipelineConfig:
                      "max_stamp_gap", "buffer_duration"):
             _check_number(name, getattr(self, name), positive=True)
         _check_number("joint_accel_time_constant", self.joint_accel_time_constant, positive=False)
+        _check_number("contact_height_tolerance", self.contact_height_tolerance, positive=False)
         _check_number("time_to_tip_window", self.time_to_tip_window, positive=True)
         _check_number("time_to_tip_warn", self.time_to_tip_warn, positive=False)
         order = self.time_to_tip_order

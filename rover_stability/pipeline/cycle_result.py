@@ -55,6 +55,9 @@ class CycleResult:
       UNKNOWN.
     time_to_tip: predicted time (s) until the driving value reaches zero (criteria.TimeToTip):
       +inf when no crossing is predicted, 0 once reached, NaN when UNKNOWN.
+    lifted_wheels: the wheels (physical labels, "RF", "RR", "LF", "LR") the geometry puts more than
+      PipelineConfig.contact_height_tolerance above their ground (their hint was made NO_CONTACT
+      in model_input); empty when none or before the model ran.
     """
 
     stamp_ns: int
@@ -67,6 +70,7 @@ class CycleResult:
     attitude_discrepancy: float | Callable[[], float] = _Deferred(math.nan)  # type: ignore[assignment]
     criteria: Optional[crit.CriteriaOutput] = None
     time_to_tip: float = math.nan
+    lifted_wheels: tuple[str, ...] = ()
 
     def __getstate__(self) -> dict[str, Any]:
         self.attitude_discrepancy  # noqa: B018 - a deferred value is computed before pickling

@@ -306,7 +306,11 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
     from rover_stability.ros import conversions
 
-    mon = monitors(params=implementation)
+    # the rolled rover stands on flat ground (terrain heights 0): its left contacts are 0.04 m up,
+    # which the default contact_height_tolerance (0.02 m) would take off the ground; this test
+    # compares node and model on the same four-wheel inputs, so it allows 0.05 m
+    # (test_rest_pose.py tests the geometry rule)
+    mon = monitors(params={**implementation, "contact_height_tolerance": 0.05})
     d = driver_for(mon)
     mon.wait_for_log("active")
     backend = implementation.get("model_backend", "numba")
@@ -433,7 +437,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
             for k, msg in d.sent
         ]
     )
-    config = PipelineConfig(joint_accel_time_constant=0.0)
+    config = PipelineConfig(joint_accel_time_constant=0.0, contact_height_tolerance=0.05)
     offline = StabilityPipeline(params, config).run_messages(messages)
     assert len(offline) == n
     for r, m in zip(offline, margins):
@@ -448,7 +452,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     # diagnostics: rates, ages, compute time, attitude discrepancy (IMU roll 0.1 vs flat kinematics)
     status = {s.name: {kv.key: kv.value for kv in s.values} for s in d.received["diagnostics"][-1].status}
     stab = status["stability_monitor: stability"]
-    assert stab["level"] == "OK"
+    assert stab["level"] == "OK" and stab["lifted wheels"] == "none"
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
     assert float(stab["compute time mean (ms)"]) > 0
     assert "imu rate (Hz)" in status["stability_monitor: inputs"]
@@ -526,6 +530,10 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
     )
     cycle()
     cycle("joint_states has no velocity", joint=lambda s: joint_msg(s, velocity=[]))
+    cycle()
+    beyond = Q0.copy()
+    beyond[6] = math.pi                                    # shoulder_lf: the wheel above the platform
+    cycle("shoulder_lf at 3.142 rad outside [-1.134, -0.1571] rad", joint=lambda s: joint_msg(s, position=beyond))
     cycle()
     cycle("imu orientation quaternion is zero", imu=imu_msg(t, q=(0, 0, 0, 0)))
     cycle()
