@@ -188,6 +188,8 @@ def test_reproducers_copied_from_shared() -> None:
     ("G", "rf+rr+lf+lr", {"rr-lf", "rr-lr", "lf-lr"}),
 ])
 def test_named_state_edges_are_the_independent_moments(model, rpm, name, support, edges) -> None:
+    if name == "G":
+        model = beyond_limits(model)
     inp = case_input(name)
     out = model.evaluate(inp)
     assert sp.support_name(out.support[0]) == support
@@ -260,9 +262,21 @@ def test_f_no_support_and_the_knife_edge(model) -> None:
     assert two.edge_count[0] == 1 and two.margin_min[0] <= 0
 
 
+def beyond_limits(model: RoverModel) -> RoverModel:
+    """The same model without joint limits (for named states outside the default limits)."""
+    from dataclasses import replace
+
+    from rover_stability.model.rover_parameters import continuous_joint_limits
+
+    return RoverModel(replace(model.params, joint_limits=continuous_joint_limits()), model.convention,
+                      backend=model.backend)
+
+
 def test_g_non_convex_footprint_is_stable(model, rpm) -> None:
     """G: RF's contact lies inside the triangle LF-RR-LR: the polygon is that triangle, the
-    rover at rest cannot tip, and the peer criteria (same polygon) agree."""
+    rover at rest cannot tip, and the peer criteria (same polygon) agree. (G's conjunctionals at
+    -30 deg are outside the default joint limits: the model is given continuous ones.)"""
+    model = beyond_limits(model)
     inp = case_input("G")
     out = model.evaluate(inp)
     assert not out.tipping[0] and (out.edge_margin[0][~np.isnan(out.edge_margin[0])] > 0).all()
@@ -297,16 +311,16 @@ def test_thesis_convention_keeps_the_listing_margins(params) -> None:
 
 # --- random non-symmetric states ------------------------------------------------------------------
 def random_input(seed: int, n: int) -> ModelInput:
-    """Seeded random states: shoulders in [-80, 80] deg, conjunctionals [-40, 40] deg,
-    differentials [-0.3, 0.3] rad, joint rates, ground heights +-0.1 m, slopes +-15 deg,
+    """Seeded random states: every joint uniform within config/rover.yaml's joint limits (the
+    wheels' angle in [-pi, pi]), joint rates, ground heights +-0.1 m, slopes +-15 deg,
     roll and pitch +-25 deg (yaw 0: the loads do not depend on it, and Pinocchio's frame is then
     the model's), accelerations +-3 m/s^2, angular rates, random hints."""
     rng = np.random.default_rng(seed)
     q = np.zeros((n, 12))
-    q[:, 0:2] = rng.uniform(-0.3, 0.3, (n, 2))
-    q[:, 2:4] = np.radians(rng.uniform(-40, 40, (n, 2)))
-    q[:, 4:8] = np.radians(rng.uniform(-80, 80, (n, 4)))
-    q[:, 8:12] = rng.uniform(-math.pi, math.pi, (n, 4))
+    limits = load_params().joint_limits                      # within the rover's joint limits
+    finite = np.isfinite(limits).all(axis=1)
+    q[:, finite] = rng.uniform(limits[finite, 0], limits[finite, 1], (n, int(finite.sum())))
+    q[:, ~finite] = rng.uniform(-math.pi, math.pi, (n, int((~finite).sum())))     # the wheels
     deg15, deg25 = math.radians(15), math.radians(25)
     hint = rng.choice(np.array([0, 1, 2], np.uint8), size=(n, 4), p=[0.45, 0.35, 0.2])
     return ModelInput(
