@@ -124,9 +124,11 @@ test: setup lint
 	if [ $$rc -eq 5 ]; then echo "make test: FAILED, pytest collected no test" >&2; exit 1; fi; \
 	exit $$rc
 
-# Lint (pyproject.toml): ruff on the package, the tests and tools/. Its findings fail `make test`.
+# Lint and types (pyproject.toml): ruff on the package, the tests and tools/; mypy on the package
+# (strict on the model and the pipeline). Either one's findings fail `make test`.
 lint: setup
 	$(VENV)/bin/ruff check rover_stability test tools setup.py
+	$(VENV)/bin/mypy
 
 # --- lock --------------------------------------------------------------------------------------
 # Resolves requirements/*.in in a throw-away venv (build/lockenv) with pip's --report, which lists

@@ -14,7 +14,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -95,7 +95,7 @@ class ModelInput:
     @staticmethod
     def concatenate(parts: Sequence[ModelInput]) -> ModelInput:
         """Inputs with the same None fields, one after the other (samples stacked on axis 0)."""
-        kw = {}
+        kw: dict[str, Any] = {}
         for f in fields(ModelInput):
             vals = [getattr(p, f.name) for p in parts]
             kw[f.name] = None if vals[0] is None else np.concatenate(vals, axis=0)
@@ -103,7 +103,7 @@ class ModelInput:
 
     def sample(self, i: int) -> ModelInput:
         """Sample i as a one-sample input."""
-        kw = {}
+        kw: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
             kw[f.name] = None if v is None else np.asarray(v)[i:i + 1]
@@ -115,7 +115,7 @@ class ModelInput:
         if fast is not None:
             return fast
         n = None
-        out = {}
+        out: dict[str, Any] = {}
         for name, width in _WIDTHS.items():
             v = getattr(self, name)
             if v is None:
@@ -301,7 +301,7 @@ class RoverModel:
         self.params = params
         self.convention = convention
         self.backend = _select_backend(backend)
-        self._kernel_params: tuple | None = None
+        self._kernel_params: tuple[Any, ...] | None = None
         if self.backend == "numba":
             from rover_stability.model import kernel as fastpath
             self._kernel_params = (*fastpath.param_arrays(params, inertial_sign(convention)), *_kernel_layout())
@@ -366,6 +366,7 @@ class RoverModel:
         n = len(inp)
         parallel = parallel and n >= fastpath.PARALLEL_MIN_SAMPLES
         kernel = fastpath.evaluate_rows_parallel if parallel else fastpath.evaluate_rows
+        assert self._kernel_params is not None           # set for the numba backend
         rows, in_contact, case, status = kernel(
             inp.joint_position, inp.joint_velocity, inp.joint_acceleration, inp.ground_height,
             inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint, att,
@@ -418,6 +419,7 @@ class RoverModel:
         else:
             a0 = _rotate_about_vertical(_vec(inp.linear_acceleration), heading)
         R, o, com, _ = kin.frames_soa(p, q, bz, att[2], A)
+        assert com is not None
         ww, a_com = dyn._forward_recursion(R, o, com, qd, qdd, w0, wd0, a0)
         Y, S = dyn._link_loads(p, R, com, ww, a_com, inertial_sign(self.convention))
         m_gravity, m_inertial, m_torque, F = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
@@ -641,7 +643,8 @@ def _output_layout() -> tuple[dict[str, int], np.ndarray, dict[str, tuple[int, i
         "contact_points": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
         "surface_normals": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
     }
-    take, fields_ = [], {}
+    take: list[int] = []
+    fields_: dict[str, Any] = {}
     for name, _ in sources:
         idx, shape = picks.get(name, (list(rep), (3,)))
         fields_[name] = (len(take), len(take) + len(idx), shape)
@@ -698,7 +701,7 @@ def _select_backend(backend: str) -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def _kernel_layout() -> tuple:
+def _kernel_layout() -> tuple[Any, ...]:
     """The layout arguments of fastpath.evaluate_rows: leg sign, joint, wheel, attitude and axis
     orders, the first row of each of fastpath.ROW_SOURCES, the row count and the checked rows."""
     from rover_stability.model.kernel import ROW_SOURCES
@@ -735,8 +738,9 @@ _REQUIRED = frozenset(("joint_position", "joint_velocity", "joint_acceleration",
 
 def _contiguous(inp: ModelInput) -> ModelInput:
     """A validated input with C-contiguous arrays (the kernel's layout)."""
-    return ModelInput(**{f.name: (None if getattr(inp, f.name) is None
-                                  else np.ascontiguousarray(getattr(inp, f.name))) for f in fields(inp)})
+    kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else np.ascontiguousarray(getattr(inp, f.name)))
+                          for f in fields(inp)}
+    return ModelInput(**kw)
 
 
 def _remove_heading(att: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -770,13 +774,14 @@ def _rotate_about_vertical(v: np.ndarray, heading: np.ndarray | None) -> np.ndar
 
 def _rows(inp: ModelInput, rows: slice) -> ModelInput:
     """The samples `rows` of a (validated) input."""
-    return ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
-                         for f in fields(inp)})
+    kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
+                          for f in fields(inp)}
+    return ModelInput(**kw)
 
 
 def _concatenate(parts: list[ModelOutput]) -> ModelOutput:
     """ModelOutputs of consecutive samples -> one."""
-    kw = {f.name: (getattr(parts[0], f.name) if f.name in _SCALAR_FIELDS
+    kw: dict[str, Any] = {f.name: (getattr(parts[0], f.name) if f.name in _SCALAR_FIELDS
                    else np.concatenate([getattr(x, f.name) for x in parts]))
           for f in fields(ModelOutput)}
     return ModelOutput(**kw)
