@@ -14,7 +14,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -46,6 +46,18 @@ _WIDTHS: dict[str, int] = {"joint_position": 12, "joint_velocity": 12, "joint_ac
 _FLOAT, _UINT8 = np.dtype(float), np.dtype(np.uint8)
 
 
+def _column_name(field_name: str, column: int) -> str:
+    """What column `column` of a ModelInput field is: the joint (frames.JOINTS), the wheel
+    (RF, RR, LF, LR) or the REP 103 component (roll/pitch/yaw, x/y/z)."""
+    width = _WIDTHS[field_name]
+    if width == 12:
+        return f"joint {fr.JOINTS[column]}"
+    if width == 4:
+        return f"wheel {fr.WHEELS[column].upper()}"
+    labels = ("roll", "pitch", "yaw") if field_name == "attitude" else ("x", "y", "z")
+    return f"{labels[column]} (REP 103)"
+
+
 @dataclass
 class ModelInput:
     """N samples of model input (leading axis N everywhere).
@@ -56,7 +68,8 @@ class ModelInput:
       slope_lateral: (N, 4) surface pitch and roll under each wheel (rad, TerrainContact.msg);
       contact_hint: (N, 4) uint8 0 unknown / 1 contact / 2 no contact. Wheel order RF, RR, LF, LR.
     attitude: (N, 3) [roll, pitch, yaw] (rad, R = Rx(roll) Ry(pitch) Rz(yaw)) or None for the
-      kinematic attitude from joints and terrain (thesis eqs 2.34-2.60).
+      kinematic attitude from joints and terrain: the rover's rest pose (rest_pose.py; three or
+      four wheels on their ground, none below).
     angular_velocity, angular_acceleration: (N, 3) of the platform in the gravity-aligned frame
       (rad/s, rad/s^2), or None for zero. Ignored (taken as zero) in the `thesis` convention.
     linear_acceleration: (N, 3) of the platform centre in the gravity-aligned frame, WITHOUT
@@ -82,7 +95,7 @@ class ModelInput:
     @staticmethod
     def concatenate(parts: Sequence[ModelInput]) -> ModelInput:
         """Inputs with the same None fields, one after the other (samples stacked on axis 0)."""
-        kw = {}
+        kw: dict[str, Any] = {}
         for f in fields(ModelInput):
             vals = [getattr(p, f.name) for p in parts]
             kw[f.name] = None if vals[0] is None else np.concatenate(vals, axis=0)
@@ -90,7 +103,7 @@ class ModelInput:
 
     def sample(self, i: int) -> ModelInput:
         """Sample i as a one-sample input."""
-        kw = {}
+        kw: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
             kw[f.name] = None if v is None else np.asarray(v)[i:i + 1]
@@ -102,7 +115,7 @@ class ModelInput:
         if fast is not None:
             return fast
         n = None
-        out = {}
+        out: dict[str, Any] = {}
         for name, width in _WIDTHS.items():
             v = getattr(self, name)
             if v is None:
@@ -123,7 +136,7 @@ class ModelInput:
                     raise InputError("contact_hint: values must be 0 (unknown), 1 (contact) or 2 (no contact)")
             elif not np.all(np.isfinite(a)):
                 bad = np.argwhere(~np.isfinite(a))[0]
-                raise InputError(f"{name}: non-finite value at sample {bad[0]}, column {bad[1]}")
+                raise InputError(f"{name}: non-finite value at sample {bad[0]}, {_column_name(name, int(bad[1]))}")
             out[name] = a
         if n == 0:
             raise InputError("no samples")
@@ -288,7 +301,7 @@ class RoverModel:
         self.params = params
         self.convention = convention
         self.backend = _select_backend(backend)
-        self._kernel_params: tuple | None = None
+        self._kernel_params: tuple[Any, ...] | None = None
         if self.backend == "numba":
             from rover_stability.model import kernel as fastpath
             self._kernel_params = (*fastpath.param_arrays(params, inertial_sign(convention)), *_kernel_layout())
@@ -297,6 +310,7 @@ class RoverModel:
         """One sample (N = 1) through the same computation as `evaluate`."""
         if len(sample) != 1:
             raise InputError(f"step takes one sample, got {len(sample)}")
+        check_joint_limits(self.params, sample.joint_position)
         if self._kernel_params is not None and _plain_sample(sample):
             out = self._evaluate_kernel(sample, parallel=False)
             if out is not None:
@@ -310,6 +324,7 @@ class RoverModel:
         EVALUATE_BLOCK samples (the working set then stays in the CPU caches) on the numpy
         backend, and on all of numba's threads (fastpath.evaluate_rows_parallel, NUMBA_NUM_THREADS)
         from fastpath.PARALLEL_MIN_SAMPLES samples on with the numba backend."""
+        check_joint_limits(self.params, inp.joint_position)
         tried = False
         if self._kernel_params is not None and inp.attitude is not None:
             # the kernel checks the values (finite, hints <= 2) itself: only dtypes and shapes here
@@ -351,6 +366,7 @@ class RoverModel:
         n = len(inp)
         parallel = parallel and n >= fastpath.PARALLEL_MIN_SAMPLES
         kernel = fastpath.evaluate_rows_parallel if parallel else fastpath.evaluate_rows
+        assert self._kernel_params is not None           # set for the numba backend
         rows, in_contact, case, status = kernel(
             inp.joint_position, inp.joint_velocity, inp.joint_acceleration, inp.ground_height,
             inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint, att,
@@ -403,6 +419,7 @@ class RoverModel:
         else:
             a0 = _rotate_about_vertical(_vec(inp.linear_acceleration), heading)
         R, o, com, _ = kin.frames_soa(p, q, bz, att[2], A)
+        assert com is not None
         ww, a_com = dyn._forward_recursion(R, o, com, qd, qdd, w0, wd0, a0)
         Y, S = dyn._link_loads(p, R, com, ww, a_com, inertial_sign(self.convention))
         m_gravity, m_inertial, m_torque, F = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
@@ -534,6 +551,44 @@ class RoverModel:
         return mon.run(np.asarray(t, float), out.margin_min_per_weight, out.reached())
 
 
+#: Largest |joint angle| (rad) the model accepts, continuous joints included: at 1e9 rad one ulp is
+#: 1.2e-7 rad (a wheel of radius 0.05 m would have rolled 50 000 km); beyond it a sine or cosine
+#: loses its digits fast (at 1e17 rad one ulp is 16 rad: the angle means nothing).
+MAX_JOINT_ANGLE = 1e9
+
+
+def check_joint_limits(params: RoverParams, joint_position: np.ndarray) -> None:
+    """Raise InputError for the first sample whose joints (N, 12) (frames.JOINTS order, rad) lie
+    outside params.joint_limits or beyond MAX_JOINT_ANGLE, naming the joint, its value and its
+    limits (and the sample when N > 1). Non-finite values and bad shapes pass (ModelInput.validated
+    and the kernel report them)."""
+    q = joint_position
+    if type(q) is not np.ndarray or q.ndim != 2 or q.shape[1] != 12 or q.dtype != _FLOAT:
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            return
+        if q.ndim != 2 or q.shape[1] != 12:
+            return
+    lim = params.joint_limits
+    if q.shape[0] == 1:                                   # one sample (step): plain floats are faster
+        row = q[0].tolist()
+        if all(lo <= v <= hi and -MAX_JOINT_ANGLE <= v <= MAX_JOINT_ANGLE
+               for v, (lo, hi) in zip(row, lim.tolist())):
+            return
+    with np.errstate(invalid="ignore"):
+        bad = (q < lim[:, 0]) | (q > lim[:, 1]) | (np.abs(q) > MAX_JOINT_ANGLE)
+    if not bad.any() or not (bad := bad & np.isfinite(q)).any():
+        return
+    i, j = (int(x) for x in np.argwhere(bad)[0])
+    v, (lo, hi) = float(q[i, j]), lim[j]
+    where = f" (sample {i})" if q.shape[0] > 1 else ""
+    if abs(v) > MAX_JOINT_ANGLE:
+        raise InputError(f"{fr.JOINTS[j]} at {v:.4g} rad: so large that its sine and cosine have lost all "
+                         f"precision (|angle| > {MAX_JOINT_ANGLE:g} rad){where}")
+    raise InputError(f"{fr.JOINTS[j]} at {v:.4g} rad outside [{lo:.4g}, {hi:.4g}] rad{where}")
+
+
 #: Samples per block of `RoverModel.evaluate` (long inputs).
 EVALUATE_BLOCK = 1024
 
@@ -588,7 +643,8 @@ def _output_layout() -> tuple[dict[str, int], np.ndarray, dict[str, tuple[int, i
         "contact_points": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
         "surface_normals": ([rep[a] * 4 + phys[w] for w in range(4) for a in range(3)], (4, 3)),
     }
-    take, fields_ = [], {}
+    take: list[int] = []
+    fields_: dict[str, Any] = {}
     for name, _ in sources:
         idx, shape = picks.get(name, (list(rep), (3,)))
         fields_[name] = (len(take), len(take) + len(idx), shape)
@@ -645,7 +701,7 @@ def _select_backend(backend: str) -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def _kernel_layout() -> tuple:
+def _kernel_layout() -> tuple[Any, ...]:
     """The layout arguments of fastpath.evaluate_rows: leg sign, joint, wheel, attitude and axis
     orders, the first row of each of fastpath.ROW_SOURCES, the row count and the checked rows."""
     from rover_stability.model.kernel import ROW_SOURCES
@@ -682,8 +738,9 @@ _REQUIRED = frozenset(("joint_position", "joint_velocity", "joint_acceleration",
 
 def _contiguous(inp: ModelInput) -> ModelInput:
     """A validated input with C-contiguous arrays (the kernel's layout)."""
-    return ModelInput(**{f.name: (None if getattr(inp, f.name) is None
-                                  else np.ascontiguousarray(getattr(inp, f.name))) for f in fields(inp)})
+    kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else np.ascontiguousarray(getattr(inp, f.name)))
+                          for f in fields(inp)}
+    return ModelInput(**kw)
 
 
 def _remove_heading(att: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -717,13 +774,14 @@ def _rotate_about_vertical(v: np.ndarray, heading: np.ndarray | None) -> np.ndar
 
 def _rows(inp: ModelInput, rows: slice) -> ModelInput:
     """The samples `rows` of a (validated) input."""
-    return ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
-                         for f in fields(inp)})
+    kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
+                          for f in fields(inp)}
+    return ModelInput(**kw)
 
 
 def _concatenate(parts: list[ModelOutput]) -> ModelOutput:
     """ModelOutputs of consecutive samples -> one."""
-    kw = {f.name: (getattr(parts[0], f.name) if f.name in _SCALAR_FIELDS
+    kw: dict[str, Any] = {f.name: (getattr(parts[0], f.name) if f.name in _SCALAR_FIELDS
                    else np.concatenate([getattr(x, f.name) for x in parts]))
           for f in fields(ModelOutput)}
     return ModelOutput(**kw)
