@@ -57,3 +57,5 @@ stability_monitor:
     time_to_tip_window: 2.0          # s
     time_to_tip_order: 1             # 1 linear | 2 quadratic
     time_to_tip_warn: 0.0            # s, WARN early below this predicted time to tip (0 = off; e.g. 3.0)
+    # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
+    markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published

@@ -51,11 +51,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
 
 from rover_stability.results import messages as outputs
 from rover_stability.pipeline.stability_pipeline import CycleResult, StabilityPipeline
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
+from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
+from rover_stability.results.markers import cycle_markers
 from rover_stability.ros.parameters import SPECS, NodeSettings, ParameterValueError, settings_from_values
 from rover_stability.ros.spinner import create_executor
 from rover_stability.model.margins import UNKNOWN
@@ -98,6 +101,7 @@ class StabilityMonitor(LifecycleNode):
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
         self._out_msgs: Optional[conv.OutputMessages] = None
+        self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -165,6 +169,8 @@ class StabilityMonitor(LifecycleNode):
                                MARGIN_QOS if key == outputs.MARGIN_KEY else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
+        if s["markers_rate_hz"] > 0:
+            self._pubs["markers"] = pub(MarkerArray, MARKERS_TOPIC, out_qos)
         reliability = (ReliabilityPolicy.RELIABLE if s["input_reliability"] == "reliable"
                        else ReliabilityPolicy.BEST_EFFORT)
         in_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=s["input_depth"], reliability=reliability,
@@ -184,6 +190,8 @@ class StabilityMonitor(LifecycleNode):
         ret = super().on_activate(state)
         s = self.settings
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
+        if s["markers_rate_hz"] > 0:
+            self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
         if s["cycle_mode"] == "timer":
             self._timers.append(self.create_timer(1.0 / s["cycle_rate_hz"], self._on_cycle_timer))
         elif s["sync_policy"] == "stamp":
@@ -329,6 +337,7 @@ class StabilityMonitor(LifecycleNode):
         for key, msg in out.build(result, self._header_stamp(result.stamp), s["frame_id"]):
             self._pubs[key].publish(msg)
         self._cycles.add(result)
+        self._marker_result = result
         if result.level == UNKNOWN and not result.reason.startswith("estimating"):
             self._warn(result.reason, f"stability UNKNOWN: {result.reason}")
             self._warned_unknown = True
@@ -346,6 +355,15 @@ class StabilityMonitor(LifecycleNode):
                         compute_time=0.0), Header(stamp=self.get_clock().now().to_msg(),
                                                   frame_id=self.settings["frame_id"]),
             self.settings["convention"], self.settings.pipeline.criterion_name))
+
+    def _publish_markers(self) -> None:
+        """/stability/markers of the newest cycle, at markers_rate_hz (nothing new: nothing sent)."""
+        result, self._marker_result = self._marker_result, None
+        if result is None or not self._active or "markers" not in self._pubs:
+            return
+        values = cycle_markers(result, self.settings.pipeline.levels)
+        self._pubs["markers"].publish(marker_array(values, self._header_stamp(result.stamp),
+                                                   self.settings["frame_id"]))
 
     def _publish_diagnostics(self) -> None:
         if not self._active or "diagnostics" not in self._pubs or self.pipeline is None:

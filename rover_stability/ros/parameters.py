@@ -140,6 +140,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("time_to_tip_order", 1, "order of the time-to-tip fit: 1 linear, 2 quadratic", low=1, high=2),
     ParamSpec("time_to_tip_warn", 0.0, "WARN early when the predicted time to tip is below this and the "
               "level would otherwise be OK (s); 0 = off", low=0.0, high=3600.0),
+    ParamSpec("markers_rate_hz", 10.0, "rate of /stability/markers (visualization_msgs/MarkerArray of the "
+              "latest cycle, on a timer off the fast cycle) (Hz); 0 = not published", read_only=True,
+              low=0.0, high=100.0),
 )
 
 #: PipelineConfig field (ConfigError.field prefix) -> node parameter.
