@@ -46,7 +46,7 @@ PY_ID := $(shell $(PYTHON) -c 'import sys, platform; print(sys.version, platform
 LOCK_KEY := $(shell { echo '$(PY_ID)'; cat $(LOCK_FILES) 2>/dev/null; } | sha256sum | cut -c1-16)
 MSG_FILES := $(sort $(shell find msg_defs -type f -not -name '.*'))
 MSGS_KEY := $(shell { echo $(LOCK_KEY) $(MSG_FILES); cat $(MSG_FILES); } | sha256sum | cut -c1-16)
-PKG_FILES := setup.py setup.cfg package.xml $(sort $(wildcard resource/*) $(wildcard config/*.yaml) \
+PKG_FILES := setup.py setup.cfg package.xml $(sort $(wildcard resource/*) $(wildcard config/*) \
   $(shell find rover_stability -name '*.py' -not -path '*/__pycache__/*'))
 PKG_KEY := $(shell { echo $(MSGS_KEY) $(PKG_FILES); cat $(PKG_FILES); } | sha256sum | cut -c1-16)
 

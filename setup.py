@@ -29,7 +29,7 @@ setup(
         # ament index marker: lets ament_index find this package in the prefix.
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE_NAME}"]),
         (f"share/{PACKAGE_NAME}", ["package.xml"]),
-        (f"share/{PACKAGE_NAME}/config", sorted(glob("config/*.yaml"))),
+        (f"share/{PACKAGE_NAME}/config", sorted(glob("config/*.yaml") + glob("config/*.rviz") + glob("config/*.json"))),
     ],
     # Dependencies are declared in package.xml (ROS) and pinned in requirements/ (PyPI):
     # the ROS wheels' names (ros-jazzy-*) are not what a rosdep/colcon build would use.

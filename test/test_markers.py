@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,3 +122,44 @@ def test_marker_array_message():
         assert m.pose.orientation.w == 1.0
         assert (m.color.r, m.color.g, m.color.b, m.color.a) == pytest.approx(v.color)
     assert params().weight > 0
+
+
+def test_shipped_layouts_show_the_markers():
+    """config/stability_monitor.rviz shows /stability/markers in the node's default frame;
+    config/foxglove_layout.json has a 3D panel with the markers, plots of the margins and normal
+    forces and a level/reason panel, every message path a field of the published messages."""
+    import json
+    import re
+
+    import yaml
+    from rover_stability_msgs.msg import NormalForces, StabilityMargin
+
+    from rover_stability.ros.parameters import SPECS
+
+    config = Path(__file__).resolve().parent.parent / "config"
+    frame = next(s.default for s in SPECS if s.name == "frame_id")
+    rviz = yaml.safe_load((config / "stability_monitor.rviz").read_text())
+    manager = rviz["Visualization Manager"]
+    assert manager["Global Options"]["Fixed Frame"] == frame
+    (markers,) = [d for d in manager["Displays"] if d["Class"] == "rviz_default_plugins/MarkerArray"]
+    assert markers["Topic"]["Value"] == "/stability/markers" and markers["Enabled"]
+    assert set(markers["Namespaces"]) == set(mk.NAMESPACES)
+    fox = json.loads((config / "foxglove_layout.json").read_text())
+    panels = fox["configById"]
+    kinds = {key.split("!")[0] for key in panels}
+    assert {"3D", "Plot", "Indicator", "RawMessages"} <= kinds
+    (three_d,) = [v for k, v in panels.items() if k.startswith("3D!")]
+    assert three_d["topics"]["/stability/markers"]["visible"]
+    fields = {"/stability/margin": StabilityMargin.get_fields_and_field_types(),
+              "/stability/normal_forces": NormalForces.get_fields_and_field_types()}
+    paths = [p["value"] for k, v in panels.items() if k.startswith("Plot!") for p in v["paths"]]
+    paths += [v.get("path") or v.get("topicPath") for k, v in panels.items() if k.split("!")[0] in ("Indicator", "RawMessages")]
+    assert any("margin_per_weight" in p for p in paths) and any("normal_force[" in p for p in paths)
+    assert "/stability/margin.level" in paths and "/stability/margin.reason" in paths
+    for p in paths:
+        topic, field_path = p.split(".", 1)
+        name = re.sub(r"\[\d+\]$", "", field_path)
+        assert name in fields[topic], p
+    # every panel of the configuration is placed in the layout tree
+    placed = set(re.findall(r'"([A-Za-z0-9]+![A-Za-z0-9]+)"', json.dumps(fox["layout"])))
+    assert placed == set(panels)
