@@ -75,7 +75,8 @@ def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
         s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
         q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
     q = q / np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    out: np.ndarray = -q if q[3] < 0 else q
+    return out
 
 
 @dataclass(frozen=True)
