@@ -27,9 +27,19 @@ from test_node import JOINTS, Q0, G, driver_for, imu_msg, joint_msg, monitors  #
 
 from rover_stability.bag.typestore import typestore
 
-BAGS = REPO_ROOT / "bags" / "thesis"
+#: Short windows of thesis scenarios (20 Hz, 301 samples), written by the test like test_evaluate's.
+WINDOWS = {"case01_test1": (0.0, 15.0), "case04_test3": (110.0, 125.0), "case07_test2": (50.0, 65.0),
+           "case08_test2": (95.0, 110.0)}
 NUMERIC = ["fn_rf", "fn_rr", "fn_lf", "fn_lr", "margin_front", "margin_rear", "margin_left", "margin_right",
            "margin_min", "crit_front", "crit_rear", "crit_left", "crit_right", "mu_x", "mu_y", "mu_z"]
+
+
+def short_bag(folder: Path, name: str) -> Path:
+    from rover_stability.bag.thesis_bags import generate_bags
+
+    start, end = WINDOWS[name]
+    generate_bags(folder, rate_hz=20.0, names=[name], start=start, end=end)
+    return folder / name
 
 
 def params_file(path: Path, **overrides: Any) -> Path:
@@ -58,11 +68,11 @@ def assert_tables_close(a: dict[str, np.ndarray], b: dict[str, np.ndarray], tol:
 
 @pytest.mark.parametrize("name", ["case01_test1", "case04_test3", "case07_test2"])
 def test_bag_without_terrain_evaluates_through_the_support_plane(name: str, tmp_path: Path) -> None:
-    src = BAGS / name
+    src = short_bag(tmp_path / "bags", name)
     topic_run = evaluate(src, tmp_path / "with_terrain", params_file(tmp_path / "topic.yaml", terrain_source="topic"))
     bare = write_bag_without(src, tmp_path / "bare", drop_topic="/terrain")
     plane_run = evaluate(bare, tmp_path / "support_plane")      # the shipped default: auto
-    assert np.sum(plane_run["level"] != "UNKNOWN") > 100
+    assert np.sum(plane_run["level"] != "UNKNOWN") > 290
     assert_tables_close(topic_run, plane_run, 1e-6)
     sources = {m["terrain_source"] for _, m in rosbags_trees(tmp_path / "support_plane" / "outputs")["/stability/margin"]}
     assert sources <= {"support_plane", ""} and "support_plane" in sources
@@ -110,7 +120,7 @@ def _mounted_imu_bag(src: Path, dst: Path, xyz: np.ndarray, rpy: np.ndarray) -> 
 def test_mounted_imu_round_trip(tmp_path: Path) -> None:
     """Case 8 test 2 (flat, then a 30 deg incline: the platform pitches at up to 0.45 rad/s, so the
     lever arm matters)."""
-    src = BAGS / "case08_test2"
+    src = short_bag(tmp_path / "bags", "case08_test2")
     xyz, rpy = np.array([0.12, -0.07, 0.05]), np.array([0.3, -0.5, 2.0])
     original = evaluate(src, tmp_path / "original")
     mounted = _mounted_imu_bag(src, tmp_path / "mounted", xyz, rpy)
