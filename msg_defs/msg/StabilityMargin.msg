@@ -43,3 +43,8 @@ string reason
 # above are always the thesis margins.
 string criterion
 string convention
+
+# Where this cycle's ground came from (the node's terrain_source parameter): "topic" (the
+# TerrainContact topic), "support_plane" (the plane through the wheel contacts from the joints
+# and the IMU attitude), or "" when the cycle was UNKNOWN before a source was chosen.
+string terrain_source
