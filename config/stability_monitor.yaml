@@ -59,3 +59,10 @@ stability_monitor:
     time_to_tip_warn: 0.0            # s, WARN early below this predicted time to tip (0 = off; e.g. 3.0)
     # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
     markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
+    # A real stack's inputs (README "Alongside a rover stack"):
+    # where the ground comes from: auto (the terrain topic while it is fresh, else the support plane
+    # through the wheel contacts from the joints and the IMU attitude) | topic | support_plane
+    terrain_source: auto
+    # pose of the IMU frame in base_link, as a URDF joint origin (write doubles with a decimal point)
+    imu_mounting_xyz: [0.0, 0.0, 0.0]      # m
+    imu_mounting_rpy: [0.0, 0.0, 0.0]      # rad, R = Rz(yaw) Ry(pitch) Rx(roll)

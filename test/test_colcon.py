@@ -94,12 +94,12 @@ def test_node_from_the_install_space_publishes_margins(workspace: Path, rclpy_co
     from geometry_msgs.msg import Quaternion, Vector3
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from rover_stability_msgs.msg import StabilityMargin, TerrainContact
     from sensor_msgs.msg import Imu, JointState
 
     from rover_stability.model.frames import JOINTS
     from rover_stability.model.rover_model import ModelInput, RoverModel
     from rover_stability.model.rover_parameters import load_params
+    from rover_stability_msgs.msg import StabilityMargin, TerrainContact
 
     tag = unique_name("colcon")
     params_file = tmp_path / "params.yaml"

@@ -11,24 +11,14 @@ kinematic attitude (which itself needs terrain) ``auto`` is the topic alone and
 """
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 
 import numpy as np
 
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.model.support_plane import support_plane_terrain
+from rover_stability.pipeline.config import TerrainSource
 
-
-class TerrainSource(enum.StrEnum):
-    """Values of ``terrain_source``."""
-
-    TOPIC = "topic"
-    SUPPORT_PLANE = "support_plane"
-    AUTO = "auto"
-
-
-TERRAIN_SOURCES: tuple[str, ...] = tuple(TerrainSource)
 #: StabilityMargin.terrain_source of a cycle (never "auto": what was used).
 USED_TOPIC = "topic"
 USED_SUPPORT_PLANE = "support_plane"

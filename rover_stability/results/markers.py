@@ -8,17 +8,16 @@ ModelOutput's contact points, normals, centre of mass and forces are given in.
 
 The array, in order (namespace, id, type):
 
-| ns | id | type | what |
-| --- | --- | --- | --- |
-| "" | 0 | DELETEALL | first, so markers of a previous cycle (e.g. a lifted wheel's) never linger |
-| ``support_polygon`` | edge index | LINE_STRIP | an edge of the support polygon through its two contacts, coloured by its margin's level (LEVEL_COLOURS) |
-| ``contacts`` | wheel index (RF 0, RR 1, LF 2, LR 3) | SPHERE | the wheel-ground contact point, CONTACT_COLOUR; alpha UNLOADED_ALPHA when the wheel carries no load |
-| ``normal_forces`` | wheel index | ARROW | the normal force from the contact point along the ground normal, FORCE_SCALE m per N |
-| ``centre_of_mass`` | 0 | SPHERE | the rover's centre of mass |
-| ``centre_of_mass`` | 1 | LINE_LIST | from it along gravity (-z of the frame) down to the support plane |
-| ``centre_of_mass`` | 2 | CYLINDER | its projection on the support plane (a flat disc) |
-| ``universal_force`` | 0 | ARROW | the universal force at the platform centre, FORCE_SCALE m per N |
-| ``level`` | 0 | TEXT_VIEW_FACING | level, minimum margin per weight and reason, above the platform, in the level's colour |
+* ns "", id 0: DELETEALL, first, so markers of a previous cycle never linger;
+* ``support_polygon``, id = edge index: LINE_STRIP through the edge's two contacts, coloured by
+  the level of its own margin (LEVEL_COLOURS);
+* ``contacts``, id = wheel index (RF 0, RR 1, LF 2, LR 3): SPHERE at the contact point,
+  CONTACT_COLOUR, alpha UNLOADED_ALPHA when the wheel carries no load;
+* ``normal_forces``, id = wheel index: ARROW from the contact along the ground normal, FORCE_SCALE m/N;
+* ``centre_of_mass``, ids 0/1/2: SPHERE at it, LINE_LIST along gravity (-z) to the support plane,
+  CYLINDER (a flat disc) at its projection;
+* ``universal_force``, id 0: ARROW from the platform centre, FORCE_SCALE m/N;
+* ``level``, id 0: TEXT_VIEW_FACING with level, minimum margin per weight and reason.
 
 An UNKNOWN cycle draws only DELETEALL and the ``level`` text (grey, with the reason): nothing
 drawn is ever from bad inputs.
@@ -47,7 +46,7 @@ from rover_stability.model.margins import (
 )
 
 if TYPE_CHECKING:
-    from rover_stability.pipeline.stability_pipeline import CycleResult
+    from rover_stability.pipeline.cycle_result import CycleResult
 
 # visualization_msgs/Marker constants (the message's own values).
 ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP, LINE_LIST = 0, 1, 2, 3, 4, 5

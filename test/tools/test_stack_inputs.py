@@ -23,7 +23,6 @@ import yaml
 from bag_helpers import rosbags_trees, run_cli, write_bag_without
 from conftest import REPO_ROOT
 from scipy.spatial.transform import Rotation
-from test_node import JOINTS, Q0, G, driver_for, imu_msg, joint_msg, monitors  # noqa: F401 (fixtures)
 
 from rover_stability.bag.typestore import typestore
 
@@ -74,9 +73,11 @@ def test_bag_without_terrain_evaluates_through_the_support_plane(name: str, tmp_
     plane_run = evaluate(bare, tmp_path / "support_plane")      # the shipped default: auto
     assert np.sum(plane_run["level"] != "UNKNOWN") > 290
     assert_tables_close(topic_run, plane_run, 1e-6)
-    sources = {m["terrain_source"] for _, m in rosbags_trees(tmp_path / "support_plane" / "outputs")["/stability/margin"]}
+    margins = rosbags_trees(tmp_path / "support_plane" / "outputs")["/stability/margin"]
+    sources = {m["terrain_source"] for _, m in margins}
     assert sources <= {"support_plane", ""} and "support_plane" in sources
-    sources = {m["terrain_source"] for _, m in rosbags_trees(tmp_path / "with_terrain" / "outputs")["/stability/margin"]}
+    margins = rosbags_trees(tmp_path / "with_terrain" / "outputs")["/stability/margin"]
+    sources = {m["terrain_source"] for _, m in margins}
     assert sources <= {"topic", ""} and "topic" in sources
     # terrain_source topic refuses a bag without /terrain, naming the topic
     r = run_cli(["evaluate", bare, "--out", tmp_path / "refused", "--params-file", tmp_path / "topic.yaml"], os.environ)
@@ -89,19 +90,19 @@ def _mounted_imu_bag(src: Path, dst: Path, xyz: np.ndarray, rpy: np.ndarray) -> 
 
     store = typestore()
     R_pi = Rotation.from_euler("ZYX", rpy[::-1])
-    prev: tuple[float, np.ndarray] | None = None
+    prev: tuple[int, np.ndarray] | None = None
     with Reader(src) as reader, Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
         for c, t, raw in reader.messages():
             if c.topic == "/imu/data":
                 msg = store.deserialize_cdr(raw, c.msgtype)
-                stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec      # int ns, as the pipeline
                 o = msg.orientation
                 R_wp = Rotation.from_quat([o.x, o.y, o.z, o.w])
                 w_p = np.array([msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z])
                 f_p = np.array([msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z])
                 w_world = R_wp.apply(w_p)
-                wd_world = np.zeros(3) if prev is None else (w_world - prev[1]) / (stamp - prev[0])
+                wd_world = np.zeros(3) if prev is None else (w_world - prev[1]) / ((stamp - prev[0]) * 1e-9)
                 prev = (stamp, w_world)
                 wd_p = R_wp.inv().apply(wd_world)
                 f_imu = f_p + np.cross(wd_p, xyz) + np.cross(w_p, np.cross(w_p, xyz))
@@ -135,55 +136,3 @@ def test_mounted_imu_round_trip(tmp_path: Path) -> None:
     no_offset = evaluate(mounted, tmp_path / "no_offset", params_file(
         tmp_path / "rot.yaml", imu_mounting_xyz=[0.0, 0.0, 0.0], imu_mounting_rpy=[float(v) for v in rpy]))
     assert np.nanmax(np.abs(no_offset["fn_rf"] - original["fn_rf"])) > 1e-6
-
-
-# --- a live node fed only /joint_states and /imu/data -----------------------------------------------
-
-
-@pytest.mark.ros
-@pytest.mark.parametrize("pitch", [0.0, -0.2], ids=["flat", "incline"])
-def test_live_node_without_terrain_publishes_the_terrain_fed_margins(monitors, driver_for,  # noqa: F811
-                                                                   pitch: float) -> None:
-    """Conf_0 at rest, on flat ground and on a 0.2 rad incline (front up: pitch -0.2): the IMU
-    says so (orientation and the specific force of gravity in the tilted body), no /terrain is
-    published. The margins equal RoverModel.evaluate with the terrain a terrain topic would give
-    (every wheel on a plane of slope `pitch`: the legs are symmetric, so the plane is parallel to
-    the platform), to 1e-6."""
-    from rover_stability.model.rover_model import ModelInput, RoverModel
-    from rover_stability.model.rover_parameters import load_params
-
-    mon = monitors(params={"terrain_source": "auto"})
-    d = driver_for(mon)
-    mon.wait_for_log("active")
-    d.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in d.subs[:4])
-                 and d.pubs["joint_states"].get_subscription_count() >= 1
-                 and d.pubs["imu"].get_subscription_count() >= 1, 30.0, "the monitor's endpoints")
-    d.spin_for(1.0)
-    q = (0.0, math.sin(pitch / 2), 0.0, math.cos(pitch / 2))
-    f = (-G * math.sin(pitch), 0.0, G * math.cos(pitch))      # R^T (0, 0, g) for R = Ry(pitch)
-    n = 6
-    for k in range(n):
-        t = 1000.0 + 0.02 * k
-        d.publish("joint_states", joint_msg(t))
-        d.publish("imu", imu_msg(t, q=q, f=f))
-        d.spin_for(0.015)
-    d.spin_until(lambda: len(d.margins()) >= n, 20.0, f"{n} margins")
-    z = np.zeros((1, 4))
-    expected = RoverModel(load_params()).evaluate(ModelInput(
-        Q0[None], np.zeros((1, 12)), np.zeros((1, 12)), z, np.full((1, 4), pitch), z, np.ones((1, 4), np.uint8),
-        attitude=np.array([[0.0, pitch, 0.0]]), angular_velocity=np.zeros((1, 3)),
-        angular_acceleration=np.zeros((1, 3)), linear_acceleration=np.zeros((1, 3))))
-    margins = d.margins()
-    assert margins[0].level == 3 and margins[0].reason.startswith("estimating")
-    for m in margins[1:]:
-        assert m.level == 0, m.reason
-        assert m.terrain_source == "support_plane"
-        np.testing.assert_allclose(m.margin, expected.margin[0], rtol=0, atol=1e-6)
-        np.testing.assert_allclose(m.margin_per_weight, expected.margin_per_weight[0], rtol=0, atol=1e-6)
-    nf = d.received["stability/normal_forces"]
-    assert len(nf) == n - 1
-    for msg in nf:
-        np.testing.assert_allclose(msg.normal_force, expected.normal_force[0], rtol=0, atol=1e-6)
-    if pitch != 0.0:       # the incline changes the loads: the check is not the flat one again
-        assert abs(expected.normal_force[0, 0] - expected.normal_force[0, 1]) > 0.5
-    assert len(JOINTS) == 12

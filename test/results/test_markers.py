@@ -24,7 +24,7 @@ EDGE_WHEELS = [(0, 2), (1, 3), (2, 3), (0, 1)]
 def _cycle(level: int) -> CycleResult:
     t, out, levels = example1("physical")
     i = int(np.flatnonzero(levels == level)[0])
-    return CycleResult(stamp=float(t[i]), level=level, reason="" if level == OK else "edge front",
+    return CycleResult(stamp_ns=int(round(float(t[i]) * 1e9)), level=level, reason="" if level == OK else "edge front",
                        output=out.sample(i), model_input=None, compute_time=0.0)
 
 
@@ -87,7 +87,7 @@ def test_markers_of_a_known_cycle(level):
 
 
 def test_markers_of_an_unknown_cycle():
-    result = CycleResult(stamp=1.0, level=UNKNOWN, reason="no imu", output=None, model_input=None,
+    result = CycleResult(stamp_ns=1_000_000_000, level=UNKNOWN, reason="no imu", output=None, model_input=None,
                          compute_time=0.0)
     markers = mk.cycle_markers(result, LEVELS)
     assert [(m.ns, m.id, m.action) for m in markers] == [("", 0, mk.DELETEALL), ("level", 0, mk.ADD)]
@@ -132,11 +132,13 @@ def test_shipped_layouts_show_the_markers():
     import re
 
     import yaml
+
+    from rover_stability.pipeline.monitor_settings import SPECS
     from rover_stability_msgs.msg import NormalForces, StabilityMargin
 
-    from rover_stability.ros.parameters import SPECS
+    from conftest import REPO_ROOT
 
-    config = Path(__file__).resolve().parent.parent / "config"
+    config = REPO_ROOT / "config"
     frame = next(s.default for s in SPECS if s.name == "frame_id")
     rviz = yaml.safe_load((config / "stability_monitor.rviz").read_text())
     manager = rviz["Visualization Manager"]
@@ -153,7 +155,8 @@ def test_shipped_layouts_show_the_markers():
     fields = {"/stability/margin": StabilityMargin.get_fields_and_field_types(),
               "/stability/normal_forces": NormalForces.get_fields_and_field_types()}
     paths = [p["value"] for k, v in panels.items() if k.startswith("Plot!") for p in v["paths"]]
-    paths += [v.get("path") or v.get("topicPath") for k, v in panels.items() if k.split("!")[0] in ("Indicator", "RawMessages")]
+    paths += [v.get("path") or v.get("topicPath") for k, v in panels.items()
+              if k.split("!")[0] in ("Indicator", "RawMessages")]
     assert any("margin_per_weight" in p for p in paths) and any("normal_force[" in p for p in paths)
     assert "/stability/margin.level" in paths and "/stability/margin.reason" in paths
     for p in paths:

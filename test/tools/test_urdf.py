@@ -213,5 +213,6 @@ def test_cli_writes_the_urdf(tmp_path, urdf_text):
     assert r.returncode == 0, r.stderr
     assert out.read_text() == urdf_text
     r = subprocess.run([sys.executable, "-m", "rover_stability.cli.main", "urdf", "--rover-config",
-                        str(tmp_path / "missing.yaml")], capture_output=True, text=True, env=env, timeout=120, check=False)
+                        str(tmp_path / "missing.yaml")], capture_output=True, text=True, env=env, timeout=120,
+                       check=False)
     assert r.returncode == 1 and "not found" in r.stderr
