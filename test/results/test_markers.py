@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -132,11 +131,10 @@ def test_shipped_layouts_show_the_markers():
     import re
 
     import yaml
+    from conftest import REPO_ROOT
 
     from rover_stability.pipeline.monitor_settings import SPECS
     from rover_stability_msgs.msg import NormalForces, StabilityMargin
-
-    from conftest import REPO_ROOT
 
     config = REPO_ROOT / "config"
     frame = next(s.default for s in SPECS if s.name == "frame_id")

@@ -474,7 +474,7 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
 ) -> None:
     from rover_stability.model.margins import OK, UNKNOWN
 
-    mon = monitors()
+    mon = monitors(params={"terrain_source": "topic"})   # a bad terrain sample: UNKNOWN, no fallback
     d = driver_for(mon)
     mon.wait_for_log("active")
     d.wait_connected()

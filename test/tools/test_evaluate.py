@@ -318,7 +318,7 @@ def test_existing_output_directory_is_refused(short_bag: Path, tmp_path: Path, r
     _fails(["evaluate", "--out", tmp_path / "x"], ros_env, "BAG")
 
 
-@pytest.mark.parametrize("damage", ["truncated", "corrupted", "no_terrain", "unknown_type", "not_a_bag"])
+@pytest.mark.parametrize("damage", ["truncated", "corrupted", "no_imu", "unknown_type", "not_a_bag"])
 def test_bad_bags_name_the_file_and_topic(damage: str, short_bag: Path, tmp_path: Path,
                                           ros_env: dict[str, str]) -> None:
     bag = tmp_path / damage
@@ -329,9 +329,9 @@ def test_bad_bags_name_the_file_and_topic(damage: str, short_bag: Path, tmp_path
     elif damage == "corrupted":
         corrupt(copy_bag(short_bag, bag), 0.3, 5000)
         needles.append(f"{SCENARIO}.mcap")
-    elif damage == "no_terrain":
-        write_bag_without(short_bag, bag, drop_topic="/terrain")
-        needles += ["/terrain", "rover_stability_msgs/msg/TerrainContact"]
+    elif damage == "no_imu":       # a bag without /terrain evaluates (terrain_source auto): test_stack_inputs
+        write_bag_without(short_bag, bag, drop_topic="/imu/data")
+        needles += ["/imu/data", "sensor_msgs/msg/Imu"]
     elif damage == "unknown_type":
         write_bag_without(short_bag, bag, rename_type=("/imu/data", "acme_msgs/msg/Imu"))
         needles += ["/imu/data", "acme_msgs/msg/Imu"]
