@@ -9,7 +9,8 @@ ModelOutput's contact points, normals, centre of mass and forces are given in.
 The array, in order (namespace, id, type):
 
 * ns "", id 0: DELETEALL, first, so markers of a previous cycle never linger;
-* ``support_polygon``, id = edge index: LINE_STRIP through the edge's two contacts, coloured by
+* ``support_polygon``, id = the edge's index in model/support.PAIRS (0-3 front, rear, left, right; 4 rf-lr,
+  5 rr-lf, diagonals of a triangle): LINE_STRIP through its two contacts, coloured by
   the level of its own margin (LEVEL_COLOURS);
 * ``contacts``, id = wheel index (RF 0, RR 1, LF 2, LR 3): SPHERE at the contact point,
   CONTACT_COLOUR, alpha UNLOADED_ALPHA when the wheel carries no load;
@@ -23,9 +24,8 @@ An UNKNOWN cycle draws only DELETEALL and the ``level`` text (grey, with the rea
 drawn is ever from bad inputs.
 
 The edges come from :func:`support_edges`, the one place that says which edges the polygon has:
-today the thesis's four (FRONT rf-lf, REAR rr-lr, LEFT lf-lr, RIGHT rf-rr, ids 0-3) with the
-published margins; when the support polygon of issue 11 lands in ModelOutput, only that function
-changes (edge ids stay the index in the polygon's documented order).
+the model's support polygon (issue 11: ModelOutput.edge_margin_per_weight, NaN for a pair that
+is not an edge), each coloured by its own exact edge margin.
 """
 from __future__ import annotations
 
@@ -110,11 +110,28 @@ THESIS_EDGE_WHEELS: dict[str, tuple[int, int]] = {"front": (0, 2), "rear": (1, 3
 
 
 def support_edges(result: CycleResult) -> list[SupportEdge]:
-    """The support polygon's edges of a known cycle (the one place to switch to issue 11's polygon)."""
+    """The support polygon's edges of a known cycle, from the model output (model/support.py:
+    ModelOutput.edge_margin_per_weight in PAIRS order, NaN for a pair that is not an edge); the
+    id of an edge marker is its index in PAIRS (0-3 the rectangle's front, rear, left, right,
+    4 rf-lr and 5 rr-lf the diagonals of a triangle)."""
     out = result.output
     assert out is not None
-    return [SupportEdge(name, THESIS_EDGE_WHEELS[name], float(out.margin_per_weight[0, k]))
-            for k, name in enumerate(EDGES)]
+    per_weight = getattr(out, "edge_margin_per_weight", None)
+    if per_weight is None:                     # a model without the polygon: the thesis's four edges
+        return [SupportEdge(name, THESIS_EDGE_WHEELS[name], float(out.margin_per_weight[0, k]))
+                for k, name in enumerate(EDGES)]
+    from rover_stability.model.support import PAIR_NAMES, PAIRS
+    return [SupportEdge(PAIR_NAMES[k], (int(PAIRS[k][0]), int(PAIRS[k][1])), float(per_weight[0, k]))
+            for k in range(len(PAIRS)) if math.isfinite(float(per_weight[0, k]))]
+
+
+def _edge_id(edge: SupportEdge) -> int:
+    """The marker id of an edge: its index in model/support.PAIRS (0-3 = frames.EDGES order)."""
+    from rover_stability.model.support import PAIRS
+    for k, (a, b) in enumerate(PAIRS):
+        if {int(a), int(b)} == set(edge.wheels):
+            return k
+    raise ValueError(f"no wheel pair {edge.wheels}")
 
 
 def edge_level(margin_per_weight: float, levels: LevelConfig) -> int:
@@ -165,8 +182,9 @@ def cycle_markers(result: CycleResult, levels: LevelConfig) -> list[MarkerValues
     contacts = np.asarray(out.contact_points[0], dtype=float)           # (4, 3) m
     normals = np.asarray(out.surface_normals[0], dtype=float)           # (4, 3) unit
     forces = np.asarray(out.normal_force[0], dtype=float)               # (4,) N
-    for k, edge in enumerate(support_edges(result)):
+    for edge in support_edges(result):
         i, j = edge.wheels
+        k = _edge_id(edge)
         markers.append(MarkerValues(ns="support_polygon", id=k, type=LINE_STRIP, scale=(EDGE_WIDTH, 0.0, 0.0),
                                     color=LEVEL_COLOURS[edge_level(edge.margin_per_weight, levels)],
                                     points=(_v(contacts[i]), _v(contacts[j]))))

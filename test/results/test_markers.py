@@ -16,8 +16,9 @@ from rover_stability.results import markers as mk
 LEVELS = LevelConfig()
 #: The documented colours (README, /stability/markers), written out here.
 GREEN, AMBER, RED, GREY = (0.0, 0.8, 0.2, 1.0), (1.0, 0.65, 0.0, 1.0), (0.9, 0.0, 0.0, 1.0), (0.5, 0.5, 0.5, 1.0)
-#: Edge -> physical wheel indices (RF 0, RR 1, LF 2, LR 3): FRONT rf-lf, REAR rr-lr, LEFT lf-lr, RIGHT rf-rr.
-EDGE_WHEELS = [(0, 2), (1, 3), (2, 3), (0, 1)]
+#: Edge -> physical wheel indices (RF 0, RR 1, LF 2, LR 3): FRONT rf-lf, REAR rr-lr, LEFT lf-lr, RIGHT rf-rr,
+#: then the diagonals rf-lr and rr-lf (the model's PAIRS order, written out here).
+EDGE_WHEELS = [(0, 2), (1, 3), (2, 3), (0, 1), (0, 3), (1, 2)]
 
 
 def _cycle(level: int) -> CycleResult:
@@ -43,20 +44,25 @@ def test_markers_of_a_known_cycle(level):
     assert markers[0].action == mk.DELETEALL and markers[0].ns == "" and markers[0].id == 0
     assert all(m.action == mk.ADD for m in markers[1:])
     keys = [(m.ns, m.id) for m in markers[1:]]
-    assert keys == ([("support_polygon", k) for k in range(4)] + [("contacts", w) for w in range(4)]
+    edges = [k for k in range(6) if np.isfinite(out.edge_margin_per_weight[0, k])]   # the model's polygon
+    assert edges, "a support polygon"
+    assert keys == ([("support_polygon", k) for k in edges] + [("contacts", w) for w in range(4)]
                     + [("normal_forces", w) for w in range(4)] + [("centre_of_mass", k) for k in range(3)]
                     + [("universal_force", 0), ("level", 0)])
     by = _by_key(markers)
     contacts = out.contact_points[0]
     colours = []
-    for k, (i, j) in enumerate(EDGE_WHEELS):
+    for k in edges:
+        i, j = EDGE_WHEELS[k]
         e = by[("support_polygon", k)]
         assert e.type == mk.LINE_STRIP
         np.testing.assert_allclose(e.points, [contacts[i], contacts[j]], atol=0)
-        assert e.color == _expected_colour(float(out.margin_per_weight[0, k]))
+        assert e.color == _expected_colour(float(out.edge_margin_per_weight[0, k]))
         colours.append(e.color)
     # the minimum edge carries the cycle's level colour (margins from the example's own levels)
-    assert colours[int(out.min_edge[0])] == {OK: GREEN, WARN: AMBER, ALARM: RED}[level]
+    assert _expected_colour(float(np.nanmin(out.edge_margin_per_weight[0]))) == {OK: GREEN, WARN: AMBER,
+                                                                               ALARM: RED}[level]
+    assert {OK: GREEN, WARN: AMBER, ALARM: RED}[level] in colours
     for w in range(4):
         c = by[("contacts", w)]
         np.testing.assert_allclose(c.position, contacts[w], atol=0)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
+from bag_helpers import cli_in_process, copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
 from conftest import REPO_ROOT
 
 from rover_stability.bag.thesis_bags import generate_bags, slice_series
@@ -37,7 +37,9 @@ COLUMNS = ("t,roll,pitch,yaw,fn_rf,fn_rr,fn_lf,fn_lr,contact_rf,contact_rr,conta
            "mu_z,crit_front,crit_rear,crit_left,crit_right,margin_front,margin_rear,margin_left,margin_right,"
            "margin_min,level").split(",")
 #: Appended after the contract's columns by the peer-criteria issue, in this order.
-APPENDED = ["fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip"]
+APPENDED = ["fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip", "support", "margin_min_edge", "tipping"]
+#: The support polygon's edges in their documented order (docs/CONTRACT.md), typed out again.
+EDGE_PAIR_NAMES = ("rf-lf", "rr-lr", "lf-lr", "rf-rr", "rf-lr", "rr-lf")
 OUTPUT_TYPES = {"/stability/normal_forces": "rover_stability_msgs/msg/NormalForces",
                 "/stability/universal_moment": "rover_stability_msgs/msg/UniversalMoment",
                 "/stability/critical_moments": "rover_stability_msgs/msg/CriticalMoments",
@@ -172,6 +174,11 @@ def test_csv_equals_the_batch_model_on_the_scenario_inputs(evaluated: Path) -> N
     for name, values in expected.items():
         got = np.array([cell(rows[i][col[name]]) for i in known])
         np.testing.assert_allclose(got, values, atol=1e-9, rtol=0, err_msg=name)
+    # the support columns: every wheel hinted in contact, the batch's minimum edge and tipping flag
+    assert {rows[i][col["support"]] for i in known} == {"rf+rr+lf+lr"}
+    assert [rows[i][col["margin_min_edge"]] for i in known] == [EDGE_PAIR_NAMES[k] for k in batch.margin_min_edge]
+    assert [rows[i][col["tipping"]] for i in known] == ["1" if x else "0" for x in batch.tipping]
+    assert batch.tipping.any() and not batch.tipping.all()
     # time_to_tip: empty on a known row = no crossing predicted (+inf); else the prediction
     cells = [rows[i][col["time_to_tip"]] for i in known]
     assert [c == "" for c in cells] == list(np.isinf(ttt))
@@ -296,7 +303,8 @@ def test_thesis_convention(short_bag: Path, evaluated: Path, tmp_path: Path, ros
 
 # --- bad input ----------------------------------------------------------------------------------
 def _fails(args: list[Any], env: dict[str, str], *needles: str) -> str:
-    result = run_cli(args, env)
+    del env                                   # in-process: the error paths start no process
+    result = cli_in_process(args)
     assert result.returncode != 0, result.stdout
     for needle in needles:
         assert needle in result.stderr, (needle, result.stderr)
