@@ -91,7 +91,8 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
                ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
                ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
                ("convention", STR), ("support", STR), ("edge_names", STR_LIST), ("edge_margin", F64_ARRAY),
-               ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL), ("terrain_source", STR)),
+               ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL),
+               ("terrain_source", STR)),
 }
 
 
