@@ -38,7 +38,6 @@ of radius a4 and width WHEEL_WIDTH.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
@@ -80,7 +79,10 @@ def joint_limits(params: RoverParams) -> dict[str, tuple[float, float] | None]:
     The one place the URDF's limits come from: ``params.joint_limits`` if RoverParams has it
     (a mapping name -> (lower, upper) or None), else DEFAULT_JOINT_LIMITS. Wheels are always
     continuous."""
-    given: Mapping[str, Any] | None = getattr(params, "joint_limits", None)
+    given: Any = getattr(params, "joint_limits", None)
+    if isinstance(given, np.ndarray):          # RoverParams.joint_limits: (12, 2), +-inf = continuous
+        given = {name: (None if not np.all(np.isfinite(given[k])) else (float(given[k, 0]), float(given[k, 1])))
+                 for k, name in enumerate(JOINTS)}
     out: dict[str, tuple[float, float] | None] = {}
     for name in JOINTS:
         if name.startswith("wheel_"):

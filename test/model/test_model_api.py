@@ -1,7 +1,7 @@
 """The model's API: step vs evaluate, fast path vs reference recursion, bad input, parameters."""
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +30,13 @@ from rover_stability.model.kinematics import leg_frames, surface_normals
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig, LevelMonitor
 from rover_stability.model.reference.recursion import reference_step
 from rover_stability.model.rover_model import InputError, ModelInput, RoverModel
-from rover_stability.model.rover_parameters import ParameterError, default_config_path, load_params, params_from_dict
+from rover_stability.model.rover_parameters import (
+    ParameterError,
+    continuous_joint_limits,
+    default_config_path,
+    load_params,
+    params_from_dict,
+)
 from rover_stability.scenarios.thesis_scenarios import list_scenarios
 
 
@@ -118,11 +124,16 @@ def test_wrong_shapes_and_codes_are_refused() -> None:
 
 
 def test_degenerate_configurations_raise_a_contact_error() -> None:
+    # the joint limits refuse these joint sets first; without limits the geometry check does,
+    # naming the wheels physically
+    free = replace(params(), joint_limits=continuous_joint_limits())
     # shoulders at 0 deg: every leg straight down, front and rear contacts of a side coincide
-    with pytest.raises((ContactError, ValueError), match="degenerate"):
-        RoverModel(params()).evaluate(static_input((0, 0, 0, 0)))
+    with pytest.raises(ContactError, match="degenerate configuration: the LF and LR contact points coincide"):
+        RoverModel(free).evaluate(static_input((0, 0, 0, 0)))
     # crossed legs: front contacts behind the rear ones
-    with pytest.raises(ContactError, match="degenerate"):
+    with pytest.raises(ContactError, match="the LF contact is not ahead of the LR contact"):
+        RoverModel(free).evaluate(static_input((-45, 45, 45, -45)))
+    with pytest.raises(InputError, match=r"shoulder_rf at -0.7854 rad outside \[0.1571, 1.134\] rad"):
         RoverModel(params()).evaluate(static_input((-45, 45, 45, -45)))
 
 
@@ -130,7 +141,8 @@ def test_kinematic_attitude_refuses_impossible_terrain() -> None:
     inp = static_input()
     inp = _bad(inp, "attitude", None)
     inp = _bad(inp, "ground_height", np.array([[0.0, 0.0, 2.0, 0.0]]))   # LF 2 m above LR
-    with pytest.raises(ValueError, match="exceeds"):
+    heights = r"ground heights RF, RR, LF, LR \[0.0000, 0.0000, 2.0000, 0.0000\] m"
+    with pytest.raises(ValueError, match=r"no rest pose.*" + heights):
         RoverModel(params()).evaluate(inp)
 
 
@@ -203,9 +215,9 @@ def test_kinematic_attitude_matches_an_independent_plane_fit() -> None:
         f = leg_frames(p, q, np.full((1, 4), pitch_true * 0), att_true)
         h = f.contact[0, :, 0][None] + 3.0
         att = kinematic_attitude(p, q, h, np.zeros((1, 4)))
-        # pitch follows eq. 2.35 exactly for a pure pitch; with roll the thesis's decoupled
-        # formulas are approximate: check against the plane within the decoupling error
-        assert abs(att[0, 2] - pitch_true) < 0.05 and abs(att[0, 1] - roll_true) < 0.05
+        # the rest pose puts all four contacts on the plane: its tilt exactly (the thesis's
+        # decoupled eqs 2.34-2.56 were within 0.05 rad of it)
+        assert abs(att[0, 2] - pitch_true) < 1e-12 and abs(att[0, 1] - roll_true) < 1e-12
 
 
 def test_level_monitor_hysteresis_and_minimum_duration() -> None:

@@ -192,7 +192,10 @@ def test_limits_switch_to_rover_params(params):
 
     lim = rurdf.joint_limits(WithLimits(params))
     assert lim["shoulder_rf"] == (-0.25, 0.5) and lim["wheel_rf"] is None
-    assert rurdf.joint_limits(params) == rurdf.DEFAULT_JOINT_LIMITS
+    lim = rurdf.joint_limits(params)                 # config/rover.yaml's limits (issue 12)
+    for k, name in enumerate(JOINTS):
+        row = params.joint_limits[k]
+        assert lim[name] == (None if not np.all(np.isfinite(row)) else (float(row[0]), float(row[1]))), name
 
 
 def test_rpy_round_trip():
