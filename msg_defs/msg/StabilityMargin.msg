@@ -68,3 +68,8 @@ float64[] edge_margin
 float64[] edge_margin_per_weight
 string margin_min_edge
 bool tipping
+
+# Where this cycle's ground came from (the node's terrain_source parameter): "topic" (the
+# TerrainContact topic), "support_plane" (the plane through the wheel contacts from the joints
+# and the IMU attitude), or "" when the cycle was UNKNOWN before a source was chosen.
+string terrain_source

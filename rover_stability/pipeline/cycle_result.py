@@ -58,6 +58,8 @@ class CycleResult:
     lifted_wheels: the wheels (physical labels, "RF", "RR", "LF", "LR") the geometry puts more than
       PipelineConfig.contact_height_tolerance above their ground (their hint was made NO_CONTACT
       in model_input); empty when none or before the model ran.
+    terrain_source: the ground the cycle used, 'topic' or 'support_plane' (pipeline/terrain_source.py),
+      "" when it was UNKNOWN before one was chosen.
     """
 
     stamp_ns: int
@@ -71,6 +73,7 @@ class CycleResult:
     criteria: Optional[crit.CriteriaOutput] = None
     time_to_tip: float = math.nan
     lifted_wheels: tuple[str, ...] = ()
+    terrain_source: str = ""
 
     def __getstate__(self) -> dict[str, Any]:
         self.attitude_discrepancy  # noqa: B018 - a deferred value is computed before pickling
@@ -92,8 +95,10 @@ class CycleResult:
 
 def unknown_result(stamp_ns: int, reason: str, *, model_input: Optional[ModelInput] = None,
                    compute_time: float = 0.0,
-                   attitude_discrepancy: float | Callable[[], float] = math.nan) -> CycleResult:
+                   attitude_discrepancy: float | Callable[[], float] = math.nan,
+                   terrain_source: str = "") -> CycleResult:
     """The UNKNOWN CycleResult (no output, NaN margins and time to tip downstream): the one
     constructor the pipeline, the node's guards and its inactive state use."""
     return CycleResult(stamp_ns=int(stamp_ns), level=UNKNOWN, reason=reason, output=None, model_input=model_input,
-                       compute_time=compute_time, attitude_discrepancy=attitude_discrepancy)
+                       compute_time=compute_time, attitude_discrepancy=attitude_discrepancy,
+                       terrain_source=terrain_source)

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Generic, Optional, TypeVar
 
 import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import QuaternionError
+from rover_stability.model.imu_mounting import remove_lever_arm, rotate_sample
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import PipelineConfig
 from rover_stability.pipeline.estimation import (
@@ -28,6 +29,7 @@ from rover_stability.pipeline.estimation import (
     imu_in_heading_frame,
 )
 from rover_stability.pipeline.stamps import format_stamp, seconds
+from rover_stability.pipeline.terrain_source import USED_TOPIC, choose, topic_required
 
 
 class MessageKind(enum.StrEnum):
@@ -102,11 +104,13 @@ class TerrainRecord:
 @dataclass(frozen=True)
 class SelectedInputs:
     """The inputs of one cycle: the joint state, the IMU sample (None when not needed and not
-    usable) and the terrain sample."""
+    usable), the terrain sample (None when the support plane stands in for it) and which ground
+    the cycle uses (terrain_source.USED_TOPIC or USED_SUPPORT_PLANE)."""
 
     joint: JointRecord
     imu: Optional[ImuRecord]
-    terrain: TerrainRecord
+    terrain: Optional[TerrainRecord]
+    terrain_source: str = USED_TOPIC
 
 
 def _vector(value: Any, n: int, what: str) -> tuple[Optional[np.ndarray], str]:
@@ -193,10 +197,14 @@ class InputStage:
         raise ValueError(f"unknown message kind {kind!r}; use one of {list(MESSAGE_KINDS)}")
 
     def required_kinds(self) -> tuple[str, ...]:
-        """The inputs a cycle needs besides the joint state: ('imu', 'terrain') or ('terrain',)."""
-        if self.config.imu_required:
-            return (MessageKind.IMU, MessageKind.TERRAIN)
-        return (MessageKind.TERRAIN,)
+        """The inputs a cycle waits for besides the joint state (the stamp sync's): the IMU when
+        config.imu_required, the terrain when terrain_source.topic_required (with 'auto': once a
+        terrain message has arrived, so a stack without one never waits for it)."""
+        c = self.config
+        terrain = topic_required(c.terrain_source, c.support_plane_possible,
+                                 self._terrain.buffer.newest_stamp is not None)
+        kinds = ((MessageKind.IMU,) if c.imu_required else ()) + ((MessageKind.TERRAIN,) if terrain else ())
+        return kinds
 
     # --- inputs ----------------------------------------------------------------------------------
     def on_joint_state(self, stamp_ns: int, names: Sequence[str], position: Any, velocity: Any) -> str:
@@ -289,8 +297,11 @@ class InputStage:
         if not err and f is not None and not np.all(np.isfinite(f)):
             err = "imu linear_acceleration is not finite"
         frame = None
+        mounting = self.config.imu_mounting
         if not err:
             assert q is not None and w is not None and f is not None
+            if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
+                q, w, f = rotate_sample(mounting, q, w, f)
             try:
                 frame = imu_in_heading_frame(q, w, f, self.params.gravity, self.config.quaternion_tolerance)
             except QuaternionError as exc:
@@ -300,6 +311,11 @@ class InputStage:
             self._imu.buffer.append(stamp_ns, ImuRecord(error=err))
             return err
         alpha = self._ang_est.update(stamp_ns, frame)
+        if any(mounting.xyz):
+            # specific force at the platform centre: the lever arm's terms removed (heading frame)
+            r = frame.rotation @ mounting.lever_arm
+            frame = replace(frame, linear_acceleration=remove_lever_arm(
+                frame.linear_acceleration, frame.angular_velocity, alpha, r))
         self._imu.buffer.append(stamp_ns, ImuRecord(frame=frame, angular_acceleration=alpha))
         return ""
 
@@ -362,8 +378,11 @@ class InputStage:
         if imu_err and c.imu_required:
             reasons.append(imu_err)
         terrain, terrain_err = self._terrain.select(t)
-        if terrain_err:
+        used = choose(c.terrain_source, not terrain_err, c.support_plane_possible)
+        if not used:
             reasons.append(terrain_err)
-        if reasons or joint is None or terrain is None:
+        elif used != USED_TOPIC:
+            terrain = None
+        if reasons or joint is None or (terrain is None and used == USED_TOPIC):
             return t, None, reasons
-        return t, SelectedInputs(joint=joint, imu=imu, terrain=terrain), reasons
+        return t, SelectedInputs(joint=joint, imu=imu, terrain=terrain, terrain_source=used), reasons

@@ -46,7 +46,8 @@ TEST_PARAMS: dict[str, Any] = {
 }
 INPUTS = ("joint_states", "imu/data", "terrain")
 OUTPUTS = ("stability/normal_forces", "stability/universal_moment", "stability/critical_moments",
-           "stability/margin", "stability/joint_torques", "stability/criteria", "diagnostics")
+           "stability/margin", "stability/joint_torques", "stability/criteria", "diagnostics",
+           "stability/markers")
 
 
 # --- the node process -------------------------------------------------------------------------------
@@ -121,6 +122,7 @@ class Driver:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Imu, JointState
+        from visualization_msgs.msg import MarkerArray
 
         from rover_stability_msgs.msg import (
             CriticalMoments,
@@ -143,7 +145,7 @@ class Driver:
         types = {"stability/normal_forces": NormalForces, "stability/universal_moment": UniversalMoment,
                  "stability/critical_moments": CriticalMoments, "stability/margin": StabilityMargin,
                  "stability/joint_torques": JointState, "stability/criteria": StabilityCriteria,
-                 "diagnostics": DiagnosticArray}
+                 "diagnostics": DiagnosticArray, "stability/markers": MarkerArray}
         self.subs = []
         for name, cls in types.items():
             self.received[name] = []
@@ -503,7 +505,7 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
 ) -> None:
     from rover_stability.model.margins import OK, UNKNOWN
 
-    mon = monitors()
+    mon = monitors(params={"terrain_source": "topic"})   # a bad terrain sample: UNKNOWN, no fallback
     d = driver_for(mon)
     mon.wait_for_log("active")
     d.wait_connected()
