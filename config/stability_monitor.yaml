@@ -60,4 +60,13 @@ stability_monitor:
     # wheel contact from geometry: a wheel more than this above its ground at the cycle's attitude
     # is off the ground (no load, not in the support polygon; /diagnostics "lifted wheels")
     contact_height_tolerance: 0.02   # m
+    # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
+    markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
+    # A real stack's inputs (README "Alongside a rover stack"):
+    # where the ground comes from: auto (the terrain topic while it is fresh, else the support plane
+    # through the wheel contacts from the joints and the IMU attitude) | topic | support_plane
+    terrain_source: auto
+    # pose of the IMU frame in base_link, as a URDF joint origin (write doubles with a decimal point)
+    imu_mounting_xyz: [0.0, 0.0, 0.0]      # m
+    imu_mounting_rpy: [0.0, 0.0, 0.0]      # rad, R = Rz(yaw) Ry(pitch) Rx(roll)
     acceleration_envelope: true      # publish /stability/acceleration_limits (the supervisor's LIMIT)

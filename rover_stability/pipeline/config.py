@@ -14,6 +14,7 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
 from rover_stability.model.dynamics import Convention
+from rover_stability.model.imu_mounting import ImuMounting
 from rover_stability.model.margins import LevelConfig
 from rover_stability.model.rover_model import Backend
 
@@ -32,6 +33,14 @@ class AccelerationSource(enum.StrEnum):
     WHEELS = "wheels"
 
 
+class TerrainSource(enum.StrEnum):
+    """Where a cycle's ground comes from (PipelineConfig.terrain_source; pipeline/terrain_source.py)."""
+
+    TOPIC = "topic"
+    SUPPORT_PLANE = "support_plane"
+    AUTO = "auto"
+
+
 class Criterion(enum.StrEnum):
     """What drives the level and the time to tip (PipelineConfig.criterion)."""
 
@@ -44,6 +53,7 @@ class Criterion(enum.StrEnum):
 
 ATTITUDE_SOURCES: tuple[str, ...] = tuple(AttitudeSource)
 ACCELERATION_SOURCES: tuple[str, ...] = tuple(AccelerationSource)
+TERRAIN_SOURCES: tuple[str, ...] = tuple(TerrainSource)
 #: Criteria that may drive the level (PipelineConfig.criterion) -> the name published in
 #: StabilityMargin.criterion.
 CRITERION_NAMES: dict[str, str] = {Criterion.THESIS: "thesis_moment", Criterion.DYNAMIC_MARGIN: "dynamic_margin",
@@ -57,7 +67,7 @@ CRITERION_UNITS: dict[str, str] = {Criterion.THESIS: "m", Criterion.DYNAMIC_MARG
 #: The enum of each PipelineConfig field with a closed vocabulary.
 _ENUM_FIELDS: dict[str, type[enum.StrEnum]] = {
     "attitude_source": AttitudeSource, "acceleration_source": AccelerationSource, "convention": Convention,
-    "criterion": Criterion, "model_backend": Backend}
+    "criterion": Criterion, "model_backend": Backend, "terrain_source": TerrainSource}
 
 
 class ConfigError(ValueError):
@@ -125,6 +135,12 @@ class PipelineConfig:
       "lifted wheels"). Default 0.02 m: above what an IMU's tilt error (0.5-1 deg, a typical MEMS
       AHRS) makes of the contacts over the rover's 0.57 m wheelbase (5-10 mm) plus a terrain map's
       height noise (about 1 cm); well below a lifted leg (E2: 6.3 cm; a shoulder lifted 20 deg: 11 cm).
+    terrain_source: 'topic' (the TerrainContact input), 'support_plane' (the plane through the
+      wheel contacts from the joints and the IMU attitude, model/support_plane.py; needs
+      attitude_source 'imu') or 'auto' (default: the topic while a fresh good sample is there, the
+      support plane otherwise; with attitude_source 'kinematic' the topic alone).
+    imu_mounting: the pose of the IMU frame in the platform frame (model/imu_mounting.py); the
+      default is the platform centre with the platform's axes.
     acceleration_envelope: compute CycleResult.envelope every known cycle (the admissible
       ax, ay ranges keeping margin_min_per_weight above levels.alarm,
       criteria.acceleration_envelope).
@@ -148,6 +164,8 @@ class PipelineConfig:
     time_to_tip_warn: float = 0.0
     buffer_duration: float = 5.0
     contact_height_tolerance: float = 0.02
+    terrain_source: TerrainSource = TerrainSource.AUTO
+    imu_mounting: ImuMounting = field(default_factory=ImuMounting)
     acceleration_envelope: bool = True
 
     def __post_init__(self) -> None:
@@ -177,6 +195,11 @@ class PipelineConfig:
     def imu_required(self) -> bool:
         """True when a cycle cannot run without a fresh, good IMU sample."""
         return self.attitude_source == AttitudeSource.IMU or self.acceleration_source == AccelerationSource.IMU
+
+    @property
+    def support_plane_possible(self) -> bool:
+        """The support plane can stand in for the terrain topic (it needs the IMU attitude)."""
+        return self.attitude_source == AttitudeSource.IMU and self.terrain_source != TerrainSource.TOPIC
 
     def validate(self) -> None:
         """Raise ConfigError naming the first bad field."""
@@ -213,6 +236,11 @@ class PipelineConfig:
             raise ConfigError("quaternion_tolerance", f"must be below 1, got {self.quaternion_tolerance}")
         if self.buffer_duration < max(self.imu_timeout, self.terrain_timeout):
             raise ConfigError("buffer_duration", "must not be shorter than imu_timeout and terrain_timeout")
+        if self.terrain_source == TerrainSource.SUPPORT_PLANE and self.attitude_source != AttitudeSource.IMU:
+            raise ConfigError("terrain_source", "support_plane needs the IMU attitude (attitude_source imu): "
+                                                "the kinematic attitude itself needs the terrain")
+        if not isinstance(self.imu_mounting, ImuMounting):
+            raise ConfigError("imu_mounting", f"must be an imu_mounting.ImuMounting, got {self.imu_mounting!r}")
         if not isinstance(self.levels, LevelConfig):
             raise ConfigError("levels", f"must be a stability.LevelConfig, got {self.levels!r}")
         for f in fields(LevelConfig):

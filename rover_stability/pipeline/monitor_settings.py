@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from rover_stability.model.frames import JOINTS
+from rover_stability.model.imu_mounting import ImuMounting
 from rover_stability.model.margins import LevelConfig
 from rover_stability.model.rover_model import BACKENDS, CONVENTIONS
 from rover_stability.model.rover_parameters import ParameterError, RoverParams, default_config_path, load_params
@@ -23,6 +24,7 @@ from rover_stability.pipeline.config import (
     ACCELERATION_SOURCES,
     ATTITUDE_SOURCES,
     CRITERIA,
+    TERRAIN_SOURCES,
     ConfigError,
     PipelineConfig,
 )
@@ -172,6 +174,16 @@ SPECS: tuple[ParamSpec, ...] = (
               "ground at the cycle's attitude (IMU: the rover resting on its lowest contact; kinematic: the "
               "rest pose) is off the ground: it leaves the force solution and the support polygon (m)",
               low=0.0, high=1.0),
+    ParamSpec("terrain_source", "auto", "where the ground comes from: topic (the terrain topic), support_plane "
+              "(the plane through the wheel contacts from the joints and the IMU attitude) or auto (the topic "
+              "while it is fresh, the support plane otherwise)", choices=TERRAIN_SOURCES),
+    ParamSpec("imu_mounting_xyz", [0.0, 0.0, 0.0], "position of the IMU frame in base_link (m, REP 103), "
+              "as the URDF joint origin of the IMU"),
+    ParamSpec("imu_mounting_rpy", [0.0, 0.0, 0.0], "orientation of the IMU frame in base_link (rad, "
+              "R = Rz(yaw) Ry(pitch) Rx(roll), as a URDF joint origin)"),
+    ParamSpec("markers_rate_hz", 10.0, "rate of /stability/markers (visualization_msgs/MarkerArray of the "
+              "newest cycle, on a timer off the fast cycle) (Hz); 0 = not published", read_only=True,
+              low=0.0, high=100.0),
 )
 
 #: PipelineConfig field (ConfigError.field prefix) -> node parameter.
@@ -203,6 +215,11 @@ def _check_type(spec: ParamSpec, value: Any) -> None:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
     elif isinstance(d, str):
         ok = isinstance(value, str)
+    elif d and all(isinstance(x, float) for x in d):
+        ok = (isinstance(value, (list, tuple)) and len(value) == len(d)
+              and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value))
+        if not ok:
+            raise ParameterValueError(spec.name, f"expected {len(d)} finite numbers, got {value!r}")
     else:
         ok = isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
     if not ok:
@@ -256,6 +273,9 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
             acceleration_envelope=bool(v["acceleration_envelope"]),
             buffer_duration=max(5.0, 2.0 * max(float(v["imu_timeout"]), float(v["terrain_timeout"]))
                                 + 2.0 * float(v["sync_timeout"])),
+            terrain_source=v["terrain_source"],
+            imu_mounting=ImuMounting(xyz=tuple(float(x) for x in v["imu_mounting_xyz"]),    # type: ignore[arg-type]
+                                     rpy=tuple(float(x) for x in v["imu_mounting_rpy"])),   # type: ignore[arg-type]
         )
     except ConfigError as exc:
         field = exc.field

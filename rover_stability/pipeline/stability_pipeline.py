@@ -62,6 +62,7 @@ from rover_stability.pipeline.input_stage import (
     TerrainRecord,
 )
 from rover_stability.pipeline.level_policy import LevelPolicy
+from rover_stability.pipeline.terrain_source import PlaneTerrain, plane_terrain
 
 #: A pipeline message: (kind, header stamp in ns, payload).
 Message = tuple[str, int, Any]
@@ -126,20 +127,31 @@ class StabilityPipeline:
         if selected is None:
             return self._unknown(t, "; ".join(reasons), None, start, math.nan)
         imu = selected.imu
-        inp = self._model_input(selected.joint, imu, selected.terrain)
+        source = selected.terrain_source
+        terrain: TerrainRecord | PlaneTerrain | None = selected.terrain
+        if terrain is None:
+            # the support plane under the wheels from the joints and the IMU attitude
+            assert imu is not None and imu.frame is not None and selected.joint.position is not None
+            try:
+                with np.errstate(all="ignore"):
+                    terrain = plane_terrain(self.params, selected.joint.position, imu.frame.attitude)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                return self._unknown(t, str(exc) or type(exc).__name__, None, start, math.nan, source)
+        inp = self._model_input(selected.joint, imu, terrain)
         try:
             with np.errstate(all="ignore"):
                 inp, out, lifted = self._step_with_contact_from_geometry(inp)
                 peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return self._unknown(t, str(exc) or type(exc).__name__, inp, start,
-                                 functools.partial(self._discrepancy, inp, imu, None))
+                                 functools.partial(self._discrepancy, inp, imu, None), source)
         level, reason, ttt = self.policy.decide(t, out, peers)
         envelope = self._envelope(inp, out) if self.config.acceleration_envelope else None
         return CycleResult(stamp_ns=t, level=level, reason=reason, output=out, model_input=inp,
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
-                           criteria=peers, time_to_tip=ttt, lifted_wheels=lifted, envelope=envelope)
+                           criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
+                           terrain_source=source, envelope=envelope)
 
     def _step_with_contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, ModelOutput, tuple[str, ...]]:
         """One model step with wheel contact from geometry: at the cycle's attitude (the IMU's, or
@@ -173,12 +185,13 @@ class StabilityPipeline:
         return self.policy.driving_value(out, peers)
 
     def _unknown(self, t: int, reason: str, inp: Optional[ModelInput], start: float,
-                 discrepancy: float | Callable[[], float]) -> CycleResult:
+                 discrepancy: float | Callable[[], float], terrain_source: str = "") -> CycleResult:
         self.restart_monitors()
         return unknown_result(t, reason, model_input=inp, compute_time=time.perf_counter() - start,
-                              attitude_discrepancy=discrepancy)
+                              attitude_discrepancy=discrepancy, terrain_source=terrain_source)
 
-    def _model_input(self, joint: JointRecord, imu: Optional[ImuRecord], terrain: TerrainRecord) -> ModelInput:
+    def _model_input(self, joint: JointRecord, imu: Optional[ImuRecord],
+                     terrain: TerrainRecord | PlaneTerrain) -> ModelInput:
         """One-sample ModelInput. IMU quantities are used only when the IMU is required (then
         `imu` is a good, fresh record); otherwise rates are None (zero in the model)."""
         c = self.config

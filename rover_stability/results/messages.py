@@ -103,7 +103,8 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
                ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
                ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
                ("convention", STR), ("support", STR), ("edge_names", STR_LIST), ("edge_margin", F64_ARRAY),
-               ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL)),
+               ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL),
+               ("terrain_source", STR)),
 }
 
 
@@ -130,14 +131,16 @@ def _margin_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
     """StabilityMargin of any cycle (NaN margins, min_edge 0, empty names and edges when UNKNOWN)."""
     out = result.output
     tail = (_time_to_tip(result), int(result.level), str(result.reason), str(s.criterion), str(s.convention))
+    source = (str(getattr(result, "terrain_source", "")),)
     if out is None:
-        return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False)
+        return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False) + source
     edge = int(out.min_edge[0])
     names, em, empw = _support_edges(out)
     return ((out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
              float(out.margin_min_per_weight[0]), edge, EDGES[edge] if edge < len(EDGES)
              else out.margin_min_edge_name(0)) + tail
-            + (support_name(out.support[0]), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0])))
+            + (support_name(out.support[0]), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0]))
+            + source)
 
 
 def _support_edges(out: Any) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:

@@ -2,7 +2,8 @@
 
 Two statuses per period: ``stability_monitor: inputs`` (per input: rate over the last period,
 age of the newest stamp, bad messages) and ``stability_monitor: stability`` (cycles, UNKNOWN
-cycles, compute time per cycle, IMU-vs-kinematic tilt discrepancy, level and reason).
+cycles, compute time per cycle, IMU-vs-kinematic tilt discrepancy, level, reason and the terrain
+source of the latest cycle: topic or support_plane).
 """
 from __future__ import annotations
 
@@ -106,6 +107,7 @@ def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: Cyc
         _kv("level", LEVEL_NAMES[cycles.level]), _kv("reason", cycles.reason),
         _kv("lifted wheels", ", ".join(cycles.latest.lifted_wheels) if cycles.latest is not None
             and cycles.latest.lifted_wheels else "none"),
+        _kv("terrain source", (getattr(cycles.latest, "terrain_source", "") or "none") if cycles.latest else "none"),
     ]
     status_st.level = _DIAG_LEVEL[cycles.level]
     status_st.message = LEVEL_NAMES[cycles.level] + (f": {cycles.reason}" if cycles.reason else "")

@@ -49,6 +49,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
 
 from rover_stability.model.kernel_cache import warm_step
 from rover_stability.model.margins import UNKNOWN
@@ -66,9 +67,11 @@ from rover_stability.pipeline.monitor_settings import (
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
 from rover_stability.results import messages as outputs
+from rover_stability.results.markers import cycle_markers
 from rover_stability.results.qos import MARGIN_QOS, input_qos, output_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
+from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
 from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.qos import to_rclpy
 from rover_stability.ros.spinner import create_executor
@@ -105,6 +108,7 @@ class StabilityMonitor(LifecycleNode):
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
         self._out_msgs: Optional[conv.OutputMessages] = None
+        self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -170,6 +174,8 @@ class StabilityMonitor(LifecycleNode):
                                to_rclpy(MARGIN_QOS) if key in outputs.STATE_KEYS else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
+        if s["markers_rate_hz"] > 0:
+            self._pubs["markers"] = pub(MarkerArray, MARKERS_TOPIC, out_qos)
         in_qos = to_rclpy(input_qos(s["input_reliability"], s["input_depth"]))
         self._subs = [
             self.create_subscription(JointState, s["joint_states_topic"], self._on_joint_state, in_qos),
@@ -186,6 +192,8 @@ class StabilityMonitor(LifecycleNode):
         ret = super().on_activate(state)
         s = self.settings
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
+        if s["markers_rate_hz"] > 0:
+            self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
         if s["cycle_mode"] == CycleMode.TIMER:
             self._timers.append(self.create_timer(1.0 / s["cycle_rate_hz"], self._on_cycle_timer))
         elif s["sync_policy"] == SyncPolicy.STAMP:
@@ -315,6 +323,7 @@ class StabilityMonitor(LifecycleNode):
         for key, msg in out.build(result, conv.time_msg(result.stamp_ns), s["frame_id"]):
             self._pubs[key].publish(msg)
         self._cycles.add(result)
+        self._marker_result = result
         if result.level == UNKNOWN and not result.reason.startswith("estimating"):
             self._warn(result.reason, f"stability UNKNOWN: {result.reason}")
             self._warned_unknown = True
@@ -330,6 +339,15 @@ class StabilityMonitor(LifecycleNode):
         self._pubs[outputs.MARGIN_KEY].publish(conv.margin_msg(
             result, Header(stamp=conv.time_msg(result.stamp_ns), frame_id=self.settings["frame_id"]),
             self.settings["convention"], self.settings.pipeline.criterion_name))
+
+    def _publish_markers(self) -> None:
+        """/stability/markers of the newest cycle, at markers_rate_hz (nothing new: nothing sent)."""
+        result, self._marker_result = self._marker_result, None
+        if result is None or not self._active or "markers" not in self._pubs:
+            return
+        values = cycle_markers(result, self.settings.pipeline.levels)
+        self._pubs["markers"].publish(marker_array(values, conv.time_msg(result.stamp_ns),
+                                                   self.settings["frame_id"]))
 
     def _publish_diagnostics(self) -> None:
         if not self._active or "diagnostics" not in self._pubs or self.pipeline is None:

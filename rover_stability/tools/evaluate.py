@@ -110,7 +110,9 @@ def run_bag(bag: Path, convention: str | None = None, params_file: Path | None =
     if convention is not None:
         ov["convention"] = convention
     settings = node_settings(params_file, ov)
-    required = ("joint_states", "terrain") + (("imu",) if settings.pipeline.imu_required else ())
+    # /terrain is needed unless the support plane may stand in for it (terrain_source)
+    required = (("joint_states",) + (() if settings.pipeline.support_plane_possible else ("terrain",))
+                + (("imu",) if settings.pipeline.imu_required else ()))
     inputs = bagio.read_inputs(bag, topics=input_topics(settings), required=required)
     start = time.perf_counter()
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())

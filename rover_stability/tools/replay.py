@@ -419,7 +419,9 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
     if opts.convention:
         overrides["convention"] = opts.convention
     settings = node_settings(params_file, overrides)  # validates what the node will get
-    required = ("joint_states", "terrain") + (("imu",) if settings.pipeline.imu_required or not opts.with_node else ())
+    # /terrain is needed unless the support plane may stand in for it (terrain_source)
+    required = (("joint_states",) + (() if settings.pipeline.support_plane_possible else ("terrain",))
+                + (("imu",) if settings.pipeline.imu_required or not opts.with_node else ()))
     inputs = bagio.read_inputs(bag, topics=input_topics(settings), required=required)
     report = ReplayReport(bag=inputs.path)
     from rover_stability.ros import dds_environment

@@ -331,7 +331,7 @@ def test_latest_sample_at_or_before_the_joint_stamp_is_used() -> None:
 
 
 def test_only_newer_samples_or_none_is_unknown() -> None:
-    p = pipeline()
+    p = pipeline(terrain_source="topic")
     p.on_joint_state(ns(1.0), **joint_payload())
     p.on_joint_state(ns(1.01), **joint_payload())
     r = p.cycle(ns(1.01))
@@ -345,7 +345,7 @@ def test_only_newer_samples_or_none_is_unknown() -> None:
 
 @pytest.mark.parametrize("kind,timeout", [("imu", 0.2), ("terrain", 1.0)])
 def test_stale_inputs_are_unknown_then_recover(kind: str, timeout: float) -> None:
-    p = pipeline(max_stamp_gap=5.0)
+    p = pipeline(max_stamp_gap=5.0, terrain_source="topic")
     assert good_cycle(p, 0.0).level == UNKNOWN
     assert good_cycle(p, 0.02).level == OK
     t = 0.02 + timeout + 0.05
@@ -372,12 +372,55 @@ def test_joint_timeout_applies_to_the_cycle_time() -> None:
 
 
 def test_no_joint_state_at_all() -> None:
-    r = pipeline().cycle(ns(3.0))
+    r = pipeline(terrain_source="topic").cycle(ns(3.0))
     assert (r.level, r.reason, r.stamp) == (
         UNKNOWN,
         "no joint_states received; no imu received; no terrain received",
         3.0,
     )
+    # terrain_source auto (the default): the support plane may stand in, so no terrain reason
+    r = pipeline().cycle(ns(3.0))
+    assert (r.level, r.reason, r.terrain_source) == (UNKNOWN, "no joint_states received; no imu received", "")
+
+
+def test_auto_terrain_falls_back_to_the_support_plane_and_back() -> None:
+    """auto: a fresh good terrain sample is used (terrain_source 'topic'); a stale or bad one, or
+    none, gives the support plane ('support_plane'), with the same loads on flat ground; the
+    stamp sync waits for terrain only once a terrain message has been received."""
+    p = pipeline(max_stamp_gap=5.0)
+    assert p.required_kinds() == ("imu",)
+    p.on_imu(ns(0.0), **imu_payload())
+    p.on_joint_state(ns(0.0), **joint_payload())
+    p.on_imu(ns(0.02), **imu_payload())
+    p.on_joint_state(ns(0.02), **joint_payload())
+    plane = p.cycle(ns(0.02))
+    assert (plane.level, plane.terrain_source) == (OK, "support_plane"), plane.reason
+    topic = good_cycle(p, 0.04)
+    assert (topic.level, topic.terrain_source) == (OK, "topic")
+    assert p.required_kinds() == ("imu", "terrain")
+    np.testing.assert_allclose(plane.output.normal_force, topic.output.normal_force, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(plane.output.margin, topic.output.margin, rtol=0, atol=1e-9)
+    p.on_terrain(ns(0.06), **BAD_TERRAIN["bad_hint"][0])
+    p.on_imu(ns(0.06), **imu_payload())
+    p.on_joint_state(ns(0.06), **joint_payload())
+    bad = p.cycle(ns(0.06))
+    assert (bad.level, bad.terrain_source) == (OK, "support_plane")
+    t = 0.06 + 1.0 + 0.05                                  # the last good terrain is stale by then
+    p.on_imu(ns(t), **imu_payload())
+    p.on_joint_state(ns(t), **joint_payload())
+    assert p.cycle(ns(t)).terrain_source == "support_plane"
+    assert good_cycle(p, t + 0.02).terrain_source == "topic"
+
+
+def test_support_plane_needs_the_imu_attitude() -> None:
+    with pytest.raises(ConfigError, match="support_plane needs the IMU attitude"):
+        PipelineConfig(terrain_source="support_plane", attitude_source="kinematic")
+    # auto with the kinematic attitude is the topic alone
+    p = pipeline(attitude_source="kinematic", acceleration_source="wheels")
+    p.on_joint_state(ns(0.0), **joint_payload())
+    p.on_joint_state(ns(0.02), **joint_payload())
+    assert "no terrain received" in p.cycle(ns(0.02)).reason
+    assert p.required_kinds() == ("terrain",)
 
 
 # --- bad input ------------------------------------------------------------------------------------
@@ -540,7 +583,7 @@ BAD_TERRAIN = {
 @pytest.mark.parametrize("case", sorted(BAD_TERRAIN))
 def test_bad_terrain_is_unknown_then_recovers(case: str) -> None:
     payload, reason = BAD_TERRAIN[case]
-    p = pipeline()
+    p = pipeline(terrain_source="topic")
     good_cycle(p, 0.0)
     assert good_cycle(p, 0.02).level == OK
     assert p.on_terrain(ns(0.04), **payload) == reason
