@@ -39,6 +39,7 @@ import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -385,18 +386,13 @@ def _check_connection(where: str, topic: str, conn: Any, expected: str, store: T
 _SORT_RANK = {"imu": 0, "terrain": 0, "joint_states": 1}
 
 
-def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
-                required: Sequence[str] = KIND_ORDER) -> InputBag:
-    """Read the input topics of a bag (see :class:`InputBag`).
-
-    topics: kind -> topic (default :data:`INPUT_TOPICS`). Every kind in `required` must be in
-    the bag with its message type (known to the typestore, with the same RIHS01 hash when the
-    bag records one) and at least one message. Other topics are ignored. Raises BagError naming
-    the file and the topic."""
+def _selected_connections(path: Path, topics: dict[str, str] | None, store: Typestore,
+                          required: Sequence[str]) -> tuple[Path, str, dict[str, str], Any, list[Any]]:
+    """Open the bag and check its input connections: (bag directory, where, kind -> topic, the
+    open reader, the selected connections). BagError naming the file and topic (see
+    :func:`read_inputs`); the reader is closed on error."""
     bag = bag_directory(path)
-    store = typestore() if store is None else store
     wanted = {kind: (topics or {}).get(kind, INPUT_TOPICS[kind][0]) for kind in KIND_ORDER}
-    kind_of_topic = {topic: kind for kind, topic in wanted.items()}
     where = f"{bag} ({_files_of(bag)})"
     reader = open_reader(bag)
     try:
@@ -414,6 +410,30 @@ def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typesto
             for conn in conns:
                 _check_connection(where, topic, conn, INPUT_TOPICS[kind][1], store)
                 selected.append(conn)
+    except BaseException:
+        reader.close()
+        raise
+    return bag, where, wanted, reader, selected
+
+
+def _reading_failed(where: str, wanted: dict[str, str], n: int, topic: str, exc: BaseException) -> BagError:
+    last = f", the last one on {topic}" if topic else ""
+    return BagError(f"{where}: reading the messages of {', '.join(wanted.values())} failed after "
+                    f"{n} messages{last} (truncated or corrupted file?): {type(exc).__name__}: {exc}")
+
+
+def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
+                required: Sequence[str] = KIND_ORDER) -> InputBag:
+    """Read the input topics of a bag (see :class:`InputBag`).
+
+    topics: kind -> topic (default :data:`INPUT_TOPICS`). Every kind in `required` must be in
+    the bag with its message type (known to the typestore, with the same RIHS01 hash when the
+    bag records one) and at least one message. Other topics are ignored. Raises BagError naming
+    the file and the topic."""
+    store = typestore() if store is None else store
+    bag, where, wanted, reader, selected = _selected_connections(path, topics, store, required)
+    kind_of_topic = {topic: kind for kind, topic in wanted.items()}
+    try:
         out: list[BagMessage] = []
         counts = {kind: 0 for kind in KIND_ORDER}
         topic = ""
@@ -432,10 +452,7 @@ def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typesto
         except BagError:
             raise
         except Exception as exc:
-            last = f", the last one on {topic}" if topic else ""
-            raise BagError(f"{where}: reading the messages of {', '.join(wanted.values())} failed after "
-                           f"{len(out)} messages{last} (truncated or corrupted file?): "
-                           f"{type(exc).__name__}: {exc}") from None
+            raise _reading_failed(where, wanted, len(out), topic, exc) from None
     finally:
         reader.close()
     for kind in required:
@@ -443,3 +460,190 @@ def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typesto
             raise BagError(f"{where}: topic {wanted[kind]} has no messages")
     out.sort(key=lambda m: (m.stamp_ns, _SORT_RANK[m.kind]))  # stable: keeps a kind's own order
     return InputBag(path=bag, where=where, topics=wanted, messages=out, counts=counts)
+
+
+# --- reading into arrays -----------------------------------------------------------------------
+@dataclass
+class InputArrays:
+    """The input messages of a bag as columns (:class:`fast_decode.DecodedTopic`), per kind.
+
+    Each kind's rows are sorted by header stamp (stable: equal stamps keep the reader's order),
+    i.e. the kind's messages in the order of :class:`InputBag`. path, where, topics, counts as
+    in InputBag; arrays: kind -> DecodedTopic (kinds absent from the bag are missing);
+    stamp_ns: kind -> (n,) int64 header stamps; fallback: messages rosbags decoded because no
+    column layout fitted them (0 for a regular bag)."""
+
+    path: Path
+    where: str
+    topics: dict[str, str]
+    counts: dict[str, int]
+    arrays: dict[str, Any]
+    stamp_ns: dict[str, np.ndarray]
+
+    @property
+    def fallback(self) -> int:
+        return sum(int(a.fallback) for a in self.arrays.values())
+
+    @property
+    def first_stamp_ns(self) -> int:
+        return int(min(int(s.min()) for s in self.stamp_ns.values() if s.size))
+
+    def joint_stamps_ns(self) -> list[int]:
+        """Header stamps (ns) of the joint states, in order: one pipeline cycle each."""
+        return self.stamp_ns["joint_states"].tolist() if "joint_states" in self.stamp_ns else []
+
+    def payloads(self, kind: str) -> list[dict[str, Any]]:
+        """The pipeline payloads (as :func:`payload_of`) of a kind's rows, in order."""
+        a = self.arrays.get(kind)
+        if a is None:
+            return []
+        c = a.columns
+        n = len(a)
+        if kind == "joint_states":
+            pos, vel = c["position"], c["velocity"]
+            npos, nvel = a.counts["position"], a.counts["velocity"]
+            return [{"names": list(c["name"][i]), "position": pos[i, :npos[i]].astype(float),
+                     "velocity": vel[i, :nvel[i]].astype(float)} for i in range(n)]
+        if kind == "imu":
+            q = np.column_stack([c[f"orientation.{k}"] for k in "xyzw"]).tolist()
+            w = np.column_stack([c[f"angular_velocity.{k}"] for k in "xyz"]).tolist()
+            f = np.column_stack([c[f"linear_acceleration.{k}"] for k in "xyz"]).tolist()
+            cov0 = c["orientation_covariance"][:, 0].tolist()
+            return [{"orientation_xyzw": q[i], "orientation_covariance0": cov0[i],
+                     "angular_velocity_body": w[i], "linear_acceleration_body": f[i]} for i in range(n)]
+        if kind == "terrain":
+            return [{"ground_height": c["ground_height"][i].astype(float),
+                     "slope_longitudinal": c["slope_longitudinal"][i].astype(float),
+                     "slope_lateral": c["slope_lateral"][i].astype(float),
+                     "contact_hint": c["contact_hint"][i].astype(np.uint8)} for i in range(n)]
+        raise ValueError(f"unknown message kind {kind!r}")
+
+    def pipeline_messages(self) -> list[tuple[str, float, dict[str, Any]]]:
+        """(kind, stamp s, payload) for StabilityPipeline.run_messages, in the order of
+        InputBag.pipeline_messages (by stamp, imu and terrain before joint_states)."""
+        keyed = []
+        for kind in KIND_ORDER:
+            if kind not in self.arrays:
+                continue
+            ns = self.stamp_ns[kind].tolist()
+            for i, payload in enumerate(self.payloads(kind)):
+                keyed.append((ns[i], _SORT_RANK[kind], kind, payload))
+        keyed.sort(key=lambda m: (m[0], m[1]))
+        return [(kind, stamp_seconds(*split_ns(ns)), payload) for ns, _r, kind, payload in keyed]
+
+
+def _plain_mcap_bag(path: Path, topics: dict[str, str] | None, store: Typestore,
+                    required: Sequence[str]) -> tuple[Path, str, dict[str, str], list[Path], dict[str, str]] | None:
+    """The fast path's view of a regular bag: (bag, where, kind -> topic, .mcap files, topic ->
+    msgtype) from metadata.yaml (read with PyYAML's C loader, ~100x faster than rosbags'
+    ruamel), or None when anything is unusual (then rosbags opens the bag and reports)."""
+    import yaml
+
+    try:
+        bag = bag_directory(path)
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+        info = yaml.load((bag / "metadata.yaml").read_text(encoding="utf-8"), Loader=loader)
+        info = info["rosbag2_bagfile_information"]
+        if int(info["version"]) > 9 or info["storage_identifier"] != "mcap" or info.get("compression_mode"):
+            return None
+        files = [bag / Path(str(x)).name for x in info["relative_file_paths"]]
+        if not files or any(f.suffix != ".mcap" or not f.is_file() for f in files):
+            return None
+        wanted = {kind: (topics or {}).get(kind, INPUT_TOPICS[kind][0]) for kind in KIND_ORDER}
+        by_topic: dict[str, list[Any]] = {}
+        for entry in info["topics_with_message_count"]:
+            meta = entry["topic_metadata"]
+            if meta.get("serialization_format", "cdr") != "cdr":
+                return None
+            conn = SimpleNamespace(topic=meta["name"], msgtype=meta["type"],
+                                   digest=str(meta.get("type_description_hash") or ""))
+            by_topic.setdefault(conn.topic, []).append(conn)
+        where = f"{bag} ({_files_of(bag)})"
+        topic_types: dict[str, str] = {}
+        for kind in KIND_ORDER:
+            conns = by_topic.get(wanted[kind], [])
+            if not conns and kind in required:
+                return None
+            for conn in conns:
+                _check_connection(where, wanted[kind], conn, INPUT_TOPICS[kind][1], store)
+                topic_types[conn.topic] = conn.msgtype
+    except (BagError, OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+    return bag, where, wanted, files, topic_types
+
+
+def read_input_arrays(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
+                      required: Sequence[str] = KIND_ORDER) -> InputArrays:
+    """Read the input topics of a bag into arrays (see :class:`InputArrays`), with the checks
+    and errors of :func:`read_inputs`.
+
+    Fast path (a regular MCAP bag, no file compression): metadata.yaml and the connections are
+    checked as read_inputs checks them, the payloads decoded column-wise by
+    :mod:`rover_stability.bag.fast_decode`. Anything else, or anything the fast path cannot
+    parse, goes through rosbags' Reader (which reports bad bags naming the file and topic);
+    its payloads are decoded column-wise too."""
+    from rover_stability.bag import fast_decode as fd
+
+    store = typestore() if store is None else store
+    parts: dict[str, list[Any]] | None = None
+    plain = _plain_mcap_bag(path, topics, store, required)
+    if plain is not None:
+        bag, where, wanted, files, topic_types = plain
+        try:
+            parts = {}
+            for file in files:
+                for topic, decoded in fd.decode_file(file, topic_types, store).items():
+                    parts.setdefault(topic, []).append(decoded)
+        except Exception:  # noqa: BLE001 - anything unusual: rosbags reads it and reports
+            parts = None
+    if parts is None:
+        bag, where, wanted, reader, selected = _selected_connections(path, topics, store, required)
+        topic_types = {conn.topic: conn.msgtype for conn in selected}
+        try:
+            parts = _raw_from_rosbags(reader, selected, where, wanted, topic_types, store)
+        finally:
+            reader.close()
+    kind_of_topic = {topic: kind for kind, topic in wanted.items()}
+    arrays: dict[str, Any] = {}
+    stamps: dict[str, np.ndarray] = {}
+    counts = {kind: 0 for kind in KIND_ORDER}
+    for topic, pieces in parts.items():
+        kind = kind_of_topic[topic]
+        decoded = fd.concatenate(pieces)
+        ns = decoded.stamp_ns
+        order = np.argsort(ns, kind="stable")
+        arrays[kind] = decoded.take(order)
+        stamps[kind] = ns[order]
+        counts[kind] = len(decoded)
+    for kind in required:
+        if counts[kind] == 0:
+            raise BagError(f"{where}: topic {wanted[kind]} has no messages")
+    return InputArrays(path=bag, where=where, topics=wanted, counts=counts, arrays=arrays, stamp_ns=stamps)
+
+
+def _raw_from_rosbags(reader: Any, selected: list[Any], where: str, wanted: dict[str, str],
+                      topic_types: dict[str, str], store: Typestore) -> dict[str, list[Any]]:
+    """topic -> [DecodedTopic] with rosbags' reader supplying the payloads (BagError as in
+    read_inputs on a truncated or corrupted file)."""
+    from rover_stability.bag import fast_decode as fd
+
+    rows: dict[str, list[tuple[int, bytes]]] = {}
+    topic, n = "", 0
+    try:
+        for conn, logtime, data in reader.messages(connections=selected):
+            topic = conn.topic
+            rows.setdefault(topic, []).append((int(logtime), bytes(data)))
+            n += 1
+    except Exception as exc:
+        raise _reading_failed(where, wanted, n, topic, exc) from None
+    out: dict[str, list[Any]] = {}
+    for topic, items in rows.items():
+        lengths = np.array([len(d) for _, d in items], dtype=np.int64)
+        start = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        raw = fd.RawChannel(topic, np.frombuffer(b"".join(d for _, d in items), dtype=np.uint8),
+                            np.array([t for t, _ in items], dtype=np.int64), start, lengths)
+        try:
+            out[topic] = [fd.decode_topic(raw, topic_types[topic], store)]
+        except Exception as exc:
+            raise BagError(f"{where}: topic {topic}: cannot be decoded as {topic_types[topic]}: {exc}") from None
+    return out

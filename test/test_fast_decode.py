@@ -1,0 +1,182 @@
+"""bag.fast_decode / bag_io.read_input_arrays: the column-wise decode of the input topics equals
+rosbags' generic deserializer field by field, on every thesis bag and on irregular bags
+(changing frame ids and joint-name lists, ragged and empty sequences, NaN values, uncompressed
+chunks, several layouts in one topic), and bad bags give read_inputs' errors.
+
+The reference is rosbags' Reader + deserialize_cdr, called here directly (not through bag_io).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from bag_helpers import copy_bag, corrupt, truncate
+from conftest import REPO_ROOT
+
+from rover_stability.bag import bag_io, fast_decode
+from rover_stability.bag.typestore import typestore
+
+THESIS = REPO_ROOT / "bags" / "thesis"
+BAGS = sorted(p for p in THESIS.iterdir() if (p / "metadata.yaml").is_file())
+#: In the default run (flat ground, Example 1, the last case); the other 27 are marked slow.
+REPRESENTATIVE = ("case01_test1", "case04_test3", "case10_test3")
+BAG_PARAMS = [pytest.param(b, id=b.name, marks=() if b.name in REPRESENTATIVE else pytest.mark.slow)
+              for b in BAGS]
+
+
+def _value(msg: Any, path: str) -> Any:
+    return fast_decode._tree_value(msg, path)
+
+
+def reference(bag: Path) -> dict[str, list[Any]]:
+    """topic -> rosbags messages, sorted by header stamp (stable), read with rosbags only."""
+    from rosbags.rosbag2 import Reader
+
+    store = typestore()
+    out: dict[str, list[Any]] = {}
+    with Reader(bag) as reader:
+        for conn, _t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(store.deserialize_cdr(raw, conn.msgtype))
+    for msgs in out.values():
+        msgs.sort(key=lambda m: int(m.header.stamp.sec) * 10**9 + int(m.header.stamp.nanosec))
+    return out
+
+
+def assert_columns_equal(decoded: Any, msgs: list[Any]) -> None:
+    """Every column of a DecodedTopic against the rosbags messages: same values, bit for bit
+    (NaN where rosbags has NaN), sequence counts, strings."""
+    assert len(decoded) == len(msgs)
+    assert decoded.columns, "no columns"
+    for path, col in decoded.columns.items():
+        expected = [_value(m, path) for m in msgs]
+        if col.dtype == object:
+            got = [v if isinstance(v, str) else tuple(v) for v in col]
+            want = [v if isinstance(v, str) else tuple(v) for v in expected]
+            assert got == want, path
+        elif path in decoded.counts:
+            counts = decoded.counts[path]
+            assert counts.tolist() == [len(v) for v in expected], path
+            for i, v in enumerate(expected):
+                row = col[i, :counts[i]]
+                np.testing.assert_array_equal(row, np.asarray(v), err_msg=f"{path}[{i}]")
+                assert np.all(np.isnan(col[i, counts[i]:])), f"{path}[{i}] padding"
+        else:
+            want = np.array([np.asarray(v) for v in expected])
+            assert col.shape == want.shape, path
+            # exact: the same float64 bits (NaN compares equal to NaN at the same place)
+            np.testing.assert_array_equal(col, want.astype(col.dtype), err_msg=path)
+
+
+@pytest.mark.parametrize("bag", BAG_PARAMS)
+def test_decode_equals_rosbags_on_every_thesis_bag(bag: Path) -> None:
+    arrays = bag_io.read_input_arrays(bag)
+    ref = reference(bag)
+    assert arrays.fallback == 0  # the column-wise path decoded every message
+    assert arrays.counts == {k: len(ref[bag_io.INPUT_TOPICS[k][0]]) for k in bag_io.KIND_ORDER}
+    for kind, (topic, msgtype) in bag_io.INPUT_TOPICS.items():
+        decoded = arrays.arrays[kind]
+        assert decoded.msgtype == msgtype
+        assert_columns_equal(decoded, ref[topic])
+        stamps = [int(m.header.stamp.sec) * 10**9 + int(m.header.stamp.nanosec) for m in ref[topic]]
+        assert arrays.stamp_ns[kind].tolist() == stamps
+
+
+def test_pipeline_messages_equal_read_inputs() -> None:
+    """The payloads built from the columns equal those of the rosbags messages (same order,
+    stamps, names and values), so the cycle-by-cycle path may run on either."""
+    bag = THESIS / "case04_test3"
+    fast = bag_io.read_input_arrays(bag).pipeline_messages()
+    slow = bag_io.read_inputs(bag).pipeline_messages()
+    assert len(fast) == len(slow)
+    for (k1, s1, p1), (k2, s2, p2) in zip(fast, slow):
+        assert (k1, s1) == (k2, s2)
+        assert p1.keys() == p2.keys()
+        for key in p1:
+            if key == "names":
+                assert p1[key] == p2[key]
+            else:
+                np.testing.assert_array_equal(np.asarray(p1[key]), np.asarray(p2[key]))
+
+
+def _irregular_bag(path: Path, compress: bool) -> None:
+    """Input topics with several layouts: frame ids and joint-name lists that change, ragged
+    and empty sequences, NaN values, an extra joint, a stamp out of order."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+    store = typestore()
+    T = store.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    rng = np.random.default_rng(5)
+    names = [f"joint_{i}" for i in range(12)]
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compress:
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {k: writer.add_connection(t, m, typestore=store) for k, (t, m) in bag_io.INPUT_TOPICS.items()}
+        for k in range(300):
+            ns = 1_700_000_000 * 10**9 + (k * 10_000_000 if k != 150 else 149 * 10_000_000 - 5)
+            sec, nsec = divmod(ns, 10**9)
+            frame = ["", "base_link", "a_much_longer_frame_name"][k % 3]
+            header = Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
+            n = 12 + (k % 4 == 0)
+            js_names = (names[::-1] if k % 5 == 0 else names) + (["extra"] if n == 13 else [])
+            vel = rng.normal(size=n) if k % 7 else np.zeros(0)
+            pos = rng.normal(size=n)
+            if k % 11 == 0:
+                pos[3] = np.nan
+            js = T["sensor_msgs/msg/JointState"](header=header, name=js_names, position=pos, velocity=vel,
+                                                 effort=rng.normal(size=k % 3))
+            q = rng.normal(size=4)
+            imu = T["sensor_msgs/msg/Imu"](
+                header=header,
+                orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+                orientation_covariance=rng.normal(size=9),
+                angular_velocity=T["geometry_msgs/msg/Vector3"](x=1.0, y=np.nan if k == 7 else 2.0, z=3.0),
+                angular_velocity_covariance=rng.normal(size=9),
+                linear_acceleration=T["geometry_msgs/msg/Vector3"](x=-1.0, y=0.5, z=9.0),
+                linear_acceleration_covariance=rng.normal(size=9))
+            terrain = T["rover_stability_msgs/msg/TerrainContact"](
+                header=header, ground_height=rng.normal(size=4), slope_longitudinal=rng.normal(size=4),
+                slope_lateral=rng.normal(size=4), contact_hint=np.array([k % 3, 0, 1, 2], dtype=np.uint8))
+            for key, msg in (("imu", imu), ("terrain", terrain), ("joint_states", js)):
+                writer.write(conns[key], ns, store.serialize_cdr(msg, bag_io.INPUT_TOPICS[key][1]))
+
+
+@pytest.mark.parametrize("compress", [True, False], ids=["zstd", "uncompressed"])
+def test_irregular_layouts_equal_rosbags(tmp_path: Path, compress: bool) -> None:
+    bag = tmp_path / "irregular"
+    _irregular_bag(bag, compress)
+    arrays = bag_io.read_input_arrays(bag)
+    ref = reference(bag)
+    for kind, (topic, _msgtype) in bag_io.INPUT_TOPICS.items():
+        assert_columns_equal(arrays.arrays[kind], ref[topic])
+    js = arrays.arrays["joint_states"]
+    assert set(js.counts["position"].tolist()) == {12, 13}
+    assert 0 in set(js.counts["velocity"].tolist())
+    assert arrays.fallback == 0
+
+
+def test_few_templates_fall_back_to_rosbags(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """More layouts than MAX_TEMPLATES: the rest is decoded by rosbags, with the same values."""
+    bag = tmp_path / "irregular"
+    _irregular_bag(bag, True)
+    monkeypatch.setattr(fast_decode, "MAX_TEMPLATES", 1)
+    arrays = bag_io.read_input_arrays(bag)
+    assert arrays.fallback > 0
+    ref = reference(bag)
+    for kind, (topic, _msgtype) in bag_io.INPUT_TOPICS.items():
+        assert_columns_equal(arrays.arrays[kind], ref[topic])
+
+
+@pytest.mark.parametrize("damage", ["truncate", "corrupt"])
+def test_bad_bags_give_read_inputs_errors(tmp_path: Path, damage: str) -> None:
+    bag = copy_bag(THESIS / "case01_test1", tmp_path / "bad")
+    (truncate if damage == "truncate" else corrupt)(bag)
+    with pytest.raises(bag_io.BagError) as slow:
+        bag_io.read_inputs(bag)
+    with pytest.raises(bag_io.BagError) as fast:
+        bag_io.read_input_arrays(bag)
+    assert str(fast.value) == str(slow.value)
