@@ -634,7 +634,7 @@ def _raw_from_rosbags(reader: Any, selected: list[Any], where: str, wanted: dict
             topic = conn.topic
             rows.setdefault(topic, []).append((int(logtime), bytes(data)))
             n += 1
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds on a bad file
         raise _reading_failed(where, wanted, n, topic, exc) from None
     out: dict[str, list[Any]] = {}
     for topic, items in rows.items():
@@ -644,6 +644,6 @@ def _raw_from_rosbags(reader: Any, selected: list[Any], where: str, wanted: dict
                             np.array([t for t, _ in items], dtype=np.int64), start, lengths)
         try:
             out[topic] = [fd.decode_topic(raw, topic_types[topic], store)]
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - rosbags' decode errors vary
             raise BagError(f"{where}: topic {topic}: cannot be decoded as {topic_types[topic]}: {exc}") from None
     return out

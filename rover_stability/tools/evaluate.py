@@ -1,6 +1,7 @@
 """Offline evaluation of an input bag (no DDS): ``rover-stability evaluate BAG --out DIR``.
 
-The bag's /joint_states, /imu/data and /terrain (bagio.read_inputs) become pipeline messages in
+The bag's /joint_states, /imu/data and /terrain (bagio.read_input_arrays: the fast column-wise
+decode, same values as rosbags) become pipeline messages in
 stamp order, :meth:`StabilityPipeline.run_messages` runs them with the node's configuration
 (config/stability_monitor.yaml through the node's own parameter validation,
 ros/parameters.settings_from_values; ``convention`` overridable), and DIR receives
@@ -87,13 +88,16 @@ def input_topics(settings: NodeSettings) -> dict[str, str]:
 
 @dataclass
 class Evaluation:
-    """An evaluated bag: its inputs, one CycleResult per joint state and the results table."""
+    """An evaluated bag: its inputs, one CycleResult per joint state and the results table.
 
-    inputs: bagio.InputBag
+    elapsed: wall time of the pipeline (s); decode_elapsed: of reading and decoding the inputs."""
+
+    inputs: bagio.InputArrays
     settings: NodeSettings
     cycles: list[CycleResult]
     stamps_ns: list[int]
     elapsed: float
+    decode_elapsed: float = 0.0
 
     @property
     def convention(self) -> str:
@@ -154,19 +158,23 @@ def run_bag(bag: Path, convention: str | None = None, params_file: Path | None =
         ov["convention"] = convention
     settings = node_settings(params_file, ov)
     required = ("joint_states", "terrain") + (("imu",) if settings.pipeline.imu_required else ())
-    inputs = bagio.read_inputs(bag, topics=input_topics(settings), required=required)
     start = time.perf_counter()
+    inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
+    decoded = time.perf_counter()
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
-    elapsed = time.perf_counter() - start
+    elapsed = time.perf_counter() - decoded
     stamps = inputs.joint_stamps_ns()
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")
-    return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed)
+    return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed,
+                      decode_elapsed=decoded - start)
 
 
-def write_outputs(ev: Evaluation, out: Path) -> dict[str, int]:
+def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: str | None = None) -> dict[str, int]:
     """Write DIR/outputs and DIR/outputs.csv into the new directory `out` (staged, renamed at
-    the end). Returns the message count per output topic key."""
+    the end); with no_bag only DIR/outputs.csv. Returns the message count per output topic key
+    (empty with no_bag). source: the input bag as recorded in the outputs bag's custom data
+    (default: its path; a fleet worker that got a copy gives the original path)."""
     from rover_stability.bag.typestore import typestore
     from rover_stability.results.table import CSV_NAME, OUTPUT_BAG_NAME, write_csv
 
@@ -174,22 +182,23 @@ def write_outputs(ev: Evaluation, out: Path) -> dict[str, int]:
     depth = int(ev.settings["output_depth"])
     topics = [(key, topic, msgtype, outputs.offered_qos(key, depth))
               for key, (topic, msgtype) in outputs.OUTPUT_TOPICS.items()]
-    custom = {"rover_stability.source_bag": str(ev.inputs.path), "rover_stability.convention": ev.convention,
+    custom = {"rover_stability.source_bag": source or str(ev.inputs.path), "rover_stability.convention": ev.convention,
               "rover_stability.producer": "rover-stability evaluate"}
     msgs = ((key, ns, outputs.to_rosbags(store, outputs.OUTPUT_TOPICS[key][1], fields))
             for key, ns, fields in ev.output_messages())
     with bagio.StagedOutput(Path(out)) as staged:
         staged.staging.mkdir()
-        counts = bagio.write_bag(staged.staging / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+        counts = {} if no_bag else bagio.write_bag(staged.staging / OUTPUT_BAG_NAME, topics, msgs, store, custom)
         write_csv(ev.table(), staged.staging / CSV_NAME)
         staged.commit()
     return counts
 
 
 def evaluate_bag(bag: Path, out: Path, convention: str | None = None, params_file: Path | None = None,
-                 overrides: Mapping[str, Any] | None = None) -> tuple[Evaluation, dict[str, int]]:
-    """Evaluate `bag` into the new directory `out` (see the module docstring). Raises
-    bagio.BagError (bad bag, or `out` exists) or ValueError (bad parameters)."""
+                 overrides: Mapping[str, Any] | None = None, *, no_bag: bool = False,
+                 source: str | None = None) -> tuple[Evaluation, dict[str, int]]:
+    """Evaluate `bag` into the new directory `out` (see the module docstring; no_bag: the CSV
+    only). Raises bagio.BagError (bad bag, or `out` exists) or ValueError (bad parameters)."""
     bagio.check_new_output(Path(out))
     ev = run_bag(bag, convention, params_file, overrides)
-    return ev, write_outputs(ev, out)
+    return ev, write_outputs(ev, out, no_bag=no_bag, source=source)

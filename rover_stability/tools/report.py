@@ -21,7 +21,12 @@ that this report skips, and leaves every other file alone):
 * ``margins.png`` — minimum margin with each run's level as a coloured strip;
 * ``margins_edges.png`` — the margin of each edge;
 * ``summary.md`` — per run: first WARN and ALARM time, per-wheel loss-of-contact intervals,
-  minimum margin with its edge and time (:meth:`Summary.to_markdown`).
+  minimum margin with its edge and time (:meth:`Summary.to_markdown`);
+* ``report.html`` — the same as one self-contained page (:mod:`rover_stability.tools.html_page`):
+  the runs as a sortable table, the loss-of-contact intervals, the figures inline, a link to
+  summary.md.
+
+A fleet (an evaluate OUTDIR with fleet.csv) has its own page: :mod:`rover_stability.tools.fleet_report`.
 """
 from __future__ import annotations
 
@@ -463,4 +468,36 @@ def make_report(results: Sequence[ResultsArg], out: Path | str,
     summary = Summary(out=out, runs=[summarize_run(t, n) for t, n in zip(tables, names)],
                       figures=figures, skipped=skipped, omitted=omitted)
     summary.summary_path.write_text(summary.to_markdown(), encoding="utf-8")
+    write_html(summary)
     return summary
+
+
+def write_html(summary: Summary) -> Path:
+    """``report.html`` of a report: the runs table (sortable), loss of contact, the figures
+    inline, a link to summary.md."""
+    from rover_stability.tools import html_page as hp
+
+    cols = [hp.Column("label", "run", text=True), hp.Column("source", "source", text=True),
+            hp.Column("rows", "rows"), hp.Column("known_rows", "known rows"),
+            hp.Column("t_start", "t start (s)"), hp.Column("t_end", "t end (s)"),
+            hp.Column("first_warn", "first WARN (s)"), hp.Column("first_alarm", "first ALARM (s)"),
+            hp.Column("min_margin", "min margin (N·m)", fmt="{:.4g}"),
+            hp.Column("min_margin_edge", "edge", text=True), hp.Column("min_margin_time", "at t (s)")]
+    rows = [{"label": r.label, "source": r.source, "rows": r.rows, "known_rows": r.known_rows,
+             "t_start": r.t_start, "t_end": r.t_end, "first_warn": r.first_warn, "first_alarm": r.first_alarm,
+             "min_margin": r.min_margin, "min_margin_edge": r.min_margin_edge or "",
+             "min_margin_time": r.min_margin_time} for r in summary.runs]
+    contact = "".join(f"<li><b>{hp.esc(r.label)}</b>: {hp.esc(_contact_text(r.contact_loss))}</li>"
+                      for r in summary.runs)
+    figures = "".join(hp.figure(p, FIGURE_DESCRIPTIONS[k]) for k, p in summary.figures.items())
+    skipped = "".join(f"<li><code>{hp.esc(FIGURE_FILES[k])}</code>: skipped — {hp.esc(why)}</li>"
+                      for k, why in summary.skipped.items())
+    sections = [
+        "<h2>Runs</h2>", hp.sortable_table(cols, rows, table_id="runs"),
+        "<p>First WARN: the first row at WARN or worse. Margins: critical minus universal moment about "
+        "the edge's axis, positive = stable, 0 = tipping. Text version: "
+        f'<a href="{SUMMARY_FILE}">{SUMMARY_FILE}</a>.</p>',
+        "<h2>Loss of contact</h2>", f"<ul>{contact}</ul>",
+        "<h2>Figures</h2>", figures, f"<ul>{skipped}</ul>" if skipped else "",
+    ]
+    return hp.write_page(summary.out / hp.REPORT_HTML, "Stability report", sections)

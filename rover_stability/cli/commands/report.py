@@ -1,4 +1,6 @@
-"""``rover-stability report RESULTS... --out DIR [--labels ...]``: figures and a summary.
+"""``rover-stability report RESULTS... --out DIR [--labels ...]``: figures and a summary;
+``rover-stability report OUTDIR [--out DIR]`` on a fleet OUTDIR (with fleet.csv): the fleet
+report (:mod:`rover_stability.tools.fleet_report`; default --out: OUTDIR).
 
 RESULTS: evaluate output directories, results CSV files or MCAP bags (dir or .mcap file) of the
 /stability/* topics. Writes the thesis-style figures and DIR/summary.md (see
@@ -18,7 +20,9 @@ DESCRIPTION = (
     "critical moments about y and x, the universal moment's parts, margins with the level) and "
     "write DIR/summary.md (first WARN/ALARM, loss-of-contact intervals, minimum margin), which "
     "is also printed. RESULTS: evaluate output dirs, results CSVs or MCAP bags of the "
-    "/stability/* topics. DIR may exist: the report overwrites only its own files."
+    "/stability/* topics. DIR may exist: the report overwrites only its own files. A fleet OUTDIR of "
+    "`evaluate` (with fleet.csv): the fleet page OUTDIR/report.html (sortable table, worst bags "
+    "first, fleet figures inline) and each bag's report in OUTDIR/<bag>/report/."
 )
 
 
@@ -28,7 +32,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("results", nargs="*", type=Path, metavar="RESULTS",
                         help="evaluate output DIR, results CSV, or MCAP bag (dir or .mcap); one or more")
     parser.add_argument("--out", type=Path, metavar="DIR",
-                        help="report directory (created if needed; required)")
+                        help="report directory (created if needed; required, except for a fleet OUTDIR)")
     parser.add_argument("--labels", nargs="+", metavar="LABEL",
                         help="one legend label per RESULTS (default: their names)")
 
@@ -36,10 +40,10 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 @register("report", help="write plots and a summary of one or more runs", arguments=_arguments,
           description=DESCRIPTION)
 def run(args: argparse.Namespace) -> int:
-    from rover_stability.tools.report import make_report
     from rover_stability.results.table import ResultsError
+    from rover_stability.tools.report import make_report
 
-    if not args.results or args.out is None:
+    if not args.results:
         print("rover-stability report: error: give one or more RESULTS and --out DIR "
               "(see rover-stability report --help)", file=sys.stderr)
         return 2
@@ -47,11 +51,25 @@ def run(args: argparse.Namespace) -> int:
         print(f"rover-stability report: error: {len(args.labels)} --labels for "
               f"{len(args.results)} results", file=sys.stderr)
         return 2
+    if len(args.results) == 1 and (args.results[0] / "fleet.csv").is_file():
+        from rover_stability.tools.fleet_report import make_fleet_report
+
+        try:
+            fleet = make_fleet_report(args.results[0], args.out)
+        except (ResultsError, ValueError, OSError) as exc:
+            print(f"rover-stability report: error: {exc}", file=sys.stderr)
+            return 1
+        print(fleet.to_text(), end="")
+        print(f"report written to {fleet.html}")
+        return 0
+    if args.out is None:
+        print("rover-stability report: error: give --out DIR (see rover-stability report --help)", file=sys.stderr)
+        return 2
     try:
         summary = make_report(args.results, args.out, args.labels)
     except (ResultsError, ValueError) as exc:
         print(f"rover-stability report: error: {exc}", file=sys.stderr)
         return 1
     print(summary.to_markdown(), end="")
-    print(f"report written to {summary.out}")
+    print(f"report written to {summary.out} (report.html, summary.md and the figures)")
     return 0
