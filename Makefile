@@ -54,7 +54,7 @@ DEPS_STAMP := $(STAMPS)/deps-$(LOCK_KEY)
 MSGS_STAMP := $(STAMPS)/msgs-$(MSGS_KEY)
 PKG_STAMP := $(STAMPS)/pkg-$(PKG_KEY)
 
-.PHONY: help setup main test lock check-lock clean distclean
+.PHONY: help setup browser main test lock check-lock clean distclean
 
 help:
 	@echo "make setup | main | test | lock | clean | distclean   (see README.md)"
@@ -111,10 +111,21 @@ $(PKG_STAMP): $(MSGS_STAMP)
 main: setup
 	$(VENV)/bin/rover-stability demo
 
+# The report test (test/test_report_html.py) renders report.html in headless Chromium: Debian's
+# `chromium` package, installed here when no chromium is on PATH (apt-get update once, then
+# install; as root, else through sudo). The one step of `make test` that writes outside this
+# directory.
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+browser:
+	@if command -v chromium >/dev/null || command -v chromium-headless-shell >/dev/null; then :; else \
+	  echo "== installing Debian's chromium (headless browser of the report test)"; \
+	  $(SUDO) apt-get update -qq; \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; fi
+
 # pytest exits 5 when it collected no test: that is a failure here. Its temporary files go to
 # build/pytest (not /tmp), like every other file a run writes.
 PYTEST_ARGS ?=
-test: setup
+test: setup browser
 	@mkdir -p $(ROS_HOME) $(MPLCONFIGDIR)
 	@# -P: the tests import the installed package (make setup reinstalled it after any change and
 	@# compiled its kernels), never the source tree in the cwd: one kernel cache, no second warm-up.

@@ -85,7 +85,7 @@ def _shown(value: Any, col: Column) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "—"
     if isinstance(value, float):
-        return col.fmt.format(value)
+        return col.fmt.format(value + 0.0)  # + 0.0: no "-0"
     return str(value)
 
 
