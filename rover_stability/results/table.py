@@ -46,7 +46,7 @@ __all__ = [
     "ATTITUDE_COLUMNS", "COLUMNS", "CONTACT_COLUMNS", "CRITICAL_COLUMNS", "CSV_NAME",
     "FORCE_COLUMNS", "MARGIN_COLUMNS", "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
     "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
-    "table_from_cycles", "table_from_model", "table_from_output_bag", "write_csv",
+    "table_from_cycles", "table_from_known", "table_from_model", "table_from_output_bag", "write_csv",
 ]
 
 ATTITUDE_COLUMNS: tuple[str, ...] = ("roll", "pitch", "yaw")
@@ -323,6 +323,27 @@ def table_from_cycles(cycles: Iterable[Any], t0: Optional[float] = None, *,
     return ResultTable.from_columns(cols, t0=base, name=name, decomposition=parts)
 
 
+def table_from_known(t: Any, level: Any, out: Any, known: Any, *,
+                     optional: Optional[Mapping[str, Any]] = None, t0: float = math.nan,
+                     name: str = "") -> ResultTable:
+    """The table of N cycles of which the rows `known` (indices, in order) have the batch
+    ModelOutput `out` (one sample per known row); every other row is UNKNOWN-like (NaN numeric
+    cells). The same table as table_from_cycles of the same cycles, without a loop over them."""
+    t = np.array(t, dtype=float)
+    level = np.asarray(level).astype(np.uint8)
+    n = t.shape[0]
+    idx = np.asarray(known, dtype=np.intp)
+    cols: dict[str, np.ndarray] = {"t": t, **_nan_columns(n, VALUE_COLUMNS), "level": level}
+    for c, values in _columns_from_output(out).items():
+        cols[c][idx] = values
+    parts = {p: np.full((n, 3), np.nan) for p in MOMENT_PARTS}
+    for p in MOMENT_PARTS:
+        parts[p][idx] = np.asarray(getattr(out, p), float)
+    cols.update(_check_optional(optional, n))
+    _blank_unknown(cols, level)
+    return ResultTable.from_columns(cols, t0=float(t0), name=name, decomposition=parts)
+
+
 # --- CSV ---------------------------------------------------------------------------------------
 def _cell(column: str, value: Any, known: bool = True) -> str:
     if column == "level":
@@ -348,14 +369,44 @@ def write_csv(table: ResultTable, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = table.columns
-    arrays = [getattr(table, c) for c in names]
     known = table.known
+    cells = [_column_cells(c, getattr(table, c), known) for c in names]
     with path.open("w", encoding="utf-8", newline="") as stream:
         stream.write(",".join(names) + "\n")
-        for i in range(len(table)):
-            k = bool(known[i])
-            stream.write(",".join(_cell(c, a[i], k) for c, a in zip(names, arrays)) + "\n")
+        stream.writelines(",".join(row) + "\n" for row in zip(*cells))
     return path
+
+
+#: Plain float columns: repr, NaN empty (what _cell does for them), formatted column-wise.
+_PLAIN_FLOAT_COLUMNS = frozenset(("t", "fasm_min", "ssm_min", "nesm_min", "dsm_min")
+                                 + tuple(c for c in VALUE_COLUMNS if c not in CONTACT_COLUMNS))
+
+
+def _column_cells(column: str, values: np.ndarray, known: np.ndarray) -> list[str]:
+    """The CSV cells of one column, as :func:`_cell` writes them (the same strings: the plain
+    float columns and the contact, level and time_to_tip rules vectorised, any other column
+    cell by cell through _cell)."""
+    arr = np.asarray(values)
+    if column == "level":
+        return [LEVEL_NAMES[int(v)] for v in arr.tolist()]
+    if arr.dtype.kind != "f" or column not in _PLAIN_FLOAT_COLUMNS | set(CONTACT_COLUMNS) | {"time_to_tip"}:
+        return [_cell(column, v, bool(k)) for v, k in zip(arr.tolist(), known.tolist())]
+    cells = [repr(v) for v in arr.astype(float).tolist()]
+    nan = np.isnan(arr)
+    if column in CONTACT_COLUMNS:
+        for i in np.flatnonzero(arr == 1.0).tolist():
+            cells[i] = "1"
+        for i in np.flatnonzero(arr == 0.0).tolist():
+            cells[i] = "0"
+    if column == "time_to_tip":
+        for i in np.flatnonzero(known & (arr == math.inf)).tolist():
+            cells[i] = ""
+        for i in np.flatnonzero(known & nan).tolist():
+            cells[i] = "nan"
+        nan = nan & ~known
+    for i in np.flatnonzero(nan).tolist():
+        cells[i] = ""
+    return cells
 
 
 def _check_header(path: Path, header: list[str]) -> list[str]:

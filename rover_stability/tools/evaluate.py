@@ -29,15 +29,16 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Optional
 
 from rover_stability.bag import bag_io as bagio
 from rover_stability.results import messages as outputs
 
 if TYPE_CHECKING:
+    from rover_stability.pipeline.batch import BatchResult
     from rover_stability.pipeline.stability_pipeline import CycleResult
     from rover_stability.results.table import ResultTable
     from rover_stability.ros.parameters import NodeSettings
@@ -90,31 +91,44 @@ def input_topics(settings: NodeSettings) -> dict[str, str]:
 class Evaluation:
     """An evaluated bag: its inputs, one CycleResult per joint state and the results table.
 
-    elapsed: wall time of the pipeline (s); decode_elapsed: of reading and decoding the inputs."""
+    elapsed: wall time of the pipeline (s); decode_elapsed: of reading and decoding the inputs;
+    method: "batch" (pipeline.batch: ``batch`` holds the arrays, ``cycles`` are made from them
+    on first use) or "cycle" (StabilityPipeline.run_messages, one cycle at a time)."""
 
     inputs: bagio.InputArrays
     settings: NodeSettings
-    cycles: list[CycleResult]
+    cycles: Sequence[CycleResult]
     stamps_ns: list[int]
     elapsed: float
     decode_elapsed: float = 0.0
+    batch: Optional[BatchResult] = None
+    method: str = "cycle"
 
     @property
     def convention(self) -> str:
         return str(self.settings["convention"])
 
     def levels(self) -> Counter:
+        if self.batch is not None:
+            from rover_stability.model.margins import LEVEL_NAMES
+
+            return Counter(LEVEL_NAMES[int(c)] for c in self.batch.level.tolist())
         return Counter(c.level_name for c in self.cycles)
 
     def table(self) -> ResultTable:
-        """The results table (results.table_from_cycles, with t from the integer ns stamps)."""
+        """The results table (results.table_from_cycles, or table_from_known of the batch
+        arrays: the same table; t from the integer ns stamps)."""
         import numpy as np
 
-        from rover_stability.results.table import table_from_cycles
+        from rover_stability.results.table import table_from_cycles, table_from_known
 
         first = self.inputs.first_stamp_ns
-        table = table_from_cycles(self.cycles, t0=bagio.stamp_seconds(*bagio.split_ns(first)),
-                                  optional=criteria_columns(self.cycles))
+        t0 = bagio.stamp_seconds(*bagio.split_ns(first))
+        if self.batch is not None:
+            b = self.batch
+            table = table_from_known(b.stamp - t0, b.level, b.output, b.known, optional=batch_columns(b), t0=t0)
+        else:
+            table = table_from_cycles(self.cycles, t0=t0, optional=criteria_columns(self.cycles))
         table.t = (np.asarray(self.stamps_ns, dtype=np.int64) - first) / 1e9
         return table
 
@@ -148,10 +162,55 @@ def criteria_columns(cycles: list[CycleResult]) -> dict[str, Any]:
     return cols
 
 
+def batch_columns(batch: BatchResult) -> dict[str, Any]:
+    """criteria_columns of a batch result (the same values, from its arrays)."""
+    import numpy as np
+
+    n = len(batch)
+    cols = {name: np.full(n, np.nan) for name in ("fasm_min", "ssm_min", "nesm_min", "dsm_min")}
+    p = batch.criteria
+    for name, values in (("fasm_min", p.force_angle_min), ("ssm_min", p.static_margin_min),
+                         ("nesm_min", p.energy_margin_min), ("dsm_min", p.dynamic_margin_min)):
+        cols[name][batch.known] = values
+    cols["time_to_tip"] = batch.time_to_tip.copy()
+    return cols
+
+
+class _LazyCycles(Sequence):  # type: ignore[type-arg]
+    """The CycleResults of a batch result, made on first access."""
+
+    def __init__(self, batch: BatchResult) -> None:
+        self._batch = batch
+        self._cycles: Optional[list[CycleResult]] = None
+
+    def _all(self) -> list[CycleResult]:
+        if self._cycles is None:
+            self._cycles = self._batch.cycles()
+        return self._cycles
+
+    def __len__(self) -> int:
+        return len(self._batch)
+
+    def __getitem__(self, i: Any) -> Any:
+        return self._all()[i]
+
+    def __iter__(self) -> Iterator[CycleResult]:
+        return iter(self._all())
+
+
+METHODS = ("batch", "cycle")
+
+
 def run_bag(bag: Path, convention: str | None = None, params_file: Path | None = None,
-            overrides: Mapping[str, Any] | None = None) -> Evaluation:
-    """Read a bag and run the pipeline over it (nothing written)."""
+            overrides: Mapping[str, Any] | None = None, *, method: str = "batch") -> Evaluation:
+    """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
+    pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
+    pipeline, StabilityPipeline.run_messages); the same results."""
+    from rover_stability.pipeline.batch import NotBatchable, run_batch
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
 
     ov = dict(overrides or {})
     if convention is not None:
@@ -161,22 +220,28 @@ def run_bag(bag: Path, convention: str | None = None, params_file: Path | None =
     start = time.perf_counter()
     inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
     decoded = time.perf_counter()
+    stamps = inputs.joint_stamps_ns()
+    if method == "batch":
+        try:
+            batch = run_batch(inputs, settings.rover, settings.pipeline)
+        except NotBatchable:
+            pass
+        else:
+            return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
+                              elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
+                              batch=batch, method="batch")
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
     elapsed = time.perf_counter() - decoded
-    stamps = inputs.joint_stamps_ns()
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")
     return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed,
                       decode_elapsed=decoded - start)
 
 
-def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: str | None = None) -> dict[str, int]:
-    """Write DIR/outputs and DIR/outputs.csv into the new directory `out` (staged, renamed at
-    the end); with no_bag only DIR/outputs.csv. Returns the message count per output topic key
-    (empty with no_bag). source: the input bag as recorded in the outputs bag's custom data
-    (default: its path; a fleet worker that got a copy gives the original path)."""
+def write_outputs_bag(ev: Evaluation, directory: Path, source: str | None = None) -> dict[str, int]:
+    """directory/outputs: the output topics' messages of every cycle (see write_outputs)."""
     from rover_stability.bag.typestore import typestore
-    from rover_stability.results.table import CSV_NAME, OUTPUT_BAG_NAME, write_csv
+    from rover_stability.results.table import OUTPUT_BAG_NAME
 
     store = typestore()
     depth = int(ev.settings["output_depth"])
@@ -186,9 +251,19 @@ def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: st
               "rover_stability.producer": "rover-stability evaluate"}
     msgs = ((key, ns, outputs.to_rosbags(store, outputs.OUTPUT_TOPICS[key][1], fields))
             for key, ns, fields in ev.output_messages())
+    return bagio.write_bag(directory / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+
+
+def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: str | None = None) -> dict[str, int]:
+    """Write DIR/outputs and DIR/outputs.csv into the new directory `out` (staged, renamed at
+    the end); with no_bag only DIR/outputs.csv. Returns the message count per output topic key
+    (empty with no_bag). source: the input bag as recorded in the outputs bag's custom data
+    (default: its path; a fleet worker that got a copy gives the original path)."""
+    from rover_stability.results.table import CSV_NAME, write_csv
+
     with bagio.StagedOutput(Path(out)) as staged:
         staged.staging.mkdir()
-        counts = {} if no_bag else bagio.write_bag(staged.staging / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+        counts = {} if no_bag else write_outputs_bag(ev, staged.staging, source)
         write_csv(ev.table(), staged.staging / CSV_NAME)
         staged.commit()
     return counts
@@ -196,9 +271,10 @@ def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: st
 
 def evaluate_bag(bag: Path, out: Path, convention: str | None = None, params_file: Path | None = None,
                  overrides: Mapping[str, Any] | None = None, *, no_bag: bool = False,
-                 source: str | None = None) -> tuple[Evaluation, dict[str, int]]:
+                 source: str | None = None, method: str = "batch") -> tuple[Evaluation, dict[str, int]]:
     """Evaluate `bag` into the new directory `out` (see the module docstring; no_bag: the CSV
-    only). Raises bagio.BagError (bad bag, or `out` exists) or ValueError (bad parameters)."""
+    only; method: run_bag's). Raises bagio.BagError (bad bag, or `out` exists) or ValueError
+    (bad parameters)."""
     bagio.check_new_output(Path(out))
-    ev = run_bag(bag, convention, params_file, overrides)
+    ev = run_bag(bag, convention, params_file, overrides, method=method)
     return ev, write_outputs(ev, out, no_bag=no_bag, source=source)

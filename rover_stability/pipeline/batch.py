@@ -1,0 +1,431 @@
+"""The stability pipeline over a whole recording at once (offline evaluation; pure numpy).
+
+:func:`run_batch` gives, for decoded input arrays (bag_io.InputArrays), the cycles that
+:meth:`StabilityPipeline.run_messages` gives for the same messages, cycle by cycle to 1e-9
+(test_batch_evaluate checks every output field on every thesis bag in both conventions):
+
+1. **inputs**: stamps as the pipeline sees them (bag_io.stamp_seconds, vectorised); the joint
+   states' names mapped once to frames.JOINTS; every IMU sample turned into the heading frame
+   at once (estimation.imu_in_heading_frame_numpy's operations on stacked arrays);
+2. **causal estimators, vectorised, the same filters and lags**: the joint velocities' backward
+   difference over consecutive stamps and the first-order low-pass (estimation.
+   JointAccelerationEstimator: restarted after a gap above max_stamp_gap; its recursion is a
+   loop over samples on 12-vectors, the rest array operations); the IMU's angular acceleration
+   by backward difference of its world angular velocity (AngularAccelerationEstimator);
+3. **selection**: per joint state the latest IMU and terrain sample at or before it (a
+   searchsorted on the ns stamps, the order run_messages feeds them), UNKNOWN with the
+   pipeline's reasons when missing or older than the timeouts;
+4. **the model in one batch call** (RoverModel.evaluate: the compiled kernel, parallel from
+   fastpath.PARALLEL_MIN_SAMPLES samples) and the peer criteria in one vectorised call;
+5. **sequentially**: the level monitor (stability.LevelMonitor, one update per cycle, restarted
+   on UNKNOWN) and the time to tip: TimeToTip's sliding-window least-squares fit, solved for all
+   cycles at once from the window sums (the normal equations of the same fit; its rounding
+   differs from lstsq's by ~1e-15 relative), restarted where TimeToTip restarts.
+
+Inputs the batch path does not reproduce message by message (a message the pipeline would
+refuse: non-finite or non-unit values, stamps that do not increase, joint-name lists that change,
+an IMU without orientation; a model error) make :func:`run_batch` raise :class:`NotBatchable`;
+the caller then runs the per-cycle pipeline, which handles them, so results never depend on the
+path.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, fields
+from typing import Any, Optional
+
+import numpy as np
+
+from rover_stability.criteria import peer_criteria as crit
+from rover_stability.model import frames as fr
+from rover_stability.model.attitude import quaternion_to_rotation_rep, rotation_rep_to_thesis, rotation_to_attitude
+from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
+from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
+from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.pipeline import stability_pipeline as sp
+
+
+class NotBatchable(ValueError):
+    """The inputs need the per-cycle pipeline (the message says why)."""
+
+
+@dataclass
+class BatchResult:
+    """The cycles of a recording as arrays. n joint states, k of them known (not UNKNOWN).
+
+    stamp: (n,) s; level: (n,) uint8 codes; reason: n strings; known: (k,) indices of the known
+    cycles; output: ModelOutput of the k known cycles; model_input: their ModelInput;
+    criteria: CriteriaOutput of the k; time_to_tip: (n,) s (NaN when UNKNOWN); elapsed: s."""
+
+    stamp: np.ndarray
+    level: np.ndarray
+    reason: list[str]
+    known: np.ndarray
+    output: ModelOutput
+    model_input: ModelInput
+    criteria: crit.CriteriaOutput
+    time_to_tip: np.ndarray
+    elapsed: float
+
+    def __len__(self) -> int:
+        return int(self.stamp.shape[0])
+
+    def cycles(self) -> list[sp.CycleResult]:
+        """One CycleResult per joint state, as the per-cycle pipeline returns them (output and
+        criteria one-sample views; compute_time the mean per cycle; attitude_discrepancy NaN:
+        a diagnostic of the node, not an output)."""
+        n = len(self)
+        per = self.elapsed / max(n, 1)
+        where = np.full(n, -1, dtype=np.intp)
+        where[self.known] = np.arange(self.known.size)
+        out_fields = [(f.name, getattr(self.output, f.name)) for f in fields(self.output)]
+        in_fields = [(f.name, getattr(self.model_input, f.name)) for f in fields(self.model_input)]
+        cr_fields = [(f.name, getattr(self.criteria, f.name)) for f in fields(self.criteria)]
+        result = []
+        for i in range(n):
+            j = int(where[i])
+            if j < 0:
+                result.append(sp.CycleResult(stamp=float(self.stamp[i]), level=int(self.level[i]),
+                                             reason=self.reason[i], output=None, model_input=None,
+                                             compute_time=per))
+                continue
+            s = slice(j, j + 1)
+            out = ModelOutput(**{k: (v if k == "weight" else v[s]) for k, v in out_fields})
+            inp = ModelInput(**{k: (None if v is None else v[s]) for k, v in in_fields})
+            peers = crit.CriteriaOutput(**{k: v[s] for k, v in cr_fields})
+            result.append(sp.CycleResult(stamp=float(self.stamp[i]), level=int(self.level[i]),
+                                         reason=self.reason[i], output=out, model_input=inp, compute_time=per,
+                                         criteria=peers, time_to_tip=float(self.time_to_tip[i])))
+        return result
+
+
+# --- inputs ------------------------------------------------------------------------------------
+def stamp_seconds(ns: np.ndarray) -> np.ndarray:
+    """bag_io.stamp_seconds (sec + nanosec * 1e-9) of int64 ns stamps, vectorised (the same
+    float operations)."""
+    sec, nanosec = np.divmod(np.asarray(ns, dtype=np.int64), 1_000_000_000)
+    return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+
+
+def _increasing(t: np.ndarray, what: str) -> None:
+    if t.size > 1 and not np.all(t[1:] > t[:-1]):
+        raise NotBatchable(f"{what} stamps do not increase")
+
+
+def _joint_arrays(arrays: Any, config: sp.PipelineConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(position, velocity) (n, 12) in frames.JOINTS order; NotBatchable unless every joint
+    state has the same names, all joints, and finite positions and velocities."""
+    js = arrays.arrays["joint_states"]
+    names = js.columns["name"]
+    first = names[0]
+    if any(n is not first and n != first for n in names):
+        raise NotBatchable("joint-state names change")
+    duplicate, missing, idx = sp._joint_index(list(first), [config.joint_names[j] for j in fr.JOINTS])
+    if duplicate or missing or idx is None:
+        raise NotBatchable(duplicate or missing)
+    k = len(first)
+    pos, vel = js.columns["position"], js.columns["velocity"]
+    if not (np.all(js.counts["position"] == k) and np.all(js.counts["velocity"] == k)):
+        raise NotBatchable("joint-state positions/velocities do not match the names")
+    p, v = np.asarray(pos, float)[:, idx], np.asarray(vel, float)[:, idx]
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+        raise NotBatchable("a joint state is not finite")
+    return p, v
+
+
+def joint_accelerations(t: np.ndarray, velocity: np.ndarray, time_constant: float, max_gap: float
+                        ) -> tuple[np.ndarray, list[str]]:
+    """JointAccelerationEstimator over a whole stream (t strictly increasing): (n, 12)
+    accelerations (NaN rows where it gives none) and per sample the note ("" or why none).
+    The differences are array operations; the low-pass recursion loops over the samples with
+    the estimator's expression, a + dt / (tau + dt) * (raw - a), on 12-vectors."""
+    n = t.shape[0]
+    acc = np.full(velocity.shape, np.nan)
+    notes = [""] * n
+    if n == 0:
+        return acc, notes
+    dt = np.diff(t)
+    raw = (velocity[1:] - velocity[:-1]) / dt[:, None]
+    tau = float(time_constant)
+    notes[0] = "first joint state"
+    a: Optional[np.ndarray] = None
+    for k, d in enumerate(dt.tolist(), start=1):
+        if d > max_gap:
+            notes[k] = f"estimator reset after a gap of {d:.3f} s"
+            a = None
+            continue
+        r = raw[k - 1]
+        a = r if tau <= 0.0 or a is None else a + (d / (tau + d)) * (r - a)
+        acc[k] = a
+    return acc, notes
+
+
+@dataclass
+class _Imu:
+    t: np.ndarray                 # (m,) s
+    attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw
+    angular_velocity: np.ndarray  # (m, 3) heading frame
+    linear_acceleration: np.ndarray
+    angular_acceleration: np.ndarray
+
+
+def _imu(arrays: Any, params: RoverParams, config: sp.PipelineConfig) -> _Imu:
+    """imu_in_heading_frame and the angular-acceleration estimate for every IMU sample;
+    NotBatchable when a sample would be refused (no orientation, not finite, not unit)."""
+    imu = arrays.arrays["imu"]
+    c = imu.columns
+    t = stamp_seconds(arrays.stamp_ns["imu"])
+    _increasing(t, "imu")
+    q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"])
+    w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"])
+    f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"])
+    if np.any(np.asarray(c["orientation_covariance"], float)[:, 0] == -1.0):
+        raise NotBatchable("an imu sample has no orientation")
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(f)) and np.all(np.isfinite(q))):
+        raise NotBatchable("an imu sample is not finite")
+    norm = np.linalg.norm(q, axis=-1)
+    if np.any(norm < 1e-12) or np.any(np.abs(norm - 1.0) > config.quaternion_tolerance):
+        raise NotBatchable("an imu quaternion is not unit")
+    R = quaternion_to_rotation_rep(q, config.quaternion_tolerance)
+    psi = np.arctan2(R[:, 0, 1], R[:, 1, 1])                 # estimation.heading_rotation
+    cs, sn = np.cos(psi), np.sin(psi)
+    H = np.zeros_like(R)
+    H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1], H[:, 2, 2] = cs, -sn, sn, cs, 1.0
+    Rh = H @ R
+    w_world = (R @ w[:, :, None])[:, :, 0]
+    a_world = (R @ f[:, :, None])[:, :, 0] + np.array((0.0, 0.0, -params.gravity))
+    att = fr.attitude_to_rep(rotation_to_attitude(rotation_rep_to_thesis(Rh)))
+    omega = (H @ w_world[:, :, None])[:, :, 0]
+    lin = (H @ a_world[:, :, None])[:, :, 0]
+    alpha = np.zeros_like(omega)
+    if t.size > 1:
+        dt = np.diff(t)
+        d = (H[1:] @ ((w_world[1:] - w_world[:-1]) / dt[:, None])[:, :, None])[:, :, 0]
+        ok = ~(dt > config.max_stamp_gap)
+        alpha[1:][ok] = d[ok]
+    return _Imu(t, np.asarray(att, float), omega, lin, alpha)
+
+
+def _terrain(arrays: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    ter = arrays.arrays["terrain"]
+    t = stamp_seconds(arrays.stamp_ns["terrain"])
+    _increasing(t, "terrain")
+    cols = {name: np.asarray(ter.columns[name], float) for name in
+            ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")}
+    if not all(np.all(np.isfinite(v)) for v in cols.values()):
+        raise NotBatchable("a terrain sample is not finite")
+    if not np.all(np.isin(cols["contact_hint"], (0.0, 1.0, 2.0))):
+        raise NotBatchable("a terrain contact hint is not 0, 1 or 2")
+    cols["contact_hint"] = cols["contact_hint"].astype(np.uint8)
+    return t, cols
+
+
+def _select(kind: str, sample_ns: np.ndarray, sample_t: np.ndarray, joint_ns: np.ndarray, joint_t: np.ndarray,
+            timeout: float) -> tuple[np.ndarray, list[str]]:
+    """Index of the latest sample at or before each joint state ((n,), -1 none) and the
+    pipeline's reason where there is no fresh one ("" otherwise)."""
+    idx = np.searchsorted(sample_ns, joint_ns, side="right") - 1
+    reasons = [""] * joint_ns.size
+    for i in np.flatnonzero(idx < 0).tolist():
+        reasons[i] = f"no {kind} received"
+    has = idx >= 0
+    age = np.full(joint_ns.size, -np.inf)
+    age[has] = joint_t[has] - sample_t[idx[has]]
+    for i in np.flatnonzero(age > timeout).tolist():
+        reasons[i] = f"{kind} older than {timeout:g} s (age {age[i]:.3f} s)"
+    return idx, reasons
+
+
+# --- time to tip ---------------------------------------------------------------------------------
+def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: crit.TimeToTipConfig) -> np.ndarray:
+    """TimeToTip.update over known cycles in order: t (k,) s increasing, value (k,) the driving
+    value, segment (k,) int: a new segment where TimeToTip restarts (its history is empty)."""
+    k = t.shape[0]
+    out = np.full(k, math.inf)
+    if k == 0:
+        return out
+    order = int(config.order)
+    # window start: the first sample of the segment with t >= t_i - window (drop_before)
+    seg_start = np.zeros(k, dtype=np.intp)
+    new = np.flatnonzero(np.diff(segment) != 0) + 1
+    starts = np.concatenate([[0], new])
+    seg_of = np.repeat(np.arange(starts.size), np.diff(np.append(starts, k)))
+    seg_start = starts[seg_of]
+    lo = np.searchsorted(t, t - config.window, side="left")
+    lo = np.maximum(lo, seg_start)
+    count = np.arange(k) - lo + 1
+    reached = value <= 0.0
+    out[reached] = 0.0
+    fit = ~reached & (count >= config.min_samples) & (count >= 2)
+    rows = np.flatnonzero(fit)
+    if rows.size == 0:
+        return out
+    width = int(count[rows].max())
+    chunk = max(1, 4_000_000 // max(width, 1))
+    cols = order + 1
+    for a in range(0, rows.size, chunk):
+        r = rows[a:a + chunk]
+        offs = np.arange(width)[None, :]
+        j = r[:, None] - offs                                   # newest first
+        mask = offs < count[r][:, None]
+        j = np.where(mask, j, r[:, None])
+        s = np.where(mask, (t[j] - t[r][:, None]) / config.window, 0.0)
+        m = np.where(mask, value[j], 0.0)
+        # normal equations of min || V c - m ||, V = [1, s, s^2]
+        powers = [np.where(mask, 1.0, 0.0), s]
+        for _ in range(2, 2 * order + 1):
+            powers.append(powers[-1] * s)
+        A = np.empty((r.size, cols, cols))
+        b = np.empty((r.size, cols))
+        sums = [p.sum(axis=1) for p in powers]
+        for p in range(cols):
+            b[:, p] = (powers[p] * m).sum(axis=1)
+            for q in range(cols):
+                A[:, p, q] = sums[p + q]
+        coef = np.linalg.solve(A, b[:, :, None])[:, :, 0]
+        coef = coef / config.window ** np.arange(cols)
+        c0, c1 = coef[:, 0], coef[:, 1]
+        if order == 1:                                          # crit._earliest_positive_root
+            with np.errstate(divide="ignore", invalid="ignore"):
+                root = np.where(c1 < 0.0, -c0 / c1, np.inf)
+            root = np.where((root > 0.0) & np.isfinite(root) & (root <= config.horizon), root, np.inf)
+        else:
+            root = np.array([crit._earliest_positive_root(row, config.horizon) for row in coef])
+        out[r] = np.where(c0 <= 0.0, 0.0, root)
+    return out
+
+
+# --- the whole recording -------------------------------------------------------------------------
+def run_batch(arrays: Any, params: RoverParams, config: sp.PipelineConfig,
+              model: Optional[RoverModel] = None) -> BatchResult:
+    """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
+    module docstring); NotBatchable when they need the per-cycle pipeline."""
+    start = time.perf_counter()
+    c = config
+    if "joint_states" not in arrays.arrays or "terrain" not in arrays.arrays:
+        raise NotBatchable("no joint states or terrain")
+    if c.imu_required and "imu" not in arrays.arrays:
+        raise NotBatchable("no imu")
+    joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)
+    t = stamp_seconds(joint_ns)
+    _increasing(t, "joint_states")
+    n = t.size
+    position, velocity = _joint_arrays(arrays, c)
+    acc, notes = joint_accelerations(t, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
+    reasons: list[list[str]] = [[f"estimating joint accelerations ({note})"] if note else [] for note in notes]
+    imu = None
+    if c.imu_required:
+        imu = _imu(arrays, params, c)
+        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], imu.t, joint_ns, t, c.imu_timeout)
+        for i, r in enumerate(imu_reason):
+            if r:
+                reasons[i].append(r)
+    ter_t, terrain = _terrain(arrays)
+    ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], ter_t, joint_ns, t, c.terrain_timeout)
+    for i, r in enumerate(ter_reason):
+        if r:
+            reasons[i].append(r)
+    known = np.array([i for i in range(n) if not reasons[i]], dtype=np.intp)
+    ti = ter_idx[known]
+    rows = {name: terrain[name][ti] for name in terrain}
+    kw: dict[str, Any] = {}
+    if imu is not None:
+        ii = imu_idx[known]
+        kw["attitude"] = imu.attitude[ii] if c.attitude_source == "imu" else None
+        kw["angular_velocity"] = imu.angular_velocity[ii]
+        kw["angular_acceleration"] = imu.angular_acceleration[ii]
+        kw["linear_acceleration"] = imu.linear_acceleration[ii] if c.acceleration_source == "imu" else None
+    inp = ModelInput(joint_position=position[known], joint_velocity=velocity[known],
+                     joint_acceleration=acc[known], **rows, **kw)
+    model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
+    try:
+        with np.errstate(all="ignore"):
+            out = model.evaluate(inp)
+            peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        raise NotBatchable(f"the model refused a sample ({exc})") from None
+    level, reason, ttt = _levels(t, known, n, out, peers, c)
+    reason_text = ["; ".join(r) for r in reasons]
+    for j, i in enumerate(known.tolist()):
+        reason_text[i] = reason[j]
+    return BatchResult(stamp=t, level=level, reason=reason_text, known=known, output=out, model_input=inp,
+                       criteria=peers, time_to_tip=ttt, elapsed=time.perf_counter() - start)
+
+
+def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: sp.PipelineConfig
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """StabilityPipeline.driving_value for every sample: (value (k,), edge (k,); NaN, -1
+    without a support polygon)."""
+    name = config.criterion
+    if name == "thesis":
+        return np.asarray(out.margin_min_per_weight, float), np.asarray(out.min_edge).astype(np.intp)
+    values = {"dynamic_margin": peers.dynamic_margin, "static_margin": peers.static_margin,
+              "energy_margin": peers.energy_margin,
+              "force_angle": peers.force_angle / float(out.weight)}[name]
+    ok = np.all(np.isfinite(values), axis=1)
+    edge = np.where(ok, np.argmin(np.where(ok[:, None], values, 0.0), axis=1), -1)
+    value = np.where(ok, np.take_along_axis(values, np.maximum(edge, 0)[:, None], axis=1)[:, 0], np.nan)
+    return value, edge
+
+
+def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: crit.CriteriaOutput,
+            c: sp.PipelineConfig) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """StabilityPipeline._level over the known cycles, with the monitors restarted on every
+    UNKNOWN cycle: (levels (n,), reasons of the known cycles, time to tip (n,))."""
+    level = np.full(n, UNKNOWN, dtype=np.uint8)
+    ttt_all = np.full(n, np.nan)
+    k = known.size
+    if k == 0:
+        return level, [], ttt_all
+    value, edge = driving_values(out, peers, c)
+    tk = t[known]
+    no_support = np.isnan(value)
+    # TimeToTip restarts after an UNKNOWN cycle (restart_monitors) and on no support (reset)
+    gap = np.ones(k, dtype=bool)
+    gap[1:] = np.diff(known) != 1
+    restart = gap | np.concatenate([[False], no_support[:-1]])
+    segment = np.cumsum(restart)
+    ttt = np.full(k, np.nan)
+    fit = ~no_support
+    ttt[fit] = time_to_tip(tk[fit], value[fit], segment[fit], c.time_to_tip_config())
+    ttt[no_support] = 0.0
+    if c.criterion == "thesis":
+        reached = np.asarray(out.reached(c.levels.reached_tolerance), bool)
+    else:
+        reached = value <= c.levels.reached_tolerance
+    early = np.zeros(k, dtype=bool)
+    if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
+        early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
+    monitor = LevelMonitor(c.levels)
+    what = "margin" if c.criterion == "thesis" else (
+        "force_angle / weight" if c.criterion == "force_angle" else c.criterion)
+    unit = sp.CRITERION_UNITS[c.criterion]
+    warn = c.levels.warn
+    reasons: list[str] = []
+    lv = np.empty(k, dtype=np.uint8)
+    tl, vl, el, rl, nl, gl, xl = (tk.tolist(), value.tolist(), edge.tolist(), reached.tolist(),
+                                  no_support.tolist(), gap.tolist(), early.tolist())
+    ttl = ttt.tolist()
+    for j in range(k):
+        if gl[j]:
+            monitor.reset()
+        if nl[j]:
+            monitor.update(tl[j], -math.inf, True)
+            lv[j] = ALARM
+            reasons.append(sp.NO_SUPPORT_REASON)
+            continue
+        v = vl[j]
+        code = monitor.update(tl[j], min(v, warn) if xl[j] else v, rl[j])
+        lv[j] = code
+        if code == OK:
+            reasons.append("")
+            continue
+        text = f"minimum {what} {v:.4f} {unit} at the {fr.EDGES[el[j]]} edge"
+        if xl[j] and code == WARN and v > warn:
+            text = f"time to tip {ttl[j]:.2f} s below {c.time_to_tip_warn:g} s; {text}"
+        reasons.append(text)
+    level[known] = lv
+    ttt_all[known] = ttt
+    return level, reasons, ttt_all
+
