@@ -218,60 +218,10 @@ def spawn_python(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.P
 @pytest.fixture(scope="session")
 def dask_scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """The address of a real ``dask scheduler`` with two ``dask worker`` processes (one thread
-    each, no nanny), all bound to 127.0.0.1 and started once per session; each in its own
-    process group, killed at teardown (SIGTERM, then SIGKILL). The workers import the installed
-    package (``make setup`` installs it), from a scratch cwd."""
-    import json
-    import signal
-    import time
+    each, no nanny), all bound to 127.0.0.1 and started once per session
+    (rover_stability.tools.dask_cluster.local_cluster: own process groups, SIGTERM then SIGKILL
+    at teardown). The workers import the installed package (``make setup`` installs it)."""
+    from rover_stability.tools.dask_cluster import local_cluster
 
-    folder = tmp_path_factory.mktemp("dask")
-    dask = Path(sys.executable).parent / "dask"
-    env = child_env(domain_id=int(os.environ.get("ROS_DOMAIN_ID", "1")),
-                    extra={"DASK_DISTRIBUTED__WORKER__DAEMON": "False", "NUMBA_NUM_THREADS": "1"})
-    env.pop("PYTHONPATH", None)
-    scheduler_file = folder / "scheduler.json"
-    logs = []
-    procs: list[subprocess.Popen[bytes]] = []
-
-    def start(args: list[str], name: str) -> None:
-        log = (folder / f"{name}.log").open("wb")
-        logs.append(log)
-        procs.append(subprocess.Popen([str(dask), *args], cwd=folder, env=env, stdin=subprocess.DEVNULL,
-                                      stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
-
-    def stop() -> None:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        deadline = time.monotonic() + 10
-        for p in procs:
-            try:
-                p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
-        for log in logs:
-            log.close()
-
-    try:
-        start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-               "--scheduler-file", str(scheduler_file)], "scheduler")
-        deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
-            if procs[0].poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("dask scheduler did not start: " + (folder / "scheduler.log").read_text())
-            time.sleep(0.2)
-        time.sleep(0.2)
-        address = json.loads(scheduler_file.read_text())["address"]
-        for i in range(2):
-            start(["worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
-                   "--no-dashboard", "--name", f"worker{i}", "--local-directory", str(folder / f"w{i}")],
-                  f"worker{i}")
-        from distributed import Client
-
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=120)
+    with local_cluster(workers=2, threads=1, folder=tmp_path_factory.mktemp("dask")) as address:
         yield address
-    finally:
-        stop()

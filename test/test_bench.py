@@ -18,6 +18,9 @@ REQUIRED = (
     "pinocchio_rnea_us", "fastpath_over_pinocchio",
     "step_numpy_us_p50", "step_numpy_over_step", "batch_one_thread_samples_per_s", "batch_numpy_samples_per_s",
     "batch_over_numpy", "reference_over_step",
+    "evaluate_cycles_per_s", "evaluate_no_bag_cycles_per_s", "evaluate_cycle_by_cycle_cycles_per_s",
+    "evaluate_decode_cycles_per_s", "evaluate_no_bag_over_cycle_by_cycle", "evaluate_no_bag_time_over_decode",
+    "rover_hour_100hz_s", "rover_hour_500hz_s",
 )
 MACHINE = ("cpu_model", "cores", "python", "numpy", "blas_env", "model_backend")
 

@@ -82,7 +82,7 @@ def rendered(page: Path, sort_header: str, tmp: Path) -> dict[str, Any]:
     harness.write_text(HARNESS.format(src=page.resolve().as_uri(), sort_header=sort_header), encoding="utf-8")
     result = _browser(["--allow-file-access-from-files", "--virtual-time-budget=20000", "--dump-dom",
                        harness.resolve().as_uri()], tmp)
-    found = re.search(r'<pre id="result">(.*?)</pre>', result.stdout, re.S)
+    found = re.search(r'<pre id="result">(.*?)</pre>', result.stdout, re.DOTALL)
     assert found, result.stdout[-2000:] + result.stderr[-2000:]
     data = json.loads(html.unescape(found.group(1)))
     assert "error" not in data, data

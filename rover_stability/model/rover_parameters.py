@@ -197,7 +197,7 @@ def load_params(path: str | Path | None = None, gravity: float | None = None) ->
 
     p = Path(path) if path is not None else default_config_path()
     try:
-        doc = yaml.safe_load(p.read_text())
+        doc = yaml.load(p.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # libyaml: faster
     except FileNotFoundError as exc:
         raise ParameterError(f"rover parameter file not found: {p}") from exc
     except yaml.YAMLError as exc:

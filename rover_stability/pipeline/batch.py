@@ -33,13 +33,17 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, fields
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import quaternion_to_rotation_rep, rotation_rep_to_thesis, rotation_to_attitude
+from rover_stability.model.attitude import (
+    quaternion_to_rotation_rep,
+    rotation_rep_to_thesis,
+    rotation_to_attitude,
+)
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
@@ -149,7 +153,7 @@ def joint_accelerations(t: np.ndarray, velocity: np.ndarray, time_constant: floa
     raw = (velocity[1:] - velocity[:-1]) / dt[:, None]
     tau = float(time_constant)
     notes[0] = "first joint state"
-    a: Optional[np.ndarray] = None
+    a: np.ndarray | None = None
     for k, d in enumerate(dt.tolist(), start=1):
         if d > max_gap:
             notes[k] = f"estimator reset after a gap of {d:.3f} s"
@@ -298,7 +302,7 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
 
 # --- the whole recording -------------------------------------------------------------------------
 def run_batch(arrays: Any, params: RoverParams, config: sp.PipelineConfig,
-              model: Optional[RoverModel] = None) -> BatchResult:
+              model: RoverModel | None = None) -> BatchResult:
     """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
     module docstring); NotBatchable when they need the per-cycle pipeline."""
     start = time.perf_counter()

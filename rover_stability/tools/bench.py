@@ -47,6 +47,8 @@ Figures (JSON keys; the table prints them with their targets):
   ``node_rss_mb``: the node's VmRSS (/proc/<pid>/status) after ``node_rss_duration_s`` s at 500 Hz
   (600 s; --short: 30 s); ``node_rss_growth_mb``: its growth over that run (from the end of a
   warm-up). ``node_dropped_at_500hz``: cycles without a margin in that run.
+* Offline evaluation (evaluate_* keys, same run, one bag) and with ``--fleet`` the fleet
+  scaling (fleet_* keys): see :mod:`rover_stability.tools.bench_evaluate`.
 * ``machine``: CPU model, cores, load averages, Python/numpy versions, numpy's SIMD, the
   OPENBLAS_* / *_NUM_THREADS environment.
 """
@@ -70,12 +72,15 @@ import numpy as np
 
 from rover_stability.results.messages import MARGIN_KEY, OUTPUT_TOPICS
 from rover_stability.ros.spinner import BackgroundSpinner, create_executor
+from rover_stability.tools.bench_evaluate import EVALUATE_KEYS
 
 #: Targets on the project's 2-core machine (key: (comparison, value)).
 TARGETS: dict[str, tuple[str, float]] = {
     "step_us_p50": ("<=", 150.0), "step_us_p99": ("<=", 400.0), "batch_samples_per_s": (">=", 300000.0),
     "node_max_rate_hz": (">=", 1000.0), "node_latency_ms_p99": ("<=", 2.0), "node_rss_mb": ("<=", 200.0),
     "node_rss_growth_mb": ("<=", 5.0),
+    "evaluate_no_bag_over_cycle_by_cycle": (">=", 10.0), "evaluate_over_cycle_by_cycle": (">=", 10.0),
+    "evaluate_no_bag_time_over_decode": ("<=", 2.0),
 }
 #: Keys every result has (numbers; `machine` is a dict of facts).
 NUMERIC_KEYS: tuple[str, ...] = (
@@ -91,7 +96,7 @@ NUMERIC_KEYS: tuple[str, ...] = (
     "node_latency_at_max_rate_ms_p50", "node_latency_at_max_rate_ms_p99",
     "node_compute_ms_mean", "node_compute_ms_max", "node_cpu_ms_per_cycle", "bench_cpu_ms_per_cycle", "node_rss_mb", "node_rss_start_mb", "node_rss_growth_mb",
     "node_rss_duration_s", "node_dropped_at_500hz", "node_sent_at_500hz", "elapsed_s",
-)
+) + EVALUATE_KEYS
 LATENCY_RATE_HZ = 500.0
 #: The node's margin topic (outputs.OUTPUT_TOPICS) and the standard /diagnostics topic (ros/node.OUTPUT_TOPICS).
 _MARGIN_TOPIC = OUTPUT_TOPICS[MARGIN_KEY][0]
@@ -111,13 +116,16 @@ class BenchError(RuntimeError):
 class BenchOptions:
     """short: CI mode (~1-2 min); json: output file; params_file: node params (None: the
     default config/stability_monitor.yaml); domain_id: None = ROS_DOMAIN_ID if set (not 0),
-    else one derived from the process id; node: False skips the node figures (NaN)."""
+    else one derived from the process id; node: False skips the node figures (NaN); evaluate:
+    False skips the offline-evaluation figures (NaN); fleet: True adds the fleet scaling."""
 
     short: bool = False
     json: Optional[Path] = None
     params_file: Optional[Path] = None
     domain_id: Optional[int] = None
     node: bool = True
+    evaluate: bool = True
+    fleet: bool = False
 
 
 # --- machine ----------------------------------------------------------------------------------
@@ -692,6 +700,20 @@ _ROWS: list[tuple[str, str, str]] = [
     ("reference_over_fastpath_batch", "reference / fast path (batched)", "x"),
     ("pinocchio_rnea_us", "pin.rnea (compiled floor)", "us"),
     ("fastpath_over_pinocchio", "fast path (one sample) / pin.rnea", "x"),
+    ("evaluate_decode_cycles_per_s", "evaluate: decode the inputs alone (case04_test3)", "cycles/s"),
+    ("evaluate_rosbags_decode_cycles_per_s", "evaluate: decode with rosbags (reference)", "cycles/s"),
+    ("evaluate_no_bag_cycles_per_s", "evaluate --no-bag, batch, end to end", "cycles/s"),
+    ("evaluate_cycles_per_s", "evaluate, batch, with the outputs bag", "cycles/s"),
+    ("evaluate_cycle_by_cycle_cycles_per_s", "evaluate: per-cycle pipeline (today's path)", "cycles/s"),
+    ("evaluate_no_bag_over_cycle_by_cycle", "evaluate --no-bag / per-cycle", "x"),
+    ("evaluate_over_cycle_by_cycle", "evaluate (with bag) / per-cycle", "x"),
+    ("evaluate_no_bag_time_over_decode", "evaluate --no-bag time / decode time", "x"),
+    ("evaluate_no_bag_one_thread_cycles_per_s", "evaluate --no-bag, one core", "cycles/s"),
+    ("rover_hour_100hz_s", "one rover-hour at 100 Hz, one core", "s"),
+    ("rover_hour_500hz_s", "one rover-hour at 500 Hz, one core", "s"),
+    ("fleet_jobs1_s", "fleet: 30 bags --no-bag, --jobs 1", "s"),
+    ("fleet_jobs2_speedup", "fleet: --jobs 2 speedup", "x"),
+    ("fleet_cluster2_speedup", "fleet: 2-worker Dask cluster speedup", "x"),
     ("node_max_rate_hz", "node max rate, zero drops", "Hz"),
     ("node_latency_at_max_rate_ms_p50", "node latency at max rate p50", "ms"),
     ("node_latency_ms_p50", "node latency at 500 Hz p50", "ms"),
@@ -746,6 +768,16 @@ def run(opts: BenchOptions, log: Callable[[str], None] = print) -> dict[str, Any
     results.update(bench_reference(model, params, samples, 300 if opts.short else 2000))
     results.update(bench_pinocchio(params, results["fastpath_us_per_sample"]))
     results["reference_over_step"] = results["reference_us_per_sample"] / results["step_us_p50"]
+    if opts.evaluate:
+        from rover_stability.tools.bench_evaluate import bench_evaluate
+
+        results.update(bench_evaluate(log))
+    else:
+        results.update({k: math.nan for k in EVALUATE_KEYS})
+    if opts.fleet:
+        from rover_stability.tools.bench_evaluate import bench_fleet
+
+        results.update(bench_fleet(log))
     if opts.node:
         results.update(bench_node(opts, params, log))
     else:

@@ -15,6 +15,11 @@ ros/parameters.settings_from_values; ``convention`` overridable), and DIR receiv
   crossing predicted, +inf in memory); t = s since the bag's first stamp, from the integer ns
   stamps.
 
+How: by default the batch evaluation (:mod:`rover_stability.pipeline.batch`: the estimators
+vectorised, the model in one batch call, then the level monitor and time to tip in order), which
+equals the per-cycle pipeline to 1e-9; inputs it declines (NotBatchable) and ``method="cycle"``
+run StabilityPipeline.run_messages cycle by cycle. ``no_bag``: only the CSV.
+
 Model inputs with the default parameters: attitude from the IMU orientation (attitude_source
 imu; the heading drops out), platform linear acceleration from the IMU specific force minus
 gravity (acceleration_source imu), angular velocity from the IMU gyro, angular acceleration by
@@ -63,7 +68,8 @@ def params_file_values(path: Path) -> dict[str, Any]:
     params file."""
     import yaml
 
-    doc = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: ~10x faster, same values
+    doc = yaml.load(Path(path).read_text(encoding="utf-8"), Loader=loader) or {}
     for section in (NODE_PARAMS_SECTION, f"/{NODE_PARAMS_SECTION}", "/**"):
         if isinstance(doc.get(section), dict) and "ros__parameters" in doc[section]:
             return dict(doc[section]["ros__parameters"] or {})

@@ -18,6 +18,10 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS_DOMAIN_ID of the run (default: the environment's if set and not 0, "
                              "else one from the process id)")
     parser.add_argument("--no-node", action="store_true", help="model figures only (node figures NaN)")
+    parser.add_argument("--no-evaluate", action="store_true", help="skip the offline-evaluation figures (NaN)")
+    parser.add_argument("--fleet", action="store_true",
+                        help="add the fleet scaling: the 30 thesis bags with --jobs 1, --jobs 2 and on a "
+                             "two-worker Dask cluster on 127.0.0.1")
 
 
 @register("bench", help="benchmark the model (step, batch, reference recursion, Pinocchio) and the node",
@@ -29,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
     from rover_stability.tools.bench import BenchError, BenchOptions, run as run_bench, table
 
     opts = BenchOptions(short=args.short, json=args.json, params_file=args.params_file,
-                        domain_id=args.domain_id, node=not args.no_node)
+                        domain_id=args.domain_id, node=not args.no_node, evaluate=not args.no_evaluate,
+                        fleet=args.fleet)
     try:
         results = run_bench(opts, log=lambda m: print(m, flush=True))
     except BenchError as exc:
