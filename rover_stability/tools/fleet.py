@@ -103,7 +103,7 @@ def collect_bags(paths: Iterable[Path | str]) -> list[Path]:
         elif p.is_dir():
             found = sorted(c for c in p.iterdir() if c.is_dir() and _is_bag(c))
             if not found:
-                raise FleetError(f"{p}: neither a rosbag2 bag nor a directory of bags")
+                raise FleetError(f"{p}: neither a rosbag2 bag (no metadata.yaml) nor a directory of bags")
             bags.extend(found)
         else:
             raise FleetError(f"{p}: no such bag or directory")

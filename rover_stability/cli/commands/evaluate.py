@@ -44,7 +44,8 @@ def _fleet(args: argparse.Namespace) -> bool:
         return True
     p = args.bag[0]
     p = p.parent if p.is_file() and p.suffix == ".mcap" else p
-    return p.is_dir() and not _is_bag(p)
+    # a directory of bags; anything else is one bag (and evaluate reports what is wrong with it)
+    return p.is_dir() and not _is_bag(p) and any(c.is_dir() and _is_bag(c) for c in p.iterdir())
 
 
 def _run_fleet(args: argparse.Namespace, prog: str) -> int:
