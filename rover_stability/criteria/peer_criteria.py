@@ -90,7 +90,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -464,16 +464,90 @@ def _earliest_positive_root(coef: np.ndarray, horizon: float) -> float:
     return tau if tau <= horizon else math.inf
 
 
-def _vander(s: np.ndarray, columns: int) -> np.ndarray:
-    """np.vander(s, columns, increasing=True) (1, s, s*s: the same products), without its
-    general-purpose overhead."""
-    V = np.empty((len(s), columns))
-    V[:, 0] = 1.0
-    if columns > 1:
-        V[:, 1] = s
-    for k in range(2, columns):
-        np.multiply(V[:, k - 1], s, out=V[:, k])
-    return V
+def _window_sums(s: np.ndarray, m: np.ndarray, order: int) -> np.ndarray:
+    """(..., 3 * order + 2, W) running sums along the samples (np.cumsum: in sample order) of
+    s^0 .. s^(2 order) and s^0 m .. s^order m (s, m: (..., W))."""
+    powers = [np.ones_like(s), s]
+    for _ in range(2, 2 * order + 1):
+        powers.append(powers[-1] * s)
+    terms = powers + [powers[k] * m for k in range(order + 1)]
+    return np.cumsum(np.stack(terms, axis=-2), axis=-1)
+
+
+def _fit_coefficients(S: list[Any], B: list[Any], order: int, window: float) -> list[Any]:
+    """The least-squares polynomial's coefficients in tau (s) from the normal equations'
+    sums (Cramer's rule, written once for Python floats and numpy arrays alike, so both give
+    the same bits): S[k] = sum s^k, B[k] = sum s^k m, s = tau / window."""
+    if order == 1:
+        det = S[0] * S[2] - S[1] * S[1]
+        c = [(B[0] * S[2] - S[1] * B[1]) / det, (S[0] * B[1] - S[1] * B[0]) / det]
+    else:
+        a, b_, c_, d, e = S[0], S[1], S[2], S[3], S[4]      # A = [[a b c], [b c d], [c d e]]
+        m00, m01, m02 = c_ * e - d * d, b_ * e - d * c_, b_ * d - c_ * c_
+        det = a * m00 - b_ * m01 + c_ * m02
+        x0 = (B[0] * m00 - b_ * (B[1] * e - d * B[2]) + c_ * (B[1] * d - c_ * B[2])) / det
+        x1 = (a * (B[1] * e - d * B[2]) - B[0] * m01 + c_ * (b_ * B[2] - B[1] * c_)) / det
+        x2 = (a * (c_ * B[2] - B[1] * d) - b_ * (b_ * B[2] - B[1] * c_) + B[0] * m02) / det
+        c = [x0, x1, x2]
+    scale = 1.0
+    out = []
+    for k, ck in enumerate(c):                               # back to tau in seconds
+        out.append(ck / scale)
+        scale = scale * window
+    return out
+
+
+def _root_of(coef0: Any, coef1: Any, horizon: float) -> Any:
+    """_earliest_positive_root of a line c0 + c1 tau (c0 > 0), for floats and arrays alike."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.where(coef1 < 0.0, -coef0 / coef1, np.inf)
+    return np.where((root > 0.0) & np.isfinite(root) & (root <= horizon), root, np.inf)
+
+
+def fit_time_to_tip(s: np.ndarray, m: np.ndarray, count: np.ndarray, config: TimeToTipConfig) -> np.ndarray:
+    """The time to tip (r,) s of r windows at once, as TimeToTip.update computes each: the
+    least-squares polynomial of config.order through the window's samples, its earliest root
+    ahead (0 where the fitted margin now is <= 0, +inf without a root in (0, horizon]).
+
+    s: (r, W) scaled times tau / window (oldest first; the newest 0), m: (r, W) margins,
+    count: (r,) samples per row (the first count entries). The sums accumulate in sample order
+    and the solve is one closed form, so a row gives the same bits here as alone in
+    TimeToTip.update (pipeline.batch relies on it)."""
+    order = int(config.order)
+    sums = _window_sums(s, m, order)
+    last = np.asarray(count, dtype=np.intp) - 1
+    at = np.take_along_axis(sums, last[:, None, None], axis=-1)[:, :, 0]
+    n_s = 2 * order + 1
+    coef = _fit_coefficients([at[:, k] for k in range(n_s)], [at[:, n_s + k] for k in range(order + 1)],
+                             order, config.window)
+    if order == 1:
+        root = _root_of(coef[0], coef[1], config.horizon)
+    else:
+        root = np.array([_earliest_positive_root(np.array(row), config.horizon)
+                         for row in zip(*(c.tolist() for c in coef))])
+    return np.where(coef[0] <= 0.0, 0.0, root)
+
+
+def _fit_one(s: np.ndarray, m: np.ndarray, config: TimeToTipConfig) -> float:
+    """fit_time_to_tip of one window (s, m: (W,)): the same sums (np.cumsum, in sample order),
+    the same closed form and root, in scalar code."""
+    order = int(config.order)
+    powers = [s]
+    for _ in range(2, 2 * order + 1):
+        powers.append(powers[-1] * s)
+    S = [float(len(s))] + [float(np.cumsum(p)[-1]) for p in powers]
+    B = [float(np.cumsum(m)[-1])] + [float(np.cumsum(powers[k] * m)[-1]) for k in range(order)]
+    coef = _fit_coefficients(S, B, order, config.window)
+    if coef[0] <= 0.0:
+        return 0.0
+    if order == 2:
+        return _earliest_positive_root(np.array(coef), config.horizon)
+    c0, c1 = coef
+    if c1 < 0.0:
+        root = -c0 / c1
+        if root > 0.0 and math.isfinite(root) and root <= config.horizon:
+            return root
+    return math.inf
 
 
 class _SampleWindow:
@@ -563,13 +637,7 @@ class TimeToTip:
         if s[0] >= 0.0:                                        # np.ptp(s) <= 0: s increases, s[-1] = 0
             self.value = math.inf
             return self.value
-        V = _vander(s, c.order + 1)
-        coef, *_ = np.linalg.lstsq(V, m, rcond=None)
-        coef = coef / c.window ** np.arange(c.order + 1)     # back to tau in seconds
-        if coef[0] <= 0.0:
-            self.value = 0.0
-            return self.value
-        self.value = _earliest_positive_root(coef, c.horizon)
+        self.value = _fit_one(s, m, c)
         return self.value
 
     def run(self, t: np.ndarray, margin: np.ndarray) -> np.ndarray:

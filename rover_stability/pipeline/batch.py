@@ -267,6 +267,15 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
         return out
     width = int(count[rows].max())
     chunk = max(1, 4_000_000 // max(width, 1))
+    offs = np.arange(width)[None, :]
+    for a in range(0, rows.size, chunk):
+        r = rows[a:a + chunk]
+        j = np.minimum(lo[r][:, None] + offs, r[:, None])    # the window, oldest first
+        s = (t[j] - t[r][:, None]) / config.window
+        out[r] = crit.fit_time_to_tip(s, value[j], count[r], config)
+    return out
+    width = int(count[rows].max())
+    chunk = max(1, 4_000_000 // max(width, 1))
     cols = order + 1
     for a in range(0, rows.size, chunk):
         r = rows[a:a + chunk]
