@@ -249,9 +249,7 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
     out = np.full(k, math.inf)
     if k == 0:
         return out
-    order = int(config.order)
     # window start: the first sample of the segment with t >= t_i - window (drop_before)
-    seg_start = np.zeros(k, dtype=np.intp)
     new = np.flatnonzero(np.diff(segment) != 0) + 1
     starts = np.concatenate([[0], new])
     seg_of = np.repeat(np.arange(starts.size), np.diff(np.append(starts, k)))
@@ -266,7 +264,7 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
     if rows.size == 0:
         return out
     width = int(count[rows].max())
-    chunk = max(1, 4_000_000 // max(width, 1))
+    chunk = max(1, 500_000 // max(width, 1))                 # rows per pass: ~20 MB of window sums
     offs = np.arange(width)[None, :]
     for a in range(0, rows.size, chunk):
         r = rows[a:a + chunk]
@@ -275,7 +273,7 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
         out[r] = crit.fit_time_to_tip(s, value[j], count[r], config)
     return out
     width = int(count[rows].max())
-    chunk = max(1, 4_000_000 // max(width, 1))
+    chunk = max(1, 500_000 // max(width, 1))                 # rows per pass: ~20 MB of window sums
     cols = order + 1
     for a in range(0, rows.size, chunk):
         r = rows[a:a + chunk]
