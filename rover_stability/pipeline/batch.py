@@ -272,39 +272,6 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
         s = (t[j] - t[r][:, None]) / config.window
         out[r] = crit.fit_time_to_tip(s, value[j], count[r], config)
     return out
-    width = int(count[rows].max())
-    chunk = max(1, 500_000 // max(width, 1))                 # rows per pass: ~20 MB of window sums
-    cols = order + 1
-    for a in range(0, rows.size, chunk):
-        r = rows[a:a + chunk]
-        offs = np.arange(width)[None, :]
-        j = r[:, None] - offs                                   # newest first
-        mask = offs < count[r][:, None]
-        j = np.where(mask, j, r[:, None])
-        s = np.where(mask, (t[j] - t[r][:, None]) / config.window, 0.0)
-        m = np.where(mask, value[j], 0.0)
-        # normal equations of min || V c - m ||, V = [1, s, s^2]
-        powers = [np.where(mask, 1.0, 0.0), s]
-        for _ in range(2, 2 * order + 1):
-            powers.append(powers[-1] * s)
-        A = np.empty((r.size, cols, cols))
-        b = np.empty((r.size, cols))
-        sums = [p.sum(axis=1) for p in powers]
-        for p in range(cols):
-            b[:, p] = (powers[p] * m).sum(axis=1)
-            for q in range(cols):
-                A[:, p, q] = sums[p + q]
-        coef = np.linalg.solve(A, b[:, :, None])[:, :, 0]
-        coef = coef / config.window ** np.arange(cols)
-        c0, c1 = coef[:, 0], coef[:, 1]
-        if order == 1:                                          # crit._earliest_positive_root
-            with np.errstate(divide="ignore", invalid="ignore"):
-                root = np.where(c1 < 0.0, -c0 / c1, np.inf)
-            root = np.where((root > 0.0) & np.isfinite(root) & (root <= config.horizon), root, np.inf)
-        else:
-            root = np.array([crit._earliest_positive_root(row, config.horizon) for row in coef])
-        out[r] = np.where(c0 <= 0.0, 0.0, root)
-    return out
 
 
 # --- the whole recording -------------------------------------------------------------------------
