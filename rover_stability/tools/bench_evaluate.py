@@ -55,10 +55,10 @@ def thesis_bags() -> Path:
     from rover_stability import repo_root, share_dir
 
     root = repo_root()
-    for base in ([root] if root is not None else []) + [share_dir()]:
+    for base in ([root] if root is not None else []) + [Path.cwd(), share_dir()]:
         if (base / "bags" / "thesis").is_dir():
             return base / "bags" / "thesis"
-    raise FileNotFoundError("bags/thesis not found (run the benchmark from a clone)")
+    raise FileNotFoundError("bags/thesis not found (run the benchmark in a clone: its bags/thesis)")
 
 
 def _best(fn: Callable[[], Any], repeats: int = REPEATS) -> float:
