@@ -59,7 +59,7 @@ class FleetError(ValueError):
 @dataclass(frozen=True)
 class FleetOptions:
     """What each bag's evaluation gets: convention (None: the params file's), params_file,
-    no_bag (CSV only)."""
+    no_bag (CSV only), method (evaluate's: batch or cycle)."""
 
     convention: str | None = None
     params_file: Path | None = None
@@ -170,7 +170,7 @@ def evaluate_one(bag: Path, out: Path, options: FleetOptions, source: str | None
     where = source or str(bag)
     try:
         ev, _counts = evaluate_bag(bag, out, options.convention, options.params_file, no_bag=options.no_bag,
-                                   source=where)
+                                   source=where, method=options.method)
         return summary_row(ev.table(), bag.name, where)
     except Exception as exc:  # noqa: BLE001 - a failing bag is a row, the fleet goes on
         return error_row(bag.name, where, f"{type(exc).__name__}: {str(exc).replace(str(bag), where)}")

@@ -31,6 +31,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params-file", type=Path, default=None, metavar="YAML",
                         help="node params file (default: the installed config/stability_monitor.yaml)")
     parser.add_argument("--no-bag", action="store_true", help="write only the CSV, no outputs bag")
+    parser.add_argument("--method", choices=("batch", "cycle"), default="batch",
+                        help="batch (default: the whole bag at once) or cycle (the node's per-cycle "
+                             "pipeline); the same results")
     parser.add_argument("--jobs", type=int, default=None, metavar="N",
                         help="fleet: N worker processes (default: the cores available)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -59,7 +62,8 @@ def _run_fleet(args: argparse.Namespace, prog: str) -> int:
 
     try:
         bags = collect_bags(args.bag)
-        opts = FleetOptions(convention=args.convention, params_file=args.params_file, no_bag=args.no_bag)
+        opts = FleetOptions(convention=args.convention, params_file=args.params_file, no_bag=args.no_bag,
+                            method=args.method)
         result = evaluate_fleet(args.bag, args.out, jobs=args.jobs, scheduler=args.scheduler, options=opts,
                                 progress=Progress(len(bags)))
     except (FleetError, OSError) as exc:
@@ -93,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     if _fleet(args):
         return _run_fleet(args, prog)
     try:
-        ev, counts = evaluate_bag(args.bag[0], args.out, args.convention, args.params_file, no_bag=args.no_bag)
+        ev, counts = evaluate_bag(args.bag[0], args.out, args.convention, args.params_file, no_bag=args.no_bag,
+                                  method=args.method)
     except (BagError, ValueError, OSError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 1
@@ -101,8 +106,8 @@ def run(args: argparse.Namespace) -> int:
     levels = ", ".join(f"{k} {v}" for k, v in sorted(ev.levels().items()))
     inputs = ", ".join(f"{ev.inputs.topics[k]} {c}" for k, c in ev.inputs.counts.items())
     print(f"{ev.inputs.path}: {inputs}")
-    print(f"{n} cycles ({levels}) in {ev.elapsed:.2f} s ({n / max(ev.elapsed, 1e-9):.0f} cycles/s), "
-          f"convention {ev.convention}")
+    print(f"{n} cycles ({levels}) in {ev.elapsed:.2f} s ({n / max(ev.elapsed, 1e-9):.0f} cycles/s, "
+          f"{ev.method}), convention {ev.convention}")
     what = f"{args.out}/outputs.csv" if args.no_bag else (
         f"{args.out}/outputs ({sum(counts.values())} messages) and {args.out}/outputs.csv")
     print(f"wrote {what}")
