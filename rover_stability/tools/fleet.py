@@ -64,6 +64,7 @@ class FleetOptions:
     convention: str | None = None
     params_file: Path | None = None
     no_bag: bool = False
+    method: str = "batch"
 
 
 @dataclass
