@@ -95,7 +95,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from rover_stability.model.attitude import HINT_NO_CONTACT
-from rover_stability.model.frames import EDGES, WHEELS
+from rover_stability.model.frames import WHEELS
 
 #: Physical wheel indices in frames.WHEELS order (rf, rr, lf, lr).
 RF, RR, LF, LR = (WHEELS.index(w) for w in ("rf", "rr", "lf", "lr"))
@@ -491,7 +491,7 @@ def _fit_coefficients(S: list[Any], B: list[Any], order: int, window: float) -> 
         c = [x0, x1, x2]
     scale = 1.0
     out = []
-    for k, ck in enumerate(c):                               # back to tau in seconds
+    for ck in c:                                             # back to tau in seconds
         out.append(ck / scale)
         scale = scale * window
     return out

@@ -4,7 +4,7 @@
 :meth:`StabilityPipeline.run_messages` gives for the same messages, cycle by cycle to 1e-9
 (test_batch_evaluate checks every output field on every thesis bag in both conventions):
 
-1. **inputs**: stamps as the pipeline sees them (bag_io.stamp_seconds, vectorised); the joint
+1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); the joint
    states' names mapped once to frames.JOINTS; every IMU sample turned into the heading frame
    at once (estimation.imu_in_heading_frame_numpy's operations on stacked arrays);
 2. **causal estimators, vectorised, the same filters and lags**: the joint velocities' backward
@@ -47,7 +47,16 @@ from rover_stability.model.attitude import (
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
-from rover_stability.pipeline import stability_pipeline as sp
+from rover_stability.pipeline.config import (
+    CRITERION_UNITS,
+    AccelerationSource,
+    AttitudeSource,
+    Criterion,
+    PipelineConfig,
+)
+from rover_stability.pipeline.cycle_result import CycleResult
+from rover_stability.pipeline.input_stage import _joint_index
+from rover_stability.pipeline.level_policy import NO_SUPPORT_REASON
 
 
 class NotBatchable(ValueError):
@@ -58,11 +67,12 @@ class NotBatchable(ValueError):
 class BatchResult:
     """The cycles of a recording as arrays. n joint states, k of them known (not UNKNOWN).
 
-    stamp: (n,) s; level: (n,) uint8 codes; reason: n strings; known: (k,) indices of the known
+    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reason: n strings;
+    known: (k,) indices of the known
     cycles; output: ModelOutput of the k known cycles; model_input: their ModelInput;
     criteria: CriteriaOutput of the k; time_to_tip: (n,) s (NaN when UNKNOWN); elapsed: s."""
 
-    stamp: np.ndarray
+    stamp_ns: np.ndarray
     level: np.ndarray
     reason: list[str]
     known: np.ndarray
@@ -73,9 +83,9 @@ class BatchResult:
     elapsed: float
 
     def __len__(self) -> int:
-        return int(self.stamp.shape[0])
+        return int(self.stamp_ns.shape[0])
 
-    def cycles(self) -> list[sp.CycleResult]:
+    def cycles(self) -> list[CycleResult]:
         """One CycleResult per joint state, as the per-cycle pipeline returns them (output and
         criteria one-sample views; compute_time the mean per cycle; attitude_discrepancy NaN:
         a diagnostic of the node, not an output)."""
@@ -87,37 +97,37 @@ class BatchResult:
         in_fields = [(f.name, getattr(self.model_input, f.name)) for f in fields(self.model_input)]
         cr_fields = [(f.name, getattr(self.criteria, f.name)) for f in fields(self.criteria)]
         result = []
+        stamps = self.stamp_ns.tolist()
         for i in range(n):
             j = int(where[i])
             if j < 0:
-                result.append(sp.CycleResult(stamp=float(self.stamp[i]), level=int(self.level[i]),
-                                             reason=self.reason[i], output=None, model_input=None,
-                                             compute_time=per))
+                result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
+                                          reason=self.reason[i], output=None, model_input=None,
+                                          compute_time=per))
                 continue
             s = slice(j, j + 1)
             out = ModelOutput(**{k: (v if k == "weight" else v[s]) for k, v in out_fields})
             inp = ModelInput(**{k: (None if v is None else v[s]) for k, v in in_fields})
             peers = crit.CriteriaOutput(**{k: v[s] for k, v in cr_fields})
-            result.append(sp.CycleResult(stamp=float(self.stamp[i]), level=int(self.level[i]),
-                                         reason=self.reason[i], output=out, model_input=inp, compute_time=per,
-                                         criteria=peers, time_to_tip=float(self.time_to_tip[i])))
+            result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
+                                      reason=self.reason[i], output=out, model_input=inp, compute_time=per,
+                                      criteria=peers, time_to_tip=float(self.time_to_tip[i])))
         return result
 
 
 # --- inputs ------------------------------------------------------------------------------------
-def stamp_seconds(ns: np.ndarray) -> np.ndarray:
-    """bag_io.stamp_seconds (sec + nanosec * 1e-9) of int64 ns stamps, vectorised (the same
-    float operations)."""
-    sec, nanosec = np.divmod(np.asarray(ns, dtype=np.int64), 1_000_000_000)
-    return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+def seconds(ns: np.ndarray) -> np.ndarray:
+    """stamps.seconds (int ns * 1e-9) of an int64 array, vectorised (the same float operations)."""
+    return np.asarray(ns, dtype=np.int64).astype(np.float64) * 1e-9
 
 
-def _increasing(t: np.ndarray, what: str) -> None:
-    if t.size > 1 and not np.all(t[1:] > t[:-1]):
+def _increasing(ns: np.ndarray, what: str) -> None:
+    """The stamp guard: every stamp after the last accepted one (else NotBatchable)."""
+    if ns.size > 1 and not np.all(ns[1:] > ns[:-1]):
         raise NotBatchable(f"{what} stamps do not increase")
 
 
-def _joint_arrays(arrays: Any, config: sp.PipelineConfig) -> tuple[np.ndarray, np.ndarray]:
+def _joint_arrays(arrays: Any, config: PipelineConfig) -> tuple[np.ndarray, np.ndarray]:
     """(position, velocity) (n, 12) in frames.JOINTS order; NotBatchable unless every joint
     state has the same names, all joints, and finite positions and velocities."""
     js = arrays.arrays["joint_states"]
@@ -125,7 +135,7 @@ def _joint_arrays(arrays: Any, config: sp.PipelineConfig) -> tuple[np.ndarray, n
     first = names[0]
     if any(n is not first and n != first for n in names):
         raise NotBatchable("joint-state names change")
-    duplicate, missing, idx = sp._joint_index(list(first), [config.joint_names[j] for j in fr.JOINTS])
+    duplicate, missing, idx = _joint_index(list(first), [config.joint_names[j] for j in fr.JOINTS])
     if duplicate or missing or idx is None:
         raise NotBatchable(duplicate or missing)
     k = len(first)
@@ -138,18 +148,18 @@ def _joint_arrays(arrays: Any, config: sp.PipelineConfig) -> tuple[np.ndarray, n
     return p, v
 
 
-def joint_accelerations(t: np.ndarray, velocity: np.ndarray, time_constant: float, max_gap: float
+def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, time_constant: float, max_gap: float
                         ) -> tuple[np.ndarray, list[str]]:
-    """JointAccelerationEstimator over a whole stream (t strictly increasing): (n, 12)
+    """JointAccelerationEstimator over a whole stream (int ns stamps, increasing): (n, 12)
     accelerations (NaN rows where it gives none) and per sample the note ("" or why none).
     The differences are array operations; the low-pass recursion loops over the samples with
     the estimator's expression, a + dt / (tau + dt) * (raw - a), on 12-vectors."""
-    n = t.shape[0]
+    n = stamps_ns.shape[0]
     acc = np.full(velocity.shape, np.nan)
     notes = [""] * n
     if n == 0:
         return acc, notes
-    dt = np.diff(t)
+    dt = seconds(np.diff(stamps_ns))
     raw = (velocity[1:] - velocity[:-1]) / dt[:, None]
     tau = float(time_constant)
     notes[0] = "first joint state"
@@ -167,20 +177,20 @@ def joint_accelerations(t: np.ndarray, velocity: np.ndarray, time_constant: floa
 
 @dataclass
 class _Imu:
-    t: np.ndarray                 # (m,) s
+    stamp_ns: np.ndarray          # (m,) int64
     attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw
     angular_velocity: np.ndarray  # (m, 3) heading frame
     linear_acceleration: np.ndarray
     angular_acceleration: np.ndarray
 
 
-def _imu(arrays: Any, params: RoverParams, config: sp.PipelineConfig) -> _Imu:
+def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
     """imu_in_heading_frame and the angular-acceleration estimate for every IMU sample;
     NotBatchable when a sample would be refused (no orientation, not finite, not unit)."""
     imu = arrays.arrays["imu"]
     c = imu.columns
-    t = stamp_seconds(arrays.stamp_ns["imu"])
-    _increasing(t, "imu")
+    ns = np.asarray(arrays.stamp_ns["imu"], dtype=np.int64)
+    _increasing(ns, "imu")
     q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"])
     w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"])
     f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"])
@@ -203,18 +213,17 @@ def _imu(arrays: Any, params: RoverParams, config: sp.PipelineConfig) -> _Imu:
     omega = (H @ w_world[:, :, None])[:, :, 0]
     lin = (H @ a_world[:, :, None])[:, :, 0]
     alpha = np.zeros_like(omega)
-    if t.size > 1:
-        dt = np.diff(t)
+    if ns.size > 1:
+        dt = seconds(np.diff(ns))
         d = (H[1:] @ ((w_world[1:] - w_world[:-1]) / dt[:, None])[:, :, None])[:, :, 0]
         ok = ~(dt > config.max_stamp_gap)
         alpha[1:][ok] = d[ok]
-    return _Imu(t, np.asarray(att, float), omega, lin, alpha)
+    return _Imu(ns, np.asarray(att, float), omega, lin, alpha)
 
 
-def _terrain(arrays: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _terrain(arrays: Any) -> dict[str, np.ndarray]:
     ter = arrays.arrays["terrain"]
-    t = stamp_seconds(arrays.stamp_ns["terrain"])
-    _increasing(t, "terrain")
+    _increasing(np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64), "terrain")
     cols = {name: np.asarray(ter.columns[name], float) for name in
             ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")}
     if not all(np.all(np.isfinite(v)) for v in cols.values()):
@@ -222,20 +231,20 @@ def _terrain(arrays: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     if not np.all(np.isin(cols["contact_hint"], (0.0, 1.0, 2.0))):
         raise NotBatchable("a terrain contact hint is not 0, 1 or 2")
     cols["contact_hint"] = cols["contact_hint"].astype(np.uint8)
-    return t, cols
+    return cols
 
 
-def _select(kind: str, sample_ns: np.ndarray, sample_t: np.ndarray, joint_ns: np.ndarray, joint_t: np.ndarray,
-            timeout: float) -> tuple[np.ndarray, list[str]]:
+def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float) -> tuple[np.ndarray, list[str]]:
     """Index of the latest sample at or before each joint state ((n,), -1 none) and the
     pipeline's reason where there is no fresh one ("" otherwise)."""
+    sample_ns = np.asarray(sample_ns, dtype=np.int64)
     idx = np.searchsorted(sample_ns, joint_ns, side="right") - 1
     reasons = [""] * joint_ns.size
     for i in np.flatnonzero(idx < 0).tolist():
         reasons[i] = f"no {kind} received"
     has = idx >= 0
     age = np.full(joint_ns.size, -np.inf)
-    age[has] = joint_t[has] - sample_t[idx[has]]
+    age[has] = seconds(joint_ns[has] - sample_ns[idx[has]])
     for i in np.flatnonzero(age > timeout).tolist():
         reasons[i] = f"{kind} older than {timeout:g} s (age {age[i]:.3f} s)"
     return idx, reasons
@@ -275,7 +284,7 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
 
 
 # --- the whole recording -------------------------------------------------------------------------
-def run_batch(arrays: Any, params: RoverParams, config: sp.PipelineConfig,
+def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
               model: RoverModel | None = None) -> BatchResult:
     """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
     module docstring); NotBatchable when they need the per-cycle pipeline."""
@@ -286,21 +295,20 @@ def run_batch(arrays: Any, params: RoverParams, config: sp.PipelineConfig,
     if c.imu_required and "imu" not in arrays.arrays:
         raise NotBatchable("no imu")
     joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)
-    t = stamp_seconds(joint_ns)
-    _increasing(t, "joint_states")
-    n = t.size
+    _increasing(joint_ns, "joint_states")
+    n = joint_ns.size
     position, velocity = _joint_arrays(arrays, c)
-    acc, notes = joint_accelerations(t, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
+    acc, notes = joint_accelerations(joint_ns, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
     reasons: list[list[str]] = [[f"estimating joint accelerations ({note})"] if note else [] for note in notes]
     imu = None
     if c.imu_required:
         imu = _imu(arrays, params, c)
-        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], imu.t, joint_ns, t, c.imu_timeout)
+        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout)
         for i, r in enumerate(imu_reason):
             if r:
                 reasons[i].append(r)
-    ter_t, terrain = _terrain(arrays)
-    ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], ter_t, joint_ns, t, c.terrain_timeout)
+    terrain = _terrain(arrays)
+    ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], joint_ns, c.terrain_timeout)
     for i, r in enumerate(ter_reason):
         if r:
             reasons[i].append(r)
@@ -310,10 +318,11 @@ def run_batch(arrays: Any, params: RoverParams, config: sp.PipelineConfig,
     kw: dict[str, Any] = {}
     if imu is not None:
         ii = imu_idx[known]
-        kw["attitude"] = imu.attitude[ii] if c.attitude_source == "imu" else None
+        kw["attitude"] = imu.attitude[ii] if c.attitude_source == AttitudeSource.IMU else None
         kw["angular_velocity"] = imu.angular_velocity[ii]
         kw["angular_acceleration"] = imu.angular_acceleration[ii]
-        kw["linear_acceleration"] = imu.linear_acceleration[ii] if c.acceleration_source == "imu" else None
+        from_imu = c.acceleration_source == AccelerationSource.IMU
+        kw["linear_acceleration"] = imu.linear_acceleration[ii] if from_imu else None
     inp = ModelInput(joint_position=position[known], joint_velocity=velocity[known],
                      joint_acceleration=acc[known], **rows, **kw)
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
@@ -323,24 +332,24 @@ def run_batch(arrays: Any, params: RoverParams, config: sp.PipelineConfig,
             peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise NotBatchable(f"the model refused a sample ({exc})") from None
-    level, reason, ttt = _levels(t, known, n, out, peers, c)
+    level, reason, ttt = _levels(seconds(joint_ns), known, n, out, peers, c)
     reason_text = ["; ".join(r) for r in reasons]
     for j, i in enumerate(known.tolist()):
         reason_text[i] = reason[j]
-    return BatchResult(stamp=t, level=level, reason=reason_text, known=known, output=out, model_input=inp,
+    return BatchResult(stamp_ns=joint_ns, level=level, reason=reason_text, known=known, output=out, model_input=inp,
                        criteria=peers, time_to_tip=ttt, elapsed=time.perf_counter() - start)
 
 
-def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: sp.PipelineConfig
+def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """StabilityPipeline.driving_value for every sample: (value (k,), edge (k,); NaN, -1
+    """LevelPolicy.driving_value for every sample: (value (k,), edge (k,); NaN, -1
     without a support polygon)."""
     name = config.criterion
-    if name == "thesis":
+    if name == Criterion.THESIS:
         return np.asarray(out.margin_min_per_weight, float), np.asarray(out.min_edge).astype(np.intp)
-    values = {"dynamic_margin": peers.dynamic_margin, "static_margin": peers.static_margin,
-              "energy_margin": peers.energy_margin,
-              "force_angle": peers.force_angle / float(out.weight)}[name]
+    values = {Criterion.DYNAMIC_MARGIN: peers.dynamic_margin, Criterion.STATIC_MARGIN: peers.static_margin,
+              Criterion.ENERGY_MARGIN: peers.energy_margin,
+              Criterion.FORCE_ANGLE: peers.force_angle / float(out.weight)}[name]
     ok = np.all(np.isfinite(values), axis=1)
     edge = np.where(ok, np.argmin(np.where(ok[:, None], values, 0.0), axis=1), -1)
     value = np.where(ok, np.take_along_axis(values, np.maximum(edge, 0)[:, None], axis=1)[:, 0], np.nan)
@@ -348,8 +357,8 @@ def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: sp.Pipe
 
 
 def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: crit.CriteriaOutput,
-            c: sp.PipelineConfig) -> tuple[np.ndarray, list[str], np.ndarray]:
-    """StabilityPipeline._level over the known cycles, with the monitors restarted on every
+            c: PipelineConfig) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """LevelPolicy.decide over the known cycles, with the monitors restarted on every
     UNKNOWN cycle: (levels (n,), reasons of the known cycles, time to tip (n,))."""
     level = np.full(n, UNKNOWN, dtype=np.uint8)
     ttt_all = np.full(n, np.nan)
@@ -368,7 +377,7 @@ def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: c
     fit = ~no_support
     ttt[fit] = time_to_tip(tk[fit], value[fit], segment[fit], c.time_to_tip_config())
     ttt[no_support] = 0.0
-    if c.criterion == "thesis":
+    if c.criterion == Criterion.THESIS:
         reached = np.asarray(out.reached(c.levels.reached_tolerance), bool)
     else:
         reached = value <= c.levels.reached_tolerance
@@ -376,9 +385,9 @@ def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: c
     if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
         early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
     monitor = LevelMonitor(c.levels)
-    what = "margin" if c.criterion == "thesis" else (
-        "force_angle / weight" if c.criterion == "force_angle" else c.criterion)
-    unit = sp.CRITERION_UNITS[c.criterion]
+    what = "margin" if c.criterion == Criterion.THESIS else (
+        "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
+    unit = CRITERION_UNITS[c.criterion]
     warn = c.levels.warn
     reasons: list[str] = []
     lv = np.empty(k, dtype=np.uint8)
@@ -391,7 +400,7 @@ def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: c
         if nl[j]:
             monitor.update(tl[j], -math.inf, True)
             lv[j] = ALARM
-            reasons.append(sp.NO_SUPPORT_REASON)
+            reasons.append(NO_SUPPORT_REASON)
             continue
         v = vl[j]
         code = monitor.update(tl[j], min(v, warn) if xl[j] else v, rl[j])

@@ -73,8 +73,9 @@ def _best(fn: Callable[[], Any], repeats: int = REPEATS) -> float:
 
 def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
     from rover_stability.bag import bag_io
+    from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
-    from rover_stability.tools.evaluate import evaluate_bag, input_topics, node_settings
+    from rover_stability.tools.evaluate import evaluate_bag
 
     bag = thesis_bags() / EVALUATE_BAG
     settings = node_settings()

@@ -107,21 +107,18 @@ def test_cluster_gives_the_same_files_as_jobs(jobs_out: tuple[Path, object], fle
     assert sorted(cluster) == sorted(jobs)
     for name in jobs:
         assert cluster[name] == jobs[name], name
-
-
-def test_cluster_ran_the_tasks_on_both_workers(fleet_bags: Path, dask_scheduler: str, tmp_path: Path) -> None:
-    """The tasks run in the worker processes (not in the client), spread over both."""
+    # the tasks ran in the worker processes (not in the client), spread over both
     from distributed import Client
 
+    def where(_i: int) -> str:
+        import time
+
+        from distributed import get_worker
+
+        time.sleep(0.3)
+        return str(get_worker().name)
+
     with Client(dask_scheduler, timeout="30s") as client:
-        def where(_i: int) -> str:
-            import time
-
-            from distributed import get_worker
-
-            time.sleep(0.3)
-            return get_worker().name
-
         names = set(client.gather(client.map(where, range(8), pure=False)))
     assert names == {"worker0", "worker1"}
 

@@ -6,7 +6,7 @@ messages: every column of the results table and every field of every output mess
 The per-cycle side is the real per-cycle pipeline, unchanged. Default run: Example 1 in both
 conventions and the last case, plus irregular bags (gaps that restart the
 estimators, a stale IMU, a joint state the pipeline refuses) with the peer-criterion and
-WARN-early settings; the other 57 bag-convention pairs are marked slow.
+WARN-early settings; the other 57 bag-convention pairs are marked exhaustive.
 """
 from __future__ import annotations
 
@@ -24,10 +24,10 @@ from rover_stability.tools.evaluate import run_bag
 
 THESIS = REPO_ROOT / "bags" / "thesis"
 BAGS = sorted(p.name for p in THESIS.iterdir() if (p / "metadata.yaml").is_file())
-#: In the default run (Example 1 in both conventions, the last case); the other 57 are slow.
+#: In the default run (Example 1 in both conventions, the last case); the other 57 are marked exhaustive.
 REPRESENTATIVE = (("case04_test3", "physical"), ("case04_test3", "thesis"), ("case10_test3", "physical"))
 TOL = 1e-9
-CASES = [pytest.param(b, conv, id=f"{b}-{conv}", marks=() if (b, conv) in REPRESENTATIVE else pytest.mark.slow)
+CASES = [pytest.param(b, conv, id=f"{b}-{conv}", marks=() if (b, conv) in REPRESENTATIVE else pytest.mark.exhaustive)
          for b in BAGS for conv in ("physical", "thesis")]
 
 
@@ -63,7 +63,7 @@ def assert_same_evaluation(batch: Any, cycle: Any) -> None:
                                       cycle.settings.pipeline.criterion_name)
     assert len(batch.cycles) == len(cycle.cycles)
     for i, (a, b) in enumerate(zip(batch.cycles, cycle.cycles)):
-        assert (a.stamp, a.level, a.reason) == (b.stamp, b.level, b.reason), i
+        assert (a.stamp_ns, a.level, a.reason) == (b.stamp_ns, b.level, b.reason), i
         _close(a.time_to_tip, b.time_to_tip, f"cycle {i} time_to_tip")
         ma, mb = outputs.cycle_values(a, settings), outputs.cycle_values(b, settings)
         assert [k for k, _ in ma] == [k for k, _ in mb], i
@@ -103,7 +103,7 @@ def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
             msg.position[3] = math.nan
         msgs.append((kind, ns, msg))
     qos = [bag_io.input_qos()]
-    topics = [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.KIND_ORDER]
+    topics = [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER]
     bag_io.write_bag(path, topics, msgs)
 
 

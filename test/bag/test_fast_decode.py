@@ -20,9 +20,9 @@ from rover_stability.bag.typestore import typestore
 
 THESIS = REPO_ROOT / "bags" / "thesis"
 BAGS = sorted(p for p in THESIS.iterdir() if (p / "metadata.yaml").is_file())
-#: In the default run (flat ground, Example 1, the last case); the other 27 are marked slow.
+#: In the default run (flat ground, Example 1, the last case); the other 27 are marked exhaustive.
 REPRESENTATIVE = ("case01_test1", "case04_test3", "case10_test3")
-BAG_PARAMS = [pytest.param(b, id=b.name, marks=() if b.name in REPRESENTATIVE else pytest.mark.slow)
+BAG_PARAMS = [pytest.param(b, id=b.name, marks=() if b.name in REPRESENTATIVE else pytest.mark.exhaustive)
               for b in BAGS]
 
 
@@ -74,7 +74,7 @@ def test_decode_equals_rosbags_on_every_thesis_bag(bag: Path) -> None:
     arrays = bag_io.read_input_arrays(bag)
     ref = reference(bag)
     assert arrays.fallback == 0  # the column-wise path decoded every message
-    assert arrays.counts == {k: len(ref[bag_io.INPUT_TOPICS[k][0]]) for k in bag_io.KIND_ORDER}
+    assert arrays.counts == {k: len(ref[bag_io.INPUT_TOPICS[k][0]]) for k in bag_io.STEP_ORDER}
     for kind, (topic, msgtype) in bag_io.INPUT_TOPICS.items():
         decoded = arrays.arrays[kind]
         assert decoded.msgtype == msgtype
