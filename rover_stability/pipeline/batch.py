@@ -356,6 +356,14 @@ def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: Pipelin
     return value, edge
 
 
+def _edge_name(out: ModelOutput, j: int, edge: int, criterion: str) -> str:
+    """level_policy._edge_name of sample j."""
+    if criterion != Criterion.THESIS or out.convention == "thesis":
+        return f"{fr.EDGES[edge]} edge"
+    name = out.margin_min_edge_name(j)
+    return f"{fr.EDGES[edge]} edge ({name})" if edge < len(fr.EDGES) else f"{name or 'no'} edge"
+
+
 def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: crit.CriteriaOutput,
             c: PipelineConfig) -> tuple[np.ndarray, list[str], np.ndarray]:
     """LevelPolicy.decide over the known cycles, with the monitors restarted on every
@@ -381,11 +389,18 @@ def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: c
         reached = np.asarray(out.reached(c.levels.reached_tolerance), bool)
     else:
         reached = value <= c.levels.reached_tolerance
+    # ModelOutput.alarm_reason (tipping or < 3 supporting wheels, physical convention): asked
+    # only where it can be non-empty (margins.support_alarm_reason)
+    support_reason = [""] * k
+    if out.convention != "thesis":
+        for j in np.flatnonzero(np.asarray(out.tipping, bool) | (np.asarray(out.support_count) < 3)).tolist():
+            support_reason[j] = out.alarm_reason(j)
     early = np.zeros(k, dtype=bool)
     if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
         early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
     monitor = LevelMonitor(c.levels)
-    what = "margin" if c.criterion == Criterion.THESIS else (
+    thesis = c.criterion == Criterion.THESIS
+    what = "margin" if thesis else (
         "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
     unit = CRITERION_UNITS[c.criterion]
     warn = c.levels.warn
@@ -403,12 +418,16 @@ def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: c
             reasons.append(NO_SUPPORT_REASON)
             continue
         v = vl[j]
-        code = monitor.update(tl[j], min(v, warn) if xl[j] else v, rl[j])
+        sr = support_reason[j]
+        code = monitor.update(tl[j], min(v, warn) if xl[j] else v, rl[j] or bool(sr))
         lv[j] = code
         if code == OK:
             reasons.append("")
             continue
-        text = f"minimum {what} {v:.4f} {unit} at the {fr.EDGES[el[j]]} edge"
+        text = f"minimum {what} {v:.4f} {unit} at the {_edge_name(out, j, el[j], c.criterion)}"
+        if sr:
+            no_edge = thesis and not out.margin_min_edge_name(j)
+            text = sr if no_edge else f"{sr}; {text}"
         if xl[j] and code == WARN and v > warn:
             text = f"time to tip {ttl[j]:.2f} s below {c.time_to_tip_warn:g} s; {text}"
         reasons.append(text)
