@@ -39,6 +39,9 @@ def _close(a: Any, b: Any, where: str) -> None:
         return
     x, y = np.asarray(a), np.asarray(b)
     assert x.shape == y.shape, where
+    if y.dtype.kind in "OUS" or x.dtype.kind in "OUS":          # text columns and string arrays
+        assert x.tolist() == y.tolist(), where
+        return
     if y.dtype.kind in "biu" or x.dtype.kind in "biu":
         assert np.array_equal(x, y), where
         return
