@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -40,11 +40,13 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import (
+    HINT_NO_CONTACT,
     quaternion_to_rotation_rep,
     rotation_rep_to_thesis,
     rotation_to_attitude,
 )
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
+from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import (
@@ -81,6 +83,7 @@ class BatchResult:
     criteria: crit.CriteriaOutput
     time_to_tip: np.ndarray
     elapsed: float
+    lifted: list[tuple[str, ...]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -106,12 +109,13 @@ class BatchResult:
                                           compute_time=per))
                 continue
             s = slice(j, j + 1)
-            out = ModelOutput(**{k: (v if k == "weight" else v[s]) for k, v in out_fields})
+            out = ModelOutput(**{k: (v if k in ("weight", "convention") else v[s]) for k, v in out_fields})
             inp = ModelInput(**{k: (None if v is None else v[s]) for k, v in in_fields})
             peers = crit.CriteriaOutput(**{k: v[s] for k, v in cr_fields})
             result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
                                       reason=self.reason[i], output=out, model_input=inp, compute_time=per,
-                                      criteria=peers, time_to_tip=float(self.time_to_tip[i])))
+                                      criteria=peers, time_to_tip=float(self.time_to_tip[i]),
+                                      lifted_wheels=self.lifted[j] if self.lifted else ()))
         return result
 
 
@@ -328,7 +332,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
     try:
         with np.errstate(all="ignore"):
-            out = model.evaluate(inp)
+            inp, out, lifted = _evaluate_with_contact_from_geometry(model, inp,
+                                                                    c.contact_height_tolerance)
             peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise NotBatchable(f"the model refused a sample ({exc})") from None
@@ -336,8 +341,34 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     reason_text = ["; ".join(r) for r in reasons]
     for j, i in enumerate(known.tolist()):
         reason_text[i] = reason[j]
-    return BatchResult(stamp_ns=joint_ns, level=level, reason=reason_text, known=known, output=out, model_input=inp,
+    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=reason_text, known=known, output=out, model_input=inp,
                        criteria=peers, time_to_tip=ttt, elapsed=time.perf_counter() - start)
+
+
+def _evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tolerance: float
+                                        ) -> tuple[ModelInput, ModelOutput, list[tuple[str, ...]]]:
+    """StabilityPipeline._step_with_contact_from_geometry for all samples: one batch, then the
+    samples with a wheel above `tolerance` again with those wheels NO_CONTACT (one batch)."""
+    out = model.evaluate(inp)
+    clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
+    lifted = np.asarray(lifted_wheels(clearance, tolerance), bool)
+    rows = np.flatnonzero(lifted.any(axis=1))
+    names: list[tuple[str, ...]] = [()] * len(inp)
+    if rows.size == 0:
+        return inp, out, names
+    hint = inp.contact_hint.copy()
+    hint[lifted] = HINT_NO_CONTACT
+    inp = replace(inp, contact_hint=hint)
+    sub = ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
+                        for f in fields(inp)})
+    again = model.evaluate(sub)
+    for f in fields(out):
+        if f.name in ("weight", "convention"):
+            continue
+        getattr(out, f.name)[rows] = getattr(again, f.name)
+    for j in rows.tolist():
+        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
+    return inp, out, names
 
 
 def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig
