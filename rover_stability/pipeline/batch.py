@@ -341,7 +341,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     reason_text = ["; ".join(r) for r in reasons]
     for j, i in enumerate(known.tolist()):
         reason_text[i] = reason[j]
-    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=reason_text, known=known, output=out, model_input=inp,
+    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=reason_text, known=known,
+                       output=out, model_input=inp,
                        criteria=peers, time_to_tip=ttt, elapsed=time.perf_counter() - start)
 
 
