@@ -428,7 +428,7 @@ def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typesto
                 topic = conn.topic
                 kind = kind_of_topic[topic]
                 try:
-                    msg = store.deserialize_cdr(data, conn.msgtype)
+                    msg: Any = store.deserialize_cdr(data, conn.msgtype)
                 except Exception as exc:
                     raise BagError(f"{where}: topic {topic}: message {counts[kind]} cannot be decoded "
                                    f"as {conn.msgtype}: {exc}") from None

@@ -293,7 +293,7 @@ class _Walker:
             raise DecodeError("nested arrays are not supported")
 
     def message(self, msgtype: str, prefix: str = "") -> None:
-        _consts, fields = self.store.fielddefs[msgtype]
+        fields: Any = self.store.fielddefs[msgtype][1]
         if not fields:
             raise DecodeError(f"{msgtype}: empty message")
         for name, (kind, detail) in fields:
@@ -506,7 +506,8 @@ def decode_topic(raw: RawChannel, msgtype: str, store: Typestore) -> DecodedTopi
 
 
 def _walk_defs(store: Typestore, msgtype: str, prefix: str, visit: Any) -> None:
-    for name, (kind, detail) in store.fielddefs[msgtype][1]:
+    defs: Any = store.fielddefs[msgtype][1]
+    for name, (kind, detail) in defs:
         path = prefix + name
         if int(kind) == 1:
             visit(path, detail[0], None, False)

@@ -110,7 +110,8 @@ class BatchResult:
                 continue
             s = slice(j, j + 1)
             out = ModelOutput(**{k: (v if k in ("weight", "convention") else v[s]) for k, v in out_fields})
-            inp = ModelInput(**{k: (None if v is None else v[s]) for k, v in in_fields})
+            in_kw: dict[str, Any] = {k: (None if v is None else v[s]) for k, v in in_fields}
+            inp = ModelInput(**in_kw)
             peers = crit.CriteriaOutput(**{k: v[s] for k, v in cr_fields})
             result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
                                       reason=self.reason[i], output=out, model_input=inp, compute_time=per,
@@ -360,8 +361,9 @@ def _evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tol
     hint = inp.contact_hint.copy()
     hint[lifted] = HINT_NO_CONTACT
     inp = replace(inp, contact_hint=hint)
-    sub = ModelInput(**{f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
-                        for f in fields(inp)})
+    sub_kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
+                              for f in fields(inp)}
+    sub = ModelInput(**sub_kw)
     again = model.evaluate(sub)
     for f in fields(out):
         if f.name in ("weight", "convention"):

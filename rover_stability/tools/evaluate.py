@@ -135,7 +135,7 @@ def batch_columns(batch: BatchResult) -> dict[str, Any]:
     return cols
 
 
-class _LazyCycles(Sequence):  # type: ignore[type-arg]
+class _LazyCycles(Sequence):
     """The CycleResults of a batch result, made on first access."""
 
     def __init__(self, batch: BatchResult) -> None:
