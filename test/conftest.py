@@ -214,6 +214,19 @@ def spawn_python(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.P
                 stream.close()
 
 
+# --- a real Dask cluster on localhost, shared by the session -----------------------------------
+@pytest.fixture(scope="session")
+def dask_scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """The address of a real ``dask scheduler`` with two ``dask worker`` processes (one thread
+    each, no nanny), all bound to 127.0.0.1 and started once per session
+    (rover_stability.tools.dask_cluster.local_cluster: own process groups, SIGTERM then SIGKILL
+    at teardown). The workers import the installed package (``make setup`` installs it)."""
+    from rover_stability.tools.dask_cluster import local_cluster
+
+    with local_cluster(workers=2, threads=1, folder=tmp_path_factory.mktemp("dask")) as address:
+        yield address
+
+
 #: Fixtures that start rclpy or a DDS participant (in this process or a child).
 _DDS_FIXTURES = frozenset({"rclpy_context", "ros_env", "monitors", "driver_for"})
 
