@@ -1,6 +1,7 @@
 """Offline evaluation of an input bag (no DDS): ``rover-stability evaluate BAG --out DIR``.
 
-The bag's /joint_states, /imu/data and /terrain (bagio.read_inputs) become pipeline messages in
+The bag's /joint_states, /imu/data and /terrain (bagio.read_input_arrays: the fast column-wise
+decode, same values as rosbags) become pipeline messages in
 stamp order, :meth:`StabilityPipeline.run_messages` runs them with the node's configuration
 (config/stability_monitor.yaml through the node's own parameter validation,
 ros/parameters.settings_from_values; ``convention`` overridable), and DIR receives
@@ -13,6 +14,11 @@ ros/parameters.settings_from_values; ``convention`` overridable), and DIR receiv
   CycleResult.criteria) and time_to_tip (CycleResult.time_to_tip; empty on a known row = no
   crossing predicted, +inf in memory); t = s since the bag's first stamp, from the integer ns
   stamps.
+
+How: by default the batch evaluation (:mod:`rover_stability.pipeline.batch`: the estimators
+vectorised, the model in one batch call, then the level monitor and time to tip in order), which
+equals the per-cycle pipeline to 1e-9; inputs it declines (NotBatchable) and ``method="cycle"``
+run StabilityPipeline.run_messages cycle by cycle. ``no_bag``: only the CSV.
 
 Model inputs with the default parameters: attitude from the IMU orientation (attitude_source
 imu; the heading drops out), platform linear acceleration from the IMU specific force minus
@@ -28,41 +34,61 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Optional
 
 from rover_stability.bag import bag_io as bagio
 from rover_stability.results import messages as outputs
 
 if TYPE_CHECKING:
+    from rover_stability.pipeline.batch import BatchResult
     from rover_stability.pipeline.cycle_result import CycleResult
     from rover_stability.pipeline.monitor_settings import NodeSettings
     from rover_stability.results.table import ResultTable
 
+
 @dataclass
 class Evaluation:
-    """An evaluated bag: its inputs, one CycleResult per joint state and the results table."""
+    """An evaluated bag: its inputs, one CycleResult per joint state and the results table.
 
-    inputs: bagio.InputBag
+    elapsed: wall time of the pipeline (s); decode_elapsed: of reading and decoding the inputs;
+    method: "batch" (pipeline.batch: ``batch`` holds the arrays, ``cycles`` are made from them
+    on first use) or "cycle" (StabilityPipeline.run_messages, one cycle at a time)."""
+
+    inputs: bagio.InputArrays
     settings: NodeSettings
-    cycles: list[CycleResult]
+    cycles: Sequence[CycleResult]
     stamps_ns: list[int]
     elapsed: float
+    decode_elapsed: float = 0.0
+    batch: Optional[BatchResult] = None
+    method: str = "cycle"
 
     @property
     def convention(self) -> str:
         return str(self.settings["convention"])
 
     def levels(self) -> Counter:
+        if self.batch is not None:
+            from rover_stability.model.margins import LEVEL_NAMES
+
+            return Counter(LEVEL_NAMES[int(c)] for c in self.batch.level.tolist())
         return Counter(c.level_name for c in self.cycles)
 
     def table(self) -> ResultTable:
-        """The results table (results.table_from_cycles, with t from the integer ns stamps)."""
-        from rover_stability.results.table import table_from_cycles
+        """The results table (results.table_from_cycles, or table_from_known of the batch
+        arrays: the same table; t from the integer ns stamps)."""
+        from rover_stability.results.table import table_from_cycles, table_from_known
 
         first = self.inputs.first_stamp_ns
+        if self.batch is not None:
+            import numpy as np
+
+            b = self.batch
+            t = (np.asarray(b.stamp_ns, dtype=np.int64) - first) / 1e9
+            return table_from_known(t, b.level, b.output, b.known, optional=batch_columns(b), t0=first * 1e-9)
         return table_from_cycles(self.cycles, t0_ns=first, optional=criteria_columns(self.cycles))
 
     def output_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
@@ -76,7 +102,7 @@ class Evaluation:
         return items
 
 
-def criteria_columns(cycles: list[CycleResult]) -> dict[str, Any]:
+def criteria_columns(cycles: Sequence[CycleResult]) -> dict[str, Any]:
     """The results table's appended columns of pipeline cycles: fasm_min (N), ssm_min, nesm_min,
     dsm_min (m) from CycleResult.criteria, time_to_tip (s; +inf no crossing) and ax_min, ax_max,
     ay_min, ay_max (m/s^2) from CycleResult.envelope, NaN where the cycle has none (UNKNOWN)."""
@@ -100,12 +126,56 @@ def criteria_columns(cycles: list[CycleResult]) -> dict[str, Any]:
     return cols
 
 
+def batch_columns(batch: BatchResult) -> dict[str, Any]:
+    """criteria_columns of a batch result (the same values, from its arrays)."""
+    import numpy as np
+
+    n = len(batch)
+    cols = {name: np.full(n, np.nan) for name in ("fasm_min", "ssm_min", "nesm_min", "dsm_min")}
+    p = batch.criteria
+    for name, values in (("fasm_min", p.force_angle_min), ("ssm_min", p.static_margin_min),
+                         ("nesm_min", p.energy_margin_min), ("dsm_min", p.dynamic_margin_min)):
+        cols[name][batch.known] = values
+    cols["time_to_tip"] = batch.time_to_tip.copy()
+    return cols
+
+
+class _LazyCycles(Sequence):
+    """The CycleResults of a batch result, made on first access."""
+
+    def __init__(self, batch: BatchResult) -> None:
+        self._batch = batch
+        self._cycles: Optional[list[CycleResult]] = None
+
+    def _all(self) -> list[CycleResult]:
+        if self._cycles is None:
+            self._cycles = self._batch.cycles()
+        return self._cycles
+
+    def __len__(self) -> int:
+        return len(self._batch)
+
+    def __getitem__(self, i: Any) -> Any:
+        return self._all()[i]
+
+    def __iter__(self) -> Iterator[CycleResult]:
+        return iter(self._all())
+
+
+METHODS = ("batch", "cycle")
+
+
 def run_bag(bag: Path, convention: str | None = None, params_file: Path | None = None,
-            overrides: Mapping[str, Any] | None = None) -> Evaluation:
-    """Read a bag and run the pipeline over it (nothing written)."""
+            overrides: Mapping[str, Any] | None = None, *, method: str = "batch") -> Evaluation:
+    """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
+    pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
+    pipeline, StabilityPipeline.run_messages); the same results."""
+    from rover_stability.pipeline.batch import NotBatchable, run_batch
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     ov = dict(overrides or {})
     if convention is not None:
         ov["convention"] = convention
@@ -113,42 +183,64 @@ def run_bag(bag: Path, convention: str | None = None, params_file: Path | None =
     # /terrain is needed unless the support plane may stand in for it (terrain_source)
     required = (("joint_states",) + (() if settings.pipeline.support_plane_possible else ("terrain",))
                 + (("imu",) if settings.pipeline.imu_required else ()))
-    inputs = bagio.read_inputs(bag, topics=input_topics(settings), required=required)
     start = time.perf_counter()
-    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
-    elapsed = time.perf_counter() - start
+    inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
+    decoded = time.perf_counter()
     stamps = inputs.joint_stamps_ns()
+    if method == "batch":
+        try:
+            batch = run_batch(inputs, settings.rover, settings.pipeline)
+        except NotBatchable:
+            pass
+        else:
+            return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
+                              elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
+                              batch=batch, method="batch")
+    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
+    elapsed = time.perf_counter() - decoded
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")
-    return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed)
+    return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed,
+                      decode_elapsed=decoded - start)
 
 
-def write_outputs(ev: Evaluation, out: Path) -> dict[str, int]:
-    """Write DIR/outputs and DIR/outputs.csv into the new directory `out` (staged, renamed at
-    the end). Returns the message count per output topic key."""
+def write_outputs_bag(ev: Evaluation, directory: Path, source: str | None = None) -> dict[str, int]:
+    """directory/outputs: the output topics' messages of every cycle (see write_outputs)."""
     from rover_stability.bag.typestore import typestore
-    from rover_stability.results.table import CSV_NAME, OUTPUT_BAG_NAME, write_csv
+    from rover_stability.results.table import OUTPUT_BAG_NAME
 
     store = typestore()
     depth = int(ev.settings["output_depth"])
     topics = [(key, topic, msgtype, outputs.offered_qos(key, depth))
               for key, (topic, msgtype) in outputs.OUTPUT_TOPICS.items()]
-    custom = {"rover_stability.source_bag": str(ev.inputs.path), "rover_stability.convention": ev.convention,
+    custom = {"rover_stability.source_bag": source or str(ev.inputs.path), "rover_stability.convention": ev.convention,
               "rover_stability.producer": "rover-stability evaluate"}
     msgs = ((key, ns, outputs.to_rosbags(store, outputs.OUTPUT_TOPICS[key][1], fields))
             for key, ns, fields in ev.output_messages())
+    return bagio.write_bag(directory / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+
+
+def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: str | None = None) -> dict[str, int]:
+    """Write DIR/outputs and DIR/outputs.csv into the new directory `out` (staged, renamed at
+    the end); with no_bag only DIR/outputs.csv. Returns the message count per output topic key
+    (empty with no_bag). source: the input bag as recorded in the outputs bag's custom data
+    (default: its path; a fleet worker that got a copy gives the original path)."""
+    from rover_stability.results.table import CSV_NAME, write_csv
+
     with bagio.StagedOutput(Path(out)) as staged:
         staged.staging.mkdir()
-        counts = bagio.write_bag(staged.staging / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+        counts = {} if no_bag else write_outputs_bag(ev, staged.staging, source)
         write_csv(ev.table(), staged.staging / CSV_NAME)
         staged.commit()
     return counts
 
 
 def evaluate_bag(bag: Path, out: Path, convention: str | None = None, params_file: Path | None = None,
-                 overrides: Mapping[str, Any] | None = None) -> tuple[Evaluation, dict[str, int]]:
-    """Evaluate `bag` into the new directory `out` (see the module docstring). Raises
-    bagio.BagError (bad bag, or `out` exists) or ValueError (bad parameters)."""
+                 overrides: Mapping[str, Any] | None = None, *, no_bag: bool = False,
+                 source: str | None = None, method: str = "batch") -> tuple[Evaluation, dict[str, int]]:
+    """Evaluate `bag` into the new directory `out` (see the module docstring; no_bag: the CSV
+    only; method: run_bag's). Raises bagio.BagError (bad bag, or `out` exists) or ValueError
+    (bad parameters)."""
     bagio.check_new_output(Path(out))
-    ev = run_bag(bag, convention, params_file, overrides)
-    return ev, write_outputs(ev, out)
+    ev = run_bag(bag, convention, params_file, overrides, method=method)
+    return ev, write_outputs(ev, out, no_bag=no_bag, source=source)
