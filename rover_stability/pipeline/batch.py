@@ -299,7 +299,7 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     c = config
     if "joint_states" not in arrays.arrays or "terrain" not in arrays.arrays:
         raise NotBatchable("no joint states or terrain")
-    if not c.imu_mounting.is_identity():
+    if not c.imu_mounting.is_identity:
         raise NotBatchable("a mounted IMU (imu_mounting_*): the per-cycle pipeline brings it to the platform")
     if c.imu_required and "imu" not in arrays.arrays:
         raise NotBatchable("no imu")
