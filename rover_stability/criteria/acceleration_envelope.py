@@ -412,3 +412,13 @@ def _slope(line: _Line, edge: int) -> float:
 
 
 EnvelopeFunction = Callable[[RoverModel, ModelInput, float], AccelerationEnvelope]
+
+
+def cycle_envelope(model: RoverModel, inp: ModelInput, level: float, out: ModelOutput) -> AccelerationEnvelope:
+    """The envelope of one known cycle (the node's and the batch evaluation's): all NaN when the
+    model refuses one of the probed accelerations."""
+    try:
+        with np.errstate(all="ignore"):
+            return acceleration_envelope(model, inp, level, out=out)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return unknown_envelope(level)

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
+from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import (
     HINT_NO_CONTACT,
@@ -85,6 +86,8 @@ class BatchResult:
     time_to_tip: np.ndarray
     elapsed: float
     lifted: list[tuple[str, ...]] = field(default_factory=list)
+    #: the acceleration envelope of each known cycle (config.acceleration_envelope), else empty
+    envelopes: list[AccelerationEnvelope] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -118,7 +121,8 @@ class BatchResult:
                                       reason=self.reason[i], output=out, model_input=inp, compute_time=per,
                                       criteria=peers, time_to_tip=float(self.time_to_tip[i]),
                                       lifted_wheels=self.lifted[j] if self.lifted else (),
-                                      terrain_source=USED_TOPIC))
+                                      terrain_source=USED_TOPIC,
+                                      envelope=self.envelopes[j] if self.envelopes else None))
         return result
 
 
@@ -349,9 +353,11 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     reason_text = ["; ".join(r) for r in reasons]
     for j, i in enumerate(known.tolist()):
         reason_text[i] = reason[j]
+    envelopes = ([cycle_envelope(model, inp.sample(j), c.levels.alarm, out.sample(j)) for j in range(len(known))]
+                 if c.acceleration_envelope else [])
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=reason_text, known=known,
-                       output=out, model_input=inp,
-                       criteria=peers, time_to_tip=ttt, elapsed=time.perf_counter() - start)
+                       output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
+                       elapsed=time.perf_counter() - start, envelopes=envelopes)
 
 
 def _evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tolerance: float

@@ -40,11 +40,7 @@ from typing import Any, Optional
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
-from rover_stability.criteria.acceleration_envelope import (
-    AccelerationEnvelope,
-    acceleration_envelope,
-    unknown_envelope,
-)
+from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude, tilt_discrepancy
 from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
@@ -174,11 +170,7 @@ class StabilityPipeline:
     def _envelope(self, inp: ModelInput, out: ModelOutput) -> AccelerationEnvelope:
         """The acceleration envelope of a known cycle (criteria.acceleration_envelope, keeping
         margin_min_per_weight above levels.alarm); all NaN if the model refuses a probe."""
-        try:
-            with np.errstate(all="ignore"):
-                return acceleration_envelope(self.model, inp, self.config.levels.alarm, out=out)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-            return unknown_envelope(self.config.levels.alarm)
+        return cycle_envelope(self.model, inp, self.config.levels.alarm, out)
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
         """See LevelPolicy.driving_value."""

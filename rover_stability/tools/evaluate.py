@@ -137,6 +137,11 @@ def batch_columns(batch: BatchResult) -> dict[str, Any]:
                          ("nesm_min", p.energy_margin_min), ("dsm_min", p.dynamic_margin_min)):
         cols[name][batch.known] = values
     cols["time_to_tip"] = batch.time_to_tip.copy()
+    for name in ("ax_min", "ax_max", "ay_min", "ay_max"):
+        cols[name] = np.full(n, np.nan)
+    for j, env in zip(batch.known.tolist(), batch.envelopes):
+        cols["ax_min"][j], cols["ax_max"][j] = env.x.lo, env.x.hi
+        cols["ay_min"][j], cols["ay_max"][j] = env.y.lo, env.y.hi
     return cols
 
 
