@@ -166,7 +166,7 @@ class PipelineConfig:
     contact_height_tolerance: float = 0.02
     terrain_source: TerrainSource = TerrainSource.AUTO
     imu_mounting: ImuMounting = field(default_factory=ImuMounting)
-    acceleration_envelope: bool = True
+    acceleration_envelope: bool = False
 
     def __post_init__(self) -> None:
         # strings of a closed vocabulary become its enum member (ConfigError for others)

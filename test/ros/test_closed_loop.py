@@ -40,8 +40,9 @@ DT = 0.02
 STEP_ACCEL = 5.0
 V_MAX = 1.0
 LEVEL_ALARM = 0.02
-MONITOR_PARAMS = {"input_reliability": "reliable", "input_depth": 100, "sync_policy": "stamp",
-                  "sync_timeout": 0.05, "joint_accel_time_constant": 0.0, "level_alarm": LEVEL_ALARM}
+MONITOR_PARAMS = {"acceleration_envelope": True, "input_reliability": "reliable", "input_depth": 100,
+                  "sync_policy": "stamp", "sync_timeout": 0.05, "joint_accel_time_constant": 0.0,
+                  "level_alarm": LEVEL_ALARM}
 SUPERVISOR_PARAMS = {"release_time": 0.3, "release_ramp": 0.0, "envelope_safety": 0.8, "margin_timeout": 0.3}
 
 

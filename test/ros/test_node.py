@@ -342,7 +342,10 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
         send_cycle(d, stamps[k], joint_msg(stamps[k], velocity=vel[k]), imu_msg(stamps[k], q=q, f=f))
     d.spin_until(lambda: len(d.margins()) >= n and len(d.received["stability/joint_torques"]) >= n - 1
                  and len(d.received["stability/criteria"]) >= n - 1, 20.0, f"{n} margins")
-    d.spin_until(lambda: len(d.received["diagnostics"]) >= 1, 5.0, "diagnostics")
+    # the first diagnostics published after the last cycle: its latest cycle is the rolled one
+    seen = len(d.received["diagnostics"])
+    d.spin_until(lambda: len(d.received["diagnostics"]) > seen, 5.0, "diagnostics after the last cycle")
+    after_last = d.received["diagnostics"][seen]
     d.flush()
 
     margins = d.margins()
@@ -456,19 +459,19 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     def status_of(arr: Any) -> dict[str, dict[str, str]]:
         return {s.name: {kv.key: kv.value for kv in s.values} for s in arr.status}
 
-    # (the flush's probe ends the stream with an UNKNOWN cycle: the stream's own last period)
-    with_cycles = [status_of(a) for a in d.received["diagnostics"]
-                   if float(status_of(a)["stability_monitor: stability"]["cycles (Hz)"]) > 0
-                   and status_of(a)["stability_monitor: stability"]["level"] != "UNKNOWN"]
-    assert with_cycles
-    status = with_cycles[-1]
+    # the latest cycle's fields from the first diagnostics after the stream (before the flush's
+    # probe); the compute time from a period that had cycles (a later one may have had none)
+    status = status_of(after_last)
     stab = status["stability_monitor: stability"]
     assert stab["level"] == "OK" and stab["lifted wheels"] == "none"
     assert float(stab["attitude discrepancy (rad)"]) == pytest.approx(roll, abs=1e-6)
-    assert float(stab["compute time mean (ms)"]) > 0
+    with_cycles = [status_of(a)["stability_monitor: stability"] for a in d.received["diagnostics"]
+                   if float(status_of(a)["stability_monitor: stability"]["cycles (Hz)"]) > 0]
+    assert with_cycles and float(with_cycles[-1]["compute time mean (ms)"]) > 0
     assert "imu rate (Hz)" in status["stability_monitor: inputs"]
     print(
-        "node compute time per cycle (ms): mean", stab["compute time mean (ms)"], "max", stab["compute time max (ms)"]
+        "node compute time per cycle (ms): mean", with_cycles[-1]["compute time mean (ms)"],
+        "max", with_cycles[-1]["compute time max (ms)"]
     )
 
 

@@ -64,11 +64,18 @@ def node_params(**overrides: Any) -> Any:
     """The node's settings from config/stability_monitor.yaml (its validation, not evaluate's)."""
     from rover_stability.pipeline.monitor_settings import SPECS, settings_from_values
 
-    doc = yaml.safe_load((REPO_ROOT / "config" / "stability_monitor.yaml").read_text())
     values = {s.name: s.default for s in SPECS}
-    values.update(doc["stability_monitor"]["ros__parameters"])
+    values.update(envelope_params()["stability_monitor"]["ros__parameters"])
     values.update(overrides)
     return settings_from_values(values)
+
+
+def envelope_params() -> dict[str, Any]:
+    """config/stability_monitor.yaml with the acceleration envelope on (as a supervisor's monitor
+    runs; off by default): the params file of this module's evaluate runs."""
+    doc = yaml.safe_load((REPO_ROOT / "config" / "stability_monitor.yaml").read_text())
+    doc["stability_monitor"]["ros__parameters"]["acceleration_envelope"] = True
+    return doc
 
 
 def series_messages(series: Any) -> tuple[list[tuple[str, int, dict[str, Any]]], list[int]]:
@@ -106,7 +113,9 @@ def evaluated(short_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     import os
 
     out = tmp_path_factory.mktemp("eval") / "ex1"
-    result = run_cli(["evaluate", short_bag, "--out", out], os.environ)
+    params = out.parent / "envelope.yaml"
+    params.write_text(yaml.safe_dump(envelope_params()))
+    result = run_cli(["evaluate", short_bag, "--out", out, "--params-file", params], os.environ)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "301 cycles" in result.stdout
     return out
