@@ -157,8 +157,9 @@ class Summary:
                          f"| {_fmt_t(r.t_start)}–{_fmt_t(r.t_end)} | {_fmt_t(r.first_warn)} "
                          f"| {_fmt_t(r.first_alarm)} | {_fmt_num(r.min_margin)} "
                          f"| {r.min_margin_edge or '—'} | {_fmt_t(r.min_margin_time)} |")
-        lines += ["", "First WARN: the first row at WARN or worse. Margins: critical minus universal "
-                  "moment about the edge's axis, positive = stable, 0 = tipping.", "",
+        lines += ["", "First WARN: the first row at WARN or worse. Margins: the moment of the applied load "
+                  "about the edge of the support polygon (physical convention; thesis: critical minus universal "
+                  "moment about the edge's axis), positive = stable, 0 or below = tipping.", "",
                   "## Loss of contact", "",
                   "Intervals of consecutive rows with contact 0 while the level is not UNKNOWN "
                   "(first to last sample time).", ""]
@@ -509,8 +510,9 @@ def write_html(summary: Summary) -> Path:
                       for k, why in summary.skipped.items())
     sections = [
         "<h2>Runs</h2>", hp.sortable_table(cols, rows, table_id="runs"),
-        "<p>First WARN: the first row at WARN or worse. Margins: critical minus universal moment about "
-        "the edge's axis, positive = stable, 0 = tipping. Text version: "
+        "<p>First WARN: the first row at WARN or worse. Margins: the moment of the applied load about the "
+        "edge of the support polygon (physical convention; thesis: critical minus universal moment about "
+        "the edge's axis), positive = stable, 0 or below = tipping. Text version: "
         f'<a href="{SUMMARY_FILE}">{SUMMARY_FILE}</a>.</p>',
         "<h2>Loss of contact</h2>", f"<ul>{contact}</ul>",
         "<h2>Figures</h2>", figures, f"<ul>{skipped}</ul>" if skipped else "",
