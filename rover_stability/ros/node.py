@@ -32,21 +32,17 @@ from __future__ import annotations
 
 import functools
 import re
-import signal
 import sys
 from collections.abc import Callable
-from types import FrameType
 from typing import Any, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -74,7 +70,7 @@ from rover_stability.ros import diagnostics as diag
 from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
 from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.qos import to_rclpy
-from rover_stability.ros.spinner import create_executor
+from rover_stability.ros.spinner import run_lifecycle_node
 from rover_stability_msgs.msg import TerrainContact
 
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
@@ -379,49 +375,8 @@ class StabilityMonitor(LifecycleNode):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``stability_monitor``: run until SIGINT/SIGTERM (exit 0); exit 2 with a
     message naming the parameter for a bad startup value, 1 if configuration fails."""
-    argv = sys.argv if args is None else [sys.argv[0], *args]
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = False
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        del signum, frame
-        nonlocal stop
-        stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node: Optional[StabilityMonitor] = None
-    code = 0
-    try:
-        try:
-            node = StabilityMonitor()
-        except StartupError as exc:
-            print(f"stability_monitor: {exc}", file=sys.stderr, flush=True)
-            return 2
-        if node.get_parameter("autostart").value:
-            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                node.get_logger().error("configuration failed")
-                return 1
-            if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-                node.get_logger().error("activation failed")
-                return 1
-        executor = create_executor(kind=node.get_parameter("executor").value)
-        node.get_logger().info(f"spinning with {type(executor).__name__}")
-        executor.add_node(node)
-        while not stop:
-            executor.spin_once(timeout_sec=0.05)
-        executor.remove_node(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
-    finally:
-        if node is not None:
-            try:
-                node.trigger_shutdown()
-            except Exception:  # noqa: BLE001 - best effort at exit
-                pass
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_lifecycle_node(StabilityMonitor, name=NODE_NAME, startup_error=StartupError,
+                              executor_kind=lambda node: node.get_parameter("executor").value, args=args)
 
 
 if __name__ == "__main__":

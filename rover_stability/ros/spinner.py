@@ -1,8 +1,10 @@
-"""The project's rclpy executor (:func:`create_executor`: the node, the benchmark's client) and an
-executor spun on a background thread (:class:`BackgroundSpinner`: the replay tool, the benchmark)."""
+"""The project's rclpy executor (:func:`create_executor`: the nodes, the benchmark's client), an
+executor spun on a background thread (:class:`BackgroundSpinner`: the replay tool, the benchmark)
+and the lifecycle nodes' entry point (:func:`run_lifecycle_node`)."""
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from typing import Any, Optional
 
 import rclpy
@@ -53,3 +55,60 @@ class BackgroundSpinner:
         """Ask the thread to end and wait for it up to `timeout` s."""
         self._spinning = False
         self._thread.join(timeout=timeout)
+
+
+def run_lifecycle_node(make_node: Callable[[], Any], *, name: str, startup_error: type[Exception],
+                       executor_kind: Callable[[Any], str], args: list[str] | None = None) -> int:
+    """The console-script entry point of the product's lifecycle nodes (stability_monitor,
+    stability_supervisor): rclpy without its signal handlers; `make_node()` (a `startup_error`
+    -> its message on stderr, exit 2); configure and activate when the node's `autostart`
+    parameter says so (a failed transition: exit 1); spin on `executor_kind(node)`'s executor
+    until SIGINT/SIGTERM; then shutdown transition, destroy, rclpy shutdown, exit 0."""
+    import signal
+    import sys
+    from types import FrameType
+
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = sys.argv if args is None else [sys.argv[0], *args]
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = False
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        del signum, frame
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node: Any = None
+    try:
+        try:
+            node = make_node()
+        except startup_error as exc:
+            print(f"{name}: {exc}", file=sys.stderr, flush=True)
+            return 2
+        if node.get_parameter("autostart").value:
+            for transition, what in ((node.trigger_configure, "configuration"), (node.trigger_activate, "activation")):
+                if transition() != TransitionCallbackReturn.SUCCESS:
+                    node.get_logger().error(f"{what} failed")
+                    return 1
+        executor = create_executor(kind=executor_kind(node))
+        node.get_logger().info(f"spinning with {type(executor).__name__}")
+        executor.add_node(node)
+        while not stop:
+            executor.spin_once(timeout_sec=0.05)
+        executor.remove_node(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.trigger_shutdown()
+            except Exception:  # noqa: BLE001 - best effort at exit
+                pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -22,12 +22,9 @@ messages at the edge and publishes the decisions.
 from __future__ import annotations
 
 import math
-import signal
 import sys
-from types import FrameType
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist as TwistMsg
 from geometry_msgs.msg import TwistStamped
@@ -36,10 +33,8 @@ from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
 )
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import SetBool
 
@@ -48,7 +43,7 @@ from rover_stability.pipeline.monitor_settings import ParameterValueError
 from rover_stability.ros.conversions import stamp_ns_of, time_msg
 from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.qos import STATE_QOS, reliable_qos
-from rover_stability.ros.spinner import create_executor
+from rover_stability.ros.spinner import run_lifecycle_node
 from rover_stability.supervisor.governor import (
     Action,
     Decision,
@@ -323,46 +318,9 @@ class StabilitySupervisor(LifecycleNode):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``stability_supervisor``: run until SIGINT/SIGTERM (exit 0); exit 2 with a
-    message naming the parameter for a bad startup value."""
-    argv = sys.argv if args is None else [sys.argv[0], *args]
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = False
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        del signum, frame
-        nonlocal stop
-        stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node: StabilitySupervisor | None = None
-    try:
-        try:
-            node = StabilitySupervisor()
-        except StartupError as exc:
-            print(f"{NODE_NAME}: {exc}", file=sys.stderr, flush=True)
-            return 2
-        if node.get_parameter("autostart").value and (
-                node.trigger_configure() != TransitionCallbackReturn.SUCCESS
-                or node.trigger_activate() != TransitionCallbackReturn.SUCCESS):
-            node.get_logger().error("configuration/activation failed")
-            return 1
-        executor = create_executor(kind="single_threaded")
-        executor.add_node(node)
-        while not stop:
-            executor.spin_once(timeout_sec=0.05)
-        executor.remove_node(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            try:
-                node.trigger_shutdown()
-            except Exception:  # noqa: BLE001, S110 - best effort at exit
-                pass
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    message naming the parameter for a bad startup value, 1 if configuration fails."""
+    return run_lifecycle_node(StabilitySupervisor, name=NODE_NAME, startup_error=StartupError,
+                              executor_kind=lambda node: "single_threaded", args=args)
 
 
 if __name__ == "__main__":
