@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -51,3 +52,34 @@ def static_input(theta3_physical_deg: tuple[float, float, float, float] = (45, -
     return ModelInput(q, np.zeros((n, 12)), np.zeros((n, 12)), z4, z4, z4, np.zeros((n, 4), np.uint8),
                       attitude=np.zeros((n, 3)), angular_velocity=np.zeros((n, 3)),
                       angular_acceleration=np.zeros((n, 3)), linear_acceleration=np.zeros((n, 3)))
+
+
+def _share(x: np.ndarray) -> np.ndarray:
+    """Front and rear legs of a side share θ1, θ2 (and their rates)."""
+    x = x.copy()
+    x[..., 1, :2] = x[..., 0, :2]
+    x[..., 3, :2] = x[..., 2, :2]
+    return x
+
+
+def random_states(n: int, seed: int) -> dict[str, np.ndarray]:
+    """Seeded non-symmetric joint sets (thesis legs), attitudes, rates, accelerations, slopes and
+    contact forces: the random states of the Pinocchio cross-checks (test_pinocchio, test_urdf)."""
+    rng = np.random.default_rng(seed)
+    q = np.empty((n, 4, 4))
+    q[..., 0] = rng.uniform(-0.6, 0.6, (n, 4))
+    q[..., 1] = rng.uniform(-0.6, 0.6, (n, 4))
+    q[..., 2] = rng.uniform(-math.pi, math.pi, (n, 4))
+    q[..., 3] = rng.uniform(-math.pi, math.pi, (n, 4))
+    return {
+        "attitude": np.stack([rng.uniform(-math.pi, math.pi, n), rng.uniform(-0.8, 0.8, n),
+                              rng.uniform(-0.8, 0.8, n)], axis=-1),
+        "omega0": rng.normal(0.0, 1.0, (n, 3)),
+        "omega0_dot": rng.normal(0.0, 2.0, (n, 3)),
+        "a0": rng.normal(0.0, 3.0, (n, 3)),
+        "q": _share(q),
+        "qd": _share(rng.normal(0.0, 2.0, (n, 4, 4)) * np.array([1, 1, 1, 10.0])),  # wheels spin fast
+        "qdd": _share(rng.normal(0.0, 3.0, (n, 4, 4))),
+        "slope": rng.uniform(-0.5, 0.5, (n, 4)),
+        "f_contact": rng.normal(0.0, 15.0, (n, 4, 3)) + np.array([10.0, 0.0, 0.0]),
+    }

@@ -25,6 +25,7 @@ import numpy as np
 # Pinocchio (PyPI 'pin', requirements/test.in, pinned): a broken install must fail here, not skip
 import pinocchio as pin  # noqa: E402
 import pytest
+from model_helpers import random_states
 
 from rover_stability.model import dynamics as dyn  # noqa: E402
 from rover_stability.model import kinematics as kin  # noqa: E402
@@ -46,35 +47,6 @@ def params():
 @pytest.fixture(scope="module")
 def rpm(params):
     return pm.build_model(params)
-
-
-def _share(x: np.ndarray) -> np.ndarray:
-    """Front and rear legs of a side share θ1, θ2 (and their rates)."""
-    x = x.copy()
-    x[..., 1, :2] = x[..., 0, :2]
-    x[..., 3, :2] = x[..., 2, :2]
-    return x
-
-
-def random_states(n: int, seed: int) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    q = np.empty((n, 4, 4))
-    q[..., 0] = rng.uniform(-0.6, 0.6, (n, 4))
-    q[..., 1] = rng.uniform(-0.6, 0.6, (n, 4))
-    q[..., 2] = rng.uniform(-math.pi, math.pi, (n, 4))
-    q[..., 3] = rng.uniform(-math.pi, math.pi, (n, 4))
-    return {
-        "attitude": np.stack([rng.uniform(-math.pi, math.pi, n), rng.uniform(-0.8, 0.8, n),
-                              rng.uniform(-0.8, 0.8, n)], axis=-1),
-        "omega0": rng.normal(0.0, 1.0, (n, 3)),
-        "omega0_dot": rng.normal(0.0, 2.0, (n, 3)),
-        "a0": rng.normal(0.0, 3.0, (n, 3)),
-        "q": _share(q),
-        "qd": _share(rng.normal(0.0, 2.0, (n, 4, 4)) * np.array([1, 1, 1, 10.0])),  # wheels spin fast
-        "qdd": _share(rng.normal(0.0, 3.0, (n, 4, 4))),
-        "slope": rng.uniform(-0.5, 0.5, (n, 4)),
-        "f_contact": rng.normal(0.0, 15.0, (n, 4, 3)) + np.array([10.0, 0.0, 0.0]),
-    }
 
 
 def ours(params, s, convention="physical"):

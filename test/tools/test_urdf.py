@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yourdfpy
+from model_helpers import random_states
 
 from rover_stability.model import dynamics as dyn
 from rover_stability.model import kinematics as kin
@@ -44,35 +45,6 @@ def pin_model(urdf_text, params):
     model = pin.buildModelFromXML(urdf_text, pin.JointModelFreeFlyer())
     model.gravity = pin.Motion(np.array([0.0, 0.0, -params.gravity]), np.zeros(3))
     return model
-
-
-def _share(x: np.ndarray) -> np.ndarray:
-    x = x.copy()
-    x[..., 1, :2] = x[..., 0, :2]
-    x[..., 3, :2] = x[..., 2, :2]
-    return x
-
-
-def random_states(n: int, seed: int) -> dict[str, np.ndarray]:
-    """Non-symmetric joint sets, attitudes, rates, accelerations, slopes and contact forces."""
-    rng = np.random.default_rng(seed)
-    q = np.empty((n, 4, 4))
-    q[..., 0] = rng.uniform(-0.6, 0.6, (n, 4))
-    q[..., 1] = rng.uniform(-0.6, 0.6, (n, 4))
-    q[..., 2] = rng.uniform(-1.4, 1.4, (n, 4))
-    q[..., 3] = rng.uniform(-math.pi, math.pi, (n, 4))
-    return {
-        "attitude": np.stack([rng.uniform(-math.pi, math.pi, n), rng.uniform(-0.6, 0.6, n),
-                              rng.uniform(-0.6, 0.6, n)], axis=-1),
-        "omega0": rng.normal(0.0, 1.0, (n, 3)),
-        "omega0_dot": rng.normal(0.0, 2.0, (n, 3)),
-        "a0": rng.normal(0.0, 3.0, (n, 3)),
-        "q": _share(q),
-        "qd": _share(rng.normal(0.0, 2.0, (n, 4, 4)) * np.array([1, 1, 1, 10.0])),
-        "qdd": _share(rng.normal(0.0, 3.0, (n, 4, 4))),
-        "slope": rng.uniform(-0.5, 0.5, (n, 4)),
-        "f_contact": rng.normal(0.0, 15.0, (n, 4, 3)) + np.array([10.0, 0.0, 0.0]),
-    }
 
 
 def _set_joint(model, vec_q, vec_v, vec_a, name, q, v, a):
