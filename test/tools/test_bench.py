@@ -1,9 +1,13 @@
-"""``rover-stability bench --short --json F`` as a process: the JSON has every figure as a finite
-number and the machine facts. No timing assertion (timings belong to the benchmark, not to CI)."""
+"""``rover-stability bench --short --json F`` as a process: the JSON has every figure the README
+lists as a finite number, the machine facts, and the table went to stdout. No timing assertion
+(timings belong to the benchmark, not to CI). And the benchmark's parts keep rclpy in the node
+figures."""
 from __future__ import annotations
 
+import ast
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,31 +15,47 @@ from pathlib import Path
 import pytest
 from conftest import REPO_ROOT
 
-#: The figures the benchmark promises (README "Benchmarks").
-REQUIRED = (
-    "step_us_p50", "step_us_p99", "batch_samples_per_s",
-    "node_max_rate_hz", "node_latency_ms_p50", "node_latency_ms_p99", "node_rss_mb", "node_rss_growth_mb",
-    "reference_us_per_sample", "fastpath_us_per_sample", "reference_over_fastpath",
-    "pinocchio_rnea_us", "fastpath_over_pinocchio",
-    "step_numpy_us_p50", "step_numpy_over_step", "batch_one_thread_samples_per_s", "batch_numpy_samples_per_s",
-    "batch_over_numpy", "reference_over_step",
-    "evaluate_cycles_per_s", "evaluate_no_bag_cycles_per_s", "evaluate_cycle_by_cycle_cycles_per_s",
-    "evaluate_decode_cycles_per_s", "evaluate_no_bag_over_cycle_by_cycle", "evaluate_no_bag_time_over_decode",
-    "rover_hour_100hz_s", "rover_hour_500hz_s",
-)
+import rover_stability.tools.bench as bench_package
+
 MACHINE = ("cpu_model", "cores", "python", "numpy", "blas_env", "model_backend")
+#: Top-level names of the ROS Python packages (as in test/test_architecture.py).
+ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
+                "diagnostic_msgs", "std_srvs", "visualization_msgs", "lifecycle_msgs", "rover_stability_msgs")
+
+
+def readme_keys() -> tuple[list[str], list[str]]:
+    """The JSON keys README "Benchmarks" lists between its bench-keys markers: (every run's,
+    --fleet's)."""
+    text = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
+    block = text.split("<!-- bench-keys -->", 1)[1].split("<!-- /bench-keys -->", 1)[0]
+    every, fleet = [], []
+    for line in block.splitlines():
+        keys = [k for k in re.findall(r"`([a-z0-9_]+)`", line) if k not in ("short", "machine")]
+        (fleet if "--fleet" in line else every).extend(keys)
+    return every, fleet
+
+
+def test_readme_lists_the_keys() -> None:
+    every, fleet = readme_keys()
+    assert len(every) > 50 and len(fleet) == 7, (every, fleet)
+    assert len(set(every + fleet)) == len(every + fleet), "a key listed twice"
 
 
 @pytest.mark.slow
 def test_bench_short_writes_complete_json(tmp_path: Path, ros_env: dict[str, str]) -> None:
     out = tmp_path / "bench.json"
-    result = subprocess.run([sys.executable, "-m", "rover_stability.cli.main", "bench", "--short", "--json", str(out)],
+    # -P: the installed package (its compiled-kernel cache), not the source tree in the cwd
+    result = subprocess.run([sys.executable, "-P", "-m", "rover_stability.cli.main", "bench", "--short",
+                             "--json", str(out)],
                             env=ros_env, cwd=REPO_ROOT, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, f"bench exited {result.returncode}\n{result.stdout}\n{result.stderr}"
     data = json.loads(out.read_text())
-    missing = [k for k in REQUIRED if k not in data]
+    every, _ = readme_keys()
+    missing = [k for k in every if k not in data]
     assert not missing, f"missing keys {missing}"
     numbers = {k: v for k, v in data.items() if k not in ("machine", "short")}
+    unlisted = sorted(set(numbers) - set(every))
+    assert not unlisted, f"keys the README does not list: {unlisted}"
     bad = {k: v for k, v in numbers.items()
            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)}
     assert not bad, f"not finite numbers: {bad}"
@@ -43,5 +63,35 @@ def test_bench_short_writes_complete_json(tmp_path: Path, ros_env: dict[str, str
     assert all(k in data["machine"] for k in MACHINE), data["machine"]
     assert "OPENBLAS_CORETYPE" in data["machine"]["blas_env"]
     assert data["machine"]["model_backend"] == "numba"
-    # the table went to stdout
+    # the table went to stdout, one row per figure it shows
     assert "RoverModel.step p50" in result.stdout
+    assert "node max rate, zero drops" in result.stdout
+    assert "evaluate --no-bag, batch, end to end" in result.stdout
+
+
+def _ros_imports(path: Path) -> tuple[list[str], list[str]]:
+    """ROS package imports of a module: (at module level, inside functions or classes)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    top_level = {id(node) for node in tree.body}
+    top, nested = [], []
+    for node in ast.walk(tree):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                 else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+        ros = [n for n in names if n.split(".")[0] in ROS_PACKAGES]
+        (top if id(node) in top_level else nested).extend(ros)
+    return top, nested
+
+
+def test_only_the_node_figures_import_ros() -> None:
+    """model, evaluate, machine, options and runner import no ROS package (so `bench --no-node`
+    and the offline figures run without DDS); node_figures only inside its functions."""
+    folder = Path(bench_package.__file__).parent
+    modules = sorted(folder.glob("*.py"))
+    assert {p.stem for p in modules} >= {"model_figures", "evaluate_figures", "node_figures", "machine", "runner"}
+    for path in modules:
+        top, nested = _ros_imports(path)
+        assert not top, f"{path.name} imports {top} at module level"
+        if path.stem == "node_figures":
+            assert "rclpy" in nested
+        else:
+            assert not nested, f"{path.name} imports {nested}"

@@ -1,4 +1,4 @@
-"""``rover-stability bench``: model and node benchmarks (rover_stability/bench.py)."""
+"""``rover-stability bench``: model, evaluate and node benchmarks (rover_stability/tools/bench/)."""
 from __future__ import annotations
 
 import argparse
@@ -10,7 +10,8 @@ from rover_stability.cli.main import register
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--short", action="store_true",
-                        help="CI mode, ~1-2 min: 3 s rate windows, a 30 s memory run (default: 30 s, 10 min)")
+                        help="CI smoke run, ~15-20 s: every figure, few samples (0.5 s rate windows, a 1.5 s "
+                             "memory run, a 30 s bag; default: 30 s windows, 10 min, the whole bag)")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the figures as JSON")
     parser.add_argument("--params-file", type=Path, default=None,
                         help="params file of the started node (default: config/stability_monitor.yaml)")

@@ -20,6 +20,11 @@ Evaluate (bag :data:`EVALUATE_BAG`, Example 1: 4 001 cycles at 20 Hz; each figur
   ``rover_hour_100hz_s``, ``rover_hour_500hz_s``: what one rover-hour costs on one core at that
   rate (3.6e5 and 1.8e6 cycles at that speed).
 
+``--short``: the same figures on the first :data:`SHORT_BAG_S` s of the same scenario (601
+cycles at 20 Hz: still above the parallel kernel's 512 samples), generated into a temporary
+bag by bag.thesis_bags.generate_bags, one warm-up run of ``evaluate --no-bag`` and then each
+figure once (no best-of, no warm-up per figure).
+
 Fleet (``--fleet``; the 30 thesis bags, --no-bag): ``fleet_bags``, ``fleet_cycles``, wall time
 ``fleet_jobs1_s``, ``fleet_jobs2_s`` (two processes) and ``fleet_cluster2_s`` (a real Dask
 scheduler and two one-thread workers on 127.0.0.1, started before the timing), and
@@ -37,6 +42,8 @@ from typing import Any
 
 EVALUATE_BAG = "case04_test3"
 REPEATS = 3
+#: --short: the first SHORT_BAG_S seconds of EVALUATE_BAG's scenario.
+SHORT_BAG_S = 30.0
 
 EVALUATE_KEYS: tuple[str, ...] = (
     "evaluate_cycles", "evaluate_decode_cycles_per_s", "evaluate_rosbags_decode_cycles_per_s",
@@ -61,8 +68,9 @@ def thesis_bags() -> Path:
     raise FileNotFoundError("bags/thesis not found (run the benchmark in a clone: its bags/thesis)")
 
 
-def _best(fn: Callable[[], Any], repeats: int = REPEATS) -> float:
-    fn()                                                     # warm-up (imports, kernels, caches)
+def _best(fn: Callable[[], Any], repeats: int = REPEATS, warmup: bool = True) -> float:
+    if warmup:
+        fn()                                                 # warm-up (imports, kernels, caches)
     best = math.inf
     for _ in range(repeats):
         t = time.perf_counter()
@@ -71,13 +79,30 @@ def _best(fn: Callable[[], Any], repeats: int = REPEATS) -> float:
     return best
 
 
-def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
+def short_bag(folder: Path) -> Path:
+    """The first SHORT_BAG_S s of EVALUATE_BAG's scenario as an input bag in `folder` (new)."""
+    from rover_stability.bag.thesis_bags import DEFAULT_RATE_HZ, generate_bags
+
+    generate_bags(folder, rate_hz=DEFAULT_RATE_HZ, names=[EVALUATE_BAG], end=SHORT_BAG_S)
+    return folder / EVALUATE_BAG
+
+
+def bench_evaluate_short(log: Callable[[str], None] = print) -> dict[str, float]:
+    """bench_evaluate on :func:`short_bag` (a temporary folder), each figure once (--short)."""
+    with tempfile.TemporaryDirectory(prefix="rover_stability_bench_short_") as folder:
+        return bench_evaluate(log, bag=short_bag(Path(folder) / "bags"), short=True)
+
+
+def bench_evaluate(log: Callable[[str], None] = print, *, bag: Path | None = None,
+                   short: bool = False) -> dict[str, float]:
+    """The evaluate figures on `bag` (default: EVALUATE_BAG of bags/thesis); short: one warm-up
+    run of evaluate --no-bag, then each figure once."""
     from rover_stability.bag import bag_io
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
     from rover_stability.tools.evaluate import evaluate_bag
 
-    bag = thesis_bags() / EVALUATE_BAG
+    bag = thesis_bags() / EVALUATE_BAG if bag is None else Path(bag)
     settings = node_settings()
     topics = input_topics(settings)
     arrays = bag_io.read_input_arrays(bag, topics=topics)
@@ -85,18 +110,23 @@ def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
     out: dict[str, float] = {"evaluate_cycles": float(n)}
     tmp = Path(tempfile.mkdtemp(prefix="rover_stability_bench_"))
     counter = iter(range(10**6))
+    best: Callable[..., float] = (lambda fn, repeats=REPEATS: _best(fn, 1, warmup=False)) if short else _best
     try:
         def evaluate(**kw: Any) -> None:
             evaluate_bag(bag, tmp / f"run{next(counter)}", **kw)
 
-        log(f"evaluate: decode, batch and cycle by cycle on {EVALUATE_BAG} ({n} cycles) ...")
-        decode = _best(lambda: bag_io.read_input_arrays(bag, topics=topics))
-        rosbags = _best(lambda: bag_io.read_inputs(bag, topics=topics), repeats=1)
-        no_bag = _best(lambda: evaluate(no_bag=True))
-        with_bag = _best(lambda: evaluate(), repeats=1)
+        log(f"evaluate: decode, batch and cycle by cycle on {bag.name} ({n} cycles) ...")
+        if short:
+            evaluate(no_bag=True)                            # the one warm-up
+        if short:
+            evaluate(no_bag=True)
+        decode = best(lambda: bag_io.read_input_arrays(bag, topics=topics))
+        rosbags = best(lambda: bag_io.read_inputs(bag, topics=topics), repeats=1)
+        no_bag = best(lambda: evaluate(no_bag=True))
+        with_bag = best(lambda: evaluate(), repeats=1)
         messages = arrays.pipeline_messages()
-        cycle = _best(lambda: StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages), repeats=1)
-        cycle_e2e = _best(lambda: evaluate(no_bag=True, method="cycle"), repeats=1)
+        cycle = best(lambda: StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages), repeats=1)
+        cycle_e2e = best(lambda: evaluate(no_bag=True, method="cycle"), repeats=1)
         one = math.nan
         try:
             import numba
@@ -104,7 +134,7 @@ def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
             threads = numba.get_num_threads()
             numba.set_num_threads(1)
             try:
-                one = _best(lambda: evaluate(no_bag=True))
+                one = best(lambda: evaluate(no_bag=True))
             finally:
                 numba.set_num_threads(threads)
         except ImportError:
