@@ -95,3 +95,47 @@ def test_only_the_node_figures_import_ros() -> None:
             assert "rclpy" in nested
         else:
             assert not nested, f"{path.name} imports {nested}"
+
+
+class _NodeOfCapacity:
+    """Stands in for the node bench in the rate search: a run is clean up to capacity_hz."""
+
+    def __init__(self, capacity_hz: float) -> None:
+        self.capacity_hz = capacity_hz
+        self.rates: list[float] = []
+
+    def run(self, rate_hz: float, seconds: float, *, warmup_s: float, drain_s: float) -> object:
+        import numpy as np
+
+        from rover_stability.tools.bench.node_figures import _RunResult
+
+        self.rates.append(rate_hz)
+        sent = max(1, int(rate_hz * seconds))
+        answered = sent if rate_hz <= self.capacity_hz else sent - 1
+        return _RunResult(rate_hz, sent, answered, 0, np.ones(answered), rate_hz)
+
+
+@pytest.mark.parametrize(("mode", "capacity_hz", "rates", "best"), [
+    # the full run: double from 125 Hz until a drop, then three bisections
+    ("full", 750.0, [125.0, 250.0, 500.0, 1000.0, 750.0, 875.0, 812.5], 750.0),
+    ("full", 5000.0, [125.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0], 4000.0),
+    ("full", 100.0, [125.0, 62.5, 93.8, 109.4], 93.8),
+    # --short: 250 Hz and one doubling; a failing first probe halved up to twice
+    ("short", 750.0, [250.0, 500.0], 500.0),
+    ("short", 300.0, [250.0, 500.0], 250.0),
+    ("short", 100.0, [250.0, 125.0, 62.5], 62.5),
+    ("short", 10.0, [250.0, 125.0, 62.5], 0.0),
+])
+def test_rate_search(mode: str, capacity_hz: float, rates: list[float], best: float) -> None:
+    from dataclasses import replace
+
+    from rover_stability.tools.bench import node_figures
+
+    sampling = replace(node_figures.FULL if mode == "full" else node_figures.SHORT, settle_s=0.0)
+    node = _NodeOfCapacity(capacity_hz)
+    found, run = node_figures.find_max_rate(node, sampling, lambda line: None)  # type: ignore[arg-type]
+    assert node.rates == rates
+    assert found == best
+    assert (run is None) == (best == 0.0)
+    if run is not None:
+        assert run.rate_hz == best and run.clean
