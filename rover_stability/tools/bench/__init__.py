@@ -13,20 +13,22 @@ Figures (JSON keys; the table prints them with their targets):
 
 * ``step_us_p50``, ``step_us_p99``, ``step_us_mean``: one ``RoverModel.step`` (validation,
   attitude, four-leg kinematics and Newton-Euler recursion, normal forces, critical moments,
-  margins, outputs) timed call by call over ``step_cycles`` (>= 20 000; --short: >= 2 000) samples of every thesis
-  scenario (scenarios.list_scenarios(), generated at ``step_rate_hz``), physical convention,
+  margins, outputs) timed call by call over ``step_cycles`` (>= 20 000; --short: ~2 000, every
+  third) samples of every thesis scenario (scenarios.list_scenarios(), generated at
+  ``step_rate_hz``), physical convention,
   attitude and rates given (the node's default: attitude from the IMU). ``step_kinematic_us_p50``:
   the same with the kinematic attitude (joints + terrain) on a subset.
   ``machine.model_backend``: the backend that ran (numba unless ROVER_STABILITY_FASTPATH=0).
-* ``batch_samples_per_s``: ``RoverModel.evaluate`` over every thesis scenario at 100 Hz (--short: 10 Hz)
-  (``batch_samples`` samples in all; generating the inputs is not timed); ``batch_threads``:
+* ``batch_samples_per_s``: ``RoverModel.evaluate`` over every thesis scenario at 100 Hz
+  (--short: 10 Hz; ``batch_samples`` samples in all; generating the inputs is not timed); ``batch_threads``:
   numba's threads for it.
 * Same-run references for the backends (model.py, kernel.py): ``step_numpy_us_p50/p99`` (the
   numpy path's step on every ``numpy_step_every``-th step sample), ``step_numpy_over_step``
   (p50 ratio), ``batch_one_thread_samples_per_s`` (evaluate with numba on one thread),
-  ``batch_numpy_samples_per_s`` (the numpy path's evaluate) and ``batch_over_numpy``.
-* Reference recursion vs fast path, on ``reference_samples`` (2 000; --short: 40) of the step samples (contact
-  forces: the model's normal forces): ``reference_us_per_sample`` (dynamics_reference.
+  ``batch_numpy_samples_per_s`` (the numpy path's evaluate; --short: on every third scenario)
+  and ``batch_over_numpy``.
+* Reference recursion vs fast path, on ``reference_samples`` (2 000; --short: 40) of the step
+  samples (contact forces: the model's normal forces): ``reference_us_per_sample`` (dynamics_reference.
   reference_step, the plain link-by-link Python loop), ``fastpath_us_per_sample`` (leg_frames,
   forward_recursion, link_loads, universal_wrench, joint_torques for one sample),
   ``fastpath_batch_us_per_sample`` (the same for all these samples at once) and the ratios;
@@ -62,12 +64,15 @@ Figures (JSON keys; the table prints them with their targets):
 * ``machine``: CPU model, cores, load averages, Python/numpy versions, numpy's SIMD, the
   OPENBLAS_* / *_NUM_THREADS environment.
 
-``--short`` is CI's smoke run: every figure is produced (~15-20 s on the project's 2-core
-machine when it is idle), none is precise. It cuts the sample counts above (model_figures.SHORT,
-node_figures.SHORT), evaluates the first 30 s of case04_test3's scenario (a bag generated on the
-fly) once per figure after one warm-up, and starts the node while the model figures run. The
+``--short`` is CI's smoke run: every figure is produced (~15 s on the project's 2-core machine),
+none is precise. It cuts the sample counts above (model_figures.SHORT, node_figures.SHORT:
+0.5 s probes at 250 and 500 Hz after a handshake, a 1.5 s memory run on the same node),
+evaluates the first 30 s of case04_test3's scenario (a bag generated on the fly) once per figure
+after one warm-up (evaluate_figures), and starts the node while the model figures run. The
 correctness checks (reference recursion == fast path on scenario and random states) run in
-both modes. The full run is unchanged.
+both modes. What it cannot cut: starting the node (~3.5 s at load 5 until it answers: Python,
+numba and rclpy imports, DDS discovery, its kernels loaded on the first cycle; hence the early
+start) and stopping it cleanly (~1.2 s). The full run is unchanged.
 """
 from rover_stability.tools.bench.options import BenchError, BenchOptions
 from rover_stability.tools.bench.runner import NUMERIC_KEYS, TARGETS, run, table
