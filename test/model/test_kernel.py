@@ -61,15 +61,61 @@ def evaluate_kernel(m: RoverModel, inp: ModelInput) -> ModelOutput:
     return out
 
 
+#: Every SCENARIO_STRIDE-th sample of each thesis scenario at 20 Hz (1 001 of its 4 001): the
+#: scenarios are smooth in time, so the stride keeps every contact case and support they reach
+#: (test_scenario_batch_covers_the_scenarios) at a quarter of the numpy path's cost.
+SCENARIO_STRIDE = 4
+
+
+@functools.cache
+def scenario_batch() -> tuple[ModelInput, tuple[str, ...]]:
+    """Every thesis scenario (every SCENARIO_STRIDE-th sample at 20 Hz) in one input, and the
+    scenario name of each sample (for the failure messages)."""
+    parts, names = [], []
+    for spec in list_scenarios():
+        inp = scenario(spec.case, spec.test, 20.0).model_input()
+        idx = np.arange(0, len(inp), SCENARIO_STRIDE)
+        parts.append(ModelInput(**{f.name: None if getattr(inp, f.name) is None else getattr(inp, f.name)[idx]
+                                   for f in fields(inp)}))
+        names += [f"case{spec.case}_test{spec.test}"] * len(idx)
+    return ModelInput.concatenate(parts), tuple(names)
+
+
+def _where(a: np.ndarray, b: np.ndarray, atol: float, names: tuple[str, ...]) -> str:
+    """The scenarios of the samples where a and b differ by more than atol (failure messages)."""
+    bad = ~np.isclose(a, b, rtol=0, atol=atol, equal_nan=True)
+    return ", ".join(sorted({names[i] for i in np.unique(np.nonzero(bad)[0])}))
+
+
+def test_scenario_batch_covers_the_scenarios() -> None:
+    """The strided batch still holds every contact case and support size of the full scenarios."""
+    inp, _ = scenario_batch()
+    assert len(inp) >= fastpath.PARALLEL_MIN_SAMPLES
+    m = model("physical", "numba")
+    full = ModelInput.concatenate([scenario(s.case, s.test, 20.0).model_input() for s in list_scenarios()])
+    whole, strided = m.evaluate(full), m.evaluate(inp)
+    assert set(strided.contact_case.tolist()) == set(whole.contact_case.tolist())
+    assert set(strided.support_count.tolist()) == set(whole.support_count.tolist())
+
+
+@pytest.mark.parametrize("attitude", ["imu", "kinematic"])
 @pytest.mark.parametrize("convention", CONVENTIONS)
-@pytest.mark.parametrize("spec", list_scenarios(), ids=lambda s: f"case{s.case}_test{s.test}")
-def test_scenarios_agree(convention: str, spec) -> None:
-    inp = scenario(spec.case, spec.test, 20.0).model_input()
+def test_scenarios_agree(convention: str, attitude: str) -> None:
+    """Kernel == numpy path on every thesis scenario, with the IMU attitude and with the kinematic
+    one (attitude and rates left to the model)."""
+    inp, names = scenario_batch()
+    if attitude == "kinematic":
+        inp = replace(inp, attitude=None, angular_velocity=None, angular_acceleration=None)
     ref = model(convention, "numpy").evaluate(inp)
-    assert_same(evaluate_kernel(model(convention, "numba"), inp), ref, f"{spec.case}.{spec.test}")
-    assert_same(model(convention, "numba").evaluate(inp), ref)
-    kin = replace(inp, attitude=None, angular_velocity=None, angular_acceleration=None)
-    assert_same(evaluate_kernel(model(convention, "numba"), kin), model(convention, "numpy").evaluate(kin))
+    kernel = evaluate_kernel(model(convention, "numba"), inp)
+    atol = 1e-12 * ref.weight
+    for f in ("normal_force", "margin", "joint_torques"):
+        a, b = getattr(kernel, f), getattr(ref, f)
+        assert a.shape == b.shape and np.allclose(a, b, rtol=0, atol=atol, equal_nan=True), \
+            f"{f} differs in {_where(a, b, atol, names)}"
+    assert_same(kernel, ref, f"{convention} {attitude}")
+    if attitude == "imu":
+        assert_same(model(convention, "numba").evaluate(inp), ref)
 
 
 def random_states(seed: int, n: int) -> list[ModelInput]:
@@ -186,7 +232,8 @@ def assert_parallel_identical(m: RoverModel, inp: ModelInput, what: str) -> None
         fastpath.evaluate_rows_parallel(*args),
         fastpath._rows_parallel(*args, 1),
         fastpath._rows_parallel(*args, 3),
-        fastpath._rows_parallel(*args, len(inp) + 5),
+        # more chunks than samples on the small inputs (each chunk allocates its workspace)
+        fastpath._rows_parallel(*args, len(inp) + 5 if len(inp) < 1000 else 61),
     ):
         for a, b in zip(got, serial):
             assert a.dtype == b.dtype and a.shape == b.shape, what
@@ -200,14 +247,17 @@ def assert_parallel_identical(m: RoverModel, inp: ModelInput, what: str) -> None
 
 
 @pytest.mark.parametrize("convention", CONVENTIONS)
-@pytest.mark.parametrize("spec", list_scenarios(), ids=lambda s: f"case{s.case}_test{s.test}")
-def test_parallel_kernel_is_bit_identical_on_scenarios(convention: str, spec) -> None:
-    inp = scenario(spec.case, spec.test, 20.0).model_input()
+def test_parallel_kernel_is_bit_identical_on_scenarios(convention: str) -> None:
+    """Bit identity is about the chunking, not the physics: a quarter of the scenario batch
+    (every 16th sample of each scenario, ~7 500 samples) is plenty."""
+    full, _ = scenario_batch()
+    inp = ModelInput(**{f.name: None if getattr(full, f.name) is None else getattr(full, f.name)[::4].copy()
+                        for f in fields(full)})
     assert len(inp) >= fastpath.PARALLEL_MIN_SAMPLES  # evaluate runs the parallel kernel here
     m = model(convention, "numba")
-    assert_parallel_identical(m, inp, f"{spec.case}.{spec.test}")
+    assert_parallel_identical(m, inp, f"{convention} scenarios")
     kin = replace(inp, attitude=None, angular_velocity=None, angular_acceleration=None)
-    assert_parallel_identical(m, kin, f"{spec.case}.{spec.test} kinematic")
+    assert_parallel_identical(m, kin, f"{convention} scenarios kinematic")
 
 
 @pytest.mark.parametrize("convention", CONVENTIONS)
