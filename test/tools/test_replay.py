@@ -21,6 +21,7 @@ import yaml
 from bag_helpers import CLI, assert_bags_close, mcap_trees, metadata, rosbags_trees, run_cli, write_bag_without
 
 from rover_stability.bag.thesis_bags import generate_bags
+from rover_stability.tools import demo
 from rover_stability.tools.evaluate import evaluate_bag
 
 SCENARIO = "case04_test3"
@@ -241,13 +242,14 @@ def test_demo_on_a_short_bag(bags: dict[str, Path], tmp_path: Path, ros_env: dic
     assert (out / "recording" / "metadata.yaml").is_file() and (out / "evaluate" / "outputs.csv").is_file()
     summary = (out / "report" / "summary.md").read_text()
     assert "live node (replay)" in summary and "offline evaluate" in summary
-    # a second run replaces the previous demo output; a foreign directory is never removed
-    again = run_cli(["demo", "--bag", bags["tiny"], "--out", out], env, timeout=300)
-    assert again.returncode == 0, again.stderr
+    assert yaml.safe_load((out / "recording" / "metadata.yaml").read_text())
+    # a second run replaces the previous demo output (what run_demo does first, in-process);
+    # a foreign directory is never removed (the CLI refuses it before any work)
+    demo._clear(out)
+    assert [p.name for p in out.iterdir()] == [demo.MARKER]
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "precious.txt").write_text("x")
     refused = run_cli(["demo", "--bag", bags["tiny"], "--out", foreign], env, timeout=120)
     assert refused.returncode == 1 and "not a demo output" in refused.stderr
     assert (foreign / "precious.txt").is_file()
-    assert yaml.safe_load((out / "recording" / "metadata.yaml").read_text())

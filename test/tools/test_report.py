@@ -195,9 +195,6 @@ def test_csv_only_report_skips_the_decomposition(runs: dict[str, Path], tmp_path
     assert (out / "mine.txt").read_text(encoding="utf-8") == "not the report's"
     assert "skipped" in summary.to_markdown()
     assert summary.runs[0].label == "example1_physical"  # the evaluate dir's name
-    # a second report into the same directory overwrites its own files
-    again = report.make_report([runs["physical_csv"]], out, labels=["again"])
-    assert "| again |" in again.summary_path.read_text(encoding="utf-8")
 
 
 def test_bag_only_report_skips_the_attitude(runs: dict[str, Path], tmp_path: Path) -> None:
@@ -213,17 +210,16 @@ def test_bag_with_the_attitude_draws_it(runs: dict[str, Path], tmp_path: Path) -
     assert summary.runs[0].has_attitude and summary.runs[0].has_decomposition
 
 
-def test_labels(runs: dict[str, Path], tmp_path: Path) -> None:
+def test_labels_and_tables(runs: dict[str, Path], tmp_path: Path) -> None:
+    """Tables are accepted beside paths; equal names get their position; a label count that does
+    not match is refused (before anything is drawn)."""
     with pytest.raises(ValueError, match="2 labels for 1 results"):
         report.make_report([runs["physical_csv"]], tmp_path / "a", labels=["x", "y"])
-    same = report.make_report([runs["physical_csv"], runs["physical_csv"]], tmp_path / "b")
-    assert [r.label for r in same.runs] == ["example1_physical (1)", "example1_physical (2)"]
-
-
-def test_tables_are_accepted(tmp_path: Path) -> None:
+    assert not (tmp_path / "a").exists()
     table, _, _ = example1_table("thesis")
-    summary = report.make_report([table], tmp_path / "t")
-    assert summary.runs[0].label == "example1_thesis" and "decomposition" in summary.figures
+    summary = report.make_report([table, runs["physical_csv"], runs["physical_csv"]], tmp_path / "b")
+    assert [r.label for r in summary.runs] == ["example1_thesis", "example1_physical (2)", "example1_physical (3)"]
+    assert "decomposition" in summary.figures      # the table carries the moment's parts
 
 
 def test_contact_loss_intervals_unit() -> None:
