@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
@@ -47,20 +47,27 @@ def reference_bound(m: RoverModel, inp: ModelInput, a0: np.ndarray, axis: int, d
     def hit(v: float) -> bool:
         return v > 0 if want_positive_after else v <= 0
 
-    prev = 0.0
-    for k in range(1, int(SCAN_LIMIT / SCAN_STEP) + 1):
-        s = k * SCAN_STEP
-        if hit(g(s)):
-            lo, hi = prev, s
-            while hi - lo > 1e-10:
-                mid = 0.5 * (lo + hi)
-                if hit(g(mid)):
-                    hi = mid
-                else:
-                    lo = mid
-            return direction * 0.5 * (lo + hi)
-        prev = s
-    return direction * math.inf
+    # the grid in one batch call (the model's evaluate equals its step sample by sample,
+    # test_kernel / test_model_api), then bisection between the last miss and the first hit
+    steps = np.arange(1, int(SCAN_LIMIT / SCAN_STEP) + 1) * SCAN_STEP
+    grid = np.repeat(a0[None, :], len(steps), axis=0)
+    grid[:, axis] += direction * steps
+    batch = ModelInput(**{f.name: None if getattr(inp, f.name) is None
+                          else np.repeat(getattr(inp, f.name), len(steps), axis=0) for f in fields(inp)})
+    with np.errstate(all="ignore"):
+        values = m.evaluate(replace(batch, linear_acceleration=grid)).margin_min_per_weight - LEVEL
+    hits = np.flatnonzero(values > 0 if want_positive_after else values <= 0)
+    if not hits.size:
+        return direction * math.inf
+    k = int(hits[0])
+    lo, hi = (float(steps[k - 1]) if k else 0.0), float(steps[k])
+    while hi - lo > 1e-10:
+        mid = 0.5 * (lo + hi)
+        if hit(g(mid)):
+            hi = mid
+        else:
+            lo = mid
+    return direction * 0.5 * (lo + hi)
 
 
 def random_states(seed: int, n: int) -> list[ModelInput]:
