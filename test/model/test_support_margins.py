@@ -450,12 +450,12 @@ def test_step_equals_evaluate_on_every_support(params, convention) -> None:
     model = RoverModel(params, convention)
     inp, out = valid_states(model, random_input(7, 1200))
     assert set(out.support_count.tolist()) == {0, 1, 2, 3, 4}
-    for i in range(len(inp)):
-        one = model.step(inp.sample(i))
-        for f in fields(ModelOutput):
-            if f.name in ("weight", "convention"):
-                continue
-            a, b = getattr(one, f.name), getattr(out, f.name)[i:i + 1]
-            assert a.dtype == b.dtype and a.shape == b.shape and a.flags.c_contiguous, f.name
-            np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=0, atol=1e-12 * out.weight,
-                                       err_msg=f"{i} {f.name}")
+    names = [f.name for f in fields(ModelOutput) if f.name not in ("weight", "convention")]
+    steps = [model.step(inp.sample(i)) for i in range(len(inp))]
+    for name in names:
+        b = getattr(out, name)
+        for one in steps:
+            a = getattr(one, name)
+            assert a.dtype == b.dtype and a.shape == (1,) + b.shape[1:] and a.flags.c_contiguous, name
+        a = np.concatenate([getattr(one, name) for one in steps])
+        np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=0, atol=1e-12 * out.weight, err_msg=name)
