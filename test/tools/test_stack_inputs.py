@@ -13,18 +13,18 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import rosbags_trees, run_cli, write_bag_without
+from bag_helpers import rosbags_trees, write_bag_without
 from conftest import REPO_ROOT
 from scipy.spatial.transform import Rotation
 
 from rover_stability.bag.typestore import typestore
+from rover_stability.cli import main as cli
 
 #: Short windows of thesis scenarios (20 Hz, 301 samples), written by the test like test_evaluate's.
 WINDOWS = {"case01_test1": (0.0, 15.0), "case04_test3": (110.0, 125.0), "case07_test2": (50.0, 65.0),
@@ -49,9 +49,9 @@ def params_file(path: Path, **overrides: Any) -> Path:
 
 
 def evaluate(bag: Path, out: Path, params: Path | None = None) -> dict[str, np.ndarray]:
-    args = ["evaluate", bag, "--out", out] + (["--params-file", params] if params else [])
-    r = run_cli(args, os.environ)
-    assert r.returncode == 0, r.stdout + r.stderr
+    """`rover-stability evaluate` in this process (the CLI's own entry point, no interpreter start)."""
+    args = ["evaluate", str(bag), "--out", str(out)] + (["--params-file", str(params)] if params else [])
+    assert cli.main(args) == 0
     with (out / "outputs.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     table = {k: np.array([math.nan if row[k] == "" else float(row[k]) for row in rows]) for k in NUMERIC}
@@ -66,7 +66,8 @@ def assert_tables_close(a: dict[str, np.ndarray], b: dict[str, np.ndarray], tol:
 
 
 @pytest.mark.parametrize("name", ["case01_test1", "case04_test3", "case07_test2"])
-def test_bag_without_terrain_evaluates_through_the_support_plane(name: str, tmp_path: Path) -> None:
+def test_bag_without_terrain_evaluates_through_the_support_plane(name: str, tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
     src = short_bag(tmp_path / "bags", name)
     topic_run = evaluate(src, tmp_path / "with_terrain", params_file(tmp_path / "topic.yaml", terrain_source="topic"))
     bare = write_bag_without(src, tmp_path / "bare", drop_topic="/terrain")
@@ -80,8 +81,9 @@ def test_bag_without_terrain_evaluates_through_the_support_plane(name: str, tmp_
     sources = {m["terrain_source"] for _, m in margins}
     assert sources <= {"topic", ""} and "topic" in sources
     # terrain_source topic refuses a bag without /terrain, naming the topic
-    r = run_cli(["evaluate", bare, "--out", tmp_path / "refused", "--params-file", tmp_path / "topic.yaml"], os.environ)
-    assert r.returncode != 0 and "/terrain" in r.stderr
+    code = cli.main(["evaluate", str(bare), "--out", str(tmp_path / "refused"), "--params-file",
+                     str(tmp_path / "topic.yaml")])
+    assert code != 0 and "/terrain" in capsys.readouterr().err
 
 
 def _mounted_imu_bag(src: Path, dst: Path, xyz: np.ndarray, rpy: np.ndarray) -> Path:
