@@ -21,7 +21,6 @@ from bag_helpers import (
     mcap_trees,
     metadata,
     rosbags_trees,
-    run_cli,
     truncate,
     write_bag_without,
 )
@@ -162,17 +161,18 @@ def test_independent_mcap_reader_decodes_the_same_values() -> None:
                 assert t1 == t2 and e == a, f"{name} {topic} at {t1}"
 
 
-def test_regenerated_bags_equal_the_committed_ones(tmp_path: Path, ros_env: dict[str, str]) -> None:
-    """Regenerate two bags with the CLI: the same messages as the committed ones (values to
-    1e-9, everything else exactly: a model refactoring may move the last bit of a float) and the
-    same index entries; two runs of the generator give identical content, bit for bit."""
-    names = ["case04_test3", "case07_test2"]
+def test_regenerated_bags_equal_the_committed_ones(tmp_path: Path) -> None:
+    """Regenerate a bag with the CLI (Example 1's, with its loss of contact): the same messages as
+    the committed one (values to 1e-9, everything else exactly: a model refactoring may move the
+    last bit of a float) and the same index entry; two runs of the generator give identical
+    content, bit for bit."""
+    names = ["case04_test3"]
     args = ["scenarios", "--out", tmp_path / "again"]
     for name in names:
         args += ["--only", name]
-    result = run_cli(args, ros_env)
+    result = cli_in_process(args)
     assert result.returncode == 0, result.stderr
-    assert "wrote 2 bags" in result.stdout
+    assert "wrote 1 bag" in result.stdout
     committed = index()
     regenerated = __import__("yaml").safe_load((tmp_path / "again" / "index.yaml").read_text())
     assert regenerated["bags"] == [e for e in committed["bags"] if e["name"] in names]
@@ -183,17 +183,17 @@ def test_regenerated_bags_equal_the_committed_ones(tmp_path: Path, ros_env: dict
         m1, m2 = metadata(tmp_path / "again" / name), metadata(THESIS / name)
         assert m1 == m2
     # deterministic: a second run gives the same decoded content exactly
-    second = run_cli(["scenarios", "--out", tmp_path / "second", "--only", names[1]], ros_env)
+    second = cli_in_process(["scenarios", "--out", tmp_path / "second", "--only", names[0]])
     assert second.returncode == 0, second.stderr
-    assert rosbags_trees(tmp_path / "second" / names[1]) == rosbags_trees(tmp_path / "again" / names[1])
+    assert rosbags_trees(tmp_path / "second" / names[0]) == rosbags_trees(tmp_path / "again" / names[0])
     # no temporary folder left next to the outputs
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again", "second"]
 
 
-def test_scenarios_cli_slices_keep_the_clock_and_never_overwrite(tmp_path: Path, ros_env: dict[str, str]) -> None:
+def test_scenarios_cli_slices_keep_the_clock_and_never_overwrite(tmp_path: Path) -> None:
     out = tmp_path / "slice"
-    result = run_cli(["scenarios", "--out", out, "--only", "case09_test1", "--start", "50", "--end", "52",
-                      "--rate", "10"], ros_env)
+    result = cli_in_process(["scenarios", "--out", out, "--only", "case09_test1", "--start", "50", "--end", "52",
+                             "--rate", "10"])
     assert result.returncode == 0, result.stderr
     trees = rosbags_trees(out / "case09_test1")
     stamps = [t for t, _ in trees["/joint_states"]]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import cli_in_process, copy_bag, corrupt, metadata, rosbags_trees, run_cli, truncate, write_bag_without
+from bag_helpers import cli_in_process, copy_bag, corrupt, metadata, rosbags_trees, truncate, write_bag_without
 from conftest import REPO_ROOT
 
 from rover_stability.bag.thesis_bags import generate_bags, slice_series
@@ -110,12 +110,11 @@ def cell(text: str) -> float:
 
 @pytest.fixture(scope="module")
 def evaluated(short_bag: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import os
 
     out = tmp_path_factory.mktemp("eval") / "ex1"
     params = out.parent / "envelope.yaml"
     params.write_text(yaml.safe_dump(envelope_params()))
-    result = run_cli(["evaluate", short_bag, "--out", out, "--params-file", params], os.environ)
+    result = cli_in_process(["evaluate", short_bag, "--out", out, "--params-file", params])
     assert result.returncode == 0, result.stdout + result.stderr
     assert "301 cycles" in result.stdout
     return out
@@ -339,8 +338,8 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
             msg_values.assert_equal_trees(expected, msg_values.to_tree(store, typename, rosbags_msg), f"rosbags {key}")
 
 
-def test_thesis_convention(short_bag: Path, evaluated: Path, tmp_path: Path, ros_env: dict[str, str]) -> None:
-    result = run_cli(["evaluate", short_bag, "--out", tmp_path / "thesis", "--convention", "thesis"], ros_env)
+def test_thesis_convention(short_bag: Path, evaluated: Path, tmp_path: Path) -> None:
+    result = cli_in_process(["evaluate", short_bag, "--out", tmp_path / "thesis", "--convention", "thesis"])
     assert result.returncode == 0, result.stderr
     assert "convention thesis" in result.stdout
     margins = rosbags_trees(tmp_path / "thesis" / "outputs")["/stability/margin"]

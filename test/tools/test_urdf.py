@@ -9,14 +9,12 @@ agree on joints, types, limits and total mass. The CLI writes the same text.
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pinocchio as pin
 import pytest
 import yourdfpy
+from bag_helpers import cli_in_process
 from model_helpers import random_states
 
 from rover_stability.model import dynamics as dyn
@@ -182,12 +180,8 @@ def test_rpy_round_trip():
 
 def test_cli_writes_the_urdf(tmp_path, urdf_text):
     out = tmp_path / "rover.urdf"
-    env = dict(os.environ)
-    r = subprocess.run([sys.executable, "-m", "rover_stability.cli.main", "urdf", "--out", str(out)],
-                       capture_output=True, text=True, env=env, timeout=120, check=False)
+    r = cli_in_process(["urdf", "--out", out])
     assert r.returncode == 0, r.stderr
     assert out.read_text() == urdf_text
-    r = subprocess.run([sys.executable, "-m", "rover_stability.cli.main", "urdf", "--rover-config",
-                        str(tmp_path / "missing.yaml")], capture_output=True, text=True, env=env, timeout=120,
-                       check=False)
+    r = cli_in_process(["urdf", "--rover-config", tmp_path / "missing.yaml"])
     assert r.returncode == 1 and "not found" in r.stderr
