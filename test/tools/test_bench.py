@@ -120,11 +120,12 @@ class _NodeOfCapacity:
     ("full", 750.0, [125.0, 250.0, 500.0, 1000.0, 750.0, 875.0, 812.5], 750.0),
     ("full", 5000.0, [125.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0], 4000.0),
     ("full", 100.0, [125.0, 62.5, 93.8, 109.4], 93.8),
-    # --short: 250 Hz and one doubling; a failing first probe halved up to twice
+    # --short: 250 Hz and one doubling; a failing first probe halved up to three times
     ("short", 750.0, [250.0, 500.0], 500.0),
     ("short", 300.0, [250.0, 500.0], 250.0),
     ("short", 100.0, [250.0, 125.0, 62.5], 62.5),
-    ("short", 10.0, [250.0, 125.0, 62.5], 0.0),
+    ("short", 40.0, [250.0, 125.0, 62.5, 31.25], 31.25),
+    ("short", 10.0, [250.0, 125.0, 62.5, 31.25], 0.0),
 ])
 def test_rate_search(mode: str, capacity_hz: float, rates: list[float], best: float) -> None:
     from dataclasses import replace

@@ -86,10 +86,10 @@ FULL = NodeSampling(handshake_s=None, rate_window_s=30.0, probe_warmup_s=1.0, dr
                     start_hz=125.0, doublings=None, bisections=3, halvings=0, rss_warmup_s=5.0, rss_duration_s=600.0,
                     fresh_node_for_rss=True)
 #: --short: a handshake (publish until the node answers), 0.5 s windows at 250 Hz and 500 Hz
-#: (one doubling, no bisection; halved up to twice if 250 Hz drops), then 1.5 s at 500 Hz on the
+#: (one doubling, no bisection; halved up to three times if 250 Hz drops), then 1.5 s at 500 Hz on the
 #: same node.
 SHORT = NodeSampling(handshake_s=0.3, rate_window_s=0.5, probe_warmup_s=0.25, drain_s=0.3, settle_s=0.2,
-                     start_hz=250.0, doublings=1, bisections=0, halvings=2, rss_warmup_s=0.25, rss_duration_s=1.5,
+                     start_hz=250.0, doublings=1, bisections=0, halvings=3, rss_warmup_s=0.25, rss_duration_s=1.5,
                      fresh_node_for_rss=False)
 
 
