@@ -7,8 +7,10 @@ stamp order, :meth:`StabilityPipeline.run_messages` runs them with the node's co
 ros/parameters.settings_from_values; ``convention`` overridable), and DIR receives
 
 * ``DIR/outputs``: an MCAP rosbag2 bag with the node's output topics and types
-  (outputs.OUTPUT_TOPICS; the same fields as the node publishes, outputs.cycle_fields; header
-  stamps = the joint-state stamps; log time = header stamp; the node's offered QoS);
+  (outputs.OUTPUT_TOPICS; the same fields as the node publishes, outputs.cycle_values; header
+  stamps = the joint-state stamps; log time = header stamp; the node's offered QoS), written
+  column-wise (results.message_columns -> bag.cdr_columns -> bag.bulk_writer: the bytes and the
+  bag rosbags' Writer gives for the same messages);
 * ``DIR/outputs.csv``: the results table of docs/CONTRACT.md (results.write_csv) with the
   appended columns fasm_min, ssm_min, nesm_min, dsm_min (the peer criteria's minima,
   CycleResult.criteria) and time_to_tip (CycleResult.time_to_tip; empty on a known row = no
@@ -46,6 +48,7 @@ if TYPE_CHECKING:
     from rover_stability.pipeline.batch import BatchResult
     from rover_stability.pipeline.cycle_result import CycleResult
     from rover_stability.pipeline.monitor_settings import NodeSettings
+    from rover_stability.results.message_columns import TopicColumns
     from rover_stability.results.table import ResultTable
 
 
@@ -91,8 +94,24 @@ class Evaluation:
             return table_from_known(t, b.level, b.output, b.known, optional=batch_columns(b), t0=first * 1e-9)
         return table_from_cycles(self.cycles, t0_ns=first, optional=criteria_columns(self.cycles))
 
+    def output_settings(self) -> outputs.OutputSettings:
+        s = self.settings
+        return outputs.OutputSettings(self.convention, tuple(str(n) for n in s.joint_names),
+                                      s.pipeline.criterion_name)
+
+    def output_columns(self) -> dict[str, TopicColumns]:
+        """OUTPUT_TOPICS key -> the columns of its messages (results.message_columns: from the
+        batch arrays, or from the cycles; the same values as output_messages)."""
+        from rover_stability.results.message_columns import columns_from_batch, columns_from_cycles
+
+        frame_id = str(self.settings["frame_id"])
+        if self.batch is not None:
+            return columns_from_batch(self.batch, self.output_settings(), frame_id)
+        return columns_from_cycles(self.cycles, self.stamps_ns, self.output_settings(), frame_id)
+
     def output_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
-        """(OUTPUT_TOPICS key, stamp ns, fields) of every output message, in publish order."""
+        """(OUTPUT_TOPICS key, stamp ns, fields) of every output message, in publish order (one
+        dict per message: the reference the column-wise writer is tested against)."""
         s = self.settings
         items = []
         for cycle, ns in zip(self.cycles, self.stamps_ns):
@@ -210,19 +229,27 @@ def run_bag(bag: Path, convention: str | None = None, params_file: Path | None =
 
 
 def write_outputs_bag(ev: Evaluation, directory: Path, source: str | None = None) -> dict[str, int]:
-    """directory/outputs: the output topics' messages of every cycle (see write_outputs)."""
+    """directory/outputs: the output topics' messages of every cycle (see write_outputs), written
+    column-wise: Evaluation.output_columns serialised by bag.cdr_columns (rosbags' CDR bytes),
+    the bag by bag.bulk_writer (rosbags' Writer's bag), messages cycle by cycle in OUTPUT_TOPICS
+    order, log time = header stamp."""
+    from rover_stability.bag.bulk_writer import BulkTopic, write_bulk_bag
+    from rover_stability.bag.cdr_columns import encode
     from rover_stability.bag.typestore import typestore
     from rover_stability.results.table import OUTPUT_BAG_NAME
 
     store = typestore()
     depth = int(ev.settings["output_depth"])
-    topics = [(key, topic, msgtype, outputs.offered_qos(key, depth))
-              for key, (topic, msgtype) in outputs.OUTPUT_TOPICS.items()]
+    columns = ev.output_columns()
+    topics = []
+    for key, (topic, msgtype) in outputs.OUTPUT_TOPICS.items():
+        col = columns[key]
+        topics.append(BulkTopic(topic, msgtype, outputs.offered_qos(key, depth),
+                                encode(store, msgtype, col.fields, len(col)), col.stamp_ns, col.cycle))
     custom = {"rover_stability.source_bag": source or str(ev.inputs.path), "rover_stability.convention": ev.convention,
               "rover_stability.producer": "rover-stability evaluate"}
-    msgs = ((key, ns, outputs.to_rosbags(store, outputs.OUTPUT_TOPICS[key][1], fields))
-            for key, ns, fields in ev.output_messages())
-    return bagio.write_bag(directory / OUTPUT_BAG_NAME, topics, msgs, store, custom)
+    counts = write_bulk_bag(directory / OUTPUT_BAG_NAME, topics, store, custom)
+    return {key: counts[topic] for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}
 
 
 def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: str | None = None) -> dict[str, int]:

@@ -1,0 +1,349 @@
+"""A rosbag2 bag (version 9, MCAP storage) written in bulk: every message of every topic placed,
+indexed and compressed with array operations, from column-wise serialised messages
+(bag/cdr_columns.py), instead of one ``Writer.write`` per message.
+
+The bag is what rosbags' Writer (bag_io.open_writer: version 9, MCAP, zstd chunks) writes for
+the same messages (test_bulk_writer compares the two on real outputs):
+
+* ``<dir>/metadata.yaml``: the same YAML data (version 9, storage ``mcap``, the one relative
+  file ``<dir name>.mcap``, duration and starting time, message counts per topic with name,
+  type, serialization format ``cdr``, offered QoS profiles and RIHS01 type hash, no bag-level
+  compression, the file's entry, custom data, ``ros_distro``), written by :func:`yaml_text`
+  (rosbags dumps it with ruamel, ~0.1 s for such a file);
+* ``<dir>/<dir name>.mcap``: profile ``ros2``; one schema per message type (``ros2msg``, the
+  definition rosbags generates from the typestore) and one channel per topic (id 1, 2, ... in
+  topic order; message encoding ``cdr``; metadata ``offered_qos_profiles`` as rosbags writes
+  it), both at the start of the first chunk; the messages in the given order (log time =
+  publish time as given, sequence 0) in zstd-compressed chunks of about
+  :data:`CHUNK_SIZE` bytes with their CRC, each followed by its message indexes (one per channel
+  in the chunk); a ``rosbag2`` metadata record; the summary: schemas, channels, chunk indexes,
+  the metadata index, statistics (message counts per channel, start and end time) and the
+  summary offsets, so indexed readers (rosbags, the ``mcap`` package) seek through it.
+
+The file is first written under a temporary name in the directory and renamed at the end.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import struct
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rover_stability.bag.cdr_columns import EncodedMessages, scatter_rows
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Qos
+    from rosbags.typesys.store import Typestore
+
+#: A chunk is closed once its records pass this size (uncompressed), as rosbags does.
+CHUNK_SIZE = 1 << 20
+#: zstd level of the chunks (rosbags: the library default, 3; level 1 is ~1.6x faster and ~5% larger here).
+ZSTD_LEVEL = 1
+#: The bag format version (rosbag2 metadata) and the MCAP profile.
+BAG_VERSION = 9
+PROFILE = "ros2"
+LIBRARY = "rover_stability bulk_writer"
+
+_MAGIC = b"\x89MCAP0\r\n"
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+_OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
+_OP_METADATA_INDEX, _OP_SUMMARY_OFFSET, _OP_DATA_END = 0x0D, 0x0E, 0x0F
+#: A message record before its payload: opcode, record length, channel id, sequence, log time,
+#: publish time (little-endian, packed: 31 bytes).
+MESSAGE_HEADER = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                           ("log_time", "<u8"), ("publish_time", "<u8")])
+_NO_TIME = 2**63 - 1     # rosbags' start time of an empty bag or chunk
+
+
+@dataclass(frozen=True)
+class BulkTopic:
+    """One topic's messages: topic name, message type, offered QoS (rosbags Qos profiles, for
+    the metadata), the serialised messages, their log times (m,) int64 ns, and their order key
+    (m,) int64: the bag holds all topics' messages sorted by (order, topic index)."""
+
+    topic: str
+    msgtype: str
+    offered_qos: Sequence[Qos]
+    messages: EncodedMessages
+    log_time_ns: np.ndarray
+    order: np.ndarray
+
+
+# --- records -----------------------------------------------------------------------------------
+def _string(s: str) -> bytes:
+    data = s.encode()
+    return struct.pack("<I", len(data)) + data
+
+
+def _record(op: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", op, len(body)) + body
+
+
+def _map(entries: Mapping[str, str]) -> bytes:
+    body = b"".join(_string(k) + _string(v) for k, v in entries.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def qos_dicts(profiles: Sequence[Qos]) -> list[dict[str, Any]]:
+    """The offered QoS profiles as rosbag2 v9 metadata records them (rosbags' dump_qos_v9)."""
+    return [{"history": q.history.name.lower(), "depth": q.depth, "reliability": q.reliability.name.lower(),
+             "durability": q.durability.name.lower(),
+             "deadline": {"sec": q.deadline.sec, "nsec": q.deadline.nsec},
+             "lifespan": {"sec": q.lifespan.sec, "nsec": q.lifespan.nsec},
+             "liveliness": q.liveliness.name.lower(),
+             "liveliness_lease_duration": {"sec": q.liveliness_lease_duration.sec,
+                                           "nsec": q.liveliness_lease_duration.nsec},
+             "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions} for q in profiles]
+
+
+#: Plain (unquoted) YAML scalars: a name-like string that no YAML 1.1 or 1.2 resolver reads as
+#: anything but a string; every other string is written double-quoted (JSON escapes).
+_PLAIN = re.compile(r"[A-Za-z_/][A-Za-z0-9_./+-]*")
+_RESERVED = frozenset(("true", "false", "yes", "no", "on", "off", "null", "y", "n"))
+
+
+def _scalar(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    text = str(value)
+    if _PLAIN.fullmatch(text) and text.lower() not in _RESERVED:
+        return text
+    return json.dumps(text)
+
+
+def _inline(value: Any) -> str:
+    """A scalar, or an empty dict or list, on one line."""
+    if isinstance(value, dict):
+        return "{}"
+    if isinstance(value, list):
+        return "[]"
+    return _scalar(value)
+
+
+def _yaml_lines(data: Any, indent: str, out: list[str], first: str = "") -> None:
+    """Block-style YAML of dicts (keys sorted, as rosbags' and PyYAML's dumpers write them),
+    lists and scalars, one line per scalar; `first` replaces `indent` on the first line (a
+    list item's "- ")."""
+    if isinstance(data, dict) and data:
+        for k, key in enumerate(sorted(data)):
+            value = data[key]
+            head = (first if k == 0 and first else indent) + f"{_scalar(key)}:"
+            if isinstance(value, (dict, list)) and value:
+                out.append(head)
+                _yaml_lines(value, indent + ("  " if isinstance(value, dict) else ""), out)
+            else:
+                out.append(f"{head} {_inline(value)}")
+    elif isinstance(data, list) and data:
+        for k, item in enumerate(data):
+            dash = (first if k == 0 and first else indent) + "- "
+            if isinstance(item, (dict, list)) and item:
+                _yaml_lines(item, indent + "  ", out, first=dash)
+            else:
+                out.append(dash + _inline(item))
+    else:
+        out.append((first or indent) + _inline(data))
+
+
+def yaml_text(data: Any) -> str:
+    """`data` (dicts, lists, str, int, bool, None) as block-style YAML, what rosbags' ruamel
+    dumper writes for rosbag2 metadata, ~100x faster (test_bulk_writer checks both)."""
+    out: list[str] = []
+    _yaml_lines(data, "", out)
+    return "\n".join(out) + "\n"
+
+
+def _schema(store: Typestore, msgtype: str) -> tuple[str, str, str]:
+    """(encoding, definition, RIHS01 hash) of a type, as rosbags' Writer.add_connection makes them."""
+    msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
+    encoding = "ros2idl" if msgdef.startswith("=" * 80 + "\nIDL: ") else "ros2msg"
+    return encoding, msgdef, store.hash_rihs01(msgtype)
+
+
+# --- the bag -----------------------------------------------------------------------------------
+def _chunk_bounds(sizes: np.ndarray, prefix: int) -> list[tuple[int, int]]:
+    """[a, b) message ranges of the chunks: a chunk ends after the record that takes it past
+    CHUNK_SIZE (the first chunk starts with `prefix` bytes of schemas and channels)."""
+    cum = np.cumsum(sizes)
+    bounds: list[tuple[int, int]] = []
+    a, base = 0, -prefix
+    n = sizes.shape[0]
+    while a < n:
+        b = int(np.searchsorted(cum, base + CHUNK_SIZE, side="right")) + 1
+        b = min(max(b, a + 1), n)
+        bounds.append((a, b))
+        base = int(cum[b - 1])
+        a = b
+    return bounds
+
+
+def write_bulk_bag(path: Path, topics: Sequence[BulkTopic], store: Typestore,
+                   custom_data: Mapping[str, str] | None = None) -> dict[str, int]:
+    """Write the bag directory `path` (must not exist; see the module docstring). Returns the
+    message count per topic name."""
+    from backports import zstd
+
+    path = Path(path)
+    path.mkdir(mode=0o755, parents=True)
+    name = f"{path.name}.mcap"
+    # schemas and channels, in topic order (as Writer.add_connection adds them)
+    schema_ids: dict[str, int] = {}
+    schema_records: list[bytes] = []
+    channel_records: list[bytes] = []
+    prefix_parts: list[bytes] = []
+    hashes: list[str] = []
+    qos_text: list[str] = []
+    for cid, t in enumerate(topics, start=1):
+        encoding, msgdef, digest = _schema(store, t.msgtype)
+        hashes.append(digest)
+        if t.msgtype not in schema_ids:
+            schema_ids[t.msgtype] = len(schema_ids) + 1
+            rec = _record(_OP_SCHEMA, struct.pack("<H", schema_ids[t.msgtype]) + _string(t.msgtype)
+                          + _string(encoding) + _string(msgdef))
+            schema_records.append(rec)
+            prefix_parts.append(rec)
+        qos_text.append(yaml_text(qos_dicts(t.offered_qos)).strip())
+        rec = _record(_OP_CHANNEL, struct.pack("<HH", cid, schema_ids[t.msgtype]) + _string(t.topic) + _string("cdr")
+                      + _map({"offered_qos_profiles": qos_text[-1]}))
+        channel_records.append(rec)
+        prefix_parts.append(rec)
+    prefix = b"".join(prefix_parts)
+
+    # every message, in order
+    counts = [len(t.messages) for t in topics]
+    for t, m in zip(topics, counts):
+        if t.log_time_ns.shape != (m,) or t.order.shape != (m,):
+            raise ValueError(f"{t.topic}: log times / order keys do not match its {m} messages")
+    topic_of = np.repeat(np.arange(len(topics)), counts)
+    order_key = np.concatenate([np.asarray(t.order, np.int64) for t in topics]) if topics else np.zeros(0, np.int64)
+    order = np.lexsort((topic_of, order_key))                 # global position -> message (topic-major)
+    log = np.concatenate([np.asarray(t.log_time_ns, np.int64) for t in topics])[order] if topics else order
+    payload = np.concatenate([t.messages.lengths for t in topics])[order] if topics else order
+    sizes = MESSAGE_HEADER.itemsize + payload
+    n = int(order.shape[0])
+    bounds = _chunk_bounds(sizes, len(prefix)) if n else [(0, 0)]
+    # the records of all chunks in one buffer (chunk 0 starts with the prefix)
+    rec_start = np.cumsum(sizes) - sizes + len(prefix)
+    total = len(prefix) + int(sizes.sum())
+    buf = np.zeros(total, dtype=np.uint8)
+    buf[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
+    headers = np.zeros(n, dtype=MESSAGE_HEADER)
+    headers["op"] = _OP_MESSAGE
+    headers["length"] = sizes - 9
+    headers["channel"] = topic_of[order] + 1
+    headers["log_time"] = log
+    headers["publish_time"] = log
+    scatter_rows(buf, rec_start, headers.view(np.uint8).reshape(n, MESSAGE_HEADER.itemsize))
+    position = np.empty(n, dtype=np.int64)                   # message (topic-major) -> its record start
+    position[order] = rec_start
+    first = 0
+    for t, m in zip(topics, counts):
+        t.messages.write_into(buf, position[first:first + m] + MESSAGE_HEADER.itemsize)
+        first += m
+
+    # chunks, each with its message indexes
+    parts: list[bytes] = [_MAGIC, _record(_OP_HEADER, _string(PROFILE) + _string(LIBRARY))]
+    offset = sum(len(p) for p in parts)
+    chunk_indexes: list[bytes] = []
+    channel_of = topic_of[order] + 1
+    for c, (a, b) in enumerate(bounds):
+        lo = 0 if c == 0 else int(rec_start[a])
+        hi = int(rec_start[b - 1] + sizes[b - 1]) if b > a else len(prefix)
+        raw = buf[lo:hi].data
+        start_time = int(log[a:b].min()) if b > a else _NO_TIME
+        end_time = int(log[a:b].max()) if b > a else 0
+        compressed = zstd.compress(raw, ZSTD_LEVEL)
+        body = (struct.pack("<QQQI", start_time, end_time, hi - lo, zlib.crc32(raw)) + _string("zstd")
+                + struct.pack("<Q", len(compressed)))
+        chunk = struct.pack("<BQ", _OP_CHUNK, len(body) + len(compressed)) + body
+        chunk_start = offset
+        parts += [chunk, compressed]
+        offset += len(chunk) + len(compressed)
+        chunk_end = offset
+        index_offsets: list[tuple[int, int]] = []
+        ch = channel_of[a:b]
+        rel = rec_start[a:b] - lo
+        # one index per channel, in the order of its first message in the chunk (as rosbags)
+        present, first_at = np.unique(ch, return_index=True)
+        for cid in present[np.argsort(first_at)].tolist():
+            sel = ch == cid
+            pairs = np.empty((int(sel.sum()), 2), dtype="<u8")
+            pairs[:, 0], pairs[:, 1] = log[a:b][sel], rel[sel]
+            rec = _record(_OP_MESSAGE_INDEX, struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes())
+            index_offsets.append((cid, offset))
+            parts.append(rec)
+            offset += len(rec)
+        offsets_map = b"".join(struct.pack("<HQ", cid, off) for cid, off in index_offsets)
+        chunk_indexes.append(_record(_OP_CHUNK_INDEX, struct.pack("<QQQQ", start_time, end_time, chunk_start,
+                                                                     chunk_end - chunk_start)
+                                     + struct.pack("<I", len(offsets_map)) + offsets_map
+                                     + struct.pack("<Q", offset - chunk_end) + _string("zstd")
+                                     + struct.pack("<QQ", len(compressed), hi - lo)))
+
+    # metadata.yaml (and the same in the file's rosbag2 metadata record)
+    start = int(log.min()) if n else _NO_TIME
+    end = int(log.max()) if n else 0
+    duration = max(0, end - start)
+    info = {
+        "version": BAG_VERSION, "storage_identifier": "mcap", "relative_file_paths": [name],
+        "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": n,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.topic, "type": t.msgtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": qos_dicts(t.offered_qos), "type_description_hash": h},
+             "message_count": m} for t, m, h in zip(topics, counts, hashes)],
+        "compression_format": "", "compression_mode": "",
+        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": n}],
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": "rosbags",
+    }
+    metadata_start = offset
+    meta = _record(_OP_METADATA, _string("rosbag2") + _map({"serialized_metadata": yaml_text(info).strip()}))
+    parts.append(meta)
+    offset += len(meta)
+    metadata_end = offset
+    data_end = _record(_OP_DATA_END, struct.pack("<I", 0))
+    parts.append(data_end)
+    offset += len(data_end)
+
+    # the summary
+    schema_start = offset
+    channel_start = schema_start + sum(len(r) for r in schema_records)
+    chunk_index_start = channel_start + sum(len(r) for r in channel_records)
+    metadata_index_start = chunk_index_start + sum(len(r) for r in chunk_indexes)
+    metadata_index = _record(_OP_METADATA_INDEX, struct.pack("<QQ", metadata_start, metadata_end - metadata_start)
+                             + _string("rosbag2"))
+    statistics_start = metadata_index_start + len(metadata_index)
+    per_channel = b"".join(struct.pack("<HQ", cid, m) for cid, m in enumerate(counts, start=1))
+    statistics = _record(_OP_STATISTICS, struct.pack("<QHIIII", n, len(schema_records), len(channel_records), 0, 1,
+                                                     len(chunk_indexes))
+                         + struct.pack("<QQ", start, end) + struct.pack("<I", len(per_channel)) + per_channel)
+    summary_offset_start = statistics_start + len(statistics)
+    groups = [(_OP_SCHEMA, schema_start, channel_start), (_OP_CHANNEL, channel_start, chunk_index_start),
+              (_OP_CHUNK_INDEX, chunk_index_start, metadata_index_start),
+              (_OP_METADATA_INDEX, metadata_index_start, statistics_start),
+              (_OP_STATISTICS, statistics_start, summary_offset_start)]
+    summary_offsets = [_record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, a, b - a)) for op, a, b in groups if b > a]
+    footer = _record(_OP_FOOTER, struct.pack("<QQI", schema_start, summary_offset_start, 0))
+    parts += [*schema_records, *channel_records, *chunk_indexes, metadata_index, statistics, *summary_offsets,
+              footer, _MAGIC]
+
+    tmp = path / f".{name}.tmp"
+    with tmp.open("xb") as f:
+        f.write(b"".join(parts))
+    os.replace(tmp, path / name)
+    meta_tmp = path / ".metadata.yaml.tmp"
+    meta_tmp.write_text(yaml_text({"rosbag2_bagfile_information": info}), encoding="utf-8")
+    os.replace(meta_tmp, path / "metadata.yaml")
+    return {t.topic: m for t, m in zip(topics, counts)}

@@ -1,0 +1,422 @@
+"""Column-wise CDR serialisation: m messages of one type from columns (one array per leaf field,
+results/message_columns.py), with numpy over whole columns instead of one message object at a
+time.
+
+The output is byte for byte what rosbags' ``Typestore.serialize_cdr`` gives for each message
+(test_cdr_columns checks it on the thesis bags): little-endian ROS 2 CDR (XCDR1) with the 4-byte
+encapsulation header ``00 01 00 00``; every primitive aligned to its size relative to the end
+of that header, strings and sequence lengths to 4; a primitive sequence's data aligned only
+when it has elements (as rosbags); strings with their terminating NUL; zero padding.
+
+The layout comes from the typestore's field definitions (``store.fielddefs``, parsed from the
+.msg files: :func:`layout`), so no field list is kept here. A message's fields are walked in
+order with every message's position at once ((m,) int64): fixed-size parts become one
+``(m, width)`` byte block each, variable-length parts (strings, sequences) a gather of their
+bytes by offsets. The writes are kept (:class:`EncodedMessages`) until the bag writer knows
+where each payload goes in its chunk buffer (:meth:`EncodedMessages.write_into`), so the bytes
+are written once, in place.
+
+Columns (keys: leaf field paths ``header.stamp.sec``, ``header.frame_id``, ``attitude.x``...):
+numeric scalars (m,), fixed arrays (m, k), sequences :class:`Ragged` or (m, k), strings
+:class:`Strings` (or a list of str), string sequences :class:`Ragged` of Strings (or a list of
+lists). A missing or unexpected column, a wrong shape or an integer out of its field's range is a
+ValueError naming the field.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Optional
+
+import numpy as np
+
+from rover_stability.results.message_columns import Column, Ragged, Strings
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+#: CDR encapsulation header: little-endian plain CDR, options 0.
+ENCAPSULATION_LE = np.frombuffer(b"\x00\x01\x00\x00", dtype=np.uint8)
+
+_DTYPES: dict[str, str] = {
+    "bool": "u1", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2",
+    "uint16": "<u2", "int32": "<i4", "uint32": "<u4", "int64": "<i8", "uint64": "<u8",
+    "float32": "<f4", "float64": "<f8",
+}
+#: Leaf kinds.
+SCALAR, ARRAY, SEQUENCE, STRING, STRING_ARRAY, STRING_SEQUENCE = (
+    "scalar", "array", "sequence", "string", "string[k]", "string[]")
+
+
+@dataclass(frozen=True)
+class Leaf:
+    """One leaf field of a message type: path, kind, numpy dtype (numeric kinds), count (ARRAY and
+    STRING_ARRAY: the fixed length; 0 otherwise) and whether it is a bool."""
+
+    path: str
+    kind: str
+    dtype: Optional[str] = None
+    count: int = 0
+    boolean: bool = False
+
+
+def layout(store: Typestore, msgtype: str) -> tuple[Leaf, ...]:
+    """The leaf fields of `msgtype` in serialisation order (nested messages flattened to
+    ``a.b`` paths; fixed arrays of messages to ``a[i].b``). ValueError for a sequence of
+    messages (no output message has one)."""
+    leaves: list[Leaf] = []
+    _walk(store, msgtype, "", leaves)
+    return tuple(leaves)
+
+
+def _walk(store: Typestore, msgtype: str, prefix: str, leaves: list[Leaf]) -> None:
+    defs: Any = store.fielddefs[msgtype][1]
+    for name, (kind, detail) in defs:
+        path = prefix + name
+        kind = int(kind)
+        if kind == 1:                                   # a primitive or a string
+            typ = detail[0]
+            leaves.append(Leaf(path, STRING) if typ == "string" else
+                          Leaf(path, SCALAR, _DTYPES[typ], boolean=typ == "bool"))
+        elif kind == 2:                                 # a nested message
+            _walk(store, detail, path + ".", leaves)
+        else:
+            (sub_kind, sub), count = detail
+            if int(sub_kind) == 1:
+                typ = sub[0]
+                if kind == 3:
+                    leaves.append(Leaf(path, STRING_ARRAY, count=int(count)) if typ == "string" else
+                                  Leaf(path, ARRAY, _DTYPES[typ], int(count), typ == "bool"))
+                else:
+                    leaves.append(Leaf(path, STRING_SEQUENCE) if typ == "string" else
+                                  Leaf(path, SEQUENCE, _DTYPES[typ], boolean=typ == "bool"))
+            elif kind == 3:
+                for i in range(int(count)):
+                    _walk(store, sub, f"{path}[{i}].", leaves)
+            else:
+                raise ValueError(f"{msgtype}: {path}: sequences of messages are not supported")
+
+
+# --- the writes ------------------------------------------------------------------------------------
+@dataclass
+class _Block:
+    """Fixed-width bytes: row r goes to payload owner[r] (None: row r = message r) at offset[r]."""
+
+    owner: Optional[np.ndarray]
+    offset: np.ndarray
+    data: np.ndarray            # (r, width) uint8
+
+
+@dataclass
+class _Gather:
+    """Variable-length bytes: item r (payload owner[r], None: item r = message r) gets
+    length[r] bytes from src[src_start[r]:] at offset[r]."""
+
+    owner: Optional[np.ndarray]
+    offset: np.ndarray
+    length: np.ndarray
+    src: np.ndarray             # uint8
+    src_start: np.ndarray
+
+
+@dataclass
+class EncodedMessages:
+    """m serialised messages of one type, not yet placed: lengths (m,) int64 (bytes, header
+    included) and the writes that fill them (offsets relative to each message's CDR body, the
+    bytes after the encapsulation header, which the alignment is relative to)."""
+
+    msgtype: str
+    lengths: np.ndarray
+    blocks: list[_Block] = field(default_factory=list)
+    gathers: list[_Gather] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.lengths.shape[0])
+
+    def write_into(self, buf: np.ndarray, starts: np.ndarray) -> None:
+        """Write message i's bytes into the ZEROED uint8 array `buf` at starts[i] (the caller
+        leaves lengths[i] bytes there; padding stays zero)."""
+        starts = np.asarray(starts, dtype=np.int64)
+        if starts.shape != self.lengths.shape:
+            raise ValueError(f"{self.msgtype}: {starts.shape[0]} starts for {len(self)} messages")
+        if starts.size:
+            buf[starts[:, None] + np.arange(ENCAPSULATION_LE.size)] = ENCAPSULATION_LE
+        self.write_body(buf, starts + ENCAPSULATION_LE.size)
+
+    def write_body(self, buf: np.ndarray, body: np.ndarray) -> None:
+        """The writes, with message i's CDR body (after the encapsulation header) at body[i]."""
+        for b in self.blocks:
+            base = body + b.offset if b.owner is None else body[b.owner] + b.offset
+            scatter_rows(buf, base, b.data)
+        for g in self.gathers:
+            base = body + g.offset if g.owner is None else body[g.owner] + g.offset
+            copy_ranges(buf, base, g.src, g.src_start, g.length)
+
+    def payloads(self) -> list[bytes]:
+        """Each message's bytes (tests, small outputs)."""
+        starts = np.cumsum(self.lengths) - self.lengths
+        buf = np.zeros(int(self.lengths.sum()), dtype=np.uint8)
+        self.write_into(buf, starts)
+        data = buf.tobytes()
+        return [data[a:a + n] for a, n in zip(starts.tolist(), self.lengths.tolist())]
+
+
+#: Elements of the index array of one scatter pass (rows at a time: the index stays in cache,
+#: ~2.5x faster than one pass over a large block).
+_PASS_ELEMENTS = 1 << 18
+
+
+def scatter_rows(buf: np.ndarray, base: np.ndarray, data: np.ndarray) -> None:
+    """buf[base[r]:base[r] + width] = data[r] for every row r of the (r, width) uint8 `data`."""
+    rows, width = data.shape
+    if not rows or not width:
+        return
+    ramp = np.arange(width, dtype=np.int64)
+    step = max(1, _PASS_ELEMENTS // width)
+    for a in range(0, rows, step):
+        buf[base[a:a + step, None] + ramp] = data[a:a + step]
+
+
+def copy_ranges(buf: np.ndarray, base: np.ndarray, src: np.ndarray, src_start: np.ndarray, length: np.ndarray
+                ) -> None:
+    """buf[base[r]:base[r] + length[r]] = src[src_start[r]:src_start[r] + length[r]] for every r
+    (in passes of about _PASS_ELEMENTS bytes)."""
+    end = np.cumsum(length)
+    total = int(end[-1]) if end.size else 0
+    a = 0
+    while a < end.size and total:
+        done = int(end[a - 1]) if a else 0
+        b = max(a + 1, int(np.searchsorted(end, done + _PASS_ELEMENTS, side="right")))
+        n = length[a:b]
+        count = int(end[b - 1]) - done
+        if count:
+            before = end[a:b] - n - done
+            ramp = np.arange(count, dtype=np.int64)
+            buf[np.repeat(base[a:b] - before, n) + ramp] = src[np.repeat(src_start[a:b] - before, n) + ramp]
+        a = b
+
+
+def _align(pos: np.ndarray, n: int) -> np.ndarray:
+    return pos if n == 1 else (pos + (n - 1)) & -n
+
+
+def _as_strings(col: Any, m: int, path: str) -> Strings:
+    s = col if isinstance(col, Strings) else Strings.of(col)
+    if len(s) != m:
+        raise ValueError(f"{path}: {len(s)} strings for {m} messages")
+    return s
+
+
+def _table(s: Strings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bytes of the table's strings concatenated, their starts, their lengths) in UTF-8."""
+    encoded = [t.encode() for t in s.table]
+    lengths = np.array([len(e) for e in encoded], dtype=np.int64)
+    src = np.frombuffer(b"".join(encoded), dtype=np.uint8) if encoded else np.zeros(0, np.uint8)
+    return src, np.cumsum(lengths) - lengths, lengths
+
+
+def _numeric(values: Any, leaf: Leaf, path: str) -> np.ndarray:
+    """values as the little-endian dtype of the leaf (bool as 0/1; integers range-checked)."""
+    arr = np.asarray(values)
+    dt = np.dtype(leaf.dtype)
+    if leaf.boolean:
+        return arr.astype(bool).astype(np.uint8)
+    if dt.kind in "iu":
+        if arr.dtype.kind == "f" and not np.all(arr == np.floor(arr)):
+            raise ValueError(f"{path}: not an integer")
+        info = np.iinfo(dt)
+        if arr.size and (arr.min() < info.min or arr.max() > info.max):
+            raise ValueError(f"{path}: value outside {dt.name}")
+    return np.ascontiguousarray(arr, dtype=dt)
+
+
+def _bytes(values: np.ndarray, m: int) -> np.ndarray:
+    """(m, width) uint8 view of (m, ...) values."""
+    arr = np.ascontiguousarray(values)
+    return arr.view(np.uint8).reshape(m, arr.itemsize * int(np.prod(arr.shape[1:])))
+
+
+def _u32(values: np.ndarray, m: int) -> np.ndarray:
+    return _bytes(np.asarray(values).astype("<u4"), m)
+
+
+def _string_item(enc: EncodedMessages, pos: np.ndarray, owner: Optional[np.ndarray], s: Strings) -> np.ndarray:
+    """Strings at 4-aligned `pos` (one per row; owner as in _Block): their length and bytes;
+    returns the position after each."""
+    src, t_start, t_len = _table(s)
+    length = t_len[s.codes]
+    r = length.shape[0]
+    enc.blocks.append(_Block(owner, pos, _u32(length + 1, r)))
+    if r and np.all(length == length[0]):             # one width: a block (e.g. a constant)
+        width = int(length[0])
+        padded = np.zeros((len(s.table), width), dtype=np.uint8)
+        for i, (a, n) in enumerate(zip(t_start.tolist(), t_len.tolist())):
+            if n == width:
+                padded[i] = src[a:a + n]
+        enc.blocks.append(_Block(owner, pos + 4, padded[s.codes]))
+    else:
+        enc.gathers.append(_Gather(owner, pos + 4, length, src, t_start[s.codes]))
+    return pos + 4 + length + 1
+
+
+def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> EncodedMessages:
+    """The m messages of `msgtype` whose leaf fields are `columns` (see the module docstring)."""
+    leaves = layout(store, msgtype)
+    extra = set(columns) - {leaf.path for leaf in leaves}
+    if extra:
+        raise ValueError(f"{msgtype}: no such field(s) {sorted(extra)}")
+    enc = EncodedMessages(msgtype, np.zeros(m, dtype=np.int64))
+    pos = np.zeros(m, dtype=np.int64)                    # in the CDR body
+    for leaf in leaves:
+        if leaf.path not in columns:
+            raise ValueError(f"{msgtype}: no column for field {leaf.path!r}")
+        col = columns[leaf.path]
+        path = f"{msgtype}.{leaf.path}"
+        if leaf.kind in (SCALAR, ARRAY):
+            size = np.dtype(leaf.dtype).itemsize
+            values = col.values if isinstance(col, Ragged) else col
+            if isinstance(col, Ragged) and not np.all(col.counts == leaf.count):
+                raise ValueError(f"{path}: not {leaf.count} values in every message")
+            arr = _numeric(values, leaf, path)
+            want = (m,) if leaf.kind == SCALAR else (m, leaf.count)
+            if arr.size != int(np.prod(want)) or (not isinstance(col, Ragged) and arr.shape != want):
+                raise ValueError(f"{path}: shape {arr.shape}, expected {want}")
+            pos = _align(pos, size)
+            enc.blocks.append(_Block(None, pos, _bytes(arr.reshape(want), m)))
+            pos = pos + size * max(leaf.count, 1)
+        elif leaf.kind == SEQUENCE:
+            size = np.dtype(leaf.dtype).itemsize
+            if isinstance(col, Ragged):
+                counts, flat = np.asarray(col.counts, dtype=np.int64), col.values
+            else:
+                arr2 = np.asarray(col)
+                if arr2.ndim != 2 or arr2.shape[0] != m:
+                    raise ValueError(f"{path}: shape {arr2.shape}, expected ({m}, k) or Ragged")
+                counts, flat = np.full(m, arr2.shape[1], dtype=np.int64), arr2.reshape(-1)
+            if counts.shape != (m,):
+                raise ValueError(f"{path}: {counts.shape[0]} counts for {m} messages")
+            data = _numeric(flat, leaf, path).reshape(-1)
+            if data.size != int(counts.sum()):
+                raise ValueError(f"{path}: {data.size} values for {int(counts.sum())} counted")
+            pos = _align(pos, 4)
+            enc.blocks.append(_Block(None, pos, _u32(counts, m)))
+            pos = pos + 4
+            if size > 4:
+                pos = np.where(counts > 0, _align(pos, size), pos)
+            nbytes = counts * size
+            if m and np.all(counts == counts[0]):
+                if counts[0]:
+                    enc.blocks.append(_Block(None, pos, data.view(np.uint8).reshape(m, -1)))
+            else:
+                raw = data.view(np.uint8)
+                enc.gathers.append(_Gather(None, pos, nbytes, raw, np.cumsum(nbytes) - nbytes))
+            pos = pos + nbytes
+        elif leaf.kind == STRING:
+            pos = _string_item(enc, _align(pos, 4), None, _as_strings(col, m, path))
+        elif leaf.kind in (STRING_SEQUENCE, STRING_ARRAY):
+            if isinstance(col, Ragged):
+                counts, items = np.asarray(col.counts, dtype=np.int64), col.values
+            else:
+                rows = list(col)  # type: ignore[arg-type]  # a list of lists of str
+                counts = np.array([len(r) for r in rows], dtype=np.int64)
+                items = Strings.of(x for r in rows for x in r)
+            if not isinstance(items, Strings) or counts.shape != (m,) or len(items) != int(counts.sum()):
+                raise ValueError(f"{path}: expected Ragged strings for {m} messages")
+            if leaf.kind == STRING_ARRAY and not np.all(counts == leaf.count):
+                raise ValueError(f"{path}: not {leaf.count} strings in every message")
+            pos = _string_sequence(enc, pos, counts, items, leaf.kind == STRING_SEQUENCE)
+        else:  # pragma: no cover - layout() gives no other kind
+            raise ValueError(f"{path}: unknown leaf kind {leaf.kind}")
+    enc.lengths = pos + ENCAPSULATION_LE.size
+    enc.blocks = _coalesced(enc.blocks)
+    return enc
+
+
+def _coalesced(blocks: list[_Block]) -> list[_Block]:
+    """The blocks with each run of per-message blocks at fixed distances from one another (the
+    fields between two variable-length parts) merged into one wider block: fewer, larger writes."""
+    out: list[_Block] = []
+    run: list[_Block] = []
+
+    def flush() -> None:
+        if len(run) == 1:
+            out.append(run[0])
+        elif run:
+            first = run[0].offset
+            rel = [int(b.offset[0] - first[0]) if b.offset.size else 0 for b in run]
+            width = max(r + b.data.shape[1] for r, b in zip(rel, run))
+            data = np.zeros((first.shape[0], width), dtype=np.uint8)
+            for r, b in zip(rel, run):
+                data[:, r:r + b.data.shape[1]] = b.data
+            out.append(_Block(None, first, data))
+        run.clear()
+
+    for b in blocks:
+        if b.owner is not None:
+            flush()
+            out.append(b)
+            continue
+        if run:
+            distance = b.offset - run[0].offset
+            if distance.size and not np.all(distance == distance[0]):
+                flush()
+        run.append(b)
+    flush()
+    return [b if b.data.flags.c_contiguous else _Block(b.owner, b.offset, np.ascontiguousarray(b.data))
+            for b in out]
+
+
+def _string_sequence(enc: EncodedMessages, pos: np.ndarray, counts: np.ndarray, items: Strings,
+                     with_count: bool) -> np.ndarray:
+    """A string sequence (its count when `with_count`, then the strings) at every message."""
+    m = counts.shape[0]
+    pos = _align(pos, 4)
+    if with_count:
+        enc.blocks.append(_Block(None, pos, _u32(counts, m)))
+        pos = pos + 4
+    if items.codes.size == 0:
+        return pos
+    c0 = int(counts[0]) if m else 0
+    _src, _t_start, t_len = _table(items)
+    length = t_len[items.codes]
+    size = 4 + length + 1
+    padded = (size + 3) & -4                            # each next string starts 4-aligned
+    if m and np.all(counts == c0) and np.all(items.codes.reshape(m, c0) == items.codes[:c0]):
+        # the same strings in every message (e.g. the joint names): one block, built once
+        one = EncodedMessages("", np.zeros(1, dtype=np.int64))
+        end = _string_run(one, np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64) * c0,
+                          Strings(items.codes[:c0], items.table), padded[:c0], size[:c0])
+        block = np.zeros(int(end[0]), dtype=np.uint8)
+        one.write_body(block, np.zeros(1, dtype=np.int64))
+        enc.blocks.append(_Block(None, pos, np.broadcast_to(block, (m, block.size))))
+        return pos + block.size
+    return _string_run(enc, pos, counts, items, padded, size)
+
+
+def _string_run(enc: EncodedMessages, pos: np.ndarray, counts: np.ndarray, items: Strings, padded: np.ndarray,
+                size: np.ndarray) -> np.ndarray:
+    """counts[i] strings of `items` (in order) from the 4-aligned pos[i]; the end positions."""
+    m = counts.shape[0]
+    owner = np.repeat(np.arange(m), counts)
+    before = np.cumsum(padded) - padded                  # exclusive, over all items
+    first = np.cumsum(counts) - counts
+    start_of_owner = np.zeros(m, dtype=np.int64)
+    has = counts > 0
+    start_of_owner[has] = before[first[has]]
+    item_pos = pos[owner] + before - start_of_owner[owner]
+    _string_item(enc, item_pos, owner, items)
+    end = pos.copy()
+    last = first[has] + counts[has] - 1
+    end[has] = item_pos[last] + size[last]
+    return end
+
+
+def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:
+    """Each message's CDR bytes (encode, then placed one after another)."""
+    return encode(store, msgtype, columns, m).payloads()
+
+
+def encode_topics(store: Typestore, topics: Sequence[tuple[str, Mapping[str, Column], int]]
+                  ) -> list[EncodedMessages]:
+    """encode for several (msgtype, columns, m)."""
+    return [encode(store, msgtype, cols, m) for msgtype, cols, m in topics]
