@@ -24,7 +24,7 @@ ValueError naming the field.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
 
@@ -414,9 +414,3 @@ def _string_run(enc: EncodedMessages, pos: np.ndarray, counts: np.ndarray, items
 def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:
     """Each message's CDR bytes (encode, then placed one after another)."""
     return encode(store, msgtype, columns, m).payloads()
-
-
-def encode_topics(store: Typestore, topics: Sequence[tuple[str, Mapping[str, Column], int]]
-                  ) -> list[EncodedMessages]:
-    """encode for several (msgtype, columns, m)."""
-    return [encode(store, msgtype, cols, m) for msgtype, cols, m in topics]

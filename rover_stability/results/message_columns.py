@@ -30,6 +30,7 @@ from rover_stability.model.contact import CASE_NAMES, CASE_NONE
 from rover_stability.model.frames import EDGES
 from rover_stability.model.support import NO_EDGE, PAIR_NAMES, support_name
 from rover_stability.pipeline.stamps import NS_PER_S
+from rover_stability.pipeline.terrain_source import USED_TOPIC
 from rover_stability.results import messages as msgs
 
 if TYPE_CHECKING:
@@ -86,11 +87,6 @@ class Ragged:
         values = np.concatenate(flat) if flat else np.zeros(0)
         return cls(values, counts)
 
-    @classmethod
-    def of_mask(cls, values: np.ndarray, present: np.ndarray) -> Ragged:
-        """The items of an (m, k) array where `present` (m, k) is true, row by row."""
-        return cls(values[present], present.sum(axis=1).astype(np.int64))
-
 
 Column = Union[np.ndarray, Strings, Ragged]
 
@@ -116,7 +112,11 @@ VEC3_AXES = ("x", "y", "z")
 
 def leaf_columns(key: str, values: Mapping[str, Column]) -> dict[str, Column]:
     """The leaf columns of message `key` from one column per MESSAGE_FIELDS field (a VEC3 field
-    given as an (m, 3) array becomes name.x, name.y, name.z); KeyError for a missing field."""
+    given as an (m, 3) array becomes name.x, name.y, name.z); KeyError for a missing field,
+    ValueError for one MESSAGE_FIELDS does not have."""
+    extra = set(values) - {name for name, _ in msgs.MESSAGE_FIELDS[key]}
+    if extra:
+        raise ValueError(f"{key}: no such field(s) {sorted(extra)} in messages.MESSAGE_FIELDS")
     out: dict[str, Column] = {}
     for name, kind in msgs.MESSAGE_FIELDS[key]:
         col = values[name]
@@ -261,10 +261,10 @@ def _envelope_values(batch: BatchResult) -> dict[str, Column]:
 
 
 def columns_from_batch(batch: BatchResult, settings: msgs.OutputSettings,
-                       frame_id: str = msgs.DEFAULT_FRAME_ID, terrain_source: str = "topic"
+                       frame_id: str = msgs.DEFAULT_FRAME_ID, terrain_source: str = USED_TOPIC
                        ) -> dict[str, TopicColumns]:
     """columns_from_cycles(batch.cycles(), batch.stamp_ns, settings, frame_id), from the arrays.
-    terrain_source: what the batch's known cycles used (BatchResult.cycles: 'topic')."""
+    terrain_source: what the batch's known cycles used (BatchResult.cycles: the topic)."""
     n = len(batch)
     out = batch.output
     known = np.asarray(batch.known, dtype=np.intp)

@@ -9,7 +9,8 @@ Evaluate (bag :data:`EVALUATE_BAG`, Example 1: 4 001 cycles at 20 Hz; each figur
   generic deserializer (bag_io.read_inputs), for reference;
 * ``evaluate_no_bag_cycles_per_s``: ``evaluate --no-bag`` end to end (evaluate_bag: settings,
   decode, batch pipeline, results table, CSV written and renamed into place);
-* ``evaluate_cycles_per_s``: the same with the outputs bag (six topics, rosbags' serializer);
+* ``evaluate_cycles_per_s``: the same with the outputs bag (seven topics, written column-wise:
+  bag/cdr_columns.py, bag/bulk_writer.py);
 * ``evaluate_cycle_by_cycle_cycles_per_s``: today's path, StabilityPipeline.run_messages over the
   same decoded messages (the pipeline alone, as ``evaluate`` reported it: 1 808 cycles/s when
   the issue was filed); ``evaluate_cycle_by_cycle_end_to_end_cycles_per_s``: evaluate_bag with
@@ -93,7 +94,7 @@ def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
         decode = _best(lambda: bag_io.read_input_arrays(bag, topics=topics))
         rosbags = _best(lambda: bag_io.read_inputs(bag, topics=topics), repeats=1)
         no_bag = _best(lambda: evaluate(no_bag=True))
-        with_bag = _best(lambda: evaluate(), repeats=1)
+        with_bag = _best(lambda: evaluate())
         messages = arrays.pipeline_messages()
         cycle = _best(lambda: StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages), repeats=1)
         cycle_e2e = _best(lambda: evaluate(no_bag=True, method="cycle"), repeats=1)

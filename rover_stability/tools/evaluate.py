@@ -101,24 +101,13 @@ class Evaluation:
 
     def output_columns(self) -> dict[str, TopicColumns]:
         """OUTPUT_TOPICS key -> the columns of its messages (results.message_columns: from the
-        batch arrays, or from the cycles; the same values as output_messages)."""
+        batch arrays, or from the cycles through messages.cycle_values; the same values)."""
         from rover_stability.results.message_columns import columns_from_batch, columns_from_cycles
 
         frame_id = str(self.settings["frame_id"])
         if self.batch is not None:
             return columns_from_batch(self.batch, self.output_settings(), frame_id)
         return columns_from_cycles(self.cycles, self.stamps_ns, self.output_settings(), frame_id)
-
-    def output_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
-        """(OUTPUT_TOPICS key, stamp ns, fields) of every output message, in publish order (one
-        dict per message: the reference the column-wise writer is tested against)."""
-        s = self.settings
-        items = []
-        for cycle, ns in zip(self.cycles, self.stamps_ns):
-            for key, fields in outputs.cycle_fields(cycle, ns, self.convention, s.joint_names, s["frame_id"],
-                                                    s.pipeline.criterion_name):
-                items.append((key, ns, fields))
-        return items
 
 
 def criteria_columns(cycles: Sequence[CycleResult]) -> dict[str, Any]:
