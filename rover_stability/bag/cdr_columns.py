@@ -166,15 +166,40 @@ class EncodedMessages:
 _PASS_ELEMENTS = 1 << 18
 
 
+#: Rows of a scatter that are equally spaced in the target for at least this many rows are
+#: copied through a strided view of it (a plain 2-D copy) instead of fancy indexing.
+_MIN_RUN = 8
+
+
 def scatter_rows(buf: np.ndarray, base: np.ndarray, data: np.ndarray) -> None:
-    """buf[base[r]:base[r] + width] = data[r] for every row r of the (r, width) uint8 `data`."""
+    """buf[base[r]:base[r] + width] = data[r] for every row r of the (r, width) uint8 `data`
+    (rows must not overlap). Runs of equally spaced rows (the usual case: the records of one
+    topic repeat with the cycle's size) go through a strided view of `buf`; the rest by fancy
+    indexing in passes of _PASS_ELEMENTS."""
     rows, width = data.shape
     if not rows or not width:
         return
+    left = np.ones(rows, dtype=bool)                          # rows not yet written
+    if rows >= _MIN_RUN:
+        step = np.diff(base)
+        cut = np.flatnonzero(step[1:] != step[:-1]) + 1       # the spacing changes after row cut
+        if cut.size <= rows // _MIN_RUN:                      # few runs: long ones
+            bounds = np.concatenate(([0], cut + 1, [rows])).tolist()
+            for a, b in zip(bounds[:-1], bounds[1:]):
+                spacing = int(step[a]) if b - a > 1 else 0
+                if b - a >= _MIN_RUN and spacing >= width:
+                    view = np.lib.stride_tricks.as_strided(buf[int(base[a]):], shape=(b - a, width),
+                                                           strides=(spacing, 1))
+                    view[...] = data[a:b]
+                    left[a:b] = False
+    if not left.any():
+        return
+    idx = np.flatnonzero(left)
+    sub_base, sub = base[idx], data[idx]
     ramp = np.arange(width, dtype=np.int64)
-    step = max(1, _PASS_ELEMENTS // width)
-    for a in range(0, rows, step):
-        buf[base[a:a + step, None] + ramp] = data[a:a + step]
+    step_rows = max(1, _PASS_ELEMENTS // width)
+    for a in range(0, idx.size, step_rows):
+        buf[sub_base[a:a + step_rows, None] + ramp] = sub[a:a + step_rows]
 
 
 def copy_ranges(buf: np.ndarray, base: np.ndarray, src: np.ndarray, src_start: np.ndarray, length: np.ndarray
@@ -240,6 +265,26 @@ def _u32(values: np.ndarray, m: int) -> np.ndarray:
     return _bytes(np.asarray(values).astype("<u4"), m)
 
 
+#: A variable-length part with at most this many distinct lengths is written as one block per
+#: length (its rows gathered into a matrix, then scattered), else by one byte-wise gather.
+_MAX_LENGTH_GROUPS = 48
+
+
+def _variable(enc: EncodedMessages, owner: Optional[np.ndarray], offset: np.ndarray, length: np.ndarray,
+              src: np.ndarray, src_start: np.ndarray) -> None:
+    """Row r (payload owner[r], or r) gets src[src_start[r]:src_start[r] + length[r]] at offset[r]."""
+    lengths, group = np.unique(length, return_inverse=True)
+    if lengths.size > _MAX_LENGTH_GROUPS:
+        enc.gathers.append(_Gather(owner, offset, length, src, src_start))
+        return
+    for g, width in enumerate(lengths.tolist()):
+        if width == 0:
+            continue
+        rows = np.flatnonzero(group == g)
+        data = src[src_start[rows][:, None] + np.arange(width)]
+        enc.blocks.append(_Block(rows if owner is None else owner[rows], offset[rows], data))
+
+
 def _string_item(enc: EncodedMessages, pos: np.ndarray, owner: Optional[np.ndarray], s: Strings) -> np.ndarray:
     """Strings at 4-aligned `pos` (one per row; owner as in _Block): their length and bytes;
     returns the position after each."""
@@ -255,7 +300,7 @@ def _string_item(enc: EncodedMessages, pos: np.ndarray, owner: Optional[np.ndarr
                 padded[i] = src[a:a + n]
         enc.blocks.append(_Block(owner, pos + 4, padded[s.codes]))
     else:
-        enc.gathers.append(_Gather(owner, pos + 4, length, src, t_start[s.codes]))
+        _variable(enc, owner, pos + 4, length, src, t_start[s.codes])
     return pos + 4 + length + 1
 
 
@@ -309,7 +354,7 @@ def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int
                     enc.blocks.append(_Block(None, pos, data.view(np.uint8).reshape(m, -1)))
             else:
                 raw = data.view(np.uint8)
-                enc.gathers.append(_Gather(None, pos, nbytes, raw, np.cumsum(nbytes) - nbytes))
+                _variable(enc, None, pos, nbytes, raw, np.cumsum(nbytes) - nbytes)
             pos = pos + nbytes
         elif leaf.kind == STRING:
             pos = _string_item(enc, _align(pos, 4), None, _as_strings(col, m, path))
