@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from bag_helpers import mcap_file
 from conftest import REPO_ROOT
 
 from rover_stability.bag import bag_io
@@ -221,7 +222,7 @@ def _anyreader(path: Path) -> tuple[list[Any], list[tuple[str, int, bytes]]]:
 def _mcap_summary(path: Path) -> tuple[Any, ...]:
     from mcap.reader import make_reader
 
-    with bag_helpers_mcap(path).open("rb") as f:
+    with mcap_file(path).open("rb") as f:
         s = make_reader(f).get_summary()
     assert s is not None
     schemas = sorted((x.id, x.name, x.encoding, x.data) for x in s.schemas.values())
@@ -230,11 +231,6 @@ def _mcap_summary(path: Path) -> tuple[Any, ...]:
     st = s.statistics
     return (schemas, channels, (st.message_count, st.schema_count, st.channel_count, st.metadata_count,
                                 st.message_start_time, st.message_end_time, dict(st.channel_message_counts)))
-
-
-def bag_helpers_mcap(bag: Path) -> Path:
-    (path,) = sorted(Path(bag).glob("*.mcap"))
-    return path
 
 
 @pytest.mark.parametrize("case", [("case04_test3", "physical"), ("irregular", "batch")],
@@ -269,7 +265,7 @@ def test_bag_reads_with_the_mcap_index(irregular_bag: Path, tmp_path: Path) -> N
 
     ev = evaluation(("irregular", "batch"), irregular_bag)
     write_outputs_bag(ev, tmp_path)
-    path = bag_helpers_mcap(tmp_path / "outputs")
+    path = mcap_file(tmp_path / "outputs")
     _, expected = _anyreader(tmp_path / "outputs")
     with path.open("rb") as f:
         reader = make_reader(f, validate_crcs=True)
