@@ -237,18 +237,18 @@ def write_bulk_bag(path: Path, topics: Sequence[BulkTopic], store: Typestore,
     total = len(prefix) + int(sizes.sum())
     buf = np.zeros(total, dtype=np.uint8)
     buf[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
-    headers = np.zeros(n, dtype=MESSAGE_HEADER)
-    headers["op"] = _OP_MESSAGE
-    headers["length"] = sizes - 9
-    headers["channel"] = topic_of[order] + 1
-    headers["log_time"] = log
-    headers["publish_time"] = log
-    scatter_rows(buf, rec_start, headers.view(np.uint8).reshape(n, MESSAGE_HEADER.itemsize))
     position = np.empty(n, dtype=np.int64)                   # message (topic-major) -> its record start
     position[order] = rec_start
     first = 0
-    for t, m in zip(topics, counts):
-        t.messages.write_into(buf, position[first:first + m] + MESSAGE_HEADER.itemsize)
+    for cid, (t, m) in enumerate(zip(topics, counts), start=1):   # topic by topic: equally spaced runs
+        at = position[first:first + m]
+        headers = np.zeros(m, dtype=MESSAGE_HEADER)
+        headers["op"] = _OP_MESSAGE
+        headers["length"] = MESSAGE_HEADER.itemsize - 9 + t.messages.lengths
+        headers["channel"] = cid
+        headers["log_time"] = headers["publish_time"] = t.log_time_ns
+        scatter_rows(buf, at, headers.view(np.uint8).reshape(m, MESSAGE_HEADER.itemsize))
+        t.messages.write_into(buf, at + MESSAGE_HEADER.itemsize)
         first += m
 
     # chunks, each with its message indexes

@@ -139,8 +139,7 @@ class EncodedMessages:
         starts = np.asarray(starts, dtype=np.int64)
         if starts.shape != self.lengths.shape:
             raise ValueError(f"{self.msgtype}: {starts.shape[0]} starts for {len(self)} messages")
-        if starts.size:
-            buf[starts[:, None] + np.arange(ENCAPSULATION_LE.size)] = ENCAPSULATION_LE
+        scatter_rows(buf, starts, np.broadcast_to(ENCAPSULATION_LE, (starts.size, ENCAPSULATION_LE.size)))
         self.write_body(buf, starts + ENCAPSULATION_LE.size)
 
     def write_body(self, buf: np.ndarray, body: np.ndarray) -> None:
