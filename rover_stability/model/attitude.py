@@ -185,6 +185,69 @@ def rotation_rep_to_thesis(R_rep: np.ndarray) -> np.ndarray:
 
 #: P_REP_TO_THESIS as an index order: thesis axis i is REP axis _REP_TO_THESIS_ORDER[i].
 _REP_TO_THESIS_ORDER = fr.REP_AXES_TO_THESIS
+#: The inverse order: REP axis i is thesis axis _THESIS_TO_REP_ORDER[i].
+_THESIS_TO_REP_ORDER = np.argsort(fr.REP_AXES_TO_THESIS)
+
+
+def rotation_thesis_to_rep(R_thesis: np.ndarray) -> np.ndarray:
+    """The inverse of rotation_rep_to_thesis: rotations in thesis axes (..., 3, 3) -> REP 103 axes."""
+    R = np.asarray(R_thesis)
+    return R[..., _THESIS_TO_REP_ORDER, :][..., :, _THESIS_TO_REP_ORDER]
+
+
+# --- the heading frame: the one definition of the heading removal ----------------------------
+# The model works in the gravity-aligned frame that turns with the rover (its geometry checks and
+# edge axes take x as the platform's forward direction, and the loads do not depend on the
+# heading): z up against gravity, y the horizontal projection of the platform's left (y) axis,
+# x = y cross z. The world frame turned about z by the heading psi gives it: in it the body's
+# orientation reads yaw = 0 in the model's convention, Rz(psi) R = Rx(roll) Ry(pitch); the tilt
+# is unchanged. RoverModel removes the heading of a given attitude (rover_model._remove_heading;
+# the compiled kernel carries a mirror of these operations, kernel._samples), the pipeline that
+# of the IMU (pipeline/estimation.imu_in_heading_frame, batch._imu), both with these functions.
+
+def heading(R_world_body: np.ndarray) -> np.ndarray:
+    """The heading psi (...,) rad of body orientations R (..., 3, 3) (body to a gravity-aligned
+    world frame, REP 103 axes): psi = atan2(R[..., 0, 1], R[..., 1, 1]), the turn about z that
+    makes (Rz(psi) R)[0, 1] = 0 with (Rz(psi) R)[1, 1] > 0 (|roll| < 90 deg)."""
+    R = np.asarray(R_world_body, dtype=float)
+    return np.arctan2(R[..., 0, 1], R[..., 1, 1])
+
+
+def heading_rotation(psi: np.ndarray | float) -> np.ndarray:
+    """Rz(psi) (..., 3, 3): world frame -> heading frame, for headings psi (...,) rad."""
+    p = np.asarray(psi, dtype=float)
+    c, s = np.cos(p), np.sin(p)
+    H = np.zeros(p.shape + (3, 3))
+    H[..., 0, 0], H[..., 0, 1], H[..., 1, 0], H[..., 1, 1], H[..., 2, 2] = c, -s, s, c, 1.0
+    return H
+
+
+def rotate_about_vertical(v: np.ndarray, psi: np.ndarray | float) -> np.ndarray:
+    """Rz(psi) v for REP 103 vectors v (..., 3) and angles psi (...,) rad (broadcast), written
+    out: (c x - s y, s x + c y, z) with c, s = cos(psi), sin(psi). With psi = heading(R) it takes
+    world-frame vectors into the heading frame."""
+    x = np.asarray(v, dtype=float)
+    p = np.asarray(psi, dtype=float)
+    c, s = np.cos(p), np.sin(p)
+    out = np.empty(np.broadcast_shapes(x.shape, p.shape + (3,)))
+    out[..., 0] = c * x[..., 0] - s * x[..., 1]
+    out[..., 1] = s * x[..., 0] + c * x[..., 1]
+    out[..., 2] = x[..., 2]
+    return out
+
+
+def remove_heading(R_world_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body orientations R (..., 3, 3) (body to a gravity-aligned world frame, REP 103) -> their
+    heading psi (...,) rad (:func:`heading`) and the orientation in the heading frame,
+    Rz(psi) R (..., 3, 3) (each column turned by :func:`rotate_about_vertical`'s operations)."""
+    R = np.asarray(R_world_body, dtype=float)
+    psi = heading(R)
+    c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
+    Rh = np.empty(R.shape)
+    Rh[..., 0, :] = c * R[..., 0, :] - s * R[..., 1, :]
+    Rh[..., 1, :] = s * R[..., 0, :] + c * R[..., 1, :]
+    Rh[..., 2, :] = R[..., 2, :]
+    return psi, Rh
 
 
 def imu_attitude(q_xyzw: np.ndarray, unit_tolerance: float = 1e-3) -> np.ndarray:

@@ -9,7 +9,14 @@ support polygon's edge margins (support._edge_margins, `_edge_margins` here), fo
 conventions. It works in the thesis's frames and leg order, on the model input's own
 arrays (sample-first, REP 103 axes, physical wheel order, frames.JOINTS), so the reordering and
 the heading removal of `_evaluate`'s prelude happen here too; only the kinematic attitude
-(ModelInput.attitude None) is computed before, in numpy (attitude.kinematic_attitude_soa).
+(ModelInput.attitude None) is computed before, in numpy (attitude.kinematic_attitude_soa). The
+heading removal here is the compiled mirror of the model's (attitude.remove_heading as
+rover_model._remove_heading applies it), tested bit for bit against it.
+
+Interface: named structures (typing.NamedTuple, which numba passes like tuples), each built in
+one place: KernelParams (the rover, the convention and the layouts; rover_model._kernel_params,
+once per RoverModel), KernelInput (the input arrays; rover_model._kernel_input), KernelOutput
+(`_outputs`) and the per-call / per-chunk scratch Workspace (`_workspace`).
 
 Every sum is taken in the order the numpy path takes it (vec3.py: left to right; the thirteen
 bodies of `_link_loads` in blocks of seven), so the numbers agree with the numpy path to rounding
@@ -18,7 +25,7 @@ bodies of `_link_loads` in blocks of seven), so the numbers agree with the numpy
 Two entry points run the same per-sample loop `_samples`, so their results are bit-identical:
 `evaluate_rows` (serial; `RoverModel.step` and short inputs) and `evaluate_rows_parallel` (the
 samples in chunks on numba's threads, NUMBA_NUM_THREADS of them, by default the CPU count, each
-chunk with its own scratch arrays; `RoverModel.evaluate` from PARALLEL_MIN_SAMPLES samples on).
+chunk with its own Workspace; `RoverModel.evaluate` from PARALLEL_MIN_SAMPLES samples on).
 Only the parallel one loads numba's threading layer (OpenMP here) and starts its threads, at its
 first call; a process that only steps (the node) never does. Each compiles at its first call.
 
@@ -32,7 +39,7 @@ directory, and if neither is writable the kernels compile in memory: `_cache_ava
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
@@ -54,7 +61,6 @@ from rover_stability.model.contact import (
 )
 from rover_stability.model.dynamics import _ARM_LINK, _BODIES, _FRONT, _PARENT, _REAR, _SIDE
 from rover_stability.model.margins import EDGE_MOMENT_AXIS, EDGE_SIGMA
-from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.model.support import SIDE_TOLERANCE
 
 #: Per-sample status (0: computed; otherwise the numpy path must run and raise).
@@ -86,6 +92,140 @@ _MINOR_SIGN = _MINOR_SIGN_COLUMN[:, 0].copy()
 _N_CANDIDATES = _CANDIDATE_USES.shape[0]
 _USES = _CANDIDATE_USES.astype(np.bool_)
 _CASES = _CASE_TABLE.astype(np.uint8)
+
+
+# --- the kernel's named structures -------------------------------------------------------------
+# numba takes (and builds) typing.NamedTuple classes of arrays and scalars as it takes tuples:
+# each field is read by name at no cost. They are defined here, beside the code that reads them,
+# so that numba's cache (keyed on this file) recompiles when one changes. RoverModel builds the
+# rover's KernelParams once (rover_model._kernel_params) and a KernelInput per call
+# (rover_model._kernel_input); the kernels allocate KernelOutput (`_outputs`) and each serial call
+# or parallel chunk its Workspace (`_workspace`).
+
+class KernelParams(NamedTuple):
+    """The rover and the layouts the kernel needs, fixed for one RoverModel.
+
+    thesis: the `thesis` dynamics convention (else `physical`); dh (5, 4) per joint rows
+    theta_offset, a, d, cos(alpha), sin(alpha); rc (5, 3) link centres of mass (m), masses (5,) kg,
+    inertia (5, 3, 3) kg m^2 (rover_parameters); gravity m/s^2, inertial_sign (dynamics.inertial_sign),
+    total_mass kg. Layouts (rover_model): leg_sign (4,) frames.THESIS_LEG_SIGN; leg_joints (4, 4)
+    the frames.JOINTS column of each thesis leg's joint; wheel_order (4,) the physical wheel of each
+    thesis leg; attitude_order (3,) REP [roll, pitch, yaw] -> thesis [psi, phi, theta]; axis_order
+    (3,) REP axes -> thesis axes; first_row (20,) the first output row of each of ROW_SOURCES;
+    edge_pairs (6, 2) support.PAIRS in thesis leg order (an argument, not a global: numba's cache
+    would keep a changed global of another module); n_rows output rows; n_checked the rows checked
+    for finiteness."""
+
+    thesis: bool
+    dh: np.ndarray
+    rc: np.ndarray
+    masses: np.ndarray
+    inertia: np.ndarray
+    gravity: float
+    inertial_sign: float
+    total_mass: float
+    leg_sign: np.ndarray
+    leg_joints: np.ndarray
+    wheel_order: np.ndarray
+    attitude_order: np.ndarray
+    axis_order: np.ndarray
+    first_row: np.ndarray
+    edge_pairs: np.ndarray
+    n_rows: int
+    n_checked: int
+
+
+class KernelInput(NamedTuple):
+    """The ModelInput arrays, C-contiguous, sample-first, REP 103 axes, physical wheel order,
+    frames.JOINTS: joint_position/velocity/acceleration (N, 12) rad, rad/s, rad/s^2;
+    ground_height (N, 4) m, slope_longitudinal/lateral (N, 4) rad, contact_hint (N, 4) uint8;
+    attitude [roll, pitch, yaw] (N, 3) rad (the kinematic one when the input has none);
+    angular_velocity/acceleration, linear_acceleration (N, 3) (any finite array, e.g. zeros (1, 3),
+    where the matching has_* is False)."""
+
+    joint_position: np.ndarray
+    joint_velocity: np.ndarray
+    joint_acceleration: np.ndarray
+    ground_height: np.ndarray
+    slope_longitudinal: np.ndarray
+    slope_lateral: np.ndarray
+    contact_hint: np.ndarray
+    attitude: np.ndarray
+    angular_velocity: np.ndarray
+    angular_acceleration: np.ndarray
+    linear_acceleration: np.ndarray
+    has_angular_velocity: bool
+    has_angular_acceleration: bool
+    has_linear_acceleration: bool
+
+
+class KernelOutput(NamedTuple):
+    """rows (n_rows, N) (thesis frames and order, the attitude's psi as given; layout
+    rover_model._output_layout), in_contact (4, N) bool (thesis order), case (N,) uint8 and
+    status (N,) int8 (STATUS_*; where it is not 0 the sample's other outputs are undefined)."""
+
+    rows: np.ndarray
+    in_contact: np.ndarray
+    case: np.ndarray
+    status: np.ndarray
+
+
+class Workspace(NamedTuple):
+    """`_samples`' scratch arrays, one set per serial call or parallel chunk (`_workspace`).
+    Names as in the numpy path; thesis frames and leg order; [leg, joint] or [leg, frame]."""
+
+    q: np.ndarray          # (4, 4) joint positions, velocities, accelerations per leg
+    qd: np.ndarray
+    qdd: np.ndarray
+    bz: np.ndarray         # (4,) longitudinal and lateral slopes per wheel
+    by: np.ndarray
+    allowed: np.ndarray    # (4,) bool: the wheel may carry load (hint != no contact)
+    att: np.ndarray        # (3,) thesis attitude [psi, phi, theta]
+    m3: np.ndarray         # (4, 3, 3) scratch of _attitude_rotation
+    A: np.ndarray          # (3, 3) A_U_OR
+    w0: np.ndarray         # (3,) platform angular velocity, acceleration, linear acceleration
+    wd0: np.ndarray
+    a0: np.ndarray
+    R: np.ndarray          # (4, 5, 3, 3) frame rotations
+    o: np.ndarray          # (4, 5, 3) frame origins
+    com: np.ndarray        # (4, 5, 3) link centres of mass
+    local: np.ndarray      # (3, 3) one joint's DH rotation
+    w: np.ndarray          # (4, 5, 3) link angular velocities, accelerations, com accelerations
+    wd: np.ndarray
+    ac: np.ndarray
+    x: np.ndarray          # (3,) scratch vectors
+    y: np.ndarray
+    arm: np.ndarray
+    acc: np.ndarray        # (9, 3) the recursion's arm accelerations
+    a_o: np.ndarray        # (5, 3) frame-origin accelerations of one leg
+    Y: np.ndarray          # (4 kinds, 4, 5, 3) link loads
+    fg: np.ndarray         # (3,) gravity and inertial force of one link, I w, I w', w x I w
+    fi: np.ndarray
+    Iw: np.ndarray
+    Iwd: np.ndarray
+    t: np.ndarray
+    S: np.ndarray          # (4, 3) the loads' sums (gravity, inertial, torque moments; force)
+    M: np.ndarray          # (3,) applied moment
+    n: np.ndarray          # (4, 3) surface normals
+    Mc: np.ndarray         # (4, 3) applied moment about each contact
+    nu: np.ndarray         # (3,) support-plane normal
+    edges: np.ndarray      # (4, 4) edge forces, and the thesis solver's copy
+    edges2: np.ndarray
+    Ab: np.ndarray         # (3, 4), (3,) the support plane's balance A N = b
+    bb: np.ndarray
+    N: np.ndarray          # (4,) normal forces
+    fc: np.ndarray         # (4, 3) contact forces, p x f
+    pxf: np.ndarray
+    uf: np.ndarray         # (3,) universal force, moment of the normal forces, universal moment
+    mn: np.ndarray
+    um: np.ndarray
+    crit_vec: np.ndarray   # (3,) one edge's critical moment vector
+    s: np.ndarray          # (_SCRATCH_ROWS, 8) the contact solvers' scratch
+    cands: np.ndarray      # (_N_CANDIDATES, 4) tipping candidates
+    G: np.ndarray          # (3, 4, 4) the thesis solver's lever terms
+    link: np.ndarray       # (4, 5, 2, 3) link loads [force, moment] for the joint torques
+    sub: np.ndarray        # (4, 4, 2, 3) loads outboard of each joint
+    W: np.ndarray          # (3,) scratch of _joint_torques
 
 
 # --- scalar helpers (numpy's semantics: maximum/minimum propagate NaN from either side) ---------
@@ -509,21 +649,34 @@ def _put(rows: np.ndarray, row: int, i: int, v: np.ndarray) -> None:
 
 
 @nb.njit(**_JIT_NO_NRT)
-def _samples(start: int, stop: int, jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarray,
-             sl: np.ndarray, sla: np.ndarray, hint: np.ndarray, att_in: np.ndarray, av: np.ndarray,
-             aa: np.ndarray, la: np.ndarray, has_av: bool, has_aa: bool, has_la: bool, thesis: bool,
-             dh: np.ndarray, rc: np.ndarray, masses: np.ndarray, inertia: np.ndarray, scal: np.ndarray,
-             leg_sign: np.ndarray, leg_joints: np.ndarray, wheel_perm: np.ndarray, att_perm: np.ndarray,
-             vec_perm: np.ndarray, first: np.ndarray, edge_pairs: np.ndarray, n_checked: int,
-             rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray, status: np.ndarray, ws: tuple) -> None:
-    """The samples start <= i < stop of `evaluate_rows` (see there) one by one, writing rows[:, i],
-    in_contact[:, i], case[i] and status[i]; ws: the scratch arrays (`_workspace`), allocated once
-    per call of the serial kernel and once per chunk (so per thread) of the parallel one. Both
-    kernels run this same function, so their results are bit-identical."""
-    (q, qd, qdd, bz, by, allowed, att, m3, A, w0, wd0, a0, R, o, com, local, w, wd, ac, x, y, arm, acc, a_o,
-     Y, fg, fi, Iw, Iwd, t, S, M, n, Mc, nu, edges, edges2, Ab, bb, N, fc, pxf, uf, mn, um, crit_vec,
-     s, cands, G, link, sub, W) = ws
+def _samples(start: int, stop: int, inp: KernelInput, par: KernelParams, out: KernelOutput,
+             ws: Workspace) -> None:
+    """The samples start <= i < stop of `evaluate_rows` (see there) one by one, writing
+    out.rows[:, i], out.in_contact[:, i], out.case[i] and out.status[i]; ws: the scratch arrays
+    (`_workspace`), allocated once per call of the serial kernel and once per chunk (so per
+    thread) of the parallel one. Both kernels run this same function, so their results are
+    bit-identical."""
+    jp, jv, ja = inp.joint_position, inp.joint_velocity, inp.joint_acceleration
+    gh, sl, sla, hint = inp.ground_height, inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint
+    att_in, av, aa, la = inp.attitude, inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
+    has_av, has_aa, has_la = inp.has_angular_velocity, inp.has_angular_acceleration, inp.has_linear_acceleration
+    thesis, dh, rc, masses, inertia = par.thesis, par.dh, par.rc, par.masses, par.inertia
+    gravity, k_in, total_mass = par.gravity, par.inertial_sign, par.total_mass
+    leg_sign, leg_joints, wheel_perm = par.leg_sign, par.leg_joints, par.wheel_order
+    att_perm, vec_perm, first, edge_pairs = par.attitude_order, par.axis_order, par.first_row, par.edge_pairs
+    n_checked = par.n_checked
+    rows, in_contact, case, status = out.rows, out.in_contact, out.case, out.status
+    q, qd, qdd, bz, by, allowed, att, m3, A = ws.q, ws.qd, ws.qdd, ws.bz, ws.by, ws.allowed, ws.att, ws.m3, ws.A
+    w0, wd0, a0, R, o, com, local, w, wd, ac = ws.w0, ws.wd0, ws.a0, ws.R, ws.o, ws.com, ws.local, ws.w, ws.wd, ws.ac
+    x, y, arm, acc, a_o, Y, fg, fi = ws.x, ws.y, ws.arm, ws.acc, ws.a_o, ws.Y, ws.fg, ws.fi
+    Iw, Iwd, t, S, M, n, Mc, nu = ws.Iw, ws.Iwd, ws.t, ws.S, ws.M, ws.n, ws.Mc, ws.nu
+    edges, edges2, Ab, bb, N, fc, pxf = ws.edges, ws.edges2, ws.Ab, ws.bb, ws.N, ws.fc, ws.pxf
+    uf, mn, um, crit_vec, s, cands, G, link, sub, W = (ws.uf, ws.mn, ws.um, ws.crit_vec, ws.s, ws.cands, ws.G,
+                                                       ws.link, ws.sub, ws.W)
     for i in range(start, stop):
+        case[i] = 0
+        for wl in range(4):
+            in_contact[wl, i] = False
         # --- input checks (ModelInput.validated), then thesis order and frames (model._legs, _wheels, _vec)
         finite = True
         for k in range(12):
@@ -550,30 +703,31 @@ def _samples(start: int, stop: int, jp: np.ndarray, jv: np.ndarray, ja: np.ndarr
         for k in range(3):
             att[k] = att_in[i, att_perm[k]]
         yaw_reported = att[0]
-        # --- heading removal (model._remove_heading, _rotate_about_vertical)
+        # --- heading removal: the compiled mirror of rover_model._remove_heading and
+        # _rotate_about_vertical, i.e. of attitude.remove_heading and rotate_about_vertical in
+        # thesis axes (REP x, y, z = thesis 1, 2, 0), the same operations in the same order
         _attitude_rotation(att, A, m3[0], m3[1], m3[2], m3[3])
-        h = math.atan2(-A[1, 2], A[2, 2])
-        cr, sr = 1.0, 0.0
-        if h != 0.0:
-            ch, sh = math.cos(h), math.sin(h)
-            r10 = ch * A[1, 0] + sh * A[2, 0]
-            r00, r20 = A[0, 0], -sh * A[1, 0] + ch * A[2, 0]
+        psi = math.atan2(A[1, 2], A[2, 2])              # attitude.heading
+        ch, sh = 1.0, 0.0
+        if psi != 0.0:
+            ch, sh = math.cos(psi), math.sin(psi)
+            r10 = ch * A[1, 0] - sh * A[2, 0]           # attitude.remove_heading, column 0
+            r00, r20 = A[0, 0], sh * A[1, 0] + ch * A[2, 0]
             att[0] = 0.0
             att[1] = math.atan2(-r20, r00)
             att[2] = math.atan2(r10, math.hypot(r00, r20))
             _attitude_rotation(att, A, m3[0], m3[1], m3[2], m3[3])
-            cr, sr = math.cos(-h), math.sin(-h)
         w0[:] = 0.0
         wd0[:] = 0.0
         if not thesis and has_av:
             v0, v1, v2 = av[i, vec_perm[0]], av[i, vec_perm[1]], av[i, vec_perm[2]]
-            w0[0], w0[1], w0[2] = (v0, cr * v1 - sr * v2, sr * v1 + cr * v2) if h != 0.0 else (v0, v1, v2)
+            w0[0], w0[1], w0[2] = (v0, ch * v1 - sh * v2, sh * v1 + ch * v2) if psi != 0.0 else (v0, v1, v2)
         if not thesis and has_aa:
             v0, v1, v2 = aa[i, vec_perm[0]], aa[i, vec_perm[1]], aa[i, vec_perm[2]]
-            wd0[0], wd0[1], wd0[2] = (v0, cr * v1 - sr * v2, sr * v1 + cr * v2) if h != 0.0 else (v0, v1, v2)
+            wd0[0], wd0[1], wd0[2] = (v0, ch * v1 - sh * v2, sh * v1 + ch * v2) if psi != 0.0 else (v0, v1, v2)
         if has_la:
             v0, v1, v2 = la[i, vec_perm[0]], la[i, vec_perm[1]], la[i, vec_perm[2]]
-            a0[0], a0[1], a0[2] = (v0, cr * v1 - sr * v2, sr * v1 + cr * v2) if h != 0.0 else (v0, v1, v2)
+            a0[0], a0[1], a0[2] = (v0, ch * v1 - sh * v2, sh * v1 + ch * v2) if psi != 0.0 else (v0, v1, v2)
         else:
             a_fwd = dh[1, 3] * (qdd[0, 3] - qdd[2, 3]) / 2.0
             for c in range(3):
@@ -632,7 +786,6 @@ def _samples(start: int, stop: int, jp: np.ndarray, jv: np.ndarray, ja: np.ndarr
                 for c in range(3):
                     ac[l, k, c] = a_o[_PARENT[k], c] + acc[k, c]
         # --- link loads (dynamics._link_loads): Y (4 kinds [c x m g, c x k m a_c, tau, f], 4, 5, 3)
-        gravity, k_in, total_mass = scal[0], scal[1], scal[2]
         for l in range(4):
             for j in range(5):
                 Rlj = R[l, j]
@@ -833,54 +986,37 @@ _SCRATCH_ROWS = 32
 
 
 @nb.njit(**_JIT)
-def _workspace() -> tuple:
-    """The scratch arrays of `_sample` (allocated once per kernel call)."""
+def _workspace() -> Workspace:
+    """The scratch arrays of `_samples` (allocated once per kernel call or chunk); the 3-vectors
+    as rows of one array."""
     v3 = np.empty((16, 3))
-    return (np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty(4), np.empty(4), np.empty(4, np.bool_),
-            np.empty(3), np.empty((4, 3, 3)), np.empty((3, 3)), v3[0], v3[1], v3[2],
-            np.empty((4, 5, 3, 3)), np.empty((4, 5, 3)), np.empty((4, 5, 3)), np.empty((3, 3)),
-            np.empty((4, 5, 3)), np.empty((4, 5, 3)), np.empty((4, 5, 3)), v3[3], v3[4], v3[5], np.empty((9, 3)),
-            np.empty((5, 3)), np.empty((4, 4, 5, 3)), v3[6], v3[7], v3[8], v3[9], v3[10], np.empty((4, 3)),
-            v3[11], np.empty((4, 3)), np.empty((4, 3)), v3[12], np.empty((4, 4)), np.empty((4, 4)),
-            np.empty((3, 4)), v3[13], np.empty(4), np.empty((4, 3)), np.empty((4, 3)), v3[14], v3[15], np.empty(3),
-            np.empty(3), np.empty((_SCRATCH_ROWS, 8)), np.empty((_N_CANDIDATES, 4)), np.empty((3, 4, 4)),
-            np.empty((4, 5, 2, 3)), np.empty((4, 4, 2, 3)), np.empty(3))
+    return Workspace(
+        q=np.empty((4, 4)), qd=np.empty((4, 4)), qdd=np.empty((4, 4)), bz=np.empty(4), by=np.empty(4),
+        allowed=np.empty(4, np.bool_), att=np.empty(3), m3=np.empty((4, 3, 3)), A=np.empty((3, 3)),
+        w0=v3[0], wd0=v3[1], a0=v3[2], R=np.empty((4, 5, 3, 3)), o=np.empty((4, 5, 3)), com=np.empty((4, 5, 3)),
+        local=np.empty((3, 3)), w=np.empty((4, 5, 3)), wd=np.empty((4, 5, 3)), ac=np.empty((4, 5, 3)),
+        x=v3[3], y=v3[4], arm=v3[5], acc=np.empty((9, 3)), a_o=np.empty((5, 3)), Y=np.empty((4, 4, 5, 3)),
+        fg=v3[6], fi=v3[7], Iw=v3[8], Iwd=v3[9], t=v3[10], S=np.empty((4, 3)), M=v3[11], n=np.empty((4, 3)),
+        Mc=np.empty((4, 3)), nu=v3[12], edges=np.empty((4, 4)), edges2=np.empty((4, 4)), Ab=np.empty((3, 4)),
+        bb=v3[13], N=np.empty(4), fc=np.empty((4, 3)), pxf=np.empty((4, 3)), uf=v3[14], mn=v3[15],
+        um=np.empty(3), crit_vec=np.empty(3), s=np.empty((_SCRATCH_ROWS, 8)), cands=np.empty((_N_CANDIDATES, 4)),
+        G=np.empty((3, 4, 4)), link=np.empty((4, 5, 2, 3)), sub=np.empty((4, 4, 2, 3)), W=np.empty(3))
 
 
 @nb.njit(**_JIT)
-def evaluate_rows(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarray, sl: np.ndarray,
-                  sla: np.ndarray, hint: np.ndarray, att: np.ndarray, av: np.ndarray, aa: np.ndarray,
-                  la: np.ndarray, has_av: bool, has_aa: bool, has_la: bool, thesis: bool,
-                  dh: np.ndarray, rc: np.ndarray, masses: np.ndarray, inertia: np.ndarray, scal: np.ndarray,
-                  leg_sign: np.ndarray, leg_joints: np.ndarray, wheel_perm: np.ndarray, att_perm: np.ndarray,
-                  vec_perm: np.ndarray, first: np.ndarray, edge_pairs: np.ndarray, n_rows: int, n_checked: int
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """`RoverModel._evaluate` up to its output table, sample by sample.
+def _outputs(n: int, n_rows: int) -> KernelOutput:
+    """The kernels' outputs for n samples (`_samples` writes every sample's entries)."""
+    return KernelOutput(rows=np.empty((n_rows, n)), in_contact=np.empty((4, n), np.bool_),
+                        case=np.empty(n, np.uint8), status=np.empty(n, np.int8))
 
-    Inputs: the ModelInput arrays, sample-first (N, k), REP 103 axes, physical wheel order,
-    frames.JOINTS: joint position/velocity/acceleration (N, 12), ground height, slopes (N, 4),
-    contact hints (N, 4) uint8, attitude [roll, pitch, yaw] (N, 3) (the kinematic one when the
-    input has none), angular velocity/acceleration and linear acceleration (N, 3) (any finite
-    array, e.g. zeros, where has_* is False); thesis: the `thesis` convention (else `physical`).
-    Parameters (`prepare`): dh (5, 4) rows theta_offset, a, d, cos(alpha), sin(alpha); rc (5, 3);
-    masses (5,); inertia (5, 3, 3); scal [gravity, inertial sign k, total mass]; the layouts
-    leg_sign (4,), leg_joints (4, 4), wheel_perm (4,), att_perm (3,), vec_perm (3,), first (20,)
-    (the first row of each of ROW_SOURCES), edge_pairs (6, 2) support.PAIRS in thesis leg order
-    (an argument, not a global: numba's cache would keep a changed global of another module),
-    n_rows, n_checked (rows checked for finiteness).
 
-    Returns rows (n_rows, N) (thesis frames and order, the attitude's psi as given), in_contact
-    (4, N) bool (thesis order), case (N,) uint8 and status (N,) int8 (STATUS_*; where it is not 0
-    the sample's other outputs are undefined)."""
-    n = jp.shape[0]
-    rows = np.empty((n_rows, n))
-    in_contact = np.zeros((4, n), np.bool_)
-    case = np.zeros(n, np.uint8)
-    status = np.empty(n, np.int8)
-    _samples(0, n, jp, jv, ja, gh, sl, sla, hint, att, av, aa, la, has_av, has_aa, has_la, thesis,
-             dh, rc, masses, inertia, scal, leg_sign, leg_joints, wheel_perm, att_perm, vec_perm,
-             first, edge_pairs, n_checked, rows, in_contact, case, status, _workspace())
-    return rows, in_contact, case, status
+@nb.njit(**_JIT)
+def evaluate_rows(inp: KernelInput, par: KernelParams) -> KernelOutput:
+    """`RoverModel._evaluate` up to its output table, sample by sample: the input (KernelInput)
+    for the rover and convention (KernelParams) -> KernelOutput (see the three structures)."""
+    out = _outputs(inp.joint_position.shape[0], par.n_rows)
+    _samples(0, inp.joint_position.shape[0], inp, par, out, _workspace())
+    return out
 
 
 #: Samples from which `RoverModel.evaluate` runs the parallel kernel (`evaluate_rows_parallel`)
@@ -896,7 +1032,7 @@ PARALLEL_MIN_SAMPLES = 512
 _CHUNKS_PER_THREAD, _MIN_CHUNK = 8, 64
 
 
-def evaluate_rows_parallel(*args) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def evaluate_rows_parallel(inp: KernelInput, par: KernelParams) -> KernelOutput:
     """`evaluate_rows` (same arguments, same results bit for bit) on numba's threads: the samples
     in contiguous chunks (numba.prange; _CHUNKS_PER_THREAD per thread), each chunk through
     `_samples` with its own scratch arrays.
@@ -908,48 +1044,29 @@ def evaluate_rows_parallel(*args) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     The kernel compiles at its first call, not at import, and is cached like the others (the
     chunk count is an argument: numba cannot cache a parallel kernel that asks for the thread
     count itself)."""
-    n = args[0].shape[0]
+    n = inp.joint_position.shape[0]
     chunks = min(_CHUNKS_PER_THREAD * nb.get_num_threads(), -(-n // _MIN_CHUNK))
     previous = nb.set_parallel_chunksize(1)
     try:
-        return _rows_parallel(*args, chunks)
+        return _rows_parallel(inp, par, chunks)
     finally:
         nb.set_parallel_chunksize(previous)
 
 
+def _rows_parallel(inp: KernelInput, par: KernelParams, chunks: int) -> KernelOutput:
+    """`evaluate_rows_parallel`: the samples in `chunks` contiguous chunks. The outputs are
+    allocated here, outside the parallel kernel (numba's parfor lowering cannot carry a named
+    tuple built inside the parallel function into its loop body)."""
+    out = _outputs(inp.joint_position.shape[0], par.n_rows)
+    _chunks_parallel(inp, par, out, chunks)
+    return out
+
+
 @nb.njit(parallel=True, **_JIT)
-def _rows_parallel(jp: np.ndarray, jv: np.ndarray, ja: np.ndarray, gh: np.ndarray, sl: np.ndarray,
-                   sla: np.ndarray, hint: np.ndarray, att: np.ndarray, av: np.ndarray, aa: np.ndarray,
-                   la: np.ndarray, has_av: bool, has_aa: bool, has_la: bool, thesis: bool,
-                   dh: np.ndarray, rc: np.ndarray, masses: np.ndarray, inertia: np.ndarray,
-                   scal: np.ndarray, leg_sign: np.ndarray, leg_joints: np.ndarray,
-                   wheel_perm: np.ndarray, att_perm: np.ndarray, vec_perm: np.ndarray,
-                   first: np.ndarray, edge_pairs: np.ndarray, n_rows: int, n_checked: int, chunks: int
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """`evaluate_rows_parallel`: the samples in `chunks` contiguous chunks."""
-    n = jp.shape[0]
-    rows = np.empty((n_rows, n))
-    in_contact = np.empty((4, n), np.bool_)
-    case = np.empty(n, np.uint8)
-    status = np.empty(n, np.int8)
+def _chunks_parallel(inp: KernelInput, par: KernelParams, out: KernelOutput, chunks: int) -> None:
+    """`_rows_parallel`'s loop: chunk k of `chunks` through `_samples` with its own Workspace."""
+    n = inp.joint_position.shape[0]
     n_chunks = max(1, min(n, chunks))
     for k in nb.prange(n_chunks):
         lo, hi = k * n // n_chunks, (k + 1) * n // n_chunks
-        for i in range(lo, hi):
-            case[i] = 0
-            for wl in range(4):
-                in_contact[wl, i] = False
-        _samples(lo, hi, jp, jv, ja, gh, sl, sla, hint, att, av, aa, la, has_av, has_aa, has_la, thesis,
-                 dh, rc, masses, inertia, scal, leg_sign, leg_joints, wheel_perm, att_perm, vec_perm,
-                 first, edge_pairs, n_checked, rows, in_contact, case, status, _workspace())
-    return rows, in_contact, case, status
-
-
-def param_arrays(params: RoverParams, inertial_sign: float) -> tuple[np.ndarray, ...]:
-    """The parameters of `evaluate_rows` as plain float arrays: dh (5, 4) [theta_offset, a, d,
-    cos(alpha), sin(alpha)] per joint, rc (5, 3), masses (5,), inertia (5, 3, 3) and
-    scal [gravity, inertial sign, total mass] (the numbers kinematics and dynamics use)."""
-    dh = np.array([params.theta_offset, params.a, params.d, np.cos(params.alpha), np.sin(params.alpha)], float)
-    scal = np.array([params.gravity, inertial_sign, params.total_mass], float)
-    return (dh, np.ascontiguousarray(params.rc, float), np.ascontiguousarray(params.masses, float),
-            np.ascontiguousarray(params.inertia, float), scal)
+        _samples(lo, hi, inp, par, out, _workspace())

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import copy
 import enum
-import functools
 import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
@@ -25,11 +24,21 @@ from rover_stability.model import kinematics as kin
 from rover_stability.model import margins as stab
 from rover_stability.model import support as sp
 from rover_stability.model import vec3
-from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude_soa
+from rover_stability.model.attitude import (
+    HINT_NO_CONTACT,
+    kinematic_attitude_soa,
+    remove_heading,
+    rotate_about_vertical,
+    rotation_rep_to_thesis,
+    rotation_thesis_to_rep,
+)
 from rover_stability.model.contact import EDGE_PAIRS, EDGE_SPLIT_AXIS
 from rover_stability.model.dynamics import Convention, inertial_sign
 from rover_stability.model.margins import LevelConfig, LevelMonitor
 from rover_stability.model.rover_parameters import RoverParams
+
+if TYPE_CHECKING:
+    from rover_stability.model.kernel import KernelInput, KernelParams
 
 CONVENTIONS: tuple[str, ...] = tuple(Convention)
 
@@ -301,10 +310,9 @@ class RoverModel:
         self.params = params
         self.convention = convention
         self.backend = _select_backend(backend)
-        self._kernel_params: tuple[Any, ...] | None = None
+        self._kernel_params: KernelParams | None = None
         if self.backend == "numba":
-            from rover_stability.model import kernel as fastpath
-            self._kernel_params = (*fastpath.param_arrays(params, inertial_sign(convention)), *_kernel_layout())
+            self._kernel_params = _kernel_params(params, self.convention)
 
     def step(self, sample: ModelInput) -> ModelOutput:
         """One sample (N = 1) through the same computation as `evaluate`."""
@@ -356,27 +364,15 @@ class RoverModel:
         From fastpath.PARALLEL_MIN_SAMPLES samples on (unless not parallel) the parallel kernel
         runs (the same results bit for bit on numba's threads); `step` never starts threads."""
         from rover_stability.model import kernel as fastpath
-        p = self.params
-        att = inp.attitude
-        if att is None:
-            att = kinematic_attitude_soa(p, _legs(inp.joint_position), _wheels(inp.ground_height),
-                                         _wheels(inp.slope_longitudinal), _wheels(inp.contact_hint))
-            att = np.ascontiguousarray(att.T.take(_THESIS_ATTITUDE_TO_REP, axis=1))
-        av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
-        n = len(inp)
-        parallel = parallel and n >= fastpath.PARALLEL_MIN_SAMPLES
+        parallel = parallel and len(inp) >= fastpath.PARALLEL_MIN_SAMPLES
         kernel = fastpath.evaluate_rows_parallel if parallel else fastpath.evaluate_rows
         assert self._kernel_params is not None           # set for the numba backend
-        rows, in_contact, case, status = kernel(
-            inp.joint_position, inp.joint_velocity, inp.joint_acceleration, inp.ground_height,
-            inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint, att,
-            _NO_VECTOR if av is None else av, _NO_VECTOR if aa is None else aa, _NO_VECTOR if la is None else la,
-            av is not None, aa is not None, la is not None, self.convention == "thesis", *self._kernel_params)
-        if status.any():
+        out = kernel(_kernel_input(self.params, inp), self._kernel_params)
+        if out.status.any():
             return None
-        if rows.shape[1] == 1:
-            return self._output_one(rows, in_contact, case)
-        return self._output(rows, in_contact, case)
+        if out.rows.shape[1] == 1:
+            return self._output_one(out.rows, out.in_contact, out.case)
+        return self._output(out.rows, out.in_contact, out.case)
 
     def _evaluate(self, inp: ModelInput) -> ModelOutput:
         """`evaluate` of validated input in one pass (numpy)."""
@@ -668,6 +664,8 @@ _THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
 _PAIR_TO_EDGE = np.full(256, sp.NO_EDGE, np.uint8)
 _PAIR_TO_EDGE[sp.RECTANGLE_PAIRS] = np.arange(4)
 _RECTANGLE_PAIRS: list[int] = sp.RECTANGLE_PAIRS.tolist()
+#: Thesis vector components -> REP 103 ones (the inverse of frames.REP_AXES_TO_THESIS).
+_THESIS_TO_REP = np.argsort(fr.REP_AXES_TO_THESIS)
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
 
@@ -700,16 +698,45 @@ def _select_backend(backend: str) -> str:
     return "numba"
 
 
-@functools.lru_cache(maxsize=1)
-def _kernel_layout() -> tuple[Any, ...]:
-    """The layout arguments of fastpath.evaluate_rows: leg sign, joint, wheel, attitude and axis
-    orders, the first row of each of fastpath.ROW_SOURCES, the row count and the checked rows."""
-    from rover_stability.model.kernel import ROW_SOURCES
-    first = np.array([_OUT_FIRST[name] for name in ROW_SOURCES], np.int64)
-    return (np.ascontiguousarray(fr.THESIS_LEG_SIGN, float), _LEG_JOINTS.astype(np.int64),
-            fr.PHYSICAL_TO_THESIS.astype(np.int64), _REP_ATTITUDE_TO_THESIS.astype(np.int64),
-            fr.REP_AXES_TO_THESIS.astype(np.int64), first, np.ascontiguousarray(_THESIS_PAIRS, np.int64),
-            _N_ROWS, _CHECKED_ROWS)
+def _kernel_params(params: RoverParams, convention: str) -> KernelParams:
+    """The kernel's KernelParams for a rover and a dynamics convention (RoverModel builds them
+    once): the numbers kinematics and dynamics use, and the layouts of this module (leg, joint,
+    wheel, attitude and axis orders, the first row of each of kernel.ROW_SOURCES, the row count
+    and the checked rows)."""
+    from rover_stability.model.kernel import ROW_SOURCES, KernelParams
+    p = params
+    return KernelParams(
+        thesis=convention == Convention.THESIS,
+        dh=np.array([p.theta_offset, p.a, p.d, np.cos(p.alpha), np.sin(p.alpha)], float),
+        rc=np.ascontiguousarray(p.rc, float), masses=np.ascontiguousarray(p.masses, float),
+        inertia=np.ascontiguousarray(p.inertia, float),
+        gravity=float(p.gravity), inertial_sign=float(inertial_sign(convention)), total_mass=float(p.total_mass),
+        leg_sign=np.ascontiguousarray(fr.THESIS_LEG_SIGN, float), leg_joints=_LEG_JOINTS.astype(np.int64),
+        wheel_order=fr.PHYSICAL_TO_THESIS.astype(np.int64), attitude_order=_REP_ATTITUDE_TO_THESIS.astype(np.int64),
+        axis_order=fr.REP_AXES_TO_THESIS.astype(np.int64),
+        first_row=np.array([_OUT_FIRST[name] for name in ROW_SOURCES], np.int64),
+        edge_pairs=np.ascontiguousarray(_THESIS_PAIRS, np.int64), n_rows=_N_ROWS, n_checked=_CHECKED_ROWS)
+
+
+def _kernel_input(params: RoverParams, inp: ModelInput) -> KernelInput:
+    """The kernel's KernelInput for a ModelInput whose arrays have the validated dtypes and shapes
+    and are C-contiguous: the kinematic attitude computed here (numpy) when it has none; absent
+    vectors as `_NO_VECTOR` with has_* False."""
+    from rover_stability.model.kernel import KernelInput
+    att = inp.attitude
+    if att is None:
+        att = kinematic_attitude_soa(params, _legs(inp.joint_position), _wheels(inp.ground_height),
+                                     _wheels(inp.slope_longitudinal), _wheels(inp.contact_hint))
+        att = np.ascontiguousarray(att.T.take(_THESIS_ATTITUDE_TO_REP, axis=1))
+    av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
+    return KernelInput(
+        joint_position=inp.joint_position, joint_velocity=inp.joint_velocity,
+        joint_acceleration=inp.joint_acceleration, ground_height=inp.ground_height,
+        slope_longitudinal=inp.slope_longitudinal, slope_lateral=inp.slope_lateral,
+        contact_hint=inp.contact_hint, attitude=att,
+        angular_velocity=_NO_VECTOR if av is None else av, angular_acceleration=_NO_VECTOR if aa is None else aa,
+        linear_acceleration=_NO_VECTOR if la is None else la, has_angular_velocity=av is not None,
+        has_angular_acceleration=aa is not None, has_linear_acceleration=la is not None)
 
 
 #: Stand-in for an absent (None) vector input of the kernel (never read).
@@ -745,31 +772,28 @@ def _contiguous(inp: ModelInput) -> ModelInput:
 
 def _remove_heading(att: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Thesis attitudes (3, N) [psi, phi, theta] -> the same platform orientation seen from the
-    gravity-aligned frame turned about the vertical x_U by the heading h = atan2(-A[1, 2], A[2, 2])
-    (A' = rotx(-h) A), so that psi = 0; the tilt relative to gravity is unchanged. Returns
-    (attitude (3, N) with psi = 0 unless the heading is 0, its A_U_OR (3, 3, N), heading (N,) or
-    None when it is 0 everywhere: every thesis scenario)."""
+    heading frame (attitude.remove_heading: the gravity-aligned frame turned about the vertical
+    x_U by the heading), so that psi = 0; the tilt relative to gravity is unchanged. Returns
+    (attitude (3, N) with psi = 0 unless the heading is 0, its A_U_OR (3, 3, N), heading (N,) rad
+    or None when it is 0 everywhere: every thesis scenario). The kernel mirrors it (kernel._samples)."""
     A = kin.attitude_rotation_soa(att.T)
-    h = np.arctan2(-A[1, 2], A[2, 2])
-    if not np.any(h):
+    psi, Rh = remove_heading(rotation_thesis_to_rep(np.moveaxis(A, -1, 0)))
+    if not np.any(psi):
         return att, A, None
-    c, s = np.cos(h), np.sin(h)
-    Rp = A.copy()
-    Rp[1] = c * A[1] + s * A[2]
-    Rp[2] = -s * A[1] + c * A[2]
+    Rp = rotation_rep_to_thesis(Rh)                              # (N, 3, 3) thesis axes
     out = np.empty_like(att)
     out[0] = 0.0
-    out[1] = np.arctan2(-Rp[2, 0], Rp[0, 0])                    # rotation_to_attitude
-    out[2] = np.arctan2(Rp[1, 0], np.hypot(Rp[0, 0], Rp[2, 0]))
-    return out, kin.attitude_rotation_soa(out.T), h
+    out[1] = np.arctan2(-Rp[:, 2, 0], Rp[:, 0, 0])               # rotation_to_attitude
+    out[2] = np.arctan2(Rp[:, 1, 0], np.hypot(Rp[:, 0, 0], Rp[:, 2, 0]))
+    return out, kin.attitude_rotation_soa(out.T), psi
 
 
 def _rotate_about_vertical(v: np.ndarray, heading: np.ndarray | None) -> np.ndarray:
-    """Thesis vectors (3, N) rotated about the vertical x_U by -heading (N,) rad (unchanged for None)."""
+    """Thesis vectors (3, N) into the heading frame (attitude.rotate_about_vertical by the heading
+    (N,) rad about the vertical x_U; unchanged for None)."""
     if heading is None:
         return v
-    c, s = np.cos(-heading), np.sin(-heading)
-    return np.array([v[0], c * v[1] - s * v[2], s * v[1] + c * v[2]])
+    return rotate_about_vertical(v[_THESIS_TO_REP].T, heading).T[fr.REP_AXES_TO_THESIS]
 
 
 def _rows(inp: ModelInput, rows: slice) -> ModelInput:

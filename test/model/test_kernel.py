@@ -247,9 +247,9 @@ for convention in ("physical", "thesis"):
         m.step(inp.sample(i))
         m.step(replace(inp.sample(i), attitude=None))
     m.evaluate(inp.sample(0))
-print("steps", layer(), omp_mapped(), len(fastpath._rows_parallel.overloads))
+print("steps", layer(), omp_mapped(), len(fastpath._chunks_parallel.overloads))
 m.evaluate(inp)
-print("evaluate", layer(), bool(omp_mapped()), len(fastpath._rows_parallel.overloads))
+print("evaluate", layer(), bool(omp_mapped()), len(fastpath._chunks_parallel.overloads))
 """
 
 

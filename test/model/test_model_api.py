@@ -279,6 +279,33 @@ def test_outputs_do_not_depend_on_the_heading(convention: str) -> None:
         np.testing.assert_allclose(out.attitude[:, :2], ref.attitude[:, :2], atol=1e-12)
 
 
+def test_remove_heading_is_the_turn_about_gravity() -> None:
+    """attitude.remove_heading (the one heading removal: the model, the IMU pipeline and the
+    batch use it) against a hand construction: R = Rz(yaw) Rx(roll) Ry(pitch) is the tilted
+    body Rx(roll) Ry(pitch) turned about the world vertical by yaw, so its heading is -yaw and
+    the body in the heading frame is Rx(roll) Ry(pitch); vectorised over any leading axes."""
+    from scipy.spatial.transform import Rotation
+
+    from rover_stability.model.attitude import heading_rotation, remove_heading, rotate_about_vertical
+
+    rng = np.random.default_rng(23)
+    roll, pitch = rng.uniform(-1.4, 1.4, (2, 5, 7))
+    yaw = rng.uniform(-np.pi, np.pi, (5, 7))
+    tilt = Rotation.from_euler("XY", np.stack([roll, pitch], -1).reshape(-1, 2)).as_matrix().reshape(5, 7, 3, 3)
+    turn = Rotation.from_euler("Z", yaw.reshape(-1, 1)).as_matrix().reshape(5, 7, 3, 3)
+    R = turn @ tilt
+    psi, Rh = remove_heading(R)
+    assert psi.shape == (5, 7) and Rh.shape == (5, 7, 3, 3)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (psi + yaw))), 0.0, atol=1e-14)
+    np.testing.assert_allclose(Rh, tilt, atol=1e-14)
+    np.testing.assert_allclose(Rh, heading_rotation(psi) @ R, atol=1e-15)
+    v = rng.normal(size=(5, 7, 3))
+    np.testing.assert_allclose(rotate_about_vertical(v, psi), (heading_rotation(psi) @ v[..., None])[..., 0],
+                               atol=1e-14)
+    one_psi, one = remove_heading(R[2, 3])
+    assert one_psi == psi[2, 3] and np.array_equal(one, Rh[2, 3])       # the same bits one by one
+
+
 def test_kinematic_yaw_from_wheel_odometry_changes_no_load() -> None:
     # turning on the spot: all wheel angles at 6 rad give a kinematic yaw but the same loads
     inp = _bad(static_input(), "attitude", None)
