@@ -6,7 +6,8 @@
 
 1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); the joint
    states' names mapped once to frames.JOINTS; every IMU sample turned into the heading frame
-   at once (estimation.imu_in_heading_frame_numpy's operations on stacked arrays);
+   at once (estimation.imu_in_heading_frame_numpy on stacked arrays: the model's heading
+   removal, model.attitude.remove_heading);
 2. **causal estimators, vectorised, the same filters and lags**: the joint velocities' backward
    difference over consecutive stamps and the first-order low-pass (estimation.
    JointAccelerationEstimator: restarted after a gap above max_stamp_gap; its recursion is a
@@ -40,12 +41,7 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import (
-    HINT_NO_CONTACT,
-    quaternion_to_rotation_rep,
-    rotation_rep_to_thesis,
-    rotation_to_attitude,
-)
+from rover_stability.model.attitude import HINT_NO_CONTACT, rotate_about_vertical
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
 from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
@@ -58,6 +54,7 @@ from rover_stability.pipeline.config import (
     PipelineConfig,
 )
 from rover_stability.pipeline.cycle_result import CycleResult
+from rover_stability.pipeline.estimation import imu_in_heading_frame_numpy
 from rover_stability.pipeline.input_stage import _joint_index
 from rover_stability.pipeline.level_policy import NO_SUPPORT_REASON
 from rover_stability.pipeline.terrain_source import USED_SUPPORT_PLANE, USED_TOPIC, choose
@@ -212,24 +209,15 @@ def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
     norm = np.linalg.norm(q, axis=-1)
     if np.any(norm < 1e-12) or np.any(np.abs(norm - 1.0) > config.quaternion_tolerance):
         raise NotBatchable("an imu quaternion is not unit")
-    R = quaternion_to_rotation_rep(q, config.quaternion_tolerance)
-    psi = np.arctan2(R[:, 0, 1], R[:, 1, 1])                 # estimation.heading_rotation
-    cs, sn = np.cos(psi), np.sin(psi)
-    H = np.zeros_like(R)
-    H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1], H[:, 2, 2] = cs, -sn, sn, cs, 1.0
-    Rh = H @ R
-    w_world = (R @ w[:, :, None])[:, :, 0]
-    a_world = (R @ f[:, :, None])[:, :, 0] + np.array((0.0, 0.0, -params.gravity))
-    att = fr.attitude_to_rep(rotation_to_attitude(rotation_rep_to_thesis(Rh)))
-    omega = (H @ w_world[:, :, None])[:, :, 0]
-    lin = (H @ a_world[:, :, None])[:, :, 0]
-    alpha = np.zeros_like(omega)
-    if ns.size > 1:
+    frame = imu_in_heading_frame_numpy(q, w, f, params.gravity, config.quaternion_tolerance)
+    w_world = frame.angular_velocity_world
+    alpha = np.zeros_like(w_world)
+    if ns.size > 1:                                          # AngularAccelerationEstimator
         dt = seconds(np.diff(ns))
-        d = (H[1:] @ ((w_world[1:] - w_world[:-1]) / dt[:, None])[:, :, None])[:, :, 0]
+        d = rotate_about_vertical((w_world[1:] - w_world[:-1]) / dt[:, None], frame.heading[1:])
         ok = ~(dt > config.max_stamp_gap)
         alpha[1:][ok] = d[ok]
-    return _Imu(ns, np.asarray(att, float), omega, lin, alpha)
+    return _Imu(ns, frame.attitude, frame.angular_velocity, frame.linear_acceleration, alpha)
 
 
 def _terrain(arrays: Any) -> dict[str, np.ndarray]:

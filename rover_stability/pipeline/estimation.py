@@ -3,7 +3,8 @@
 * :class:`JointAccelerationEstimator`: joint accelerations from a stamped joint-velocity stream
   (backward difference, optional first-order low-pass);
 * :func:`imu_in_heading_frame` and :class:`AngularAccelerationEstimator`: a REP 145 IMU sample
-  expressed in the model's gravity-aligned, heading-following frame;
+  expressed in the model's gravity-aligned, heading-following frame (the heading removal is the
+  model's, model/attitude.py);
 * :class:`StampedBuffer`: the latest sample at or before a stamp.
 
 Stamps are header stamps in integer nanoseconds (pipeline/stamps.py); durations (dt, gaps,
@@ -22,6 +23,8 @@ from rover_stability.model import frames as fr
 from rover_stability.model.attitude import (
     quaternion_to_rotation_rep,
     quaternion_to_rotation_rep_one,
+    remove_heading,
+    rotate_about_vertical,
     rotation_rep_to_rep_attitude_one,
     rotation_rep_to_thesis,
     rotation_to_attitude,
@@ -89,37 +92,22 @@ class JointAccelerationEstimator:
         return accel.copy(), ""
 
 
-def heading_rotation(R_world_body: np.ndarray) -> np.ndarray:
-    """Rz(psi) (3, 3), world to heading frame, for a body orientation R (body to world, REP 103).
-
-    The heading frame is the gravity-aligned world frame turned about z so that the body's
-    orientation in it reads yaw = 0 in the model's convention, R' = Rz(psi) R = Rx(roll) Ry(pitch):
-    psi = atan2(R[0, 1], R[1, 1]) makes R'[0, 1] = 0 with R'[1, 1] > 0 (|roll| < 90 deg). Its
-    z axis points up (against gravity), its y axis is the horizontal projection of the
-    platform's left (y) axis and x = y cross z (forward). Tilt is unchanged; the IMU's world yaw
-    (heading) drops out, which the model needs: its geometry checks and edge axes take U's
-    x axis as the platform's forward direction.
-    """
-    R = np.asarray(R_world_body, dtype=float)
-    psi = np.arctan2(R[0, 1], R[1, 1])
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 @dataclass(frozen=True)
 class ImuFrameSample:
-    """One IMU sample in the model's frame.
+    """One IMU sample in the model's frame (or m samples: every field with a leading (m,) axis,
+    from :func:`imu_in_heading_frame_numpy`).
 
     rotation: (3, 3) body to heading frame (REP 103); attitude: (3,) [roll, pitch, yaw = 0] (rad)
     in the model's convention; angular_velocity_world: (3,) rad/s in the IMU's world frame (for
-    differencing); to_heading: (3, 3) world to heading frame; angular_velocity: (3,) rad/s and
-    linear_acceleration: (3,) m/s^2 without gravity, both in the heading frame.
+    differencing); heading: () rad, the world frame's turn into the heading frame
+    (model.attitude.heading); angular_velocity: (3,) rad/s and linear_acceleration: (3,) m/s^2
+    without gravity, both in the heading frame.
     """
 
     rotation: np.ndarray
     attitude: np.ndarray
     angular_velocity_world: np.ndarray
-    to_heading: np.ndarray
+    heading: np.ndarray
     angular_velocity: np.ndarray
     linear_acceleration: np.ndarray
 
@@ -130,40 +118,41 @@ def imu_in_heading_frame(orientation_xyzw: np.ndarray, angular_velocity_body: np
     """Convert one REP 145 IMU sample (orientation of the body in a gravity-aligned world frame,
     angular velocity and specific force in the body frame) to the model's frame.
 
-    omega_world = R omega_body; a_world = R f + (0, 0, -g); both are then turned about z into
-    the heading frame (:func:`heading_rotation`). Raises attitude.QuaternionError for a
-    non-finite, zero or non-unit quaternion.
+    omega_world = R omega_body; a_world = R f + (0, 0, -g); the orientation and both vectors are
+    then turned about z into the heading frame by the model's heading removal
+    (model.attitude.remove_heading, rotate_about_vertical: the one definition, which RoverModel
+    applies to a given attitude too). Raises attitude.QuaternionError for a non-finite, zero or
+    non-unit quaternion.
 
-    One sample: the quaternion -> rotation and the attitude angles in scalar code, the products
-    with numpy's matmul as :func:`imu_in_heading_frame_numpy` (the array formulation) computes
-    them, so both give identical bits (test_pipeline checks it) at a fraction of the per-call
-    overhead (~100 us -> ~15 us per sample).
+    One sample: the quaternion -> rotation and the attitude angles in scalar code, the rest as
+    :func:`imu_in_heading_frame_numpy` (the stacked formulation, pipeline/batch.py) computes it,
+    so both give identical bits (test_pipeline checks it) at a fraction of the per-call overhead.
     """
     x, y, z, w = (float(v) for v in orientation_xyzw)
     R = np.array(quaternion_to_rotation_rep_one(x, y, z, w, unit_tolerance)).reshape(3, 3)
-    psi = np.arctan2(R[0, 1], R[1, 1])                 # heading_rotation, numpy's atan2/cos/sin
-    c, s = np.cos(psi), np.sin(psi)
-    H = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
-    Rh = H @ R
-    w_world = R @ np.asarray(angular_velocity_body, dtype=float)
-    a_world = R @ np.asarray(specific_force_body, dtype=float) + np.array((0.0, 0.0, -gravity))
+    w_world = (R @ np.asarray(angular_velocity_body, dtype=float)[:, None])[:, 0]
+    a_world = (R @ np.asarray(specific_force_body, dtype=float)[:, None])[:, 0] + np.array((0.0, 0.0, -gravity))
+    psi, Rh = remove_heading(R)
     att = np.array(rotation_rep_to_rep_attitude_one(Rh.ravel()))
-    return ImuFrameSample(rotation=Rh, attitude=att, angular_velocity_world=w_world,
-                          to_heading=H, angular_velocity=H @ w_world, linear_acceleration=H @ a_world)
+    return ImuFrameSample(rotation=Rh, attitude=att, angular_velocity_world=w_world, heading=psi,
+                          angular_velocity=rotate_about_vertical(w_world, psi),
+                          linear_acceleration=rotate_about_vertical(a_world, psi))
 
 
 def imu_in_heading_frame_numpy(orientation_xyzw: np.ndarray, angular_velocity_body: np.ndarray,
                                specific_force_body: np.ndarray, gravity: float,
                                unit_tolerance: float) -> ImuFrameSample:
-    """imu_in_heading_frame with numpy arrays (the reference formulation)."""
+    """imu_in_heading_frame with numpy arrays, for one sample or m stacked ones: orientations
+    (..., 4), angular velocities and specific forces (..., 3) -> an ImuFrameSample whose fields
+    have the same leading axes (pipeline/batch.py brings a whole recording at once)."""
     R = quaternion_to_rotation_rep(np.asarray(orientation_xyzw, dtype=float), unit_tolerance)
-    H = heading_rotation(R)
-    Rh = H @ R
-    w_world = R @ np.asarray(angular_velocity_body, dtype=float)
-    a_world = R @ np.asarray(specific_force_body, dtype=float) + np.array([0.0, 0.0, -gravity])
+    w_world = (R @ np.asarray(angular_velocity_body, dtype=float)[..., None])[..., 0]
+    a_world = (R @ np.asarray(specific_force_body, dtype=float)[..., None])[..., 0] + np.array([0.0, 0.0, -gravity])
+    psi, Rh = remove_heading(R)
     att = fr.attitude_to_rep(rotation_to_attitude(rotation_rep_to_thesis(Rh)))
     return ImuFrameSample(rotation=Rh, attitude=np.asarray(att, float), angular_velocity_world=w_world,
-                          to_heading=H, angular_velocity=H @ w_world, linear_acceleration=H @ a_world)
+                          heading=psi, angular_velocity=rotate_about_vertical(w_world, psi),
+                          linear_acceleration=rotate_about_vertical(a_world, psi))
 
 
 class AngularAccelerationEstimator:
@@ -182,7 +171,8 @@ class AngularAccelerationEstimator:
         self.last_stamp, self._last_w = stamp, sample.angular_velocity_world
         if prev_t is None or prev_w is None or seconds(stamp - prev_t) > self.max_gap:
             return np.zeros(3)
-        return sample.to_heading @ ((sample.angular_velocity_world - prev_w) / seconds(stamp - prev_t))
+        return rotate_about_vertical((sample.angular_velocity_world - prev_w) / seconds(stamp - prev_t),
+                                     sample.heading)
 
 
 T = TypeVar("T")

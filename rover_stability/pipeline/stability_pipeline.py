@@ -8,7 +8,7 @@ this class (the node through :meth:`StabilityPipeline.feed`, the tool through
 
 Frames and orders: the model's frame is gravity-aligned at the platform centre, REP 103 axes,
 turned about z with the platform's heading, so that the model's yaw is 0
-(:func:`estimation.heading_rotation`: the IMU's world yaw drops out, because the model's geometry
+(:func:`model.attitude.remove_heading`: the IMU's world yaw drops out, because the model's geometry
 checks and edge axes take its +x as the platform's forward axis); wheel order
 RF, RR, LF, LR (physical); joints in :data:`frames.JOINTS` order.
 
