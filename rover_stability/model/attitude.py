@@ -201,9 +201,10 @@ def rotation_thesis_to_rep(R_thesis: np.ndarray) -> np.ndarray:
 # heading): z up against gravity, y the horizontal projection of the platform's left (y) axis,
 # x = y cross z. The world frame turned about z by the heading psi gives it: in it the body's
 # orientation reads yaw = 0 in the model's convention, Rz(psi) R = Rx(roll) Ry(pitch); the tilt
-# is unchanged. RoverModel removes the heading of a given attitude (rover_model._remove_heading;
-# the compiled kernel carries a mirror of these operations, kernel._samples), the pipeline that
-# of the IMU (pipeline/estimation.imu_in_heading_frame, batch._imu), both with these functions.
+# is unchanged. RoverModel removes the heading of its attitude (remove_heading_thesis,
+# rotate_about_vertical_thesis: these functions in thesis axes; the compiled kernel carries a
+# mirror of their operations, kernel._samples), the pipeline that of the IMU
+# (pipeline/estimation.imu_in_heading_frame, batch._imu).
 
 def heading(R_world_body: np.ndarray) -> np.ndarray:
     """The heading psi (...,) rad of body orientations R (..., 3, 3) (body to a gravity-aligned
@@ -248,6 +249,33 @@ def remove_heading(R_world_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Rh[..., 1, :] = s * R[..., 0, :] + c * R[..., 1, :]
     Rh[..., 2, :] = R[..., 2, :]
     return psi, Rh
+
+
+def remove_heading_thesis(att: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Thesis attitudes (3, N) [psi, phi, theta] -> the same platform orientation seen from the
+    heading frame (:func:`remove_heading`: the gravity-aligned frame turned about the vertical
+    x_U by the heading), so that psi = 0; the tilt relative to gravity is unchanged. Returns
+    (attitude (3, N) with psi = 0 unless the heading is 0, its A_U_OR (3, 3, N), heading (N,) rad
+    or None when it is 0 everywhere: every thesis scenario). RoverModel applies it to its
+    attitude; the compiled kernel mirrors it (kernel._samples)."""
+    A = attitude_rotation_soa(att.T)
+    psi, Rh = remove_heading(rotation_thesis_to_rep(np.moveaxis(A, -1, 0)))
+    if not np.any(psi):
+        return att, A, None
+    Rp = rotation_rep_to_thesis(Rh)                              # (N, 3, 3) thesis axes
+    out = np.empty_like(att)
+    out[0] = 0.0
+    out[1] = np.arctan2(-Rp[:, 2, 0], Rp[:, 0, 0])               # rotation_to_attitude
+    out[2] = np.arctan2(Rp[:, 1, 0], np.hypot(Rp[:, 0, 0], Rp[:, 2, 0]))
+    return out, attitude_rotation_soa(out.T), psi
+
+
+def rotate_about_vertical_thesis(v: np.ndarray, heading: np.ndarray | None) -> np.ndarray:
+    """Thesis vectors (3, N) into the heading frame (:func:`rotate_about_vertical` by the heading
+    (N,) rad of :func:`remove_heading_thesis` about the vertical x_U; unchanged for None)."""
+    if heading is None:
+        return v
+    return rotate_about_vertical(v[_THESIS_TO_REP_ORDER].T, heading).T[_REP_TO_THESIS_ORDER]
 
 
 def imu_attitude(q_xyzw: np.ndarray, unit_tolerance: float = 1e-3) -> np.ndarray:

@@ -10,8 +10,8 @@ conventions. It works in the thesis's frames and leg order, on the model input's
 arrays (sample-first, REP 103 axes, physical wheel order, frames.JOINTS), so the reordering and
 the heading removal of `_evaluate`'s prelude happen here too; only the kinematic attitude
 (ModelInput.attitude None) is computed before, in numpy (attitude.kinematic_attitude_soa). The
-heading removal here is the compiled mirror of the model's (attitude.remove_heading as
-rover_model._remove_heading applies it), tested bit for bit against it.
+heading removal here is the compiled mirror of the model's (attitude.remove_heading_thesis,
+rotate_about_vertical_thesis), tested bit for bit against it.
 
 Interface: named structures (typing.NamedTuple, which numba passes like tuples), each built in
 one place: KernelParams (the rover, the convention and the layouts; rover_model._kernel_params,
@@ -703,9 +703,9 @@ def _samples(start: int, stop: int, inp: KernelInput, par: KernelParams, out: Ke
         for k in range(3):
             att[k] = att_in[i, att_perm[k]]
         yaw_reported = att[0]
-        # --- heading removal: the compiled mirror of rover_model._remove_heading and
-        # _rotate_about_vertical, i.e. of attitude.remove_heading and rotate_about_vertical in
-        # thesis axes (REP x, y, z = thesis 1, 2, 0), the same operations in the same order
+        # --- heading removal: the compiled mirror of attitude.remove_heading_thesis and
+        # rotate_about_vertical_thesis (attitude.remove_heading, rotate_about_vertical in thesis
+        # axes: REP x, y, z = thesis 1, 2, 0), the same operations in the same order
         _attitude_rotation(att, A, m3[0], m3[1], m3[2], m3[3])
         psi = math.atan2(A[1, 2], A[2, 2])              # attitude.heading
         ch, sh = 1.0, 0.0
@@ -1010,13 +1010,27 @@ def _outputs(n: int, n_rows: int) -> KernelOutput:
                         case=np.empty(n, np.uint8), status=np.empty(n, np.int8))
 
 
-@nb.njit(**_JIT)
 def evaluate_rows(inp: KernelInput, par: KernelParams) -> KernelOutput:
     """`RoverModel._evaluate` up to its output table, sample by sample: the input (KernelInput)
     for the rover and convention (KernelParams) -> KernelOutput (see the three structures)."""
+    return KernelOutput(*_rows_serial(*inp, *par))
+
+
+#: KernelInput's field count: `_rows_serial`'s first arguments.
+_N_INPUT_FIELDS = len(KernelInput._fields)
+
+
+@nb.njit(**_JIT)
+def _rows_serial(*fields: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`evaluate_rows`' compiled body. It takes KernelInput's fields, then KernelParams', and
+    returns KernelOutput's as a plain tuple: numba dispatches plain arguments and boxes a plain
+    tuple about 3.5 us faster per call than two named tuples in and one out, and the node steps
+    one sample per cycle. The structures are rebuilt here, at no cost."""
+    inp = KernelInput(*fields[:_N_INPUT_FIELDS])
+    par = KernelParams(*fields[_N_INPUT_FIELDS:])
     out = _outputs(inp.joint_position.shape[0], par.n_rows)
     _samples(0, inp.joint_position.shape[0], inp, par, out, _workspace())
-    return out
+    return out.rows, out.in_contact, out.case, out.status
 
 
 #: Samples from which `RoverModel.evaluate` runs the parallel kernel (`evaluate_rows_parallel`)

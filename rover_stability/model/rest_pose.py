@@ -28,7 +28,7 @@ z at which at least three wheels touch their ground and none is below it.
 * No qualifying candidate: AttitudeError naming the sample.
 
 The yaw is the thesis's wheel odometry (eqs 2.59-2.60) as before. The model removes the heading
-about the vertical before it computes (rover_model._remove_heading); the attitude handed out is
+about the vertical before it computes (attitude.remove_heading_thesis); the attitude handed out is
 rotx(yaw) roty(phi) rotz(theta) in the thesis's Euler angles, so that removing the heading gives
 back the rest tilt exactly (for yaw = 0 it is [0, phi, theta] itself).
 
@@ -328,8 +328,8 @@ def wheel_clearance_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: n
     for a given thesis attitude [psi, phi, theta] (3, N) of the platform, the platform height
     fitted so that the rover rests on its lowest contact relative to its ground. The heading is
     removed first, as the model does (the contact points are those the model computes)."""
-    from rover_stability.model.rover_model import _remove_heading
-    att, A, _ = _remove_heading(np.asarray(attitude, dtype=float))
+    from rover_stability.model.attitude import remove_heading_thesis
+    att, A, _ = remove_heading_thesis(np.asarray(attitude, dtype=float))
     _, o, _, _ = frames_soa(params, q, bz, att[2], A, centres=False)
     height = o[0, :, 4] - h                                   # (4, N)
     return height - height.min(axis=0)

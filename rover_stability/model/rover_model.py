@@ -27,10 +27,8 @@ from rover_stability.model import vec3
 from rover_stability.model.attitude import (
     HINT_NO_CONTACT,
     kinematic_attitude_soa,
-    remove_heading,
-    rotate_about_vertical,
-    rotation_rep_to_thesis,
-    rotation_thesis_to_rep,
+    remove_heading_thesis,
+    rotate_about_vertical_thesis,
 )
 from rover_stability.model.contact import EDGE_PAIRS, EDGE_SPLIT_AXIS
 from rover_stability.model.dynamics import Convention, inertial_sign
@@ -399,21 +397,21 @@ class RoverModel:
         # The loads do not depend on the rover's heading: compute in the gravity-aligned frame
         # that turns with the rover (the thesis's yaw psi = 0), so a turning rover (or the
         # kinematic yaw of eqs 2.59-2.60, which grows with wheel odometry) changes nothing.
-        att, A, heading = _remove_heading(att)
+        att, A, heading = remove_heading_thesis(att)
         zeros = np.zeros((3, n))
         if thesis or inp.angular_velocity is None:
             w0 = zeros
         else:
-            w0 = _rotate_about_vertical(_vec(inp.angular_velocity), heading)
+            w0 = rotate_about_vertical_thesis(_vec(inp.angular_velocity), heading)
         if thesis or inp.angular_acceleration is None:
             wd0 = zeros
         else:
-            wd0 = _rotate_about_vertical(_vec(inp.angular_acceleration), heading)
+            wd0 = rotate_about_vertical_thesis(_vec(inp.angular_acceleration), heading)
         if inp.linear_acceleration is None:
             a_fwd = p.a[3] * (qdd[0, 3] - qdd[2, 3]) / 2.0
             a0 = a_fwd * A[:, 1]
         else:
-            a0 = _rotate_about_vertical(_vec(inp.linear_acceleration), heading)
+            a0 = rotate_about_vertical_thesis(_vec(inp.linear_acceleration), heading)
         R, o, com, _ = kin.frames_soa(p, q, bz, att[2], A)
         assert com is not None
         ww, a_com = dyn._forward_recursion(R, o, com, qd, qdd, w0, wd0, a0)
@@ -664,8 +662,6 @@ _THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
 _PAIR_TO_EDGE = np.full(256, sp.NO_EDGE, np.uint8)
 _PAIR_TO_EDGE[sp.RECTANGLE_PAIRS] = np.arange(4)
 _RECTANGLE_PAIRS: list[int] = sp.RECTANGLE_PAIRS.tolist()
-#: Thesis vector components -> REP 103 ones (the inverse of frames.REP_AXES_TO_THESIS).
-_THESIS_TO_REP = np.argsort(fr.REP_AXES_TO_THESIS)
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
 
@@ -729,14 +725,11 @@ def _kernel_input(params: RoverParams, inp: ModelInput) -> KernelInput:
                                      _wheels(inp.slope_longitudinal), _wheels(inp.contact_hint))
         att = np.ascontiguousarray(att.T.take(_THESIS_ATTITUDE_TO_REP, axis=1))
     av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
-    return KernelInput(
-        joint_position=inp.joint_position, joint_velocity=inp.joint_velocity,
-        joint_acceleration=inp.joint_acceleration, ground_height=inp.ground_height,
-        slope_longitudinal=inp.slope_longitudinal, slope_lateral=inp.slope_lateral,
-        contact_hint=inp.contact_hint, attitude=att,
-        angular_velocity=_NO_VECTOR if av is None else av, angular_acceleration=_NO_VECTOR if aa is None else aa,
-        linear_acceleration=_NO_VECTOR if la is None else la, has_angular_velocity=av is not None,
-        has_angular_acceleration=aa is not None, has_linear_acceleration=la is not None)
+    # positional, in KernelInput's field order (a quarter of the keyword form's cost per step)
+    return KernelInput(inp.joint_position, inp.joint_velocity, inp.joint_acceleration, inp.ground_height,
+                       inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint, att,
+                       _NO_VECTOR if av is None else av, _NO_VECTOR if aa is None else aa,
+                       _NO_VECTOR if la is None else la, av is not None, aa is not None, la is not None)
 
 
 #: Stand-in for an absent (None) vector input of the kernel (never read).
@@ -768,32 +761,6 @@ def _contiguous(inp: ModelInput) -> ModelInput:
     kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else np.ascontiguousarray(getattr(inp, f.name)))
                           for f in fields(inp)}
     return ModelInput(**kw)
-
-
-def _remove_heading(att: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Thesis attitudes (3, N) [psi, phi, theta] -> the same platform orientation seen from the
-    heading frame (attitude.remove_heading: the gravity-aligned frame turned about the vertical
-    x_U by the heading), so that psi = 0; the tilt relative to gravity is unchanged. Returns
-    (attitude (3, N) with psi = 0 unless the heading is 0, its A_U_OR (3, 3, N), heading (N,) rad
-    or None when it is 0 everywhere: every thesis scenario). The kernel mirrors it (kernel._samples)."""
-    A = kin.attitude_rotation_soa(att.T)
-    psi, Rh = remove_heading(rotation_thesis_to_rep(np.moveaxis(A, -1, 0)))
-    if not np.any(psi):
-        return att, A, None
-    Rp = rotation_rep_to_thesis(Rh)                              # (N, 3, 3) thesis axes
-    out = np.empty_like(att)
-    out[0] = 0.0
-    out[1] = np.arctan2(-Rp[:, 2, 0], Rp[:, 0, 0])               # rotation_to_attitude
-    out[2] = np.arctan2(Rp[:, 1, 0], np.hypot(Rp[:, 0, 0], Rp[:, 2, 0]))
-    return out, kin.attitude_rotation_soa(out.T), psi
-
-
-def _rotate_about_vertical(v: np.ndarray, heading: np.ndarray | None) -> np.ndarray:
-    """Thesis vectors (3, N) into the heading frame (attitude.rotate_about_vertical by the heading
-    (N,) rad about the vertical x_U; unchanged for None)."""
-    if heading is None:
-        return v
-    return rotate_about_vertical(v[_THESIS_TO_REP].T, heading).T[fr.REP_AXES_TO_THESIS]
 
 
 def _rows(inp: ModelInput, rows: slice) -> ModelInput:

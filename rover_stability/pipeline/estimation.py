@@ -133,7 +133,7 @@ def imu_in_heading_frame(orientation_xyzw: np.ndarray, angular_velocity_body: np
     w_world = (R @ np.asarray(angular_velocity_body, dtype=float)[:, None])[:, 0]
     a_world = (R @ np.asarray(specific_force_body, dtype=float)[:, None])[:, 0] + np.array((0.0, 0.0, -gravity))
     psi, Rh = remove_heading(R)
-    att = np.array(rotation_rep_to_rep_attitude_one(Rh.ravel()))
+    att: np.ndarray = np.array(rotation_rep_to_rep_attitude_one(Rh.ravel().tolist()))
     return ImuFrameSample(rotation=Rh, attitude=att, angular_velocity_world=w_world, heading=psi,
                           angular_velocity=rotate_about_vertical(w_world, psi),
                           linear_acceleration=rotate_about_vertical(a_world, psi))
