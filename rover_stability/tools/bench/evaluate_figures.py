@@ -9,7 +9,8 @@ Evaluate (bag :data:`EVALUATE_BAG`, Example 1: 4 001 cycles at 20 Hz; each figur
   generic deserializer (bag_io.read_inputs), for reference;
 * ``evaluate_no_bag_cycles_per_s``: ``evaluate --no-bag`` end to end (evaluate_bag: settings,
   decode, batch pipeline, results table, CSV written and renamed into place);
-* ``evaluate_cycles_per_s``: the same with the outputs bag (six topics, rosbags' serializer);
+* ``evaluate_cycles_per_s``: the same with the outputs bag (seven topics, written column-wise:
+  bag/cdr_columns.py, bag/bulk_writer.py);
 * ``evaluate_cycle_by_cycle_cycles_per_s``: today's path, StabilityPipeline.run_messages over the
   same decoded messages (the pipeline alone, as ``evaluate`` reported it: 1 808 cycles/s when
   the issue was filed); ``evaluate_cycle_by_cycle_end_to_end_cycles_per_s``: evaluate_bag with
@@ -118,12 +119,10 @@ def bench_evaluate(log: Callable[[str], None] = print, *, bag: Path | None = Non
         log(f"evaluate: decode, batch and cycle by cycle on {bag.name} ({n} cycles) ...")
         if short:
             evaluate(no_bag=True)                            # the one warm-up
-        if short:
-            evaluate(no_bag=True)
         decode = best(lambda: bag_io.read_input_arrays(bag, topics=topics))
         rosbags = best(lambda: bag_io.read_inputs(bag, topics=topics), repeats=1)
         no_bag = best(lambda: evaluate(no_bag=True))
-        with_bag = best(lambda: evaluate(), repeats=1)
+        with_bag = best(lambda: evaluate())
         messages = arrays.pipeline_messages()
         cycle = best(lambda: StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages), repeats=1)
         cycle_e2e = best(lambda: evaluate(no_bag=True, method="cycle"), repeats=1)
