@@ -58,7 +58,8 @@ __all__ = [
     "FORCE_COLUMNS", "MARGIN_COLUMNS", "CRITERIA_COLUMNS", "SUPPORT_COLUMNS", "TEXT_COLUMNS",
     "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
     "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
-    "table_from_cycles", "table_from_known", "table_from_model", "table_from_output_bag", "write_csv",
+    "float_cells", "table_from_cycles", "table_from_known", "table_from_model", "table_from_output_bag",
+    "write_csv", "write_csv_reference",
 ]
 
 ATTITUDE_COLUMNS: tuple[str, ...] = ("roll", "pitch", "yaw")
@@ -425,7 +426,10 @@ def _cell(column: str, value: Any, known: bool = True) -> str:
 def write_csv(table: ResultTable, path: str | Path) -> Path:
     """Write the table as CSV: header = the column names, floats in repr precision (they read
     back exactly), NaN as an empty cell, contact as 0/1, level by name; time_to_tip on a known
-    row: +inf (no crossing predicted) empty, NaN ``nan``. Returns the path."""
+    row: +inf (no crossing predicted) empty, NaN ``nan``. Returns the path.
+
+    The cells are :func:`_cell`'s, byte for byte (test_results checks whole files against it);
+    they are made column by column (:func:`_column_cells`), the floats by :func:`float_cells`."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = table.columns
@@ -433,39 +437,98 @@ def write_csv(table: ResultTable, path: str | Path) -> Path:
     cells = [_column_cells(c, getattr(table, c), known) for c in names]
     with path.open("w", encoding="utf-8", newline="") as stream:
         stream.write(",".join(names) + "\n")
-        stream.writelines(",".join(row) + "\n" for row in zip(*cells))
+        if cells and cells[0]:
+            stream.write("\n".join(map(",".join, zip(*cells))))
+            stream.write("\n")
     return path
 
 
-#: Plain float columns: repr, NaN empty (what _cell does for them), formatted column-wise.
-_PLAIN_FLOAT_COLUMNS = frozenset(("t", "fasm_min", "ssm_min", "nesm_min", "dsm_min")
-                                 + tuple(c for c in VALUE_COLUMNS if c not in CONTACT_COLUMNS))
+def write_csv_reference(table: ResultTable, path: str | Path) -> Path:
+    """write_csv cell by cell through :func:`_cell` (the definition of the CSV's cells; slow:
+    the reference the fast writer is tested against)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = table.columns
+    known = table.known.tolist()
+    columns = [getattr(table, c).tolist() for c in names]
+    with path.open("w", encoding="utf-8", newline="") as stream:
+        stream.write(",".join(names) + "\n")
+        for i in range(len(table)):
+            stream.write(",".join(_cell(c, col[i], known[i]) for c, col in zip(names, columns)) + "\n")
+    return path
+
+
+#: Python's repr writes 0 < |v| < 1e-4 in exponent notation with at least two exponent digits
+#: ("1e-05", "2.5e-07"); orjson switches at 1e-5 and writes one digit ("2.5e-7"). From 1e-9 down
+#: both write the same ("1.2e-17"): only [1e-9, 1e-4) takes repr.
+_REPR_BAND = (1e-9, 1e-4)
+
+
+def _orjson() -> Any:
+    try:
+        import orjson
+    except ImportError:                                      # the repr path (same cells)
+        return None
+    return orjson
+
+
+def float_cells(values: np.ndarray) -> list[str]:
+    """repr(float(v)) of every value of a 1-D float64 array, NaN as "" (the plain float cell of
+    :func:`_cell`).
+
+    Python's repr (the shortest digits that read back exactly, ~0.5 us a value) dominates a
+    CSV of 100 000 cells; orjson's float formatter (the same shortest, correctly rounded digits
+    in C, ~0.03 us) writes the same text for every finite value outside 1e-9 <= |v| < 1e-4
+    (checked on millions of random doubles and the bounds, test_results). The other cells
+    (+-inf, that band: _REPR_BAND) are repr'd one by one; without orjson every cell is."""
+    arr = np.ascontiguousarray(values, dtype=np.float64)
+    nan = np.isnan(arr)
+    if nan.all():
+        return [""] * arr.size
+    orjson = _orjson()
+    if orjson is None or arr.ndim != 1:
+        cells = [repr(v) for v in arr.tolist()]
+    else:
+        try:
+            text = orjson.dumps(arr, option=orjson.OPT_SERIALIZE_NUMPY)
+        except TypeError:                                    # e.g. a byte-swapped array
+            text = orjson.dumps(arr.tolist())
+        cells = text.decode("ascii")[1:-1].split(",")
+        with np.errstate(invalid="ignore"):
+            mag = np.abs(arr)
+            odd = ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1])) | np.isinf(arr)
+        for i in np.flatnonzero(odd).tolist():
+            cells[i] = repr(float(arr[i]))
+    for i in np.flatnonzero(nan).tolist():
+        cells[i] = ""
+    return cells
+
+
+#: Float columns whose cells are 0/1 when the value is (else repr, NaN empty).
+_FLAG_COLUMNS = frozenset(CONTACT_COLUMNS + ("tipping",))
 
 
 def _column_cells(column: str, values: np.ndarray, known: np.ndarray) -> list[str]:
-    """The CSV cells of one column, as :func:`_cell` writes them (the same strings: the plain
-    float columns and the contact, level and time_to_tip rules vectorised, any other column
-    cell by cell through _cell)."""
+    """The CSV cells of one column, as :func:`_cell` writes them (the same strings: the float
+    columns by float_cells, then the contact/tipping 0/1 and time_to_tip rules on the rows they
+    concern; the level by name; text as str)."""
     arr = np.asarray(values)
     if column == "level":
-        return [LEVEL_NAMES[int(v)] for v in arr.tolist()]
-    if arr.dtype.kind != "f" or column not in _PLAIN_FLOAT_COLUMNS | set(CONTACT_COLUMNS) | {"time_to_tip"}:
+        names = [LEVEL_NAMES[k] for k in range(max(LEVEL_NAMES) + 1)]
+        return [names[v] for v in arr.tolist()]
+    if column in TEXT_COLUMNS or arr.dtype.kind != "f":
         return [_cell(column, v, bool(k)) for v, k in zip(arr.tolist(), known.tolist())]
-    cells = [repr(v) for v in arr.astype(float).tolist()]
-    nan = np.isnan(arr)
-    if column in CONTACT_COLUMNS:
+    cells = float_cells(arr)
+    if column in _FLAG_COLUMNS:
         for i in np.flatnonzero(arr == 1.0).tolist():
             cells[i] = "1"
         for i in np.flatnonzero(arr == 0.0).tolist():
             cells[i] = "0"
-    if column == "time_to_tip":
+    elif column == "time_to_tip":
         for i in np.flatnonzero(known & (arr == math.inf)).tolist():
             cells[i] = ""
-        for i in np.flatnonzero(known & nan).tolist():
+        for i in np.flatnonzero(known & np.isnan(arr)).tolist():
             cells[i] = "nan"
-        nan = nan & ~known
-    for i in np.flatnonzero(nan).tolist():
-        cells[i] = ""
     return cells
 
 

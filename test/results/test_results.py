@@ -198,6 +198,69 @@ def test_write_csv_empty_table(tmp_path: Path) -> None:
     assert len(back) == 0 and back.equals(table)
 
 
+# --- the fast CSV writer against the cell-by-cell definition ----------------------------------
+def _awkward_doubles(n: int, seed: int = 11) -> np.ndarray:
+    """Random doubles of every kind: random bit patterns (all exponents, subnormals, NaN, inf),
+    decimals of every magnitude, rounded ones (short reprs), and each side of the bounds where
+    repr or the fast formatter change notation (1e-9, 1e-5, 1e-4, 1e16)."""
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 2**64 - 1, size=n, dtype=np.uint64, endpoint=True).view(np.float64)
+    sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+    decimal = sign * 10.0 ** rng.uniform(-330, 308, n)
+    rounded = np.round(sign * 10.0 ** rng.uniform(-12, 17, n), rng.integers(0, 12))
+    bounds = []
+    for e in range(-12, 18):
+        p = 10.0 ** e
+        bounds += [p, np.nextafter(p, 0.0), np.nextafter(p, np.inf), 2.5 * p, 9.999999999999999 * p]
+    bounds_arr = np.array(bounds + [0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, 1.7976931348623157e308])
+    return np.concatenate([bits, decimal, rounded, bounds_arr, -bounds_arr])
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["orjson", "repr-fallback"])
+def test_float_cells_are_repr(fast: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """float_cells == repr (NaN empty) on every kind of double, with orjson and without it."""
+    if not fast:
+        monkeypatch.setattr(rs, "_orjson", lambda: None)
+    values = _awkward_doubles(60_000)
+    expected = ["" if v != v else repr(v) for v in values.tolist()]
+    assert rs.float_cells(values) == expected
+    assert rs.float_cells(values[::-3]) == expected[::-3]        # a strided view
+    assert rs.float_cells(np.full(5, np.nan)) == [""] * 5 and rs.float_cells(np.zeros(0)) == []
+
+
+def _awkward_table() -> rs.ResultTable:
+    """Example 1 (physical) with UNKNOWN rows, the optional columns, time_to_tip +inf/NaN/-inf on
+    known and UNKNOWN rows, contact and tipping values other than 0/1, and doubles of every kind
+    in the float columns."""
+    table = _with_optional(example1_table("physical", UNKNOWN_ROWS)[0])
+    cols = table.to_columns()
+    n = len(table)
+    values = _awkward_doubles(n, seed=3)
+    cols["roll"] = values[:n].copy()
+    cols["mu_x"] = values[-n:].copy()
+    cols["time_to_tip"][[3, 5, 6, 7, 9]] = [math.inf, -math.inf, math.nan, math.inf, 1e-7]
+    cols["contact_rf"][[10, 11, 12]] = [0.5, -0.0, math.nan]
+    cols["tipping"][[13, 14]] = [2.0, math.inf]
+    return rs.ResultTable.from_columns(cols)
+
+
+def test_write_csv_equals_the_cell_definition(tmp_path: Path) -> None:
+    """write_csv's file is byte for byte write_csv_reference's (every cell through _cell), on a
+    table with NaN, +-inf, UNKNOWN rows and every time_to_tip case, and on the evaluate tables
+    of thesis bags in both conventions."""
+    from rover_stability.tools.evaluate import run_bag
+
+    tables = [_awkward_table(), rs.ResultTable.from_columns({c: np.zeros(0) for c in rs.COLUMNS})]
+    for bag, convention in (("case04_test3", "physical"), ("case04_test3", "thesis"), ("case10_test3", "physical"),
+                            ("case07_test1", "thesis")):
+        tables.append(run_bag(REPO_ROOT / "bags" / "thesis" / bag, convention).table())
+    for k, table in enumerate(tables):
+        fast = rs.write_csv(table, tmp_path / f"fast{k}.csv").read_bytes()
+        reference = rs.write_csv_reference(table, tmp_path / f"ref{k}.csv").read_bytes()
+        assert fast == reference, k
+    assert b",inf," in (tmp_path / "fast0.csv").read_bytes()                 # the awkward cells are there
+
+
 # --- bad CSV -----------------------------------------------------------------------------------
 def _good_csv(tmp_path: Path) -> Path:
     table, _, _ = example1_table("thesis", UNKNOWN_ROWS)
