@@ -8,7 +8,9 @@ the parameter (:class:`ParameterValueError`).
 """
 from __future__ import annotations
 
+import copy
 import enum
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -303,10 +305,22 @@ def default_params_file() -> Path:
 
 def params_file_values(path: Path) -> dict[str, Any]:
     """The ``ros__parameters`` of the stability_monitor section (or ``/**``) of a ROS 2
-    params file."""
+    params file (a fresh dict: the caller may change it).
+
+    Parsed with libyaml (yaml.CSafeLoader, when PyYAML has it: the same documents as SafeLoader)
+    and remembered by the file's content, so a fleet that evaluates many bags with one
+    configuration parses it once (the file is still read every time: an edited file counts)."""
+    text = Path(path).read_text(encoding="utf-8")
+    values = _parsed_section(str(path), text)
+    return copy.deepcopy(values)
+
+
+@functools.lru_cache(maxsize=16)
+def _parsed_section(path: str, text: str) -> dict[str, Any]:
+    """params_file_values of `text` (path: for the error message); not to be changed (cached)."""
     import yaml
 
-    doc = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
+    doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
     for section in (NODE_NAME, f"/{NODE_NAME}", "/**"):
         if isinstance(doc.get(section), dict) and "ros__parameters" in doc[section]:
             return dict(doc[section]["ros__parameters"] or {})
