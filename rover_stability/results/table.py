@@ -303,11 +303,19 @@ def _columns_from_output(out: Any) -> dict[str, np.ndarray]:
 
 
 def _support_columns(out: Any) -> dict[str, np.ndarray]:
-    """SUPPORT_COLUMNS from a ModelOutput-like batch (empty names where there is no edge)."""
-    from rover_stability.model.support import pair_name, support_name
+    """SUPPORT_COLUMNS from a ModelOutput-like batch (empty names where there is no edge): the
+    names by lookup (support.support_name of each of the 16 masks, pair_name of each edge code)."""
+    from rover_stability.model.support import NO_EDGE, PAIR_NAMES, pair_name, support_name
 
-    return {"support": np.array([support_name(m) for m in np.asarray(out.support)], dtype=object),
-            "margin_min_edge": np.array([pair_name(int(k)) for k in np.asarray(out.margin_min_edge)], dtype=object),
+    mask = np.asarray(out.support, bool).reshape(-1, len(WHEELS))
+    code = mask @ (1 << np.arange(len(WHEELS)))
+    masks = ((np.arange(1 << len(WHEELS))[:, None] >> np.arange(len(WHEELS))) & 1).astype(bool)
+    support_names = np.array([support_name(m) for m in masks], dtype=object)
+    edge = np.asarray(out.margin_min_edge).astype(np.intp)
+    pair_names = np.array([pair_name(k) for k in range(len(PAIR_NAMES))] + [""], dtype=object)
+    edge_names = pair_names[np.where(edge == NO_EDGE, len(PAIR_NAMES), edge)]
+    return {"support": support_names[code],
+            "margin_min_edge": edge_names,
             "tipping": np.asarray(out.tipping).astype(float)}
 
 

@@ -432,3 +432,16 @@ def test_a_level_code_outside_the_levels_is_refused() -> None:
         cols = {c: np.zeros(1) for c in rs.COLUMNS}
         cols["level"] = np.array([4])
         rs.ResultTable.from_columns(cols)
+
+
+def test_support_columns_by_lookup_are_the_names() -> None:
+    """The support and margin_min_edge columns (by lookup) are support_name / pair_name of each row."""
+    from rover_stability.model.support import NO_EDGE, pair_name, support_name
+
+    rng = np.random.default_rng(5)
+    support = rng.random((300, 4)) < 0.5
+    edge = rng.choice([0, 1, 2, 3, 4, 5, NO_EDGE], 300).astype(np.uint8)
+    cols = rs._support_columns(SimpleNamespace(support=support, margin_min_edge=edge, tipping=support[:, 0]))
+    assert cols["support"].tolist() == [support_name(m) for m in support]
+    assert cols["margin_min_edge"].tolist() == [pair_name(int(k)) for k in edge]
+    assert cols["tipping"].tolist() == support[:, 0].astype(float).tolist()
