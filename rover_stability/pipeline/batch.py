@@ -312,23 +312,42 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     n = joint_ns.size
     position, velocity = _joint_arrays(arrays, c)
     acc, notes = joint_accelerations(joint_ns, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
-    reasons: list[list[str]] = [[f"estimating joint accelerations ({note})"] if note else [] for note in notes]
+    # why each cycle is UNKNOWN, in the pipeline's order (joints, imu, terrain): only the cycles
+    # that have a reason get a list (a recording has few)
+    reasons: dict[int, list[str]] = {}
+
+    def add(i: int, text: str) -> None:
+        reasons.setdefault(i, []).append(text)
+
+    for i, note in enumerate(notes):
+        if note:
+            add(i, f"estimating joint accelerations ({note})")
     imu = None
     if c.imu_required:
         imu = _imu(arrays, params, c)
         imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout)
         for i, r in enumerate(imu_reason):
             if r:
-                reasons[i].append(r)
+                add(i, r)
     terrain = _terrain(arrays)
     ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], joint_ns, c.terrain_timeout)
-    for i, r in enumerate(ter_reason):
-        used = choose(c.terrain_source, not r, c.support_plane_possible)   # as InputStage.select
-        if used == USED_SUPPORT_PLANE:
+    # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
+    plane = c.support_plane_possible
+    used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
+    stale = [i for i, r in enumerate(ter_reason) if r]
+    present = ({False} if stale else set()) | ({True} if len(stale) < n else set())
+    for fresh in present:
+        if used[fresh] == USED_SUPPORT_PLANE:
             raise NotBatchable("a cycle would use the support plane (terrain_source): the per-cycle pipeline")
-        if not used:
-            reasons[i].append(r)
-    known = np.array([i for i in range(n) if not reasons[i]], dtype=np.intp)
+    if not used[False]:
+        for i in stale:
+            add(i, ter_reason[i])
+    if not used[True]:                                       # (a valid configuration never has it)
+        for i in sorted(set(range(n)) - set(stale)):
+            add(i, "")
+    is_known = np.ones(n, dtype=bool)
+    is_known[list(reasons)] = False
+    known = np.flatnonzero(is_known)
     ti = ter_idx[known]
     rows = {name: terrain[name][ti] for name in terrain}
     kw: dict[str, Any] = {}
@@ -350,7 +369,9 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise NotBatchable(f"the model refused a sample ({exc})") from None
     level, reason, ttt = _levels(seconds(joint_ns), known, n, out, peers, c)
-    reason_text = ["; ".join(r) for r in reasons]
+    reason_text = [""] * n
+    for i, r in reasons.items():
+        reason_text[i] = "; ".join(r)
     for j, i in enumerate(known.tolist()):
         reason_text[i] = reason[j]
     envelopes = ([cycle_envelope(model, inp.sample(j), c.levels.alarm, out.sample(j)) for j in range(len(known))]
