@@ -32,8 +32,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -71,14 +72,15 @@ class NotBatchable(ValueError):
 class BatchResult:
     """The cycles of a recording as arrays. n joint states, k of them known (not UNKNOWN).
 
-    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reason: n strings;
+    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reason: n strings (made
+    on first access: LazyTexts);
     known: (k,) indices of the known
     cycles; output: ModelOutput of the k known cycles; model_input: their ModelInput;
     criteria: CriteriaOutput of the k; time_to_tip: (n,) s (NaN when UNKNOWN); elapsed: s."""
 
     stamp_ns: np.ndarray
     level: np.ndarray
-    reason: list[str]
+    reason: Sequence[str]
     known: np.ndarray
     output: ModelOutput
     model_input: ModelInput
@@ -368,15 +370,19 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise NotBatchable(f"the model refused a sample ({exc})") from None
-    level, reason, ttt = _levels(seconds(joint_ns), known, n, out, peers, c)
-    reason_text = [""] * n
-    for i, r in reasons.items():
-        reason_text[i] = "; ".join(r)
-    for j, i in enumerate(known.tolist()):
-        reason_text[i] = reason[j]
+    level, known_reasons, ttt = _levels(seconds(joint_ns), known, n, out, peers, c)
+
+    def reason_texts() -> list[str]:
+        texts = [""] * n
+        for i, r in reasons.items():
+            texts[i] = "; ".join(r)
+        for j, text in zip(known.tolist(), known_reasons()):
+            texts[j] = text
+        return texts
+
     envelopes = ([cycle_envelope(model, inp.sample(j), c.levels.alarm, out.sample(j)) for j in range(len(known))]
                  if c.acceleration_envelope else [])
-    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=reason_text, known=known,
+    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=LazyTexts(n, reason_texts), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
                        elapsed=time.perf_counter() - start, envelopes=envelopes)
 
@@ -433,14 +439,16 @@ def _edge_name(out: ModelOutput, j: int, edge: int, criterion: str) -> str:
 
 
 def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: crit.CriteriaOutput,
-            c: PipelineConfig) -> tuple[np.ndarray, list[str], np.ndarray]:
+            c: PipelineConfig) -> tuple[np.ndarray, Callable[[], list[str]], np.ndarray]:
     """LevelPolicy.decide over the known cycles, with the monitors restarted on every
-    UNKNOWN cycle: (levels (n,), reasons of the known cycles, time to tip (n,))."""
+    UNKNOWN cycle: (levels (n,), a function giving the reasons of the known cycles, time to tip
+    (n,)). The levels are computed here; the reasons' text (LevelPolicy's words, needed by the
+    outputs bag and the cycles, not by the CSV) when the function is called."""
     level = np.full(n, UNKNOWN, dtype=np.uint8)
     ttt_all = np.full(n, np.nan)
     k = known.size
     if k == 0:
-        return level, [], ttt_all
+        return level, lambda: [], ttt_all
     value, edge = driving_values(out, peers, c)
     tk = t[known]
     no_support = np.isnan(value)
@@ -457,49 +465,89 @@ def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: c
         reached = np.asarray(out.reached(c.levels.reached_tolerance), bool)
     else:
         reached = value <= c.levels.reached_tolerance
-    # ModelOutput.alarm_reason (tipping or < 3 supporting wheels, physical convention): asked
-    # only where it can be non-empty (margins.support_alarm_reason)
-    support_reason = [""] * k
+    # ModelOutput.alarm_reason is not empty exactly where the rover is tipping or fewer than
+    # three wheels may carry load, in the physical convention (margins.support_alarm_reason)
     if out.convention != "thesis":
-        for j in np.flatnonzero(np.asarray(out.tipping, bool) | (np.asarray(out.support_count) < 3)).tolist():
-            support_reason[j] = out.alarm_reason(j)
+        has_sr = np.asarray(out.tipping, bool) | (np.asarray(out.support_count) < 3)
+    else:
+        has_sr = np.zeros(k, dtype=bool)
     early = np.zeros(k, dtype=bool)
     if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
         early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
     monitor = LevelMonitor(c.levels)
-    thesis = c.criterion == Criterion.THESIS
-    what = "margin" if thesis else (
-        "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
-    unit = CRITERION_UNITS[c.criterion]
     warn = c.levels.warn
-    reasons: list[str] = []
     lv = np.empty(k, dtype=np.uint8)
-    tl, vl, el, rl, nl, gl, xl = (tk.tolist(), value.tolist(), edge.tolist(), reached.tolist(),
-                                  no_support.tolist(), gap.tolist(), early.tolist())
-    ttl = ttt.tolist()
+    driving = np.where(early, np.minimum(value, warn), value).tolist()
+    tl, nl, gl, ul = tk.tolist(), no_support.tolist(), gap.tolist(), (reached | has_sr).tolist()
+    update, reset = monitor.update, monitor.reset
     for j in range(k):
         if gl[j]:
-            monitor.reset()
+            reset()
         if nl[j]:
-            monitor.update(tl[j], -math.inf, True)
+            update(tl[j], -math.inf, True)
             lv[j] = ALARM
-            reasons.append(NO_SUPPORT_REASON)
             continue
-        v = vl[j]
-        sr = support_reason[j]
-        code = monitor.update(tl[j], min(v, warn) if xl[j] else v, rl[j] or bool(sr))
-        lv[j] = code
-        if code == OK:
-            reasons.append("")
-            continue
-        text = f"minimum {what} {v:.4f} {unit} at the {_edge_name(out, j, el[j], c.criterion)}"
-        if sr:
-            no_edge = thesis and not out.margin_min_edge_name(j)
-            text = sr if no_edge else f"{sr}; {text}"
-        if xl[j] and code == WARN and v > warn:
-            text = f"time to tip {ttl[j]:.2f} s below {c.time_to_tip_warn:g} s; {text}"
-        reasons.append(text)
+        lv[j] = update(tl[j], driving[j], ul[j])
     level[known] = lv
     ttt_all[known] = ttt
+
+    def reasons() -> list[str]:
+        thesis = c.criterion == Criterion.THESIS
+        what = "margin" if thesis else (
+            "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
+        unit = CRITERION_UNITS[c.criterion]
+        texts = [""] * k
+        vl, el, xl, ttl, codes = value.tolist(), edge.tolist(), early.tolist(), ttt.tolist(), lv.tolist()
+        for j in np.flatnonzero(no_support).tolist():
+            texts[j] = NO_SUPPORT_REASON
+        for j in np.flatnonzero((lv != OK) & ~no_support).tolist():
+            v, code = vl[j], codes[j]
+            text = f"minimum {what} {v:.4f} {unit} at the {_edge_name(out, j, el[j], c.criterion)}"
+            if has_sr[j]:
+                sr = out.alarm_reason(j)
+                no_edge = thesis and not out.margin_min_edge_name(j)
+                text = sr if no_edge else f"{sr}; {text}"
+            if xl[j] and code == WARN and v > warn:
+                text = f"time to tip {ttl[j]:.2f} s below {c.time_to_tip_warn:g} s; {text}"
+            texts[j] = text
+        return texts
+
     return level, reasons, ttt_all
 
+
+class LazyTexts(Sequence[str]):
+    """n strings made on first access by `make` (BatchResult.reason: the CSV needs none)."""
+
+    def __init__(self, n: int, make: Callable[[], list[str]]) -> None:
+        self._n = n
+        self._make: Callable[[], list[str]] | None = make
+        self._texts: list[str] | None = None
+
+    def _all(self) -> list[str]:
+        if self._texts is None:
+            assert self._make is not None
+            self._texts = self._make()
+            self._make = None
+        return self._texts
+
+    def __len__(self) -> int:
+        return self._n
+
+    @overload
+    def __getitem__(self, i: int) -> str: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[str]: ...
+
+    def __getitem__(self, i: int | slice) -> str | list[str]:
+        return self._all()[i]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, Sequence):
+            return list(self) == list(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]   # (a list's equality)
