@@ -436,19 +436,107 @@ def write_csv(table: ResultTable, path: str | Path) -> Path:
     back exactly), NaN as an empty cell, contact as 0/1, level by name; time_to_tip on a known
     row: +inf (no crossing predicted) empty, NaN ``nan``. Returns the path.
 
-    The cells are :func:`_cell`'s, byte for byte (test_results checks whole files against it);
-    they are made column by column (:func:`_column_cells`), the floats by :func:`float_cells`."""
+    The cells are :func:`_cell`'s, byte for byte (test_results checks whole files against
+    write_csv_reference); they are made by runs of columns (:func:`_segment_rows`): a run of
+    plain float columns as one block of row texts (:func:`float_rows`), contact/tipping by
+    lookup, the others column by column (:func:`_column_cells`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = table.columns
-    known = table.known
-    cells = [_column_cells(c, getattr(table, c), known) for c in names]
+    segments = _segment_rows(table, names)
     with path.open("w", encoding="utf-8", newline="") as stream:
         stream.write(",".join(names) + "\n")
-        if cells and cells[0]:
-            stream.write("\n".join(map(",".join, zip(*cells))))
+        if len(table):
+            stream.write("\n".join(map(",".join, zip(*segments))))
             stream.write("\n")
     return path
+
+
+def _segment_rows(table: ResultTable, names: Sequence[str]) -> list[list[str]]:
+    """Per run of columns of one kind (plain floats, 0/1 flags, any other single column) the
+    text of that run in every row."""
+    known = table.known
+    runs: list[tuple[str, list[str]]] = []
+    for c in names:
+        values = getattr(table, c)
+        kind = "other"
+        if values.dtype.kind == "f" and c not in TEXT_COLUMNS and c != "time_to_tip":
+            kind = "flag" if c in _FLAG_COLUMNS else "float"
+        if runs and runs[-1][0] == kind and kind != "other":
+            runs[-1][1].append(c)
+        else:
+            runs.append((kind, [c]))
+    out: list[list[str]] = []
+    for kind, cols in runs:
+        if kind == "other":
+            out.append(_column_cells(cols[0], getattr(table, cols[0]), known))
+            continue
+        block = np.column_stack([getattr(table, c) for c in cols]) if len(cols) > 1 else \
+            np.asarray(getattr(table, cols[0]), float)[:, None]
+        out.append(float_rows(block) if kind == "float" else _flag_rows(block, cols))
+    return out
+
+
+def float_rows(block: np.ndarray) -> list[str]:
+    """",".join(float_cells(column) ...) of every row of an (n, m) float block: orjson writes
+    the whole block; the rows with a cell it does not write as repr (NaN, +-inf, the repr band)
+    are mended cell by cell."""
+    block = np.ascontiguousarray(block, dtype=np.float64)
+    n, m = block.shape
+    orjson = _orjson()
+    if n == 0:
+        return []
+    nan = np.isnan(block)
+    if nan.all():
+        return ["," * (m - 1)] * n
+    if orjson is None or m == 1:
+        return list(map(",".join, zip(*(float_cells(block[:, k]) for k in range(m))))) if m > 1 \
+            else float_cells(block[:, 0])
+    try:
+        text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)
+    except TypeError:                                        # e.g. a byte-swapped array
+        text = orjson.dumps(block.tolist())
+    rows = text.decode("ascii")[2:-2].split("],[")
+    with np.errstate(invalid="ignore"):
+        mag = np.abs(block)
+        bad = nan | np.isinf(block) | ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1]))
+    empty = "," * (m - 1)
+    all_nan = nan.all(axis=1)
+    values = block.tolist()
+    for i in np.flatnonzero(bad.any(axis=1)).tolist():
+        if all_nan[i]:
+            rows[i] = empty
+            continue
+        cells = rows[i].split(",")
+        row = values[i]
+        for k in np.flatnonzero(bad[i]).tolist():
+            v = row[k]
+            cells[k] = "" if v != v else repr(v)
+        rows[i] = ",".join(cells)
+    return rows
+
+
+#: "0"/"1"/"" of a flag cell by its state 0 (0.0), 1 (1.0), 2 (NaN); 3 = any other value.
+_FLAG_TEXT = ("0", "1", "")
+
+
+def _flag_rows(block: np.ndarray, columns: Sequence[str]) -> list[str]:
+    """The row texts of a run of contact/tipping columns (n, m): by lookup of the m cells'
+    states (0, 1, NaN); a row with any other value through _cell."""
+    n, m = block.shape
+    state = np.full(block.shape, 3, dtype=np.int64)
+    state[block == 0.0] = 0
+    state[block == 1.0] = 1
+    state[np.isnan(block)] = 2
+    if m > 6:                                                # (4**m lookup strings)
+        cells = [_column_cells(c, block[:, k], np.ones(n, bool)) for k, c in enumerate(columns)]
+        return list(map(",".join, zip(*cells)))
+    code = (np.minimum(state, 2) * (3 ** np.arange(m))).sum(axis=1)
+    names = [",".join(_FLAG_TEXT[(x // 3 ** k) % 3] for k in range(m)) for x in range(3 ** m)]
+    rows = [names[x] for x in code.tolist()]
+    for i in np.flatnonzero((state == 3).any(axis=1)).tolist():
+        rows[i] = ",".join(_cell(c, v) for c, v in zip(columns, block[i].tolist()))
+    return rows
 
 
 def write_csv_reference(table: ResultTable, path: str | Path) -> Path:

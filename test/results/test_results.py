@@ -244,11 +244,15 @@ def _awkward_table() -> rs.ResultTable:
     return rs.ResultTable.from_columns(cols)
 
 
-def test_write_csv_equals_the_cell_definition(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fast", [True, False], ids=["orjson", "repr-fallback"])
+def test_write_csv_equals_the_cell_definition(fast: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """write_csv's file is byte for byte write_csv_reference's (every cell through _cell), on a
-    table with NaN, +-inf, UNKNOWN rows and every time_to_tip case, and on the evaluate tables
-    of thesis bags in both conventions."""
+    table with NaN, +-inf, UNKNOWN rows, flags other than 0/1 and every time_to_tip case, and on
+    the evaluate tables of thesis bags in both conventions; with orjson and without it."""
     from rover_stability.tools.evaluate import run_bag
+
+    if not fast:
+        monkeypatch.setattr(rs, "_orjson", lambda: None)
 
     tables = [_awkward_table(), rs.ResultTable.from_columns({c: np.zeros(0) for c in rs.COLUMNS})]
     for bag, convention in (("case04_test3", "physical"), ("case04_test3", "thesis"), ("case10_test3", "physical"),
