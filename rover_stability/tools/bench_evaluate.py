@@ -16,6 +16,11 @@ Evaluate (bag :data:`EVALUATE_BAG`, Example 1: 4 001 cycles at 20 Hz; each figur
   method="cycle", --no-bag;
 * ratios: ``evaluate_no_bag_over_cycle_by_cycle``, ``evaluate_over_cycle_by_cycle`` (the 10x
   target), ``evaluate_no_bag_time_over_decode`` (end-to-end time / decode time; target <= 2);
+* where --no-bag's time goes (ms, each part alone, best of REPEATS): ``evaluate_part_settings_ms``
+  (node_settings), ``evaluate_part_decode_ms`` (as above), ``evaluate_part_batch_ms``
+  (pipeline.batch.run_batch on the decoded arrays) and of it ``evaluate_part_model_ms`` (the one
+  batch model call), ``evaluate_part_table_ms`` (the results table), ``evaluate_part_csv_ms``
+  (results.write_csv);
 * ``evaluate_no_bag_one_thread_cycles_per_s``: --no-bag with numba on one thread (one core);
   ``rover_hour_100hz_s``, ``rover_hour_500hz_s``: what one rover-hour costs on one core at that
   rate (3.6e5 and 1.8e6 cycles at that speed).
@@ -44,6 +49,8 @@ EVALUATE_KEYS: tuple[str, ...] = (
     "evaluate_cycle_by_cycle_end_to_end_cycles_per_s", "evaluate_no_bag_over_cycle_by_cycle",
     "evaluate_over_cycle_by_cycle", "evaluate_no_bag_time_over_decode",
     "evaluate_no_bag_one_thread_cycles_per_s", "rover_hour_100hz_s", "rover_hour_500hz_s",
+    "evaluate_part_settings_ms", "evaluate_part_decode_ms", "evaluate_part_batch_ms", "evaluate_part_model_ms",
+    "evaluate_part_table_ms", "evaluate_part_csv_ms",
 )
 FLEET_KEYS: tuple[str, ...] = (
     "fleet_bags", "fleet_cycles", "fleet_jobs1_s", "fleet_jobs2_s", "fleet_cluster2_s",
@@ -97,6 +104,8 @@ def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
         messages = arrays.pipeline_messages()
         cycle = _best(lambda: StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages), repeats=1)
         cycle_e2e = _best(lambda: evaluate(no_bag=True, method="cycle"), repeats=1)
+        parts = _no_bag_parts(bag, arrays, settings, tmp)
+        log("evaluate --no-bag, its parts alone (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
         one = math.nan
         try:
             import numba
@@ -121,7 +130,33 @@ def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
         "evaluate_no_bag_one_thread_cycles_per_s": n / one,
         "rover_hour_100hz_s": 3600 * 100 * one / n, "rover_hour_500hz_s": 3600 * 500 * one / n,
     })
+    out.update({f"evaluate_part_{k}_ms": v for k, v in parts.items()})
     return out
+
+
+def _no_bag_parts(bag: Path, arrays: Any, settings: Any, tmp: Path) -> dict[str, float]:
+    """Each part of evaluate --no-bag alone (ms, best of REPEATS): settings, decode, batch
+    (and the model call inside it), table, csv."""
+    from rover_stability.bag import bag_io
+    from rover_stability.model.rover_model import RoverModel
+    from rover_stability.pipeline.batch import run_batch
+    from rover_stability.pipeline.monitor_settings import input_topics, node_settings
+    from rover_stability.results.table import write_csv
+    from rover_stability.tools.evaluate import Evaluation
+
+    c = settings.pipeline
+    model = RoverModel(settings.rover, c.convention, backend=c.model_backend)
+    batch = run_batch(arrays, settings.rover, c, model)
+    ev = Evaluation(inputs=arrays, settings=settings, cycles=[], stamps_ns=[], elapsed=0.0, batch=batch,
+                    method="batch")
+    table = ev.table()
+    topics = input_topics(settings)
+    return {"settings": 1e3 * _best(node_settings),
+            "decode": 1e3 * _best(lambda: bag_io.read_input_arrays(bag, topics=topics)),
+            "batch": 1e3 * _best(lambda: run_batch(arrays, settings.rover, c, model)),
+            "model": 1e3 * _best(lambda: model.evaluate(batch.model_input)),
+            "table": 1e3 * _best(ev.table),
+            "csv": 1e3 * _best(lambda: write_csv(table, tmp / "parts.csv"))}
 
 
 def bench_fleet(log: Callable[[str], None] = print) -> dict[str, float]:
