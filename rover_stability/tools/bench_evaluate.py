@@ -100,12 +100,12 @@ def bench_evaluate(log: Callable[[str], None] = print) -> dict[str, float]:
         decode = _best(lambda: bag_io.read_input_arrays(bag, topics=topics))
         rosbags = _best(lambda: bag_io.read_inputs(bag, topics=topics), repeats=1)
         no_bag = _best(lambda: evaluate(no_bag=True))
+        parts = _no_bag_parts(bag, arrays, settings, tmp)
+        log("evaluate --no-bag, its parts alone (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
         with_bag = _best(lambda: evaluate(), repeats=1)
         messages = arrays.pipeline_messages()
         cycle = _best(lambda: StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages), repeats=1)
         cycle_e2e = _best(lambda: evaluate(no_bag=True, method="cycle"), repeats=1)
-        parts = _no_bag_parts(bag, arrays, settings, tmp)
-        log("evaluate --no-bag, its parts alone (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
         one = math.nan
         try:
             import numba
