@@ -479,8 +479,8 @@ def _segment_rows(table: ResultTable, names: Sequence[str]) -> list[list[str]]:
 
 def float_rows(block: np.ndarray) -> list[str]:
     """",".join(float_cells(column) ...) of every row of an (n, m) float block: orjson writes
-    the whole block; the rows with a cell it does not write as repr (NaN, +-inf, the repr band)
-    are mended cell by cell."""
+    the whole block (NaN as null, made empty); the rows with a cell it does not write as repr
+    (+-inf, the repr band) are mended cell by cell."""
     block = np.ascontiguousarray(block, dtype=np.float64)
     n, m = block.shape
     orjson = _orjson()
@@ -496,22 +496,17 @@ def float_rows(block: np.ndarray) -> list[str]:
         text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)
     except TypeError:                                        # e.g. a byte-swapped array
         text = orjson.dumps(block.tolist())
-    rows = text.decode("ascii")[2:-2].split("],[")
+    # orjson writes NaN (and +-inf) as null: empty, as a NaN cell is; then the inf and the repr
+    # band cells are mended in their rows
+    rows = text.decode("ascii").replace("null", "")[2:-2].split("],[")
     with np.errstate(invalid="ignore"):
         mag = np.abs(block)
-        bad = nan | np.isinf(block) | ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1]))
-    empty = "," * (m - 1)
-    all_nan = nan.all(axis=1)
-    values = block.tolist()
-    for i in np.flatnonzero(bad.any(axis=1)).tolist():
-        if all_nan[i]:
-            rows[i] = empty
-            continue
+        mend = np.isinf(block) | ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1]))
+    for i in np.flatnonzero(mend.any(axis=1)).tolist():
         cells = rows[i].split(",")
-        row = values[i]
-        for k in np.flatnonzero(bad[i]).tolist():
-            v = row[k]
-            cells[k] = "" if v != v else repr(v)
+        row = block[i].tolist()
+        for k in np.flatnonzero(mend[i]).tolist():
+            cells[k] = repr(row[k])
         rows[i] = ",".join(cells)
     return rows
 
@@ -612,7 +607,9 @@ def _column_cells(column: str, values: np.ndarray, known: np.ndarray) -> list[st
     if column == "level":
         names = [LEVEL_NAMES[k] for k in range(max(LEVEL_NAMES) + 1)]
         return [names[v] for v in arr.tolist()]
-    if column in TEXT_COLUMNS or arr.dtype.kind != "f":
+    if column in TEXT_COLUMNS:
+        return list(map(str, arr.tolist()))                  # (_cell: str(value))
+    if arr.dtype.kind != "f":
         return [_cell(column, v, bool(k)) for v, k in zip(arr.tolist(), known.tolist())]
     cells = float_cells(arr)
     if column in _FLAG_COLUMNS:
