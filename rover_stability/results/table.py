@@ -58,7 +58,8 @@ __all__ = [
     "FORCE_COLUMNS", "MARGIN_COLUMNS", "CRITERIA_COLUMNS", "SUPPORT_COLUMNS", "TEXT_COLUMNS",
     "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
     "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
-    "table_from_cycles", "table_from_known", "table_from_model", "table_from_output_bag", "write_csv",
+    "float_cells", "table_from_cycles", "table_from_known", "table_from_model", "table_from_output_bag",
+    "write_csv", "write_csv_reference",
 ]
 
 ATTITUDE_COLUMNS: tuple[str, ...] = ("roll", "pitch", "yaw")
@@ -302,11 +303,19 @@ def _columns_from_output(out: Any) -> dict[str, np.ndarray]:
 
 
 def _support_columns(out: Any) -> dict[str, np.ndarray]:
-    """SUPPORT_COLUMNS from a ModelOutput-like batch (empty names where there is no edge)."""
-    from rover_stability.model.support import pair_name, support_name
+    """SUPPORT_COLUMNS from a ModelOutput-like batch (empty names where there is no edge): the
+    names by lookup (support.support_name of each of the 16 masks, pair_name of each edge code)."""
+    from rover_stability.model.support import NO_EDGE, PAIR_NAMES, pair_name, support_name
 
-    return {"support": np.array([support_name(m) for m in np.asarray(out.support)], dtype=object),
-            "margin_min_edge": np.array([pair_name(int(k)) for k in np.asarray(out.margin_min_edge)], dtype=object),
+    mask = np.asarray(out.support, bool).reshape(-1, len(WHEELS))
+    code = mask @ (1 << np.arange(len(WHEELS)))
+    masks = ((np.arange(1 << len(WHEELS))[:, None] >> np.arange(len(WHEELS))) & 1).astype(bool)
+    support_names = np.array([support_name(m) for m in masks], dtype=object)
+    edge = np.asarray(out.margin_min_edge).astype(np.intp)
+    pair_names = np.array([pair_name(k) for k in range(len(PAIR_NAMES))] + [""], dtype=object)
+    edge_names = pair_names[np.where(edge == NO_EDGE, len(PAIR_NAMES), edge)]
+    return {"support": support_names[code],
+            "margin_min_edge": edge_names,
             "tipping": np.asarray(out.tipping).astype(float)}
 
 
@@ -425,47 +434,194 @@ def _cell(column: str, value: Any, known: bool = True) -> str:
 def write_csv(table: ResultTable, path: str | Path) -> Path:
     """Write the table as CSV: header = the column names, floats in repr precision (they read
     back exactly), NaN as an empty cell, contact as 0/1, level by name; time_to_tip on a known
-    row: +inf (no crossing predicted) empty, NaN ``nan``. Returns the path."""
+    row: +inf (no crossing predicted) empty, NaN ``nan``. Returns the path.
+
+    The cells are :func:`_cell`'s, byte for byte (test_results checks whole files against
+    write_csv_reference); they are made by runs of columns (:func:`_segment_rows`): a run of
+    plain float columns as one block of row texts (:func:`float_rows`), contact/tipping by
+    lookup, the others column by column (:func:`_column_cells`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = table.columns
-    known = table.known
-    cells = [_column_cells(c, getattr(table, c), known) for c in names]
+    segments = _segment_rows(table, names)
     with path.open("w", encoding="utf-8", newline="") as stream:
         stream.write(",".join(names) + "\n")
-        stream.writelines(",".join(row) + "\n" for row in zip(*cells))
+        if len(table):
+            stream.write("\n".join(map(",".join, zip(*segments))))
+            stream.write("\n")
     return path
 
 
-#: Plain float columns: repr, NaN empty (what _cell does for them), formatted column-wise.
-_PLAIN_FLOAT_COLUMNS = frozenset(("t", "fasm_min", "ssm_min", "nesm_min", "dsm_min")
-                                 + tuple(c for c in VALUE_COLUMNS if c not in CONTACT_COLUMNS))
+def _segment_rows(table: ResultTable, names: Sequence[str]) -> list[list[str]]:
+    """Per run of columns of one kind (plain floats, 0/1 flags, any other single column) the
+    text of that run in every row."""
+    known = table.known
+    runs: list[tuple[str, list[str]]] = []
+    for c in names:
+        values = getattr(table, c)
+        kind = "other"
+        if values.dtype.kind == "f" and c not in TEXT_COLUMNS and c != "time_to_tip":
+            kind = "flag" if c in _FLAG_COLUMNS else "float"
+        if runs and runs[-1][0] == kind and kind != "other":
+            runs[-1][1].append(c)
+        else:
+            runs.append((kind, [c]))
+    out: list[list[str]] = []
+    for kind, cols in runs:
+        if kind == "other":
+            out.append(_column_cells(cols[0], getattr(table, cols[0]), known))
+            continue
+        block = np.column_stack([getattr(table, c) for c in cols]) if len(cols) > 1 else \
+            np.asarray(getattr(table, cols[0]), float)[:, None]
+        out.append(float_rows(block) if kind == "float" else _flag_rows(block, cols))
+    return out
+
+
+def float_rows(block: np.ndarray) -> list[str]:
+    """",".join(float_cells(column) ...) of every row of an (n, m) float block: orjson writes
+    the whole block (NaN as null, made empty); the rows with a cell it does not write as repr
+    (+-inf, the repr band) are mended cell by cell."""
+    block = np.ascontiguousarray(block, dtype=np.float64)
+    n, m = block.shape
+    orjson = _orjson()
+    if n == 0:
+        return []
+    nan = np.isnan(block)
+    if nan.all():
+        return ["," * (m - 1)] * n
+    if orjson is None or m == 1:
+        return list(map(",".join, zip(*(float_cells(block[:, k]) for k in range(m))))) if m > 1 \
+            else float_cells(block[:, 0])
+    try:
+        text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)
+    except TypeError:                                        # e.g. a byte-swapped array
+        text = orjson.dumps(block.tolist())
+    # orjson writes NaN (and +-inf) as null: empty, as a NaN cell is; then the inf and the repr
+    # band cells are mended in their rows
+    rows = text.decode("ascii").replace("null", "")[2:-2].split("],[")
+    with np.errstate(invalid="ignore"):
+        mag = np.abs(block)
+        mend = np.isinf(block) | ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1]))
+    for i in np.flatnonzero(mend.any(axis=1)).tolist():
+        cells = rows[i].split(",")
+        row = block[i].tolist()
+        for k in np.flatnonzero(mend[i]).tolist():
+            cells[k] = repr(row[k])
+        rows[i] = ",".join(cells)
+    return rows
+
+
+#: "0"/"1"/"" of a flag cell by its state 0 (0.0), 1 (1.0), 2 (NaN); 3 = any other value.
+_FLAG_TEXT = ("0", "1", "")
+
+
+def _flag_rows(block: np.ndarray, columns: Sequence[str]) -> list[str]:
+    """The row texts of a run of contact/tipping columns (n, m): by lookup of the m cells'
+    states (0, 1, NaN); a row with any other value through _cell."""
+    n, m = block.shape
+    state = np.full(block.shape, 3, dtype=np.int64)
+    state[block == 0.0] = 0
+    state[block == 1.0] = 1
+    state[np.isnan(block)] = 2
+    if m > 6:                                                # (4**m lookup strings)
+        cells = [_column_cells(c, block[:, k], np.ones(n, bool)) for k, c in enumerate(columns)]
+        return list(map(",".join, zip(*cells)))
+    code = (np.minimum(state, 2) * (3 ** np.arange(m))).sum(axis=1)
+    names = [",".join(_FLAG_TEXT[(x // 3 ** k) % 3] for k in range(m)) for x in range(3 ** m)]
+    rows = [names[x] for x in code.tolist()]
+    for i in np.flatnonzero((state == 3).any(axis=1)).tolist():
+        rows[i] = ",".join(_cell(c, v) for c, v in zip(columns, block[i].tolist()))
+    return rows
+
+
+def write_csv_reference(table: ResultTable, path: str | Path) -> Path:
+    """write_csv cell by cell through :func:`_cell` (the definition of the CSV's cells; slow:
+    the reference the fast writer is tested against)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names = table.columns
+    known = table.known.tolist()
+    columns = [getattr(table, c).tolist() for c in names]
+    with path.open("w", encoding="utf-8", newline="") as stream:
+        stream.write(",".join(names) + "\n")
+        for i in range(len(table)):
+            stream.write(",".join(_cell(c, col[i], known[i]) for c, col in zip(names, columns)) + "\n")
+    return path
+
+
+#: Python's repr writes 0 < |v| < 1e-4 in exponent notation with at least two exponent digits
+#: ("1e-05", "2.5e-07"); orjson switches at 1e-5 and writes one digit ("2.5e-7"). From 1e-9 down
+#: both write the same ("1.2e-17"): only [1e-9, 1e-4) takes repr.
+_REPR_BAND = (1e-9, 1e-4)
+
+
+def _orjson() -> Any:
+    try:
+        import orjson
+    except ImportError:                                      # the repr path (same cells)
+        return None
+    return orjson
+
+
+def float_cells(values: np.ndarray) -> list[str]:
+    """repr(float(v)) of every value of a 1-D float64 array, NaN as "" (the plain float cell of
+    :func:`_cell`).
+
+    Python's repr (the shortest digits that read back exactly, ~0.5 us a value) dominates a
+    CSV of 100 000 cells; orjson's float formatter (the same shortest, correctly rounded digits
+    in C, ~0.03 us) writes the same text for every finite value outside 1e-9 <= |v| < 1e-4
+    (checked on millions of random doubles and the bounds, test_results). The other cells
+    (+-inf, that band: _REPR_BAND) are repr'd one by one; without orjson every cell is."""
+    arr = np.ascontiguousarray(values, dtype=np.float64)
+    nan = np.isnan(arr)
+    if nan.all():
+        return [""] * arr.size
+    orjson = _orjson()
+    if orjson is None or arr.ndim != 1:
+        cells = [repr(v) for v in arr.tolist()]
+    else:
+        try:
+            text = orjson.dumps(arr, option=orjson.OPT_SERIALIZE_NUMPY)
+        except TypeError:                                    # e.g. a byte-swapped array
+            text = orjson.dumps(arr.tolist())
+        cells = text.decode("ascii")[1:-1].split(",")
+        with np.errstate(invalid="ignore"):
+            mag = np.abs(arr)
+            odd = ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1])) | np.isinf(arr)
+        for i in np.flatnonzero(odd).tolist():
+            cells[i] = repr(float(arr[i]))
+    for i in np.flatnonzero(nan).tolist():
+        cells[i] = ""
+    return cells
+
+
+#: Float columns whose cells are 0/1 when the value is (else repr, NaN empty).
+_FLAG_COLUMNS = frozenset(CONTACT_COLUMNS + ("tipping",))
 
 
 def _column_cells(column: str, values: np.ndarray, known: np.ndarray) -> list[str]:
-    """The CSV cells of one column, as :func:`_cell` writes them (the same strings: the plain
-    float columns and the contact, level and time_to_tip rules vectorised, any other column
-    cell by cell through _cell)."""
+    """The CSV cells of one column, as :func:`_cell` writes them (the same strings: the float
+    columns by float_cells, then the contact/tipping 0/1 and time_to_tip rules on the rows they
+    concern; the level by name; text as str)."""
     arr = np.asarray(values)
     if column == "level":
-        return [LEVEL_NAMES[int(v)] for v in arr.tolist()]
-    if arr.dtype.kind != "f" or column not in _PLAIN_FLOAT_COLUMNS | set(CONTACT_COLUMNS) | {"time_to_tip"}:
+        names = [LEVEL_NAMES[k] for k in range(max(LEVEL_NAMES) + 1)]
+        return [names[v] for v in arr.tolist()]
+    if column in TEXT_COLUMNS:
+        return list(map(str, arr.tolist()))                  # (_cell: str(value))
+    if arr.dtype.kind != "f":
         return [_cell(column, v, bool(k)) for v, k in zip(arr.tolist(), known.tolist())]
-    cells = [repr(v) for v in arr.astype(float).tolist()]
-    nan = np.isnan(arr)
-    if column in CONTACT_COLUMNS:
+    cells = float_cells(arr)
+    if column in _FLAG_COLUMNS:
         for i in np.flatnonzero(arr == 1.0).tolist():
             cells[i] = "1"
         for i in np.flatnonzero(arr == 0.0).tolist():
             cells[i] = "0"
-    if column == "time_to_tip":
+    elif column == "time_to_tip":
         for i in np.flatnonzero(known & (arr == math.inf)).tolist():
             cells[i] = ""
-        for i in np.flatnonzero(known & nan).tolist():
+        for i in np.flatnonzero(known & np.isnan(arr)).tolist():
             cells[i] = "nan"
-        nan = nan & ~known
-    for i in np.flatnonzero(nan).tolist():
-        cells[i] = ""
     return cells
 
 
