@@ -44,6 +44,8 @@ if TYPE_CHECKING:
 
 #: A chunk is closed once its records pass this size (uncompressed), as rosbags does.
 CHUNK_SIZE = 1 << 20
+#: Threads that compress the chunks (at most; and at most the CPUs this process may use).
+COMPRESS_THREADS = 4
 #: zstd level of the chunks (rosbags: the library default, 3; level 1 is ~1.6x faster and ~5% larger here).
 ZSTD_LEVEL = 1
 #: The bag format version (rosbag2 metadata) and the MCAP profile.
@@ -187,6 +189,18 @@ def _chunk_bounds(sizes: np.ndarray, prefix: int) -> list[tuple[int, int]]:
     return bounds
 
 
+def _compress_all(raws: Sequence[Any], zstd: Any) -> list[bytes]:
+    """zstd (ZSTD_LEVEL) of each chunk; several chunks on up to COMPRESS_THREADS threads (zstd
+    releases the GIL: ~1.6x faster on 2 cores for case04_test3's 8 chunks). Same bytes either way."""
+    if len(raws) < 2:
+        return [zstd.compress(r, ZSTD_LEVEL) for r in raws]
+    from concurrent.futures import ThreadPoolExecutor
+
+    threads = min(COMPRESS_THREADS, len(raws), len(os.sched_getaffinity(0)))
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return list(pool.map(lambda r: zstd.compress(r, ZSTD_LEVEL), raws))
+
+
 def write_bulk_bag(path: Path, topics: Sequence[BulkTopic], store: Typestore,
                    custom_data: Mapping[str, str] | None = None) -> dict[str, int]:
     """Write the bag directory `path` (must not exist; see the module docstring). Returns the
@@ -256,13 +270,13 @@ def write_bulk_bag(path: Path, topics: Sequence[BulkTopic], store: Typestore,
     offset = sum(len(p) for p in parts)
     chunk_indexes: list[bytes] = []
     channel_of = topic_of[order] + 1
-    for c, (a, b) in enumerate(bounds):
-        lo = 0 if c == 0 else int(rec_start[a])
-        hi = int(rec_start[b - 1] + sizes[b - 1]) if b > a else len(prefix)
+    spans = [(0 if c == 0 else int(rec_start[a]), int(rec_start[b - 1] + sizes[b - 1]) if b > a else len(prefix))
+             for c, (a, b) in enumerate(bounds)]
+    packed = _compress_all([buf[lo:hi].data for lo, hi in spans], zstd)
+    for (a, b), (lo, hi), compressed in zip(bounds, spans, packed):
         raw = buf[lo:hi].data
         start_time = int(log[a:b].min()) if b > a else _NO_TIME
         end_time = int(log[a:b].max()) if b > a else 0
-        compressed = zstd.compress(raw, ZSTD_LEVEL)
         body = (struct.pack("<QQQI", start_time, end_time, hi - lo, zlib.crc32(raw)) + _string("zstd")
                 + struct.pack("<Q", len(compressed)))
         chunk = struct.pack("<BQ", _OP_CHUNK, len(body) + len(compressed)) + body
