@@ -725,11 +725,19 @@ def _kernel_input(params: RoverParams, inp: ModelInput) -> KernelInput:
                                      _wheels(inp.slope_longitudinal), _wheels(inp.contact_hint))
         att = np.ascontiguousarray(att.T.take(_THESIS_ATTITUDE_TO_REP, axis=1))
     av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
+    w = _writeable
     # positional, in KernelInput's field order (a quarter of the keyword form's cost per step)
-    return KernelInput(inp.joint_position, inp.joint_velocity, inp.joint_acceleration, inp.ground_height,
-                       inp.slope_longitudinal, inp.slope_lateral, inp.contact_hint, att,
-                       _NO_VECTOR if av is None else av, _NO_VECTOR if aa is None else aa,
-                       _NO_VECTOR if la is None else la, av is not None, aa is not None, la is not None)
+    return KernelInput(w(inp.joint_position), w(inp.joint_velocity), w(inp.joint_acceleration), w(inp.ground_height),
+                       w(inp.slope_longitudinal), w(inp.slope_lateral), w(inp.contact_hint), w(att),
+                       _NO_VECTOR if av is None else w(av), _NO_VECTOR if aa is None else w(aa),
+                       _NO_VECTOR if la is None else w(la), av is not None, aa is not None, la is not None)
+
+
+def _writeable(a: np.ndarray) -> np.ndarray:
+    """`a`, or a copy of it when it is read-only: numba types a read-only array apart, so one
+    would compile (and cache) a second kernel for the same input, ~1 min on its first call
+    (e.g. arrays over a decoded message buffer, np.frombuffer)."""
+    return a if a.flags.writeable else a.copy()
 
 
 #: Stand-in for an absent (None) vector input of the kernel (never read).

@@ -402,3 +402,26 @@ def test_random_states_cover_every_support() -> None:
     assert any((~np.isnan(o.edge_margin[:, [4, 5]])).any() for o in outs)          # diagonals
     tipping = np.concatenate([o.tipping for o in outs])
     assert tipping.any() and not tipping.all()
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS)
+def test_read_only_inputs_use_the_compiled_kernels(convention: str) -> None:
+    """Read-only arrays (e.g. over a decoded message buffer) give the same outputs and no new
+    specialization: numba types them apart, and a second compile costs about a minute."""
+    m = model(convention, "numba")
+    inp, _ = scenario_batch()
+    inp = ModelInput(**{f.name: None if getattr(inp, f.name) is None else getattr(inp, f.name)[:600].copy()
+                        for f in fields(inp)})
+    want_batch, want_step = m.evaluate(inp), m.step(inp.sample(3))
+    before = (len(fastpath._rows_serial.overloads), len(fastpath._chunks_parallel.overloads))
+    frozen = {}
+    for f in fields(inp):
+        a = getattr(inp, f.name)
+        if a is not None:
+            a = a.copy()
+            a.flags.writeable = False
+        frozen[f.name] = a
+    ro = ModelInput(**frozen)
+    assert_same(m.evaluate(ro), want_batch, "read-only batch")
+    assert_same(m.step(ro.sample(3)), want_step, "read-only step")
+    assert (len(fastpath._rows_serial.overloads), len(fastpath._chunks_parallel.overloads)) == before
