@@ -51,14 +51,15 @@ def test_step_equals_evaluate_on_all_scenarios(convention: str) -> None:
     inp = ModelInput.concatenate([scenario(spec.case, spec.test).model_input() for spec in specs])
     assert len(inp) >= kernel.PARALLEL_MIN_SAMPLES
     batch = model.evaluate(inp)
-    for i in range(0, len(inp), 7):
-        one = model.step(inp.sample(i))
-        for f in fields(batch):
-            if f.name in ("weight", "convention"):
-                continue
-            a, b = getattr(batch, f.name)[i], getattr(one, f.name)[0]
-            np.testing.assert_allclose(np.asarray(b, float), np.asarray(a, float), rtol=0, atol=1e-12,
-                                       err_msg=f"sample {i} field {f.name}")
+    rows = range(0, len(inp), 7)
+    steps = [model.step(inp.sample(i)) for i in rows]
+    for f in fields(batch):
+        if f.name in ("weight", "convention"):
+            continue
+        a = getattr(batch, f.name)[rows.start:rows.stop:rows.step]
+        b = np.concatenate([getattr(one, f.name) for one in steps])
+        np.testing.assert_allclose(np.asarray(b, float), np.asarray(a, float), rtol=0, atol=1e-12,
+                                   err_msg=f"field {f.name} (rows = every 7th sample)")
 
 
 def _random_state(rng: np.random.Generator, n: int):
