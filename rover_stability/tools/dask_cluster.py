@@ -47,11 +47,11 @@ def local_cluster(workers: int = 2, threads: int = 1, folder: Path | None = None
                                       stdout=log, stderr=subprocess.STDOUT, start_new_session=True))
 
     scheduler_file = folder / "scheduler.json"
+    address = ""
     try:
         start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                "--scheduler-file", str(scheduler_file)], "scheduler")
         deadline = time.monotonic() + timeout
-        address = ""
         while not address:
             if procs[0].poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError("dask scheduler did not start: " + (folder / "scheduler.log").read_text())
@@ -67,6 +67,20 @@ def local_cluster(workers: int = 2, threads: int = 1, folder: Path | None = None
             client.wait_for_workers(workers, timeout=timeout)
         yield address
     finally:
+        if address and procs[0].poll() is None:
+            # ask the scheduler to close the workers and itself (a worker that has run tasks
+            # takes over 10 s to leave on SIGTERM); signals below for whatever is left
+            try:
+                with Client(address, timeout="5s") as client:
+                    client.shutdown()
+            except (OSError, TimeoutError, RuntimeError):
+                pass
+            end = time.monotonic() + 5
+            for p in procs:
+                try:
+                    p.wait(timeout=max(0.1, end - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
         for p in procs:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGTERM)
