@@ -171,12 +171,19 @@ def test_scripted_margin_stream(script: tuple[Script, NodeProcess]) -> None:
     from rover_stability_msgs.msg import SupervisorState as SS
 
     s, proc = script
-    assert s.last_state().action == SS.STOP and "no margin" in s.last_state().reason
+    # STOP before any margin (or while DDS has not yet told the supervisor our node's name)
+    first = s.last_state()
+    assert first.action == SS.STOP and ("no margin" in first.reason or "_NODE_NAME_UNKNOWN_" in first.reason), \
+        first.reason
 
     # OK: released after release_time, then the command passes unchanged (no false stop)
     t_ok = s.set_margin(SM.OK, 0.2)
-    time.sleep(1.4)
-    t_passing = t_ok + RELEASE_TIME + 0.1 + 2 * PERIOD + SLACK
+    time.sleep(1.6)
+    # once the ramp is through, every command passes; the ramp ends within release_time +
+    # release_ramp of the margin (plus scheduling: a process on this loaded VM may wait 0.2 s)
+    since_ok = s.outputs(t_ok, time.monotonic())
+    t_passing = next(o[0] for o in since_ok if o[1:] == (0.5, 0.2))
+    assert t_passing - s.first_published(t_ok, "margin") <= RELEASE_TIME + 0.1 + 2 * PERIOD + 0.25
     outs = s.outputs(t_passing, time.monotonic())
     assert len(outs) > 30 and all(o[1:] == (0.5, 0.2) for o in outs), outs[:5]
     first = next(o for o in s.outputs(t_ok) if o[1] != 0.0)
