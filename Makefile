@@ -48,19 +48,23 @@ MSG_FILES := $(sort $(shell find msg_defs -type f -not -name '.*'))
 MSGS_KEY := $(shell { echo $(LOCK_KEY) $(MSG_FILES); cat $(MSG_FILES); } | sha256sum | cut -c1-16)
 PKG_FILES := setup.py setup.cfg package.xml $(sort $(wildcard resource/*) $(wildcard config/*) \
   $(shell find rover_stability -name '*.py' -not -path '*/__pycache__/*'))
-PKG_KEY := $(shell { echo $(MSGS_KEY) $(PKG_FILES); cat $(PKG_FILES); } | sha256sum | cut -c1-16)
+PKG_KEY := $(shell { echo $(LOCK_KEY) $(PKG_FILES); cat $(PKG_FILES); } | sha256sum | cut -c1-16)
 
 DEPS_STAMP := $(STAMPS)/deps-$(LOCK_KEY)
 MSGS_STAMP := $(STAMPS)/msgs-$(MSGS_KEY)
 PKG_STAMP := $(STAMPS)/pkg-$(PKG_KEY)
 
-.PHONY: help setup browser main test lint lock check-lock clean distclean
+.PHONY: help setup setup-parts browser main test lint lock check-lock clean distclean
 
 help:
 	@echo "make setup | main | test | lock | clean | distclean   (see README.md)"
 
 # --- setup -------------------------------------------------------------------------------------
-setup: $(PKG_STAMP)
+# The message package (CMake, both cores) and this package (pip, then numba compiling the kernels
+# on one core) need only the venv, not each other: built side by side (make -j2, each step's output
+# kept together), about half a minute less than one after the other.
+setup:
+	@$(MAKE) -j2 --output-sync=target setup-parts
 	@$(VPY) -c 'import rclpy, rover_stability_msgs.msg, rover_stability; print("setup ok: rclpy + rover_stability_msgs.msg import; rover_stability", rover_stability.__version__)'
 	@test -x $(VENV)/bin/stability_monitor -a -x $(VENV)/bin/rover-stability
 
@@ -77,10 +81,12 @@ $(DEPS_STAMP):
 	mkdir -p $(STAMPS)
 	touch $@
 
+setup-parts: $(MSGS_STAMP) $(PKG_STAMP)
+
 # 2. rover_stability_msgs (msg_defs/, ament_cmake + rosidl) built and installed into the venv.
 $(MSGS_STAMP): $(DEPS_STAMP)
 	@echo "== rover_stability_msgs: CMake build into the venv (key $(MSGS_KEY))"
-	rm -f $(STAMPS)/msgs-* $(STAMPS)/pkg-*
+	rm -f $(STAMPS)/msgs-*
 	# Remove what a previous build installed (e.g. a renamed .msg), then build from scratch.
 	if [ -f $(STAMPS)/msgs.manifest ]; then \
 	  tr '\n' '\0' < $(STAMPS)/msgs.manifest | xargs -0 rm -f; rm -f $(STAMPS)/msgs.manifest; fi
@@ -97,7 +103,7 @@ $(MSGS_STAMP): $(DEPS_STAMP)
 # rover-stability in .venv/bin, package.xml, config/*.yaml and the ament index marker in
 # .venv/share (an editable install would skip setup.py's data_files). PKG_KEY covers every
 # module, so `make setup` (and so `make test`/`make main`) reinstalls after any code change.
-$(PKG_STAMP): $(MSGS_STAMP)
+$(PKG_STAMP): $(DEPS_STAMP)
 	@echo "== rover_stability: pip install . (key $(PKG_KEY))"
 	rm -f $(STAMPS)/pkg-*
 	rm -rf $(BUILD)/lib $(BUILD)/bdist.* rover_stability.egg-info
