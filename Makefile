@@ -54,7 +54,7 @@ DEPS_STAMP := $(STAMPS)/deps-$(LOCK_KEY)
 MSGS_STAMP := $(STAMPS)/msgs-$(MSGS_KEY)
 PKG_STAMP := $(STAMPS)/pkg-$(PKG_KEY)
 
-.PHONY: help setup setup-parts browser main test lint lock check-lock clean distclean
+.PHONY: help setup setup-parts browser main test _pytest lint _lint lock check-lock clean distclean
 
 help:
 	@echo "make setup | main | test | lock | clean | distclean   (see README.md)"
@@ -132,7 +132,12 @@ browser:
 # build/pytest (not /tmp), like every other file a run writes.
 PYTEST_ARGS ?=
 PYTEST_WORKERS ?= 2
-test: setup lint browser
+# The lint (ruff, mypy) and pytest run side by side (make -j2): either one's failure fails
+# `make test`, and pytest's workers wait on processes and DDS often enough to leave mypy a core.
+test: setup browser
+	@$(MAKE) -j2 _lint _pytest
+
+_pytest:
 	@mkdir -p $(ROS_HOME) $(MPLCONFIGDIR)
 	@# -P: the tests import the installed package (make setup reinstalled it after any change and
 	@# compiled its kernels), never the source tree in the cwd: one kernel cache, no second warm-up.
@@ -144,6 +149,9 @@ test: setup lint browser
 # Lint and types (pyproject.toml): ruff on the package, the tests and tools/; mypy on the package
 # (strict on the model and the pipeline). Either one's findings fail `make test`.
 lint: setup
+	@$(MAKE) _lint
+
+_lint:
 	$(VENV)/bin/ruff check rover_stability test tools setup.py
 	$(VENV)/bin/mypy
 

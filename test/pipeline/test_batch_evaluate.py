@@ -3,10 +3,10 @@
 messages: every column of the results table and every field of every output message
 (results/messages.py's value functions, generic: whatever fields they produce), to 1e-9.
 
-The per-cycle side is the real per-cycle pipeline, unchanged. Default run: Example 1 in both
-conventions and the last case, plus irregular bags (gaps that restart the
+The per-cycle side is the real per-cycle pipeline, unchanged. Default run: Example 1 (physical)
+and the last case (thesis convention), plus irregular bags (gaps that restart the
 estimators, a stale IMU, a joint state the pipeline refuses) with the peer-criterion and
-WARN-early settings; the other 57 bag-convention pairs are marked exhaustive.
+WARN-early settings; the other 58 bag-convention pairs are marked exhaustive.
 """
 from __future__ import annotations
 
@@ -24,8 +24,9 @@ from rover_stability.tools.evaluate import run_bag
 
 THESIS = REPO_ROOT / "bags" / "thesis"
 BAGS = sorted(p.name for p in THESIS.iterdir() if (p / "metadata.yaml").is_file())
-#: In the default run (Example 1 in both conventions, the last case); the other 57 are marked exhaustive.
-REPRESENTATIVE = (("case04_test3", "physical"), ("case04_test3", "thesis"), ("case10_test3", "physical"))
+#: In the default run (Example 1 physical, the last case thesis: both conventions, two cases); the other
+#: 58 are marked exhaustive.
+REPRESENTATIVE = (("case04_test3", "physical"), ("case10_test3", "thesis"))
 TOL = 1e-9
 CASES = [pytest.param(b, conv, id=f"{b}-{conv}", marks=() if (b, conv) in REPRESENTATIVE else pytest.mark.exhaustive)
          for b in BAGS for conv in ("physical", "thesis")]
