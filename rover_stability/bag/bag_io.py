@@ -408,7 +408,7 @@ def _reading_failed(where: str, wanted: dict[str, str], n: int, topic: str, exc:
                     f"{n} messages{last} (truncated or corrupted file?): {type(exc).__name__}: {exc}")
 
 
-def read_inputs(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
+def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Typestore | None = None,
                 required: Sequence[str] = STEP_ORDER) -> InputBag:
     """Read the input topics of a bag (see :class:`InputBag`).
 
@@ -558,7 +558,7 @@ def _plain_mcap_bag(path: Path, topics: dict[str, str] | None, store: Typestore,
     return bag, where, wanted, files, topic_types
 
 
-def read_input_arrays(path: Path, topics: dict[str, str] | None = None, store: Typestore | None = None,
+def read_input_arrays(path: Path, *, topics: dict[str, str] | None = None, store: Typestore | None = None,
                       required: Sequence[str] = STEP_ORDER) -> InputArrays:
     """Read the input topics of a bag into arrays (see :class:`InputArrays`), with the checks
     and errors of :func:`read_inputs`.

@@ -84,7 +84,7 @@ def write_index(path: Path, entries: list[dict[str, Any]], rate_hz: float) -> No
     path.write_text(yaml.safe_dump(doc, sort_keys=False, allow_unicode=True, width=100), encoding="utf-8")
 
 
-def generate_bags(out: Path, rate_hz: float = DEFAULT_RATE_HZ, names: Sequence[str] | None = None,
+def generate_bags(out: Path, *, rate_hz: float = DEFAULT_RATE_HZ, names: Sequence[str] | None = None,
                   start: float | None = None, end: float | None = None, replace: bool = False,
                   params: RoverParams | None = None, progress: Any = None) -> list[dict[str, Any]]:
     """Write the scenario bags and index.yaml into the new folder `out` (replace=True swaps an

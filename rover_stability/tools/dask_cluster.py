@@ -24,7 +24,7 @@ def dask_command() -> str:
 
 
 @contextmanager
-def local_cluster(workers: int = 2, threads: int = 1, folder: Path | None = None,
+def local_cluster(*, workers: int = 2, threads: int = 1, folder: Path | None = None,
                   timeout: float = 120.0) -> Iterator[str]:
     """Start a scheduler and `workers` worker processes (`threads` threads each, no nanny) on
     127.0.0.1; yields the scheduler address once every worker has joined."""

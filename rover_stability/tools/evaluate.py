@@ -178,8 +178,8 @@ class _LazyCycles(Sequence):
 METHODS = ("batch", "cycle")
 
 
-def run_bag(bag: Path, convention: str | None = None, params_file: Path | None = None,
-            overrides: Mapping[str, Any] | None = None, *, method: str = "batch") -> Evaluation:
+def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | None = None,
+            overrides: Mapping[str, Any] | None = None, method: str = "batch") -> Evaluation:
     """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
     pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
     pipeline, StabilityPipeline.run_messages); the same results."""
@@ -256,12 +256,12 @@ def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: st
     return counts
 
 
-def evaluate_bag(bag: Path, out: Path, convention: str | None = None, params_file: Path | None = None,
-                 overrides: Mapping[str, Any] | None = None, *, no_bag: bool = False,
+def evaluate_bag(bag: Path, out: Path, *, convention: str | None = None, params_file: Path | None = None,
+                 overrides: Mapping[str, Any] | None = None, no_bag: bool = False,
                  source: str | None = None, method: str = "batch") -> tuple[Evaluation, dict[str, int]]:
     """Evaluate `bag` into the new directory `out` (see the module docstring; no_bag: the CSV
     only; method: run_bag's). Raises bagio.BagError (bad bag, or `out` exists) or ValueError
     (bad parameters)."""
     bagio.check_new_output(Path(out))
-    ev = run_bag(bag, convention, params_file, overrides, method=method)
+    ev = run_bag(bag, convention=convention, params_file=params_file, overrides=overrides, method=method)
     return ev, write_outputs(ev, out, no_bag=no_bag, source=source)

@@ -170,7 +170,8 @@ def evaluate_one(bag: Path, out: Path, options: FleetOptions, source: str | None
     bag = Path(bag)
     where = source or str(bag)
     try:
-        ev, _counts = evaluate_bag(bag, out, options.convention, options.params_file, no_bag=options.no_bag,
+        ev, _counts = evaluate_bag(bag, out, convention=options.convention, params_file=options.params_file,
+                                   no_bag=options.no_bag,
                                    source=where, method=options.method)
         return summary_row(ev.table(), bag.name, where)
     except Exception as exc:  # noqa: BLE001 - a failing bag is a row, the fleet goes on

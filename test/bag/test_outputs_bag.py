@@ -97,7 +97,7 @@ def evaluation(case: Any, irregular: Path | None = None) -> Evaluation:
             assert irregular is not None
             _EVALUATIONS[case] = run_bag(irregular, overrides=IRREGULAR_OVERRIDES, method=case[1])
         else:
-            _EVALUATIONS[case] = run_bag(THESIS / case[0], case[1])
+            _EVALUATIONS[case] = run_bag(THESIS / case[0], convention=case[1])
     return _EVALUATIONS[case]
 
 

@@ -79,8 +79,8 @@ def assert_same_evaluation(batch: Any, cycle: Any) -> None:
 
 @pytest.mark.parametrize(("bag", "convention"), CASES)
 def test_batch_equals_cycle_by_cycle_on_thesis_bags(bag: str, convention: str) -> None:
-    batch = run_bag(THESIS / bag, convention)
-    cycle = run_bag(THESIS / bag, convention, method="cycle")
+    batch = run_bag(THESIS / bag, convention=convention)
+    cycle = run_bag(THESIS / bag, convention=convention, method="cycle")
     assert batch.levels()["UNKNOWN"] == 1                    # the first cycle: no joint acceleration yet
     assert_same_evaluation(batch, cycle)
 

@@ -257,7 +257,7 @@ def test_write_csv_equals_the_cell_definition(fast: bool, tmp_path: Path, monkey
     tables = [_awkward_table(), rs.ResultTable.from_columns({c: np.zeros(0) for c in rs.COLUMNS})]
     for bag, convention in (("case04_test3", "physical"), ("case04_test3", "thesis"), ("case10_test3", "physical"),
                             ("case07_test1", "thesis")):
-        tables.append(run_bag(REPO_ROOT / "bags" / "thesis" / bag, convention).table())
+        tables.append(run_bag(REPO_ROOT / "bags" / "thesis" / bag, convention=convention).table())
     for k, table in enumerate(tables):
         fast = rs.write_csv(table, tmp_path / f"fast{k}.csv").read_bytes()
         reference = rs.write_csv_reference(table, tmp_path / f"ref{k}.csv").read_bytes()

@@ -97,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     if _fleet(args):
         return _run_fleet(args, prog)
     try:
-        ev, counts = evaluate_bag(args.bag[0], args.out, args.convention, args.params_file, no_bag=args.no_bag,
+        ev, counts = evaluate_bag(args.bag[0], args.out, convention=args.convention, params_file=args.params_file,
+                                  no_bag=args.no_bag,
                                   method=args.method)
     except (BagError, ValueError, OSError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
