@@ -32,7 +32,7 @@ import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -94,15 +94,10 @@ def _map(entries: Mapping[str, str]) -> bytes:
 
 
 def qos_dicts(profiles: Sequence[Qos]) -> list[dict[str, Any]]:
-    """The offered QoS profiles as rosbag2 v9 metadata records them (rosbags' dump_qos_v9)."""
-    return [{"history": q.history.name.lower(), "depth": q.depth, "reliability": q.reliability.name.lower(),
-             "durability": q.durability.name.lower(),
-             "deadline": {"sec": q.deadline.sec, "nsec": q.deadline.nsec},
-             "lifespan": {"sec": q.lifespan.sec, "nsec": q.lifespan.nsec},
-             "liveliness": q.liveliness.name.lower(),
-             "liveliness_lease_duration": {"sec": q.liveliness_lease_duration.sec,
-                                           "nsec": q.liveliness_lease_duration.nsec},
-             "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions} for q in profiles]
+    """The offered QoS profiles as rosbag2 v9 metadata records them (rosbags' own dump_qos_v9)."""
+    from rosbags.rosbag2.metadata import dump_qos_v9
+
+    return cast("list[dict[str, Any]]", dump_qos_v9(list(profiles)))
 
 
 #: Plain (unquoted) YAML scalars: a name-like string that no YAML 1.1 or 1.2 resolver reads as
@@ -159,7 +154,9 @@ def _yaml_lines(data: Any, indent: str, out: list[str], first: str = "") -> None
 
 def yaml_text(data: Any) -> str:
     """`data` (dicts, lists, str, int, bool, None) as block-style YAML, what rosbags' ruamel
-    dumper writes for rosbag2 metadata, ~100x faster (test_bulk_writer checks both)."""
+    dumper writes for rosbag2 metadata, ~100x faster (test_outputs_bag checks both). Not
+    PyYAML's dumper: it leaves YAML 1.2 numbers such as "1e3" unquoted, which ruamel (rosbags'
+    reader of metadata.yaml) then reads as floats."""
     out: list[str] = []
     _yaml_lines(data, "", out)
     return "\n".join(out) + "\n"

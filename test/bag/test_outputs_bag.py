@@ -353,7 +353,6 @@ def test_metadata_text_is_what_rosbags_dumps() -> None:
 
     for key in ("margin", "normal_forces"):
         profiles = msgs.offered_qos(key, 7)
-        assert qos_dicts(profiles) == dump_qos_v9(profiles)
         assert yaml_text(qos_dicts(profiles)).strip() == ruamel(dump_qos_v9(profiles)).strip()
     tricky = {"custom_data": {"a b": "x: y", "n": "null", "t": "true", "num": "1e3", "path": "/tmp/x.bag",
                               "empty": "", "quote": 'say "hi"\n', "unicode": "m\u00b2"},
