@@ -459,3 +459,36 @@ def test_step_equals_evaluate_on_every_support(params, convention) -> None:
             assert a.dtype == b.dtype and a.shape == (1,) + b.shape[1:] and a.flags.c_contiguous, name
         a = np.concatenate([getattr(one, name) for one in steps])
         np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=0, atol=1e-12 * out.weight, err_msg=name)
+
+
+def test_batch_levels_never_ok_with_a_destabilising_edge(params) -> None:
+    """evaluate's batch level path (pipeline.batch._levels: LevelMonitor over precomputed values)
+    on the random states, every cycle after a gap (a fresh monitor each): the level of a fresh
+    LevelMonitor on the sample (level_of), and never OK while an edge of the support polygon has
+    a non-restoring moment, the rover tips or fewer than three wheels may carry load."""
+    from rover_stability.pipeline import batch
+    from rover_stability.pipeline.config import PipelineConfig
+
+    model = RoverModel(params, "physical")
+    inp, out = valid_states(model, random_input(20261218, 1200))
+    n = len(inp)
+    known = np.arange(0, 2 * n, 2)                      # an UNKNOWN cycle between any two
+    peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
+    level, reasons, _ = batch._levels(np.arange(2 * n) * 0.05, known, 2 * n, out, peers, PipelineConfig())
+    got = level[known]
+    assert (level[1::2] == 3).all()
+    counts = {"ok": 0, "alarm": 0}
+    for i in range(n):
+        assert got[i] == level_of(out, i), i
+        row = out.edge_margin[i]                         # (6,) by pair, NaN where no edge
+        edges = row[~np.isnan(row)]
+        assert edges.size == int(out.edge_count[i]), i
+        if got[i] == OK:
+            counts["ok"] += 1
+            assert int(out.support_count[i]) >= 3 and not out.tipping[i] and (edges > 0).all(), (i, edges)
+        if int(out.support_count[i]) < 3 or out.tipping[i] or not (edges > 0).all():
+            counts["alarm"] += int(got[i] == ALARM)
+            assert got[i] != OK, i
+    assert min(counts.values()) > 20, counts
+    texts = reasons()
+    assert all(texts[j] for j in range(n) if got[j] != OK)   # every non-OK cycle says why
