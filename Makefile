@@ -54,10 +54,10 @@ DEPS_STAMP := $(STAMPS)/deps-$(LOCK_KEY)
 MSGS_STAMP := $(STAMPS)/msgs-$(MSGS_KEY)
 PKG_STAMP := $(STAMPS)/pkg-$(PKG_KEY)
 
-.PHONY: help setup setup-parts browser main test _pytest lint _lint lock check-lock clean distclean
+.PHONY: help setup setup-parts browser main test _pytest lint _lint docs lock check-lock clean distclean
 
 help:
-	@echo "make setup | main | test | lock | clean | distclean   (see README.md)"
+	@echo "make setup | main | test | docs | lock | clean | distclean   (see README.md)"
 
 # --- setup -------------------------------------------------------------------------------------
 # The message package (CMake, both cores) and this package (pip, then numba compiling the kernels
@@ -154,6 +154,12 @@ lint: setup
 _lint:
 	$(VENV)/bin/ruff check rover_stability test tools setup.py
 	$(VENV)/bin/mypy
+
+# --- docs ---------------------------------------------------------------------------------------
+# docs/reference.md from its single sources (topic table, parameter specs, CSV columns, .msg files);
+# test/test_docs.py fails when it is out of date.
+docs: setup
+	$(VPY) -P tools/reference_docs.py
 
 # --- lock --------------------------------------------------------------------------------------
 # Resolves requirements/*.in in a throw-away venv (build/lockenv) with pip's --report, which lists

@@ -1,6 +1,6 @@
 # Parameters of the stability_monitor node (rover_stability.ros.node).
 #   .venv/bin/stability_monitor --ros-args --params-file config/stability_monitor.yaml
-# Every parameter is listed with its default (README "Parameters"). Doubles must be written with
+# Every parameter is listed with its default (docs/reference.md, Parameters). Doubles must be written with
 # a decimal point (1.0, not 1): ROS 2 refuses an integer for a double parameter.
 stability_monitor:
   ros__parameters:
@@ -51,7 +51,7 @@ stability_monitor:
     level_reached_tolerance: 1.0e-09
     # what drives the level and time_to_tip: thesis | dynamic_margin | static_margin | energy_margin
     # (m, the level_* thresholds above) | force_angle (Force-Angle minimum / weight, rad: the level_*
-    # thresholds are then read in rad); README "Peer criteria and time to tip"
+    # thresholds are then read in rad); docs/guide/monitor.md "Peer criteria and time to tip"
     criterion: thesis
     # time to tip (criteria.TimeToTip): least-squares fit of the driving value over a sliding window
     time_to_tip_window: 2.0          # s
@@ -62,7 +62,7 @@ stability_monitor:
     contact_height_tolerance: 0.02   # m
     # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
     markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
-    # A real stack's inputs (README "Alongside a rover stack"):
+    # A real stack's inputs (docs/guide/monitor.md):
     # where the ground comes from: auto (the terrain topic while it is fresh, else the support plane
     # through the wheel contacts from the joints and the IMU attitude) | topic | support_plane
     terrain_source: auto

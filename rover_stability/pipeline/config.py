@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -68,6 +68,12 @@ CRITERION_UNITS: dict[str, str] = {Criterion.THESIS: "m", Criterion.DYNAMIC_MARG
 _ENUM_FIELDS: dict[str, type[enum.StrEnum]] = {
     "attitude_source": AttitudeSource, "acceleration_source": AccelerationSource, "convention": Convention,
     "criterion": Criterion, "model_backend": Backend, "terrain_source": TerrainSource}
+
+
+def one_of(choices: Iterable[object]) -> str:
+    """The allowed values of a closed vocabulary as a user types them: "topic, support_plane, auto"
+    (enum members by their value, never their repr)."""
+    return ", ".join(str(c) for c in choices)
 
 
 class ConfigError(ValueError):
@@ -176,7 +182,7 @@ class PipelineConfig:
                 try:
                     object.__setattr__(self, name, kind(value))
                 except ValueError:
-                    raise ConfigError(name, f"must be one of {[str(m) for m in kind]}, got {value!r}") from None
+                    raise ConfigError(name, f"must be one of {one_of(kind)}; got {str(value)!r}") from None
         self.validate()
 
     @property
@@ -221,7 +227,7 @@ class PipelineConfig:
             seen[value] = key
         for name, kind in _ENUM_FIELDS.items():
             if not isinstance(getattr(self, name), kind):
-                raise ConfigError(name, f"must be one of {[str(m) for m in kind]}, got {getattr(self, name)!r}")
+                raise ConfigError(name, f"must be one of {one_of(kind)}; got {str(getattr(self, name))!r}")
         for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "quaternion_tolerance",
                      "max_stamp_gap", "buffer_duration"):
             _check_number(name, getattr(self, name), positive=True)

@@ -3,8 +3,8 @@
 :data:`SPECS` is the single list (name, default, description, range/choices, read-only) that the
 node declares (ros/parameters.py adds the rcl_interfaces descriptors), that
 :func:`settings_from_values` validates, that the offline tools read params files against
-(:func:`node_settings`) and that the README's Parameters table documents. Validation errors name
-the parameter (:class:`ParameterValueError`).
+(:func:`node_settings`) and that docs/reference.md's parameter table is generated from
+(tools/reference_docs.py). Validation errors name the parameter (:class:`ParameterValueError`).
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ from rover_stability.pipeline.config import (
     TERRAIN_SOURCES,
     ConfigError,
     PipelineConfig,
+    one_of,
 )
 
 #: The node's name and the section of its params file.
@@ -129,17 +130,19 @@ SPECS: tuple[ParamSpec, ...] = (
               "this many seconds (s)", read_only=True, low=0.0, high=3600.0),
     ParamSpec("rover_config", _default_rover_config(), "rover parameter YAML (default: the installed "
               "config/rover.yaml)"),
-    ParamSpec("gravity", 0.0, "gravity override (m/s^2); 0 = the rover_config value", low=0.0, high=100.0),
+    ParamSpec("gravity", 0.0, "gravity override (m/s^2); 0 = the rover_config value (3.63, Mars)",
+              low=0.0, high=100.0),
     ParamSpec("joint_names", list(JOINTS), "the 12 sensor_msgs/JointState names, in the order "
               + ", ".join(JOINTS)),
-    ParamSpec("attitude_source", "imu", "platform attitude from the IMU or from joints + terrain "
-              "(kinematic)", choices=ATTITUDE_SOURCES),
+    ParamSpec("attitude_source", "imu", "platform attitude from the IMU orientation, or kinematic: the "
+              "rover's rest pose computed from joints and terrain (three or four wheels on their ground, none "
+              "below; model/rest_pose.py, docs/departures.md row 15)", choices=ATTITUDE_SOURCES),
     ParamSpec("acceleration_source", "imu", "platform linear acceleration from the IMU or from the front "
               "wheels' acceleration (wheels)", choices=ACCELERATION_SOURCES),
     ParamSpec("convention", "physical", "dynamics convention of the model", choices=CONVENTIONS),
     ParamSpec("model_backend", "auto", "implementation of the model: numba (the compiled kernel), numpy (the "
-              "vectorised reference, no numba loaded) or auto (numba unless ROVER_STABILITY_FASTPATH=0); same "
-              "results", read_only=True, choices=BACKENDS),
+              "vectorised reference, no numba loaded: ~100 MB less memory, ~10x slower step) or auto (numba unless "
+              "ROVER_STABILITY_FASTPATH=0); same results", read_only=True, choices=BACKENDS),
     ParamSpec("imu_timeout", 0.2, "max age of the IMU sample behind the joint-state stamp (s)",
               low=0.0, high=3600.0),
     ParamSpec("terrain_timeout", 1.0, "max age of the terrain sample behind the joint-state stamp (s)",
@@ -174,7 +177,9 @@ SPECS: tuple[ParamSpec, ...] = (
               "level would otherwise be OK (s); 0 = off", low=0.0, high=3600.0),
     ParamSpec("contact_height_tolerance", 0.02, "a wheel whose contact point is more than this above its "
               "ground at the cycle's attitude (IMU: the rover resting on its lowest contact; kinematic: the "
-              "rest pose) is off the ground: it leaves the force solution and the support polygon (m)",
+              "rest pose) is off the ground: it leaves the force solution and the support polygon (m); 0.02 m covers "
+              "an IMU tilt error of 0.5-1 deg over the 0.57 m wheelbase plus about 1 cm of terrain noise, well "
+              "below a lifted leg (6 cm and more)",
               low=0.0, high=1.0),
     ParamSpec("terrain_source", "auto", "where the ground comes from: topic (the terrain topic), support_plane "
               "(the plane through the wheel contacts from the joints and the IMU attitude) or auto (the topic "
@@ -232,7 +237,7 @@ def _check_type(spec: ParamSpec, value: Any) -> None:
         if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
             raise ParameterValueError(spec.name, f"must be in [{spec.low:g}, {spec.high:g}], got {value!r}")
     if spec.choices and value not in spec.choices:
-        raise ParameterValueError(spec.name, f"must be one of {list(spec.choices)}, got {value!r}")
+        raise ParameterValueError(spec.name, f"must be one of {one_of(spec.choices)}; got {value!r}")
 
 
 def check_values(specs: tuple[ParamSpec, ...], values: Mapping[str, Any]) -> None:

@@ -85,6 +85,34 @@ TEXT_COLUMNS: tuple[str, ...] = ("support", "margin_min_edge")
 #: unbounded, NaN when UNKNOWN), /stability/acceleration_limits.
 ENVELOPE_COLUMNS: tuple[str, ...] = ("ax_min", "ax_max", "ay_min", "ay_max")
 OPTIONAL_COLUMNS: tuple[str, ...] = CRITERIA_COLUMNS + SUPPORT_COLUMNS + ENVELOPE_COLUMNS
+#: What each column holds, with its unit: the single source of docs/reference.md's CSV table
+#: (tools/reference_docs.py; test/test_docs.py checks that every column has one).
+COLUMN_DOCS: dict[str, str] = {
+    "t": "s from the bag's first stamp (the joint-state header stamp)",
+    **{c: f"platform {c} (rad, REP 103: x forward, y left, z up)" for c in ATTITUDE_COLUMNS},
+    **{f"fn_{w}": f"normal force of wheel {w.upper()} (N)" for w in WHEELS},
+    **{f"contact_{w}": f"1 when wheel {w.upper()} carries load, else 0" for w in WHEELS},
+    **{f"mu_{a}": f"universal moment about {a} (N*m, the output frame)" for a in "xyz"},
+    **{f"crit_{e}": f"critical moment of the {e} side (N*m; physical convention: empty when that side is "
+                    "not an edge of the support)" for e in EDGES},
+    **{f"margin_{e}": f"margin of the {e} side (N*m; physical convention: empty when that side is not an edge "
+                      "of the support)" for e in EDGES},
+    "margin_min": "minimum margin over the support polygon's edges (N*m)",
+    "level": "OK, WARN, ALARM or UNKNOWN (numeric cells of an UNKNOWN row are empty)",
+    "fasm_min": "minimum Force-Angle measure over the edges (N)",
+    "ssm_min": "minimum static stability margin (m)",
+    "nesm_min": "minimum normalised energy stability margin (m)",
+    "dsm_min": "minimum dynamic stability margin (m)",
+    "time_to_tip": "predicted time until the driving value reaches zero (s; empty on a known row: no crossing "
+                   "predicted)",
+    "support": "the wheels that may carry load joined by + (e.g. rf+rr+lf; empty for none)",
+    "margin_min_edge": "the edge of margin_min named by its wheels (e.g. rr-lf; empty when none)",
+    "tipping": "1 when no non-negative normal-force distribution balances the load, else 0",
+    "ax_min": "acceleration envelope: lowest admissible forward acceleration (m/s^2; -inf unbounded)",
+    "ax_max": "acceleration envelope: highest admissible forward acceleration (m/s^2; inf unbounded)",
+    "ay_min": "acceleration envelope: lowest admissible leftward acceleration (m/s^2; -inf unbounded)",
+    "ay_max": "acceleration envelope: highest admissible leftward acceleration (m/s^2; inf unbounded)",
+}
 #: Numeric columns that are NaN on UNKNOWN rows (everything but t and level).
 VALUE_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("t", "level"))
 

@@ -13,7 +13,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from rover_stability.results.markers import MarkerValues
 
-#: Topic of the markers (README, Topics).
+#: Topic of the markers (docs/reference.md, Topics).
 MARKERS_TOPIC = "/stability/markers"
 
 

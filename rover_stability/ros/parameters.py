@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
+from rover_stability.pipeline.config import one_of
 from rover_stability.pipeline.monitor_settings import ParamSpec
 
 
@@ -22,5 +23,5 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
             d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
                                                          to_value=float(spec.high), step=0.0)]
     if spec.choices:
-        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+        d.additional_constraints = "one of: " + one_of(spec.choices)
     return d

@@ -42,7 +42,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("envelope_safety", 0.8, "LIMIT: the acceleration envelope times this (0, 1]", low=0.01, high=1.0),
     ParamSpec("use_envelope", True, "LIMIT the command's acceleration by /stability/acceleration_limits"),
     ParamSpec("allow_recovery", False, "in ALARM, pass a command whose acceleration raises the minimum edge's "
-              "margin (README: recovery rule)"),
+              "margin (docs/guide/supervisor.md: recovery rule)"),
     ParamSpec("stop_publish_rate", 20.0, "rate of zero commands while STOP and the input is silent (Hz)",
               low=0.1, high=1000.0, read_only=True),
     ParamSpec("lock_publish_rate", 10.0, "rate of the lock heartbeat (Hz)", low=0.1, high=1000.0, read_only=True),

@@ -1,5 +1,5 @@
 """A real Dask cluster on this machine: ``dask scheduler`` and ``dask worker`` processes bound
-to 127.0.0.1 (the fleet benchmark's cluster; the README shows the same commands by hand).
+to 127.0.0.1 (the fleet benchmark's cluster; docs/guide/offline.md shows the same commands by hand).
 
 Each process runs in its own process group and is stopped with SIGTERM, then SIGKILL, when the
 context manager exits, also on an exception.

@@ -14,7 +14,7 @@ from rover_stability.pipeline.stability_pipeline import CycleResult
 from rover_stability.results import markers as mk
 
 LEVELS = LevelConfig()
-#: The documented colours (README, /stability/markers), written out here.
+#: The documented colours (docs/guide/monitor.md, Markers), written out here.
 GREEN, AMBER, RED, GREY = (0.0, 0.8, 0.2, 1.0), (1.0, 0.65, 0.0, 1.0), (0.9, 0.0, 0.0, 1.0), (0.5, 0.5, 0.5, 1.0)
 #: Edge -> physical wheel indices (RF 0, RR 1, LF 2, LR 3): FRONT rf-lf, REAR rr-lr, LEFT lf-lr, RIGHT rf-rr,
 #: then the diagonals rf-lr and rr-lf (the model's PAIRS order, written out here).

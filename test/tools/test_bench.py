@@ -1,4 +1,4 @@
-"""``rover-stability bench --short --json F`` as a process: the JSON has every figure the README
+"""``rover-stability bench --short --json F`` as a process: the JSON has every figure docs/benchmarks.md
 lists as a finite number, the machine facts, and the table went to stdout. No timing assertion
 (timings belong to the benchmark, not to CI). And the benchmark's parts keep rclpy in the node
 figures."""
@@ -24,9 +24,9 @@ ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "se
 
 
 def readme_keys() -> tuple[list[str], list[str]]:
-    """The JSON keys README "Benchmarks" lists between its bench-keys markers: (every run's,
+    """The JSON keys docs/benchmarks.md lists between its bench-keys markers: (every run's,
     --fleet's)."""
-    text = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
+    text = (REPO_ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
     block = text.split("<!-- bench-keys -->", 1)[1].split("<!-- /bench-keys -->", 1)[0]
     every, fleet = [], []
     for line in block.splitlines():
@@ -55,7 +55,7 @@ def test_bench_short_writes_complete_json(tmp_path: Path, ros_env: dict[str, str
     assert not missing, f"missing keys {missing}"
     numbers = {k: v for k, v in data.items() if k not in ("machine", "short")}
     unlisted = sorted(set(numbers) - set(every))
-    assert not unlisted, f"keys the README does not list: {unlisted}"
+    assert not unlisted, f"keys docs/benchmarks.md does not list: {unlisted}"
     bad = {k: v for k, v in numbers.items()
            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)}
     assert not bad, f"not finite numbers: {bad}"

@@ -12,7 +12,7 @@ DESCRIPTION = (
     "(config/rover.yaml, or --rover-config): base_link at the platform centre (REP 103), the 12 "
     "joints with the /joint_states names (wheels continuous), joint limits, masses, centres of "
     "mass, inertias, simple visuals and collision shapes. For robot_state_publisher, RViz2 and "
-    "Foxglove (README, 'Alongside a rover stack')."
+    "Foxglove (docs/guide/monitor.md)."
 )
 
 
