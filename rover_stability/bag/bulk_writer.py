@@ -169,6 +169,121 @@ def _schema(store: Typestore, msgtype: str) -> tuple[str, str, str]:
     return encoding, msgdef, store.hash_rihs01(msgtype)
 
 
+# --- indexes, summary and metadata (shared with bag/reindex.py) ---------------------------------
+def message_index_records(channels: np.ndarray, log_time_ns: np.ndarray, offsets: np.ndarray,
+                          offset: int) -> tuple[bytes, list[tuple[int, int]]]:
+    """The message index records of one chunk, one per channel in the order of its first
+    message in the chunk (as rosbags writes them), from its messages' channel ids (m,), log times
+    (m,) ns and record offsets (m,) in the uncompressed chunk; `offset`: the file offset of the
+    first index. Returns (the records, [(channel id, file offset of its index)])."""
+    parts: list[bytes] = []
+    index_offsets: list[tuple[int, int]] = []
+    present, first_at = np.unique(channels, return_index=True)
+    for cid in present[np.argsort(first_at)].tolist():
+        sel = channels == cid
+        pairs = np.empty((int(sel.sum()), 2), dtype="<u8")
+        pairs[:, 0], pairs[:, 1] = log_time_ns[sel], offsets[sel]
+        rec = _record(_OP_MESSAGE_INDEX, struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes())
+        index_offsets.append((cid, offset))
+        parts.append(rec)
+        offset += len(rec)
+    return b"".join(parts), index_offsets
+
+
+def chunk_index_record(start_time: int, end_time: int, chunk_start: int, chunk_length: int,
+                       index_offsets: Sequence[tuple[int, int]], index_length: int, compression: str,
+                       compressed_size: int, uncompressed_size: int) -> bytes:
+    """The chunk index record of a chunk (file offsets and lengths in bytes, times in ns)."""
+    offsets_map = b"".join(struct.pack("<HQ", cid, off) for cid, off in index_offsets)
+    return _record(_OP_CHUNK_INDEX, struct.pack("<QQQQ", start_time, end_time, chunk_start, chunk_length)
+                   + struct.pack("<I", len(offsets_map)) + offsets_map
+                   + struct.pack("<Q", index_length) + _string(compression)
+                   + struct.pack("<QQ", compressed_size, uncompressed_size))
+
+
+def closing_records(offset: int, info: Mapping[str, Any], schema_records: Sequence[bytes],
+                    channel_records: Sequence[bytes], chunk_indexes: Sequence[bytes],
+                    channel_counts: Sequence[tuple[int, int]], start: int, end: int) -> bytes:
+    """What follows the last chunk of a rosbag2 MCAP file at file offset `offset`: the
+    ``rosbag2`` metadata record (`info`, the bag information of :func:`bag_info`), the data end,
+    the summary (schemas, channels, chunk indexes, the metadata index, statistics: the message
+    count per (channel id, count), start and end time in ns; the summary offsets), the footer
+    and the closing magic."""
+    parts: list[bytes] = []
+    metadata_start = offset
+    meta = _record(_OP_METADATA, _string("rosbag2") + _map({"serialized_metadata": yaml_text(info).strip()}))
+    data_end = _record(_OP_DATA_END, struct.pack("<I", 0))
+    parts += [meta, data_end]
+    metadata_end = metadata_start + len(meta)
+    schema_start = metadata_end + len(data_end)
+    channel_start = schema_start + sum(len(r) for r in schema_records)
+    chunk_index_start = channel_start + sum(len(r) for r in channel_records)
+    metadata_index_start = chunk_index_start + sum(len(r) for r in chunk_indexes)
+    metadata_index = _record(_OP_METADATA_INDEX, struct.pack("<QQ", metadata_start, metadata_end - metadata_start)
+                             + _string("rosbag2"))
+    statistics_start = metadata_index_start + len(metadata_index)
+    n = sum(m for _, m in channel_counts)
+    per_channel = b"".join(struct.pack("<HQ", cid, m) for cid, m in channel_counts)
+    statistics = _record(_OP_STATISTICS, struct.pack("<QHIIII", n, len(schema_records), len(channel_records), 0, 1,
+                                                     len(chunk_indexes))
+                         + struct.pack("<QQ", start, end) + struct.pack("<I", len(per_channel)) + per_channel)
+    summary_offset_start = statistics_start + len(statistics)
+    groups = [(_OP_SCHEMA, schema_start, channel_start), (_OP_CHANNEL, channel_start, chunk_index_start),
+              (_OP_CHUNK_INDEX, chunk_index_start, metadata_index_start),
+              (_OP_METADATA_INDEX, metadata_index_start, statistics_start),
+              (_OP_STATISTICS, statistics_start, summary_offset_start)]
+    summary_offsets = [_record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, a, b - a)) for op, a, b in groups if b > a]
+    footer = _record(_OP_FOOTER, struct.pack("<QQI", schema_start, summary_offset_start, 0))
+    parts += [*schema_records, *channel_records, *chunk_indexes, metadata_index, statistics, *summary_offsets,
+              footer, _MAGIC]
+    return b"".join(parts)
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic of the bag information: name, type, offered QoS (as rosbag2 v9 metadata records
+    them: :func:`qos_dicts`), RIHS01 type hash, message count."""
+
+    topic: str
+    msgtype: str
+    offered_qos: list[dict[str, Any]]
+    type_hash: str
+    count: int
+
+
+def bag_info(file_name: str, topics: Sequence[TopicInfo], start: int, end: int,
+             custom_data: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The rosbag2 version-9 bag information of a one-file MCAP bag, as rosbags' Writer writes it
+    (metadata.yaml's ``rosbag2_bagfile_information`` and the file's metadata record); start and
+    end: the first and last log time (ns; an empty bag: start _NO_TIME, end 0)."""
+    n = sum(t.count for t in topics)
+    duration = max(0, end - start)
+    return {
+        "version": BAG_VERSION, "storage_identifier": "mcap", "relative_file_paths": [file_name],
+        "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": n,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t.topic, "type": t.msgtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": t.offered_qos, "type_description_hash": t.type_hash},
+             "message_count": t.count} for t in topics],
+        "compression_format": "", "compression_mode": "",
+        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": n}],
+        "custom_data": dict(custom_data) if custom_data else None,
+        "ros_distro": "rosbags",
+    }
+
+
+def write_metadata_yaml(bag: Path, info: Mapping[str, Any]) -> Path:
+    """Write `bag`/metadata.yaml with the bag information `info` (through a temporary file, then
+    renamed). Returns its path."""
+    meta = Path(bag) / "metadata.yaml"
+    tmp = Path(bag) / ".metadata.yaml.tmp"
+    tmp.write_text(yaml_text({"rosbag2_bagfile_information": dict(info)}), encoding="utf-8")
+    os.replace(tmp, meta)
+    return meta
+
+
 # --- the bag -----------------------------------------------------------------------------------
 def _chunk_bounds(sizes: np.ndarray, prefix: int) -> list[tuple[int, int]]:
     """[a, b) message ranges of the chunks: a chunk ends after the record that takes it past
@@ -281,80 +396,23 @@ def write_bulk_bag(path: Path, topics: Sequence[BulkTopic], store: Typestore,
         parts += [chunk, compressed]
         offset += len(chunk) + len(compressed)
         chunk_end = offset
-        index_offsets: list[tuple[int, int]] = []
-        ch = channel_of[a:b]
-        rel = rec_start[a:b] - lo
-        # one index per channel, in the order of its first message in the chunk (as rosbags)
-        present, first_at = np.unique(ch, return_index=True)
-        for cid in present[np.argsort(first_at)].tolist():
-            sel = ch == cid
-            pairs = np.empty((int(sel.sum()), 2), dtype="<u8")
-            pairs[:, 0], pairs[:, 1] = log[a:b][sel], rel[sel]
-            rec = _record(_OP_MESSAGE_INDEX, struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes())
-            index_offsets.append((cid, offset))
-            parts.append(rec)
-            offset += len(rec)
-        offsets_map = b"".join(struct.pack("<HQ", cid, off) for cid, off in index_offsets)
-        chunk_indexes.append(_record(_OP_CHUNK_INDEX, struct.pack("<QQQQ", start_time, end_time, chunk_start,
-                                                                     chunk_end - chunk_start)
-                                     + struct.pack("<I", len(offsets_map)) + offsets_map
-                                     + struct.pack("<Q", offset - chunk_end) + _string("zstd")
-                                     + struct.pack("<QQ", len(compressed), hi - lo)))
+        indexes, index_offsets = message_index_records(channel_of[a:b], log[a:b], rec_start[a:b] - lo, offset)
+        parts.append(indexes)
+        offset += len(indexes)
+        chunk_indexes.append(chunk_index_record(start_time, end_time, chunk_start, chunk_end - chunk_start,
+                                                index_offsets, offset - chunk_end, "zstd", len(compressed), hi - lo))
 
-    # metadata.yaml (and the same in the file's rosbag2 metadata record)
+    # the metadata record, the summary and metadata.yaml (the same bag information)
     start = int(log.min()) if n else _NO_TIME
     end = int(log.max()) if n else 0
-    duration = max(0, end - start)
-    info = {
-        "version": BAG_VERSION, "storage_identifier": "mcap", "relative_file_paths": [name],
-        "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": n,
-        "topics_with_message_count": [
-            {"topic_metadata": {"name": t.topic, "type": t.msgtype, "serialization_format": "cdr",
-                                "offered_qos_profiles": qos_dicts(t.offered_qos), "type_description_hash": h},
-             "message_count": m} for t, m, h in zip(topics, counts, hashes)],
-        "compression_format": "", "compression_mode": "",
-        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": {"nanoseconds": duration}, "message_count": n}],
-        "custom_data": dict(custom_data) if custom_data else None,
-        "ros_distro": "rosbags",
-    }
-    metadata_start = offset
-    meta = _record(_OP_METADATA, _string("rosbag2") + _map({"serialized_metadata": yaml_text(info).strip()}))
-    parts.append(meta)
-    offset += len(meta)
-    metadata_end = offset
-    data_end = _record(_OP_DATA_END, struct.pack("<I", 0))
-    parts.append(data_end)
-    offset += len(data_end)
-
-    # the summary
-    schema_start = offset
-    channel_start = schema_start + sum(len(r) for r in schema_records)
-    chunk_index_start = channel_start + sum(len(r) for r in channel_records)
-    metadata_index_start = chunk_index_start + sum(len(r) for r in chunk_indexes)
-    metadata_index = _record(_OP_METADATA_INDEX, struct.pack("<QQ", metadata_start, metadata_end - metadata_start)
-                             + _string("rosbag2"))
-    statistics_start = metadata_index_start + len(metadata_index)
-    per_channel = b"".join(struct.pack("<HQ", cid, m) for cid, m in enumerate(counts, start=1))
-    statistics = _record(_OP_STATISTICS, struct.pack("<QHIIII", n, len(schema_records), len(channel_records), 0, 1,
-                                                     len(chunk_indexes))
-                         + struct.pack("<QQ", start, end) + struct.pack("<I", len(per_channel)) + per_channel)
-    summary_offset_start = statistics_start + len(statistics)
-    groups = [(_OP_SCHEMA, schema_start, channel_start), (_OP_CHANNEL, channel_start, chunk_index_start),
-              (_OP_CHUNK_INDEX, chunk_index_start, metadata_index_start),
-              (_OP_METADATA_INDEX, metadata_index_start, statistics_start),
-              (_OP_STATISTICS, statistics_start, summary_offset_start)]
-    summary_offsets = [_record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, a, b - a)) for op, a, b in groups if b > a]
-    footer = _record(_OP_FOOTER, struct.pack("<QQI", schema_start, summary_offset_start, 0))
-    parts += [*schema_records, *channel_records, *chunk_indexes, metadata_index, statistics, *summary_offsets,
-              footer, _MAGIC]
+    info = bag_info(name, [TopicInfo(t.topic, t.msgtype, qos_dicts(t.offered_qos), h, m)
+                           for t, m, h in zip(topics, counts, hashes)], start, end, custom_data)
+    parts.append(closing_records(offset, info, schema_records, channel_records, chunk_indexes,
+                                 list(enumerate(counts, start=1)), start, end))
 
     tmp = path / f".{name}.tmp"
     with tmp.open("xb") as f:
         f.write(b"".join(parts))
     os.replace(tmp, path / name)
-    meta_tmp = path / ".metadata.yaml.tmp"
-    meta_tmp.write_text(yaml_text({"rosbag2_bagfile_information": info}), encoding="utf-8")
-    os.replace(meta_tmp, path / "metadata.yaml")
+    write_metadata_yaml(path, info)
     return {t.topic: m for t, m in zip(topics, counts)}
