@@ -69,6 +69,15 @@ LIMITS_KEY = "acceleration_limits"
 #: Outputs published every cycle (also UNKNOWN ones) as state topics: RELIABLE + TRANSIENT_LOCAL,
 #: depth 1 (results/qos.MARGIN_QOS: a late supervisor gets the current values at once).
 STATE_KEYS = frozenset((MARGIN_KEY, LIMITS_KEY))
+#: key -> (topic, message type): the node's own outputs besides OUTPUT_TOPICS (not a cycle's
+#: message fields: markers at markers_rate_hz, diagnostics every diagnostics_period); replay
+#: records them with OUTPUT_TOPICS (RECORDED_TOPICS), evaluate's outputs bag does not hold them.
+NODE_OWN_TOPICS: dict[str, tuple[str, str]] = {
+    "markers": ("/stability/markers", "visualization_msgs/msg/MarkerArray"),
+    "diagnostics": ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+}
+#: What ``replay --record`` records: every /stability/* topic and /diagnostics.
+RECORDED_TOPICS: dict[str, tuple[str, str]] = {**OUTPUT_TOPICS, **NODE_OWN_TOPICS}
 Fields = dict[str, Any]
 
 # --- the mapping --------------------------------------------------------------------------------

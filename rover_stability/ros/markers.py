@@ -12,9 +12,10 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from rover_stability.results.markers import MarkerValues
+from rover_stability.results.messages import NODE_OWN_TOPICS
 
-#: Topic of the markers (README, Topics).
-MARKERS_TOPIC = "/stability/markers"
+#: Topic of the markers (README, Topics; defined in results/messages.NODE_OWN_TOPICS).
+MARKERS_TOPIC = NODE_OWN_TOPICS["markers"][0]
 
 
 def marker_array(values: Sequence[MarkerValues], stamp: Time, frame_id: str) -> MarkerArray:

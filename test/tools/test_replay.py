@@ -122,9 +122,10 @@ def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tm
     assert_bags_close(rosbags_trees(bags["eval_tiny"]), rosbags_trees(rec), tol=1e-9)
 
 
-def _partial_mcap(parent: Path, name: str) -> Path | None:
-    found = sorted(parent.glob(f".{name}.partial-*/{name}/{name}.mcap"))
-    return found[0] if found else None
+def _recording_mcap(rec: Path) -> Path | None:
+    """The MCAP file a recording writes from its start (OUT/OUT.mcap), once it exists."""
+    path = rec / f"{rec.name}.mcap"
+    return path if path.is_file() else None
 
 
 def _messages_in_prefix(path: Path) -> int:
@@ -162,8 +163,9 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
         deadline = time.monotonic() + 120
         prefix = 0
         while time.monotonic() < deadline and process.poll() is None:
-            partial = _partial_mcap(tmp_path, "cut")
+            partial = _recording_mcap(rec)
             if partial is not None and (prefix := _messages_in_prefix(partial)) >= 50:
+                assert not (rec / "metadata.yaml").exists()  # written at the end
                 break
             time.sleep(0.2)
         assert process.poll() is None, process.communicate()
@@ -177,7 +179,7 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     assert process.returncode == 130, stdout + stderr
     assert "interrupted (SIGINT)" in stdout
     assert _gone(_node_pid(stdout))
-    assert not list(tmp_path.glob(".cut.partial-*"))
+    assert [p.name for p in tmp_path.iterdir()] == ["cut"]
     _check_recording(rec, "interrupted (SIGINT)")
     recorded = rosbags_trees(rec)
     margins = recorded["/stability/margin"]
