@@ -14,13 +14,15 @@ from rover_stability.bag.typestore import typestore
 from rover_stability.pipeline.stamps import stamp_ns
 
 
-def decoded_messages(bag: Path) -> dict[str, list[tuple[int, Any]]]:
-    """topic -> [(header stamp ns, decoded rosbags message)] sorted by stamp (stable)."""
+def decoded_messages(bag: Path, topics: list[str] | None = None) -> dict[str, list[tuple[int, Any]]]:
+    """topic -> [(header stamp ns, decoded rosbags message)] sorted by stamp (stable), of every
+    topic or of `topics` (each message must start with a header)."""
     store = typestore()
     out: dict[str, list[tuple[int, Any]]] = {}
     reader = open_reader(bag)
     try:
-        for conn, _t, data in reader.messages():
+        wanted = [c for c in reader.connections if topics is None or c.topic in topics]
+        for conn, _t, data in reader.messages(connections=wanted):
             msg: Any = store.deserialize_cdr(data, conn.msgtype)
             out.setdefault(conn.topic, []).append((stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), msg))
     finally:
@@ -56,7 +58,7 @@ def _difference(a: Any, b: Any, where: str) -> float:
 def max_differences(a: Path, b: Path, topics: list[str] | None = None) -> dict[str, float]:
     """topic -> largest absolute difference between the two bags' messages (inf when the
     topic is missing from one, the counts or stamps differ, or a non-numeric field differs)."""
-    ma, mb = decoded_messages(a), decoded_messages(b)
+    ma, mb = decoded_messages(a, topics), decoded_messages(b, topics)
     names = sorted(set(ma) | set(mb)) if topics is None else topics
     out: dict[str, float] = {}
     for topic in names:

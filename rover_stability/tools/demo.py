@@ -127,7 +127,10 @@ def run_demo(out: Path = DEFAULT_OUT, bag: Path | None = None, log: Callable[[st
     if evaluator.returncode != 0:
         raise RuntimeError(f"evaluate failed (exit {evaluator.returncode})")
 
-    diff = bagcompare.max_differences(recording, evaluation / "outputs")
+    # the topics both hold (the recording also has the node's own: markers, diagnostics)
+    from rover_stability.results.messages import OUTPUT_TOPICS
+
+    diff = bagcompare.max_differences(recording, evaluation / "outputs", [t for t, _ in OUTPUT_TOPICS.values()])
     worst = max(diff.values()) if diff else float("nan")
     log(
         f"== live node vs evaluate: largest difference {worst:.3g} over {len(diff)} topics "

@@ -17,10 +17,17 @@
   our readers some time after our readers see them (hundreds of ms on a loaded machine):
   with everything matched on our side, the replay sends the handshake's probe (ros/handshake.py)
   and starts once the node has answered it, or a node's first outputs could go to no reader.
-* ``--record OUT``: every /stability/* output topic into the new bag OUT (recorder.py: written
-  as messages arrive, a chunk at least every 0.5 s, the node's offered QoS in the metadata, log
-  time = header stamp). SIGINT/SIGTERM stop the replay, close the recording cleanly (status
-  "interrupted (SIGINT)" in its custom_data) and exit 130/143.
+* ``--record OUT``: every /stability/* topic (the cycle's outputs, /stability/markers) and
+  /diagnostics (results.messages.RECORDED_TOPICS) into the new bag OUT (recorder.py: written into
+  OUT from the start, as messages arrive, a complete chunk at least every 0.5 s, metadata.yaml at
+  the end; the publishers' offered QoS in the metadata; log time = header stamp, the first
+  marker's for a MarkerArray, and for /diagnostics, which the node stamps with its own clock, the
+  newest log time recorded before it). OUT's path is printed at the start. With ``--with-node``
+  the replay waits at the end (at most the node's diagnostics_period + 1 s) for the markers of
+  the last cycle and a /diagnostics message after it. SIGINT/SIGTERM stop the replay, close the
+  recording cleanly (status "interrupted (SIGINT)" in its custom_data) and exit 130/143; a
+  replay killed outright (SIGKILL, a crash) leaves OUT without metadata.yaml:
+  ``rover-stability reindex OUT`` (bag/reindex.py) recovers it up to its last complete chunk.
 
 The replay prints the counts in and out and fails (exit 1) when a published joint state got
 no margin.
@@ -36,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from rover_stability.bag import bag_io as bagio
-from rover_stability.bag.recorder import IncrementalRecorder
+from rover_stability.bag.recorder import TYPE_LOG_TIME, IncrementalRecorder, LogTime, message_stamp_ns
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.input_stage import STEP_ORDER
 from rover_stability.results import messages as outputs
@@ -50,9 +57,14 @@ NODE_OVERRIDES: dict[str, Any] = {"sync_policy": "stamp", "input_reliability": "
                                   "input_depth": REPLAY_DEPTH, "output_depth": REPLAY_DEPTH}
 INPUT_MSG_CLASSES = {"joint_states": ("sensor_msgs.msg", "JointState"), "imu": ("sensor_msgs.msg", "Imu"),
                      "terrain": ("rover_stability_msgs.msg", "TerrainContact")}
-#: (module, class) of each output (outputs.OUTPUT_TOPICS key), from its type 'pkg/msg/Name'.
+#: (module, class) of each recorded topic (outputs.RECORDED_TOPICS key), from its type 'pkg/msg/Name'.
 OUTPUT_MSG_CLASSES = {key: (msgtype.rsplit("/", 1)[0].replace("/", "."), msgtype.rsplit("/", 1)[1])
-                      for key, (_, msgtype) in outputs.OUTPUT_TOPICS.items()}
+                      for key, (_, msgtype) in outputs.RECORDED_TOPICS.items()}
+#: Log time of each recorded topic (outputs.RECORDED_TOPICS key): the node stamps /diagnostics with
+#: its own clock, not the inputs' (the others: recorder.TYPE_LOG_TIME, else the header stamp).
+RECORDING_LOG_TIME: dict[str, LogTime] = {
+    key: TYPE_LOG_TIME.get(msgtype, LogTime.HEADER) for key, (_, msgtype) in outputs.RECORDED_TOPICS.items()
+} | {"diagnostics": LogTime.RECORDING}
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
@@ -160,10 +172,13 @@ class _Stop:
 
 
 class _Session:
-    """The replay's rclpy node: input publishers, output subscriptions (raw), the recorder and
-    the margin bookkeeping. Callbacks run on a background executor thread."""
+    """The replay's rclpy node: input publishers, output subscriptions (raw; with a recorder also
+    the node's own topics, outputs.NODE_OWN_TOPICS), the recorder and the margin bookkeeping.
+    `required_own`: the keys of the node's own topics that must have a publisher before the
+    replay starts (a started node's). Callbacks run on a background executor thread."""
 
-    def __init__(self, context: Any, topics: dict[str, str], recorder: IncrementalRecorder | None) -> None:
+    def __init__(self, context: Any, topics: dict[str, str], recorder: IncrementalRecorder | None,
+                 required_own: frozenset[str] = frozenset()) -> None:
         import os
 
         import rclpy
@@ -185,14 +200,18 @@ class _Session:
         self.known_margins = 0
         self.probe_stamp_ns: int | None = None      # the handshake's probe (ros/handshake.py)
         self.probe_answered = False
-        self.received = {topic: 0 for topic, _ in outputs.OUTPUT_TOPICS.values()}
+        self.subscribed = outputs.RECORDED_TOPICS if recorder is not None else outputs.OUTPUT_TOPICS
+        self.received = {topic: 0 for topic, _ in self.subscribed.values()}
+        self.latest_marker_ns: int | None = None   # the newest stamp on /stability/markers
         self._recording_topics: set[str] = set()
+        self._required = {topic for key, (topic, _) in self.subscribed.items()
+                          if key in outputs.OUTPUT_TOPICS or key in required_own}
         # volatile: a running node's latched (TRANSIENT_LOCAL) last margin is not replayed to us
         self.subs = [
             self.node.create_subscription(
                 _msg_class(*OUTPUT_MSG_CLASSES[key]), topic, self._callback(key, topic), qos, raw=True
             )
-            for key, (topic, _) in outputs.OUTPUT_TOPICS.items()
+            for key, (topic, _) in self.subscribed.items()
         ]
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -208,20 +227,23 @@ class _Session:
         store = typestore()
         margin_type = outputs.OUTPUT_TOPICS["margin"][1]
 
-        from rover_stability.bag.recorder import header_stamp_ns
+        log_time = RECORDING_LOG_TIME[key]
 
         def on_message(data: bytes) -> None:
-            ns = header_stamp_ns(data)
-            if ns == self.probe_stamp_ns:              # the handshake's answer: neither kept nor counted
-                with self.cond:
-                    self.probe_answered = True
-                    self.cond.notify_all()
+            ns = message_stamp_ns(data, log_time)
+            if ns is not None and ns == self.probe_stamp_ns:  # the handshake's cycle: neither kept nor counted
+                if key == outputs.MARGIN_KEY:
+                    with self.cond:
+                        self.probe_answered = True
+                        self.cond.notify_all()
                 return
             if self.recorder is not None and topic in self._recording_topics:
                 self.recorder.write(topic, data, ns)
             with self.cond:
                 self.received[topic] += 1
-                if key == outputs.MARGIN_KEY:
+                if key == "markers" and ns is not None:
+                    self.latest_marker_ns = ns if self.latest_marker_ns is None else max(ns, self.latest_marker_ns)
+                if key == outputs.MARGIN_KEY and ns is not None:
                     self.margin_stamps.add(ns)
                     margin: Any = store.deserialize_cdr(data, margin_type)
                     if int(margin.level) != UNKNOWN:
@@ -231,17 +253,17 @@ class _Session:
         return on_message
 
     def start_recording(self) -> None:
-        """Register the output topics in the recorder with the QoS their publishers offer."""
+        """Register the recorded topics in the recorder with the QoS their publishers offer."""
         if self.recorder is None:
             return
         from rover_stability.bag.recorder import qos_from_rclpy
 
-        for key, (topic, msgtype) in outputs.OUTPUT_TOPICS.items():
+        for key, (topic, msgtype) in outputs.RECORDED_TOPICS.items():
             infos = self.node.get_publishers_info_by_topic(topic)
             qos = [qos_from_rclpy(i.qos_profile) for i in infos] or outputs.offered_qos(key)
-            self.recorder.add_topic(topic, msgtype, qos)
+            self.recorder.add_topic(topic, msgtype, qos, log_time=RECORDING_LOG_TIME[key])
         with self.cond:
-            self._recording_topics = {topic for topic, _ in outputs.OUTPUT_TOPICS.values()}
+            self._recording_topics = {topic for topic, _ in outputs.RECORDED_TOPICS.values()}
 
     def probe(self, stamp_ns: int, timeout: float) -> bool:
         """The handshake (ros/handshake.py): publish the probe joint state and wait for the
@@ -261,7 +283,7 @@ class _Session:
         """(True, "") when every input publisher has a matched subscriber and every output
         subscription a matched publisher, else (False, what is missing)."""
         lacking = [t for k, t in self.topics.items() if self.pubs[k].get_subscription_count() < 1]
-        lacking += [s.topic_name for s in self.subs if s.get_publisher_count() < 1]
+        lacking += [s.topic_name for s in self.subs if s.topic_name in self._required and s.get_publisher_count() < 1]
         return (not lacking), ", ".join(lacking)
 
     def wait_margin(self, stamp_ns: int, timeout: float, stop: _Stop) -> bool:
@@ -294,6 +316,21 @@ class _Session:
                 now = progress()
                 if now != last:
                     last, last_change = now, time.monotonic()
+
+    def wait_node_own(self, last_stamp_ns: int, keys: frozenset[str], timeout: float) -> None:
+        """Wait (at most `timeout` s) until /stability/markers carried `last_stamp_ns` (the last
+        cycle's markers) and one more /diagnostics message arrived, for those of `keys`."""
+        diagnostics = outputs.NODE_OWN_TOPICS["diagnostics"][0]
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            seen = self.received.get(diagnostics, 0)
+
+            def done() -> bool:
+                markers = "markers" not in keys or (self.latest_marker_ns or 0) >= last_stamp_ns
+                return markers and ("diagnostics" not in keys or self.received.get(diagnostics, 0) > seen)
+
+            while not done() and self.error is None and (left := deadline - time.monotonic()) > 0:
+                self.cond.wait(min(left, 0.1))
 
     def stop_receiving(self) -> None:
         """Destroy the subscriptions, then stop the executor thread: no callback after this."""
@@ -448,10 +485,16 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
                     "rover_stability.source_bag": str(inputs.path),
                     "rover_stability.producer": "rover-stability replay",
                 },
+                start_ns=inputs.first_stamp_ns,
             )
             report.recording = Path(opts.record)
+            log(f"recording into {Path(opts.record).resolve()} (metadata.yaml at the end; if this process is "
+                f"killed: rover-stability reindex {opts.record})")
         topics = {kind: inputs.topics[kind] for kind in STEP_ORDER if inputs.counts.get(kind)}
-        session = _Session(context, topics, recorder)
+        # a started node publishes /diagnostics, and /stability/markers unless markers_rate_hz is 0
+        own = (frozenset(("diagnostics",) + (("markers",) if settings["markers_rate_hz"] > 0 else ()))
+               if opts.with_node and recorder is not None else frozenset())
+        session = _Session(context, topics, recorder, own)
         _wait_ready(session, node, opts.startup_timeout, inputs.first_stamp_ns - PROBE_LEAD_NS, stop, log)
         session.start_recording()
         if not stop.set:
@@ -461,6 +504,8 @@ def replay(bag: Path, opts: ReplayOptions, log: Callable[[str], None] = print) -
                 session.wait_outputs(published, 0.5, None)
             else:
                 session.wait_outputs(published, opts.drain_timeout, stop)
+                if own and published:
+                    session.wait_node_own(published[-1], own, float(settings["diagnostics_period"]) + 1.0)
             with session.cond:
                 report.missing = [s for s in published if s not in session.margin_stamps]
                 report.margins = report.cycles - len(report.missing)

@@ -18,14 +18,26 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import CLI, assert_bags_close, mcap_trees, metadata, rosbags_trees, run_cli, write_bag_without
+from bag_helpers import (
+    CLI,
+    assert_bags_close,
+    cli_in_process,
+    mcap_trees,
+    metadata,
+    rosbags_trees,
+    run_cli,
+    stamp_ns,
+    write_bag_without,
+)
 
 from rover_stability.bag.thesis_bags import generate_bags
+from rover_stability.results.messages import NODE_OWN_TOPICS
 from rover_stability.tools import demo
 from rover_stability.tools.evaluate import evaluate_bag
 
 SCENARIO = "case04_test3"
 RATE = 20.0
+MARKERS, DIAGNOSTICS = NODE_OWN_TOPICS["markers"][0], NODE_OWN_TOPICS["diagnostics"][0]
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +97,7 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert "/stability/margin 201" in result.stdout and "/stability/normal_forces 200" in result.stdout
     assert "/stability/criteria 200" in result.stdout
     assert _gone(_node_pid(result.stdout))
+    assert f"recording into {rec}" in result.stdout
     _check_recording(rec, "complete")
     recorded = rosbags_trees(rec)
     offline = rosbags_trees(bags["eval_short"])
@@ -92,7 +105,9 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert {"/stability/criteria", "/stability/universal_moment"} <= set(recorded)
     assert len(recorded["/stability/criteria"]) == 200
     assert all(set(tree["attitude"]) == {"x", "y", "z"} for _, tree in recorded["/stability/universal_moment"])
-    assert_bags_close(offline, recorded, tol=1e-9)
+    assert set(recorded) == set(offline) | {MARKERS, DIAGNOSTICS}
+    assert_bags_close(offline, recorded, tol=1e-9, topics=sorted(offline))
+    _check_markers_and_diagnostics(rec, recorded)
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
     from rover_stability.results.table import load_results, read_csv
 
@@ -102,12 +117,49 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     for name in ("roll", "pitch", "yaw", "margin_min", "fasm_min", "ssm_min", "nesm_min", "dsm_min", "time_to_tip"):
         np.testing.assert_allclose(live.column(name), table.column(name), atol=1e-9, rtol=0, err_msg=name)
     # log time = header stamp, and the independent reader agrees
-    for items in recorded.values():
-        for logtime, tree in items:
+    for topic, items in recorded.items():
+        for logtime, tree in items if topic in offline else ():
             assert logtime == tree["header"]["stamp"]["sec"] * 10**9 + tree["header"]["stamp"]["nanosec"]
     by_mcap, channels = mcap_trees(rec)
     assert set(channels) == set(recorded)
-    assert_bags_close(recorded, by_mcap, tol=0.0)
+    assert_bags_close(recorded, by_mcap, tol=0.0, topics=sorted(offline))
+    for topic in (MARKERS, DIAGNOSTICS):  # no header of their own (markers), or on another clock
+        assert sorted(t for t, _ in by_mcap[topic]) == sorted(t for t, _ in recorded[topic])
+    assert dict(by_mcap[MARKERS]) == dict(recorded[MARKERS])
+
+
+def _check_markers_and_diagnostics(rec: Path, recorded: dict[str, list[tuple[int, Any]]]) -> None:
+    """The recording holds visualization_msgs/MarkerArray on /stability/markers (the support
+    polygon of known cycles, the last cycle's markers, log time = their stamp) and
+    diagnostic_msgs/DiagnosticArray on /diagnostics (log time on the inputs' clock, inside the
+    margins' span), and config/foxglove_layout.json shows them: its 3D panel's marker topic and
+    followed frame, and the topic of every message path, are the recording's."""
+    import json
+
+    from conftest import REPO_ROOT
+
+    types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
+             for t in metadata(rec)["topics_with_message_count"]}
+    assert types[MARKERS] == "visualization_msgs/msg/MarkerArray"
+    assert types[DIAGNOSTICS] == "diagnostic_msgs/msg/DiagnosticArray"
+    margins = [t for t, _ in recorded["/stability/margin"]]
+    arrays, diagnostics = recorded[MARKERS], recorded[DIAGNOSTICS]
+    assert len(arrays) >= 2 and len(diagnostics) >= 1
+    for logtime, tree in arrays:
+        assert tree["markers"][0]["action"] == 3  # DELETEALL first
+        assert {stamp_ns(m) for m in tree["markers"]} == {logtime} and logtime in margins
+    assert max(t for t, _ in arrays) == max(margins)  # the last cycle's markers
+    assert any(m["ns"] == "support_polygon" for _, tree in arrays for m in tree["markers"])
+    frames = {m["header"]["frame_id"] for _, tree in arrays for m in tree["markers"]}
+    for logtime, tree in diagnostics:
+        assert min(margins) <= logtime <= max(margins) and tree["status"]
+    layout = json.loads((REPO_ROOT / "config" / "foxglove_layout.json").read_text())["configById"]
+    (three_d,) = [v for k, v in layout.items() if k.startswith("3D!")]
+    assert three_d["topics"][MARKERS]["visible"] and frames == {three_d["followTf"]}
+    paths = [p["value"] for k, v in layout.items() if k.startswith("Plot!") for p in v["paths"]]
+    paths += [v.get("path") or v.get("topicPath") for k, v in layout.items()
+              if k.split("!")[0] in ("Indicator", "RawMessages")]
+    assert paths and {p.split(".", 1)[0] for p in paths} <= set(types)
 
 
 def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp_path: Path,
@@ -119,7 +171,8 @@ def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tm
     assert "101 of 101 cycles with a margin" in result.stdout
     assert time.monotonic() - start > 5.0 / 4  # paced: 5 s of stamps at 4x real time
     _check_recording(rec, "complete")
-    assert_bags_close(rosbags_trees(bags["eval_tiny"]), rosbags_trees(rec), tol=1e-9)
+    offline = rosbags_trees(bags["eval_tiny"])
+    assert_bags_close(offline, rosbags_trees(rec), tol=1e-9, topics=sorted(offline))
 
 
 def _recording_mcap(rec: Path) -> Path | None:
@@ -186,7 +239,8 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     assert prefix <= sum(len(v) for v in recorded.values())
     assert 10 < len(margins) < 2001
     by_mcap, _ = mcap_trees(rec)
-    assert_bags_close(recorded, by_mcap, tol=0.0)
+    assert_bags_close(recorded, by_mcap, tol=0.0, topics=[t for t in recorded if t not in (MARKERS, DIAGNOSTICS)])
+    assert dict(by_mcap[MARKERS]) == dict(recorded[MARKERS])
     # what was recorded is exactly the offline result of the same prefix of the bag
     last = max(t for t, _ in margins)
     inputs = read_inputs(bags["long"])
@@ -208,7 +262,70 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     for topic in numeric:  # the cycle cut last may lack some numeric topics
         assert len(expected[topic]) - len(recorded.get(topic, [])) in (0, 1), topic
         expected[topic] = expected[topic][: len(recorded.get(topic, []))]
-    assert_bags_close(expected, recorded, tol=1e-9)
+    assert_bags_close(expected, recorded, tol=1e-9, topics=sorted(expected))
+
+
+@pytest.mark.slow  # ~15-25 s here: a node, a replay killed after its recording is well under way
+def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_path: Path,
+                                                    ros_env: dict[str, str]) -> None:
+    """SIGKILL of ``replay --with-node --fast --record OUT`` while it records: OUT is where the
+    replay said, without metadata.yaml, unreadable by rosbags; ``reindex OUT`` recovers every
+    message of its complete chunks (what the mcap package's stream reader finds in the cut file),
+    after which AnyReader and the results table (``report``'s reader, results.table.load_results)
+    read it: one row per recovered margin."""
+    from rosbags.highlevel import AnyReader
+
+    from rover_stability.bag.typestore import typestore
+    from rover_stability.model.margins import LEVEL_NAMES
+    from rover_stability.results.table import load_results
+
+    rec = tmp_path / "killed"
+    process = subprocess.Popen([sys.executable, "-c", CLI, "replay", str(bags["long"]), "--fast", "--with-node",
+                                "--record", str(rec)], env=ros_env, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        early = 0
+        while time.monotonic() < deadline and process.poll() is None:
+            mcap = _recording_mcap(rec)
+            if mcap is not None and (early := _messages_in_prefix(mcap)) >= 50:
+                break
+            time.sleep(0.1)
+        assert process.poll() is None and early >= 50, process.communicate()
+        time.sleep(1.2)  # recording on: at least two more chunks (one every 0.5 s) reach the disk
+        process.kill()
+        stdout, _ = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == -signal.SIGKILL
+    assert f"recording into {rec}" in stdout and f"rover-stability reindex {rec}" in stdout
+    node = _node_pid(stdout)
+    deadline = time.monotonic() + 15
+    while not _gone(node) and time.monotonic() < deadline:  # the node follows its parent (PDEATHSIG)
+        time.sleep(0.1)
+    assert _gone(node)
+    assert sorted(p.name for p in rec.iterdir()) == ["killed.mcap"]
+    in_chunks = _messages_in_prefix(rec / "killed.mcap")
+    assert in_chunks > early
+    with pytest.raises(Exception):  # noqa: B017 - rosbags refuses it (no metadata.yaml, no footer)
+        with AnyReader([rec], default_typestore=typestore()):
+            pass
+    result = cli_in_process(["reindex", rec])
+    assert result.returncode == 0, result.stderr
+    info = metadata(rec)
+    assert info["message_count"] == in_chunks
+    assert info["custom_data"]["rover_stability.recording_status"].startswith("recovered by reindex")
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts[MARKERS] > 0 and counts[DIAGNOSTICS] > 0
+    with AnyReader([rec], default_typestore=typestore()) as reader:
+        read = sum(1 for _ in reader.messages())
+    assert read == in_chunks
+    table = load_results(rec)
+    assert len(table) == counts["/stability/margin"] > 50
+    assert np.all(np.diff(table.t) > 0)
+    assert np.all(np.isin(table.level, list(LEVEL_NAMES)))
 
 
 def test_replay_without_a_node_fails_clearly(bags: dict[str, Path], tmp_path: Path,
