@@ -12,8 +12,10 @@ DESCRIPTION = (
     "stability_monitor node, paced by the recorded stamps (--rate R x real time) or with flow "
     "control (--fast: one time step, then wait for its /stability/margin); --with-node starts "
     "the node (sync_policy stamp) and stops it at the end; --record OUT records every "
-    "/stability/* topic into a new MCAP bag, incrementally. Exits 1 if a cycle got no margin, "
-    "130/143 on SIGINT/SIGTERM (the recording is closed and readable)."
+    "/stability/* topic (markers included) and /diagnostics into the new MCAP bag OUT as they "
+    "arrive (a complete chunk at least every 0.5 s, metadata.yaml at the end). Exits 1 if a cycle "
+    "got no margin, 130/143 on SIGINT/SIGTERM (the recording is closed and readable); a replay "
+    "killed outright leaves OUT without metadata.yaml: `rover-stability reindex OUT` recovers it."
 )
 
 
@@ -24,7 +26,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     pace.add_argument("--fast", action="store_true", help="flow control: next step when the margin arrived")
     parser.add_argument("--with-node", action="store_true", help="start a stability_monitor for the replay")
     parser.add_argument("--record", type=Path, default=None, metavar="OUT",
-                        help="record the /stability/* topics into this new bag directory")
+                        help="record the /stability/* topics and /diagnostics into this new bag directory")
     parser.add_argument("--params-file", type=Path, default=None, metavar="YAML",
                         help="params file of the started node (default: config/stability_monitor.yaml)")
     parser.add_argument("--convention", choices=("physical", "thesis"), default=None,
