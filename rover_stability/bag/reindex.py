@@ -305,11 +305,18 @@ def _has_footer(buf: Any, size: int, data_end: int) -> bool:
     return bool(op == _OP_FOOTER and length == 20)
 
 
+def _yaml(text: str) -> Any:
+    """PyYAML's safe load (its C loader when built: ~10x faster on a bag's information)."""
+    import yaml
+
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+
+
 def _parse_info(text: str) -> dict[str, Any] | None:
     import yaml
 
     try:
-        info = yaml.safe_load(text)
+        info = _yaml(text)
     except yaml.YAMLError:
         return None
     return info if isinstance(info, dict) else None
@@ -349,7 +356,7 @@ def _qos(channel: ScannedChannel) -> list[dict[str, Any]]:
 
     text = channel.metadata.get("offered_qos_profiles", "")
     try:
-        profiles = yaml.safe_load(text) if text else []
+        profiles = _yaml(text) if text else []
     except yaml.YAMLError:
         return []
     return profiles if isinstance(profiles, list) else []

@@ -28,8 +28,8 @@ from rover_stability.results import messages as outputs
 from rover_stability.results.qos import output_qos, to_rosbags
 
 T0 = 1_700_000_000 * 10**9
-STEPS = 40
-FLUSH_EVERY = 8          # steps per chunk
+STEPS = 30
+FLUSH_EVERY = 6          # steps per chunk
 STEP_NS = 50_000_000
 DIAGNOSTICS = outputs.NODE_OWN_TOPICS["diagnostics"][0]
 MARKERS = outputs.NODE_OWN_TOPICS["markers"][0]
@@ -229,3 +229,36 @@ def test_scan_stops_at_corruption_and_reindex_refuses_what_is_not_a_bag(
         result = cli_in_process(["reindex", d])
         assert result.returncode == 1 and str(d) in result.stderr and "Traceback" not in result.stderr
     assert np.all(np.diff(sizes) > 0)
+
+
+def test_reindex_hashes_a_type_from_the_files_own_definition(tmp_path: Path) -> None:
+    """A type the project's typestore does not know (a foreign recording): its RIHS01 hash
+    comes from the schema's definition text, and equals the one rosbags' Writer declared."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg("std_msgs/Header header\nfloat64 x\ngeometry_msgs/Point p", "my_pkg/msg/Foo"))
+    foo, header, time_, point = (store.types[t] for t in ("my_pkg/msg/Foo", "std_msgs/msg/Header",
+                                                          "builtin_interfaces/msg/Time", "geometry_msgs/msg/Point"))
+    writer = Writer(tmp_path / "foo", version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    conn = writer.add_connection("/foo", "my_pkg/msg/Foo", typestore=store)
+    for i in range(10):
+        msg = foo(header=header(stamp=time_(sec=i, nanosec=0), frame_id="a"), x=float(i), p=point(x=1.0, y=2.0, z=3.0))
+        writer.write(conn, i * 10**9, store.serialize_cdr(msg, "my_pkg/msg/Foo"))
+    writer.storage.close_chunk()   # one complete chunk, then the writer "dies"
+    writer.storage.bio.flush()
+    cut = (tmp_path / "foo" / "foo.mcap").read_bytes()
+    writer.close()
+    declared = yaml.safe_load((tmp_path / "foo" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    bag = tmp_path / "killed"
+    bag.mkdir()
+    (bag / "killed.mcap").write_bytes(cut + b"\x06\x00\x01")
+    assert "my_pkg/msg/Foo" not in typestore().fielddefs
+    report = reindex(bag)
+    assert report.counts == {"/foo": 10} and report.dropped_bytes == 3
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["topics_with_message_count"][0]["topic_metadata"] == \
+        declared["topics_with_message_count"][0]["topic_metadata"]
+    assert info["duration"] == declared["duration"] and info["starting_time"] == declared["starting_time"]

@@ -13,7 +13,8 @@ DESCRIPTION = (
     "writer died (a `replay --record` killed, a crash): the MCAP is read up to its last complete "
     "chunk, the cut tail is dropped and the file gets its summary and footer back. rosbags' "
     "AnyReader, `report` and every bag reader then read BAG. A complete bag is left as is "
-    "(only metadata.yaml is written)."
+    "(only metadata.yaml is written). Run it once the recording process is gone: it rewrites the "
+    "MCAP file of an unfinished bag."
 )
 
 
