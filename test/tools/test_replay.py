@@ -271,8 +271,7 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
     """SIGKILL of ``replay --with-node --fast --record OUT`` while it records: OUT is where the
     replay said, without metadata.yaml, unreadable by rosbags; ``reindex OUT`` recovers every
     message of its complete chunks (what the mcap package's stream reader finds in the cut file),
-    after which AnyReader and the results table (``report``'s reader, results.table.load_results)
-    read it: one row per recovered margin."""
+    after which AnyReader, the results table (one row per recovered margin) and ``report`` read it."""
     from rosbags.highlevel import AnyReader
 
     from rover_stability.bag.typestore import typestore
@@ -326,6 +325,9 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
     assert len(table) == counts["/stability/margin"] > 50
     assert np.all(np.diff(table.t) > 0)
     assert np.all(np.isin(table.level, list(LEVEL_NAMES)))
+    report = cli_in_process(["report", rec, "--out", tmp_path / "report"])
+    assert report.returncode == 0, report.stderr
+    assert f"| `{rec}` | {len(table)} (" in (tmp_path / "report" / "summary.md").read_text()  # its rows
 
 
 def test_replay_without_a_node_fails_clearly(bags: dict[str, Path], tmp_path: Path,
