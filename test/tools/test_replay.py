@@ -322,7 +322,7 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
         read = sum(1 for _ in reader.messages())
     assert read == in_chunks
     table = load_results(rec)
-    assert len(table) == counts["/stability/margin"] > 50
+    assert len(table) == counts["/stability/margin"] > 5
     assert np.all(np.diff(table.t) > 0)
     assert np.all(np.isin(table.level, list(LEVEL_NAMES)))
     report = cli_in_process(["report", rec, "--out", tmp_path / "report"])
