@@ -137,9 +137,14 @@ class IncrementalRecorder:
         self.counts[topic] += 1
         if self._latest_ns is None or ns > self._latest_ns:
             self._latest_ns = ns
-        if time.monotonic() - self._last_flush >= self.flush_interval:
-            self.flush()
+        self.flush_if_due()
         return ns
+
+    def flush_if_due(self) -> None:
+        """:meth:`flush` when the last one is `flush_interval` s old (call it from a timer of the
+        writing thread too, so that a chunk is closed when messages stop coming)."""
+        if not self.closed and time.monotonic() - self._last_flush >= self.flush_interval:
+            self.flush()
 
     def flush(self) -> None:
         """Close the pending MCAP chunk and flush the file: everything written so far is on disk

@@ -213,6 +213,8 @@ class _Session:
             )
             for key, (topic, _) in self.subscribed.items()
         ]
+        if recorder is not None:  # on the executor's thread, as the writes: a chunk also when messages pause
+            self.node.create_timer(recorder.flush_interval / 5, self._flush_recording)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self._spinner = BackgroundSpinner(self.executor, "replay-executor")
@@ -251,6 +253,10 @@ class _Session:
                 self.cond.notify_all()
 
         return on_message
+
+    def _flush_recording(self) -> None:
+        if self.recorder is not None and self._recording_topics:   # after start_recording's add_topic calls
+            self.recorder.flush_if_due()
 
     def start_recording(self) -> None:
         """Register the recorded topics in the recorder with the QoS their publishers offer."""
