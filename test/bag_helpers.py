@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import struct
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -89,6 +90,24 @@ def mcap_trees(bag: Path) -> tuple[Trees, dict[str, Any]]:
             out.setdefault(channel.topic, []).append(
                 (message.log_time, msg_values.to_tree(store, schema.name, decoded)))
     return out, channels
+
+
+def messages_in_stream(path: Path) -> int:
+    """Messages readable from an MCAP file that has no summary or footer yet (a streaming
+    reader over the complete chunks)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    count = 0
+    with path.open("rb") as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Message):
+                    count += 1
+        except (McapError, EOFError, ValueError, struct.error):  # the file ends inside a record
+            pass
+    return count
 
 
 def metadata(bag: Path) -> dict[str, Any]:

@@ -18,7 +18,7 @@ import msg_values
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import cli_in_process, max_difference
+from bag_helpers import cli_in_process, max_difference, messages_in_stream
 
 from rover_stability.bag.bag_io import BagError
 from rover_stability.bag.recorder import STATUS_KEY, IncrementalRecorder, LogTime
@@ -159,6 +159,7 @@ def test_reindex_recovers_a_killed_recording_up_to_its_last_complete_chunk(
     else:
         size, keep, valid = (sizes[k] + next_chunk) // 2, flushed[k], sizes[k]
     bag = _cut(recording, tmp_path / "cut", size)
+    assert messages_in_stream(bag / "cut.mcap") == keep  # the mcap package's stream reader agrees
     if where != "header_only":
         from rosbags.highlevel import AnyReader
 
@@ -262,3 +263,22 @@ def test_reindex_hashes_a_type_from_the_files_own_definition(tmp_path: Path) -> 
     assert info["topics_with_message_count"][0]["topic_metadata"] == \
         declared["topics_with_message_count"][0]["topic_metadata"]
     assert info["duration"] == declared["duration"] and info["starting_time"] == declared["starting_time"]
+
+
+def test_a_pending_chunk_reaches_the_disk_when_due(tmp_path: Path) -> None:
+    """flush_if_due (the replay calls it from a timer too) closes the pending chunk once the last
+    flush is flush_interval old, not before: a stream reader then finds every message written."""
+    import time
+
+    msgs = [m for m in _messages() if m[0] == "/stability/margin"][:3]
+    recorder = IncrementalRecorder(tmp_path / "rec", flush_interval=0.2)
+    recorder.add_topic(msgs[0][0], msgs[0][1], [to_rosbags(output_qos(10))])
+    for topic, _, _, data, _ in msgs:
+        recorder.write(topic, data)
+    recorder.flush_if_due()
+    assert messages_in_stream(recorder.mcap) == 0     # still in memory
+    time.sleep(0.25)
+    recorder.flush_if_due()
+    assert messages_in_stream(recorder.mcap) == 3
+    recorder.abort()
+    assert not (tmp_path / "rec").exists()

@@ -23,6 +23,7 @@ from bag_helpers import (
     assert_bags_close,
     cli_in_process,
     mcap_trees,
+    messages_in_stream,
     metadata,
     rosbags_trees,
     run_cli,
@@ -181,24 +182,6 @@ def _recording_mcap(rec: Path) -> Path | None:
     return path if path.is_file() else None
 
 
-def _messages_in_prefix(path: Path) -> int:
-    """Messages readable from an MCAP file that has no summary or footer yet (a streaming
-    reader over the complete chunks)."""
-    from mcap.exceptions import McapError
-    from mcap.records import Message
-    from mcap.stream_reader import StreamReader
-
-    count = 0
-    with path.open("rb") as stream:
-        try:
-            for record in StreamReader(stream).records:
-                if isinstance(record, Message):
-                    count += 1
-        except (McapError, EOFError, ValueError):  # the file ends inside the chunk being written
-            pass
-    return count
-
-
 def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], tmp_path: Path,
                                                         ros_env: dict[str, str]) -> None:
     from rover_stability.bag.bag_io import read_inputs
@@ -217,7 +200,7 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
         prefix = 0
         while time.monotonic() < deadline and process.poll() is None:
             partial = _recording_mcap(rec)
-            if partial is not None and (prefix := _messages_in_prefix(partial)) >= 50:
+            if partial is not None and (prefix := messages_in_stream(partial)) >= 50:
                 assert not (rec / "metadata.yaml").exists()  # written at the end
                 break
             time.sleep(0.2)
@@ -287,7 +270,7 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
         early = 0
         while time.monotonic() < deadline and process.poll() is None:
             mcap = _recording_mcap(rec)
-            if mcap is not None and (early := _messages_in_prefix(mcap)) >= 50:
+            if mcap is not None and (early := messages_in_stream(mcap)) >= 50:
                 break
             time.sleep(0.1)
         assert process.poll() is None and early >= 50, process.communicate()
@@ -306,7 +289,7 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
         time.sleep(0.1)
     assert _gone(node)
     assert sorted(p.name for p in rec.iterdir()) == ["killed.mcap"]
-    in_chunks = _messages_in_prefix(rec / "killed.mcap")
+    in_chunks = messages_in_stream(rec / "killed.mcap")
     assert in_chunks > early
     with pytest.raises(Exception):  # noqa: B017 - rosbags refuses it (no metadata.yaml, no footer)
         with AnyReader([rec], default_typestore=typestore()):
