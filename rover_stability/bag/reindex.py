@@ -417,23 +417,25 @@ def reindex(bag: Path) -> ReindexReport:
     scan = scan_mcap(path)
     counts = scan.counts()
     start, end = scan.time_range()
-    chunk_spans = list(scan.chunks)
     name = path.name
-    info_old = scan.rosbag2_info or {}
-    custom = info_old.get("custom_data") if isinstance(info_old.get("custom_data"), dict) else None
     dropped = scan.size - scan.valid_end if not scan.complete else 0
-    if custom is None:
-        custom = {STATUS_KEY: f"recovered by reindex ({len(chunk_spans)} complete chunks, "
+    if scan.rosbag2_info is not None:   # a closed bag's own information: its custom data as it was
+        old = scan.rosbag2_info.get("custom_data")
+        custom: dict[str, Any] = old if isinstance(old, dict) else {}
+    else:
+        custom = {STATUS_KEY: f"recovered by reindex ({len(scan.chunks)} complete chunks, "
                               f"{dropped} bytes of a cut record dropped)"}
-    topics = [bw.TopicInfo(ch.topic, scan.schemas.get(ch.schema_id, ("", "", b""))[0], _qos(ch),
-                           _type_hash(scan.schemas[ch.schema_id][0], scan.schemas[ch.schema_id])
-                           if ch.schema_id in scan.schemas else "", counts.get(cid, 0))
-              for cid, ch in sorted(scan.channels.items())]
+    topics = []
+    for cid, ch in sorted(scan.channels.items()):
+        schema = scan.schemas.get(ch.schema_id)
+        msgtype = schema[0] if schema is not None else ""
+        topics.append(bw.TopicInfo(ch.topic, msgtype, _qos(ch), _type_hash(msgtype, schema) if schema else "",
+                                   counts.get(cid, 0)))
     info = bw.bag_info(name, topics, start, end, {str(k): str(v) for k, v in custom.items()})
     if not scan.complete:
         _rewrite(path, scan, info, counts, start, end)
     bw.write_metadata_yaml(bag, info)
-    return ReindexReport(bag=bag, mcap=path, counts={t.topic: t.count for t in topics}, chunks=len(chunk_spans),
+    return ReindexReport(bag=bag, mcap=path, counts={t.topic: t.count for t in topics}, chunks=len(scan.chunks),
                          start_ns=start, end_ns=end, dropped_bytes=dropped, rewritten=not scan.complete,
                          custom_data=dict(info["custom_data"] or {}))
 
