@@ -20,11 +20,15 @@ z at which at least three wheels touch their ground and none is below it.
   and |phi|, |theta| < pi / 2.
 * It qualifies when its fourth wheel is at or above its ground (clearance >= -CLEARANCE_TOL).
   All four qualify, with one pose, when the four contacts are consistent (four touching).
-* Choice rule when two or more poses qualify (a rover that can rock about a diagonal): the pose
-  with the lowest centre of mass (least potential energy: the one gravity settles it in, which is
-  the one whose support triangle holds the centre of mass). The centre of mass is taken in O_0R at
-  pitch 0 (exact when each wheel's centre of mass lies on its spin axis, as the thesis's does).
-  Ties keep the first candidate (triple without RF, RR, LF, LR in thesis order).
+* Choice rule when two or more poses qualify (a rover that can rock about a diagonal), in this
+  order: (1) the static equilibria (the support triangle holds the centre of mass's vertical
+  projection); (2) among them the poses that rest on the fewest wheels hinted NO_CONTACT (a wheel
+  "rests" when its clearance is at most CLEARANCE_TOL): a pose resting on a hinted-off wheel is
+  not chosen while another equilibrium lifts exactly that wheel (reproducer H); (3) the lowest
+  centre of mass (least potential energy: the one gravity settles it in); (4) the first candidate
+  (triple without RF, RR, LF, LR in thesis order). The centre of mass is taken in O_0R at pitch 0
+  (exact when each wheel's centre of mass lies on its spin axis, as the thesis's does). When four
+  wheels touch, every candidate is the same pose and the hints change nothing.
 * No qualifying candidate: AttitudeError naming the sample.
 
 The yaw is the thesis's wheel odometry (eqs 2.59-2.60) as before. The model removes the heading
@@ -190,16 +194,19 @@ def _upper_branch(c: _Contacts, pitch: np.ndarray, dh: np.ndarray
     return np.arcsin(np.clip(u[2], -1.0, 1.0)), np.arctan2(-u[1], u[0]), ok & (u[0] > 0)
 
 
-def rest_pose_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def rest_pose_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: np.ndarray, *,
+                  hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Rest pose of N samples: joints q (4 legs, 4 joints, N), ground heights h and slopes bz
-    (4, N), thesis leg order. Returns roll phi (N,), pitch theta (N,), platform height z (N,) and
-    the clearance of each wheel above its ground at that pose (4, N) (m; zero, to RESIDUAL_TOL,
-    for the supporting wheels). Raises AttitudeError for a sample with no qualifying pose."""
-    return _rest_pose(_LegGeometry(params, q, bz), h)
+    (4, N), contact hints (4, N) uint8 (HINT_*; None: all unknown), thesis leg order. Returns roll
+    phi (N,), pitch theta (N,), platform height z (N,) and the clearance of each wheel above its
+    ground at that pose (4, N) (m; zero, to RESIDUAL_TOL, for the supporting wheels). The hints
+    only break the choice between equilibria (module docstring). Raises AttitudeError for a sample
+    with no qualifying pose."""
+    return _rest_pose(_LegGeometry(params, q, bz), h, hint)
 
 
-def _rest_pose(geo: _LegGeometry, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _rest_pose(geo: _LegGeometry, h: np.ndarray, hint: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`rest_pose_soa` of the legs' geometry."""
     n = h.shape[-1]
     k = len(TRIPLES)
@@ -261,14 +268,21 @@ def _rest_pose(geo: _LegGeometry, h: np.ndarray) -> tuple[np.ndarray, np.ndarray
                          roll, pitch)                              # (M, 3)
     cy, cz = _horizontal(com, roll, pitch)                        # (M,)
     holds = _in_triangle(cy, cz, ty, tz)
-    # choice: static equilibria first, then the lowest centre of mass, then the first candidate
+    # choice: static equilibria first, then the fewest hinted-off wheels rested on, then the
+    # lowest centre of mass, then the first candidate
     score = np.where(qualifies, com_h, np.inf) + np.where(qualifies & holds, 0.0, _NOT_AT_REST)
+    if hint is not None:
+        off = (hint == HINT_NO_CONTACT)[:, samp].T                # (M, 4)
+        score = score + _ON_HINTED_OFF * (off & (clearance <= CLEARANCE_TOL)).sum(axis=1)
     best = np.argmin(score.reshape(k, n), axis=0) * n + np.arange(n)
     return roll[best], pitch[best], z[best], clearance[best].T
 
 
 #: Score penalty (m) of a qualifying pose whose support triangle does not hold the centre of mass.
 _NOT_AT_REST = 1e3
+#: Score penalty (m) per wheel hinted NO_CONTACT that a pose rests on: above any difference of two
+#: poses' centre-of-mass heights, and four of it below _NOT_AT_REST (equilibrium decides first).
+_ON_HINTED_OFF = 10.0
 
 
 def _in_triangle(py: np.ndarray, pz: np.ndarray, ty: np.ndarray, tz: np.ndarray) -> np.ndarray:
@@ -292,12 +306,13 @@ def kinematic_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz
                            hint: np.ndarray) -> np.ndarray:
     """The kinematic attitude [psi, phi, theta] (3, N) of sample-last joints q (4 legs, 4
     joints, N), ground heights h, slopes bz and hints (4, N): the rest pose's roll and pitch
-    (rest_pose_soa) and the thesis's odometry yaw (eqs 2.59-2.60, the supporting legs K chosen
-    by the hints as in section 2.9.1: the front wheel of a side unless it is known off while the
-    rear one is not), composed as the module docstring says."""
+    (rest_pose_soa, the hints breaking the choice between equilibria) and the thesis's odometry
+    yaw (eqs 2.59-2.60, the supporting legs K chosen by the hints as in section 2.9.1: the front
+    wheel of a side unless it is known off while the rear one is not), composed as the module
+    docstring says."""
     n = q.shape[-1]
     geo = _LegGeometry(params, q, bz)
-    roll, pitch, _, _ = _rest_pose(geo, h)
+    roll, pitch, _, _ = _rest_pose(geo, h, hint)
     off = hint == HINT_NO_CONTACT
     k_r = np.where(off[0] & ~off[1], 1, 0)
     k_l = np.where(off[2] & ~off[3], 3, 2)
@@ -336,18 +351,21 @@ def wheel_clearance_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: n
 
 
 def wheel_clearance(params: RoverParams, joint_position: np.ndarray, ground_height: np.ndarray,
-                    slope_longitudinal: np.ndarray, attitude: np.ndarray | None = None) -> np.ndarray:
+                    slope_longitudinal: np.ndarray, attitude: np.ndarray | None = None, *,
+                    contact_hint: np.ndarray | None = None) -> np.ndarray:
     """Clearance of each wheel above its ground (N, 4), m, physical order RF, RR, LF, LR, from
     ModelInput-shaped arrays (joints (N, 12) in frames.JOINTS order, per-wheel (N, 4)):
     with `attitude` (N, 3) [roll, pitch, yaw] (REP 103, e.g. from the IMU) the platform height is
     fitted so that the rover rests on its lowest contact relative to its ground
     (`wheel_clearance_soa`); with None the rest pose's (`rest_pose_soa`: three or four wheels at 0;
-    AttitudeError when there is none)."""
+    AttitudeError when there is none; contact_hint (N, 4) uint8 breaks the choice between
+    equilibria as the model's kinematic attitude does)."""
     q = joints_to_thesis_legs(np.asarray(joint_position, dtype=float)).transpose(1, 2, 0)
     h = wheels_from_physical(np.asarray(ground_height, dtype=float)).T
     bz = wheels_from_physical(np.asarray(slope_longitudinal, dtype=float)).T
     if attitude is None:
-        clearance = rest_pose_soa(params, q, h, bz)[3]
+        hint = None if contact_hint is None else wheels_from_physical(np.asarray(contact_hint)).T
+        clearance = rest_pose_soa(params, q, h, bz, hint=hint)[3]
     else:
         clearance = wheel_clearance_soa(params, q, h, bz, attitude_from_rep(np.asarray(attitude, dtype=float)).T)
     return np.ascontiguousarray(wheels_to_physical(clearance.T))

@@ -154,7 +154,8 @@ class StabilityPipeline:
         the kinematic rest pose) the clearance of each wheel's contact point above its ground, the
         platform height fitted to the lowest (rest_pose.contact_clearance of the step's own contact
         points); the wheels above contact_height_tolerance get the hint NO_CONTACT and the step
-        runs again without them (the attitude, hence the geometry, does not depend on the hints).
+        runs again without them (the attitude, hence the geometry, stays: the IMU's does not depend
+        on the hints, and hints on the wheels the rest pose lifts do not change its choice).
         Returns the input the model ran on, its output and the lifted wheels' labels."""
         out = self.model.step(inp)
         clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)

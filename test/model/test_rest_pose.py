@@ -27,6 +27,7 @@ from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.reference import pinocchio_model as pm
 from rover_stability.model.rest_pose import rest_pose_soa, wheel_clearance
 from rover_stability.model.rover_model import MAX_JOINT_ANGLE, InputError, ModelInput, RoverModel
+from rover_stability.model.rover_parameters import load_params
 from rover_stability.pipeline.config import PipelineConfig
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.pipeline.stamps import ns_from_seconds as ns
@@ -120,6 +121,160 @@ def test_e3_terrain_step_was_misfit_by_the_separate_pitch_and_roll(rpm: Any) -> 
     # the listing's pose (pitch from the left side alone, -0.178 rad) rests on RR alone, the other
     # three 9.7-10 cm above their ground
     assert touching(hts).sum() == 1 and np.sort(hts - hts.min())[1] > 0.09
+
+
+# --- H: the contact hints choose between the two equilibria of a rocking rover -------------------
+
+def pinocchio_pose(rpm: Any, joint_position: np.ndarray, ground_height: np.ndarray,
+                   slope_longitudinal: np.ndarray, triple: tuple[int, ...],
+                   start: tuple[float, float] = (0.0, 0.0)) -> dict[str, Any] | None:
+    """An independent rest pose on three wheels (physical indices `triple`): Newton's method with
+    a central-difference Jacobian on Pinocchio's contact points, roll and pitch (thesis phi, theta;
+    no heading) such that the three wheels' c_x - h are equal. Returns the REP attitude, the
+    heights c_x - h less their minimum (4,) physical order, whether the fourth wheel is at or
+    above its ground and by how much the centre of mass's vertical projection (pin.centerOfMass)
+    lies inside the triangle of the three contacts (m, negative outside); None when Newton does
+    not converge."""
+    pin = pm.import_pinocchio()
+    data = rpm.model.createData()
+    q_legs = fr.joints_to_thesis_legs(np.asarray(joint_position, float))
+    bz = fr.wheels_from_physical(np.asarray(slope_longitudinal, float))
+    h = fr.wheels_from_physical(np.asarray(ground_height, float))
+    tri = fr.PHYSICAL_TO_THESIS[list(triple)]
+    z3, z44 = np.zeros(3), np.zeros((4, 4))
+
+    def state(x: np.ndarray) -> Any:
+        return pm.pin_state(rpm, data, np.array([0.0, x[0], x[1]]), z3, z3, z3, q_legs, z44, z44, bz,
+                            np.zeros((4, 3)))
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        c = state(x).contact[:, 0] - h
+        return c[tri[1:]] - c[tri[0]]
+
+    x = np.array(start, float)
+    for _ in range(30):
+        r = residual(x)
+        if np.abs(r).max() < 1e-13:
+            break
+        eps = 1e-7
+        J = np.column_stack([(residual(x + e) - r) / eps for e in np.eye(2) * eps])
+        x = x - np.linalg.solve(J, r)
+    else:
+        return None
+    st = state(x)
+    hts = st.contact[:, 0] - h
+    com = pin.centerOfMass(rpm.model, data, st.q)
+    ty, tz = st.contact[tri, 1], st.contact[tri, 2]
+    inside = []
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        ey, ez = ty[b] - ty[a], tz[b] - tz[a]
+        inside.append((ey * (com[2] - tz[a]) - ez * (com[1] - ty[a])) / math.hypot(ey, ez))
+    # the triangle's orientation: the sign of the third vertex's distance from the first edge
+    orient = math.copysign(1.0, (ty[1] - ty[0]) * (tz[2] - tz[0]) - (tz[1] - tz[0]) * (ty[2] - ty[0]))
+    fourth = ({0, 1, 2, 3} - set(int(w) for w in tri)).pop()
+    rel = hts - hts[tri].mean()
+    return {"attitude": fr.attitude_to_rep(np.array([0.0, x[0], x[1]])), "heights": fr.wheels_to_physical(rel),
+            "fourth_clearance": float(rel[fourth]), "com_inside": min(orient * v for v in inside),
+            "com_height": float(com[0] - (st.contact[tri[0], 0] - h[tri[0]]))}
+
+
+#: The wheel diagonally opposite each wheel (physical order RF, RR, LF, LR): RF-LR, RR-LF.
+DIAGONAL_PARTNER = (3, 2, 1, 0)
+H_LIFTED_LF = (fr.WHEELS.index("rf"), fr.WHEELS.index("rr"), fr.WHEELS.index("lr"))
+H_LIFTED_RR = (fr.WHEELS.index("rf"), fr.WHEELS.index("lf"), fr.WHEELS.index("lr"))
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_h_the_hinted_off_wheel_is_the_lifted_one(rpm: Any, backend: str) -> None:
+    """H: Conf_0, ground RF +0.05 m, LR +0.04 m, LF hinted NO_CONTACT. The rover can rock about the
+    RF-LR diagonal: Pinocchio's kinematics give two equilibria, on RF, RR, LR (LF about 9 cm up,
+    roll +5.74 deg, pitch -5.10 deg) and on RF, LF, LR (RR up, roll -7.18 deg, pitch +4.09 deg,
+    the lower centre of mass). The model rests on the first (the hinted wheel lifted: three
+    supports, a positive margin) and, without the hint, on the lower one, as before."""
+    h = REPRODUCERS["H"]
+    inp = model_input(h)
+    lf, rr = fr.WHEELS.index("lf"), fr.WHEELS.index("rr")
+    on_rr = pinocchio_pose(rpm, inp.joint_position[0], inp.ground_height[0], inp.slope_longitudinal[0], H_LIFTED_LF)
+    on_lf = pinocchio_pose(rpm, inp.joint_position[0], inp.ground_height[0], inp.slope_longitudinal[0], H_LIFTED_RR)
+    assert on_rr is not None and on_lf is not None
+    for pose, lifted in ((on_rr, lf), (on_lf, rr)):        # both are equilibria with the fourth wheel up
+        assert pose["heights"][lifted] == pose["fourth_clearance"] > 0.05 and pose["com_inside"] > 1e-3, pose
+    assert on_rr["com_inside"] == pytest.approx(0.029, abs=1e-3)   # the issue: 2.9 cm inside
+    assert on_lf["com_height"] < on_rr["com_height"]                 # the old rule's choice: lower by 0.4 mm
+    np.testing.assert_allclose(np.degrees(on_rr["attitude"][:2]), [5.74, -5.10], atol=5e-3)
+    np.testing.assert_allclose(np.degrees(on_lf["attitude"][:2]), [-7.18, 4.09], atol=5e-3)
+    model = RoverModel(load_params(gravity=h["gravity"]), backend=backend)
+    out = model.step(inp)
+    np.testing.assert_allclose(out.attitude[0, :2], on_rr["attitude"][:2], atol=1e-9)
+    hts = pinocchio_heights(rpm, out.attitude[0], inp.joint_position[0], inp.slope_longitudinal[0],
+                            inp.ground_height[0])
+    assert touching(hts).tolist() == [True, True, False, True] and hts[lf] - hts.min() > 0.08, hts
+    assert out.support_count[0] == 3 and out.margin_min[0] > 0 and not out.tipping[0]
+    assert out.edge_count[0] == 3                                      # a triangle, not the knife-edge RF-LR
+    # no hint: the lower centre of mass, on the wheel the hint would have lifted
+    free = model.step(replace(inp, contact_hint=np.zeros((1, 4), np.uint8)))
+    np.testing.assert_allclose(free.attitude[0, :2], on_lf["attitude"][:2], atol=1e-9)
+    # the clearance function takes the hints the same way
+    clearance = wheel_clearance(model.params, inp.joint_position, inp.ground_height, inp.slope_longitudinal,
+                                contact_hint=inp.contact_hint)[0]
+    np.testing.assert_allclose(clearance, hts - hts.min(), atol=1e-12)
+
+
+def test_random_kinematic_states_rest_on_no_hinted_off_wheel_another_equilibrium_lifts(rpm: Any) -> None:
+    """The suite's seeded random states (test_support_margins.random_input: joints within the
+    limits, random hints, rough terrain), kinematic attitude: where the chosen pose rests on a
+    wheel hinted NO_CONTACT, no equilibrium that lifts that wheel rests on fewer hinted-off wheels
+    (Pinocchio's kinematics and centre of mass, `pinocchio_pose`, each triple solved anew). And
+    where the chosen pose lifts a hinted-off wheel, the equilibria resting on it are counted: the
+    draws hit the rocking case that H reproduces."""
+    from test_support_margins import random_input
+
+    base = random_input(20261219, 300)
+    inp = replace(base, attitude=None, angular_velocity=None, angular_acceleration=None)
+    model = RoverModel(params())
+    good = []
+    for i in range(len(inp)):                         # the draws the model accepts (geometry checks)
+        try:
+            out_i = model.step(inp.sample(i))
+        except ValueError:
+            continue
+        good.append((i, out_i))
+    assert len(good) > 250, len(good)
+    resting_on_hinted, rocking, overruled = 0, 0, 0
+    for i, out in good:
+        one = inp.sample(i)
+        off = one.contact_hint[0] == 2
+        if not off.any():
+            continue
+        hts = pinocchio_heights(rpm, out.attitude[0], one.joint_position[0], one.slope_longitudinal[0],
+                                one.ground_height[0])
+        on = touching(hts)
+        rested = int((on & off).sum())
+        for w in np.flatnonzero(off):
+            triple = tuple(int(k) for k in range(4) if k != w)
+            if on[w]:
+                resting_on_hinted += 1
+                # the independent pose that lifts w: not an equilibrium on fewer hinted-off wheels
+                alt = pinocchio_pose(rpm, one.joint_position[0], one.ground_height[0], one.slope_longitudinal[0],
+                                     triple, start=(0.0, 0.0))
+                if alt is None or alt["fourth_clearance"] < 1e-6 or alt["com_inside"] < 1e-6:
+                    continue
+                alt_on = alt["heights"] <= TOUCH
+                assert int((alt_on & off).sum()) >= rested, (i, w, alt, hts)
+            elif on.sum() == 3:
+                # the chosen pose lifts w: the rover rocks when the pose on the other diagonal's
+                # wheels and w (lifting w's diagonal partner) is an equilibrium too (H)
+                partner = DIAGONAL_PARTNER[w]
+                alt = pinocchio_pose(rpm, one.joint_position[0], one.ground_height[0], one.slope_longitudinal[0],
+                                     tuple(j for j in range(4) if j != partner))
+                if alt is not None and alt["fourth_clearance"] > 1e-6 and alt["com_inside"] > 1e-6:
+                    rocking += 1
+                    chosen = pinocchio_pose(rpm, one.joint_position[0], one.ground_height[0],
+                                            one.slope_longitudinal[0], tuple(int(j) for j in np.flatnonzero(on)),
+                                            start=tuple(fr.attitude_from_rep(out.attitude[0])[1:]))
+                    assert chosen is not None
+                    overruled += alt["com_height"] < chosen["com_height"]   # H: the old rule's choice
+    assert overruled >= 1 and resting_on_hinted >= 1, (rocking, overruled, resting_on_hinted)
 
 
 # --- property: every joint set within the limits rests on random terrain --------------------------

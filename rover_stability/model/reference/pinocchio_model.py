@@ -199,7 +199,7 @@ def build_model(params: RoverParams) -> RoverPinModel:
 
 def _shared_check(x: np.ndarray, what: str) -> None:
     for _, front, rear in SIDES:
-        if not np.allclose(x[front, :2], x[rear, :2], rtol=0.0, atol=1e-12):
+        if not np.abs(x[front, :2] - x[rear, :2]).max() <= 1e-12:       # np.allclose's test, 20x faster
             raise ValueError(f"{what}: the front and rear legs of a side share the differential and "
                              f"conjunctional joints; legs {front} and {rear} differ: "
                              f"{x[front, :2]} vs {x[rear, :2]}")
