@@ -9,7 +9,8 @@ support polygon's edge margins (support._edge_margins, `_edge_margins` here), fo
 conventions. It works in the thesis's frames and leg order, on the model input's own
 arrays (sample-first, REP 103 axes, physical wheel order, frames.JOINTS), so the reordering and
 the heading removal of `_evaluate`'s prelude happen here too; only the kinematic attitude
-(ModelInput.attitude None) is computed before, in numpy (attitude.kinematic_attitude_soa). The
+(ModelInput.attitude None) is computed before, by its own compiled code
+(rest_pose_kernel.kinematic_attitude_rows, the mirror of attitude.kinematic_attitude_soa). The
 heading removal here is the compiled mirror of the model's (attitude.remove_heading_thesis,
 rotate_about_vertical_thesis), tested bit for bit against it.
 

@@ -1,6 +1,7 @@
 """Compile the model's numba kernels into their on-disk cache: ``python -m rover_stability.model.kernel_cache``.
 
-numba compiles `RoverModel`'s kernels (kernel.py) on their first call and caches the machine
+numba compiles `RoverModel`'s kernels (kernel.py, and the kinematic attitude's in
+rest_pose_kernel.py) on their first call and caches the machine
 code in the package's ``__pycache__`` (one cache per installed copy of the package). A cold
 compile takes tens of seconds; with the cache warm, a new process loads the kernels in a fraction
 of a second. `make setup` runs this module after installing the package, so no node, test or
@@ -8,8 +9,8 @@ tool compiles on its first cycle.
 
 numba checks a cached kernel against its own source file only, not against the constants it
 takes from other modules (contact.py, dynamics.py, ...). ``--fresh`` therefore first removes the
-package's cached kernels (``__pycache__/kernel.*.nbi|nbc``); `make setup` warms with it after
-every reinstall.
+package's cached kernels (``__pycache__/kernel.*.nbi|nbc`` and ``rest_pose_kernel.*.nbi|nbc``);
+`make setup` warms with it after every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
 kernel) of Conf_0 at rest (:func:`warm_input`: no scenario needed) in both dynamics conventions,
@@ -33,6 +34,8 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 
 #: Samples of the warm-up batch: enough for the parallel kernel (kernel.PARALLEL_MIN_SAMPLES).
 WARM_SAMPLES = 1024
+#: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py).
+_COMPILED_MODULES = ("kernel", "rest_pose_kernel")
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 
@@ -81,7 +84,8 @@ def warm_step(model: RoverModel) -> float:
 def remove_cached_kernels() -> list[Path]:
     """Delete this copy of the package's cached numba kernels; returns the files removed."""
     cache = Path(__file__).resolve().parent / "__pycache__"
-    removed = sorted(cache.glob("kernel.*.nbi")) + sorted(cache.glob("kernel.*.nbc"))
+    removed = [path for module in _COMPILED_MODULES for ext in ("nbi", "nbc")
+               for path in sorted(cache.glob(f"{module}.*.{ext}"))]
     for path in removed:
         path.unlink(missing_ok=True)
     return removed

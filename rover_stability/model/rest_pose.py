@@ -90,6 +90,11 @@ MAX_TILT = 1.2
 STEP_TOL = 1e-9
 #: The centre of mass "lies in" a support triangle down to this distance outside it (m).
 EQUILIBRIUM_TOL = 1e-9
+#: A candidate's 2 x 2 systems (the closed form's Gram determinant, m^4, and Newton's Jacobian
+#: determinant, m^2) count as regular above this.
+DETERMINANT_TOL = 1e-12
+#: The closed form's triangle normal counts as non-zero above this length (m^2).
+NORMAL_TOL = 1e-9
 
 
 
@@ -189,7 +194,7 @@ def _upper_branch(c: _Contacts, pitch: np.ndarray, dh: np.ndarray
     nrm = nrm * np.where(nrm[0] < 0, -1.0, 1.0)                  # the platform's up side (+x of O_0R)
     n_len = np.sqrt(vec3.dot(nrm, nrm))
     rest = 1.0 - vec3.dot(u0, u0)
-    ok = (det > 1e-12) & (rest > 0) & (n_len > 1e-9)
+    ok = (det > DETERMINANT_TOL) & (rest > 0) & (n_len > NORMAL_TOL)
     u = u0 + np.sqrt(np.where(ok, rest, 0.0)) * nrm / np.where(ok, n_len, 1.0)
     return np.arcsin(np.clip(u[2], -1.0, 1.0)), np.arctan2(-u[1], u[0]), ok & (u[0] > 0)
 
@@ -234,7 +239,7 @@ def _rest_pose(geo: _LegGeometry, h: np.ndarray, hint: np.ndarray | None
         a11, a12 = Hr[:, 1] - Hr[:, 0], Hp[:, 1] - Hp[:, 0]
         a21, a22 = Hr[:, 2] - Hr[:, 0], Hp[:, 2] - Hp[:, 0]
         det = a11 * a22 - a12 * a21
-        ok = np.abs(det) > 1e-12
+        ok = np.abs(det) > DETERMINANT_TOL
         safe = np.where(ok, det, 1.0)
         d_roll = np.clip((a22 * res[:, 0] - a12 * res[:, 1]) / safe, -MAX_STEP, MAX_STEP)
         d_pitch = np.clip((a11 * res[:, 1] - a21 * res[:, 0]) / safe, -MAX_STEP, MAX_STEP)

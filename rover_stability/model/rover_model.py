@@ -365,7 +365,10 @@ class RoverModel:
         parallel = parallel and len(inp) >= fastpath.PARALLEL_MIN_SAMPLES
         kernel = fastpath.evaluate_rows_parallel if parallel else fastpath.evaluate_rows
         assert self._kernel_params is not None           # set for the numba backend
-        out = kernel(_kernel_input(self.params, inp), self._kernel_params)
+        kernel_input = _kernel_input(self._kernel_params, inp)
+        if kernel_input is None:
+            return None
+        out = kernel(kernel_input, self._kernel_params)
         if out.status.any():
             return None
         if out.rows.shape[1] == 1:
@@ -664,6 +667,8 @@ _PAIR_TO_EDGE[sp.RECTANGLE_PAIRS] = np.arange(4)
 _RECTANGLE_PAIRS: list[int] = sp.RECTANGLE_PAIRS.tolist()
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
+#: The same as int64 (the compiled kinematic attitude's argument).
+_THESIS_ATTITUDE_TO_REP_INT = _THESIS_ATTITUDE_TO_REP.astype(np.int64)
 
 class Backend(enum.StrEnum):
     """RoverModel's implementation: `numba` (the compiled kernel), `numpy` (the vectorised
@@ -714,18 +719,24 @@ def _kernel_params(params: RoverParams, convention: str) -> KernelParams:
         edge_pairs=np.ascontiguousarray(_THESIS_PAIRS, np.int64), n_rows=_N_ROWS, n_checked=_CHECKED_ROWS)
 
 
-def _kernel_input(params: RoverParams, inp: ModelInput) -> KernelInput:
+def _kernel_input(par: KernelParams, inp: ModelInput) -> KernelInput | None:
     """The kernel's KernelInput for a ModelInput whose arrays have the validated dtypes and shapes
-    and are C-contiguous: the kinematic attitude computed here (numpy) when it has none; absent
-    vectors as `_NO_VECTOR` with has_* False."""
+    and are C-contiguous: the kinematic attitude computed here when it has none (compiled,
+    rest_pose_kernel.kinematic_attitude_rows, with the rover's KernelParams); absent vectors as
+    `_NO_VECTOR` with has_* False. None when a sample has no kinematic attitude (or a non-finite
+    input): the numpy path then runs and raises."""
     from rover_stability.model.kernel import KernelInput
+    w = _writeable
     att = inp.attitude
     if att is None:
-        att = kinematic_attitude_soa(params, _legs(inp.joint_position), _wheels(inp.ground_height),
-                                     _wheels(inp.slope_longitudinal), _wheels(inp.contact_hint))
-        att = np.ascontiguousarray(att.T.take(_THESIS_ATTITUDE_TO_REP, axis=1))
+        from rover_stability.model.rest_pose_kernel import kinematic_attitude_rows
+        att, status = kinematic_attitude_rows(
+            w(inp.joint_position), w(inp.ground_height), w(inp.slope_longitudinal), w(inp.contact_hint),
+            par.leg_joints, par.wheel_order, _THESIS_ATTITUDE_TO_REP_INT, par.dh, par.leg_sign, par.rc, par.masses,
+            par.total_mass)
+        if status.any():
+            return None
     av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
-    w = _writeable
     # positional, in KernelInput's field order (a quarter of the keyword form's cost per step)
     return KernelInput(w(inp.joint_position), w(inp.joint_velocity), w(inp.joint_acceleration), w(inp.ground_height),
                        w(inp.slope_longitudinal), w(inp.slope_lateral), w(inp.contact_hint), w(att),
