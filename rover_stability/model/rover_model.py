@@ -7,9 +7,12 @@ follows the thesis in its own frames; frames.py holds the mapping.
 """
 from __future__ import annotations
 
+import array
 import copy
 import enum
+import itertools
 import math
+import operator
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -311,17 +314,46 @@ class RoverModel:
         self._kernel_params: KernelParams | None = None
         if self.backend == "numba":
             self._kernel_params = _kernel_params(params, self.convention)
+        # the joint limits (check_joint_limits) as plain floats, MAX_JOINT_ANGLE included: `step`'s test
+        limits = np.clip(params.joint_limits, -MAX_JOINT_ANGLE, MAX_JOINT_ANGLE)
+        self._lower: list[float] = limits[:, 0].tolist()
+        self._upper: list[float] = limits[:, 1].tolist()
 
     def step(self, sample: ModelInput) -> ModelOutput:
-        """One sample (N = 1) through the same computation as `evaluate`."""
+        """One sample (N = 1) through the same computation as `evaluate`. With the numba backend a
+        sample whose fields have the validated dtypes and shapes and whose joints lie within
+        their limits goes straight to the kernel (`_step_kernel`); any other sample, or one the
+        kernel refuses, through `evaluate`, which raises the error."""
         if len(sample) != 1:
             raise InputError(f"step takes one sample, got {len(sample)}")
+        if self._kernel_params is not None:
+            arrays = _one_sample_arrays(sample)
+            if arrays is not None and self._within_limits(sample.joint_position):
+                out = self._step_kernel(arrays)
+                if out is not None:
+                    return out
         check_joint_limits(self.params, sample.joint_position)
-        if self._kernel_params is not None and _plain_sample(sample):
-            out = self._evaluate_kernel(sample, parallel=False)
-            if out is not None:
-                return out
         return self.evaluate(sample)
+
+    def _within_limits(self, joint_position: np.ndarray) -> bool:
+        """Whether the joints (1, 12) lie within their limits and MAX_JOINT_ANGLE (False for NaN:
+        check_joint_limits and the kernel then decide)."""
+        row = joint_position[0].tolist()
+        return all(map(operator.le, self._lower, row)) and all(map(operator.le, row, self._upper))
+
+    def _step_kernel(self, arrays: list[np.ndarray | None]) -> ModelOutput | None:
+        """`step` by the serial kernel on a one-sample input's arrays (`_one_sample_arrays`); None
+        where the kernel (or the kinematic attitude) refuses the sample."""
+        from rover_stability.model.kernel import evaluate_rows
+        par = self._kernel_params
+        assert par is not None
+        kernel_input = _kernel_input_of(par, arrays)
+        if kernel_input is None:
+            return None
+        out = evaluate_rows(kernel_input, par)
+        if out.status[0]:
+            return None
+        return self._output_one(out.rows, out.in_contact, out.case)
 
     def evaluate(self, inp: ModelInput) -> ModelOutput:
         """N samples, vectorised. Raises InputError, AttitudeError or ContactError on bad input.
@@ -458,30 +490,26 @@ class RoverModel:
         return self._finish(out, _field(in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).T, (4,)), case)
 
     def _output_one(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
-        """`_output` for one sample (rows (_N_ROWS, 1)): the same fields, values, dtypes and
-        shapes (views of one contiguous row, as `_output` gives for N = 1)."""
-        flat = rows.take(_OUT_TAKE, axis=0).reshape(1, -1)           # (1, columns of _OUT_FIELDS)
-        out = {name: flat[:, a:b].reshape(shape) for name, a, b, shape in _OUT_FIELDS_ONE}
-        return self._finish_one(out, in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).reshape(1, 4), case)
-
-    def _finish_one(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
-        """`_finish` for one sample in scalar arithmetic (a cycle of the node): the same values,
-        dtypes and shapes."""
+        """`_output` for one sample (rows (_N_ROWS, 1), in_contact (4, 1), case (1,)) in scalar
+        arithmetic (a cycle of the node): the same fields, values, dtypes and shapes. Every field
+        is a C-contiguous view of one of three records (numpy structured scalars of shape (1,)):
+        the table's columns (`_ROW_RECORD`), the derived margins (`_DERIVED_RECORD`) and the flags
+        and codes (`_FLAG_RECORD`): one array per record instead of one per field."""
+        rec = np.frombuffer(rows.take(_OUT_TAKE), _ROW_RECORD)       # (1,): the columns of _OUT_FIELDS
+        v = rows.take(_FINISH_TAKE).tolist()                         # the values the finish reads
         weight = self.params.weight
-        edge = out["edge_margin"]
-        edges = edge[0].tolist()
-        support = out.pop("support") > 0.5
-        n_support = int(support.sum())
+        edges = v[_EDGE_COLUMNS]
+        support = [x > 0.5 for x in v[_SUPPORT_COLUMNS]]
         tol = stab.TIPPING_TOLERANCE * weight
-        tipping = any(abs(r) > tol for r in out["balance_residual"][0].tolist())
+        tipping = any(abs(r) > tol for r in v[_RESIDUAL_COLUMNS])
         tie = 1e-12 * weight
         present = [m == m for m in edges]                            # not NaN
         if self.convention == "thesis":
-            marg = out["margin"]
-            values = marg[0].tolist()
-            mmin = min(values)
-            min_edge = next(e for e, m in enumerate(values) if m <= mmin + tie)
-            min_pair = int(sp.RECTANGLE_PAIRS[min_edge])
+            sides = v[_MARGIN_COLUMNS]
+            mmin = min(sides)
+            min_edge = next(e for e, m in enumerate(sides) if m <= mmin + tie)
+            min_pair = _RECTANGLE_PAIRS[min_edge]
+            crit = v[_CRITICAL_COLUMNS]
         else:
             candidates = [m for m, p in zip(edges, present) if p]
             if candidates:
@@ -492,19 +520,18 @@ class RoverModel:
             if tipping:
                 mmin = min(mmin, 0.0)
             sides = [edges[k] for k in _RECTANGLE_PAIRS]
-            marg = np.array([sides])
-            out["margin"] = marg
-            crit = out["critical_moments"][0].tolist()
-            out["critical_moments"] = np.array([[c if m == m else math.nan for c, m in zip(crit, sides)]])
+            # a rectangle side that is not an edge of the support has no critical moment either
+            crit = [c if m == m else math.nan for c, m in zip(v[_CRITICAL_COLUMNS], sides)]
             min_edge = int(_PAIR_TO_EDGE[min_pair])
+        derived = np.frombuffer(array.array("d", sides + crit + [m / weight for m in sides]
+                                            + [e / weight for e in edges] + [mmin, mmin / weight]), _DERIVED_RECORD)
+        contact = in_contact[:, 0].tolist()
+        flags = np.frombuffer(bytearray([contact[k] for k in _THESIS_TO_PHYSICAL] + support
+                                        + [tipping, min_edge, sum(present), sum(support), min_pair]), _FLAG_RECORD)
         return ModelOutput(
-            **out, margin_per_weight=marg / weight, margin_min=np.array([mmin]),
-            margin_min_per_weight=np.array([mmin / weight]), in_contact=in_contact, contact_case=case,
-            min_edge=np.array([min_edge], np.uint8), weight=weight, support=support,
-            edge_margin_per_weight=edge / weight, edge_count=np.array([sum(present)], np.uint8),
-            support_count=np.array([n_support], np.uint8), margin_min_edge=np.array([min_pair], np.uint8),
-            tipping=np.array([tipping]), convention=self.convention,
-        )
+            **{name: rec[name] for name in _ROW_FIELDS}, **{name: derived[name] for name in _DERIVED_FIELDS},
+            **{name: flags[name] for name in _FLAG_FIELDS}, contact_case=case, weight=weight,
+            convention=self.convention)
 
     def _finish(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
         """ModelOutput from the table's fields (REP 103, physical order): the margins by
@@ -659,6 +686,39 @@ _OUT_FIRST, _OUT_TAKE, _OUT_FIELDS, _CHECKED_ROWS = _output_layout()
 _N_ROWS = _OUT_FIRST["rows"]
 #: `_OUT_FIELDS` for one sample: (name, first column, end column, (1,) + shape).
 _OUT_FIELDS_ONE = [(name, a, b, (1,) + shape) for name, (a, b, shape) in _OUT_FIELDS.items()]
+#: One sample's output columns (the table's rows taken by _OUT_TAKE) as one record: each field's
+#: view has the shape (1,) + shape of `_output`'s (`RoverModel._output_one`).
+_ROW_RECORD = np.dtype([(name, np.float64, shape) for name, (_, _, shape) in _OUT_FIELDS.items()])
+#: The record's fields that ModelOutput takes as they are (margin, critical_moments and support
+#: are derived: `_DERIVED_RECORD`, `_FLAG_RECORD`).
+_ROW_FIELDS = tuple(name for name in _OUT_FIELDS if name not in ("margin", "critical_moments", "support"))
+#: The derived margins of one sample, in the order `_output_one` lists them.
+_DERIVED_RECORD = np.dtype([("margin", np.float64, (4,)), ("critical_moments", np.float64, (4,)),
+                            ("margin_per_weight", np.float64, (4,)), ("edge_margin_per_weight", np.float64, (6,)),
+                            ("margin_min", np.float64), ("margin_min_per_weight", np.float64)])
+_DERIVED_FIELDS: tuple[str, ...] = tuple(_DERIVED_RECORD.names or ())
+#: The flags and codes of one sample (one byte each), in the order `_output_one` lists them.
+_FLAG_RECORD = np.dtype([("in_contact", np.bool_, (4,)), ("support", np.bool_, (4,)), ("tipping", np.bool_),
+                         ("min_edge", np.uint8), ("edge_count", np.uint8), ("support_count", np.uint8),
+                         ("margin_min_edge", np.uint8)])
+_FLAG_FIELDS: tuple[str, ...] = tuple(_FLAG_RECORD.names or ())
+
+
+def _columns(name: str) -> slice:
+    """The columns of one sample's output (_OUT_FIELDS) that field `name` spans."""
+    a, b, _ = _OUT_FIELDS[name]
+    return slice(a, b)
+
+
+#: The table rows `_output_one` reads as floats (their output columns, in this order) and where
+#: each field lies in that list.
+_FINISH_NAMES = ("edge_margin", "support", "balance_residual", "margin", "critical_moments")
+_FINISH_TAKE = np.concatenate([_OUT_TAKE[_columns(name)] for name in _FINISH_NAMES])
+_EDGE_COLUMNS, _SUPPORT_COLUMNS, _RESIDUAL_COLUMNS, _MARGIN_COLUMNS, _CRITICAL_COLUMNS = (
+    slice(a, b) for a, b in itertools.pairwise(np.cumsum([0] + [_OUT_FIELDS[n][1] - _OUT_FIELDS[n][0]
+                                                                  for n in _FINISH_NAMES]).tolist()))
+#: frames.THESIS_TO_PHYSICAL as a list (the thesis leg of each physical wheel).
+_THESIS_TO_PHYSICAL: list[int] = fr.THESIS_TO_PHYSICAL.tolist()
 #: Wheel pairs (support.PAIRS) in the thesis's leg order, for the table's edge_margin rows.
 _THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
 #: EDGES index of each support.PAIRS index (and of NO_EDGE at 255): NO_EDGE for the diagonals.
@@ -721,27 +781,36 @@ def _kernel_params(params: RoverParams, convention: str) -> KernelParams:
 
 def _kernel_input(par: KernelParams, inp: ModelInput) -> KernelInput | None:
     """The kernel's KernelInput for a ModelInput whose arrays have the validated dtypes and shapes
-    and are C-contiguous: the kinematic attitude computed here when it has none (compiled,
-    rest_pose_kernel.kinematic_attitude_rows, with the rover's KernelParams); absent vectors as
-    `_NO_VECTOR` with has_* False. None when a sample has no kinematic attitude (or a non-finite
-    input): the numpy path then runs and raises."""
-    from rover_stability.model.kernel import KernelInput
+    and are C-contiguous (`_kernel_input_of`)."""
     w = _writeable
-    att = inp.attitude
-    if att is None:
+    return _kernel_input_of(par, [None if v is None else w(v) for v in (getattr(inp, name) for name in _WIDTHS)])
+
+
+def _kernel_input_of(par: KernelParams, arrays: Sequence[np.ndarray | None]) -> KernelInput | None:
+    """The kernel's KernelInput from a ModelInput's arrays (its fields in order, None where absent;
+    validated dtypes and shapes, C-contiguous and writeable): the kinematic attitude computed here
+    when it has none (compiled, rest_pose_kernel.kinematic_attitude_rows, with the rover's
+    KernelParams); absent vectors as `_NO_VECTOR` with has_* False. None when a sample has no
+    kinematic attitude (or a non-finite input): the numpy path then runs and raises."""
+    from rover_stability.model.kernel import KernelInput
+    (joint_position, joint_velocity, joint_acceleration, ground_height, slope_longitudinal, slope_lateral,
+     contact_hint, attitude, angular_velocity, angular_acceleration, linear_acceleration) = arrays
+    assert (joint_position is not None and joint_velocity is not None and joint_acceleration is not None
+            and ground_height is not None and slope_longitudinal is not None and slope_lateral is not None
+            and contact_hint is not None)                          # required fields (_REQUIRED)
+    if attitude is None:
         from rover_stability.model.rest_pose_kernel import kinematic_attitude_rows
-        att, status = kinematic_attitude_rows(
-            w(inp.joint_position), w(inp.ground_height), w(inp.slope_longitudinal), w(inp.contact_hint),
-            par.leg_joints, par.wheel_order, _THESIS_ATTITUDE_TO_REP_INT, par.dh, par.leg_sign, par.rc, par.masses,
-            par.total_mass)
+        attitude, status = kinematic_attitude_rows(
+            joint_position, ground_height, slope_longitudinal, contact_hint, par.leg_joints, par.wheel_order,
+            _THESIS_ATTITUDE_TO_REP_INT, par.dh, par.leg_sign, par.rc, par.masses, par.total_mass)
         if status.any():
             return None
-    av, aa, la = inp.angular_velocity, inp.angular_acceleration, inp.linear_acceleration
+    av, aa, la = angular_velocity, angular_acceleration, linear_acceleration
     # positional, in KernelInput's field order (a quarter of the keyword form's cost per step)
-    return KernelInput(w(inp.joint_position), w(inp.joint_velocity), w(inp.joint_acceleration), w(inp.ground_height),
-                       w(inp.slope_longitudinal), w(inp.slope_lateral), w(inp.contact_hint), w(att),
-                       _NO_VECTOR if av is None else w(av), _NO_VECTOR if aa is None else w(aa),
-                       _NO_VECTOR if la is None else w(la), av is not None, aa is not None, la is not None)
+    return KernelInput(joint_position, joint_velocity, joint_acceleration, ground_height, slope_longitudinal,
+                       slope_lateral, contact_hint, attitude, _NO_VECTOR if av is None else av,
+                       _NO_VECTOR if aa is None else aa, _NO_VECTOR if la is None else la,
+                       av is not None, aa is not None, la is not None)
 
 
 def _writeable(a: np.ndarray) -> np.ndarray:
@@ -755,24 +824,32 @@ def _writeable(a: np.ndarray) -> np.ndarray:
 _NO_VECTOR = np.zeros((1, 3))
 
 
-def _plain_sample(inp: ModelInput) -> bool:
-    """True when every field of a one-sample input is None (where allowed) or a C-contiguous
-    array of the validated dtype and shape (1, width): the kernel may take it as is."""
-    for name, width in _WIDTHS.items():
+def _one_sample_arrays(inp: ModelInput) -> list[np.ndarray | None] | None:
+    """The fields of a one-sample input in order, as the kernel takes them (C-contiguous and
+    writeable: copied where not; None where absent), or None when a field is missing that may
+    not be, or is not an array of the validated dtype and shape (1, width)."""
+    arrays: list[np.ndarray | None] = []
+    for name, dtype, shape, required in _ONE_SAMPLE_FIELDS:
         v = getattr(inp, name)
         if v is None:
-            if name in _REQUIRED:
-                return False
-            continue
-        if (type(v) is not np.ndarray or v.dtype != (_UINT8 if name == "contact_hint" else _FLOAT)
-                or v.shape != (1, width) or not v.flags.c_contiguous):
-            return False
-    return True
+            if required:
+                return None
+        elif type(v) is not np.ndarray or (v.dtype is not dtype and v.dtype != dtype) or v.shape != shape:
+            return None
+        else:
+            flags = v.flags
+            if not (flags.c_contiguous and flags.writeable):
+                v = v.copy()
+        arrays.append(v)
+    return arrays
 
 
 #: Fields that may not be None.
 _REQUIRED = frozenset(("joint_position", "joint_velocity", "joint_acceleration", "ground_height",
                        "slope_longitudinal", "slope_lateral", "contact_hint"))
+#: ModelInput's fields in order (KernelInput's): name, validated dtype, one sample's shape, required.
+_ONE_SAMPLE_FIELDS = tuple((name, _UINT8 if name == "contact_hint" else _FLOAT, (1, width), name in _REQUIRED)
+                           for name, width in _WIDTHS.items())
 
 
 def _contiguous(inp: ModelInput) -> ModelInput:
