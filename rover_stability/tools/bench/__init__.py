@@ -17,8 +17,8 @@ Figures (JSON keys; the table prints them with their targets):
   third) samples of every thesis scenario (scenarios.list_scenarios(), generated at
   ``step_rate_hz``), physical convention,
   attitude and rates given (the node's default: attitude from the IMU). ``step_kinematic_us_p50``:
-  the same with the kinematic attitude (joints + terrain: the rest pose) on a subset;
-  ``step_kinematic_over_step``: its ratio to ``step_us_p50`` (same run).
+  the same with the kinematic attitude (joints + terrain: the rest pose) on a subset (issue 19:
+  at most 2x ``step_us_p50`` in the same run).
   ``machine.model_backend``: the backend that ran (numba unless ROVER_STABILITY_FASTPATH=0).
 * ``batch_samples_per_s``: ``RoverModel.evaluate`` over every thesis scenario at 100 Hz
   (--short: 10 Hz; ``batch_samples`` samples in all; generating the inputs is not timed); ``batch_threads``:

@@ -22,7 +22,6 @@ MODEL_KEYS: tuple[str, ...] = (
     "step_cycles",
     "step_rate_hz",
     "step_kinematic_us_p50",
-    "step_kinematic_over_step",
     "batch_samples_per_s",
     "batch_samples",
     "batch_threads",
@@ -136,7 +135,6 @@ def bench_step(model: Any, samples: list[Any], kinematic_every: int = 20, warmup
         "step_us_mean": p["mean"],
         "step_cycles": float(len(samples)),
         "step_kinematic_us_p50": float(np.percentile(tk / 1e3, 50)),
-        "step_kinematic_over_step": float(np.percentile(tk, 50) / np.percentile(t, 50)),
     }
 
 

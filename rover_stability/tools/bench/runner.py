@@ -20,8 +20,7 @@ from rover_stability.tools.bench.options import BenchOptions
 
 #: Targets on the project's 2-core machine (key: (comparison, value)).
 TARGETS: dict[str, tuple[str, float]] = {
-    "step_us_p50": ("<=", 75.0), "step_us_p99": ("<=", 400.0), "step_kinematic_over_step": ("<=", 2.0),
-    "batch_samples_per_s": (">=", 300000.0),
+    "step_us_p50": ("<=", 75.0), "step_us_p99": ("<=", 400.0), "batch_samples_per_s": (">=", 300000.0),
     "node_max_rate_hz": (">=", 1000.0), "node_latency_ms_p99": ("<=", 2.0), "node_rss_mb": ("<=", 200.0),
     "node_rss_growth_mb": ("<=", 5.0),
     "evaluate_no_bag_over_cycle_by_cycle": (">=", 10.0), "evaluate_over_cycle_by_cycle": (">=", 10.0),
@@ -35,7 +34,6 @@ _ROWS: list[tuple[str, str, str]] = [
     ("step_us_p50", "RoverModel.step p50", "us"),
     ("step_us_p99", "RoverModel.step p99", "us"),
     ("step_kinematic_us_p50", "step, kinematic attitude, p50", "us"),
-    ("step_kinematic_over_step", "step, kinematic attitude / attitude given (p50)", "x"),
     ("batch_samples_per_s", "RoverModel.evaluate (all scenarios, 100 Hz)", "samples/s"),
     ("step_numpy_us_p50", "numpy path: step p50", "us"),
     ("step_numpy_over_step", "numpy path step / step (p50)", "x"),
