@@ -425,3 +425,45 @@ def test_read_only_inputs_use_the_compiled_kernels(convention: str) -> None:
     assert_same(m.evaluate(ro), want_batch, "read-only batch")
     assert_same(m.step(ro.sample(3)), want_step, "read-only step")
     assert (len(fastpath._rows_serial.overloads), len(fastpath._chunks_parallel.overloads)) == before
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS)
+def test_step_outputs_are_separate_writeable_arrays(convention: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """RoverModel.step's one-sample output (fields as views of three records,
+    rover_model._output_one): every field C-contiguous and writeable, no two fields sharing a byte.
+    A sample whose arrays are not C-contiguous, or read-only, takes the same compiled path (copied,
+    not respecialised, not through evaluate) with the attitude given and with the kinematic attitude."""
+    from rover_stability.model import rest_pose_kernel
+
+    m = model(convention, "numba")
+    inp, _ = scenario_batch()
+    part = ModelInput(**{f.name: None if getattr(inp, f.name) is None else getattr(inp, f.name)[:50].copy()
+                         for f in fields(inp)})
+    out = m.step(part.sample(7))
+    arrays = [(f.name, getattr(out, f.name)) for f in fields(out) if f.name not in ("weight", "convention")]
+    for name, a in arrays:
+        assert a.flags.c_contiguous and a.flags.writeable, name
+    for k, (name_a, a) in enumerate(arrays):
+        for name_b, b in arrays[k + 1:]:
+            assert not np.shares_memory(a, b), (name_a, name_b)
+    kinematic = replace(part, attitude=None, angular_velocity=None, angular_acceleration=None)
+    want_kinematic = m.step(kinematic.sample(7))
+    before = (len(fastpath._rows_serial.overloads), len(rest_pose_kernel._attitude_rows.overloads))
+    fortran = ModelInput(**{f.name: None if getattr(part, f.name) is None else np.asfortranarray(getattr(part, f.name))
+                            for f in fields(part)})
+
+    def no_evaluate(inp: ModelInput) -> ModelOutput:
+        raise AssertionError("step went through evaluate")
+
+    monkeypatch.setattr(m, "evaluate", no_evaluate)
+    assert not fortran.sample(7).joint_position.flags.c_contiguous
+    assert_same(m.step(fortran.sample(7)), out, "non-contiguous step")
+    frozen = {}
+    for f in fields(kinematic):
+        a = getattr(kinematic, f.name)
+        if a is not None:
+            a = a.copy()
+            a.flags.writeable = False
+        frozen[f.name] = a
+    assert_same(m.step(ModelInput(**frozen).sample(7)), want_kinematic, "read-only kinematic step")
+    assert (len(fastpath._rows_serial.overloads), len(rest_pose_kernel._attitude_rows.overloads)) == before
