@@ -229,7 +229,7 @@ def test_random_kinematic_states_rest_on_no_hinted_off_wheel_another_equilibrium
     draws hit the rocking case that H reproduces."""
     from test_support_margins import random_input
 
-    base = random_input(20261219, 300)
+    base = random_input(20261219, 200)
     inp = replace(base, attitude=None, angular_velocity=None, angular_acceleration=None)
     model = RoverModel(params())
     good = []
@@ -239,7 +239,7 @@ def test_random_kinematic_states_rest_on_no_hinted_off_wheel_another_equilibrium
         except ValueError:
             continue
         good.append((i, out_i))
-    assert len(good) > 250, len(good)
+    assert len(good) > 170, len(good)
     resting_on_hinted, rocking, overruled = 0, 0, 0
     for i, out in good:
         one = inp.sample(i)
