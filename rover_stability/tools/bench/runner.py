@@ -20,7 +20,7 @@ from rover_stability.tools.bench.options import BenchOptions
 
 #: Targets on the project's 2-core machine (key: (comparison, value)).
 TARGETS: dict[str, tuple[str, float]] = {
-    "step_us_p50": ("<=", 150.0), "step_us_p99": ("<=", 400.0), "batch_samples_per_s": (">=", 300000.0),
+    "step_us_p50": ("<=", 75.0), "step_us_p99": ("<=", 400.0), "batch_samples_per_s": (">=", 300000.0),
     "node_max_rate_hz": (">=", 1000.0), "node_latency_ms_p99": ("<=", 2.0), "node_rss_mb": ("<=", 200.0),
     "node_rss_growth_mb": ("<=", 5.0),
     "evaluate_no_bag_over_cycle_by_cycle": (">=", 10.0), "evaluate_over_cycle_by_cycle": (">=", 10.0),
