@@ -20,7 +20,7 @@ PACKAGE_NAME = "rover_stability"
 def repo_root() -> Path | None:
     """The source checkout this package is imported from, or None for a non-editable install."""
     root = Path(__file__).resolve().parent.parent
-    return root if (root / "package.xml").is_file() and (root / "msg_defs").is_dir() else None
+    return root if (root / "package.xml").is_file() and (root / "msg_defs" / "rover_stability_msgs").is_dir() else None
 
 
 def share_dir() -> Path:

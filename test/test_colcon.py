@@ -1,6 +1,6 @@
 """The colcon workspace build, the way a ROS user builds the two packages (README, "Alongside a
 rover stack"): the repository cloned into ``ws/src/rover_stability``, colcon from PyPI (pinned,
-in the venv) builds ``rover_stability_msgs`` (msg_defs/, ament_cmake) and ``rover_stability``
+in the venv) builds ``rover_stability_msgs`` and ``grid_map_msgs`` (msg_defs/*, ament_cmake) and ``rover_stability``
 (ament_python) into ``ws/install`` against the pinned wheels, and the node started from that
 install space's setup script (``install/setup.sh``) imports both packages from there and
 publishes margins equal to the model's.
@@ -65,7 +65,7 @@ def test_colcon_list_needs_both_base_paths(workspace: Path) -> None:
     env = _colcon_env(workspace)
     listed = subprocess.run([str(COLCON), "--log-base", "log", "list", "--names-only", "--base-paths", *BASE_PATHS],
                             cwd=workspace, env=env, capture_output=True, text=True, timeout=60, check=True)
-    assert sorted(listed.stdout.split()) == ["rover_stability", "rover_stability_msgs"]
+    assert sorted(listed.stdout.split()) == ["grid_map_msgs", "rover_stability", "rover_stability_msgs"]
     plain = subprocess.run([str(COLCON), "--log-base", "log", "list", "--names-only", "--base-paths", "src"],
                            cwd=workspace, env=env, capture_output=True, text=True, timeout=60, check=True)
     assert plain.stdout.split() == ["rover_stability"]    # why the README's command names both

@@ -1,8 +1,9 @@
-"""rosbag2 (MCAP) support through rosbags: the rover_stability_msgs types for a typestore.
+"""rosbag2 (MCAP) support through rosbags: the rover_stability_msgs and grid_map_msgs types for a
+typestore (nav_msgs/Odometry is one of rosbags' own Jazzy types).
 
-The message definitions are read at run time from the .msg files, first as installed by the
-msg build (``<sys.prefix>/share/rover_stability_msgs/msg``), else from the source checkout
-(``msg_defs/msg``). The RIHS01 hashes rosbags computes from them equal the ones rosidl
+The message definitions are read at run time from the .msg files, first as installed
+(``<sys.prefix>/share/<package>/msg``: by the msg build, or a grid_map_msgs of the underlay), else
+from the source checkout (``msg_defs/<package>/msg``). The RIHS01 hashes rosbags computes from them equal the ones rosidl
 generates (checked by test/test_messages.py), so bags written with this typestore carry the
 same type hashes as a live ROS 2 graph.
 
@@ -21,45 +22,49 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 MSG_PACKAGE = "rover_stability_msgs"
+#: The elevation-map interface (msg_defs/grid_map_msgs: upstream's GridMap and GridMapInfo).
+GRID_MAP_PACKAGE = "grid_map_msgs"
+#: Every interface package a typestore registers, in registration order.
+MSG_PACKAGES = (MSG_PACKAGE, GRID_MAP_PACKAGE)
 
 
-def msg_dir() -> Path:
-    """Directory holding the rover_stability_msgs ``*.msg`` files.
+def msg_dir(package: str = MSG_PACKAGE) -> Path:
+    """Directory holding the ``*.msg`` files of `package` (one of MSG_PACKAGES).
 
-    ``<sys.prefix>/share/rover_stability_msgs/msg`` (installed by ``make setup``) when it holds
-    .msg files, else ``<repo>/msg_defs/msg``.
+    ``<sys.prefix>/share/<package>/msg`` (installed by ``make setup``, or the underlay's) when it
+    holds .msg files, else ``<repo>/msg_defs/<package>/msg``.
     """
-    installed = Path(sys.prefix) / "share" / MSG_PACKAGE / "msg"
+    installed = Path(sys.prefix) / "share" / package / "msg"
     if any(installed.glob("*.msg")):
         return installed
-    source = Path(__file__).resolve().parents[2] / "msg_defs" / "msg"
+    source = Path(__file__).resolve().parents[2] / "msg_defs" / package / "msg"
     if any(source.glob("*.msg")):
         return source
-    raise FileNotFoundError(f"no {MSG_PACKAGE} .msg files in {installed} or {source}")
+    raise FileNotFoundError(f"no {package} .msg files in {installed} or {source}")
 
 
-def msg_type_names(directory: Path | None = None) -> list[str]:
-    """Full type names (``rover_stability_msgs/msg/Name``) of every .msg file, sorted."""
-    folder = msg_dir() if directory is None else directory
-    return [f"{MSG_PACKAGE}/msg/{path.stem}" for path in sorted(folder.glob("*.msg"))]
+def msg_type_names(directory: Path | None = None, package: str = MSG_PACKAGE) -> list[str]:
+    """Full type names (``<package>/msg/Name``) of every .msg file, sorted."""
+    folder = msg_dir(package) if directory is None else directory
+    return [f"{package}/msg/{path.stem}" for path in sorted(folder.glob("*.msg"))]
 
 
-def msg_types(directory: Path | None = None) -> Typesdict:
-    """The rosbags type definitions (``Typesdict``) parsed from every .msg file."""
+def msg_types(directory: Path | None = None, package: str = MSG_PACKAGE) -> Typesdict:
+    """The rosbags type definitions (``Typesdict``) parsed from every .msg file of `package`."""
     from rosbags.typesys import get_types_from_msg
 
-    folder = msg_dir() if directory is None else directory
+    folder = msg_dir(package) if directory is None else directory
     types: Typesdict = {}
     for path in sorted(folder.glob("*.msg")):
         types.update(
-            get_types_from_msg(path.read_text(encoding="utf-8"), f"{MSG_PACKAGE}/msg/{path.stem}")
+            get_types_from_msg(path.read_text(encoding="utf-8"), f"{package}/msg/{path.stem}")
         )
     return types
 
 
 @cache
 def typestore() -> Typestore:
-    """A ROS 2 Jazzy typestore with every rover_stability_msgs type registered.
+    """A ROS 2 Jazzy typestore with every type of MSG_PACKAGES registered.
 
     Cached: every call returns the same store (register further types into it only if every
     user may see them).
@@ -67,5 +72,6 @@ def typestore() -> Typestore:
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)  # not Stores.LATEST, which is Kilted
-    store.register(msg_types())
+    for package in MSG_PACKAGES:
+        store.register(msg_types(package=package))
     return store

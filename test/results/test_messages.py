@@ -1,4 +1,4 @@
-"""rover_stability_msgs end to end: every .msg of msg_defs/msg
+"""rover_stability_msgs end to end: every .msg of msg_defs/rover_stability_msgs/msg
 
 * published by one process and received by another over real DDS (rclpy, localhost only);
 * written to a rosbag2 MCAP bag with rosbags and read back by rosbags and by mcap-ros2;
@@ -26,7 +26,7 @@ from conftest import REPO_ROOT, TEST_DIR, unique_name
 
 from rover_stability.bag.typestore import MSG_PACKAGE, msg_dir, msg_type_names, typestore
 
-SOURCE_MSG_DIR = REPO_ROOT / "msg_defs" / "msg"
+SOURCE_MSG_DIR = REPO_ROOT / "msg_defs" / MSG_PACKAGE / "msg"
 INSTALLED_SHARE = Path(sys.prefix) / "share" / MSG_PACKAGE
 TYPE_NAMES: list[str] = [f"{MSG_PACKAGE}/msg/{p.stem}" for p in sorted(SOURCE_MSG_DIR.glob("*.msg"))]
 
