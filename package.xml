@@ -17,6 +17,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>grid_map_msgs</exec_depend>
   <depend>std_srvs</depend>
   <exec_depend>rover_stability_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -10,6 +10,9 @@ stability_monitor:
     joint_states_topic: /joint_states
     imu_topic: /imu/data
     terrain_topic: /terrain
+    grid_map_topic: /elevation_map   # grid_map_msgs/GridMap (terrain_source grid_map | auto)
+    grid_map_layer: elevation        # its elevation layer (m); normal_x/y/z layers give the slopes
+    odom_topic: /odom                # nav_msgs/Odometry: base_link's pose in the map's frame
     input_reliability: best_effort   # best_effort (sensor-data QoS) | reliable (replay)
     input_depth: 5
     # outputs (/stability/*, RELIABLE; /stability/margin also TRANSIENT_LOCAL depth 1)
@@ -63,8 +66,9 @@ stability_monitor:
     # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
     markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
     # A real stack's inputs (README "Alongside a rover stack"):
-    # where the ground comes from: auto (the terrain topic while it is fresh, else the support plane
-    # through the wheel contacts from the joints and the IMU attitude) | topic | support_plane
+    # where the ground comes from: auto (the terrain topic while it is fresh, else a fresh elevation
+    # map, else the support plane through the wheel contacts from the joints and the IMU attitude)
+    # | topic | support_plane | grid_map
     terrain_source: auto
     # pose of the IMU frame in base_link, as a URDF joint origin (write doubles with a decimal point)
     imu_mounting_xyz: [0.0, 0.0, 0.0]      # m

@@ -65,6 +65,13 @@ INPUT_TOPICS: dict[str, tuple[str, str]] = {
     "joint_states": ("/joint_states", "sensor_msgs/msg/JointState"),
 }
 
+#: The elevation-map inputs (terrain_source grid_map; pipeline kind -> (default topic, type)):
+#: read by :func:`read_map_messages` when a bag has them.
+MAP_TOPICS: dict[str, tuple[str, str]] = {
+    "grid_map": ("/elevation_map", "grid_map_msgs/msg/GridMap"),
+    "odometry": ("/odom", "nav_msgs/msg/Odometry"),
+}
+
 IMU_FRAME_ID = "base_link"
 TERRAIN_FRAME_ID = "odom"
 JOINT_STATES_FRAME_ID = ""
@@ -446,6 +453,39 @@ def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Type
             raise BagError(f"{where}: topic {wanted[kind]} has no messages")
     out.sort(key=lambda m: (m.stamp_ns, KIND_ORDER[m.kind]))  # stable: keeps a kind's own order
     return InputBag(path=bag, where=where, topics=wanted, messages=out, counts=counts)
+
+
+def read_map_messages(path: Path, *, topics: dict[str, str] | None = None,
+                      store: Typestore | None = None) -> list[tuple[str, int, dict[str, Any]]]:
+    """The grid map and odometry messages of a bag (:data:`MAP_TOPICS`; topics: kind -> topic to
+    use instead) as pipeline messages (kind, header stamp ns, payload), sorted by stamp; empty
+    when the bag has neither topic. Raises BagError naming the file and topic."""
+    store = typestore() if store is None else store
+    bag = bag_directory(path)
+    where = f"{bag} ({_files_of(bag)})"
+    wanted = {kind: (topics or {}).get(kind, MAP_TOPICS[kind][0]) for kind in MAP_TOPICS}
+    kind_of_topic = {topic: kind for kind, topic in wanted.items()}
+    out: list[tuple[str, int, dict[str, Any]]] = []
+    reader = open_reader(bag)
+    try:
+        selected = [c for c in reader.connections if c.topic in kind_of_topic]
+        for conn in selected:
+            _check_connection(where, conn.topic, conn, MAP_TOPICS[kind_of_topic[conn.topic]][1], store)
+        if not selected:
+            return out
+        topic = ""
+        try:
+            for conn, _logtime, data in reader.messages(connections=selected):
+                topic = conn.topic
+                msg: Any = store.deserialize_cdr(data, conn.msgtype)
+                kind = kind_of_topic[topic]
+                out.append((kind, stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), payload_of(kind, msg)))
+        except Exception as exc:
+            raise _reading_failed(where, wanted, len(out), topic, exc) from None
+    finally:
+        reader.close()
+    out.sort(key=lambda m: m[1])
+    return out
 
 
 # --- reading into arrays -----------------------------------------------------------------------

@@ -2,10 +2,11 @@
 typestore (nav_msgs/Odometry is one of rosbags' own Jazzy types).
 
 The message definitions are read at run time from the .msg files, first as installed
-(``<sys.prefix>/share/<package>/msg``: by the msg build, or a grid_map_msgs of the underlay), else
-from the source checkout (``msg_defs/<package>/msg``). The RIHS01 hashes rosbags computes from them equal the ones rosidl
-generates (checked by test/test_messages.py), so bags written with this typestore carry the
-same type hashes as a live ROS 2 graph.
+(``<sys.prefix>/share/<package>/msg``: by the msg build, or a grid_map_msgs of the
+underlay), else from the source checkout (``msg_defs/<package>/msg``). The RIHS01 hashes
+rosbags computes from them equal the ones rosidl generates (checked by test/test_messages.py and
+test/test_grid_map_msgs.py), so bags written with this typestore carry the same type hashes as a
+live ROS 2 graph.
 
 Bag reading/writing helpers are added to this module by the bag work item.
 """

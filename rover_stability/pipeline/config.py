@@ -38,6 +38,7 @@ class TerrainSource(enum.StrEnum):
 
     TOPIC = "topic"
     SUPPORT_PLANE = "support_plane"
+    GRID_MAP = "grid_map"
     AUTO = "auto"
 
 
@@ -137,8 +138,11 @@ class PipelineConfig:
       height noise (about 1 cm); well below a lifted leg (E2: 6.3 cm; a shoulder lifted 20 deg: 11 cm).
     terrain_source: 'topic' (the TerrainContact input), 'support_plane' (the plane through the
       wheel contacts from the joints and the IMU attitude, model/support_plane.py; needs
-      attitude_source 'imu') or 'auto' (default: the topic while a fresh good sample is there, the
-      support plane otherwise; with attitude_source 'kinematic' the topic alone).
+      attitude_source 'imu'), 'grid_map' (an elevation map, grid_map_msgs/GridMap, sampled under
+      the wheels at the odometry's pose, pipeline/grid_map_terrain.py; the map and the odometry
+      within terrain_timeout) or 'auto' (default: the topic while a fresh good sample is there,
+      else a fresh map, else the support plane; with attitude_source 'kinematic' no support plane).
+    grid_map_layer: the GridMap layer holding the elevation (m).
     imu_mounting: the pose of the IMU frame in the platform frame (model/imu_mounting.py); the
       default is the platform centre with the platform's axes.
     acceleration_envelope: compute CycleResult.envelope every known cycle (the admissible
@@ -165,6 +169,7 @@ class PipelineConfig:
     buffer_duration: float = 5.0
     contact_height_tolerance: float = 0.02
     terrain_source: TerrainSource = TerrainSource.AUTO
+    grid_map_layer: str = "elevation"
     imu_mounting: ImuMounting = field(default_factory=ImuMounting)
     acceleration_envelope: bool = False
 
@@ -199,7 +204,8 @@ class PipelineConfig:
     @property
     def support_plane_possible(self) -> bool:
         """The support plane can stand in for the terrain topic (it needs the IMU attitude)."""
-        return self.attitude_source == AttitudeSource.IMU and self.terrain_source != TerrainSource.TOPIC
+        return self.attitude_source == AttitudeSource.IMU and self.terrain_source in (
+            TerrainSource.SUPPORT_PLANE, TerrainSource.AUTO)
 
     def validate(self) -> None:
         """Raise ConfigError naming the first bad field."""
@@ -239,6 +245,8 @@ class PipelineConfig:
         if self.terrain_source == TerrainSource.SUPPORT_PLANE and self.attitude_source != AttitudeSource.IMU:
             raise ConfigError("terrain_source", "support_plane needs the IMU attitude (attitude_source imu): "
                                                 "the kinematic attitude itself needs the terrain")
+        if not isinstance(self.grid_map_layer, str) or not self.grid_map_layer:
+            raise ConfigError("grid_map_layer", f"must be a non-empty string, got {self.grid_map_layer!r}")
         if not isinstance(self.imu_mounting, ImuMounting):
             raise ConfigError("imu_mounting", f"must be an imu_mounting.ImuMounting, got {self.imu_mounting!r}")
         if not isinstance(self.levels, LevelConfig):

@@ -58,8 +58,10 @@ class CycleResult:
     lifted_wheels: the wheels (physical labels, "RF", "RR", "LF", "LR") the geometry puts more than
       PipelineConfig.contact_height_tolerance above their ground (their hint was made NO_CONTACT
       in model_input); empty when none or before the model ran.
-    terrain_source: the ground the cycle used, 'topic' or 'support_plane' (pipeline/terrain_source.py),
-      "" when it was UNKNOWN before one was chosen.
+    terrain_source: the ground the cycle used, 'topic', 'grid_map' or 'support_plane'
+      (pipeline/terrain_source.py), "" when it was UNKNOWN before one was chosen.
+    terrain_notes: with the grid map, the wheels that got the support plane instead and why
+      (/diagnostics "terrain fallback"); empty otherwise.
     envelope: the admissible acceleration envelope of the sample
       (criteria.acceleration_envelope.AccelerationEnvelope), None when UNKNOWN or not computed.
     """
@@ -78,6 +80,7 @@ class CycleResult:
     terrain_source: str = ""
     #: criteria.acceleration_envelope.AccelerationEnvelope (None when UNKNOWN or not computed)
     envelope: Optional[Any] = None
+    terrain_notes: tuple[str, ...] = ()
 
     def __getstate__(self) -> dict[str, Any]:
         self.attitude_discrepancy  # noqa: B018 - a deferred value is computed before pickling

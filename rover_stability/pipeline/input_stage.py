@@ -20,7 +20,7 @@ from rover_stability.model import frames as fr
 from rover_stability.model.attitude import QuaternionError
 from rover_stability.model.imu_mounting import remove_lever_arm, rotate_sample
 from rover_stability.model.rover_parameters import RoverParams
-from rover_stability.pipeline.config import PipelineConfig
+from rover_stability.pipeline.config import PipelineConfig, TerrainSource
 from rover_stability.pipeline.estimation import (
     AngularAccelerationEstimator,
     ImuFrameSample,
@@ -28,8 +28,15 @@ from rover_stability.pipeline.estimation import (
     StampedBuffer,
     imu_in_heading_frame,
 )
+from rover_stability.pipeline.grid_map_terrain import ElevationMap, GridMapError, elevation_map
 from rover_stability.pipeline.stamps import format_stamp, seconds
-from rover_stability.pipeline.terrain_source import USED_TOPIC, choose, topic_required
+from rover_stability.pipeline.terrain_source import (
+    USED_GRID_MAP,
+    USED_TOPIC,
+    OdometryRecord,
+    choose,
+    topic_required,
+)
 
 
 class MessageKind(enum.StrEnum):
@@ -38,14 +45,19 @@ class MessageKind(enum.StrEnum):
     JOINT_STATES = "joint_states"
     IMU = "imu"
     TERRAIN = "terrain"
+    GRID_MAP = "grid_map"
+    ODOMETRY = "odometry"
 
 
 MESSAGE_KINDS: tuple[str, ...] = tuple(MessageKind)
 #: Order of the kinds within one time step (bags write them so; the joint state runs the cycle).
 STEP_ORDER: tuple[str, ...] = (MessageKind.IMU, MessageKind.TERRAIN, MessageKind.JOINT_STATES)
-#: Sort rank of the kinds at equal stamps: imu and terrain (equal, so a stable sort keeps their
-#: order) before the joint state that runs the cycle.
-KIND_ORDER: dict[str, int] = {MessageKind.IMU: 0, MessageKind.TERRAIN: 0, MessageKind.JOINT_STATES: 1}
+#: The elevation-map inputs (terrain_source grid_map), read from a bag when it has them.
+MAP_KINDS: tuple[str, ...] = (MessageKind.GRID_MAP, MessageKind.ODOMETRY)
+#: Sort rank of the kinds at equal stamps: imu, terrain, grid map and odometry (equal, so a stable
+#: sort keeps their order) before the joint state that runs the cycle.
+KIND_ORDER: dict[str, int] = {MessageKind.IMU: 0, MessageKind.TERRAIN: 0, MessageKind.GRID_MAP: 0,
+                              MessageKind.ODOMETRY: 0, MessageKind.JOINT_STATES: 1}
 
 
 class StampGuard:
@@ -102,15 +114,26 @@ class TerrainRecord:
 
 
 @dataclass(frozen=True)
+class GridMapRecord:
+    """An elevation map (grid_map_terrain.ElevationMap), or the reason it cannot be used."""
+
+    elevation_map: Optional[ElevationMap] = None
+    error: str = ""
+
+
+@dataclass(frozen=True)
 class SelectedInputs:
     """The inputs of one cycle: the joint state, the IMU sample (None when not needed and not
-    usable), the terrain sample (None when the support plane stands in for it) and which ground
-    the cycle uses (terrain_source.USED_TOPIC or USED_SUPPORT_PLANE)."""
+    usable), the terrain sample (None when the support plane or the map stands in for it), the
+    map and the odometry (when the cycle uses the map) and which ground the cycle uses
+    (terrain_source.USED_TOPIC, USED_GRID_MAP or USED_SUPPORT_PLANE)."""
 
     joint: JointRecord
     imu: Optional[ImuRecord]
     terrain: Optional[TerrainRecord]
     terrain_source: str = USED_TOPIC
+    grid_map: Optional[ElevationMap] = None
+    odometry: Optional[OdometryRecord] = None
 
 
 def _vector(value: Any, n: int, what: str) -> tuple[Optional[np.ndarray], str]:
@@ -144,7 +167,7 @@ def _joint_index(names: list[str], wanted: list[str]) -> tuple[str, str, Optiona
     return duplicate, "", np.array([index[name] for name in wanted], dtype=np.intp)
 
 
-R = TypeVar("R", ImuRecord, TerrainRecord)
+R = TypeVar("R", ImuRecord, TerrainRecord, GridMapRecord, OdometryRecord)
 
 
 class _Selector(Generic[R]):
@@ -182,6 +205,9 @@ class InputStage:
         self.joint: Optional[JointRecord] = None
         self._imu: _Selector[ImuRecord] = _Selector("imu", c.buffer_duration, c.imu_timeout)
         self._terrain: _Selector[TerrainRecord] = _Selector("terrain", c.buffer_duration, c.terrain_timeout)
+        # the map and the odometry: the terrain input of terrain_source grid_map, within terrain_timeout
+        self._grid_map: _Selector[GridMapRecord] = _Selector("grid_map", c.buffer_duration, c.terrain_timeout)
+        self._odometry: _Selector[OdometryRecord] = _Selector("odometry", c.buffer_duration, c.terrain_timeout)
         self._names = [c.joint_names[j] for j in fr.JOINTS]      # product joint -> JointState name
         self._joint_index_cache: dict[tuple[str, ...], tuple[str, str, Optional[np.ndarray]]] = {}
 
@@ -194,16 +220,25 @@ class InputStage:
             return self._imu.buffer.newest_stamp
         if kind == MessageKind.TERRAIN:
             return self._terrain.buffer.newest_stamp
+        if kind == MessageKind.GRID_MAP:
+            return self._grid_map.buffer.newest_stamp
+        if kind == MessageKind.ODOMETRY:
+            return self._odometry.buffer.newest_stamp
         raise ValueError(f"unknown message kind {kind!r}; use one of {list(MESSAGE_KINDS)}")
 
     def required_kinds(self) -> tuple[str, ...]:
         """The inputs a cycle waits for besides the joint state (the stamp sync's): the IMU when
         config.imu_required, the terrain when terrain_source.topic_required (with 'auto': once a
-        terrain message has arrived, so a stack without one never waits for it)."""
+        terrain message has arrived, so a stack without one never waits for it), the grid map and
+        the odometry with 'grid_map' (with 'auto' once a map has arrived)."""
         c = self.config
         terrain = topic_required(c.terrain_source, c.support_plane_possible,
                                  self._terrain.buffer.newest_stamp is not None)
         kinds = ((MessageKind.IMU,) if c.imu_required else ()) + ((MessageKind.TERRAIN,) if terrain else ())
+        # the map and the odometry: always with grid_map, with auto once a map has arrived
+        if c.terrain_source == TerrainSource.GRID_MAP or (
+                c.terrain_source == TerrainSource.AUTO and self._grid_map.buffer.newest_stamp is not None):
+            kinds += MAP_KINDS
         return kinds
 
     # --- inputs ----------------------------------------------------------------------------------
@@ -355,6 +390,61 @@ class InputStage:
             slope_lateral=vals["slope_lateral"], contact_hint=vals["contact_hint"]))
         return ""
 
+    def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
+        """A grid_map_msgs/GridMap: the keyword arguments of grid_map_terrain.elevation_map but the
+        stamp and the layer (PipelineConfig.grid_map_layer). Returns "" or what is wrong with it."""
+        stamp_ns = int(stamp_ns)
+        err = self._refuse_backwards(self._grid_map, GridMapRecord, stamp_ns)
+        if err:
+            return err
+        self._guards[MessageKind.GRID_MAP].accept(stamp_ns)
+        try:
+            emap = elevation_map(stamp_ns=stamp_ns, layer=self.config.grid_map_layer, **fields)
+        except (GridMapError, QuaternionError, KeyError, TypeError, ValueError) as exc:
+            err = str(exc) if isinstance(exc, GridMapError) else f"grid map is malformed ({exc})"
+            self._grid_map.buffer.append(stamp_ns, GridMapRecord(error=err))
+            return err
+        self._grid_map.buffer.append(stamp_ns, GridMapRecord(elevation_map=emap))
+        return ""
+
+    def on_odometry(self, stamp_ns: int, frame_id: str, position: Any, orientation_xyzw: Any) -> str:
+        """A nav_msgs/Odometry's pose: base_link (the platform centre) in frame_id, position m,
+        orientation x, y, z, w. Returns "" or what is wrong with it."""
+        stamp_ns = int(stamp_ns)
+        err = self._refuse_backwards(self._odometry, OdometryRecord, stamp_ns)
+        if err:
+            return err
+        p, e1 = _vector(position, 3, "odometry position")
+        q, e2 = _vector(orientation_xyzw, 4, "odometry orientation")
+        err = e1 or e2
+        if not err and p is not None and q is not None:
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+                err = "odometry pose is not finite"
+            elif abs(float(np.linalg.norm(q)) - 1.0) > self.config.quaternion_tolerance:
+                err = f"odometry orientation is not a unit quaternion (|q| = {float(np.linalg.norm(q)):.6f})"
+        self._guards[MessageKind.ODOMETRY].accept(stamp_ns)
+        record = (OdometryRecord(error=err) if err else
+                  OdometryRecord(frame_id=str(frame_id), position=p, orientation_xyzw=q))
+        self._odometry.buffer.append(stamp_ns, record)
+        return err
+
+    def _select_map(self, t_ns: int) -> tuple[Optional[ElevationMap], Optional[OdometryRecord], str, bool]:
+        """(map, odometry, reason, refuse): the map and the odometry of the cycle at t within
+        terrain_timeout, or why not; refuse: the reason is the frames' mismatch (a configuration
+        error that makes the cycle UNKNOWN whatever terrain_source says)."""
+        rec, err = self._grid_map.select(t_ns)
+        if err:
+            return None, None, err, False
+        odom, err = self._odometry.select(t_ns)
+        if err:
+            return None, None, err, False
+        assert rec is not None and rec.elevation_map is not None and odom is not None
+        emap = rec.elevation_map
+        if emap.frame_id != odom.frame_id:
+            return None, None, (f"grid map frame '{emap.frame_id}' is not the odometry's frame '{odom.frame_id}' "
+                                "(no tf2 here: the map's header.frame_id must equal the odometry's)"), True
+        return emap, odom, "", False
+
     # --- one cycle's inputs ------------------------------------------------------------------------
     def select(self, now_ns: int) -> tuple[int, Optional[SelectedInputs], list[str]]:
         """The inputs of the cycle at time `now_ns` (ns): (t, inputs, reasons). t is the latest
@@ -378,11 +468,23 @@ class InputStage:
         if imu_err and c.imu_required:
             reasons.append(imu_err)
         terrain, terrain_err = self._terrain.select(t)
-        used = choose(c.terrain_source, not terrain_err, c.support_plane_possible)
-        if not used:
-            reasons.append(terrain_err)
-        elif used != USED_TOPIC:
+        emap, odom, map_err, refuse = None, None, "", False
+        if c.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) and (
+                c.terrain_source == TerrainSource.GRID_MAP or terrain_err):
+            emap, odom, map_err, refuse = self._select_map(t)
+            if c.terrain_source == TerrainSource.AUTO and self._grid_map.buffer.newest_stamp is None:
+                map_err = ""                   # a stack without a map: the topic's reason
+        used = choose(c.terrain_source, not terrain_err, c.support_plane_possible, emap is not None)
+        if refuse:
+            reasons.append(map_err)
+        elif not used:
+            reasons.append(map_err if c.terrain_source == TerrainSource.GRID_MAP else
+                           "; ".join(r for r in (terrain_err, map_err) if r))
+        if used != USED_TOPIC:
             terrain = None
+        if used != USED_GRID_MAP:
+            emap, odom = None, None
         if reasons or joint is None or (terrain is None and used == USED_TOPIC):
             return t, None, reasons
-        return t, SelectedInputs(joint=joint, imu=imu, terrain=terrain, terrain_source=used), reasons
+        return t, SelectedInputs(joint=joint, imu=imu, terrain=terrain, terrain_source=used,
+                                 grid_map=emap, odometry=odom), reasons

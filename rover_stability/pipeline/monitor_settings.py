@@ -104,6 +104,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("joint_states_topic", "/joint_states", "input sensor_msgs/JointState topic", read_only=True),
     ParamSpec("imu_topic", "/imu/data", "input sensor_msgs/Imu topic (REP 145)", read_only=True),
     ParamSpec("terrain_topic", "/terrain", "input rover_stability_msgs/TerrainContact topic", read_only=True),
+    ParamSpec("grid_map_topic", "/elevation_map", "input grid_map_msgs/GridMap topic (the elevation map; "
+              "terrain_source grid_map or auto)", read_only=True),
+    ParamSpec("grid_map_layer", "elevation", "the GridMap layer holding the elevation (m); normal layers "
+              "normal_x/y/z give the slopes when present", read_only=True),
+    ParamSpec("odom_topic", "/odom", "input nav_msgs/Odometry topic: the pose of base_link (the platform "
+              "centre) in the elevation map's frame", read_only=True),
     ParamSpec("input_reliability", "best_effort", "reliability of the input subscriptions (best_effort = "
               "sensor-data QoS; reliable for replay)", read_only=True, choices=RELIABILITIES),
     ParamSpec("input_depth", 5, "history depth of the input subscriptions (keep last)", read_only=True,
@@ -177,8 +183,9 @@ SPECS: tuple[ParamSpec, ...] = (
               "rest pose) is off the ground: it leaves the force solution and the support polygon (m)",
               low=0.0, high=1.0),
     ParamSpec("terrain_source", "auto", "where the ground comes from: topic (the terrain topic), support_plane "
-              "(the plane through the wheel contacts from the joints and the IMU attitude) or auto (the topic "
-              "while it is fresh, the support plane otherwise)", choices=TERRAIN_SOURCES),
+              "(the plane through the wheel contacts from the joints and the IMU attitude), grid_map (the "
+              "elevation map under the wheels at the odometry's pose) or auto (the topic while it is fresh, "
+              "else a fresh map, else the support plane)", choices=TERRAIN_SOURCES),
     ParamSpec("imu_mounting_xyz", [0.0, 0.0, 0.0], "position of the IMU frame in base_link (m, REP 103), "
               "as the URDF joint origin of the IMU"),
     ParamSpec("imu_mounting_rpy", [0.0, 0.0, 0.0], "orientation of the IMU frame in base_link (rad, "
@@ -275,7 +282,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
             acceleration_envelope=bool(v["acceleration_envelope"]),
             buffer_duration=max(5.0, 2.0 * max(float(v["imu_timeout"]), float(v["terrain_timeout"]))
                                 + 2.0 * float(v["sync_timeout"])),
-            terrain_source=v["terrain_source"],
+            terrain_source=v["terrain_source"], grid_map_layer=str(v["grid_map_layer"]),
             imu_mounting=ImuMounting(xyz=tuple(float(x) for x in v["imu_mounting_xyz"]),    # type: ignore[arg-type]
                                      rpy=tuple(float(x) for x in v["imu_mounting_rpy"])),   # type: ignore[arg-type]
         )
@@ -339,4 +346,5 @@ def node_settings(params_file: Path | None = None, overrides: Mapping[str, Any] 
 def input_topics(settings: NodeSettings) -> dict[str, str]:
     """kind -> input topic, as the node subscribes them."""
     return {"joint_states": settings["joint_states_topic"], "imu": settings["imu_topic"],
-            "terrain": settings["terrain_topic"]}
+            "terrain": settings["terrain_topic"], "grid_map": settings["grid_map_topic"],
+            "odometry": settings["odom_topic"]}

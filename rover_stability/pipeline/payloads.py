@@ -11,8 +11,9 @@ from rover_stability.pipeline.stamps import stamp_ns
 
 
 def payload_of(kind: str, msg: Any) -> dict[str, Any]:
-    """The pipeline payload (keyword arguments of on_joint_state/on_imu/on_terrain after the
-    stamp) of a sensor_msgs/JointState, sensor_msgs/Imu or rover_stability_msgs/TerrainContact."""
+    """The pipeline payload (keyword arguments of on_joint_state/on_imu/on_terrain/on_grid_map/
+    on_odometry after the stamp) of a sensor_msgs/JointState, sensor_msgs/Imu,
+    rover_stability_msgs/TerrainContact, grid_map_msgs/GridMap or nav_msgs/Odometry."""
     if kind == MessageKind.JOINT_STATES:
         return {"names": list(msg.name), "position": np.asarray(msg.position, dtype=float),
                 "velocity": np.asarray(msg.velocity, dtype=float)}
@@ -27,6 +28,22 @@ def payload_of(kind: str, msg: Any) -> dict[str, Any]:
                 "slope_longitudinal": np.asarray(msg.slope_longitudinal, dtype=float),
                 "slope_lateral": np.asarray(msg.slope_lateral, dtype=float),
                 "contact_hint": np.asarray(msg.contact_hint, dtype=np.uint8)}
+    if kind == MessageKind.GRID_MAP:
+        info, pose = msg.info, msg.info.pose
+        return {"frame_id": str(msg.header.frame_id), "resolution": float(info.resolution),
+                "length_x": float(info.length_x), "length_y": float(info.length_y),
+                "position_xy": [float(pose.position.x), float(pose.position.y)],
+                "orientation_xyzw": [float(pose.orientation.x), float(pose.orientation.y),
+                                     float(pose.orientation.z), float(pose.orientation.w)],
+                "layers": [str(x) for x in msg.layers],
+                "data": [{"labels": [str(d.label) for d in a.layout.dim], "sizes": [int(d.size) for d in a.layout.dim],
+                          "data_offset": int(a.layout.data_offset), "data": np.asarray(a.data, dtype=np.float32)}
+                         for a in msg.data],
+                "outer_start_index": int(msg.outer_start_index), "inner_start_index": int(msg.inner_start_index)}
+    if kind == MessageKind.ODOMETRY:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        return {"frame_id": str(msg.header.frame_id), "position": [float(p.x), float(p.y), float(p.z)],
+                "orientation_xyzw": [float(o.x), float(o.y), float(o.z), float(o.w)]}
     raise ValueError(f"unknown message kind {kind!r}")
 
 

@@ -58,7 +58,7 @@ from rover_stability.pipeline.input_stage import (
     TerrainRecord,
 )
 from rover_stability.pipeline.level_policy import LevelPolicy
-from rover_stability.pipeline.terrain_source import PlaneTerrain, plane_terrain
+from rover_stability.pipeline.terrain_source import USED_GRID_MAP, PlaneTerrain, map_terrain, plane_terrain
 
 #: A pipeline message: (kind, header stamp in ns, payload).
 Message = tuple[str, int, Any]
@@ -113,6 +113,14 @@ class StabilityPipeline:
         """See InputStage.on_terrain."""
         return self.inputs.on_terrain(stamp_ns, ground_height, slope_longitudinal, slope_lateral, contact_hint)
 
+    def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
+        """See InputStage.on_grid_map."""
+        return self.inputs.on_grid_map(stamp_ns, **fields)
+
+    def on_odometry(self, stamp_ns: int, frame_id: str, position: Any, orientation_xyzw: Any) -> str:
+        """See InputStage.on_odometry."""
+        return self.inputs.on_odometry(stamp_ns, frame_id, position, orientation_xyzw)
+
     # --- cycle ----------------------------------------------------------------------------------
     def cycle(self, now_ns: int) -> CycleResult:
         """One cycle at time `now_ns` (ns): with the latest joint state (its stamp t must not be
@@ -125,12 +133,21 @@ class StabilityPipeline:
         imu = selected.imu
         source = selected.terrain_source
         terrain: TerrainRecord | PlaneTerrain | None = selected.terrain
+        notes: tuple[str, ...] = ()
         if terrain is None:
-            # the support plane under the wheels from the joints and the IMU attitude
-            assert imu is not None and imu.frame is not None and selected.joint.position is not None
+            assert selected.joint.position is not None
             try:
                 with np.errstate(all="ignore"):
-                    terrain = plane_terrain(self.params, selected.joint.position, imu.frame.attitude)
+                    if source == USED_GRID_MAP:
+                        # the elevation map under the wheels at the odometry's pose (a wheel
+                        # without map cells: the support plane, noted)
+                        assert selected.grid_map is not None and selected.odometry is not None
+                        terrain, notes = map_terrain(self.params, selected.grid_map, selected.odometry,
+                                                     selected.joint.position)
+                    else:
+                        # the support plane under the wheels from the joints and the IMU attitude
+                        assert imu is not None and imu.frame is not None
+                        terrain = plane_terrain(self.params, selected.joint.position, imu.frame.attitude)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 return self._unknown(t, str(exc) or type(exc).__name__, None, start, math.nan, source)
         inp = self._model_input(selected.joint, imu, terrain)
@@ -147,7 +164,7 @@ class StabilityPipeline:
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
                            criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
-                           terrain_source=source, envelope=envelope)
+                           terrain_source=source, envelope=envelope, terrain_notes=notes)
 
     def _step_with_contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, ModelOutput, tuple[str, ...]]:
         """One model step with wheel contact from geometry: at the cycle's attitude (the IMU's, or
@@ -235,7 +252,8 @@ class StabilityPipeline:
         the stamp. A joint state runs one cycle at its stamp and returns its result; imu and
         terrain return None."""
         handler = {MessageKind.JOINT_STATES: self.on_joint_state, MessageKind.IMU: self.on_imu,
-                   MessageKind.TERRAIN: self.on_terrain}.get(kind)    # type: ignore[call-overload]
+                   MessageKind.TERRAIN: self.on_terrain, MessageKind.GRID_MAP: self.on_grid_map,
+                   MessageKind.ODOMETRY: self.on_odometry}.get(kind)    # type: ignore[call-overload]
         if handler is None:
             raise ValueError(f"unknown message kind {kind!r}; use one of {list(MESSAGE_KINDS)}")
         if isinstance(payload, Mapping):

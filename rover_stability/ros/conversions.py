@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from grid_map_msgs.msg import GridMap
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
@@ -67,6 +69,16 @@ def imu_message(msg: Imu) -> Message:
 
 def terrain_message(msg: TerrainContact) -> Message:
     return pipeline_message(MessageKind.TERRAIN, msg)
+
+
+def grid_map_message(msg: GridMap) -> Message:
+    """A grid_map_msgs/GridMap."""
+    return pipeline_message(MessageKind.GRID_MAP, msg)
+
+
+def odometry_message(msg: Odometry) -> Message:
+    """A nav_msgs/Odometry."""
+    return pipeline_message(MessageKind.ODOMETRY, msg)
 
 
 def _filler_source(key: str, cls: type) -> str:

@@ -108,6 +108,8 @@ def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: Cyc
         _kv("lifted wheels", ", ".join(cycles.latest.lifted_wheels) if cycles.latest is not None
             and cycles.latest.lifted_wheels else "none"),
         _kv("terrain source", (getattr(cycles.latest, "terrain_source", "") or "none") if cycles.latest else "none"),
+        _kv("terrain fallback", "; ".join(getattr(cycles.latest, "terrain_notes", ())) or "none"
+            if cycles.latest is not None else "none"),
     ]
     status_st.level = _DIAG_LEVEL[cycles.level]
     status_st.message = LEVEL_NAMES[cycles.level] + (f": {cycles.reason}" if cycles.reason else "")

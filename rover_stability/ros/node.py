@@ -4,8 +4,9 @@ A managed (lifecycle) node around :class:`rover_stability.pipeline.stability_pip
 messages (conversions.py), feeds the pipeline, and publishes each CycleResult. No physics here.
 
 * Inputs (parameters ``*_topic``): sensor_msgs/JointState, sensor_msgs/Imu (REP 145),
-  rover_stability_msgs/TerrainContact; QoS keep-last ``input_depth``, ``input_reliability``
-  (default best_effort = sensor-data QoS), volatile.
+  rover_stability_msgs/TerrainContact, and with terrain_source grid_map or auto
+  grid_map_msgs/GridMap and nav_msgs/Odometry (docs/grid_map_terrain.md); QoS keep-last
+  ``input_depth``, ``input_reliability`` (default best_effort = sensor-data QoS), volatile.
 * Cycle: on every joint state (``cycle_mode`` on_joint_state) or at ``cycle_rate_hz``
   (timer; the cycle uses the latest joint state, which must not be older than joint_timeout).
   With on_joint_state, ``sync_policy`` 'latest' processes a joint state at once; 'stamp' holds it
@@ -38,6 +39,8 @@ from typing import Any, Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from grid_map_msgs.msg import GridMap
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.impl.rcutils_logger import RcutilsLogger
@@ -49,6 +52,7 @@ from visualization_msgs.msg import MarkerArray
 
 from rover_stability.model.kernel_cache import warm_step
 from rover_stability.model.margins import UNKNOWN
+from rover_stability.pipeline.config import TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
 from rover_stability.pipeline.input_stage import MessageKind
 from rover_stability.pipeline.monitor_settings import (
@@ -178,6 +182,10 @@ class StabilityMonitor(LifecycleNode):
             self.create_subscription(Imu, s["imu_topic"], self._on_imu, in_qos),
             self.create_subscription(TerrainContact, s["terrain_topic"], self._on_terrain, in_qos),
         ]
+        if s.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO):   # the elevation map
+            self._subs += [
+                self.create_subscription(GridMap, s["grid_map_topic"], self._on_grid_map, in_qos),
+                self.create_subscription(Odometry, s["odom_topic"], self._on_odometry, in_qos)]
         self.get_logger().info(
             f"configured: rover '{s.rover.name}' (g = {s.rover.gravity} m/s^2), attitude from "
             f"{s['attitude_source']}, acceleration from {s['acceleration_source']}, convention "
@@ -251,12 +259,21 @@ class StabilityMonitor(LifecycleNode):
     def _on_terrain(self, msg: TerrainContact) -> None:
         self._on_input(conv.terrain_message(msg))
 
+    def _on_grid_map(self, msg: GridMap) -> None:
+        self._on_input(conv.grid_map_message(msg))
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        self._on_input(conv.odometry_message(msg))
+
     def _on_input(self, message: conv.Message) -> None:
         if not self._active or self.pipeline is None:
             return
         kind, stamp, payload = message
         pipeline = self.pipeline
-        handler = pipeline.on_imu if kind == MessageKind.IMU else pipeline.on_terrain
+        handlers: dict[str, Callable[..., str]] = {
+            MessageKind.IMU: pipeline.on_imu, MessageKind.TERRAIN: pipeline.on_terrain,
+            MessageKind.GRID_MAP: pipeline.on_grid_map, MessageKind.ODOMETRY: pipeline.on_odometry}
+        handler = handlers[kind]
         problem = self._guard(kind, lambda: handler(stamp, **payload)) or ""
         self._inputs[kind].arrived(stamp, problem)
         if problem:

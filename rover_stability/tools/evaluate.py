@@ -184,8 +184,9 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
     pipeline, StabilityPipeline.run_messages); the same results."""
     from rover_stability.pipeline.batch import NotBatchable, run_batch
+    from rover_stability.pipeline.config import TerrainSource
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
-    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -193,14 +194,18 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     if convention is not None:
         ov["convention"] = convention
     settings = node_settings(params_file, ov)
-    # /terrain is needed unless the support plane may stand in for it (terrain_source)
-    required = (("joint_states",) + (() if settings.pipeline.support_plane_possible else ("terrain",))
+    # /terrain is needed unless the support plane or the map may stand in for it (terrain_source)
+    required = (("joint_states",) + (() if settings.pipeline.support_plane_possible
+                                     or settings.pipeline.terrain_source == TerrainSource.GRID_MAP else ("terrain",))
                 + (("imu",) if settings.pipeline.imu_required else ()))
     start = time.perf_counter()
     inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
+    # an elevation map and odometry (terrain_source grid_map, or auto): the per-cycle pipeline
+    maps = (bagio.read_map_messages(bag, topics=input_topics(settings))
+            if settings.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) else [])
     decoded = time.perf_counter()
     stamps = inputs.joint_stamps_ns()
-    if method == "batch":
+    if method == "batch" and not maps:
         try:
             batch = run_batch(inputs, settings.rover, settings.pipeline)
         except NotBatchable:
@@ -209,7 +214,10 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
             return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
                               elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
                               batch=batch, method="batch")
-    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
+    messages = inputs.pipeline_messages()
+    if maps:
+        messages = sort_messages(messages + maps)
+    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages)
     elapsed = time.perf_counter() - decoded
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")

@@ -44,7 +44,7 @@ TEST_PARAMS: dict[str, Any] = {
     "sync_policy": "stamp", "sync_timeout": 0.1, "joint_accel_time_constant": 0.0,
     "warning_throttle": 0.5, "diagnostics_period": 0.5,
 }
-INPUTS = ("joint_states", "imu/data", "terrain")
+INPUTS = ("joint_states", "imu/data", "terrain", "elevation_map", "odom")
 OUTPUTS = ("stability/normal_forces", "stability/universal_moment", "stability/critical_moments",
            "stability/margin", "stability/joint_torques", "stability/criteria", "diagnostics",
            "stability/markers")

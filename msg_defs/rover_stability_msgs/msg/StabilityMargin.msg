@@ -70,6 +70,7 @@ string margin_min_edge
 bool tipping
 
 # Where this cycle's ground came from (the node's terrain_source parameter): "topic" (the
-# TerrainContact topic), "support_plane" (the plane through the wheel contacts from the joints
-# and the IMU attitude), or "" when the cycle was UNKNOWN before a source was chosen.
+# TerrainContact topic), "grid_map" (the elevation map under the wheels at the odometry's pose),
+# "support_plane" (the plane through the wheel contacts from the joints and the IMU attitude),
+# or "" when the cycle was UNKNOWN before a source was chosen.
 string terrain_source
