@@ -234,7 +234,8 @@ class InputStage:
         c = self.config
         terrain = topic_required(c.terrain_source, c.support_plane_possible,
                                  self._terrain.buffer.newest_stamp is not None)
-        kinds = ((MessageKind.IMU,) if c.imu_required else ()) + ((MessageKind.TERRAIN,) if terrain else ())
+        kinds: tuple[str, ...] = ((MessageKind.IMU,) if c.imu_required else ()) + (
+            (MessageKind.TERRAIN,) if terrain else ())
         # the map and the odometry: always with grid_map, with auto once a map has arrived
         if c.terrain_source == TerrainSource.GRID_MAP or (
                 c.terrain_source == TerrainSource.AUTO and self._grid_map.buffer.newest_stamp is not None):
