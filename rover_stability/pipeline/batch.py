@@ -53,6 +53,7 @@ from rover_stability.pipeline.config import (
     AttitudeSource,
     Criterion,
     PipelineConfig,
+    TerrainSource,
 )
 from rover_stability.pipeline.cycle_result import CycleResult
 from rover_stability.pipeline.estimation import imu_in_heading_frame_numpy
@@ -329,6 +330,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     for fresh in present:
         if used[fresh] == USED_SUPPORT_PLANE:
             raise NotBatchable("a cycle would use the support plane (terrain_source): the per-cycle pipeline")
+    if c.terrain_source == TerrainSource.GRID_MAP:
+        raise NotBatchable("terrain_source grid_map: the per-cycle pipeline samples the map")
     if not used[False]:
         for i in stale:
             add(i, ter_reason[i])
