@@ -145,11 +145,12 @@ def windowed(messages, windows=WINDOWS_S):
 
 
 def map_messages(messages, case: int, test: int, *, res: float, normals: bool = True,
-                 frame_id: str = "odom", hole: int | None = None):
+                 frame_id: str = "odom", hole: int | None = None, hole_from_ns: int = 0):
     """The bag's messages with each TerrainContact replaced by a GridMap of the thesis surface (the
     wheels' tangent planes, grid_map_helpers) and the scenario's odometry: base_link moving along
     its heading by the scenario's travel 0.5 vv t^2, its orientation the IMU's. hole: a wheel
-    index -> NaN cells within 2.5 cells of that wheel's contact."""
+    index -> NaN cells within 2.5 cells of that wheel's contact (in the maps stamped at or after
+    hole_from_ns)."""
     vv = get_scenario(case, test).vv
     t0 = min(m[1] for m in messages)
     imu_q = None
@@ -176,7 +177,7 @@ def map_messages(messages, case: int, test: int, *, res: float, normals: bool = 
         rel = contact_points(load_params(), joints[None], att, slope_long[None])[0]
         cp = pos + rotate_about_vertical(rel, -psi[0])
 
-        def layers(c, payload=payload, cp=cp, psi=float(psi[0])):
+        def layers(c, payload=payload, cp=cp, psi=float(psi[0]), hole=hole if ns >= hole_from_ns else None):
             out_layers = tangent_patch_layers(c, cp[:, :2], np.asarray(payload["ground_height"], float),
                                               np.asarray(payload["slope_longitudinal"], float),
                                               np.asarray(payload["slope_lateral"], float), psi, normals=normals)

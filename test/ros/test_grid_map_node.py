@@ -7,7 +7,6 @@ within the tolerance of test_grid_map_terrain.py; a hole under a wheel shows in 
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,9 @@ from rover_stability.pipeline.stamps import seconds as ns_seconds
 pytestmark = pytest.mark.ros
 
 CASE, TEST = 7, 1
-WINDOW = ((99.5, 100.25),)
+WINDOW = ((99.5, 100.5),)
+#: The hole under RR from this many seconds into the window.
+HOLE_S = 0.75
 #: The tolerance of test_grid_map_terrain.py (normal layers): 10 a4 x 4 x 2^-24 x 4 rad.
 MARGIN_TOL = 10 * 0.05 * 4 * 2.0 ** -24 * 4 + 1e-9
 
@@ -77,7 +78,8 @@ def rclpy_message(kind: str, ns: int, p: dict[str, Any]) -> Any:
     return msg
 
 
-def _drive(mon: Monitor, d: Driver, messages: list[tuple[str, int, dict[str, Any]]]) -> list[Any]:
+def _drive(mon: Monitor, d: Driver, messages: list[tuple[str, int, dict[str, Any]]]) -> tuple[list[Any], Any]:
+    """Publish the messages step by step; (the margins, the first diagnostics after the last cycle)."""
     from geometry_msgs.msg import Point  # noqa: F401 - rclpy message modules loaded before the loop
     from grid_map_msgs.msg import GridMap
     from nav_msgs.msg import Odometry
@@ -99,21 +101,29 @@ def _drive(mon: Monitor, d: Driver, messages: list[tuple[str, int, dict[str, Any
             d.publish(kind, msg)
         d.spin_for(0.01)
     d.spin_until(lambda: len(d.margins()) >= n, 30.0, f"{n} margins")
+    # the first diagnostics published after the last cycle (before the probe's UNKNOWN cycle)
+    seen = len(d.received["diagnostics"])
+    d.spin_until(lambda: len(d.received["diagnostics"]) > seen, 5.0, "diagnostics after the last cycle")
+    diagnostics = d.received["diagnostics"][seen]
     d.flush()
-    return d.margins()
+    return d.margins(), diagnostics
 
 
 def test_node_on_an_elevation_map_equals_evaluate_and_the_terrain_topic(
         monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver],  # noqa: F811
         tmp_path: Path) -> None:
+    """One node: the incline's stretch, then (from HOLE_S on) a hole under the RR wheel."""
     from rover_stability.bag.typestore import typestore
     from rover_stability.tools.evaluate import run_bag
 
     bag_msgs = windowed(bag_messages(CASE, TEST), WINDOW)
-    messages = [m for m in map_messages(bag_msgs, CASE, TEST, res=0.04) if m[0] != "terrain"]
+    t0 = min(ns for _, ns, _ in bag_msgs)
+    hole_from = t0 + round(HOLE_S * 1e9)
+    messages = [m for m in map_messages(bag_msgs, CASE, TEST, res=0.04, hole=1, hole_from_ns=hole_from)
+                if m[0] != "terrain"]
     mon = monitors(params={"terrain_source": "grid_map"})
     d = driver_for(mon)
-    margins = _drive(mon, d, messages)
+    margins, diagnostics = _drive(mon, d, messages)
     n = sum(k == "joint_states" for k, _, _ in messages)
     assert len(margins) == n
     known = [m for m in margins if m.level != UNKNOWN]
@@ -124,35 +134,33 @@ def test_node_on_an_elevation_map_equals_evaluate_and_the_terrain_topic(
     write_map_bag(bag, messages, typestore())
     ev = run_bag(bag, overrides={"terrain_source": "grid_map", "joint_accel_time_constant": 0.0})
     got = by_stamp(margins)
+    assert len(ev.cycles) == n
     for c in ev.cycles:
         m = got[ns_seconds(c.stamp_ns)]
         assert (m.level, m.reason, m.terrain_source) == (c.level, c.reason, c.terrain_source)
         if c.output is not None:
             np.testing.assert_allclose(m.margin, c.output.margin[0], rtol=0, atol=1e-9)
             assert m.margin_min == pytest.approx(float(c.output.margin_min[0]), abs=1e-9)
+        assert c.terrain_notes == (() if c.stamp_ns < hole_from or c.output is None else
+                                   ("grid map has no elevation (NaN) under wheel RR: support plane used",))
 
-    # the /terrain bag's results (the same joint states and IMU with TerrainContact)
+    # before the hole: the /terrain bag's results (the same joint states and IMU with TerrainContact)
     topic = StabilityPipeline(load_params(), PipelineConfig(terrain_source="topic", joint_accel_time_constant=0.0)
                               ).run_messages(hints_contact(bag_msgs))
+    compared = 0
     for e in topic:
+        if e.stamp_ns >= hole_from:
+            continue
         m = got[ns_seconds(e.stamp_ns)]
         assert m.level == e.level
         if e.output is not None:
             weight = float(e.output.margin_min[0] / e.output.margin_min_per_weight[0])       # N
             np.testing.assert_allclose(m.margin, e.output.margin[0], rtol=0, atol=MARGIN_TOL * weight)
+            compared += 1
+    assert compared >= 10
 
-
-def test_a_hole_under_a_wheel_shows_in_diagnostics(monitors: Callable[..., Monitor],  # noqa: F811
-                                                   driver_for: Callable[[Monitor], Driver]) -> None:  # noqa: F811
-    bag_msgs = windowed(bag_messages(1, 1), ((10.0, 10.3),))
-    messages = [m for m in map_messages(bag_msgs, 1, 1, res=0.04, hole=1) if m[0] != "terrain"]
-    mon = monitors(params={"terrain_source": "grid_map"})
-    d = driver_for(mon)
-    margins = _drive(mon, d, messages)
-    assert [m.terrain_source for m in margins if m.level != UNKNOWN] == ["grid_map"] * (len(margins) - 1)
-    seen = len(d.received["diagnostics"])
-    d.spin_until(lambda: len(d.received["diagnostics"]) > seen, 5.0, "diagnostics")
-    values = {kv.key: kv.value for s in d.received["diagnostics"][-1].status for kv in s.values}
+    # the hole in /diagnostics (its latest cycle is one over the hole)
+    values = {kv.key: kv.value for s in diagnostics.status for kv in s.values}
     assert values["terrain source"] == "grid_map"
     assert values["terrain fallback"] == "grid map has no elevation (NaN) under wheel RR: support plane used"
-    assert not math.isnan(float(values["grid_map rate (Hz)"]))
+    assert int(values["grid_map received"]) == n and int(values["odometry received"]) == n
