@@ -130,7 +130,7 @@ def moved_map(layers_fn, pos: np.ndarray, *, res: float, length=(2.4, 2.4), fram
 
 
 #: The stretches of each bag evaluated in the default selection (s after its start).
-WINDOWS_S = ((0.0, 1.0), (99.5, 100.5), (199.0, 200.0))
+WINDOWS_S = ((0.0, 0.5), (99.75, 100.25), (199.5, 200.0))
 
 
 def windowed(messages, windows=WINDOWS_S):

@@ -401,7 +401,7 @@ class InputStage:
         self._guards[MessageKind.GRID_MAP].accept(stamp_ns)
         try:
             emap = elevation_map(stamp_ns=stamp_ns, layer=self.config.grid_map_layer, **fields)
-        except (GridMapError, QuaternionError, KeyError, TypeError, ValueError) as exc:
+        except (GridMapError, QuaternionError, KeyError, IndexError, TypeError, ValueError) as exc:
             err = str(exc) if isinstance(exc, GridMapError) else f"grid map is malformed ({exc})"
             self._grid_map.buffer.append(stamp_ns, GridMapRecord(error=err))
             return err

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 from grid_map_helpers import bag_messages, hints_contact, map_messages, windowed, write_map_bag
-from test_node import Driver, Monitor, by_stamp, driver_for, monitors, stamp_of  # noqa: F401 (fixtures)
+from test_node import Driver, Monitor, driver_for, monitors, stamp_of  # noqa: F401 (fixtures)
 
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rover_parameters import load_params
@@ -133,10 +133,10 @@ def test_node_on_an_elevation_map_equals_evaluate_and_the_terrain_topic(
     bag = tmp_path / "map_bag"
     write_map_bag(bag, messages, typestore())
     ev = run_bag(bag, overrides={"terrain_source": "grid_map", "joint_accel_time_constant": 0.0})
-    got = by_stamp(margins)
+    got = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m for m in margins}
     assert len(ev.cycles) == n
     for c in ev.cycles:
-        m = got[ns_seconds(c.stamp_ns)]
+        m = got[c.stamp_ns]
         assert (m.level, m.reason, m.terrain_source) == (c.level, c.reason, c.terrain_source)
         if c.output is not None:
             np.testing.assert_allclose(m.margin, c.output.margin[0], rtol=0, atol=1e-9)
@@ -151,7 +151,7 @@ def test_node_on_an_elevation_map_equals_evaluate_and_the_terrain_topic(
     for e in topic:
         if e.stamp_ns >= hole_from:
             continue
-        m = got[ns_seconds(e.stamp_ns)]
+        m = got[e.stamp_ns]
         assert m.level == e.level
         if e.output is not None:
             weight = float(e.output.margin_min[0] / e.output.margin_min_per_weight[0])       # N
