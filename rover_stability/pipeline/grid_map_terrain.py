@@ -60,8 +60,11 @@ NORMAL_LAYER_PREFIXES: tuple[str, ...] = ("normal_", "normal_vectors_")
 FOOTPRINT_CELLS = 1.5
 #: Layout labels of grid_map's Float32MultiArray (grid_map_core storageIndexNames).
 COLUMN_INDEX, ROW_INDEX = "column_index", "row_index"
-#: Fixed point of the contacts and the longitudinal slopes: tolerance (rad) and iteration cap.
-SLOPE_TOLERANCE = 1e-12
+#: Fixed point of the contacts and the longitudinal slopes: tolerance (rad; the contact then moves
+#: by a4 x 1e-10 m, far below a float32 map's resolution) and iteration cap. Each iteration
+#: contracts by about a4 x the surface's curvature (0.13 for 15 cm bumps of 1.5 m wavelength: 9
+#: iterations); after the cap the last iteration's slopes stand.
+SLOPE_TOLERANCE = 1e-10
 MAX_ITERATIONS = 20
 #: The largest tilt (rad) of the map pose's orientation accepted (grid_map maps are level).
 MAX_MAP_TILT = 1e-6
