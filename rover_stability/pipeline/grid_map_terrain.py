@@ -11,10 +11,11 @@ the per-wheel terrain of TerrainContact.msg (physical wheel order RF, RR, LF, LR
   layout.dim[0].label is "column_index" (grid_map's default), row-major for "row_index"; the
   storage is a circular buffer: storage index = (map index + start index) mod size, start index
   = (outer_start_index, inner_start_index). Map index (i, j) is the cell centred at
-  pose.position + R(yaw) (length / 2 - resolution / 2 - (i, j) * resolution): index (0, 0) is the
-  corner at +x, +y, i runs towards -x, j towards -y. The pose's orientation may turn the map about
-  the vertical only (grid_map maps are level); cell values are heights along the frame's z
-  (pose.position.z is not added, as grid_map ignores it).
+  pose.position + length / 2 - resolution / 2 - (i, j) * resolution: index (0, 0) is the corner at
+  +x, +y, i runs towards -x, j towards -y. grid_map maps are aligned with their frame (its
+  converter writes the identity orientation and ignores it on reading): a pose turned or tilted
+  is refused, not guessed at. Cell values are heights along the frame's z (pose.position.z is not
+  added, as grid_map ignores it).
 * the wheels (:func:`wheel_terrain`): the contact points under the odometry's pose
   (support_plane.contact_points: the joints and the roll/pitch of the pose; the rim contact
   depends on the longitudinal slope, so slopes and contacts are iterated to a fixed point as for
@@ -66,8 +67,9 @@ COLUMN_INDEX, ROW_INDEX = "column_index", "row_index"
 #: iterations); after the cap the last iteration's slopes stand.
 SLOPE_TOLERANCE = 1e-10
 MAX_ITERATIONS = 20
-#: The largest tilt (rad) of the map pose's orientation accepted (grid_map maps are level).
-MAX_MAP_TILT = 1e-6
+#: The largest deviation of the map pose's rotation matrix from the identity accepted (grid_map
+#: maps are aligned with their frame).
+MAX_MAP_TURN = 1e-6
 
 
 class GridMapError(ValueError):
@@ -79,7 +81,7 @@ class ElevationMap:
     """One elevation map in map order (circular buffer unwrapped, see the module docstring).
 
     frame_id: the header's frame; resolution: m per cell; length: (2,) m (x, y);
-    center: (2,) m, the map centre in the frame; yaw: rad, the map's turn about the frame's z;
+    center: (2,) m, the map centre in the frame (the map's axes are the frame's);
     elevation: (rows, cols) float64 m, NaN where unknown; normal: (rows, cols, 3) in the map's
     axes, or None when the map has no normal layers; stamp_ns: the header stamp (int ns)."""
 
@@ -87,7 +89,6 @@ class ElevationMap:
     resolution: float
     length: np.ndarray
     center: np.ndarray
-    yaw: float
     elevation: np.ndarray
     normal: Optional[np.ndarray] = None
     stamp_ns: int = 0
@@ -102,21 +103,13 @@ class ElevationMap:
         i, j = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
         local = np.stack([self.length[0] / 2 - self.resolution / 2 - i * self.resolution,
                           self.length[1] / 2 - self.resolution / 2 - j * self.resolution], axis=-1)
-        return self.center + _turn(local, self.yaw)
+        return self.center + local
 
     def fractional_index(self, points_xy: np.ndarray) -> np.ndarray:
         """Continuous map indices (..., 2) of points (..., 2) in the frame: cell (i, j)'s centre
         is at (i, j)."""
-        local = _turn(np.asarray(points_xy, dtype=float) - self.center, -self.yaw)
+        local = np.asarray(points_xy, dtype=float) - self.center
         return (self.length / 2 - self.resolution / 2 - local) / self.resolution
-
-
-def _turn(xy: np.ndarray, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    out = np.empty_like(xy, dtype=float)
-    out[..., 0] = c * xy[..., 0] - s * xy[..., 1]
-    out[..., 1] = s * xy[..., 0] + c * xy[..., 1]
-    return out
 
 
 def _layer_matrix(array: Mapping[str, Any], rows: int, cols: int, name: str) -> np.ndarray:
@@ -167,8 +160,9 @@ def elevation_map(*, frame_id: str, stamp_ns: int, resolution: float, length_x: 
     if not np.all(np.isfinite(q)) or abs(float(np.linalg.norm(q)) - 1.0) > 1e-3:
         raise GridMapError(f"grid map pose orientation is not a unit quaternion: {q.tolist()}")
     R = quaternion_to_rotation_rep(q)
-    if math.hypot(R[2, 0], R[2, 1]) > MAX_MAP_TILT:
-        raise GridMapError("grid map pose is tilted; an elevation map must be level (turned about z only)")
+    if np.abs(R - np.eye(3)).max() > MAX_MAP_TURN:
+        raise GridMapError(f"grid map pose orientation {q.tolist()} is not the identity: grid_map maps are "
+                           "aligned with their frame")
     center = np.asarray(position_xy, dtype=float)[:2]
     if not np.all(np.isfinite(center)):
         raise GridMapError("grid map position is not finite")
@@ -187,7 +181,7 @@ def elevation_map(*, frame_id: str, stamp_ns: int, resolution: float, length_x: 
             normal = np.stack([unwrapped(w) for w in wanted], axis=-1)
             break
     return ElevationMap(frame_id=str(frame_id), resolution=res, length=length, center=center,
-                        yaw=float(math.atan2(R[1, 0], R[0, 0])), elevation=unwrapped(layer),
+                        elevation=unwrapped(layer),
                         normal=normal, stamp_ns=int(stamp_ns))
 
 
@@ -305,9 +299,8 @@ def wheel_terrain(params: RoverParams, emap: ElevationMap, base_position: np.nda
         else:
             flat_n, ok_flat, flat_counts = _footprint_slopes(emap, index.reshape(-1, 2), radius_cells)
             nm, ok_n, counts = flat_n.reshape(n, 4, 3), ok_flat.reshape(n, 4), flat_counts.reshape(n, 4)
-        # the map's axes -> the frame -> the heading frame
-        nm_frame = np.concatenate([_turn(nm[..., :2], emap.yaw), nm[..., 2:]], axis=-1)
-        normal = rotate_about_vertical(nm_frame, psi[:, None])
+        # the map's (the frame's) axes -> the heading frame
+        normal = rotate_about_vertical(nm, psi[:, None])
         valid = np.isfinite(height) & ok_n
         long_new = np.where(valid, np.arcsin(np.clip(normal[..., 0], -1.0, 1.0)), slope)
         change = np.abs(long_new - slope)

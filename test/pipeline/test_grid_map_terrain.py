@@ -168,9 +168,9 @@ def test_bad_maps_are_refused_with_a_reason() -> None:
     bad = dict(good, data=[dict(good["data"][0], labels=["x", "y"])])
     with pytest.raises(gmt.GridMapError, match="layout labels"):
         gmt.elevation_map(stamp_ns=0, layer="elevation", **bad)
-    tilted = dict(good, orientation_xyzw=[math.sin(0.1), 0.0, 0.0, math.cos(0.1)])
-    with pytest.raises(gmt.GridMapError, match="tilted"):
-        gmt.elevation_map(stamp_ns=0, layer="elevation", **tilted)
+    for q in ([math.sin(0.1), 0.0, 0.0, math.cos(0.1)], [0.0, 0.0, math.sin(0.1), math.cos(0.1)]):
+        with pytest.raises(gmt.GridMapError, match="is not the identity"):     # tilted, turned
+            gmt.elevation_map(stamp_ns=0, layer="elevation", **dict(good, orientation_xyzw=q))
 
 
 # --- a curved surface: the cell size's error bound -------------------------------------------------
