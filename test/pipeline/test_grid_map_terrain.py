@@ -9,7 +9,9 @@ their TerrainContact messages).
 Tolerances, derived:
 * the map stores float32 (grid_map's layers): a height h is stored to half a float32 spacing at
   |h|, bilinear interpolation (a convex combination) keeps that bound: H_TOL(h) = spacing(h);
-* slopes from the normal layers: each component to 2^-24, the angle to ~2^-23 rad (6e-8 x 4);
+* slopes from the normal layers: each float32 component to 2^-24 relative, the angle (asin / atan2
+  of two or three components, renormalised) to about 4 x 2^-24; with a factor 4 of margin
+  SLOPE_TOL_NORMALS = 16 x 2^-24 = 9.5e-7 rad;
 * slopes from the plane fit over the footprint (radius r >= 1.5 cells): height errors e over a
   baseline r tilt the plane by at most ~e / r; 4 e / r;
 * on a curved surface, bilinear interpolation errs by at most res^2 / 8 (max|h_xx| + max|h_yy|)
