@@ -256,6 +256,18 @@ def test_thesis_surface_map_gives_the_terrain_bags_results(case: int, test: int)
     _compare(expected, actual, slope_tol=SLOPE_TOL_NORMALS, h_max=h_max)
 
 
+def test_thesis_sinusoid_by_plane_fit() -> None:
+    """The sinusoid (case 9) without normal layers: slopes by the footprint's plane fit, within its
+    float32 tolerance (4 spacing(h) / r), margins within 10 a4 times that."""
+    messages = windowed(bag_messages(9, 1), ((99.75, 100.25),))
+    expected = _run(hints_contact(messages), terrain_source="topic")
+    h_max = max(float(np.abs(p["ground_height"]).max()) for k, _, p in messages if k == "terrain") + 1.0
+    res = 0.04
+    r = max(params().wheel_radius, gmt.FOOTPRINT_CELLS * res)
+    actual = _run(map_messages(messages, 9, 1, res=res, normals=False), terrain_source="grid_map")
+    _compare(expected, actual, slope_tol=4 * h_tol(h_max) / r, h_max=h_max)
+
+
 @pytest.mark.exhaustive
 @pytest.mark.parametrize("res", [0.02, 0.05])
 @pytest.mark.parametrize(("case", "test"), [(c, t) for c in range(1, 11) for t in (1, 2, 3)])
