@@ -353,3 +353,39 @@ def test_evaluate_reads_grid_map_and_odometry_bags(tmp_path: Path) -> None:
                                   [c.output.margin_min_per_weight[0] for c in expected if c.known])
 
 
+
+
+def test_bad_map_and_odometry_are_unknown_with_the_reason_then_recover() -> None:
+    """A malformed map, an odometry with a non-unit quaternion: UNKNOWN with what is wrong (never
+    an exception), and the next good messages recover."""
+    messages = map_messages(_one_window(), 1, 1, res=0.05)
+    maps = sorted(s for k, s, _ in messages if k == "grid_map")
+    bad_map, bad_odom = maps[5], maps[10]
+    broken = []
+    for k, s, p in messages:
+        if k == "grid_map" and s == bad_map:
+            p = dict(p, length_x=p["length_x"] + 1.0)                 # the data no longer fits
+        if k == "odometry" and s == bad_odom:
+            p = dict(p, orientation_xyzw=[0.0, 0.0, 0.0, 2.0])
+        broken.append((k, s, p))
+    results = {r.stamp_ns: r for r in _run(broken, terrain_source="grid_map")}
+    assert results[bad_map].level == UNKNOWN
+    assert results[bad_map].reason == ("grid map layer 'normal_x' is 48 x 48 cells, the map's length / resolution "
+                                       "is 68 x 48")
+    assert results[bad_odom].level == UNKNOWN
+    assert results[bad_odom].reason == "odometry orientation is not a unit quaternion (|q| = 2.000000)"
+    for s in (bad_map, bad_odom):
+        nxt = min(t for t in results if t > s)
+        assert results[nxt].level != UNKNOWN and results[nxt].terrain_source == USED_GRID_MAP
+
+
+def test_the_stamp_sync_waits_for_the_map_and_the_odometry() -> None:
+    from rover_stability.pipeline.input_stage import MAP_KINDS
+
+    p = StabilityPipeline(params(), PipelineConfig(terrain_source="grid_map"))
+    assert set(MAP_KINDS) <= set(p.required_kinds())
+    auto = StabilityPipeline(params(), PipelineConfig())
+    assert not set(MAP_KINDS) & set(auto.required_kinds())         # a stack without a map never waits
+    kind, ns, payload = next(m for m in map_messages(_one_window(), 1, 1, res=0.05) if m[0] == "grid_map")
+    auto.feed(kind, ns, payload)
+    assert set(MAP_KINDS) <= set(auto.required_kinds())
