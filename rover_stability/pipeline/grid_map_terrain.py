@@ -232,21 +232,21 @@ def pose_attitude(orientation_xyzw: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def _footprint_slopes(emap: ElevationMap, index: np.ndarray, radius_cells: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Plane-fit normals (M, 3) in the map's axes at continuous indices (M, 2), the finite cells
-    within radius_cells of each; (normal, ok (M,) bool, cell counts (M,))."""
+    """Plane-fit normals (M, 3) in the map's axes at continuous indices (M, 2), through the finite
+    cells whose centres lie within radius_cells of each (NaN cells left out, at least 3 needed);
+    (normal, ok (M,) bool, cell counts (M,))."""
     rows, cols = emap.shape
     m = index.shape[0]
     normal = np.full((m, 3), np.nan)
     ok = np.zeros(m, dtype=bool)
     counts = np.zeros(m, dtype=int)
-    r = int(math.ceil(radius_cells))
     for k in range(m):
         fi, fj = index[k]
         if not (np.isfinite(fi) and np.isfinite(fj)):
             continue
         i_lo, i_hi = max(int(math.floor(fi - radius_cells)), 0), min(int(math.ceil(fi + radius_cells)), rows - 1)
         j_lo, j_hi = max(int(math.floor(fj - radius_cells)), 0), min(int(math.ceil(fj + radius_cells)), cols - 1)
-        if i_lo > i_hi or j_lo > j_hi or r < 0:
+        if i_lo > i_hi or j_lo > j_hi:                     # the footprint is off the map
             continue
         ii, jj = np.meshgrid(np.arange(i_lo, i_hi + 1), np.arange(j_lo, j_hi + 1), indexing="ij")
         near = (ii - fi) ** 2 + (jj - fj) ** 2 <= radius_cells ** 2
