@@ -113,5 +113,5 @@ def test_parameter_errors_name_values_as_a_user_types_them() -> None:
     with pytest.raises(ms.ParameterValueError) as err:
         ms.settings_from_values(values)
     text = str(err.value)
-    assert "must be one of topic, support_plane, auto" in text, text
+    assert "must be one of topic, support_plane, grid_map, auto;" in text, text
     assert "<" not in text and "TerrainSource" not in text, text

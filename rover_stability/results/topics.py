@@ -55,6 +55,13 @@ MONITOR_TOPICS: tuple[TopicSpec, ...] = (
               "optional with `terrain_source: auto` (the support plane stands in while it is missing or stale)",
               "ground height (m), slopes (rad) and contact hints under each wheel, RF, RR, LF, LR",
               "terrain_topic"),
+    TopicSpec("/elevation_map", "grid_map_msgs/msg/GridMap", Direction.SUBSCRIBED, _SENSOR_QOS,
+              "with `terrain_source` `grid_map` or `auto`",
+              "the elevation map (`grid_map_layer`; normal layers optional): per-wheel heights and slopes "
+              "(docs/grid_map_terrain.md)", "grid_map_topic"),
+    TopicSpec("/odom", "nav_msgs/msg/Odometry", Direction.SUBSCRIBED, _SENSOR_QOS,
+              "with the elevation map", "base_link's pose in the map's frame (the same `header.frame_id`)",
+              "odom_topic"),
     TopicSpec("/stability/normal_forces", "rover_stability_msgs/msg/NormalForces", Direction.PUBLISHED,
               _OUTPUT_QOS, "known cycles only",
               "normal force per wheel (N), contact flags, contact case"),
