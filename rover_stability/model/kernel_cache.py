@@ -12,10 +12,10 @@ package's cached kernels (``__pycache__/kernel.*.nbi|nbc``); `make setup` warms 
 every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
-kernel) of Conf_0 at rest (:func:`warm_input`: no scenario needed) in both dynamics conventions,
-with the attitude given and with the kinematic attitude. Prints where the package lives, the
-backend and the time taken; exit code 0, or 1 when the numba backend is not available (the
-numpy path then serves).
+kernel; then the acceleration envelope's kernel, envelope_kernel.py) of Conf_0 at rest
+(:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
+and with the kinematic attitude. Prints where the package lives, the backend and the time taken;
+exit code 0, or 1 when the numba backend is not available (the numpy path then serves).
 """
 
 from __future__ import annotations
@@ -65,23 +65,42 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
         for inp in (series, without_attitude):
             model.step(inp.sample(0))
             model.evaluate(inp)
+        if backend == "numba" and convention == "physical":
+            warm_envelope(model, series)
     return backend, time.perf_counter() - t0
 
 
+def warm_envelope(model: RoverModel, series: ModelInput) -> None:
+    """Compile (or load) the acceleration envelope's kernel (envelope_kernel.py) for its argument
+    types, with the platform acceleration given and from the wheels."""
+    from rover_stability.model.envelope_kernel import envelope_rows
+
+    out = model.evaluate(series)
+    for la in (series.linear_acceleration, None):
+        envelope_rows(out.contact_points, out.surface_normals, out.applied_force, out.applied_moment,
+                      out.centre_of_mass, out.edge_margin_per_weight, out.support, out.attitude,
+                      np.zeros((1, 3)) if la is None else np.ascontiguousarray(la), np.zeros(len(out)),
+                      la is not None, float(out.weight), -model.params.total_mass, 0.02, 30.0, 1e-12,
+                      np.empty((len(out), 9)), np.empty((len(out), 5), np.int64))
+
+
 def warm_step(model: RoverModel) -> float:
-    """One `model.step` on a sample at rest (attitude given), so that the kernel is loaded (or
-    compiled) before the first real cycle; returns the seconds it took. The node calls it while
-    it configures."""
+    """One `model.step` on a sample at rest (attitude given), so that the kernel (and the
+    envelope's) is loaded (or compiled) before the first real cycle; returns the seconds it took.
+    The node calls it while it configures."""
     sample = warm_input(1)
     t0 = time.perf_counter()
     model.step(sample)
+    if model.backend == "numba" and model.convention == "physical":
+        warm_envelope(model, sample)
     return time.perf_counter() - t0
 
 
 def remove_cached_kernels() -> list[Path]:
     """Delete this copy of the package's cached numba kernels; returns the files removed."""
     cache = Path(__file__).resolve().parent / "__pycache__"
-    removed = sorted(cache.glob("kernel.*.nbi")) + sorted(cache.glob("kernel.*.nbc"))
+    removed = sorted(path for name in ("kernel", "envelope_kernel") for suffix in ("nbi", "nbc")
+                     for path in cache.glob(f"{name}.*.{suffix}"))
     for path in removed:
         path.unlink(missing_ok=True)
     return removed
