@@ -69,4 +69,4 @@ stability_monitor:
     # pose of the IMU frame in base_link, as a URDF joint origin (write doubles with a decimal point)
     imu_mounting_xyz: [0.0, 0.0, 0.0]      # m
     imu_mounting_rpy: [0.0, 0.0, 0.0]      # rad, R = Rz(yaw) Ry(pitch) Rx(roll)
-    acceleration_envelope: false     # true: publish /stability/acceleration_limits (the supervisor's LIMIT); ~8 ms per cycle
+    acceleration_envelope: true      # publish /stability/acceleration_limits (the supervisor's LIMIT); false: NaN limits

@@ -96,8 +96,8 @@ TIE_TOLERANCE = 1e-8
 NARROW_POINTS = 24
 #: A piece boundary where the margin stays on one side of the level is located to this (m/s^2),
 #: SIGNATURE_POINTS points per round (the walk goes on from just beyond it).
-SIGNATURE_TOLERANCE = 1e-7
-SIGNATURE_POINTS = 3
+SIGNATURE_TOLERANCE = 1e-5
+SIGNATURE_POINTS = 8
 #: |v_w| below this counts as zero in the null vector of the balance (contact._solve_general's).
 NULL_TOLERANCE = 1e-12
 
@@ -499,7 +499,10 @@ class _Lines:
         a = self.a0[rows]
         a[np.arange(len(points)), [line.axis for line, _ in points]] += np.array([s for _, s in points])
         kw: dict[str, Any] = {name: None if v is None else v[rows] for name, v in self.fields.items()}
-        out = self.model.evaluate(ModelInput(**kw, linear_acceleration=a))
+        self.store(points, self.model.evaluate(ModelInput(**kw, linear_acceleration=a)))
+
+    def store(self, points: list[tuple[_Line, float]], out: ModelOutput) -> None:
+        """Keep sample j of `out` as the values at points[j] (line, offset)."""
         g = out.margin_per_weight - self.level
         forces = np.concatenate([out.normal_force, out.critical_normal_forces.reshape(len(points), 16)], axis=1)
         sig = np.concatenate([out.in_contact.astype(np.uint8), out.contact_case[:, None].astype(np.uint8),
@@ -683,8 +686,11 @@ def _walk(line: _Line, direction: float, start: float, limit: float
         # the signature changed before t: find where, then walk on from there
         a, b = yield from _narrow(line, s, t, functools.partial(_same_piece, line, pt, sig), pt,
                                   tolerance=SIGNATURE_TOLERANCE, points_per_round=SIGNATURE_POINTS)
-        if not admissible_as_start(a) or not admissible_as_start(b):
-            return (yield from _narrow(line, s, b, admissible_as_start, pt))
+        if not admissible_as_start(a):
+            return (yield from _narrow(line, s, a, admissible_as_start, pt))
+        if not admissible_as_start(b):
+            # the margin jumps where the piece changes (the case logic): bracketed by [a, b]
+            return (yield from _narrow(line, a, b, admissible_as_start, pt, points_per_round=SIGNATURE_POINTS))
         s = b
     return (yield from _scan(line, s, limit, admissible_as_start, pt))
 
@@ -768,7 +774,12 @@ def _thesis_envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, level
     lines = _Lines(model, turned, a0, level)
 
     def lines_of(i: int) -> list[_Line]:
-        return [_Line(lines, i, axis) for axis in (0, 1)]
+        """The two axes of cycle i; at offset 0 the model's own output on the cycle."""
+        pair = [_Line(lines, i, axis) for axis in (0, 1)]
+        one = out.sample(i) if n > 1 else out
+        lines.store([(pair[0], 0.0)], one)
+        pair[1].cache[0.0] = pair[0].cache[0.0]
+        return pair
 
     try:
         done = _run([_thesis_cycle(lines_of(i), limit) for i in good])

@@ -40,7 +40,7 @@ from typing import Any, overload
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
-from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
+from rover_stability.criteria.acceleration_envelope import EnvelopeArrays, envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import HINT_NO_CONTACT, rotate_about_vertical
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
@@ -85,8 +85,8 @@ class BatchResult:
     time_to_tip: np.ndarray
     elapsed: float
     lifted: list[tuple[str, ...]] = field(default_factory=list)
-    #: the acceleration envelope of each known cycle (config.acceleration_envelope), else empty
-    envelopes: list[AccelerationEnvelope] = field(default_factory=list)
+    #: the acceleration envelopes of the known cycles (config.computes_envelope), else None
+    envelopes: EnvelopeArrays | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -121,7 +121,7 @@ class BatchResult:
                                       criteria=peers, time_to_tip=float(self.time_to_tip[i]),
                                       lifted_wheels=self.lifted[j] if self.lifted else (),
                                       terrain_source=USED_TOPIC,
-                                      envelope=self.envelopes[j] if self.envelopes else None))
+                                      envelope=None if self.envelopes is None else self.envelopes.cycle(j)))
         return result
 
 
@@ -368,8 +368,7 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             texts[j] = text
         return texts
 
-    envelopes = ([cycle_envelope(model, inp.sample(j), c.levels.alarm, out.sample(j)) for j in range(len(known))]
-                 if c.acceleration_envelope else [])
+    envelopes = envelope(model, inp, out, c.levels.alarm) if c.computes_envelope else None
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=LazyTexts(n, reason_texts), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
                        elapsed=time.perf_counter() - start, envelopes=envelopes)

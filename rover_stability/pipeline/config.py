@@ -143,7 +143,10 @@ class PipelineConfig:
       default is the platform centre with the platform's axes.
     acceleration_envelope: compute CycleResult.envelope every known cycle (the admissible
       ax, ay ranges keeping margin_min_per_weight above levels.alarm,
-      criteria.acceleration_envelope).
+      criteria.acceleration_envelope; on by default: closed form, a few percent of a cycle) in
+      the physical convention (`computes_envelope`); the thesis convention, kept to reproduce the
+      listing's numbers, publishes none (its case logic makes the envelope a walk on the model,
+      milliseconds per cycle: criteria.acceleration_envelope.envelope computes it on request).
     """
 
     joint_names: Mapping[str, str] = field(default_factory=_identity_joint_names)
@@ -166,7 +169,13 @@ class PipelineConfig:
     contact_height_tolerance: float = 0.02
     terrain_source: TerrainSource = TerrainSource.AUTO
     imu_mounting: ImuMounting = field(default_factory=ImuMounting)
-    acceleration_envelope: bool = False
+    acceleration_envelope: bool = True
+
+    @property
+    def computes_envelope(self) -> bool:
+        """Whether the pipeline computes the acceleration envelope (acceleration_envelope, in the
+        physical convention)."""
+        return self.acceleration_envelope and self.convention == Convention.PHYSICAL
 
     def __post_init__(self) -> None:
         # strings of a closed vocabulary become its enum member (ConfigError for others)

@@ -167,9 +167,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("time_to_tip_window", 2.0, "sliding window of the time-to-tip least-squares fit (s)",
               low=0.01, high=3600.0),
     ParamSpec("time_to_tip_order", 1, "order of the time-to-tip fit: 1 linear, 2 quadratic", low=1, high=2),
-    ParamSpec("acceleration_envelope", False, "publish /stability/acceleration_limits: the admissible ax, ay "
-              "ranges keeping margin_min/W above level_alarm (two or more batched model calls per cycle); "
-              "false: NaN limits"),
+    ParamSpec("acceleration_envelope", True, "publish /stability/acceleration_limits: the admissible ax, ay "
+              "ranges keeping margin_min/W above level_alarm (closed form; physical convention only: "
+              "the thesis convention publishes NaN limits); false: NaN limits"),
     ParamSpec("time_to_tip_warn", 0.0, "WARN early when the predicted time to tip is below this and the "
               "level would otherwise be OK (s); 0 = off", low=0.0, high=3600.0),
     ParamSpec("contact_height_tolerance", 0.02, "a wheel whose contact point is more than this above its "

@@ -142,7 +142,7 @@ class StabilityPipeline:
             return self._unknown(t, str(exc) or type(exc).__name__, inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None), source)
         level, reason, ttt = self.policy.decide(t, out, peers)
-        envelope = self._envelope(inp, out) if self.config.acceleration_envelope else None
+        envelope = self._envelope(inp, out) if self.config.computes_envelope else None
         return CycleResult(stamp_ns=t, level=level, reason=reason, output=out, model_input=inp,
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),

@@ -242,15 +242,14 @@ def _envelope_values(batch: BatchResult) -> dict[str, Column]:
     # edge indices (-1: none), named by edge_name
     edges = {name: np.full(n, -1, dtype=np.intp)
              for name in ("ax_min_edge", "ax_max_edge", "ay_min_edge", "ay_max_edge", "min_edge")}
-    if batch.envelopes:
-        for i, env in zip(known.tolist(), batch.envelopes):
-            x, y = env.x, env.y
-            num["ax_min"][i], num["ax_max"][i], num["ay_min"][i], num["ay_max"][i] = x.lo, x.hi, y.lo, y.hi
-            num["level"][i], num["dmargin_dax"][i], num["dmargin_day"][i] = env.level, env.slope_x, env.slope_y
-            measured[i] = env.measured
-            for name, e in (("ax_min_edge", x.edge_lo), ("ax_max_edge", x.edge_hi), ("ay_min_edge", y.edge_lo),
-                            ("ay_max_edge", y.edge_hi), ("min_edge", env.min_edge)):
-                edges[name][i] = int(e)
+    env = batch.envelopes
+    if env is not None:
+        for name in ("ax_min", "ax_max", "ay_min", "ay_max", "dmargin_dax", "dmargin_day"):
+            num[name][known] = getattr(env, name)
+        num["level"][known] = env.level
+        measured[known] = env.measured
+        for name in edges:
+            edges[name][known] = getattr(env, name)
     values: dict[str, Column] = dict(num)
     for name, index in edges.items():
         present = np.unique(index)

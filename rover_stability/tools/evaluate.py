@@ -147,9 +147,9 @@ def batch_columns(batch: BatchResult) -> dict[str, Any]:
     cols["time_to_tip"] = batch.time_to_tip.copy()
     for name in ("ax_min", "ax_max", "ay_min", "ay_max"):
         cols[name] = np.full(n, np.nan)
-    for j, env in zip(batch.known.tolist(), batch.envelopes):
-        cols["ax_min"][j], cols["ax_max"][j] = env.x.lo, env.x.hi
-        cols["ay_min"][j], cols["ay_max"][j] = env.y.lo, env.y.hi
+    if batch.envelopes is not None:
+        for name in ("ax_min", "ax_max", "ay_min", "ay_max"):
+            cols[name][batch.known] = getattr(batch.envelopes, name)
     return cols
 
 
