@@ -38,11 +38,12 @@ the inertial sign s_i (-1 physical) F(a) = F(a0) + s_i m (a - a0) and M(a) = M(a
 3. with fewer than three carrying wheels the margin is at most 0 at every acceleration.
 So for a level >= 0 the admissible set along an axis is the intersection of half-lines, one
 interval (L, U) per axis: its ends are the roots of the binding conditions (the first edge to
-reach the level, or the onset of tipping), computed for n cycles at once in a few numpy
-operations (`envelope`). A bound limited by tipping is named by the edge with the smallest
-margin there. Every bound is a crossing of the model's own margin_min_per_weight (tested against
-bisection on RoverModel.step to 1e-6 m/s^2 on the suite's random in-limit states and the thesis
-scenarios).
+reach the level, or the onset of tipping), computed for n cycles at once (`envelope`): by the
+compiled kernel model/envelope_kernel.py with the numba backend, else by the numpy formulation
+here (`_conditions`, `_interval`: the kernel's test oracle). A bound limited by tipping is
+named by the edge with the smallest margin there. Every bound is a crossing of the model's own
+margin_min_per_weight (tested against bisection on RoverModel.step to 1e-6 m/s^2 on the suite's
+random in-limit states and the thesis scenarios).
 
 Thesis convention: its margins come from the listing's contact-case logic (normal forces of the
 case, critical moments of the two-wheel edge solutions, each clamped at zero), affine only while
@@ -50,13 +51,17 @@ the case, the contact flags and the clamps stay the same; the case logic may jum
 walks those pieces on the model (`_walk`): at each piece start one probe at +PROBE_STEP gives the
 margins' and forces' lines, the piece's crossing of the level and its end (the first normal or
 edge force to reach zero) follow in closed form, and one model call at the predicted point
-confirms it (the same piece signature there; a crossing is bracketed by two calls
-CROSSING_TOLERANCE apart). A signature that changes before the predicted end is located by
-bisection on the signature, a crossing not confirmed is narrowed on the model's margin. What this
+confirms it (the same piece signature there; a crossing is bracketed by the model's margin
+CONFIRM_STEP either side). A signature that changes before the predicted end is located by
+bisection on the signature, a crossing not confirmed is narrowed on the model's margin to
+CROSSING_TOLERANCE. The walks of all cycles, axes and directions run side by side (`_run`: one
+model call per round for all of them). What this
 cannot see: a piece that starts and ends between two probes with the same signature on both sides.
+It costs milliseconds per cycle, so the pipeline computes the envelope in the physical convention
+only (PipelineConfig.computes_envelope; docs/acceleration_envelope.md).
 
-acceleration_of / measured_acceleration: the measured acceleration vector the model used, also
-when ModelInput.linear_acceleration is None (the thesis's a4 theta4'' of the front wheels along
+measured_acceleration: the measured acceleration vector the model used, also when
+ModelInput.linear_acceleration is None (the thesis's a4 theta4'' of the front wheels along
 the platform's forward axis).
 """
 from __future__ import annotations
@@ -240,11 +245,6 @@ def _forward_acceleration(model: RoverModel, inp: ModelInput) -> np.ndarray:
     return np.asarray(model.params.a[3] * (legs[:, 0, 3] - legs[:, 2, 3]) / 2.0)
 
 
-def acceleration_of(model: RoverModel, inp: ModelInput, out: ModelOutput) -> np.ndarray:
-    """(3,) measured_acceleration of sample 0."""
-    return measured_acceleration(model, inp.sample(0), out.sample(0) if len(out) != 1 else out)[0]
-
-
 def heading_frame_input(model: RoverModel, inp: ModelInput, out: ModelOutput) -> ModelInput:
     """Sample 0 of `inp` restated in the frame the model computes in (gravity-aligned, turned with
     the platform's heading): attitude [roll, pitch, 0] from the model's output (its roll and
@@ -252,17 +252,21 @@ def heading_frame_input(model: RoverModel, inp: ModelInput, out: ModelOutput) ->
     acceleration the model used in that frame (:func:`measured_acceleration`). The model gives
     the same output on it (test_acceleration_envelope); its linear_acceleration x is forward,
     y left."""
-    one = inp.sample(0) if len(inp) != 1 else inp
-    first = out.sample(0) if len(out) != 1 else out
-    psi = _heading(first.attitude)
-    a = measured_acceleration(model, one, first)
+    return heading_frame_inputs(model, inp.sample(0) if len(inp) != 1 else inp,
+                                out.sample(0) if len(out) != 1 else out)
+
+
+def heading_frame_inputs(model: RoverModel, inp: ModelInput, out: ModelOutput) -> ModelInput:
+    """heading_frame_input of every sample (n): attitude [roll, pitch, 0] from the output, the
+    measured acceleration, the angular rates turned by the heading."""
+    psi = _heading(out.attitude)
 
     def turned(v: np.ndarray | None) -> np.ndarray | None:
         return None if v is None else rotate_about_vertical(np.asarray(v, dtype=float), psi)
 
-    return replace(one, attitude=np.array([[float(first.attitude[0, 0]), float(first.attitude[0, 1]), 0.0]]),
-                   linear_acceleration=a, angular_velocity=turned(one.angular_velocity),
-                   angular_acceleration=turned(one.angular_acceleration))
+    return replace(inp, attitude=np.column_stack([out.attitude[:, 0], out.attitude[:, 1], np.zeros(len(out))]),
+                   linear_acceleration=measured_acceleration(model, inp, out),
+                   angular_velocity=turned(inp.angular_velocity), angular_acceleration=turned(inp.angular_acceleration))
 
 
 # --- the envelope of n cycles ---------------------------------------------------------------------
@@ -747,19 +751,6 @@ def _thesis_cycle(lines: list[_Line], limit: float) -> Generator[_Request, None,
     return axes, edge, slopes
 
 
-def heading_frame_inputs(model: RoverModel, inp: ModelInput, out: ModelOutput) -> ModelInput:
-    """heading_frame_input of every sample (n): attitude [roll, pitch, 0] from the output, the
-    measured acceleration, the angular rates turned by the heading."""
-    psi = _heading(out.attitude)
-
-    def turned(v: np.ndarray | None) -> np.ndarray | None:
-        return None if v is None else rotate_about_vertical(np.asarray(v, dtype=float), psi)
-
-    return replace(inp, attitude=np.column_stack([out.attitude[:, 0], out.attitude[:, 1], np.zeros(len(out))]),
-                   linear_acceleration=measured_acceleration(model, inp, out),
-                   angular_velocity=turned(inp.angular_velocity), angular_acceleration=turned(inp.angular_acceleration))
-
-
 def _thesis_envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, level: float,
                      limit: float) -> EnvelopeArrays:
     """The thesis convention's envelope: the piece walks of all cycles side by side (one model
@@ -814,9 +805,6 @@ def acceleration_envelope(model: RoverModel, inp: ModelInput, level: float, *, o
         with np.errstate(all="ignore"):
             out = model.step(one)
     return envelope(model, one, out if len(out) == 1 else out.sample(0), level, search_limit=search_limit).cycle(0)
-
-
-EnvelopeFunction = Callable[[RoverModel, ModelInput, float], AccelerationEnvelope]
 
 
 def cycle_envelope(model: RoverModel, inp: ModelInput, level: float, out: ModelOutput) -> AccelerationEnvelope:
