@@ -408,3 +408,29 @@ def test_bad_input_gives_nan_never_a_bound() -> None:
     assert (got.x.edge_lo, got.x.edge_hi, got.min_edge) == (-1, -1, -1)
     with pytest.raises(ValueError):
         acceleration_envelope(t, refused, LEVEL)
+
+
+def test_a_default_pipeline_computes_the_envelope_every_known_cycle() -> None:
+    """On by default (the node's parameters and config/stability_monitor.yaml): evaluate of Example
+    1 gives every known cycle an envelope, the batch's arrays equal envelope() of its own model
+    inputs and outputs, and Conf_0's forward bound is set by the rear edge; the thesis convention
+    computes none (PipelineConfig.computes_envelope)."""
+    from conftest import REPO_ROOT
+
+    from rover_stability.pipeline.monitor_settings import node_settings
+    from rover_stability.tools.evaluate import run_bag
+
+    assert node_settings(None, {}).pipeline.computes_envelope
+    assert not node_settings(None, {"convention": "thesis"}).pipeline.computes_envelope
+    ev = run_bag(REPO_ROOT / "bags" / "thesis" / "case04_test3")
+    batch = ev.batch
+    assert batch is not None and batch.envelopes is not None
+    env = batch.envelopes
+    assert len(env) == len(batch.known) > 3000
+    want = envelope(model("physical"), batch.model_input, batch.output, node_settings(None, {}).pipeline.levels.alarm)
+    for name in ("ax_min", "ax_max", "ay_min", "ay_max", "measured", "dmargin_dax"):
+        np.testing.assert_array_equal(getattr(env, name), getattr(want, name))
+    assert np.isfinite(env.ax_max).mean() > 0.9
+    cycles = [c for c in ev.cycles if c.output is not None]
+    assert all(c.envelope is not None for c in cycles)
+    assert {ae.edge_name(int(e)) for e in env.ax_max_edge[np.isfinite(env.ax_max)]} <= {"rear", "rf-lr", "rr-lf"}
