@@ -282,10 +282,10 @@ def envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, level: float,
     n = len(out)
     if n == 0:
         return EnvelopeArrays.unknown(0, level)
-    with np.errstate(all="ignore"):
-        if model.convention == Convention.THESIS:
+    if model.convention == Convention.THESIS:
+        with np.errstate(all="ignore"):
             return _thesis_envelope(model, inp, out, level, search_limit)
-        return _physical_envelope(model, inp, out, level, search_limit)
+    return _physical_envelope(model, inp, out, level, search_limit)
 
 
 #: Columns of the physical convention's affine conditions: the six edges (support.PAIRS order),
@@ -380,7 +380,8 @@ def _physical_envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, lev
     (model/envelope_kernel.py) with the model's numba backend, else in numpy (`_offsets`, the
     kernel's test oracle)."""
     if model.backend != "numba":
-        return _numpy_physical_envelope(model, inp, out, level, limit)
+        with np.errstate(all="ignore"):
+            return _numpy_physical_envelope(model, inp, out, level, limit)
     from rover_stability.model.envelope_kernel import envelope_rows
 
     n = len(out)
@@ -408,6 +409,10 @@ _NO_VALUES = np.zeros(1)
 def _c(a: np.ndarray, dtype: Any = np.float64) -> np.ndarray:
     """`a` as a C-contiguous, writeable array of `dtype` (numba compiles once per array type: a
     strided or read-only array would compile the kernel again)."""
+    if type(a) is np.ndarray and a.dtype == dtype:
+        flags = a.flags
+        if flags.c_contiguous and flags.writeable:
+            return a
     a = np.ascontiguousarray(a, dtype=dtype)
     return a if a.flags.writeable else a.copy()
 
