@@ -282,27 +282,32 @@ def test_the_load_is_affine_in_the_acceleration() -> None:
     np.testing.assert_allclose((out1.edge_margin - out0.edge_margin)[three], slope[three], atol=1e-9)
 
 
-def test_bounds_are_bracketed_crossings_of_the_models_margin() -> None:
+@pytest.mark.parametrize("draws", [pytest.param(600, id="600"),
+                                   pytest.param(4000, id="4000", marks=pytest.mark.exhaustive)])
+def test_bounds_are_bracketed_crossings_of_the_models_margin(draws: int) -> None:
     """On the in-limit states, one batch: the model's margin_min_per_weight is above the level
     1e-7 m/s^2 inside every finite bound and at or below it 1e-7 outside (edges and the onset of
     tipping alike), above it at 16 points across every range (clipped to the search limit: no
-    admissibility gap the closed form missed), and at or below it along the whole axis (61
-    points) where the envelope says there is no admissible acceleration."""
+    admissibility gap the closed form missed; wheels unload inside many of the ranges), and at or
+    below it along the whole axis (61 points) where the envelope says there is no admissible
+    acceleration."""
     m = model("physical")
-    inp, out = in_limit_states()
+    inp, out = in_limit_states(20261217, draws)
     base = along(inp, measured_acceleration(m, inp, out))
     env = envelope(m, inp, out, LEVEL)
     np.testing.assert_allclose(env.measured, base.linear_acceleration)
     limit = ae.SEARCH_LIMIT
-    rows, accel, want = [], [], []
+    rows, axes, accel, want, at_bound = [], [], [], [], []
     kinds = {"tipping": 0, "edge": 0, "none": 0, "inside": 0, "outside": 0}
 
-    def probe(i: int, axis: int, value: float, admissible: bool) -> None:
+    def probe(i: int, axis: int, value: float, admissible: bool, bound: bool = False) -> None:
         a = env.measured[i].copy()
         a[axis] = value
         rows.append(i)
+        axes.append(axis)
         accel.append(a)
         want.append(admissible)
+        at_bound.append(bound)
 
     for i in range(len(inp)):
         for axis, (lo, hi) in enumerate(((env.ax_min[i], env.ax_max[i]), (env.ay_min[i], env.ay_max[i]))):
@@ -316,8 +321,8 @@ def test_bounds_are_bracketed_crossings_of_the_models_margin() -> None:
             kinds["inside" if lo < c < hi else "outside"] += 1
             for bound, outward in ((lo, -1.0), (hi, 1.0)):
                 if math.isfinite(bound):
-                    probe(i, axis, bound - outward * 1e-7, True)
-                    probe(i, axis, bound + outward * 1e-7, False)
+                    probe(i, axis, bound - outward * 1e-7, True, True)
+                    probe(i, axis, bound + outward * 1e-7, False, True)
             for v in np.linspace(max(lo, c - limit), min(hi, c + limit), 18)[1:-1]:
                 probe(i, axis, v, True)
     idx = np.array(rows)
@@ -326,10 +331,17 @@ def test_bounds_are_bracketed_crossings_of_the_models_margin() -> None:
     got = m.evaluate(replace(probes, linear_acceleration=np.array(accel)))
     admissible = got.margin_min_per_weight - LEVEL > 0
     np.testing.assert_array_equal(admissible, np.array(want))
-    # the kinds of bounds this draw exercises: edges reaching the level and the onset of tipping
-    outer = ~np.array(want)
+    # the kinds of bounds this draw exercises (outside each finite bound): an edge reaching the
+    # level, the onset of tipping with every edge above it
+    outer = ~np.array(want) & np.array(at_bound)
     edges_min = np.nanmin(np.where(np.isnan(got.edge_margin_per_weight), np.inf, got.edge_margin_per_weight), axis=1)
     kinds["tipping"] = int((outer & got.tipping & (edges_min > LEVEL)).sum())
+    # ranges across which the minimum-norm forces change their support (a wheel unloading)
+    inner = np.array(want)
+    patterns: dict[tuple[int, int], set[bytes]] = {}
+    for k in np.flatnonzero(inner).tolist():
+        patterns.setdefault((rows[k], axes[k]), set()).add(got.in_contact[k].tobytes())
+    kinds["unloading"] = sum(len(p) > 1 for p in patterns.values())
     kinds["edge"] = int((outer & (edges_min <= LEVEL)).sum())
     assert min(kinds.values()) >= 10, kinds
 
