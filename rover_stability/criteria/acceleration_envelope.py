@@ -276,12 +276,11 @@ def envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, level: float,
     model's output on it `out`, `level` (m, >= 0) the alarm level. Physical convention: closed
     form over all cycles at once, no model call; thesis convention: the piece walk per cycle on
     the model. A cycle whose values are not finite (or that the model refuses in the walk) gets
-    NaN bounds (unknown_envelope)."""
-    if not level >= 0.0:
-        raise ValueError(f"the envelope's level must be >= 0 (m), got {level!r}")
+    NaN bounds (unknown_envelope); so does every cycle for a level that is not >= 0."""
     n = len(out)
-    if n == 0:
-        return EnvelopeArrays.unknown(0, level)
+    if n == 0 or not level >= 0.0:
+        # (a negative level: the closed form's premises do not hold; level_alarm is >= 0)
+        return EnvelopeArrays.unknown(n, level)
     if model.convention == Convention.THESIS:
         with np.errstate(all="ignore"):
             return _thesis_envelope(model, inp, out, level, search_limit)

@@ -398,13 +398,15 @@ def test_the_heading_comes_from_the_output_attitude() -> None:
 
 
 def test_bad_input_gives_nan_never_a_bound() -> None:
-    """A negative level is refused (ValueError); a cycle whose acceleration is not finite gets NaN
-    bounds and no edges (the others of the batch are unaffected); a cycle the model refuses gets
-    unknown_envelope from cycle_envelope."""
+    """A negative or NaN level gives NaN bounds (the closed form needs a level >= 0); a cycle whose
+    acceleration is not finite gets NaN bounds and no edges (the others of the batch are
+    unaffected); a cycle the model refuses gets unknown_envelope from cycle_envelope."""
     m = model("physical")
     inp, out = in_limit_states()
-    with pytest.raises(ValueError, match="level"):
-        envelope(m, inp, out, -0.01)
+    for level in (-0.01, math.nan):
+        refused = envelope(m, inp, out, level)
+        assert np.isnan(refused.ax_min).all() and np.isnan(refused.ay_max).all()
+        assert (refused.ax_max_edge == -1).all() and (refused.min_edge == -1).all()
     bad = inp.linear_acceleration.copy()
     bad[3] = np.nan
     env = envelope(m, replace(inp, linear_acceleration=bad), out, LEVEL)
