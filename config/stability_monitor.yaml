@@ -16,6 +16,7 @@ stability_monitor:
     output_depth: 10
     frame_id: base_stabilized        # gravity-aligned, at the platform centre, turned with its heading
     diagnostics_period: 1.0          # s
+    loss_warn_fraction: 0.01         # inputs status WARN while an input loses more than this fraction
     executor: events                 # events (rclpy's EventsExecutor) | single_threaded
     warning_throttle: 2.0            # s, per kind of bad input
     # cycle trigger and synchronisation

@@ -448,6 +448,32 @@ def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Type
     return InputBag(path=bag, where=where, topics=wanted, messages=out, counts=counts)
 
 
+def column_payloads(kind: str, a: Any) -> list[dict[str, Any]]:
+    """The pipeline payloads (as :func:`payload_of`) of the rows of a
+    :class:`fast_decode.DecodedTopic` of `kind`, in order (InputArrays.payloads, and the node's
+    raw subscriptions through fast_decode.StreamDecoder)."""
+    c = a.columns
+    n = len(a)
+    if kind == "joint_states":
+        pos, vel = c["position"], c["velocity"]
+        npos, nvel = a.counts["position"], a.counts["velocity"]
+        return [{"names": list(c["name"][i]), "position": pos[i, :npos[i]].astype(float),
+                 "velocity": vel[i, :nvel[i]].astype(float)} for i in range(n)]
+    if kind == "imu":
+        q = np.column_stack([c[f"orientation.{k}"] for k in "xyzw"]).tolist()
+        w = np.column_stack([c[f"angular_velocity.{k}"] for k in "xyz"]).tolist()
+        f = np.column_stack([c[f"linear_acceleration.{k}"] for k in "xyz"]).tolist()
+        cov0 = c["orientation_covariance"][:, 0].tolist()
+        return [{"orientation_xyzw": q[i], "orientation_covariance0": cov0[i],
+                 "angular_velocity_body": w[i], "linear_acceleration_body": f[i]} for i in range(n)]
+    if kind == "terrain":
+        return [{"ground_height": c["ground_height"][i].astype(float),
+                 "slope_longitudinal": c["slope_longitudinal"][i].astype(float),
+                 "slope_lateral": c["slope_lateral"][i].astype(float),
+                 "contact_hint": c["contact_hint"][i].astype(np.uint8)} for i in range(n)]
+    raise ValueError(f"unknown message kind {kind!r}")
+
+
 # --- reading into arrays -----------------------------------------------------------------------
 @dataclass
 class InputArrays:
@@ -481,28 +507,7 @@ class InputArrays:
     def payloads(self, kind: str) -> list[dict[str, Any]]:
         """The pipeline payloads (as :func:`payload_of`) of a kind's rows, in order."""
         a = self.arrays.get(kind)
-        if a is None:
-            return []
-        c = a.columns
-        n = len(a)
-        if kind == "joint_states":
-            pos, vel = c["position"], c["velocity"]
-            npos, nvel = a.counts["position"], a.counts["velocity"]
-            return [{"names": list(c["name"][i]), "position": pos[i, :npos[i]].astype(float),
-                     "velocity": vel[i, :nvel[i]].astype(float)} for i in range(n)]
-        if kind == "imu":
-            q = np.column_stack([c[f"orientation.{k}"] for k in "xyzw"]).tolist()
-            w = np.column_stack([c[f"angular_velocity.{k}"] for k in "xyz"]).tolist()
-            f = np.column_stack([c[f"linear_acceleration.{k}"] for k in "xyz"]).tolist()
-            cov0 = c["orientation_covariance"][:, 0].tolist()
-            return [{"orientation_xyzw": q[i], "orientation_covariance0": cov0[i],
-                     "angular_velocity_body": w[i], "linear_acceleration_body": f[i]} for i in range(n)]
-        if kind == "terrain":
-            return [{"ground_height": c["ground_height"][i].astype(float),
-                     "slope_longitudinal": c["slope_longitudinal"][i].astype(float),
-                     "slope_lateral": c["slope_lateral"][i].astype(float),
-                     "contact_hint": c["contact_hint"][i].astype(np.uint8)} for i in range(n)]
-        raise ValueError(f"unknown message kind {kind!r}")
+        return [] if a is None else column_payloads(kind, a)
 
     def pipeline_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
         """(kind, stamp ns, payload) for StabilityPipeline.run_messages, in the order of

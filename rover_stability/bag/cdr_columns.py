@@ -24,6 +24,7 @@ ValueError naming the field.
 """
 from __future__ import annotations
 
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
@@ -303,8 +304,12 @@ def _string_item(enc: EncodedMessages, pos: np.ndarray, owner: Optional[np.ndarr
     return pos + 4 + length + 1
 
 
-def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> EncodedMessages:
-    """The m messages of `msgtype` whose leaf fields are `columns` (see the module docstring)."""
+def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int, *,
+           positions: Optional[dict[str, np.ndarray]] = None) -> EncodedMessages:
+    """The m messages of `msgtype` whose leaf fields are `columns` (see the module docstring).
+    positions: if given, receives per leaf path the (m,) offsets in the CDR body of its data
+    (a string's: its 4-byte length; a sequence's: its first element; a string sequence's: its
+    count, or its first string for a fixed array)."""
     leaves = layout(store, msgtype)
     extra = set(columns) - {leaf.path for leaf in leaves}
     if extra:
@@ -326,6 +331,8 @@ def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int
             if arr.size != int(np.prod(want)) or (not isinstance(col, Ragged) and arr.shape != want):
                 raise ValueError(f"{path}: shape {arr.shape}, expected {want}")
             pos = _align(pos, size)
+            if positions is not None:
+                positions[leaf.path] = pos
             enc.blocks.append(_Block(None, pos, _bytes(arr.reshape(want), m)))
             pos = pos + size * max(leaf.count, 1)
         elif leaf.kind == SEQUENCE:
@@ -347,6 +354,8 @@ def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int
             pos = pos + 4
             if size > 4:
                 pos = np.where(counts > 0, _align(pos, size), pos)
+            if positions is not None:
+                positions[leaf.path] = pos
             nbytes = counts * size
             if m and np.all(counts == counts[0]):
                 if counts[0]:
@@ -356,7 +365,10 @@ def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int
                 _variable(enc, None, pos, nbytes, raw, np.cumsum(nbytes) - nbytes)
             pos = pos + nbytes
         elif leaf.kind == STRING:
-            pos = _string_item(enc, _align(pos, 4), None, _as_strings(col, m, path))
+            pos = _align(pos, 4)
+            if positions is not None:
+                positions[leaf.path] = pos
+            pos = _string_item(enc, pos, None, _as_strings(col, m, path))
         elif leaf.kind in (STRING_SEQUENCE, STRING_ARRAY):
             if isinstance(col, Ragged):
                 counts, items = np.asarray(col.counts, dtype=np.int64), col.values
@@ -368,6 +380,8 @@ def encode(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int
                 raise ValueError(f"{path}: expected Ragged strings for {m} messages")
             if leaf.kind == STRING_ARRAY and not np.all(counts == leaf.count):
                 raise ValueError(f"{path}: not {leaf.count} strings in every message")
+            if positions is not None:
+                positions[leaf.path] = _align(pos, 4)
             pos = _string_sequence(enc, pos, counts, items, leaf.kind == STRING_SEQUENCE)
         else:  # pragma: no cover - layout() gives no other kind
             raise ValueError(f"{path}: unknown leaf kind {leaf.kind}")
@@ -453,6 +467,164 @@ def _string_run(enc: EncodedMessages, pos: np.ndarray, counts: np.ndarray, items
     last = first[has] + counts[has] - 1
     end[has] = item_pos[last] + size[last]
     return end
+
+
+#: At most this many layouts per message type are kept by a StreamEncoder (then it starts over).
+MAX_STREAM_LAYOUTS = 1024
+_VARIABLE = (SEQUENCE, STRING, STRING_SEQUENCE, STRING_ARRAY)
+
+
+def _row_value(leaf: Leaf, col: Column, i: int, starts: Optional[np.ndarray]) -> Any:
+    """Message i's value of one leaf column (starts: a Ragged's first item of every message)."""
+    if isinstance(col, Ragged):
+        assert starts is not None
+        a, n = int(starts[i]), int(col.counts[i])
+        if isinstance(col.values, Strings):
+            return tuple(col.values.table[c] for c in col.values.codes[a:a + n].tolist())
+        return col.values[a:a + n]
+    if isinstance(col, Strings):
+        return col.table[int(col.codes[i])]
+    if leaf.kind in (STRING, STRING_SEQUENCE, STRING_ARRAY):
+        value = col[i]   # a list of str, or of lists of str
+        return str(value) if leaf.kind == STRING else tuple(str(v) for v in value)
+    return col[i]
+
+
+#: struct codes of the little-endian dtypes (a bool leaf: '?').
+_STRUCT_CODES = {"u1": "B", "i1": "b", "<i2": "h", "<u2": "H", "<i4": "i", "<u4": "I", "<i8": "q", "<u8": "Q",
+                 "<f4": "f", "<f8": "d"}
+
+
+@dataclass(frozen=True)
+class _Run:
+    """Consecutive fixed-size leaves (scalars, fixed arrays) of a layout: one struct write at
+    `offset` (their alignment padding included: zeros); items: (index into the message's
+    values, count or 0 for a scalar)."""
+
+    offset: int
+    packer: struct.Struct
+    items: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """One layout of a StreamEncoder: the template payload, the runs of fixed-size leaves and
+    the variable parts rewritten per message: (index into the values, leaf, absolute offset of
+    the data: a string's first byte, a sequence's first element)."""
+
+    template: bytes
+    runs: tuple[_Run, ...]
+    variable: tuple[tuple[int, Leaf, int], ...]
+
+
+class StreamEncoder:
+    """Messages of one type encoded one at a time (the node's publishers): :func:`encode`'s bytes
+    for each message, without encode's per-column work on every call.
+
+    A message's layout is fixed by its string lengths, sequence counts and string-sequence
+    contents. The first message of a layout is encoded by :func:`encode` (m = 1), which also
+    gives where each leaf lands (``positions``); that payload is kept as the layout's template,
+    with one ``struct`` packer per run of fixed-size leaves (alignment padding as zero pad
+    bytes). A later message of the same layout is the template with those runs, its sequences'
+    elements and its strings written at encode's offsets; lengths, counts and padding stay the
+    template's (test_cdr_columns compares the bytes with encode's on every output message of
+    the thesis bags). A value struct refuses (an integer out of its field's range, a non-integer
+    for an integer field) is encoded by encode, which raises its ValueError naming the field."""
+
+    def __init__(self, store: Typestore, msgtype: str) -> None:
+        self.store = store
+        self.msgtype = msgtype
+        self.leaves = layout(store, msgtype)
+        self._names = frozenset(leaf.path for leaf in self.leaves)
+        self._variable_index = tuple(i for i, leaf in enumerate(self.leaves) if leaf.kind in _VARIABLE)
+        self._layouts: dict[tuple[Any, ...], _Layout] = {}
+
+    def payloads(self, columns: Mapping[str, Column], m: int) -> list[bytes]:
+        """The CDR bytes of each of the m messages of `columns` (encode's columns)."""
+        if columns.keys() != self._names:
+            missing, extra = sorted(self._names - set(columns)), sorted(set(columns) - self._names)
+            raise ValueError(f"{self.msgtype}: no column for field(s) {missing}" if missing else
+                             f"{self.msgtype}: no such field(s) {extra}")
+        starts = {path: np.cumsum(col.counts) - col.counts for path, col in columns.items()
+                  if isinstance(col, Ragged)}
+        cols = [(leaf, columns[leaf.path], starts.get(leaf.path)) for leaf in self.leaves]
+        return [self.payload([_row_value(leaf, col, i, st) for leaf, col, st in cols]) for i in range(m)]
+
+    def payload(self, values: list[Any]) -> bytes:
+        """One message from its leaf values in layout order (a string: str; a string sequence:
+        a tuple of str; numbers: scalars or 1-D arrays)."""
+        leaves = self.leaves
+        key = tuple(len(values[i].encode()) if leaves[i].kind == STRING else
+                    len(values[i]) if leaves[i].kind == SEQUENCE else values[i] for i in self._variable_index)
+        lay = self._layouts.get(key)
+        if lay is None:
+            return self._new_layout(key, values)
+        buf = bytearray(lay.template)
+        try:
+            for run in lay.runs:
+                flat: list[Any] = []
+                for i, count in run.items:
+                    if count:
+                        flat.extend(np.asarray(values[i]).reshape(-1).tolist())
+                    else:
+                        flat.append(values[i])
+                run.packer.pack_into(buf, run.offset, *flat)
+        except (struct.error, TypeError, ValueError):
+            return self._encoded(values)[0]       # encode's bytes, or its ValueError
+        for i, leaf, offset in lay.variable:
+            if leaf.kind == STRING:
+                data = values[i].encode()
+            else:
+                data = _numeric(values[i], leaf, f"{self.msgtype}.{leaf.path}").reshape(-1).tobytes()
+            buf[offset:offset + len(data)] = data
+        return bytes(buf)
+
+    def _encoded(self, values: list[Any]) -> tuple[bytes, dict[str, np.ndarray]]:
+        """encode (m = 1) of one message: its payload and the leaves' positions."""
+        row: dict[str, Column] = {}
+        for leaf, v in zip(self.leaves, values):
+            if leaf.kind == STRING:
+                row[leaf.path] = Strings.constant(v, 1)
+            elif leaf.kind in (STRING_SEQUENCE, STRING_ARRAY):
+                row[leaf.path] = Ragged(Strings.of(v), np.array([len(v)], dtype=np.int64))
+            elif leaf.kind == SEQUENCE:
+                flat = np.asarray(v).reshape(-1)
+                row[leaf.path] = Ragged(flat, np.array([flat.size], dtype=np.int64))
+            else:
+                row[leaf.path] = np.asarray(v)[None, ...]
+        positions: dict[str, np.ndarray] = {}
+        return encode(self.store, self.msgtype, row, 1, positions=positions).payloads()[0], positions
+
+    def _new_layout(self, key: tuple[Any, ...], values: list[Any]) -> bytes:
+        payload, positions = self._encoded(values)
+        head = ENCAPSULATION_LE.size
+        runs: list[_Run] = []
+        variable: list[tuple[int, Leaf, int]] = []
+        fmt, items, start, end = "<", [], -1, -1     # the open run: its format, items, start, end
+        for i, leaf in enumerate(self.leaves):
+            at = head + int(positions[leaf.path][0])
+            if leaf.kind in (SCALAR, ARRAY):
+                size = np.dtype(leaf.dtype).itemsize
+                if start < 0:
+                    start = end = at
+                code = "?" if leaf.boolean else _STRUCT_CODES[str(leaf.dtype)]
+                fmt += f"{at - end}x" * (at > end) + (f"{leaf.count}{code}" if leaf.kind == ARRAY else code)
+                items.append((i, leaf.count if leaf.kind == ARRAY else 0))
+                end = at + size * max(leaf.count, 1)
+                continue
+            if start >= 0:
+                runs.append(_Run(start, struct.Struct(fmt), tuple(items)))
+                fmt, items, start, end = "<", [], -1, -1
+            if leaf.kind == STRING:
+                variable.append((i, leaf, at + 4))
+            elif leaf.kind == SEQUENCE:
+                variable.append((i, leaf, at))
+        if start >= 0:
+            runs.append(_Run(start, struct.Struct(fmt), tuple(items)))
+        if len(self._layouts) >= MAX_STREAM_LAYOUTS:
+            self._layouts.clear()
+        self._layouts[key] = _Layout(payload, tuple(runs), tuple(variable))
+        return payload
 
 
 def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:

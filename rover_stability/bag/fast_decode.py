@@ -505,6 +505,58 @@ def decode_topic(raw: RawChannel, msgtype: str, store: Typestore) -> DecodedTopi
     return DecodedTopic(raw.topic, msgtype, raw.log_time_ns.copy(), columns, counts, len(fallback_msgs))
 
 
+class StreamDecoder:
+    """The payloads of one topic decoded one message at a time (the node's raw subscriptions):
+    :func:`decode_topic`'s templates, kept across calls.
+
+    A payload whose length and layout bytes equal a kept template's is decoded by reading each
+    numeric field at the template's offset (``np.frombuffer``); any other payload goes through
+    :func:`decode_topic` (a new template is walked and kept, at most :data:`MAX_TEMPLATES` per
+    length; big-endian or unparseable payloads are decoded by rosbags there). Either way the
+    result is decode_topic's for that one message (test_fast_decode checks it on every message
+    of the thesis bags)."""
+
+    def __init__(self, topic: str, msgtype: str, store: Typestore) -> None:
+        self.topic = topic
+        self.msgtype = msgtype
+        self.store = store
+        #: payload length -> [(template, layout byte ranges, the first payload's bytes)]
+        self._templates: dict[int, list[tuple[_Template, list[tuple[int, int]], bytes]]] = {}
+
+    def _match(self, payload: bytes) -> _Template | None:
+        kept = self._templates.get(len(payload))
+        if kept is None:
+            kept = self._templates[len(payload)] = []
+        for template, spans, first in kept:
+            if all(payload[a:b] == first[a:b] for a, b in spans):
+                return template
+        if len(kept) >= MAX_TEMPLATES:
+            return None
+        t = _template_of(self.store, self.msgtype, payload)
+        if t is not None:
+            kept.append((t, _ranges(t.layout), payload))
+        return t
+
+    def decode(self, payload: bytes, log_time_ns: int = 0) -> DecodedTopic:
+        """One payload as a DecodedTopic of one row (see :class:`DecodedTopic`)."""
+        t = self._match(payload)
+        if t is None:
+            buffer = np.frombuffer(payload, dtype=np.uint8)
+            one = np.zeros(1, dtype=np.int64)
+            raw = RawChannel(self.topic, buffer, one + log_time_ns, one, one + len(payload))
+            return decode_topic(raw, self.msgtype, self.store)
+        columns: dict[str, np.ndarray] = {}
+        for path, dtype, off, count in t.numeric:
+            values = np.frombuffer(payload, dtype=dtype, count=1 if count is None else count, offset=off)
+            columns[path] = values.copy() if count is None else values.reshape(1, count).copy()
+        for path, value in t.strings.items():
+            holder = np.empty(1, dtype=object)
+            holder[0] = value
+            columns[path] = holder
+        counts = {path: np.full(1, c, dtype=np.int64) for path, c in t.counts.items()}
+        return DecodedTopic(self.topic, self.msgtype, np.full(1, log_time_ns, dtype=np.int64), columns, counts)
+
+
 def _walk_defs(store: Typestore, msgtype: str, prefix: str, visit: Any) -> None:
     defs: Any = store.fielddefs[msgtype][1]
     for name, (kind, detail) in defs:

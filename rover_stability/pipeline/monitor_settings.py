@@ -122,6 +122,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("sync_timeout", 0.1, "longest wall time a joint state is held under sync_policy = stamp (s)",
               read_only=True, low=0.0, high=10.0),
     ParamSpec("diagnostics_period", 1.0, "period of /diagnostics (s)", read_only=True, low=0.05, high=60.0),
+    ParamSpec("loss_warn_fraction", 0.01, "the inputs status of /diagnostics turns WARN while an input loses "
+              "more than this fraction of its messages in a diagnostics period (publication sequence gaps)",
+              read_only=True, low=0.0, high=1.0),
     ParamSpec("executor", "events", "rclpy executor of the node: events (rclpy.experimental.EventsExecutor, "
               "the fastest) or single_threaded (rclpy's SingleThreadedExecutor)", read_only=True,
               choices=EXECUTORS),

@@ -1,7 +1,9 @@
 """/diagnostics of the ``stability_monitor`` node (diagnostic_msgs/DiagnosticArray).
 
 Two statuses per period: ``stability_monitor: inputs`` (per input: rate over the last period,
-age of the newest stamp, bad messages) and ``stability_monitor: stability`` (cycles, UNKNOWN
+age of the newest stamp, received, refused and lost messages since activation; WARN while an
+input gets no message or loses more than ``loss_warn_fraction`` of its messages in the period,
+ros/input_losses.py) and ``stability_monitor: stability`` (cycles, UNKNOWN
 cycles, compute time per cycle, IMU-vs-kinematic tilt discrepancy, level, reason and the terrain
 source of the latest cycle: topic or support_plane).
 """
@@ -18,6 +20,7 @@ from std_msgs.msg import Header
 from rover_stability.model.margins import ALARM, LEVEL_NAMES, OK, UNKNOWN, WARN
 from rover_stability.pipeline.cycle_result import CycleResult
 from rover_stability.pipeline.stamps import seconds
+from rover_stability.ros.input_losses import LossCounter, losing
 
 HARDWARE_ID = "rover_stability"
 _DIAG_LEVEL: dict[int, bytes] = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ALARM: DiagnosticStatus.ERROR,
@@ -26,21 +29,26 @@ _DIAG_LEVEL: dict[int, bytes] = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus
 
 @dataclass
 class InputStats:
-    """Arrivals of one input topic."""
+    """Arrivals of one input topic (since the node's activation)."""
 
     count: int = 0             # since the last report
     total: int = 0
-    bad: int = 0               # messages the pipeline refused (since start)
+    bad: int = 0               # messages the pipeline refused
     newest_stamp: Optional[int] = None
     last_arrival: Optional[float] = None  # monotonic wall time
+    losses: LossCounter = field(default_factory=LossCounter)
 
-    def arrived(self, stamp: int, problem: str = "") -> None:
+    def arrived(self, stamp: int, sequence: Optional[int] = None) -> None:
+        """A message with header stamp `stamp` (ns) and publication sequence number `sequence`
+        (None: the RMW gives none) arrived."""
         self.count += 1
         self.total += 1
-        if problem:
-            self.bad += 1
         self.newest_stamp = stamp if self.newest_stamp is None else max(self.newest_stamp, stamp)
         self.last_arrival = time.monotonic()
+        self.losses.arrived(stamp, sequence)
+
+    def refused(self) -> None:
+        self.bad += 1
 
 
 @dataclass
@@ -80,20 +88,27 @@ def _kv(key: str, value: object) -> KeyValue:
 
 
 def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: CycleStats,
-          required: tuple[str, ...], held: int, header: Header) -> DiagnosticArray:
+          required: tuple[str, ...], held: int, header: Header, *, loss_warn_fraction: float = 0.01
+          ) -> DiagnosticArray:
     """The DiagnosticArray of one period (now_ns: ROS time in ns); resets the per-period counters."""
     status_in = DiagnosticStatus(name="stability_monitor: inputs", hardware_id=HARDWARE_ID)
-    missing = []
+    missing, lossy = [], []
     for name, st in inputs.items():
         age = math.nan if st.newest_stamp is None else seconds(now_ns - st.newest_stamp)
+        received, lost = st.losses.period()
         status_in.values += [_kv(f"{name} rate (Hz)", st.count / period), _kv(f"{name} age (s)", age),
-                             _kv(f"{name} received", st.total), _kv(f"{name} refused", st.bad)]
+                             _kv(f"{name} received", st.total), _kv(f"{name} refused", st.bad),
+                             _kv(f"{name} lost", st.losses.lost)]
         if st.count == 0 and (name in required or name == "joint_states"):
             missing.append(name)
+        if losing(received, lost, loss_warn_fraction):
+            lossy.append(f"{name} {lost} of {received + lost}")
         st.count = 0
     status_in.values.append(_kv("joint states held for sync", held))
-    status_in.level = DiagnosticStatus.WARN if missing else DiagnosticStatus.OK
-    status_in.message = ("no message in the last period: " + ", ".join(missing)) if missing else "inputs arriving"
+    status_in.level = DiagnosticStatus.WARN if missing or lossy else DiagnosticStatus.OK
+    problems = ((["no message in the last period: " + ", ".join(missing)] if missing else [])
+                + (["messages lost in the last period: " + ", ".join(lossy)] if lossy else []))
+    status_in.message = "; ".join(problems) if problems else "inputs arriving"
 
     status_st = DiagnosticStatus(name="stability_monitor: stability", hardware_id=HARDWARE_ID)
     comp = cycles.compute

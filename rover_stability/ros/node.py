@@ -1,7 +1,10 @@
 """The ``stability_monitor`` node (console script ``stability_monitor``).
 
-A managed (lifecycle) node around :class:`rover_stability.pipeline.stability_pipeline.StabilityPipeline`: it converts
-messages (conversions.py), feeds the pipeline, and publishes each CycleResult. No physics here.
+A managed (lifecycle) node around one computation, :meth:`PipelineEngine.run
+<rover_stability.ros.pipeline_engine.PipelineEngine.run>` (decoded input columns in, output
+columns out): its subscriptions are raw, the bytes are decoded by the column decoder evaluate
+uses and the outputs serialized by the encoder of evaluate's outputs bag (conversions.py), and
+published as bytes (:meth:`StabilityMonitor._send`). No physics here.
 
 * Inputs (parameters ``*_topic``): sensor_msgs/JointState, sensor_msgs/Imu (REP 145),
   rover_stability_msgs/TerrainContact; QoS keep-last ``input_depth``, ``input_reliability``
@@ -13,15 +16,18 @@ messages (conversions.py), feeds the pipeline, and publishes each CycleResult. N
   acceleration_source is 'imu') has a message stamped at or after it, or ``sync_timeout`` s of
   wall time passed; the node's results then equal StabilityPipeline.run_messages on the same
   messages, whatever the arrival order across topics.
-* Outputs, stamped with the joint-state stamp of the inputs, frame ``frame_id``, built by
-  conversions.OutputMessages from outputs.py's fields (the mapping evaluate uses too):
+* Outputs, stamped with the joint-state stamp of the inputs, frame ``frame_id``, serialized
+  from the cycles' output columns (results/messages.py's mapping, results/message_columns.py's
+  columns, bag/cdr_columns.py's bytes: evaluate's outputs bag byte for byte):
   every cycle publishes one StabilityMargin (RELIABLE + TRANSIENT_LOCAL, depth 1: a late
   supervisor gets the current state at once; criterion = the ``criterion`` parameter's name,
   time_to_tip) and, just before it, one AccelerationLimits (the same QoS; NaN when UNKNOWN);
   known cycles also publish NormalForces, UniversalMoment (with the attitude),
   CriticalMoments, the joint torques (sensor_msgs/JointState effort) and StabilityCriteria on
   RELIABLE/VOLATILE topics, before the margin; UNKNOWN cycles publish only the margin (level
-  UNKNOWN, reason, NaN margins and time_to_tip). /diagnostics every ``diagnostics_period`` s.
+  UNKNOWN, reason, NaN margins and time_to_tip). /diagnostics every ``diagnostics_period`` s,
+  with per input the messages received, refused and lost since activation (the raw callbacks'
+  publication sequence numbers, ros/input_losses.py).
 * Lifecycle: ``autostart`` (default true) configures and activates at start; otherwise a manager
   drives it through the standard lifecycle services. Deactivation publishes a last UNKNOWN
   margin ("stability_monitor inactive") so the latched state is not a stale OK.
@@ -60,17 +66,18 @@ from rover_stability.pipeline.monitor_settings import (
     SyncPolicy,
     settings_from_values,
 )
-from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
 from rover_stability.results import messages as outputs
 from rover_stability.results.markers import cycle_markers
 from rover_stability.results.qos import MARGIN_QOS, input_qos, output_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
+from rover_stability.ros.input_losses import sequence_of
 from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
 from rover_stability.ros.parameters import descriptor
+from rover_stability.ros.pipeline_engine import PipelineEngine
 from rover_stability.ros.qos import to_rclpy
-from rover_stability.ros.spinner import run_lifecycle_node
+from rover_stability.ros.spinner import WithMessageInfo, run_lifecycle_node
 from rover_stability_msgs.msg import TerrainContact
 
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
@@ -93,7 +100,9 @@ class StabilityMonitor(LifecycleNode):
         except ParameterValueError as exc:
             raise StartupError(str(exc)) from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.pipeline: Optional[StabilityPipeline] = None
+        self.engine: Optional[PipelineEngine] = None
+        self._decoder: Optional[conv.InputDecoder] = None
+        self._encoder: Optional[conv.OutputEncoder] = None
         self._active = False
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
@@ -103,7 +112,6 @@ class StabilityMonitor(LifecycleNode):
         self._cycles = diag.CycleStats()
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
-        self._out_msgs: Optional[conv.OutputMessages] = None
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
 
     # --- parameters -------------------------------------------------------------------------------
@@ -134,10 +142,9 @@ class StabilityMonitor(LifecycleNode):
         except ParameterValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.settings = settings
-        self._out_msgs = None
-        if self.pipeline is not None:
-            # the pipeline restarts (estimators, buffers, level monitor) with the new values
-            self.pipeline = StabilityPipeline(settings.rover, settings.pipeline)
+        if self.engine is not None:
+            # the engine restarts (estimators, buffers, level monitor) with the new values
+            self.engine = PipelineEngine(settings)
             self._sync = StampSynchronizer(settings["sync_timeout"])
             self.get_logger().info("parameters changed: pipeline restarted")
         return SetParametersResult(successful=True)
@@ -154,30 +161,34 @@ class StabilityMonitor(LifecycleNode):
 
     def _configure(self) -> None:
         s = self.settings
-        self.pipeline = StabilityPipeline(s.rover, s.pipeline)
+        self.engine = PipelineEngine(s)
+        model = self.engine.pipeline.model
         # load (or compile) the model's kernel before any endpoint exists: no first cycle waits
         # for it, and a replay or test that waits for the node's topics waits for this too
         try:
-            seconds = warm_step(self.pipeline.model)
+            seconds = warm_step(model)
         except ValueError as exc:  # a rover the thesis scenario does not fit: the first cycle loads it
             self.get_logger().warning(f"model warm-up skipped: {exc}")
         else:
-            self.get_logger().info(f"model ready: backend {self.pipeline.model.backend}, "
-                                   f"first step {seconds:.2f} s")
+            self.get_logger().info(f"model ready: backend {model.backend}, first step {seconds:.2f} s")
+        self._decoder, self._encoder = conv.InputDecoder(), conv.OutputEncoder()
         out_qos = to_rclpy(output_qos(s["output_depth"]))
         pub = self.create_lifecycle_publisher
-        self._pubs = {key: pub(conv.OUTPUT_CLASSES[key], OUTPUT_TOPICS[key],
+        classes = conv.output_classes()
+        self._pubs = {key: pub(classes[key], OUTPUT_TOPICS[key],
                                to_rclpy(MARGIN_QOS) if key in outputs.STATE_KEYS else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
         if s["markers_rate_hz"] > 0:
             self._pubs["markers"] = pub(MarkerArray, MARKERS_TOPIC, out_qos)
         in_qos = to_rclpy(input_qos(s["input_reliability"], s["input_depth"]))
+        # raw: the callbacks get the serialized bytes and the MessageInfo (sequence numbers)
         self._subs = [
-            self.create_subscription(JointState, s["joint_states_topic"], self._on_joint_state, in_qos),
-            self.create_subscription(Imu, s["imu_topic"], self._on_imu, in_qos),
-            self.create_subscription(TerrainContact, s["terrain_topic"], self._on_terrain, in_qos),
-        ]
+            self.create_subscription(cls, s[topic], WithMessageInfo(functools.partial(self._on_message, kind)),
+                                     in_qos, raw=True)
+            for kind, cls, topic in ((MessageKind.JOINT_STATES, JointState, "joint_states_topic"),
+                                     (MessageKind.IMU, Imu, "imu_topic"),
+                                     (MessageKind.TERRAIN, TerrainContact, "terrain_topic"))]
         self.get_logger().info(
             f"configured: rover '{s.rover.name}' (g = {s.rover.gravity} m/s^2), attitude from "
             f"{s['attitude_source']}, acceleration from {s['acceleration_source']}, convention "
@@ -187,6 +198,7 @@ class StabilityMonitor(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         ret = super().on_activate(state)
         s = self.settings
+        self._inputs = {k: diag.InputStats() for k in MessageKind}   # counts since activation
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
         if s["markers_rate_hz"] > 0:
             self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
@@ -228,69 +240,58 @@ class StabilityMonitor(LifecycleNode):
         for p in self._pubs.values():
             self.destroy_lifecycle_publisher(p)
         self._subs, self._pubs = [], {}
-        self.pipeline = None
+        self.engine = None
 
     # --- inputs -------------------------------------------------------------------------------------
-    def _on_joint_state(self, msg: JointState) -> None:
-        if not self._active or self.pipeline is None:
+    def _on_message(self, kind: str, data: bytes, info: Any) -> None:
+        """A raw input message (its CDR bytes and MessageInfo): counted, decoded, run."""
+        engine, decoder = self.engine, self._decoder
+        if not self._active or engine is None or decoder is None:
             return
-        kind, stamp, payload = conv.joint_state_message(msg)
-        self._inputs[kind].arrived(stamp)
+        try:
+            decoded = decoder.decode(kind, data)
+        except Exception as exc:  # noqa: BLE001 - bytes that are no such message
+            self._inputs[kind].refused()
+            self._warn(f"undecodable {kind}", f"bad {kind} message: cannot be decoded ({type(exc).__name__}: {exc})")
+            return
+        stamp = conv.InputDecoder.stamp_ns(decoded)
+        self._inputs[kind].arrived(stamp, sequence_of(info))
         s = self.settings
-        if s["cycle_mode"] == CycleMode.TIMER:
-            self._guard("joint_states", lambda: self._ingest_joint(stamp, payload))
+        if kind != MessageKind.JOINT_STATES:
+            self._guard(kind, lambda: self._run([(kind, decoded)]))
+            if len(self._sync):
+                self._drain()
+        elif s["cycle_mode"] == CycleMode.TIMER:
+            self._guard("joint_states", lambda: self._run([(kind, decoded)], cycle_at=()))
         elif s["sync_policy"] == SyncPolicy.LATEST:
-            self._guard("cycle", lambda: self._process(stamp, payload))
+            self._guard("cycle", lambda: self._run([(kind, decoded)]))
         else:
-            self._sync.hold(stamp, payload)
+            self._sync.hold(stamp, decoded)
             self._drain()
 
-    def _on_imu(self, msg: Imu) -> None:
-        self._on_input(conv.imu_message(msg))
-
-    def _on_terrain(self, msg: TerrainContact) -> None:
-        self._on_input(conv.terrain_message(msg))
-
-    def _on_input(self, message: conv.Message) -> None:
-        if not self._active or self.pipeline is None:
-            return
-        kind, stamp, payload = message
-        pipeline = self.pipeline
-        handler = pipeline.on_imu if kind == MessageKind.IMU else pipeline.on_terrain
-        problem = self._guard(kind, lambda: handler(stamp, **payload)) or ""
-        self._inputs[kind].arrived(stamp, problem)
-        if problem:
-            self._warn(problem, f"bad {kind} message: {problem}")
-        if len(self._sync):
-            self._drain()
-
-    def _ingest_joint(self, stamp: int, payload: dict[str, Any]) -> str:
-        assert self.pipeline is not None
-        problem = self.pipeline.on_joint_state(stamp, **payload)
-        if problem and not problem.startswith("estimating"):
-            self._inputs[MessageKind.JOINT_STATES].bad += 1
-            self._warn(problem, f"bad joint_states message: {problem}")
-        return problem
-
-    def _process(self, stamp: int, payload: dict[str, Any]) -> None:
-        assert self.pipeline is not None
-        self._ingest_joint(stamp, payload)
-        self._publish(self.pipeline.cycle(stamp))
+    def _run(self, inputs: list[tuple[str, Any]], cycle_at: Optional[tuple[int, ...]] = None) -> None:
+        """The node's one computation (PipelineEngine.run: decoded inputs -> output columns) and
+        the publication of its outputs."""
+        assert self.engine is not None
+        out = self.engine.run(inputs, cycle_at=cycle_at)
+        for refused in out.refused:
+            self._inputs[refused.kind].refused()
+            self._warn(refused.reason, f"bad {refused.kind} message: {refused.reason}")
+        self._publish(out.columns, out.results)
 
     def _drain(self) -> None:
         """Process held joint states (FIFO) whose inputs have arrived or whose wait timed out."""
-        if not self._active or self.pipeline is None:
+        engine = self.engine
+        if not self._active or engine is None:
             return
-        pipeline = self.pipeline
-        for stamp, payload in self._sync.release(pipeline.latest_stamp, pipeline.required_kinds()):
-            self._guard("cycle", functools.partial(self._process, stamp, payload))
+        for _stamp, decoded in self._sync.release(engine.latest_stamp, engine.required_kinds()):
+            self._guard("cycle", functools.partial(self._run, [(MessageKind.JOINT_STATES, decoded)]))
 
     def _on_cycle_timer(self) -> None:
-        if not self._active or self.pipeline is None:
+        if not self._active or self.engine is None:
             return
-        pipeline = self.pipeline
         now = self.get_clock().now().nanoseconds
-        self._guard("cycle", lambda: self._publish(pipeline.cycle(now)))
+        self._guard("cycle", lambda: self._run([], cycle_at=(now,)))
 
     def _guard(self, what: str, fn: Callable[[], Any]) -> Any:
         """Run fn; an unexpected exception (a bug) is logged and answered with an UNKNOWN margin
@@ -300,41 +301,50 @@ class StabilityMonitor(LifecycleNode):
         except Exception as exc:  # noqa: BLE001 - the node must not die on input
             reason = f"internal error in {what}: {type(exc).__name__}: {exc}"
             self.get_logger().error(reason, throttle_duration_sec=self.settings["warning_throttle"])
-            stamp = self.pipeline.latest_joint_stamp if self.pipeline is not None else None
+            engine = self.engine
+            stamp = engine.latest_joint_stamp if engine is not None else None
             if stamp is None:
                 stamp = self.get_clock().now().nanoseconds
-            if self.pipeline is not None:
-                self.pipeline.restart_monitors()
-            self._publish(unknown_result(stamp, reason))
+            if engine is not None:
+                engine.restart_monitors()
+                result = unknown_result(stamp, reason)
+                self._publish(engine.outputs([result]), [result])
             return None
 
     # --- outputs ------------------------------------------------------------------------------------
-    def _publish(self, result: CycleResult) -> None:
-        if not self._pubs:
+    def _send(self, key: str, payload: bytes) -> None:
+        """Publish one serialized /stability/* message (outputs.OUTPUT_TOPICS key) as it is: the
+        one place every output message leaves the node (the margin and the acceleration limits
+        included, outputs.STATE_KEYS)."""
+        self._pubs[key].publish(payload)
+
+    def _publish(self, columns: Any, results: list[CycleResult]) -> None:
+        """The output columns of `results` (engine output), serialized and sent in publish order,
+        then the cycles noted for the diagnostics, the markers and the warnings."""
+        if not self._pubs or self._encoder is None:
             return
+        for key, payload in self._encoder.encode(columns):
+            self._send(key, payload)
         s = self.settings
-        out = self._out_msgs
-        if out is None:                                  # dropped when the parameters change
-            out = self._out_msgs = conv.OutputMessages(s["convention"], s.joint_names, s.pipeline.criterion_name)
-        for key, msg in out.build(result, conv.time_msg(result.stamp_ns), s["frame_id"]):
-            self._pubs[key].publish(msg)
-        self._cycles.add(result)
-        self._marker_result = result
-        if result.level == UNKNOWN and not result.reason.startswith("estimating"):
-            self._warn(result.reason, f"stability UNKNOWN: {result.reason}")
-            self._warned_unknown = True
-        elif result.level != UNKNOWN and self._warned_unknown:
-            self._logger_for("recovered").info("inputs good again: stability known",
-                                               throttle_duration_sec=s["warning_throttle"])
-            self._warned_unknown = False
+        for result in results:
+            self._cycles.add(result)
+            self._marker_result = result
+            if result.level == UNKNOWN and not result.reason.startswith("estimating"):
+                self._warn(result.reason, f"stability UNKNOWN: {result.reason}")
+                self._warned_unknown = True
+            elif result.level != UNKNOWN and self._warned_unknown:
+                self._logger_for("recovered").info("inputs good again: stability known",
+                                                   throttle_duration_sec=s["warning_throttle"])
+                self._warned_unknown = False
 
     def _publish_inactive(self) -> None:
-        if "margin" not in self._pubs:
+        """A last UNKNOWN margin ("stability_monitor inactive"), so the latched state is no stale OK."""
+        if outputs.MARGIN_KEY not in self._pubs or self.engine is None or self._encoder is None:
             return
         result = unknown_result(self.get_clock().now().nanoseconds, INACTIVE_REASON)
-        self._pubs[outputs.MARGIN_KEY].publish(conv.margin_msg(
-            result, Header(stamp=conv.time_msg(result.stamp_ns), frame_id=self.settings["frame_id"]),
-            self.settings["convention"], self.settings.pipeline.criterion_name))
+        for key, payload in self._encoder.encode(self.engine.outputs([result])):
+            if key == outputs.MARGIN_KEY:
+                self._send(key, payload)
 
     def _publish_markers(self) -> None:
         """/stability/markers of the newest cycle, at markers_rate_hz (nothing new: nothing sent)."""
@@ -346,12 +356,14 @@ class StabilityMonitor(LifecycleNode):
                                                    self.settings["frame_id"]))
 
     def _publish_diagnostics(self) -> None:
-        if not self._active or "diagnostics" not in self._pubs or self.pipeline is None:
+        if not self._active or "diagnostics" not in self._pubs or self.engine is None:
             return
         now = self.get_clock().now()
-        header = Header(stamp=now.to_msg(), frame_id=self.settings["frame_id"])
-        arr = diag.build(now.nanoseconds, self.settings["diagnostics_period"], self._inputs, self._cycles,
-                         self.pipeline.required_kinds(), len(self._sync), header)
+        s = self.settings
+        header = Header(stamp=now.to_msg(), frame_id=s["frame_id"])
+        arr = diag.build(now.nanoseconds, s["diagnostics_period"], self._inputs, self._cycles,
+                         self.engine.required_kinds(), len(self._sync), header,
+                         loss_warn_fraction=s["loss_warn_fraction"])
         self._pubs["diagnostics"].publish(arr)
 
     # --- throttled warnings ------------------------------------------------------------------------

@@ -1,8 +1,10 @@
 """The project's rclpy executor (:func:`create_executor`: the nodes, the benchmark's client), an
-executor spun on a background thread (:class:`BackgroundSpinner`: the replay tool, the benchmark)
+executor spun on a background thread (:class:`BackgroundSpinner`: the replay tool, the benchmark),
+subscription callbacks that get the MessageInfo under every executor (:class:`WithMessageInfo`)
 and the lifecycle nodes' entry point (:func:`run_lifecycle_node`)."""
 from __future__ import annotations
 
+import inspect
 import threading
 from collections.abc import Callable
 from typing import Any, Optional
@@ -25,6 +27,28 @@ def create_executor(context: Optional[rclpy.Context] = None, kind: str = "events
     except ImportError:
         return SingleThreadedExecutor(context=context)
     return EventsExecutor(context=context)
+
+
+class WithMessageInfo:
+    """A subscription callback fn(msg, info) that works under both executors of this rclpy.
+
+    rclpy gives a callback the MessageInfo (a dict: publication_sequence_number, source and
+    received timestamps) when its signature takes two arguments. The SingleThreadedExecutor then
+    calls it with (msg, info); the EventsExecutor of rclpy 7.1 (events_executor.cpp,
+    ``callback(msg_info)``) calls it with the one tuple (msg, info), which a plain two-argument
+    function cannot take (the executor fails with "SystemError: null argument to internal
+    routine"). This object declares the two-argument signature and accepts either call."""
+
+    __signature__ = inspect.Signature([inspect.Parameter("msg", inspect.Parameter.POSITIONAL_ONLY),
+                                       inspect.Parameter("info", inspect.Parameter.POSITIONAL_ONLY)])
+
+    def __init__(self, fn: Callable[[Any, Any], None]) -> None:
+        self.fn = fn
+
+    def __call__(self, *args: Any) -> None:
+        if len(args) == 1:                 # the EventsExecutor: one (msg, info) tuple
+            args = tuple(args[0])
+        self.fn(args[0], args[1])
 
 
 class BackgroundSpinner:

@@ -180,3 +180,93 @@ def test_bad_bags_give_read_inputs_errors(tmp_path: Path, damage: str) -> None:
     with pytest.raises(bag_io.BagError) as fast:
         bag_io.read_input_arrays(bag)
     assert str(fast.value) == str(slow.value)
+
+
+def _stream_decoded(bag: Path) -> dict[str, Any]:
+    """topic -> the bag's payloads decoded one at a time by fast_decode.StreamDecoder (one
+    decoder per topic, the node's raw subscriptions' path), joined into one DecodedTopic and
+    sorted by header stamp as reference() sorts."""
+    from rosbags.rosbag2 import Reader
+
+    store = typestore()
+    decoders: dict[str, fast_decode.StreamDecoder] = {}
+    rows: dict[str, list[Any]] = {}
+    with Reader(bag) as reader:
+        for conn, t, raw in reader.messages():
+            dec = decoders.setdefault(conn.topic, fast_decode.StreamDecoder(conn.topic, conn.msgtype, store))
+            rows.setdefault(conn.topic, []).append(dec.decode(bytes(raw), t))
+    out = {}
+    for topic, parts in rows.items():
+        joined = fast_decode.concatenate(parts)
+        out[topic] = joined.take(np.argsort(joined.stamp_ns, kind="stable"))
+    return out
+
+
+def test_stream_decoder_equals_evaluates_decode_on_a_thesis_bag() -> None:
+    """The node's decode (StreamDecoder: one payload at a time) gives, for every message of a
+    thesis bag, the row evaluate's column decode (read_input_arrays) has: the same columns,
+    dtypes, counts and bits."""
+    bag = THESIS / "case04_test3"
+    arrays = bag_io.read_input_arrays(bag)
+    store = typestore()
+    raw = fast_decode.read_raw(next(bag.glob("*.mcap")))
+    for kind, (topic, msgtype) in bag_io.INPUT_TOPICS.items():
+        dec = fast_decode.StreamDecoder(topic, msgtype, store)
+        ch = raw[topic]
+        one = fast_decode.concatenate([dec.decode(ch.payload(i)) for i in range(len(ch))])
+        one = one.take(np.argsort(one.stamp_ns, kind="stable"))
+        whole = arrays.arrays[kind]
+        assert len(one) == len(whole) == 4001 and one.fallback == 0
+        assert one.columns.keys() == whole.columns.keys() and one.counts.keys() == whole.counts.keys()
+        for path, col in whole.columns.items():
+            assert one.columns[path].dtype == col.dtype and one.columns[path].shape == col.shape, path
+            if col.dtype == object:
+                assert one.columns[path].tolist() == col.tolist(), path
+            else:
+                np.testing.assert_array_equal(one.columns[path], col, err_msg=path)
+        for path, counts in whole.counts.items():
+            np.testing.assert_array_equal(one.counts[path], counts, err_msg=path)
+
+
+@pytest.mark.parametrize("one_template", [False, True], ids=["templates", "one_template_per_length"])
+def test_stream_decoder_equals_rosbags_on_irregular_layouts(one_template: bool, tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """StreamDecoder gives rosbags' values for every message of the irregular bag (changing
+    frame ids and joint lists, ragged and empty sequences, NaN), also with one template per
+    length (the other layouts through decode_topic and rosbags)."""
+    bag = tmp_path / "irregular"
+    _irregular_bag(bag, True)
+    if one_template:
+        monkeypatch.setattr(fast_decode, "MAX_TEMPLATES", 1)
+    decoded = _stream_decoded(bag)
+    ref = reference(bag)
+    assert set(decoded) == set(ref)
+    for topic, msgs in ref.items():
+        assert_columns_equal(decoded[topic], msgs)
+
+
+def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
+    """bag_io.column_payloads of a stream-decoded message equals payload_of of the rosbags message
+    (the pipeline gets the same payload from the node's bytes as from a decoded message)."""
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "irregular"
+    _irregular_bag(bag, False)
+    store = typestore()
+    kinds = {topic: kind for kind, (topic, _) in bag_io.INPUT_TOPICS.items()}
+    decoders = {topic: fast_decode.StreamDecoder(topic, msgtype, store)
+                for topic, msgtype in bag_io.INPUT_TOPICS.values()}
+    n = 0
+    with Reader(bag) as reader:
+        for conn, _t, raw in reader.messages():
+            kind = kinds[conn.topic]
+            got, = bag_io.column_payloads(kind, decoders[conn.topic].decode(bytes(raw)))
+            want = bag_io.payload_of(kind, store.deserialize_cdr(raw, conn.msgtype))
+            assert got.keys() == want.keys()
+            for key, value in want.items():
+                if key == "names":
+                    assert got[key] == list(value)
+                else:
+                    np.testing.assert_array_equal(np.asarray(got[key]), np.asarray(value), err_msg=key)
+            n += 1
+    assert n == 900

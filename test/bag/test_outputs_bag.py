@@ -193,6 +193,62 @@ def test_batch_and_cycle_columns_give_the_same_bytes(irregular_bag: Path) -> Non
     assert a == b
 
 
+def test_stream_encoder_equals_encode_on_a_thesis_bag() -> None:
+    """cdr_columns.StreamEncoder (the node's encoder: a template per layout, made by encode)
+    gives encode's bytes for every output message of Example 1 (4 001 cycles)."""
+    ev = evaluation(("case04_test3", "physical"))
+    store = typestore()
+    for key, col in ev.output_columns().items():
+        msgtype = msgs.OUTPUT_TOPICS[key][1]
+        assert cc.StreamEncoder(store, msgtype).payloads(col.fields, len(col)) == \
+            cc.serialize(store, msgtype, col.fields, len(col)), key
+
+
+def test_node_edge_bytes_equal_rosbags_cycle_by_cycle(irregular_bag: Path) -> None:
+    """What the node publishes for each cycle (ros/conversions.OutputEncoder over the cycle's
+    output columns, one cycle at a time, as the node encodes them) equals rosbags' serialisation
+    of the per-message reference, in publish order, on the irregular bag (every layout change:
+    supports of 4 to 1 wheels, UNKNOWN cycles between known ones, the envelope on)."""
+    from rover_stability.results.message_columns import columns_from_cycles
+    from rover_stability.ros.conversions import OutputEncoder
+
+    ev = evaluation(("irregular", "cycle"), irregular_bag)
+    encoder = OutputEncoder()
+    published = []
+    for cycle, ns in zip(ev.cycles, ev.stamps_ns):
+        columns = columns_from_cycles([cycle], [ns], ev.output_settings(), str(ev.settings["frame_id"]))
+        published += [(key, ns, payload) for key, payload in encoder.encode(columns)]
+    ref = reference(ev)
+    assert [item[:2] for item in published] == [item[:2] for item in ref]
+    for i, (a, b) in enumerate(zip(published, ref)):
+        assert a[2] == b[2], (i, a[0], a[1], a[2].hex(), b[2].hex())
+
+
+def test_stream_encoder_refuses_what_encode_refuses() -> None:
+    """A value out of its field's range or a wrong array length is encode's ValueError naming
+    the field, also once the layout is known (no bytes that differ from encode's)."""
+    store = typestore()
+    msgtype = msgs.OUTPUT_TOPICS["normal_forces"][1]
+    enc = cc.StreamEncoder(store, msgtype)
+    fields = {leaf.path: leaf for leaf in enc.leaves}
+    assert {"contact_case", "normal_force", "in_contact"} <= set(fields)
+
+    def columns(case: int, forces: Any) -> dict[str, Any]:
+        return {"header.stamp.sec": np.array([1]), "header.stamp.nanosec": np.array([2]),
+                "header.frame_id": Strings.constant("base", 1), "normal_force": np.asarray([forces], float),
+                "in_contact": np.ones((1, 4), bool), "contact_case": np.array([case]),
+                "contact_case_name": Strings.constant("four wheels", 1)}
+
+    good = columns(3, [1.0, 2.0, 3.0, 4.0])
+    assert enc.payloads(good, 1) == cc.serialize(store, msgtype, good, 1)
+    assert enc.payloads(columns(5, [4.0, 3.0, 2.0, 1.0]), 1) == \
+        cc.serialize(store, msgtype, columns(5, [4.0, 3.0, 2.0, 1.0]), 1)   # the kept layout
+    with pytest.raises(ValueError, match="contact_case"):
+        enc.payloads(columns(1000, [1.0, 2.0, 3.0, 4.0]), 1)
+    with pytest.raises(ValueError, match="normal_force"):
+        enc.payloads(columns(3, [1.0, 2.0, 3.0]), 1)
+
+
 # --- the bag -----------------------------------------------------------------------------------
 def _reference_bag(ev: Evaluation, path: Path, source: str) -> None:
     """The outputs bag as evaluate wrote it before: rosbags' Writer, one message at a time."""

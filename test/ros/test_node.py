@@ -305,8 +305,8 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     from rover_stability.model.rover_model import ModelInput, RoverModel
     from rover_stability.model.rover_parameters import load_params
     from rover_stability.pipeline.config import PipelineConfig
+    from rover_stability.pipeline.payloads import pipeline_message
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
-    from rover_stability.ros import conversions
 
     # the rolled rover stands on flat ground (terrain heights 0): its left contacts are 0.04 m up,
     # which the default contact_height_tolerance (0.02 m) would take off the ground; this test
@@ -432,16 +432,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     assert accel[0] < 10.89 < accel[1]  # forward acceleration unloads the front wheels
 
     # the offline path on the same messages gives the same results
-    messages = sort_messages(
-        [
-            {
-                "joint_states": conversions.joint_state_message,
-                "imu": conversions.imu_message,
-                "terrain": conversions.terrain_message,
-            }[k](msg)
-            for k, msg in d.sent
-        ]
-    )
+    messages = sort_messages([pipeline_message(k, msg) for k, msg in d.sent])
     config = PipelineConfig(joint_accel_time_constant=0.0, contact_height_tolerance=0.05)
     offline = StabilityPipeline(params, config).run_messages(messages)
     assert len(offline) == n
@@ -911,49 +902,3 @@ def test_defaults_agree_between_node_pipeline_and_shipped_config() -> None:
         if s.name != "rover_config":
             assert values[s.name] == s.default and type(values[s.name]) is type(s.default), s.name
     assert values["rover_config"] == ""
-
-
-def test_reused_output_messages_serialize_as_fresh_ones() -> None:
-    """The node refills one message per output every cycle (conversions.OutputMessages): what it
-    publishes equals fresh messages (conversions.output_msgs) field by field (NaN included),
-    known and UNKNOWN cycles interleaved, so nothing of an earlier cycle remains."""
-    from dataclasses import replace
-
-    import msg_values
-    from builtin_interfaces.msg import Time
-    from std_msgs.msg import Header
-
-    from rover_stability.bag import bag_io as bagio
-    from rover_stability.bag.typestore import typestore
-    from rover_stability.model.rover_parameters import load_params
-    from rover_stability.pipeline.cycle_result import unknown_result
-    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
-    from rover_stability.results import messages as outputs
-    from rover_stability.ros import conversions as conv
-    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-
-    params = load_params()
-    series = generate(replace(get_scenario(9, 1), duration=0.5), params, 50.0)
-    messages = [(kind, ns, bagio.payload_of(kind, msg)) for kind, ns, msg in bagio.scenario_messages(series)]
-    results = StabilityPipeline(params).run_messages(messages)
-    for k in range(3, len(results), 4):  # UNKNOWN between known cycles
-        results[k] = unknown_result(results[k].stamp_ns, f"bad input {k}")
-    assert sum(r.output is not None for r in results) > 10 and sum(r.output is None for r in results) > 5
-    reused = conv.OutputMessages("physical", JOINTS, "dynamic_margin")
-    store = typestore()
-    for r in results:
-        stamp = conv.time_msg(r.stamp_ns)
-        fresh = conv.output_msgs(
-            r,
-            Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id="base_x"),
-            "physical",
-            JOINTS,
-            "dynamic_margin",
-        )
-        built = reused.build(r, stamp, "base_x")
-        assert [key for key, _ in built] == [key for key, _ in fresh]
-        for (key, a), (_, b) in zip(fresh, built):
-            typename = outputs.OUTPUT_TOPICS[key][1]
-            msg_values.assert_equal_trees(
-                msg_values.to_tree(store, typename, a), msg_values.to_tree(store, typename, b), key
-            )

@@ -277,16 +277,17 @@ def test_outputs_bag_holds_the_node_topics(evaluated: Path, short_bag: Path) -> 
     assert math.isnan(first["time_to_tip"])
 
 
-def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
-    """outputs.py (shared by evaluate) gives the same messages as the node's conversions."""
+def test_output_fields_are_what_the_node_publishes(short_bag: Path) -> None:
+    """outputs.py (shared by evaluate) gives the messages the node publishes: the node's bytes
+    for a cycle (ros/conversions.OutputEncoder over the cycle's output columns) are rosbags'
+    serialisation of outputs.cycle_fields, in the same order, and carry the cycle's values."""
     import msg_values
-    from builtin_interfaces.msg import Time
-    from std_msgs.msg import Header
 
     from rover_stability.bag.bag_io import read_inputs
     from rover_stability.bag.typestore import typestore
     from rover_stability.results import messages as outputs
-    from rover_stability.ros import conversions
+    from rover_stability.results.message_columns import columns_from_cycles
+    from rover_stability.ros.conversions import OutputEncoder
 
     store = typestore()
     settings = node_params()
@@ -294,15 +295,12 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages()[:30])
     stamps = inputs.joint_stamps_ns()
     assert cycles[0].output is None and cycles[5].output is not None
+    encoder = OutputEncoder(store)
+    out_settings = outputs.OutputSettings("physical", tuple(JOINTS), "dynamic_margin")
     for cycle, ns in zip(cycles[:10], stamps):
-        header = Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="base_stabilized")
-        node_msgs = {"margin": conversions.margin_msg(cycle, header, "physical", "dynamic_margin"),
-                     "acceleration_limits": conversions.limits_msg(cycle, header)}
-        if cycle.output is not None:
-            node_msgs.update(conversions.numeric_msgs(cycle, header, tuple(JOINTS)))
-        published = conversions.output_msgs(cycle, header, "physical", tuple(JOINTS), "dynamic_margin")
+        published = encoder.encode(columns_from_cycles([cycle], [ns], out_settings, "base_stabilized"))
+        node_msgs = {key: store.deserialize_cdr(data, outputs.OUTPUT_TOPICS[key][1]) for key, data in published}
         ours = dict(outputs.cycle_fields(cycle, ns, "physical", JOINTS, "base_stabilized", "dynamic_margin"))
-        assert set(ours) == set(node_msgs) == {key for key, _ in published}
         assert [key for key, _ in published] == list(ours)   # the node publishes in the same order
         assert list(ours)[-1] == "margin"  # published last
         if cycle.output is not None:
@@ -312,6 +310,8 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
         # the mapping itself, against the cycle (not only serialiser against serialiser)
         margin = node_msgs["margin"]
         assert (margin.level, margin.reason) == (cycle.level, cycle.reason)
+        assert (margin.header.stamp.sec * 10**9 + margin.header.stamp.nanosec, margin.header.frame_id) == \
+            (ns, "base_stabilized")
         if cycle.output is None:
             assert all(math.isnan(x) for x in margin.margin) and math.isnan(margin.margin_min)
             assert math.isnan(node_msgs["acceleration_limits"].ax_max)
@@ -323,19 +323,18 @@ def test_output_fields_are_the_node_conversions(short_bag: Path) -> None:
             assert margin.min_edge_name == EDGES[int(out.min_edge[0])]
             np.testing.assert_array_equal(node_msgs["joint_torques"].effort, out.joint_torques[0])
             lim, env = node_msgs["acceleration_limits"], cycle.envelope
-            assert (lim.ax_min, lim.ax_max, lim.ay_min, lim.ay_max) == (env.x.lo, env.x.hi, env.y.lo, env.y.hi)
-            assert lim.ax_max_edge == (EDGES[env.x.edge_hi] if env.x.edge_hi >= 0 else "")
-        for key, published_msg in published:
+            if env is None:                                  # the envelope is off by default
+                assert math.isnan(lim.ax_max) and lim.ax_max_edge == ""
+            else:
+                assert (lim.ax_min, lim.ax_max, lim.ay_min, lim.ay_max) == (env.x.lo, env.x.hi, env.y.lo, env.y.hi)
+                assert lim.ax_max_edge == (EDGES[env.x.edge_hi] if env.x.edge_hi >= 0 else "")
+        for key, data in published:
             typename = outputs.OUTPUT_TOPICS[key][1]
-            msg_values.assert_equal_trees(msg_values.to_tree(store, typename, node_msgs[key]),
-                                          msg_values.to_tree(store, typename, published_msg), f"node {key}")
-        for key, node_msg in node_msgs.items():
-            typename = outputs.OUTPUT_TOPICS[key][1]
-            expected = msg_values.to_tree(store, typename, node_msg)
-            rclpy_msg = msg_values.fill_message(msg_values.rclpy_class(typename)(), ours[key])
             rosbags_msg = outputs.to_rosbags(store, typename, ours[key])
-            msg_values.assert_equal_trees(expected, msg_values.to_tree(store, typename, rclpy_msg), f"rclpy {key}")
-            msg_values.assert_equal_trees(expected, msg_values.to_tree(store, typename, rosbags_msg), f"rosbags {key}")
+            assert data == bytes(store.serialize_cdr(rosbags_msg, typename)), key    # byte for byte
+            rclpy_msg = msg_values.fill_message(msg_values.rclpy_class(typename)(), ours[key])
+            msg_values.assert_equal_trees(msg_values.to_tree(store, typename, node_msgs[key]),
+                                          msg_values.to_tree(store, typename, rclpy_msg), f"rclpy {key}")
 
 
 def test_thesis_convention(short_bag: Path, evaluated: Path, tmp_path: Path) -> None:

@@ -2,7 +2,7 @@
 test's own ROS_DOMAIN_ID), the incremental recording, interruption, errors, and the demo.
 
 The recorded outputs of the live node (sync_policy stamp) must equal evaluate's offline outputs
-for the same bag to 1e-9. Bags are short slices of Example 1 to keep the runtime moderate.
+for the same bag, byte for byte. Bags are short slices of Example 1 to keep the runtime moderate.
 """
 
 from __future__ import annotations
@@ -75,6 +75,20 @@ def _check_recording(rec: Path, status: str) -> dict[str, Any]:
     return info
 
 
+def _payloads(bag: Path) -> dict[str, list[bytes]]:
+    """topic -> the bag's serialized messages, in the bag's order (rosbags' reader, raw bytes)."""
+    from rover_stability.bag.bag_io import open_reader
+
+    out: dict[str, list[bytes]] = {}
+    reader = open_reader(bag)
+    try:
+        for conn, _t, data in reader.messages():
+            out.setdefault(conn.topic, []).append(bytes(data))
+    finally:
+        reader.close()
+    return out
+
+
 def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp_path: Path,
                                                       ros_env: dict[str, str]) -> None:
     rec = tmp_path / "rec"
@@ -93,6 +107,13 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert len(recorded["/stability/criteria"]) == 200
     assert all(set(tree["attitude"]) == {"x", "y", "z"} for _, tree in recorded["/stability/universal_moment"])
     assert_bags_close(offline, recorded, tol=1e-9)
+    # and byte for byte: the node publishes the CDR evaluate's outputs bag holds (Fast DDS pads
+    # each serialized payload with zeros to a multiple of 4 bytes on the way: the recording holds
+    # the node's bytes and that padding)
+    live_bytes, offline_bytes = _payloads(rec), _payloads(bags["eval_short"])
+    assert live_bytes.keys() == offline_bytes.keys() and len(live_bytes["/stability/margin"]) == 201
+    for topic, payloads in offline_bytes.items():
+        assert live_bytes[topic] == [p + bytes(-len(p) % 4) for p in payloads], topic
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
     from rover_stability.results.table import load_results, read_csv
 

@@ -1,0 +1,109 @@
+"""The node's one computation between decode and encode, ROS-free: decoded input columns in,
+output columns out (:meth:`PipelineEngine.run`).
+
+Today it is the per-cycle pipeline behind a thin adapter: each decoded input becomes the
+pipeline's payload (bag_io.column_payloads, as evaluate's InputArrays.payloads), a joint state
+runs :meth:`StabilityPipeline.cycle` at its stamp, and the cycles' CycleResults become the
+output columns (results/message_columns.columns_from_cycles, the columns evaluate's outputs bag
+is written from). The node calls only :meth:`PipelineEngine.run` (and :meth:`outputs` for the
+UNKNOWN margins it makes itself), so an engine with the same entry point replaces this class
+without touching the node's edge (ros/conversions.py) or its publishing.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Optional
+
+from rover_stability.bag.bag_io import column_payloads
+from rover_stability.pipeline.input_stage import MessageKind
+from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+from rover_stability.results import messages as outputs
+from rover_stability.results.message_columns import TopicColumns, columns_from_cycles
+
+if TYPE_CHECKING:
+    from rover_stability.bag.fast_decode import DecodedTopic
+    from rover_stability.pipeline.cycle_result import CycleResult
+    from rover_stability.pipeline.monitor_settings import NodeSettings
+
+
+@dataclass
+class Refused:
+    """An input the engine refused (bad values, a stamp that went backwards): kind, header
+    stamp (ns), the reason. A joint state's "estimating ..." notes are not refusals."""
+
+    kind: str
+    stamp_ns: int
+    reason: str
+
+
+@dataclass
+class EngineOutput:
+    """What one :meth:`PipelineEngine.run` gives: columns (outputs.OUTPUT_TOPICS key ->
+    TopicColumns, every topic present, possibly with no messages) of the cycles run, the cycles'
+    results (for the node's diagnostics and markers), and the refused inputs."""
+
+    columns: dict[str, TopicColumns]
+    results: list[CycleResult] = field(default_factory=list)
+    refused: list[Refused] = field(default_factory=list)
+
+
+class PipelineEngine:
+    """See the module docstring. settings: the node's (its rover, pipeline configuration and
+    the output settings: convention, joint names, criterion, frame_id)."""
+
+    def __init__(self, settings: NodeSettings) -> None:
+        self.pipeline = StabilityPipeline(settings.rover, settings.pipeline)
+        self.output_settings = outputs.OutputSettings(str(settings["convention"]),
+                                                      tuple(str(n) for n in settings.joint_names),
+                                                      settings.pipeline.criterion_name)
+        self.frame_id = str(settings["frame_id"])
+
+    def run(self, inputs: Sequence[tuple[str, DecodedTopic]], *,
+            cycle_at: Optional[Sequence[int]] = None) -> EngineOutput:
+        """Feed `inputs` ((kind, decoded rows) in arrival order); with cycle_at None every joint
+        state runs a cycle at its stamp, else the joint states are only taken in and one cycle
+        runs at each time of cycle_at (ns; the timer mode) after them. Never raises on bad
+        data (refused inputs are reported, their cycles UNKNOWN with the reason)."""
+        p = self.pipeline
+        results: list[CycleResult] = []
+        refused: list[Refused] = []
+        for kind, decoded in inputs:
+            stamps = decoded.stamp_ns.tolist()
+            for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
+                if kind == MessageKind.JOINT_STATES:
+                    problem = p.on_joint_state(stamp, **payload)
+                    if problem and not problem.startswith("estimating"):
+                        refused.append(Refused(kind, stamp, problem))
+                    if cycle_at is None:
+                        results.append(p.cycle(stamp))
+                else:
+                    handler = p.on_imu if kind == MessageKind.IMU else p.on_terrain
+                    problem = handler(stamp, **payload)
+                    if problem:
+                        refused.append(Refused(kind, stamp, problem))
+        for now in cycle_at or ():
+            results.append(p.cycle(int(now)))
+        return EngineOutput(self.outputs(results), results, refused)
+
+    # --- what the node asks between calls -----------------------------------------------------------
+    def latest_stamp(self, kind: str) -> Optional[int]:
+        """Newest stamp (ns) taken in of 'joint_states', 'imu' or 'terrain' (None before the first)."""
+        return self.pipeline.latest_stamp(kind)
+
+    @property
+    def latest_joint_stamp(self) -> Optional[int]:
+        """Stamp (ns) of the latest joint state taken in (accepted or not)."""
+        return self.pipeline.latest_joint_stamp
+
+    def required_kinds(self) -> tuple[str, ...]:
+        """The inputs a cycle needs besides the joint state."""
+        return self.pipeline.required_kinds()
+
+    def restart_monitors(self) -> None:
+        """Restart the level monitor and the time-to-tip history (after an internal error)."""
+        self.pipeline.restart_monitors()
+
+    def outputs(self, results: Sequence[CycleResult]) -> dict[str, TopicColumns]:
+        """The output columns of cycle results (each published with its own stamp)."""
+        return columns_from_cycles(results, [r.stamp_ns for r in results], self.output_settings, self.frame_id)
