@@ -838,9 +838,12 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
     """config/stability_monitor.yaml as shipped (best-effort sensor QoS, sync 'latest', filtered
     accelerations): inputs that arrive before their joint state give a known margin at once.
     Best effort loses what is sent before the node's readers have matched our writers (they may
-    match a little after our writers see them), so the test sends until the first margin comes."""
+    match a little after our writers see them), so the test sends until the first margin comes.
+    Then a burst of joint states overflows the depth-5 queue: /diagnostics counts the lost ones
+    (publication sequence gaps) and the inputs status turns WARN."""
     mon = monitors(params_file=REPO / "config" / "stability_monitor.yaml", node_name="stability_monitor")
     d = driver_for(mon)
+    d.pubs["joint_states"] = counting = _CountingPublisher(d.pubs["joint_states"])
     mon.wait_for_log("active")
     d.wait_connected()
     t = T0
@@ -866,6 +869,48 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
     assert [m.level for m in d.margins()[before:]] == [0] * 5
     assert [m.header.stamp for m in d.margins()[before:]] == [stamp_of(t - (5 - k) * DT) for k in range(5)]
     np.testing.assert_allclose(d.received["stability/normal_forces"][-1].normal_force, [10.89] * 4, atol=1e-9)
+
+    # the burst: 400 joint states at once into best effort, depth 5; then one more
+    burst = 400
+    seen = len(d.received["diagnostics"])
+    for k in range(burst):
+        counting.publish(joint_msg(t + k * DT))
+    t += burst * DT
+    d.spin_for(0.2)
+    send()
+
+    def inputs_status(arr: Any) -> Any:
+        return next(st for st in arr.status if st.name == "stability_monitor: inputs")
+
+    d.spin_until(lambda: any(int({kv.key: kv.value for kv in inputs_status(a).values}["joint_states lost"]) > 0
+                             for a in d.received["diagnostics"][seen:]), 10.0, "diagnostics counting lost joint states")
+    later = [inputs_status(a) for a in d.received["diagnostics"][seen:]]
+    warned = [st for st in later if "messages lost in the last period: joint_states" in st.message]
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    assert warned and all(st.level == DiagnosticStatus.WARN for st in warned)
+    values = {kv.key: kv.value for kv in later[-1].values}
+    received, lost = int(values["joint_states received"]), int(values["joint_states lost"])
+    # every joint state from the first one the node got to the last is received or lost: at most
+    # what this publisher sent (probes included), at least the burst and the message after it
+    assert lost > 0 and burst + 1 <= received + lost <= counting.count, (received, lost, counting.count)
+    assert int(values["imu lost"]) == 0 and int(values["terrain lost"]) == 0
+    print(f"burst of {burst} joint states into depth 5: received {received}, lost {lost} (since activation)")
+
+
+class _CountingPublisher:
+    """A publisher that counts what it publishes (the probes included)."""
+
+    def __init__(self, pub: Any) -> None:
+        self.pub = pub
+        self.count = 0
+
+    def publish(self, msg: Any) -> None:
+        self.count += 1
+        self.pub.publish(msg)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.pub, name)
 
 
 def test_defaults_agree_between_node_pipeline_and_shipped_config() -> None:

@@ -1,0 +1,79 @@
+"""ros/input_losses.py (ROS-free): lost input messages from publication sequence gaps, from
+stamp gaps where the RMW gives no sequence numbers, and the diagnostics' WARN rule; counted on
+sequences built here with known losses (the expected counts are the messages removed)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rover_stability.ros.input_losses import (
+    MIN_PERIOD_SAMPLES,
+    LossCounter,
+    losing,
+    sequence_of,
+)
+
+PERIOD_NS = 10_000_000          # 100 Hz
+T0 = 1_700_000_000 * 10**9
+
+
+def test_sequence_gaps_count_exactly_the_missing_messages() -> None:
+    rng = np.random.default_rng(3)
+    kept = np.sort(rng.choice(np.arange(1, 2001), size=1500, replace=False))
+    c = LossCounter()
+    shown = sum(c.arrived(T0 + int(s) * PERIOD_NS, int(s)) for s in kept)
+    # the messages before the first one received are not ours to count
+    assert c.lost == shown == int(kept[-1] - kept[0] + 1) - kept.size
+    assert c.received == kept.size and c.lost_by_stamp == 0
+
+
+def test_a_second_publisher_and_a_restart_are_new_streams_not_losses() -> None:
+    c = LossCounter()
+    for s in range(1, 11):              # publisher A: 1..10 without loss
+        c.arrived(T0 + s, s)
+    for s in (1, 2, 3, 5):              # publisher B (or A restarted) from 1: 4 lost
+        c.arrived(T0 + 100 + s, s)
+    for s in (11, 14):                  # A goes on: 12 and 13 lost
+        c.arrived(T0 + 200 + s, s)
+    assert c.lost == 3 and c.lost_by_sequence == 3 and c.received == 16
+
+
+def test_stamp_gaps_where_there_are_no_sequence_numbers() -> None:
+    """Without sequence numbers: a stamp step above 1.5 periods counts round(step/period) - 1,
+    with the period measured (median), and nothing before the period is known."""
+    stamps = [T0 + k * PERIOD_NS for k in range(200)]
+    removed = set(range(30, 33)) | {50} | set(range(120, 130)) | {3}     # 3: before the period is known
+    c = LossCounter()
+    for k, s in enumerate(stamps):
+        if k not in removed:
+            c.arrived(s, sequence_of({"publication_sequence_number": None}))
+    assert k > MIN_PERIOD_SAMPLES
+    assert c.lost == c.lost_by_stamp == len(removed) - 1
+    # jitter of +-20 % is no loss; an out-of-order stamp is neither a loss nor a step
+    c2 = LossCounter()
+    rng = np.random.default_rng(1)
+    for k in range(300):
+        c2.arrived(T0 + k * PERIOD_NS + int(rng.uniform(-0.2, 0.2) * PERIOD_NS))
+    c2.arrived(T0)
+    assert c2.lost == 0 and c2.period_ns == pytest.approx(PERIOD_NS, rel=0.1)
+
+
+def test_sequence_of_message_info() -> None:
+    assert sequence_of({"publication_sequence_number": 17, "source_timestamp": 5}) == 17
+    assert sequence_of({"publication_sequence_number": 0}) is None       # rmw: unsupported
+    assert sequence_of({"publication_sequence_number": None}) is None
+    assert sequence_of(None) is None
+
+
+def test_period_counts_and_the_warn_rule() -> None:
+    c = LossCounter()
+    for s in range(1, 101):
+        c.arrived(T0 + s * PERIOD_NS, s)
+    assert c.period() == (100, 0)
+    for s in range(101, 302):         # 150, 200, 250, 300 lost (2 %)
+        if s % 50:
+            c.arrived(T0 + s * PERIOD_NS, s)
+    received, lost = c.period()
+    assert (received, lost) == (197, 4) and c.lost == 4
+    assert losing(received, lost, 0.01) and not losing(received, lost, 0.05)
+    assert not losing(100, 0, 0.0) and losing(0, 5, 0.01)     # all lost is losing
