@@ -40,8 +40,8 @@ class Refused:
 @dataclass
 class EngineOutput:
     """What one :meth:`PipelineEngine.run` gives: columns (outputs.OUTPUT_TOPICS key ->
-    TopicColumns, every topic present, possibly with no messages) of the cycles run, the cycles'
-    results (for the node's diagnostics and markers), and the refused inputs."""
+    TopicColumns of the cycles run; empty when no cycle ran), the cycles' results (for the
+    node's diagnostics and markers), and the refused inputs."""
 
     columns: dict[str, TopicColumns]
     results: list[CycleResult] = field(default_factory=list)
@@ -84,7 +84,7 @@ class PipelineEngine:
                         refused.append(Refused(kind, stamp, problem))
         for now in cycle_at or ():
             results.append(p.cycle(int(now)))
-        return EngineOutput(self.outputs(results), results, refused)
+        return EngineOutput(self.outputs(results) if results else {}, results, refused)
 
     # --- what the node asks between calls -----------------------------------------------------------
     def latest_stamp(self, kind: str) -> Optional[int]:

@@ -41,6 +41,14 @@ Figures (JSON keys; the table prints them with their targets):
   load times 1e-16, about 1e-9 N, in terms that cancel).
 * ``pinocchio_rnea_us`` and ``fastpath_over_pinocchio``: Pinocchio's compiled ``pin.rnea`` on
   the equivalent floating-base model (pinocchio_model.benchmark_inputs), the compiled floor.
+* Engine (:mod:`~rover_stability.tools.bench.engine_figures`, in this process, no DDS): the
+  node's one computation between decode and encode, ``PipelineEngine.run`` on one time step's
+  decoded imu, terrain and joint state (the output columns of the cycle), timed call by call over
+  ``engine_cycles`` steps (1 000; --short: 60) of the node figures' scenario at 500 Hz, the node's
+  default parameters: ``engine_cycle_us_p50`` with ``acceleration_envelope`` on (every stage),
+  ``engine_cycle_kinematic_us_p50`` the same with ``attitude_source: kinematic``,
+  ``engine_cycle_no_envelope_us_p50`` with the envelope off, ``envelope_cost_ratio`` = (on - off)
+  / off (p50s of the same run).
 * Node (``stability_monitor`` started as a child process with its params file, over real DDS
   on localhost, its own ROS_DOMAIN_ID): this process publishes /joint_states, /imu/data and
   /terrain (a thesis scenario sampled at the input rate, looped, stamps 1/rate apart) and
@@ -48,7 +56,8 @@ Figures (JSON keys; the table prints them with their targets):
   ``node_max_rate_hz``: the highest joint-state rate (imu and terrain at the same rate) with zero
   dropped cycles (every joint state answered by a margin with its stamp, none UNKNOWN) over a
   window of ``node_rate_window_s`` s (30 s; --short: 0.5 s), searched by doubling from 125 Hz
-  then bisecting (--short: 250 Hz and one doubling, so at most 500 Hz; no bisection).
+  then bisecting (--short: 250, 500, 1 000, 2 000, 4 000 Hz until a rate drops a cycle; no
+  bisection).
   ``node_latency_ms_p50/p99``: at 500 Hz, end to end from this process's send time of a joint
   state to its receive time of the margin with the same stamp (both clocks in this process);
   ``node_compute_ms_mean/max``: the node's own compute time per cycle (its /diagnostics: the
@@ -58,15 +67,19 @@ Figures (JSON keys; the table prints them with their targets):
   ``node_latency_at_max_rate_ms_p50/p99``: the same at node_max_rate_hz.
   ``node_rss_mb``: the node's VmRSS (/proc/<pid>/status) after ``node_rss_duration_s`` s at 500 Hz
   (600 s on a fresh node; --short: 1.5 s on the rate search's node); ``node_rss_growth_mb``: its
-  growth over that run (from the end of a warm-up). ``node_dropped_at_500hz``: cycles without a margin in that run.
+  growth over that run (from the end of a warm-up); ``node_pss_mb`` and ``node_uss_mb`` at the
+  same time from /proc/<pid>/smaps_rollup (PSS: Pss, shared pages divided among their users;
+  USS: Private_Clean + Private_Dirty + Private_Hugetlb, what ending the node frees).
+  ``node_dropped_at_500hz``: cycles without a margin in that run.
 * Offline evaluation (evaluate_* keys, same run, one bag) and with ``--fleet`` the fleet
   scaling (fleet_* keys): see :mod:`rover_stability.tools.bench.evaluate_figures`.
 * ``machine``: CPU model, cores, load averages, Python/numpy versions, numpy's SIMD, the
   OPENBLAS_* / *_NUM_THREADS environment.
 
 ``--short`` is CI's smoke run: every figure is produced (~15 s on the project's 2-core machine),
-none is precise. It cuts the sample counts above (model_figures.SHORT, node_figures.SHORT:
-0.5 s probes at 250 and 500 Hz after a handshake, a 1.5 s memory run on the same node),
+none is precise. It cuts the sample counts above (model_figures.SHORT, engine_figures.SHORT,
+node_figures.SHORT: 0.5 s probes upward from 250 Hz after a handshake, a 1.5 s memory run on the
+same node),
 evaluates the first 30 s of case04_test3's scenario (a bag generated on the fly) once per figure
 after one warm-up (evaluate_figures), and starts the node while the model figures run. The
 correctness checks (reference recursion == fast path on scenario and random states) run in

@@ -35,6 +35,8 @@ NODE_KEYS: tuple[str, ...] = (
     "node_cpu_ms_per_cycle",
     "bench_cpu_ms_per_cycle",
     "node_rss_mb",
+    "node_pss_mb",
+    "node_uss_mb",
     "node_rss_start_mb",
     "node_rss_growth_mb",
     "node_rss_duration_s",
@@ -85,11 +87,11 @@ class NodeSampling:
 FULL = NodeSampling(handshake_s=None, rate_window_s=30.0, probe_warmup_s=1.0, drain_s=1.5, settle_s=1.0,
                     start_hz=125.0, doublings=None, bisections=3, halvings=0, rss_warmup_s=5.0, rss_duration_s=600.0,
                     fresh_node_for_rss=True)
-#: --short: a handshake (publish until the node answers), 0.5 s windows at 250 Hz and 500 Hz
-#: (one doubling, no bisection; halved up to three times if 250 Hz drops), then 1.5 s at 500 Hz on the
-#: same node.
-SHORT = NodeSampling(handshake_s=0.3, rate_window_s=0.5, probe_warmup_s=0.25, drain_s=0.3, settle_s=0.2,
-                     start_hz=250.0, doublings=1, bisections=0, halvings=3, rss_warmup_s=0.25, rss_duration_s=1.5,
+#: --short: a handshake (publish until the node answers), 0.5 s windows upward from 250 Hz (250,
+#: 500, 1 000, 2 000, 4 000 Hz until a rate drops cycles; no bisection; halved up to three times
+#: if 250 Hz drops), then 1.5 s at 500 Hz on the same node.
+SHORT = NodeSampling(handshake_s=0.3, rate_window_s=0.5, probe_warmup_s=0.15, drain_s=0.25, settle_s=0.15,
+                     start_hz=250.0, doublings=None, bisections=0, halvings=3, rss_warmup_s=0.25, rss_duration_s=1.5,
                      fresh_node_for_rss=False)
 
 
@@ -112,6 +114,22 @@ def _rss_mb(pid: int) -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     raise BenchError(f"no VmRSS for pid {pid}")
+
+
+def _smaps_mb(pid: int) -> tuple[float, float]:
+    """(PSS, USS) of process pid in MB from /proc/<pid>/smaps_rollup: PSS = Pss (shared pages
+    divided among their users), USS = Private_Clean + Private_Dirty + Private_Hugetlb (the pages
+    only this process maps: what ending it frees)."""
+    kb: dict[str, int] = {}
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines()[1:]:
+        name, _, rest = line.partition(":")
+        parts = rest.split()
+        if parts and parts[0].isdigit():
+            kb[name.strip()] = int(parts[0])
+    if "Pss" not in kb:
+        raise BenchError(f"no Pss in /proc/{pid}/smaps_rollup")
+    uss = kb.get("Private_Clean", 0) + kb.get("Private_Dirty", 0) + kb.get("Private_Hugetlb", 0)
+    return kb["Pss"] / 1024.0, uss / 1024.0
 
 
 class _Inputs:
@@ -488,11 +506,12 @@ def _memory_run(bench: _NodeBench, sampling: NodeSampling, log: Callable[[str], 
 
     r = bench.run(LATENCY_RATE_HZ, duration, warmup_s=0.0, drain_s=drain, on_tick=tick)
     rss1 = _rss_mb(bench.pid)
+    pss1, uss1 = _smaps_mb(bench.pid)
     with bench.client.lock:
         comp = list(bench.client.compute_ms)
     log(
         f"  node at 500 Hz for {duration:g} s: sent {r.sent}, answered {r.answered}, dropped {r.dropped}, "
-        f"unknown {r.unknown}, VmRSS {rss0:.1f} -> {rss1:.1f} MB"
+        f"unknown {r.unknown}, VmRSS {rss0:.1f} -> {rss1:.1f} MB (PSS {pss1:.1f} MB, USS {uss1:.1f} MB)"
     )
     return {
         "node_latency_ms_p50": float(np.nanpercentile(r.latencies_ms, 50)),
@@ -501,6 +520,8 @@ def _memory_run(bench: _NodeBench, sampling: NodeSampling, log: Callable[[str], 
         "node_compute_ms_max": float(np.max([c[1] for c in comp])) if comp else math.nan,
         "node_rss_start_mb": rss0,
         "node_rss_mb": rss1,
+        "node_pss_mb": pss1,
+        "node_uss_mb": uss1,
         "node_rss_growth_mb": rss1 - rss0,
         "node_dropped_at_500hz": float(r.dropped),
         "node_sent_at_500hz": float(r.sent),

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rover_stability.tools.bench.engine_figures import ENGINE_KEYS
 from rover_stability.tools.bench.evaluate_figures import EVALUATE_KEYS
 from rover_stability.tools.bench.machine import machine_facts
 from rover_stability.tools.bench.model_figures import MODEL_KEYS
@@ -21,13 +22,14 @@ from rover_stability.tools.bench.options import BenchOptions
 #: Targets on the project's 2-core machine (key: (comparison, value)).
 TARGETS: dict[str, tuple[str, float]] = {
     "step_us_p50": ("<=", 150.0), "step_us_p99": ("<=", 400.0), "batch_samples_per_s": (">=", 300000.0),
-    "node_max_rate_hz": (">=", 1000.0), "node_latency_ms_p99": ("<=", 2.0), "node_rss_mb": ("<=", 200.0),
-    "node_rss_growth_mb": ("<=", 5.0),
+    "node_max_rate_hz": (">=", 1000.0), "node_latency_ms_p99": ("<=", 1.0), "node_rss_mb": ("<=", 200.0),
+    "node_rss_growth_mb": ("<=", 5.0), "node_uss_mb": ("<=", 120.0), "node_cpu_ms_per_cycle": ("<=", 0.5),
+    "engine_cycle_us_p50": ("<=", 100.0), "envelope_cost_ratio": ("<=", 0.2),
     "evaluate_no_bag_over_cycle_by_cycle": (">=", 10.0), "evaluate_over_cycle_by_cycle": (">=", 10.0),
     "evaluate_no_bag_time_over_decode": ("<=", 2.0),
 }
 #: Keys every result has (numbers; `machine` is a dict of facts, `short` the mode).
-NUMERIC_KEYS: tuple[str, ...] = MODEL_KEYS + NODE_KEYS + ("elapsed_s",) + EVALUATE_KEYS
+NUMERIC_KEYS: tuple[str, ...] = MODEL_KEYS + ENGINE_KEYS + NODE_KEYS + ("elapsed_s",) + EVALUATE_KEYS
 
 
 _ROWS: list[tuple[str, str, str]] = [
@@ -48,6 +50,10 @@ _ROWS: list[tuple[str, str, str]] = [
     ("reference_over_fastpath_batch", "reference / fast path (batched)", "x"),
     ("pinocchio_rnea_us", "pin.rnea (compiled floor)", "us"),
     ("fastpath_over_pinocchio", "fast path (one sample) / pin.rnea", "x"),
+    ("engine_cycle_us_p50", "engine: one cycle, envelope on, p50", "us"),
+    ("engine_cycle_kinematic_us_p50", "engine: kinematic attitude, envelope on, p50", "us"),
+    ("engine_cycle_no_envelope_us_p50", "engine: one cycle, envelope off, p50", "us"),
+    ("envelope_cost_ratio", "envelope cost / rest of the cycle", "x"),
     ("evaluate_decode_cycles_per_s", "evaluate: decode the inputs alone (case04_test3)", "cycles/s"),
     ("evaluate_rosbags_decode_cycles_per_s", "evaluate: decode with rosbags (reference)", "cycles/s"),
     ("evaluate_no_bag_cycles_per_s", "evaluate --no-bag, batch, end to end", "cycles/s"),
@@ -70,6 +76,8 @@ _ROWS: list[tuple[str, str, str]] = [
     ("node_cpu_ms_per_cycle", "node CPU time per cycle at max rate", "ms"),
     ("node_dropped_at_500hz", "node cycles dropped at 500 Hz", ""),
     ("node_rss_mb", "node VmRSS after the 500 Hz run", "MB"),
+    ("node_pss_mb", "node PSS (smaps_rollup) after the 500 Hz run", "MB"),
+    ("node_uss_mb", "node USS (private) after the 500 Hz run", "MB"),
     ("node_rss_growth_mb", "node VmRSS growth over the run", "MB"),
 ]
 
@@ -100,7 +108,7 @@ def run(opts: BenchOptions, log: Callable[[str], None] = print) -> dict[str, Any
     numba, rclpy, the kernels) while they run; the full run starts it when its figures begin."""
     from rover_stability.model.rover_parameters import load_params
     from rover_stability.ros import dds_environment
-    from rover_stability.tools.bench import model_figures, node_figures
+    from rover_stability.tools.bench import engine_figures, model_figures, node_figures
 
     t_start = time.monotonic()
     dds_environment.apply(domain=node_figures.choose_domain(opts.domain_id))
@@ -112,6 +120,8 @@ def run(opts: BenchOptions, log: Callable[[str], None] = print) -> dict[str, Any
         model = model_figures.bench_model(params, model_figures.SHORT if opts.short else model_figures.FULL, log)
         results["machine"]["model_backend"] = model.pop("model_backend")
         results.update(model)
+        results.update(engine_figures.bench_engine(
+            params, engine_figures.SHORT if opts.short else engine_figures.FULL, log))
         if opts.evaluate:
             from rover_stability.tools.bench import evaluate_figures
 
