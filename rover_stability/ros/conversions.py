@@ -6,17 +6,17 @@
   across messages), into one-row :class:`~rover_stability.bag.fast_decode.DecodedTopic`
   columns; :func:`rover_stability.bag.bag_io.column_payloads` turns those into the pipeline's
   payloads (the same function as evaluate's InputArrays.payloads).
-* Out: :class:`OutputEncoder` serializes the output columns of the cycles (results/
-  message_columns.py, the columns evaluate's outputs bag is written from) with the encoder of
-  that bag (:class:`rover_stability.bag.cdr_columns.StreamEncoder`: encode's bytes), and the
-  node publishes the bytes as they are (``Publisher.publish(bytes)``). So for the same input
-  messages the node's outputs are evaluate's outputs bag byte for byte.
+* Out: :class:`OutputEncoder` serializes each cycle's messages (the values of
+  results/messages.cycle_values, the one mapping evaluate's output columns are made from) with
+  the encoder of evaluate's outputs bag (:class:`rover_stability.bag.cdr_columns.StreamEncoder`:
+  encode's bytes), and the node publishes the bytes as they are (``Publisher.publish(bytes)``).
+  So for the same input messages the node's outputs are evaluate's outputs bag byte for byte.
 
 No computation beyond copying values; nothing here imports rclpy except the Time helpers.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from rover_stability.bag.bag_io import INPUT_TOPICS
@@ -80,17 +80,62 @@ class InputDecoder:
         return int(decoded.stamp_ns[0])
 
 
+#: Where a leaf of an output message comes from: the header's sec, nanosec or frame_id, or
+#: (index into MESSAGE_FIELDS[key], None for the field itself or the axis of a VEC3 field).
+_SEC, _NANOSEC, _FRAME = "sec", "nanosec", "frame_id"
+_HEADER_LEAVES = {"header.stamp.sec": _SEC, "header.stamp.nanosec": _NANOSEC, "header.frame_id": _FRAME}
+
+
+def _leaf_sources(key: str, encoder: StreamEncoder) -> list[Any]:
+    """For each leaf of output `key` (the encoder's layout order): where its value comes from."""
+    fields = outputs.MESSAGE_FIELDS[key]
+    index = {name: i for i, (name, _kind) in enumerate(fields)}
+    sources: list[Any] = []
+    for leaf in encoder.leaves:
+        if leaf.path in _HEADER_LEAVES:
+            sources.append(_HEADER_LEAVES[leaf.path])
+        elif leaf.path in index:
+            sources.append((index[leaf.path], None))
+        else:
+            name, _, axis = leaf.path.rpartition(".")
+            if name not in index or fields[index[name]][1] != outputs.VEC3:
+                raise TypeError(f"{key}: leaf {leaf.path} is no field of messages.MESSAGE_FIELDS[{key!r}]")
+            sources.append((index[name], "xyz".index(axis)))
+    if len(sources) != 3 + sum(3 if kind == outputs.VEC3 else 1 for _name, kind in fields):
+        raise TypeError(f"{key}: messages.MESSAGE_FIELDS[{key!r}] and the .msg differ")
+    return sources
+
+
 class OutputEncoder:
-    """Output columns (outputs.OUTPUT_TOPICS key -> TopicColumns) -> serialized messages, in
-    publish order: cycle by cycle, each cycle's messages in OUTPUT_TOPICS order (the margin
-    last), as evaluate's outputs bag orders them."""
+    """Output messages -> their CDR bytes, with cdr_columns.StreamEncoder (encode's bytes) per
+    output (outputs.OUTPUT_TOPICS key). Two inputs: the values of messages.cycle_values (one
+    tuple per message: what the node's engine gives today, :meth:`encode_values`), or output
+    columns of whole cycles (results/message_columns.py, as evaluate's outputs bag is written:
+    :meth:`encode`). Either way the leaf values of each message go to StreamEncoder.payload."""
 
     def __init__(self, store: Typestore | None = None) -> None:
         store = typestore() if store is None else store
         self._encoders = {key: StreamEncoder(store, msgtype) for key, msgtype in OUTPUT_TYPES.items()}
+        self._sources = {key: _leaf_sources(key, enc) for key, enc in self._encoders.items()}
+
+    def encode_values(self, messages: Iterable[tuple[str, int, Sequence[Any]]], frame_id: str
+                      ) -> list[tuple[str, bytes]]:
+        """(key, CDR bytes) of each (key, header stamp ns, values of MESSAGE_FIELDS[key]), in
+        the given order (messages.cycle_values: publish order)."""
+        out: list[tuple[str, bytes]] = []
+        for key, stamp_ns, values in messages:
+            sec, nanosec = stamps.split_ns(stamp_ns)
+            header = {_SEC: sec, _NANOSEC: nanosec, _FRAME: frame_id}
+            leaves = [header[src] if isinstance(src, str) else
+                      values[src[0]] if src[1] is None else float(values[src[0]][src[1]])
+                      for src in self._sources[key]]
+            out.append((key, self._encoders[key].payload(leaves)))
+        return out
 
     def encode(self, columns: Mapping[str, TopicColumns]) -> list[tuple[str, bytes]]:
-        """(OUTPUT_TOPICS key, CDR bytes) of every message of `columns`, in publish order."""
+        """(OUTPUT_TOPICS key, CDR bytes) of every message of `columns`, in publish order:
+        cycle by cycle, each cycle's messages in OUTPUT_TOPICS order (the margin last), as
+        evaluate's outputs bag orders them."""
         rows: list[tuple[int, int, str, bytes]] = []
         order = {key: i for i, key in enumerate(outputs.OUTPUT_TOPICS)}
         for key, col in columns.items():

@@ -277,7 +277,7 @@ class StabilityMonitor(LifecycleNode):
         for refused in out.refused:
             self._inputs[refused.kind].refused()
             self._warn(refused.reason, f"bad {refused.kind} message: {refused.reason}")
-        self._publish(out.columns, out.results)
+        self._publish(out.messages, out.results)
 
     def _drain(self) -> None:
         """Process held joint states (FIFO) whose inputs have arrived or whose wait timed out."""
@@ -318,12 +318,12 @@ class StabilityMonitor(LifecycleNode):
         included, outputs.STATE_KEYS)."""
         self._pubs[key].publish(payload)
 
-    def _publish(self, columns: Any, results: list[CycleResult]) -> None:
-        """The output columns of `results` (engine output), serialized and sent in publish order,
+    def _publish(self, messages: list[Any], results: list[CycleResult]) -> None:
+        """The output messages of `results` (the engine's), serialized and sent in publish order,
         then the cycles noted for the diagnostics, the markers and the warnings."""
         if not self._pubs or self._encoder is None:
             return
-        for key, payload in self._encoder.encode(columns):
+        for key, payload in self._encoder.encode_values(messages, self.settings["frame_id"]):
             self._send(key, payload)
         s = self.settings
         for result in results:
@@ -342,7 +342,7 @@ class StabilityMonitor(LifecycleNode):
         if outputs.MARGIN_KEY not in self._pubs or self.engine is None or self._encoder is None:
             return
         result = unknown_result(self.get_clock().now().nanoseconds, INACTIVE_REASON)
-        for key, payload in self._encoder.encode(self.engine.outputs([result])):
+        for key, payload in self._encoder.encode_values(self.engine.outputs([result]), self.settings["frame_id"]):
             if key == outputs.MARGIN_KEY:
                 self._send(key, payload)
 

@@ -1,30 +1,36 @@
 """The node's one computation between decode and encode, ROS-free: decoded input columns in,
-output columns out (:meth:`PipelineEngine.run`).
+the cycles' output messages out (:meth:`PipelineEngine.run`).
 
 Today it is the per-cycle pipeline behind a thin adapter: each decoded input becomes the
 pipeline's payload (bag_io.column_payloads, as evaluate's InputArrays.payloads), a joint state
-runs :meth:`StabilityPipeline.cycle` at its stamp, and the cycles' CycleResults become the
-output columns (results/message_columns.columns_from_cycles, the columns evaluate's outputs bag
-is written from). The node calls only :meth:`PipelineEngine.run` (and :meth:`outputs` for the
-UNKNOWN margins it makes itself), so an engine with the same entry point replaces this class
-without touching the node's edge (ros/conversions.py) or its publishing.
+runs :meth:`StabilityPipeline.cycle` at its stamp, and each cycle's CycleResult becomes its
+messages' values (results/messages.cycle_values: the one mapping, from which evaluate's output
+columns are made too; for one cycle ~20 us, where its output columns,
+message_columns.columns_from_cycles, cost ~0.4 ms). The node calls only :meth:`PipelineEngine.run`
+(and :meth:`outputs` for the UNKNOWN margins it makes itself) and hands the messages to
+ros/conversions.OutputEncoder, so an engine with the same entry point replaces this class
+without touching the node's edge or its publishing (an engine that gives output columns:
+OutputEncoder.encode).
 """
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 from rover_stability.bag.bag_io import column_payloads
 from rover_stability.pipeline.input_stage import MessageKind
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.results import messages as outputs
-from rover_stability.results.message_columns import TopicColumns, columns_from_cycles
 
 if TYPE_CHECKING:
     from rover_stability.bag.fast_decode import DecodedTopic
     from rover_stability.pipeline.cycle_result import CycleResult
     from rover_stability.pipeline.monitor_settings import NodeSettings
+
+
+#: One output message: (outputs.OUTPUT_TOPICS key, header stamp ns, its MESSAGE_FIELDS values).
+Message = tuple[str, int, tuple[Any, ...]]
 
 
 @dataclass
@@ -39,25 +45,24 @@ class Refused:
 
 @dataclass
 class EngineOutput:
-    """What one :meth:`PipelineEngine.run` gives: columns (outputs.OUTPUT_TOPICS key ->
-    TopicColumns of the cycles run; empty when no cycle ran), the cycles' results (for the
-    node's diagnostics and markers), and the refused inputs."""
+    """What one :meth:`PipelineEngine.run` gives: the messages of the cycles run, in publish
+    order ((outputs.OUTPUT_TOPICS key, header stamp ns, values of outputs.MESSAGE_FIELDS[key])),
+    the cycles' results (for the node's diagnostics and markers), and the refused inputs."""
 
-    columns: dict[str, TopicColumns]
+    messages: list[Message]
     results: list[CycleResult] = field(default_factory=list)
     refused: list[Refused] = field(default_factory=list)
 
 
 class PipelineEngine:
     """See the module docstring. settings: the node's (its rover, pipeline configuration and
-    the output settings: convention, joint names, criterion, frame_id)."""
+    the output settings: convention, joint names, criterion)."""
 
     def __init__(self, settings: NodeSettings) -> None:
         self.pipeline = StabilityPipeline(settings.rover, settings.pipeline)
         self.output_settings = outputs.OutputSettings(str(settings["convention"]),
                                                       tuple(str(n) for n in settings.joint_names),
                                                       settings.pipeline.criterion_name)
-        self.frame_id = str(settings["frame_id"])
 
     def run(self, inputs: Sequence[tuple[str, DecodedTopic]], *,
             cycle_at: Optional[Sequence[int]] = None) -> EngineOutput:
@@ -84,7 +89,7 @@ class PipelineEngine:
                         refused.append(Refused(kind, stamp, problem))
         for now in cycle_at or ():
             results.append(p.cycle(int(now)))
-        return EngineOutput(self.outputs(results) if results else {}, results, refused)
+        return EngineOutput(self.outputs(results), results, refused)
 
     # --- what the node asks between calls -----------------------------------------------------------
     def latest_stamp(self, kind: str) -> Optional[int]:
@@ -104,6 +109,7 @@ class PipelineEngine:
         """Restart the level monitor and the time-to-tip history (after an internal error)."""
         self.pipeline.restart_monitors()
 
-    def outputs(self, results: Sequence[CycleResult]) -> dict[str, TopicColumns]:
-        """The output columns of cycle results (each published with its own stamp)."""
-        return columns_from_cycles(results, [r.stamp_ns for r in results], self.output_settings, self.frame_id)
+    def outputs(self, results: Sequence[CycleResult]) -> list[Message]:
+        """The messages of cycle results in publish order (each with its cycle's stamp)."""
+        return [(key, r.stamp_ns, values) for r in results for key, values in
+                outputs.cycle_values(r, self.output_settings)]

@@ -205,23 +205,30 @@ def test_stream_encoder_equals_encode_on_a_thesis_bag() -> None:
 
 
 def test_node_edge_bytes_equal_rosbags_cycle_by_cycle(irregular_bag: Path) -> None:
-    """What the node publishes for each cycle (ros/conversions.OutputEncoder over the cycle's
-    output columns, one cycle at a time, as the node encodes them) equals rosbags' serialisation
-    of the per-message reference, in publish order, on the irregular bag (every layout change:
-    supports of 4 to 1 wheels, UNKNOWN cycles between known ones, the envelope on)."""
+    """What the node publishes for each cycle (its engine's messages, PipelineEngine.outputs:
+    messages.cycle_values, serialized by ros/conversions.OutputEncoder.encode_values, one cycle
+    at a time) equals rosbags' serialisation of the per-message reference, in publish order, on
+    the irregular bag (every layout change: supports of 4 to 1 wheels, UNKNOWN cycles between
+    known ones, the envelope on); so does OutputEncoder.encode of the cycle's output columns
+    (an engine that gives columns)."""
     from rover_stability.results.message_columns import columns_from_cycles
     from rover_stability.ros.conversions import OutputEncoder
+    from rover_stability.ros.pipeline_engine import PipelineEngine
 
     ev = evaluation(("irregular", "cycle"), irregular_bag)
+    engine = PipelineEngine(ev.settings)
     encoder = OutputEncoder()
-    published = []
+    frame_id = str(ev.settings["frame_id"])
+    by_values, by_columns = [], []
     for cycle, ns in zip(ev.cycles, ev.stamps_ns):
-        columns = columns_from_cycles([cycle], [ns], ev.output_settings(), str(ev.settings["frame_id"]))
-        published += [(key, ns, payload) for key, payload in encoder.encode(columns)]
+        by_values += [(key, ns, payload) for key, payload in encoder.encode_values(engine.outputs([cycle]), frame_id)]
+        columns = columns_from_cycles([cycle], [ns], ev.output_settings(), frame_id)
+        by_columns += [(key, ns, payload) for key, payload in encoder.encode(columns)]
     ref = reference(ev)
-    assert [item[:2] for item in published] == [item[:2] for item in ref]
-    for i, (a, b) in enumerate(zip(published, ref)):
-        assert a[2] == b[2], (i, a[0], a[1], a[2].hex(), b[2].hex())
+    for published in (by_values, by_columns):
+        assert [item[:2] for item in published] == [item[:2] for item in ref]
+        for i, (a, b) in enumerate(zip(published, ref)):
+            assert a[2] == b[2], (i, a[0], a[1], a[2].hex(), b[2].hex())
 
 
 def test_stream_encoder_refuses_what_encode_refuses() -> None:

@@ -279,26 +279,27 @@ def test_outputs_bag_holds_the_node_topics(evaluated: Path, short_bag: Path) -> 
 
 def test_output_fields_are_what_the_node_publishes(short_bag: Path) -> None:
     """outputs.py (shared by evaluate) gives the messages the node publishes: the node's bytes
-    for a cycle (ros/conversions.OutputEncoder over the cycle's output columns) are rosbags'
+    for a cycle (its engine's messages through ros/conversions.OutputEncoder) are rosbags'
     serialisation of outputs.cycle_fields, in the same order, and carry the cycle's values."""
     import msg_values
 
     from rover_stability.bag.bag_io import read_inputs
     from rover_stability.bag.typestore import typestore
     from rover_stability.results import messages as outputs
-    from rover_stability.results.message_columns import columns_from_cycles
     from rover_stability.ros.conversions import OutputEncoder
+    from rover_stability.ros.pipeline_engine import PipelineEngine
 
     store = typestore()
-    settings = node_params()
+    settings = node_params(criterion="dynamic_margin")
     inputs = read_inputs(short_bag)
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages()[:30])
     stamps = inputs.joint_stamps_ns()
     assert cycles[0].output is None and cycles[5].output is not None
     encoder = OutputEncoder(store)
-    out_settings = outputs.OutputSettings("physical", tuple(JOINTS), "dynamic_margin")
+    engine = PipelineEngine(settings)
     for cycle, ns in zip(cycles[:10], stamps):
-        published = encoder.encode(columns_from_cycles([cycle], [ns], out_settings, "base_stabilized"))
+        assert cycle.stamp_ns == ns
+        published = encoder.encode_values(engine.outputs([cycle]), "base_stabilized")
         node_msgs = {key: store.deserialize_cdr(data, outputs.OUTPUT_TOPICS[key][1]) for key, data in published}
         ours = dict(outputs.cycle_fields(cycle, ns, "physical", JOINTS, "base_stabilized", "dynamic_margin"))
         assert [key for key, _ in published] == list(ours)   # the node publishes in the same order
