@@ -554,6 +554,9 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
     t += 0.3 - DT  # the IMU stops for 0.3 s: stale
     cycle("imu older than 0.2 s", imu=False)
     cycle()
+    # bytes that are no JointState (a string length past the end): refused, no cycle
+    d.pubs["joint_states"].publish(b"\x00\x01\x00\x00" + b"\xff" * 24)
+    d.spin_for(0.05)
     cycle()
     d.spin_until(lambda: len(d.margins()) >= len(expected), 20.0, f"{len(expected)} margins")
     d.flush()
@@ -582,6 +585,7 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
     assert "bad imu message: imu orientation quaternion is zero" in log
     assert "stability UNKNOWN: imu older than 0.2 s" in log
     assert "inputs good again" in log
+    assert "bad joint_states message: cannot be decoded (SerdeError: Invalid string length" in log
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
