@@ -569,7 +569,7 @@ class StreamEncoder:
                     else:
                         flat.append(values[i])
                 run.packer.pack_into(buf, run.offset, *flat)
-        except (struct.error, TypeError, ValueError):
+        except (struct.error, TypeError, ValueError, OverflowError):
             return self._encoded(values)[0]       # encode's bytes, or its ValueError
         for i, leaf, offset in lay.variable:
             if leaf.kind == STRING:
