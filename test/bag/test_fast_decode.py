@@ -236,6 +236,14 @@ def test_stream_decoder_equals_rosbags_on_irregular_layouts(one_template: bool, 
     length (the other layouts through decode_topic and rosbags)."""
     bag = tmp_path / "irregular"
     _irregular_bag(bag, True)
+    calls = []
+    whole = fast_decode.decode_topic
+
+    def counted(*args: Any) -> Any:
+        calls.append(1)
+        return whole(*args)
+
+    monkeypatch.setattr(fast_decode, "decode_topic", counted)
     if one_template:
         monkeypatch.setattr(fast_decode, "MAX_TEMPLATES", 1)
     decoded = _stream_decoded(bag)
@@ -243,6 +251,9 @@ def test_stream_decoder_equals_rosbags_on_irregular_layouts(one_template: bool, 
     assert set(decoded) == set(ref)
     for topic, msgs in ref.items():
         assert_columns_equal(decoded[topic], msgs)
+    # with templates every payload is read at a kept template's offsets; with one per length
+    # the other layouts go through decode_topic
+    assert (len(calls) > 0) == one_template
 
 
 def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
