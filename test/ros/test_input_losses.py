@@ -3,6 +3,8 @@ stamp gaps where the RMW gives no sequence numbers, and the diagnostics' WARN ru
 sequences built here with known losses (the expected counts are the messages removed)."""
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -77,3 +79,43 @@ def test_period_counts_and_the_warn_rule() -> None:
     assert (received, lost) == (197, 4) and c.lost == 4
     assert losing(received, lost, 0.01) and not losing(received, lost, 0.05)
     assert not losing(100, 0, 0.0) and losing(0, 5, 0.01)     # all lost is losing
+
+
+@pytest.mark.parametrize("executor", ["events", "single_threaded"])
+def test_raw_callbacks_get_bytes_and_sequence_numbers_under_both_executors(rclpy_context: Any,
+                                                                             executor: str) -> None:
+    """A raw subscription with spinner.WithMessageInfo gets (CDR bytes, MessageInfo) under the
+    EventsExecutor (which hands a two-argument callback one (msg, info) tuple) and the
+    SingleThreadedExecutor: the node's input path. Ten messages in order: sequence numbers 1..10
+    and the published bytes (Fast DDS may append zeros up to a multiple of 4 bytes)."""
+    import time
+
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from rover_stability.ros.spinner import WithMessageInfo, create_executor
+
+    node = rclpy.create_node(f"losses_{executor}", context=rclpy_context)
+    got: list[tuple[bytes, int]] = []
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(JointState, "/loss_test", WithMessageInfo(
+        lambda data, info: got.append((data, sequence_of(info)))), qos, raw=True)
+    pub = node.create_publisher(JointState, "/loss_test", qos)
+    ex = create_executor(context=rclpy_context, kind=executor)
+    ex.add_node(node)
+    try:
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        payloads = [b"\x00\x01\x00\x00" + bytes(8) + b"\x00\x00\x00\x00" * 4 + bytes([k]) for k in range(10)]
+        for p in payloads:
+            pub.publish(p)
+        while len(got) < 10 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+    assert [seq for _, seq in got] == list(range(1, 11))
+    for (data, _), p in zip(got, payloads):       # as published, maybe zero-padded to a multiple of 4
+        assert data[:len(p)] == p and data[len(p):] == bytes(len(data) - len(p)) and len(data) - len(p) < 4

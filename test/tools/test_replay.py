@@ -107,13 +107,16 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert len(recorded["/stability/criteria"]) == 200
     assert all(set(tree["attitude"]) == {"x", "y", "z"} for _, tree in recorded["/stability/universal_moment"])
     assert_bags_close(offline, recorded, tol=1e-9)
-    # and byte for byte: the node publishes the CDR evaluate's outputs bag holds (Fast DDS pads
-    # each serialized payload with zeros to a multiple of 4 bytes on the way: the recording holds
-    # the node's bytes and that padding)
+    # and byte for byte: the node publishes the CDR evaluate's outputs bag holds (between
+    # processes Fast DDS appends zeros up to a multiple of 4 bytes: the recording holds the
+    # node's bytes and that padding)
     live_bytes, offline_bytes = _payloads(rec), _payloads(bags["eval_short"])
     assert live_bytes.keys() == offline_bytes.keys() and len(live_bytes["/stability/margin"]) == 201
     for topic, payloads in offline_bytes.items():
-        assert live_bytes[topic] == [p + bytes(-len(p) % 4) for p in payloads], topic
+        live = live_bytes[topic]
+        assert len(live) == len(payloads), topic
+        for i, (a, b) in enumerate(zip(live, payloads)):
+            assert a[:len(b)] == b and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
     from rover_stability.results.table import load_results, read_csv
 
