@@ -1,8 +1,8 @@
 """The ``stability_monitor`` node (console script ``stability_monitor``).
 
 A managed (lifecycle) node around one computation, :meth:`PipelineEngine.run
-<rover_stability.ros.pipeline_engine.PipelineEngine.run>` (decoded input columns in, output
-columns out): its subscriptions are raw, the bytes are decoded by the column decoder evaluate
+<rover_stability.ros.pipeline_engine.PipelineEngine.run>` (decoded input columns in, the
+cycles' output messages out): its subscriptions are raw, the bytes are decoded by the column decoder evaluate
 uses and the outputs serialized by the encoder of evaluate's outputs bag (conversions.py), and
 published as bytes (:meth:`StabilityMonitor._send`). No physics here.
 
@@ -17,8 +17,8 @@ published as bytes (:meth:`StabilityMonitor._send`). No physics here.
   wall time passed; the node's results then equal StabilityPipeline.run_messages on the same
   messages, whatever the arrival order across topics.
 * Outputs, stamped with the joint-state stamp of the inputs, frame ``frame_id``, serialized
-  from the cycles' output columns (results/messages.py's mapping, results/message_columns.py's
-  columns, bag/cdr_columns.py's bytes: evaluate's outputs bag byte for byte):
+  from results/messages.py's mapping by bag/cdr_columns.StreamEncoder (the bytes of evaluate's
+  outputs bag, byte for byte):
   every cycle publishes one StabilityMargin (RELIABLE + TRANSIENT_LOCAL, depth 1: a late
   supervisor gets the current state at once; criterion = the ``criterion`` parameter's name,
   time_to_tip) and, just before it, one AccelerationLimits (the same QoS; NaN when UNKNOWN);
