@@ -50,6 +50,12 @@ class InputStats:
     def refused(self) -> None:
         self.bad += 1
 
+    def undecodable(self, sequence: Optional[int] = None) -> None:
+        """Bytes that are no such message arrived: refused, and their sequence number noted (so
+        the next message shows no gap for them)."""
+        self.bad += 1
+        self.losses.arrived(None, sequence)
+
 
 @dataclass
 class CycleStats:

@@ -61,11 +61,16 @@ class LossCounter:
         self._steps: deque[int] = deque(maxlen=PERIOD_WINDOW)
         self._period_mark = (0, 0)                  # (received, lost) at the last period()
 
-    def arrived(self, stamp_ns: int, sequence: Optional[int] = None) -> int:
-        """One message arrived (header stamp in ns, its publication sequence number or None);
-        returns how many messages it shows lost."""
+    def arrived(self, stamp_ns: Optional[int], sequence: Optional[int] = None) -> int:
+        """One message arrived (header stamp in ns, None for bytes that did not decode; its
+        publication sequence number or None); returns how many messages it shows lost."""
         self.received += 1
-        lost = self._by_sequence(sequence) if sequence is not None else self._by_stamp(int(stamp_ns))
+        if sequence is not None:
+            lost = self._by_sequence(sequence)
+        elif stamp_ns is not None:
+            lost = self._by_stamp(int(stamp_ns))
+        else:
+            return 0
         self.lost += lost
         return lost
 

@@ -251,7 +251,7 @@ class StabilityMonitor(LifecycleNode):
         try:
             decoded = decoder.decode(kind, data)
         except Exception as exc:  # noqa: BLE001 - bytes that are no such message
-            self._inputs[kind].refused()
+            self._inputs[kind].undecodable(sequence_of(info))
             self._warn(f"undecodable {kind}", f"bad {kind} message: cannot be decoded ({type(exc).__name__}: {exc})")
             return
         stamp = conv.InputDecoder.stamp_ns(decoded)
@@ -270,8 +270,8 @@ class StabilityMonitor(LifecycleNode):
             self._drain()
 
     def _run(self, inputs: list[tuple[str, Any]], cycle_at: Optional[tuple[int, ...]] = None) -> None:
-        """The node's one computation (PipelineEngine.run: decoded inputs -> output columns) and
-        the publication of its outputs."""
+        """The node's one computation (PipelineEngine.run: decoded inputs -> the cycles'
+        messages) and the publication of its outputs."""
         assert self.engine is not None
         out = self.engine.run(inputs, cycle_at=cycle_at)
         for refused in out.refused:

@@ -60,6 +60,16 @@ def test_stamp_gaps_where_there_are_no_sequence_numbers() -> None:
     assert c2.lost == 0 and c2.period_ns == pytest.approx(PERIOD_NS, rel=0.1)
 
 
+def test_undecodable_messages_are_no_gap() -> None:
+    """Bytes that did not decode (no stamp) still close their sequence number."""
+    c = LossCounter()
+    c.arrived(T0, 1)
+    c.arrived(None, 2)
+    c.arrived(T0 + 2, 3)
+    c.arrived(None, None)           # no stamp, no number: counted, shows nothing
+    assert (c.received, c.lost) == (4, 0)
+
+
 def test_sequence_of_message_info() -> None:
     assert sequence_of({"publication_sequence_number": 17, "source_timestamp": 5}) == 17
     assert sequence_of({"publication_sequence_number": 0}) is None       # rmw: unsupported
