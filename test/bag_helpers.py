@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import msg_values
+import numpy as np
 import yaml
 
 from rover_stability.bag.typestore import typestore
@@ -181,3 +182,34 @@ def write_bag_without(src: Path, dst: Path, drop_topic: str | None = None,
             if c.id in conns:
                 writer.write(conns[c.id], t, raw)
     return dst
+
+
+def write_irregular_output_bag_inputs(path: Path) -> None:
+    """The input bag of test_outputs_bag's irregular evaluation (and of the live replay of it):
+    Example 1 from 110 s at 50 Hz for 3 s with: a 0.4 s gap in every topic (the joint
+    estimator restarts: UNKNOWN), 0.35 s without IMU (stale), and wheels hinted NO_CONTACT:
+    LR (a triangle: a diagonal edge), then LR + RR (two wheels: a line), then three wheels (no
+    support)."""
+    from rover_stability.bag import bag_io
+    from rover_stability.bag.thesis_bags import slice_series
+    from rover_stability.model.rover_parameters import load_params
+    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
+
+    series = slice_series(generate(get_scenario(4, 3), load_params(), 50.0), 110.0, 113.0)
+    out = []
+    for kind, ns, msg in bag_io.scenario_messages(series):
+        t = (ns - bag_io.SCENARIO_EPOCH_NS) / 1e9 - 110.0
+        if 1.0 < t < 1.4 or (kind == "imu" and 2.0 < t < 2.35):
+            continue
+        if kind == "terrain":
+            hint = np.array(msg.contact_hint, dtype=np.uint8)
+            if 0.3 < t < 0.7:
+                hint[3] = 2                                   # LR off: rf, rr, lf
+            elif 0.7 <= t < 0.9:
+                hint[[1, 3]] = 2                              # the rear off: a line rf-lf
+            elif 2.4 < t < 2.6:
+                hint[[0, 1, 3]] = 2                           # one wheel: no support
+            msg.contact_hint = hint
+        out.append((kind, ns, msg))
+    qos = [bag_io.input_qos()]
+    bag_io.write_bag(path, [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER], out)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import mcap_file
+from bag_helpers import mcap_file, write_irregular_output_bag_inputs
 from conftest import REPO_ROOT
 
 from rover_stability.bag import bag_io
@@ -49,39 +49,10 @@ SAMPLE_EVERY = 40
 
 
 # --- evaluations and the reference -----------------------------------------------------------------
-def _irregular_bag(path: Path) -> None:
-    """Example 1 from 110 s at 50 Hz for 3 s with: a 0.4 s gap in every topic (the joint
-    estimator restarts: UNKNOWN), 0.35 s without IMU (stale), and wheels hinted NO_CONTACT:
-    LR (a triangle: a diagonal edge), then LR + RR (two wheels: a line), then three wheels (no
-    support)."""
-    from rover_stability.bag.thesis_bags import slice_series
-    from rover_stability.model.rover_parameters import load_params
-    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-
-    series = slice_series(generate(get_scenario(4, 3), load_params(), 50.0), 110.0, 113.0)
-    out = []
-    for kind, ns, msg in bag_io.scenario_messages(series):
-        t = (ns - bag_io.SCENARIO_EPOCH_NS) / 1e9 - 110.0
-        if 1.0 < t < 1.4 or (kind == "imu" and 2.0 < t < 2.35):
-            continue
-        if kind == "terrain":
-            hint = np.array(msg.contact_hint, dtype=np.uint8)
-            if 0.3 < t < 0.7:
-                hint[3] = 2                                   # LR off: rf, rr, lf
-            elif 0.7 <= t < 0.9:
-                hint[[1, 3]] = 2                              # the rear off: a line rf-lf
-            elif 2.4 < t < 2.6:
-                hint[[0, 1, 3]] = 2                           # one wheel: no support
-            msg.contact_hint = hint
-        out.append((kind, ns, msg))
-    qos = [bag_io.input_qos()]
-    bag_io.write_bag(path, [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER], out)
-
-
 @pytest.fixture(scope="module")
 def irregular_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("irregular") / "irregular"
-    _irregular_bag(path)
+    write_irregular_output_bag_inputs(path)
     return path
 
 

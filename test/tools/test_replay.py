@@ -18,7 +18,16 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import CLI, assert_bags_close, mcap_trees, metadata, rosbags_trees, run_cli, write_bag_without
+from bag_helpers import (
+    CLI,
+    assert_bags_close,
+    mcap_trees,
+    metadata,
+    rosbags_trees,
+    run_cli,
+    write_bag_without,
+    write_irregular_output_bag_inputs,
+)
 
 from rover_stability.bag.thesis_bags import generate_bags
 from rover_stability.tools import demo
@@ -110,13 +119,8 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     # and byte for byte: the node publishes the CDR evaluate's outputs bag holds (between
     # processes Fast DDS appends zeros up to a multiple of 4 bytes: the recording holds the
     # node's bytes and that padding)
-    live_bytes, offline_bytes = _payloads(rec), _payloads(bags["eval_short"])
-    assert live_bytes.keys() == offline_bytes.keys() and len(live_bytes["/stability/margin"]) == 201
-    for topic, payloads in offline_bytes.items():
-        live = live_bytes[topic]
-        assert len(live) == len(payloads), topic
-        for i, (a, b) in enumerate(zip(live, payloads)):
-            assert a[:len(b)] == b and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
+    _assert_recording_is_evaluates_bytes(rec, bags["eval_short"])
+    assert len(_payloads(rec)["/stability/margin"]) == 201
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
     from rover_stability.results.table import load_results, read_csv
 
@@ -132,6 +136,40 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     by_mcap, channels = mcap_trees(rec)
     assert set(channels) == set(recorded)
     assert_bags_close(recorded, by_mcap, tol=0.0)
+
+
+def _assert_recording_is_evaluates_bytes(rec: Path, offline: Path) -> None:
+    """Every topic of the recording holds evaluate's outputs bag's messages, byte for byte
+    (between processes Fast DDS appends zeros up to a multiple of 4 bytes)."""
+    live_bytes, offline_bytes = _payloads(rec), _payloads(offline)
+    assert live_bytes.keys() == offline_bytes.keys()
+    for topic, payloads in offline_bytes.items():
+        live = live_bytes[topic]
+        assert len(live) == len(payloads), topic
+        for i, (a, b) in enumerate(zip(live, payloads)):
+            assert a[:len(b)] == b and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
+
+
+@pytest.mark.exhaustive
+def test_irregular_replay_with_the_envelope_equals_evaluate_byte_for_byte(tmp_path: Path,
+                                                                           ros_env: dict[str, str]) -> None:
+    """The irregular inputs of test_outputs_bag (gaps, a stale IMU, 4- to 1-wheel supports) with
+    acceleration_envelope on, through the live node: its recording is evaluate's outputs bag,
+    byte for byte, on every topic (the acceleration limits' bounds and edges included)."""
+    bag = tmp_path / "irregular"
+    write_irregular_output_bag_inputs(bag)
+    params = tmp_path / "params.yaml"
+    shipped = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" / "stability_monitor.yaml").read_text())
+    shipped["stability_monitor"]["ros__parameters"]["acceleration_envelope"] = True
+    params.write_text(yaml.safe_dump(shipped))
+    evaluate_bag(bag, tmp_path / "eval", params_file=params)
+    rec = tmp_path / "rec"
+    result = run_cli(["replay", bag, "--fast", "--with-node", "--params-file", params, "--record", rec], ros_env,
+                     timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    _assert_recording_is_evaluates_bytes(rec, tmp_path / "eval" / "outputs")
+    limits = rosbags_trees(rec)["/stability/acceleration_limits"]
+    assert any(np.isfinite(tree["ax_max"]) for _, tree in limits)
 
 
 def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp_path: Path,
