@@ -96,7 +96,8 @@ MONITOR_TOPICS: tuple[TopicSpec, ...] = (
               "Foxglove)"),
     TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", Direction.PUBLISHED, _OUTPUT_QOS,
               "every `diagnostics_period`",
-              "`stability_monitor: inputs` (per input: rate, age of the newest stamp, received, refused) and "
+              "`stability_monitor: inputs` (per input: rate, age of the newest stamp, received, refused, lost since "
+              "activation; WARN while losses exceed `loss_warn_fraction`) and "
               "`stability_monitor: stability` (cycles, UNKNOWN cycles, compute time, tilt discrepancy, level, "
               "reason, terrain source); OK/WARN/ERROR/STALE for OK/WARN/ALARM/UNKNOWN"),
 )

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import mcap_file
+from bag_helpers import mcap_file, write_irregular_output_bag_inputs
 from conftest import REPO_ROOT
 
 from rover_stability.bag import bag_io
@@ -49,39 +49,10 @@ SAMPLE_EVERY = 40
 
 
 # --- evaluations and the reference -----------------------------------------------------------------
-def _irregular_bag(path: Path) -> None:
-    """Example 1 from 110 s at 50 Hz for 3 s with: a 0.4 s gap in every topic (the joint
-    estimator restarts: UNKNOWN), 0.35 s without IMU (stale), and wheels hinted NO_CONTACT:
-    LR (a triangle: a diagonal edge), then LR + RR (two wheels: a line), then three wheels (no
-    support)."""
-    from rover_stability.bag.thesis_bags import slice_series
-    from rover_stability.model.rover_parameters import load_params
-    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-
-    series = slice_series(generate(get_scenario(4, 3), load_params(), 50.0), 110.0, 113.0)
-    out = []
-    for kind, ns, msg in bag_io.scenario_messages(series):
-        t = (ns - bag_io.SCENARIO_EPOCH_NS) / 1e9 - 110.0
-        if 1.0 < t < 1.4 or (kind == "imu" and 2.0 < t < 2.35):
-            continue
-        if kind == "terrain":
-            hint = np.array(msg.contact_hint, dtype=np.uint8)
-            if 0.3 < t < 0.7:
-                hint[3] = 2                                   # LR off: rf, rr, lf
-            elif 0.7 <= t < 0.9:
-                hint[[1, 3]] = 2                              # the rear off: a line rf-lf
-            elif 2.4 < t < 2.6:
-                hint[[0, 1, 3]] = 2                           # one wheel: no support
-            msg.contact_hint = hint
-        out.append((kind, ns, msg))
-    qos = [bag_io.input_qos()]
-    bag_io.write_bag(path, [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER], out)
-
-
 @pytest.fixture(scope="module")
 def irregular_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("irregular") / "irregular"
-    _irregular_bag(path)
+    write_irregular_output_bag_inputs(path)
     return path
 
 
@@ -191,6 +162,69 @@ def test_batch_and_cycle_columns_give_the_same_bytes(irregular_bag: Path) -> Non
     a = columnwise(evaluation(("irregular", "batch"), irregular_bag))
     b = columnwise(evaluation(("irregular", "cycle"), irregular_bag))
     assert a == b
+
+
+def test_stream_encoder_equals_encode_on_a_thesis_bag() -> None:
+    """cdr_columns.StreamEncoder (the node's encoder: a template per layout, made by encode)
+    gives encode's bytes for every output message of Example 1 (4 001 cycles)."""
+    ev = evaluation(("case04_test3", "physical"))
+    store = typestore()
+    for key, col in ev.output_columns().items():
+        msgtype = msgs.OUTPUT_TOPICS[key][1]
+        assert cc.StreamEncoder(store, msgtype).payloads(col.fields, len(col)) == \
+            cc.serialize(store, msgtype, col.fields, len(col)), key
+
+
+def test_node_edge_bytes_equal_rosbags_cycle_by_cycle(irregular_bag: Path) -> None:
+    """What the node publishes for each cycle (its engine's messages, PipelineEngine.outputs:
+    messages.cycle_values, serialized by ros/conversions.OutputEncoder.encode_values, one cycle
+    at a time) equals rosbags' serialisation of the per-message reference, in publish order, on
+    the irregular bag (every layout change: supports of 4 to 1 wheels, UNKNOWN cycles between
+    known ones, the envelope on); so does OutputEncoder.encode of the cycle's output columns
+    (an engine that gives columns)."""
+    from rover_stability.results.message_columns import columns_from_cycles
+    from rover_stability.ros.conversions import OutputEncoder
+    from rover_stability.ros.pipeline_engine import PipelineEngine
+
+    ev = evaluation(("irregular", "cycle"), irregular_bag)
+    engine = PipelineEngine(ev.settings)
+    encoder = OutputEncoder()
+    frame_id = str(ev.settings["frame_id"])
+    by_values, by_columns = [], []
+    for cycle, ns in zip(ev.cycles, ev.stamps_ns):
+        by_values += [(key, ns, payload) for key, payload in encoder.encode_values(engine.outputs([cycle]), frame_id)]
+        columns = columns_from_cycles([cycle], [ns], ev.output_settings(), frame_id)
+        by_columns += [(key, ns, payload) for key, payload in encoder.encode(columns)]
+    ref = reference(ev)
+    for published in (by_values, by_columns):
+        assert [item[:2] for item in published] == [item[:2] for item in ref]
+        for i, (a, b) in enumerate(zip(published, ref)):
+            assert a[2] == b[2], (i, a[0], a[1], a[2].hex(), b[2].hex())
+
+
+def test_stream_encoder_refuses_what_encode_refuses() -> None:
+    """A value out of its field's range or a wrong array length is encode's ValueError naming
+    the field, also once the layout is known (no bytes that differ from encode's)."""
+    store = typestore()
+    msgtype = msgs.OUTPUT_TOPICS["normal_forces"][1]
+    enc = cc.StreamEncoder(store, msgtype)
+    fields = {leaf.path: leaf for leaf in enc.leaves}
+    assert {"contact_case", "normal_force", "in_contact"} <= set(fields)
+
+    def columns(case: int, forces: Any) -> dict[str, Any]:
+        return {"header.stamp.sec": np.array([1]), "header.stamp.nanosec": np.array([2]),
+                "header.frame_id": Strings.constant("base", 1), "normal_force": np.asarray([forces], float),
+                "in_contact": np.ones((1, 4), bool), "contact_case": np.array([case]),
+                "contact_case_name": Strings.constant("four wheels", 1)}
+
+    good = columns(3, [1.0, 2.0, 3.0, 4.0])
+    assert enc.payloads(good, 1) == cc.serialize(store, msgtype, good, 1)
+    assert enc.payloads(columns(5, [4.0, 3.0, 2.0, 1.0]), 1) == \
+        cc.serialize(store, msgtype, columns(5, [4.0, 3.0, 2.0, 1.0]), 1)   # the kept layout
+    with pytest.raises(ValueError, match="contact_case"):
+        enc.payloads(columns(1000, [1.0, 2.0, 3.0, 4.0]), 1)
+    with pytest.raises(ValueError, match="normal_force"):
+        enc.payloads(columns(3, [1.0, 2.0, 3.0]), 1)
 
 
 # --- the bag -----------------------------------------------------------------------------------

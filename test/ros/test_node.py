@@ -305,8 +305,8 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     from rover_stability.model.rover_model import ModelInput, RoverModel
     from rover_stability.model.rover_parameters import load_params
     from rover_stability.pipeline.config import PipelineConfig
+    from rover_stability.pipeline.payloads import pipeline_message
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
-    from rover_stability.ros import conversions
 
     # the rolled rover stands on flat ground (terrain heights 0): its left contacts are 0.04 m up,
     # which the default contact_height_tolerance (0.02 m) would take off the ground; this test
@@ -432,16 +432,7 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
     assert accel[0] < 10.89 < accel[1]  # forward acceleration unloads the front wheels
 
     # the offline path on the same messages gives the same results
-    messages = sort_messages(
-        [
-            {
-                "joint_states": conversions.joint_state_message,
-                "imu": conversions.imu_message,
-                "terrain": conversions.terrain_message,
-            }[k](msg)
-            for k, msg in d.sent
-        ]
-    )
+    messages = sort_messages([pipeline_message(k, msg) for k, msg in d.sent])
     config = PipelineConfig(joint_accel_time_constant=0.0, contact_height_tolerance=0.05)
     offline = StabilityPipeline(params, config).run_messages(messages)
     assert len(offline) == n
@@ -563,6 +554,9 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
     t += 0.3 - DT  # the IMU stops for 0.3 s: stale
     cycle("imu older than 0.2 s", imu=False)
     cycle()
+    # bytes that are no JointState (a string length past the end): refused, no cycle
+    d.pubs["joint_states"].publish(b"\x00\x01\x00\x00" + b"\xff" * 24)
+    d.spin_for(0.05)
     cycle()
     d.spin_until(lambda: len(d.margins()) >= len(expected), 20.0, f"{len(expected)} margins")
     d.flush()
@@ -591,6 +585,7 @@ def test_bad_inputs_are_unknown_with_reason_then_recover(
     assert "bad imu message: imu orientation quaternion is zero" in log
     assert "stability UNKNOWN: imu older than 0.2 s" in log
     assert "inputs good again" in log
+    assert "bad joint_states message: cannot be decoded (SerdeError: Invalid string length" in log
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -847,9 +842,12 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
     """config/stability_monitor.yaml as shipped (best-effort sensor QoS, sync 'latest', filtered
     accelerations): inputs that arrive before their joint state give a known margin at once.
     Best effort loses what is sent before the node's readers have matched our writers (they may
-    match a little after our writers see them), so the test sends until the first margin comes."""
+    match a little after our writers see them), so the test sends until the first margin comes.
+    Then a burst of joint states overflows the depth-5 queue: /diagnostics counts the lost ones
+    (publication sequence gaps) and the inputs status turns WARN."""
     mon = monitors(params_file=REPO / "config" / "stability_monitor.yaml", node_name="stability_monitor")
     d = driver_for(mon)
+    d.pubs["joint_states"] = counting = _CountingPublisher(d.pubs["joint_states"])
     mon.wait_for_log("active")
     d.wait_connected()
     t = T0
@@ -875,6 +873,48 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
     assert [m.level for m in d.margins()[before:]] == [0] * 5
     assert [m.header.stamp for m in d.margins()[before:]] == [stamp_of(t - (5 - k) * DT) for k in range(5)]
     np.testing.assert_allclose(d.received["stability/normal_forces"][-1].normal_force, [10.89] * 4, atol=1e-9)
+
+    # the burst: 400 joint states at once into best effort, depth 5; then one more
+    burst = 400
+    seen = len(d.received["diagnostics"])
+    for k in range(burst):
+        counting.publish(joint_msg(t + k * DT))
+    t += burst * DT
+    d.spin_for(0.2)
+    send()
+
+    def inputs_status(arr: Any) -> Any:
+        return next(st for st in arr.status if st.name == "stability_monitor: inputs")
+
+    d.spin_until(lambda: any(int({kv.key: kv.value for kv in inputs_status(a).values}["joint_states lost"]) > 0
+                             for a in d.received["diagnostics"][seen:]), 10.0, "diagnostics counting lost joint states")
+    later = [inputs_status(a) for a in d.received["diagnostics"][seen:]]
+    warned = [st for st in later if "messages lost in the last period: joint_states" in st.message]
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    assert warned and all(st.level == DiagnosticStatus.WARN for st in warned)
+    values = {kv.key: kv.value for kv in later[-1].values}
+    received, lost = int(values["joint_states received"]), int(values["joint_states lost"])
+    # every joint state from the first one the node got to the last is received or lost: at most
+    # what this publisher sent (probes included), at least the burst and the message after it
+    assert lost > 0 and burst + 1 <= received + lost <= counting.count, (received, lost, counting.count)
+    assert int(values["imu lost"]) == 0 and int(values["terrain lost"]) == 0
+    print(f"burst of {burst} joint states into depth 5: received {received}, lost {lost} (since activation)")
+
+
+class _CountingPublisher:
+    """A publisher that counts what it publishes (the probes included)."""
+
+    def __init__(self, pub: Any) -> None:
+        self.pub = pub
+        self.count = 0
+
+    def publish(self, msg: Any) -> None:
+        self.count += 1
+        self.pub.publish(msg)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.pub, name)
 
 
 def test_defaults_agree_between_node_pipeline_and_shipped_config() -> None:
@@ -911,49 +951,3 @@ def test_defaults_agree_between_node_pipeline_and_shipped_config() -> None:
         if s.name != "rover_config":
             assert values[s.name] == s.default and type(values[s.name]) is type(s.default), s.name
     assert values["rover_config"] == ""
-
-
-def test_reused_output_messages_serialize_as_fresh_ones() -> None:
-    """The node refills one message per output every cycle (conversions.OutputMessages): what it
-    publishes equals fresh messages (conversions.output_msgs) field by field (NaN included),
-    known and UNKNOWN cycles interleaved, so nothing of an earlier cycle remains."""
-    from dataclasses import replace
-
-    import msg_values
-    from builtin_interfaces.msg import Time
-    from std_msgs.msg import Header
-
-    from rover_stability.bag import bag_io as bagio
-    from rover_stability.bag.typestore import typestore
-    from rover_stability.model.rover_parameters import load_params
-    from rover_stability.pipeline.cycle_result import unknown_result
-    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
-    from rover_stability.results import messages as outputs
-    from rover_stability.ros import conversions as conv
-    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-
-    params = load_params()
-    series = generate(replace(get_scenario(9, 1), duration=0.5), params, 50.0)
-    messages = [(kind, ns, bagio.payload_of(kind, msg)) for kind, ns, msg in bagio.scenario_messages(series)]
-    results = StabilityPipeline(params).run_messages(messages)
-    for k in range(3, len(results), 4):  # UNKNOWN between known cycles
-        results[k] = unknown_result(results[k].stamp_ns, f"bad input {k}")
-    assert sum(r.output is not None for r in results) > 10 and sum(r.output is None for r in results) > 5
-    reused = conv.OutputMessages("physical", JOINTS, "dynamic_margin")
-    store = typestore()
-    for r in results:
-        stamp = conv.time_msg(r.stamp_ns)
-        fresh = conv.output_msgs(
-            r,
-            Header(stamp=Time(sec=stamp.sec, nanosec=stamp.nanosec), frame_id="base_x"),
-            "physical",
-            JOINTS,
-            "dynamic_margin",
-        )
-        built = reused.build(r, stamp, "base_x")
-        assert [key for key, _ in built] == [key for key, _ in fresh]
-        for (key, a), (_, b) in zip(fresh, built):
-            typename = outputs.OUTPUT_TOPICS[key][1]
-            msg_values.assert_equal_trees(
-                msg_values.to_tree(store, typename, a), msg_values.to_tree(store, typename, b), key
-            )

@@ -2,7 +2,7 @@
 test's own ROS_DOMAIN_ID), the incremental recording, interruption, errors, and the demo.
 
 The recorded outputs of the live node (sync_policy stamp) must equal evaluate's offline outputs
-for the same bag to 1e-9. Bags are short slices of Example 1 to keep the runtime moderate.
+for the same bag, byte for byte. Bags are short slices of Example 1 to keep the runtime moderate.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from bag_helpers import (
     run_cli,
     stamp_ns,
     write_bag_without,
+    write_irregular_output_bag_inputs,
 )
 
 from rover_stability.bag.thesis_bags import generate_bags
@@ -88,6 +89,20 @@ def _check_recording(rec: Path, status: str) -> dict[str, Any]:
     return info
 
 
+def _payloads(bag: Path) -> dict[str, list[bytes]]:
+    """topic -> the bag's serialized messages, in the bag's order (rosbags' reader, raw bytes)."""
+    from rover_stability.bag.bag_io import open_reader
+
+    out: dict[str, list[bytes]] = {}
+    reader = open_reader(bag)
+    try:
+        for conn, _t, data in reader.messages():
+            out.setdefault(conn.topic, []).append(bytes(data))
+    finally:
+        reader.close()
+    return out
+
+
 def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp_path: Path,
                                                       ros_env: dict[str, str]) -> None:
     rec = tmp_path / "rec"
@@ -109,6 +124,11 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert set(recorded) == set(offline) | {MARKERS, DIAGNOSTICS}
     assert_bags_close(offline, recorded, tol=1e-9, topics=sorted(offline))
     _check_markers_and_diagnostics(rec, recorded)
+    # and byte for byte: the node publishes the CDR evaluate's outputs bag holds (between
+    # processes Fast DDS appends zeros up to a multiple of 4 bytes: the recording holds the
+    # node's bytes and that padding)
+    _assert_recording_is_evaluates_bytes(rec, bags["eval_short"])
+    assert len(_payloads(rec)["/stability/margin"]) == 201
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
     from rover_stability.results.table import load_results, read_csv
 
@@ -161,6 +181,41 @@ def _check_markers_and_diagnostics(rec: Path, recorded: dict[str, list[tuple[int
     paths += [v.get("path") or v.get("topicPath") for k, v in layout.items()
               if k.split("!")[0] in ("Indicator", "RawMessages")]
     assert paths and {p.split(".", 1)[0] for p in paths} <= set(types)
+
+
+def _assert_recording_is_evaluates_bytes(rec: Path, offline: Path) -> None:
+    """Every topic of the recording holds evaluate's outputs bag's messages, byte for byte
+    (between processes Fast DDS appends zeros up to a multiple of 4 bytes); the recording also holds
+    the node's own /stability/markers and /diagnostics."""
+    live_bytes, offline_bytes = _payloads(rec), _payloads(offline)
+    assert set(live_bytes) == set(offline_bytes) | {MARKERS, DIAGNOSTICS}
+    for topic, payloads in offline_bytes.items():
+        live = live_bytes[topic]
+        assert len(live) == len(payloads), topic
+        for i, (a, b) in enumerate(zip(live, payloads)):
+            assert a[:len(b)] == b and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
+
+
+@pytest.mark.exhaustive
+def test_irregular_replay_with_the_envelope_equals_evaluate_byte_for_byte(tmp_path: Path,
+                                                                           ros_env: dict[str, str]) -> None:
+    """The irregular inputs of test_outputs_bag (gaps, a stale IMU, 4- to 1-wheel supports) with
+    acceleration_envelope on, through the live node: its recording is evaluate's outputs bag,
+    byte for byte, on every topic (the acceleration limits' bounds and edges included)."""
+    bag = tmp_path / "irregular"
+    write_irregular_output_bag_inputs(bag)
+    params = tmp_path / "params.yaml"
+    shipped = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" / "stability_monitor.yaml").read_text())
+    shipped["stability_monitor"]["ros__parameters"]["acceleration_envelope"] = True
+    params.write_text(yaml.safe_dump(shipped))
+    evaluate_bag(bag, tmp_path / "eval", params_file=params)
+    rec = tmp_path / "rec"
+    result = run_cli(["replay", bag, "--fast", "--with-node", "--params-file", params, "--record", rec], ros_env,
+                     timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    _assert_recording_is_evaluates_bytes(rec, tmp_path / "eval" / "outputs")
+    limits = rosbags_trees(rec)["/stability/acceleration_limits"]
+    assert any(np.isfinite(tree["ax_max"]) for _, tree in limits)
 
 
 def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp_path: Path,
