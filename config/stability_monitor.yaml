@@ -62,6 +62,10 @@ stability_monitor:
     contact_height_tolerance: 0.02   # m
     # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
     markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
+    # Trust (docs/reliability.md): key file (chmod 600) of the HMAC-SHA256 auth_code on the margin
+    # and acceleration limits, the same on stability_supervisor; "" = unsigned (a startup warning)
+    auth_key_file: ""
+    liveliness_lease: 0.5            # s, AUTOMATIC liveliness of the margin publisher; 0 = none
     # A real stack's inputs (README "Alongside a rover stack"):
     # where the ground comes from: auto (the terrain topic while it is fresh, else the support plane
     # through the wheel contacts from the joints and the IMU attitude) | topic | support_plane

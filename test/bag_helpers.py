@@ -138,6 +138,44 @@ def assert_bags_close(expected: Trees, actual: Trees, tol: float = 1e-9, topics:
             assert d <= tol, f"{topic}[{i}] (stamp {stamp_ns(e)}): {where} differs by {d}: {e} vs {a}"
 
 
+#: StabilityMargin's and AccelerationLimits' publication fields (results/messages.PUBLICATION_FIELDS).
+PUBLICATION = ("sequence", "session_id", "auth_code")
+
+
+def node_publication(recorded: Trees) -> Trees:
+    """A node's recording with the publication fields checked and left out, to compare with
+    evaluate's outputs: per state topic, sequences consecutive in stamp order (the node counts
+    from 0 per activation; the replay's handshake probes come first), one non-zero session id for
+    both topics, zero auth codes (no key)."""
+    sessions = set()
+    out: Trees = {}
+    for topic, items in recorded.items():
+        items = sorted(items, key=lambda item: stamp_ns(item[1]))
+        if items and "sequence" in items[0][1]:
+            seqs = [tree["sequence"] for _, tree in items]
+            assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), f"{topic}: sequences {seqs[:5]}..."
+            sessions |= {tree["session_id"] for _, tree in items}
+            assert all(not any(tree["auth_code"]) for _, tree in items), topic
+            items = [(t, {k: v for k, v in tree.items() if k not in PUBLICATION}) for t, tree in items]
+        out[topic] = items
+    assert len(sessions) == 1 and 0 not in sessions, sessions
+    return out
+
+
+def offline_publication(offline: Trees) -> Trees:
+    """Evaluate's outputs with the publication fields checked (sequence = the message's index from
+    0, session 0, zero code) and left out."""
+    out: Trees = {}
+    for topic, items in offline.items():
+        items = sorted(items, key=lambda item: stamp_ns(item[1]))
+        if items and "sequence" in items[0][1]:
+            assert [(tree["sequence"], tree["session_id"], any(tree["auth_code"])) for _, tree in items] == \
+                [(i, 0, False) for i in range(len(items))], topic
+            items = [(t, {k: v for k, v in tree.items() if k not in PUBLICATION}) for t, tree in items]
+        out[topic] = items
+    return out
+
+
 def copy_bag(src: Path, dst: Path) -> Path:
     shutil.copytree(src, dst)
     return dst

@@ -82,7 +82,8 @@ def _margin_msg(store: Any, out: ModelOutput, i: int, level: int, stamp_ns: int,
         edge_names=names, edge_margin=np.array(out.edge_margin[i][present] if known else [], dtype=np.float64),
         edge_margin_per_weight=np.array(out.edge_margin_per_weight[i][present] if known else [], dtype=np.float64),
         margin_min_edge=EDGE_PAIR_NAMES[int(out.margin_min_edge[i])] if known and out.margin_min_edge[i] < 6 else "",
-        tipping=bool(out.tipping[i]) if known else False, terrain_source="topic")
+        tipping=bool(out.tipping[i]) if known else False, terrain_source="topic",
+        sequence=i, session_id=0, auth_code=np.zeros(32, dtype=np.uint8))
 
 
 def _numeric_msgs(store: Any, out: ModelOutput, i: int, stamp_ns: int, attitude: bool = True) -> dict[str, Any]:

@@ -30,3 +30,12 @@ float64 level
 string min_edge
 float64 dmargin_dax
 float64 dmargin_day
+
+# Publication (issue 20; keep these three fields last: the auth code is the message's last 32
+# bytes on the wire). sequence: 0, 1, 2 ... per message of this topic since the publisher's
+# activation (gaps = lost messages). session_id: random per activation (0 in evaluate's bags).
+# auth_code: HMAC-SHA256 (auth_key_file) over the serialized message with these 32 bytes zero;
+# all zero without a key. Wire format and checks: rover_stability/results/authentication.py.
+uint64 sequence
+uint64 session_id
+uint8[32] auth_code

@@ -1,5 +1,7 @@
 """Compare the decoded messages of two bags topic by topic (e.g. a replay recording against
-evaluate's outputs bag). Messages are matched per topic in (header stamp, bag) order."""
+evaluate's outputs bag). Messages are matched per topic in (header stamp, bag) order. The
+publication fields of the state topics (results/messages.PUBLICATION_FIELDS: sequence, session
+id, auth code) belong to a publisher's activation, not to the results, and are not compared."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,6 +14,9 @@ import numpy as np
 from rover_stability.bag.bag_io import open_reader
 from rover_stability.bag.typestore import typestore
 from rover_stability.pipeline.stamps import stamp_ns
+from rover_stability.results.messages import PUBLICATION_FIELDS
+
+_NOT_COMPARED = frozenset(name for name, _ in PUBLICATION_FIELDS)
 
 
 def decoded_messages(bag: Path) -> dict[str, list[tuple[int, Any]]]:
@@ -37,7 +42,8 @@ def _difference(a: Any, b: Any, where: str) -> float:
         if type(a).__name__ != type(b).__name__:
             return math.inf
         return max([_difference(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
-                    for f in dataclasses.fields(a) if not str(f.type).startswith("ClassVar")] or [0.0])
+                    for f in dataclasses.fields(a)
+                    if not str(f.type).startswith("ClassVar") and f.name not in _NOT_COMPARED] or [0.0])
     if isinstance(a, (np.ndarray, float)) and not isinstance(a, bool):
         x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
         if x.shape != y.shape or not np.array_equal(np.isnan(x), np.isnan(y)):

@@ -183,6 +183,13 @@ SPECS: tuple[ParamSpec, ...] = (
               "as the URDF joint origin of the IMU"),
     ParamSpec("imu_mounting_rpy", [0.0, 0.0, 0.0], "orientation of the IMU frame in base_link (rad, "
               "R = Rz(yaw) Ry(pitch) Rx(roll), as a URDF joint origin)"),
+    ParamSpec("auth_key_file", "", "file holding the key (readable only by its owner: chmod 600) of the HMAC-SHA256 "
+              "auth_code on /stability/margin and /stability/acceleration_limits; the supervisor acts only on "
+              "margins signed with it (README: Trust); empty = unsigned, any DDS participant may publish the margin",
+              read_only=True),
+    ParamSpec("liveliness_lease", 0.5, "AUTOMATIC liveliness lease of the margin and acceleration-limits "
+              "publishers (s): a supervisor drops a killed monitor's publisher after it; 0 = none (infinite)",
+              read_only=True, low=0.0, high=3600.0),
     ParamSpec("markers_rate_hz", 10.0, "rate of /stability/markers (visualization_msgs/MarkerArray of the "
               "newest cycle, on a timer off the fast cycle) (Hz); 0 = not published", read_only=True,
               low=0.0, high=100.0),

@@ -32,6 +32,7 @@ from rover_stability.model.support import NO_EDGE, PAIR_NAMES, support_name
 from rover_stability.pipeline.stamps import NS_PER_S
 from rover_stability.pipeline.terrain_source import USED_TOPIC
 from rover_stability.results import messages as msgs
+from rover_stability.results.authentication import MAC_BYTES
 
 if TYPE_CHECKING:
     from rover_stability.pipeline.batch import BatchResult
@@ -151,9 +152,9 @@ def _stack(kind: str, items: list[Any]) -> Column:
         return Strings.of(items)
     if kind == msgs.STR_LIST:
         return Ragged.of_rows(items, strings=True)
-    if kind in (msgs.F64_ARRAY, msgs.BOOL_ARRAY):
+    if kind in (msgs.F64_ARRAY, msgs.BOOL_ARRAY, msgs.U8_ARRAY):
         lengths = {len(v) for v in items}
-        dtype = np.bool_ if kind == msgs.BOOL_ARRAY else np.float64
+        dtype = {msgs.BOOL_ARRAY: np.bool_, msgs.U8_ARRAY: np.uint8}.get(kind, np.float64)
         if len(lengths) == 1 and items:
             return np.array([np.asarray(v, dtype=dtype) for v in items], dtype=dtype).reshape(len(items), -1)
         return Ragged.of_rows(items)
@@ -171,10 +172,10 @@ def _stack(kind: str, items: list[Any]) -> Column:
 def columns_from_cycles(cycles: Sequence[CycleResult], stamps_ns: Sequence[int], settings: msgs.OutputSettings,
                         frame_id: str = msgs.DEFAULT_FRAME_ID) -> dict[str, TopicColumns]:
     """OUTPUT_TOPICS key -> TopicColumns of the messages messages.cycle_values gives for each
-    cycle (header stamp = stamps_ns[i]), in OUTPUT_TOPICS order."""
+    cycle (header stamp = stamps_ns[i], the state topics' sequence = i), in OUTPUT_TOPICS order."""
     rows: dict[str, tuple[list[int], list[tuple[Any, ...]]]] = {key: ([], []) for key in msgs.OUTPUT_TOPICS}
     for i, cycle in enumerate(cycles):
-        for key, values in msgs.cycle_values(cycle, settings):
+        for key, values in msgs.cycle_values(cycle, settings, sequence=i):
             rows[key][0].append(i)
             rows[key][1].append(values)
     ns_all = np.asarray(list(stamps_ns), dtype=np.int64)
@@ -257,7 +258,15 @@ def _envelope_values(batch: BatchResult) -> dict[str, Column]:
         table = tuple(edge_name(int(e)) for e in present.tolist())
         values[name] = Strings(np.searchsorted(present, index), table)
     values["measured"] = measured
+    values.update(_publication_columns(n))
     return values
+
+
+def _publication_columns(n: int) -> dict[str, Column]:
+    """messages.PUBLICATION_FIELDS of n every-cycle messages: sequence = the cycle's index,
+    session 0, zero auth code (messages.publication_values)."""
+    return {"sequence": np.arange(n, dtype=np.int64), "session_id": np.zeros(n, dtype=np.int64),
+            "auth_code": np.zeros((n, MAC_BYTES), dtype=np.uint8)}
 
 
 def columns_from_batch(batch: BatchResult, settings: msgs.OutputSettings,
@@ -355,4 +364,5 @@ def _margin_values(batch: BatchResult, settings: msgs.OutputSettings, reason: St
         "margin_min_edge": Strings(_expand(pair_codes, known, n, len(PAIR_NAMES)), _PAIR_NAMES_OR_NONE),
         "tipping": _expand(np.asarray(out.tipping, bool), known, n, False),
         "terrain_source": Strings(_expand(np.zeros(known.size, np.intp), known, n, 1), (terrain_source, "")),
+        **_publication_columns(n),
     }

@@ -44,6 +44,7 @@ from rover_stability.model.contact import CASE_NAMES, CASE_NONE
 from rover_stability.model.frames import EDGES, JOINTS
 from rover_stability.model.support import PAIR_NAMES, support_name
 from rover_stability.pipeline.stamps import split_ns
+from rover_stability.results.authentication import MAC_BYTES
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -75,8 +76,15 @@ Fields = dict[str, Any]
 #: Kinds of field value (what the value functions below return, and what each target makes of it):
 #: F64 float; INT integer; STR str; F64_ARRAY a float64 array (a view: the targets copy it);
 #: BOOL_ARRAY a bool array; STR_LIST a list of str; VEC3 a geometry_msgs/Vector3 as 3 floats.
-F64, INT, STR, F64_ARRAY, BOOL_ARRAY, STR_LIST, VEC3, BOOL = (
-    "f64", "int", "str", "f64[]", "bool[]", "str[]", "vec3", "bool")
+#: U8_ARRAY a uint8 array (the auth code).
+F64, INT, STR, F64_ARRAY, BOOL_ARRAY, STR_LIST, VEC3, BOOL, U8_ARRAY = (
+    "f64", "int", "str", "f64[]", "bool[]", "str[]", "vec3", "bool", "u8[]")
+#: The publication fields, last in StabilityMargin and AccelerationLimits (issue 20): the
+#: per-activation sequence, the session id and the auth code (results/authentication.py). The
+#: value functions give sequence = their `sequence` argument (evaluate: the cycle's index from 0,
+#: which is the message's index on these every-cycle topics), session 0 and a zero code; the node
+#: writes its own into the serialized bytes (authentication.Publication).
+PUBLICATION_FIELDS: tuple[tuple[str, str], ...] = (("sequence", INT), ("session_id", INT), ("auth_code", U8_ARRAY))
 
 #: key -> the message's fields after its header, (name, kind), in the order of the values that
 #: the key's value function (:data:`VALUE_FUNCTIONS`) returns. Every field of the message is here.
@@ -98,13 +106,13 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
     "acceleration_limits": (("ax_min", F64), ("ax_max", F64), ("ay_min", F64), ("ay_max", F64),
                             ("ax_min_edge", STR), ("ax_max_edge", STR), ("ay_min_edge", STR),
                             ("ay_max_edge", STR), ("measured", VEC3), ("level", F64), ("min_edge", STR),
-                            ("dmargin_dax", F64), ("dmargin_day", F64)),
+                            ("dmargin_dax", F64), ("dmargin_day", F64)) + PUBLICATION_FIELDS,
     "margin": (("margin", F64_ARRAY), ("margin_per_weight", F64_ARRAY), ("margin_min", F64),
                ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
                ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
                ("convention", STR), ("support", STR), ("edge_names", STR_LIST), ("edge_margin", F64_ARRAY),
                ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL),
-               ("terrain_source", STR)),
+               ("terrain_source", STR)) + PUBLICATION_FIELDS,
 }
 
 
@@ -127,11 +135,20 @@ _EMPTY = np.zeros(0)
 _EMPTY.flags.writeable = False
 
 
-def _margin_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+_NO_AUTH_CODE = np.zeros(MAC_BYTES, dtype=np.uint8)
+_NO_AUTH_CODE.flags.writeable = False
+
+
+def publication_values(sequence: int = 0) -> tuple[Any, ...]:
+    """The values of PUBLICATION_FIELDS for an unsigned message: sequence, session 0, zero code."""
+    return (int(sequence), 0, _NO_AUTH_CODE)
+
+
+def _margin_values(result: CycleResult, s: OutputSettings, sequence: int = 0) -> tuple[Any, ...]:
     """StabilityMargin of any cycle (NaN margins, min_edge 0, empty names and edges when UNKNOWN)."""
     out = result.output
     tail = (_time_to_tip(result), int(result.level), str(result.reason), str(s.criterion), str(s.convention))
-    source = (str(getattr(result, "terrain_source", "")),)
+    source = (str(getattr(result, "terrain_source", "")),) + publication_values(sequence)
     if out is None:
         return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False) + source
     edge = int(out.min_edge[0])
@@ -199,7 +216,7 @@ _NAN3 = np.full(3, math.nan)
 _NAN3.flags.writeable = False
 
 
-def _limits_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
+def _limits_values(result: CycleResult, s: OutputSettings, sequence: int = 0) -> tuple[Any, ...]:
     """AccelerationLimits of any cycle, from CycleResult.envelope
     (criteria.acceleration_envelope): NaN bounds and slopes, empty edge names when UNKNOWN (or
     for a result without an envelope)."""
@@ -207,11 +224,11 @@ def _limits_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
 
     env = getattr(result, "envelope", None)
     if env is None or result.output is None:
-        return (math.nan,) * 4 + ("",) * 4 + (_NAN3, math.nan, "", math.nan, math.nan)
+        return (math.nan,) * 4 + ("",) * 4 + (_NAN3, math.nan, "", math.nan, math.nan) + publication_values(sequence)
     x, y = env.x, env.y
     return (float(x.lo), float(x.hi), float(y.lo), float(y.hi), edge_name(x.edge_lo), edge_name(x.edge_hi),
             edge_name(y.edge_lo), edge_name(y.edge_hi), env.measured, float(env.level), edge_name(env.min_edge),
-            float(env.slope_x), float(env.slope_y))
+            float(env.slope_x), float(env.slope_y)) + publication_values(sequence)
 
 
 #: key -> value function (result, settings) -> the values of MESSAGE_FIELDS[key], in that order.
@@ -222,10 +239,12 @@ VALUE_FUNCTIONS: dict[str, Callable[[CycleResult, OutputSettings], tuple[Any, ..
 }
 
 
-def cycle_values(result: CycleResult, settings: OutputSettings) -> list[tuple[str, tuple[Any, ...]]]:
+def cycle_values(result: CycleResult, settings: OutputSettings, *, sequence: int = 0
+                 ) -> list[tuple[str, tuple[Any, ...]]]:
     """(key of OUTPUT_TOPICS, values of MESSAGE_FIELDS[key]) of every message a cycle publishes,
     in publish order (OUTPUT_TOPICS order, the margin last): the numeric topics for a known cycle
-    (the criteria when the result has them), then the margin."""
+    (the criteria when the result has them), then the margin. sequence: the state topics'
+    PUBLICATION_FIELDS sequence (the cycle's index from 0 in an evaluation)."""
     items: list[tuple[str, tuple[Any, ...]]] = []
     if result.output is not None:
         items.append(("normal_forces", _normal_forces_values(result, settings)))
@@ -234,8 +253,8 @@ def cycle_values(result: CycleResult, settings: OutputSettings) -> list[tuple[st
         items.append(("joint_torques", _joint_torques_values(result, settings)))
         if getattr(result, "criteria", None) is not None:
             items.append(("criteria", _criteria_values(result, settings)))
-    items.append((LIMITS_KEY, _limits_values(result, settings)))
-    items.append((MARGIN_KEY, _margin_values(result, settings)))
+    items.append((LIMITS_KEY, _limits_values(result, settings, sequence)))
+    items.append((MARGIN_KEY, _margin_values(result, settings, sequence)))
     return items
 
 
@@ -259,6 +278,8 @@ def _field_value(kind: str, v: Any) -> Any:
         return np.array(v, dtype=np.float64)
     if kind == BOOL_ARRAY:
         return np.array([bool(x) for x in v], dtype=np.bool_)
+    if kind == U8_ARRAY:
+        return np.array(v, dtype=np.uint8)
     if kind == STR_LIST:
         return [str(n) for n in v]
     if kind == VEC3:
@@ -278,18 +299,21 @@ def as_fields(key: str, header: Fields, values: tuple[Any, ...]) -> Fields:
 
 def cycle_fields_with_header(result: CycleResult, header: Fields, convention: str,
                              joint_names: Sequence[str] = JOINTS,
-                             criterion: str = CRITERION) -> list[tuple[str, Fields]]:
+                             criterion: str = CRITERION, *, sequence: int = 0) -> list[tuple[str, Fields]]:
     """(key of OUTPUT_TOPICS, fields) of every message a cycle publishes, in publish order
-    (OUTPUT_TOPICS order, the margin last), with the given header fields."""
+    (OUTPUT_TOPICS order, the margin last), with the given header fields (sequence: cycle_values)."""
     settings = OutputSettings(convention, tuple(str(n) for n in joint_names), criterion)
-    return [(key, as_fields(key, header, values)) for key, values in cycle_values(result, settings)]
+    return [(key, as_fields(key, header, values))
+            for key, values in cycle_values(result, settings, sequence=sequence)]
 
 
 def cycle_fields(result: CycleResult, stamp_ns: int, convention: str, joint_names: Sequence[str] = JOINTS,
-                 frame_id: str = DEFAULT_FRAME_ID, criterion: str = CRITERION) -> list[tuple[str, Fields]]:
-    """(key of OUTPUT_TOPICS, fields) of every message a cycle publishes, in publish order."""
+                 frame_id: str = DEFAULT_FRAME_ID, criterion: str = CRITERION, *,
+                 sequence: int = 0) -> list[tuple[str, Fields]]:
+    """(key of OUTPUT_TOPICS, fields) of every message a cycle publishes, in publish order
+    (sequence: the state topics' publication sequence, cycle_values)."""
     return cycle_fields_with_header(result, header_fields(stamp_ns, frame_id), convention, joint_names,
-                                    criterion)
+                                    criterion, sequence=sequence)
 
 
 # --- building messages ------------------------------------------------------------------------

@@ -12,15 +12,28 @@ from typing import Any
 
 @dataclass(frozen=True)
 class QosSpec:
-    """A keep-last QoS profile: reliable (else best effort), transient_local (else volatile), depth."""
+    """A keep-last QoS profile: reliable (else best effort), transient_local (else volatile), depth;
+    liveliness AUTOMATIC with the lease liveliness_lease (s; 0 = none, the DDS default: infinite)."""
 
     reliable: bool
     transient_local: bool
     depth: int
+    liveliness_lease: float = 0.0
 
 
 #: /stability/margin: the newest state, kept for late subscribers (a supervisor gets it at once).
 MARGIN_QOS = QosSpec(reliable=True, transient_local=True, depth=1)
+
+
+def state_qos(liveliness_lease: float) -> QosSpec:
+    """MARGIN_QOS with an AUTOMATIC liveliness lease (s; 0 = none): what the monitor offers on
+    /stability/margin and /stability/acceleration_limits (its parameter liveliness_lease) and what
+    the supervisor requests on the margin (its liveliness_lease), so that the supervisor learns
+    within the lease that a killed monitor's publisher is gone (the DDS graph keeps listing the dead
+    participant until its own lease, 20 s in Fast DDS). DDS matches a publisher only when its lease
+    is not longer than the subscriber's, and Fast DDS reports liveliness changes only to a
+    subscriber that requests a finite lease."""
+    return QosSpec(reliable=True, transient_local=True, depth=1, liveliness_lease=float(liveliness_lease))
 #: Depth of the offered keep-last history recorded for the input topics of a bag.
 INPUT_BAG_DEPTH = 100
 #: The input topics as the bags record them offered: reliable, volatile, keep-last 100.

@@ -93,6 +93,8 @@ def _filler_source(key: str, cls: type) -> str:
             lines.append(f"    msg.{name} = _array('d', v[{i}].tolist())")      # array.array
         elif kind == outputs.F64_ARRAY:
             lines.append(f"    msg.{name} = v[{i}]")      # the numpy setter copies to a float64 array
+        elif kind == outputs.U8_ARRAY:
+            lines.append(f"    msg.{name} = v[{i}]")      # the numpy setter copies to a uint8 array
         elif kind == outputs.BOOL_ARRAY:
             lines.append(f"    msg.{name} = [bool(x) for x in v[{i}]]")
         elif kind == outputs.STR_LIST:

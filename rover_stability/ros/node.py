@@ -18,6 +18,10 @@ messages (conversions.py), feeds the pipeline, and publishes each CycleResult. N
   every cycle publishes one StabilityMargin (RELIABLE + TRANSIENT_LOCAL, depth 1: a late
   supervisor gets the current state at once; criterion = the ``criterion`` parameter's name,
   time_to_tip) and, just before it, one AccelerationLimits (the same QoS; NaN when UNKNOWN);
+  both with AUTOMATIC liveliness (lease ``liveliness_lease``) and their publication fields:
+  sequence from 0 per activation, a random session id per activation, the HMAC-SHA256
+  auth code with ``auth_key_file`` (zero without; results/authentication.py), written into the
+  serialized bytes just before publishing (``_wire``);
   known cycles also publish NormalForces, UniversalMoment (with the attitude),
   CriticalMoments, the joint torques (sensor_msgs/JointState effort) and StabilityCriteria on
   RELIABLE/VOLATILE topics, before the margin; UNKNOWN cycles publish only the margin (level
@@ -43,6 +47,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -62,9 +67,10 @@ from rover_stability.pipeline.monitor_settings import (
 )
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
+from rover_stability.results import authentication as auth
 from rover_stability.results import messages as outputs
 from rover_stability.results.markers import cycle_markers
-from rover_stability.results.qos import MARGIN_QOS, input_qos, output_qos
+from rover_stability.results.qos import input_qos, output_qos, state_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
 from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
@@ -92,6 +98,13 @@ class StabilityMonitor(LifecycleNode):
             self.settings: NodeSettings = settings_from_values(self._parameter_values())
         except ParameterValueError as exc:
             raise StartupError(str(exc)) from None
+        try:
+            self._auth_key = auth.key_of_parameter(self.settings["auth_key_file"])
+        except auth.KeyFileError as exc:
+            raise StartupError(str(ParameterValueError("auth_key_file", str(exc)))) from None
+        if self._auth_key is None:
+            self.get_logger().warning(auth.UNKEYED_WARNING)
+        self._publications: dict[str, auth.Publication] = {}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pipeline: Optional[StabilityPipeline] = None
         self._active = False
@@ -166,8 +179,9 @@ class StabilityMonitor(LifecycleNode):
                                    f"first step {seconds:.2f} s")
         out_qos = to_rclpy(output_qos(s["output_depth"]))
         pub = self.create_lifecycle_publisher
+        offered = to_rclpy(state_qos(s["liveliness_lease"]))
         self._pubs = {key: pub(conv.OUTPUT_CLASSES[key], OUTPUT_TOPICS[key],
-                               to_rclpy(MARGIN_QOS) if key in outputs.STATE_KEYS else out_qos)
+                               offered if key in outputs.STATE_KEYS else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
         if s["markers_rate_hz"] > 0:
@@ -187,6 +201,7 @@ class StabilityMonitor(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         ret = super().on_activate(state)
         s = self.settings
+        self._publications = auth.Publication.activation(outputs.STATE_KEYS, self._auth_key)
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
         if s["markers_rate_hz"] > 0:
             self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
@@ -317,7 +332,7 @@ class StabilityMonitor(LifecycleNode):
         if out is None:                                  # dropped when the parameters change
             out = self._out_msgs = conv.OutputMessages(s["convention"], s.joint_names, s.pipeline.criterion_name)
         for key, msg in out.build(result, conv.time_msg(result.stamp_ns), s["frame_id"]):
-            self._pubs[key].publish(msg)
+            self._pubs[key].publish(self._wire(key, msg))
         self._cycles.add(result)
         self._marker_result = result
         if result.level == UNKNOWN and not result.reason.startswith("estimating"):
@@ -332,9 +347,19 @@ class StabilityMonitor(LifecycleNode):
         if "margin" not in self._pubs:
             return
         result = unknown_result(self.get_clock().now().nanoseconds, INACTIVE_REASON)
-        self._pubs[outputs.MARGIN_KEY].publish(conv.margin_msg(
+        self._pubs[outputs.MARGIN_KEY].publish(self._wire(outputs.MARGIN_KEY, conv.margin_msg(
             result, Header(stamp=conv.time_msg(result.stamp_ns), frame_id=self.settings["frame_id"]),
-            self.settings["convention"], self.settings.pipeline.criterion_name))
+            self.settings["convention"], self.settings.pipeline.criterion_name)))
+
+    def _wire(self, key: str, msg: Any) -> Any:
+        """What goes on the wire for output `key`: a state topic's message serialized, with this
+        activation's sequence, session id and auth code (results/authentication.Publication);
+        the other outputs as they are."""
+        publication = self._publications.get(key)
+        if publication is None:
+            return msg
+        msg.session_id = publication.session_id           # marks the tail for trim_to_tail
+        return publication.stamp(auth.trim_to_tail(serialize_message(msg), publication.session_id))
 
     def _publish_markers(self) -> None:
         """/stability/markers of the newest cycle, at markers_rate_hz (nothing new: nothing sent)."""

@@ -16,8 +16,16 @@ messages at the edge and publishes the decisions.
   /diagnostics every ``state_period``.
 * ``~/enable`` (std_srvs/SetBool): false = pass-through (stated in the state), true = governed
   again (from STOP until the margin releases it).
-* Trust: the publishers of ``margin_topic`` are checked at ``lock_publish_rate``; more than one,
-  or one whose node name is not ``margin_publisher`` (empty: any), is a STOP naming them.
+* Trust with ``auth_key_file``: both state topics are subscribed raw (the bytes as received) and a
+  message is acted on only when supervisor/trust.TrustGate accepts it (its HMAC-SHA256 verifies,
+  newer than the last accepted by sequence or, of a new session, by stamp); a refused one is no
+  message (STOP after margin_timeout, the refusal in the reason; counters in /diagnostics). The
+  publishers do not decide trust then.
+* Trust without a key (one startup warning): the publishers of ``margin_topic`` are checked at
+  ``lock_publish_rate``; more than one whose liveliness is not lost (the monitor offers AUTOMATIC
+  liveliness with a lease; the margin subscription's liveliness events give the alive count, so a
+  killed monitor's publisher, still listed by the DDS graph for its 20 s participant lease, is not
+  counted), or one whose node name is not ``margin_publisher`` (empty: any), is a STOP naming them.
 """
 from __future__ import annotations
 
@@ -29,20 +37,29 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist as TwistMsg
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import (
+    QoSLivelinessChangedInfo,
+    QoSRequestedIncompatibleQoSInfo,
+    SubscriptionEventCallbacks,
+)
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
 )
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_policy_name_from_kind
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Bool, Header
 from std_srvs.srv import SetBool
 
 from rover_stability.pipeline import stamps
 from rover_stability.pipeline.monitor_settings import ParameterValueError
+from rover_stability.results import authentication as auth
+from rover_stability.results.qos import state_qos
 from rover_stability.ros.conversions import stamp_ns_of, time_msg
 from rover_stability.ros.parameters import descriptor
-from rover_stability.ros.qos import STATE_QOS, reliable_qos
+from rover_stability.ros.qos import STATE_QOS, reliable_qos, to_rclpy
 from rover_stability.ros.spinner import run_lifecycle_node
 from rover_stability.supervisor.governor import (
     Action,
@@ -53,6 +70,7 @@ from rover_stability.supervisor.governor import (
     Twist,
 )
 from rover_stability.supervisor.settings import SPECS, SupervisorSettings, settings_from_values
+from rover_stability.supervisor.trust import Refusal, TrustGate
 from rover_stability_msgs.msg import (
     AccelerationLimits,
     StabilityMargin,
@@ -128,6 +146,16 @@ class StabilitySupervisor(LifecycleNode):
             self.settings: SupervisorSettings = settings_from_values(self._values())
         except ParameterValueError as exc:
             raise StartupError(str(exc)) from None
+        try:
+            key = auth.key_of_parameter(self.settings["auth_key_file"])
+        except auth.KeyFileError as exc:
+            raise StartupError(str(ParameterValueError("auth_key_file", str(exc)))) from None
+        if key is None:
+            self.get_logger().warning(auth.UNKEYED_WARNING)
+        #: one acceptance gate per authenticated topic (margin, limits); empty without a key
+        self._gates: dict[str, TrustGate] = {} if key is None else {
+            "margin": TrustGate(key, "margin"), "limits": TrustGate(key, "acceleration limits")}
+        self._alive_publishers: int | None = None     # the margin subscription's liveliness alive count
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.governor = Governor(self.settings.governor)
         self._endpoints: list[Any] = []
@@ -170,8 +198,13 @@ class StabilitySupervisor(LifecycleNode):
         self._pub_diag = self.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", reliable_qos(10))
         self._endpoints = [
             self.create_subscription(cmd_type, s["cmd_vel_in_topic"], self._on_cmd, reliable_qos(10)),
-            self.create_subscription(StabilityMargin, s["margin_topic"], self._on_margin, STATE_QOS),
-            self.create_subscription(AccelerationLimits, s["limits_topic"], self._on_limits, STATE_QOS),
+            self.create_subscription(StabilityMargin, s["margin_topic"], self._on_margin_bytes,
+                                     to_rclpy(state_qos(s["liveliness_lease"])),
+                                     event_callbacks=SubscriptionEventCallbacks(
+                                         liveliness=self._on_liveliness, incompatible_qos=self._on_incompatible),
+                                     raw=True),
+            self.create_subscription(AccelerationLimits, s["limits_topic"], self._on_limits_bytes, STATE_QOS,
+                                     raw=True),
             self.create_service(SetBool, "~/enable", self._on_enable),
         ]
         self.get_logger().info(f"configured: {s['cmd_vel_in_topic']} -> {s['cmd_vel_out_topic']} "
@@ -206,6 +239,47 @@ class StabilitySupervisor(LifecycleNode):
             return
         self._last_input = self._now()
         self._cycle(msg)
+
+    def _accepted(self, gate_key: str, data: bytes, cls: type) -> Any:
+        """The message of the bytes as received, or None when refused (supervisor/trust.py, with a
+        key) or not deserializable; a refused margin is reported to the governor (no margin)."""
+        gate = self._gates.get(gate_key)
+        if gate is not None:
+            verdict = gate.check(data)
+            if not verdict.accepted:
+                self.get_logger().warning(verdict.reason, throttle_duration_sec=2.0)
+                if gate_key == "margin":
+                    self.governor.on_refused(verdict.reason)
+                return None
+            if verdict.reason:
+                self.get_logger().info(f"{gate.what}: {verdict.reason}")
+        try:
+            return deserialize_message(data, cls)
+        except Exception as exc:  # noqa: BLE001 - bad bytes from any participant must not end the node
+            self.get_logger().warning(f"{gate_key}: not a {cls.__name__}: {exc}", throttle_duration_sec=2.0)
+            if gate is not None:
+                gate.refused[Refusal.MALFORMED] += 1
+            return None
+
+    def _on_margin_bytes(self, data: bytes) -> None:
+        msg = self._accepted("margin", data, StabilityMargin)
+        if msg is not None:
+            self._on_margin(msg)
+
+    def _on_limits_bytes(self, data: bytes) -> None:
+        msg = self._accepted("limits", data, AccelerationLimits)
+        if msg is not None:
+            self._on_limits(msg)
+
+    def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        self._alive_publishers = int(info.alive_count)
+
+    def _on_incompatible(self, info: QoSRequestedIncompatibleQoSInfo) -> None:
+        self.get_logger().error(
+            f"a publisher on {self.settings['margin_topic']} offers an incompatible QoS (policy "
+            f"{qos_policy_name_from_kind(info.last_policy_kind)}): it is not heard; a margin publisher must offer "
+            f"RELIABLE, TRANSIENT_LOCAL and a liveliness lease of at most liveliness_lease = "
+            f"{self.settings['liveliness_lease']:g} s (the monitor's liveliness_lease)", throttle_duration_sec=5.0)
 
     def _on_margin(self, msg: StabilityMargin) -> None:
         was = self._decision.action if self._decision is not None else None
@@ -266,15 +340,22 @@ class StabilitySupervisor(LifecycleNode):
         self._publish_diagnostics(d)
 
     def _check_publishers(self) -> None:
+        """Without a key: STOP while more than one margin publisher is alive or one is not named
+        margin_publisher (a dead one, listed until its participant's lease ends, is not counted;
+        its name still is: which listed one is dead is not known)."""
+        if self._gates:
+            return                                        # keyed: the auth code decides, not the graph
         s = self.settings
         infos = self.get_publishers_info_by_topic(s["margin_topic"])
         names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        alive = len(infos) if self._alive_publishers is None else min(len(infos), self._alive_publishers)
         wanted = s["margin_publisher"]
+        strangers = sorted(n for i, n in zip(infos, names) if wanted and i.node_name != wanted)
         reason = ""
-        if len(infos) > 1:
-            reason = f"{len(infos)} publishers on {s['margin_topic']}: {', '.join(names)}"
-        elif len(infos) == 1 and wanted and infos[0].node_name != wanted:
-            reason = f"untrusted publisher on {s['margin_topic']}: {names[0]} (margin_publisher '{wanted}')"
+        if alive > 1:
+            reason = f"{alive} publishers alive on {s['margin_topic']}: {', '.join(names)}"
+        elif strangers:
+            reason = f"untrusted publisher on {s['margin_topic']}: {', '.join(strangers)} (margin_publisher '{wanted}')"
         if reason != self.governor.untrusted:
             if reason:
                 self.get_logger().warning(f"STOP: {reason}")
@@ -311,9 +392,23 @@ class StabilitySupervisor(LifecycleNode):
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("action", d.action.name), ("enabled", d.enabled), ("scale", f"{d.scale:.3f}"),
             ("limiting edge", d.limiting_edge), ("margin_min_per_weight (m)", d.margin_min_per_weight),
-            ("untrusted", self.governor.untrusted))]
+            ("untrusted", self.governor.untrusted), *self._trust_values())]
         arr = DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st])
         self._pub_diag.publish(arr)
+
+    def _trust_values(self) -> list[tuple[str, object]]:
+        """/diagnostics keys of trust: authentication, and per gate the accepted and refused counts
+        (by Refusal), session changes; without a key the alive margin publishers."""
+        if not self._gates:
+            return [("authentication", "none: any DDS participant may publish the margin"),
+                    ("alive margin publishers", "unknown" if self._alive_publishers is None
+                     else self._alive_publishers)]
+        out: list[tuple[str, object]] = [("authentication", "HMAC-SHA256")]
+        for gate in self._gates.values():
+            out += [(f"{gate.what} accepted", gate.accepted), (f"{gate.what} refused", gate.refused_total),
+                    *((f"{gate.what} refused: {r.value}", n) for r, n in gate.refused.items()),
+                    (f"{gate.what} session changes", gate.sessions)]
+        return out
 
 
 def main(args: list[str] | None = None) -> int:

@@ -15,6 +15,7 @@ LIMIT   the envelope changed the command: the change of linear velocity per seco
         ALARM because it raises the limiting edge's margin
 STOP    ALARM, UNKNOWN, no margin yet, a margin older than ``margin_timeout`` (by its header
         stamp against the clock, and by its arrival), or an untrusted margin publisher: zero
+        (a refused margin, supervisor/trust.py, is no margin: its reason joins the STOP's)
 ======  ===================================================================================
 
 Escalation is immediate. Release (to a less restrictive action) only after the margin stayed
@@ -179,6 +180,7 @@ class Governor:
         self.margin: Margin | None = None
         self.limits: Limits | None = None
         self.untrusted = ""                 # reason when the margin's publishers are not trusted
+        self.refusal = ""                   # why the last margin was refused since the last accepted one
         self._release = _Release()
         self._last_out: Twist = ZERO
         self._last_out_time: float | None = None
@@ -187,7 +189,13 @@ class Governor:
     # --- inputs ---------------------------------------------------------------------------------
     def on_margin(self, margin: Margin) -> None:
         self.margin = margin
+        self.refusal = ""
         self._update_release(margin)
+
+    def on_refused(self, reason: str) -> None:
+        """A margin was refused (supervisor/trust.py): it counts as no margin; the reason is added
+        to the STOP's reason once the accepted margin is missing or stale."""
+        self.refusal = reason
 
     def on_limits(self, limits: Limits) -> None:
         self.limits = limits
@@ -207,12 +215,13 @@ class Governor:
         m = self.margin
         if self.untrusted:
             return Action.STOP, self.untrusted
+        refused = f"; {self.refusal}" if self.refusal else ""
         if m is None:
-            return Action.STOP, "no margin received"
+            return Action.STOP, "no margin received" + refused
         age_arrival, age_stamp = now - m.arrival, now - m.stamp
         if age_arrival > c.margin_timeout or age_stamp > c.margin_timeout:
             return Action.STOP, (f"margin stale: stamp {age_stamp:.3f} s, arrival {age_arrival:.3f} s old "
-                                 f"(margin_timeout {c.margin_timeout:g} s)")
+                                 f"(margin_timeout {c.margin_timeout:g} s)" + refused)
         if m.level == UNKNOWN:
             return Action.STOP, f"margin UNKNOWN: {m.reason}"
         if m.level == ALARM:

@@ -24,8 +24,17 @@ SPECS: tuple[ParamSpec, ...] = (
               "republished at lock_publish_rate", read_only=True),
     ParamSpec("frame_id", "base_link", "header.frame_id of a zero TwistStamped the supervisor makes itself "
               "(passed commands keep theirs)", read_only=True),
-    ParamSpec("margin_publisher", "stability_monitor", "the node name the margin must come from: STOP when "
-              "/stability/margin has another publisher or more than one; empty = any single publisher"),
+    ParamSpec("margin_publisher", "stability_monitor", "without auth_key_file: the node name the margin must come "
+              "from: STOP when /stability/margin has another publisher or more than one whose liveliness is not "
+              "lost; empty = any single publisher"),
+    ParamSpec("auth_key_file", "", "the monitor's key file (readable only by its owner): act only on margins and "
+              "limits whose HMAC-SHA256 auth_code verifies and that are newer than the last accepted "
+              "(supervisor/trust.py); the publishers no longer decide trust; empty = unsigned (README: Trust)",
+              read_only=True),
+    ParamSpec("liveliness_lease", 0.5, "AUTOMATIC liveliness lease requested on margin_topic (s): a margin "
+              "publisher whose liveliness is lost this long is not counted (a killed monitor); must not be shorter "
+              "than the monitor's liveliness_lease (DDS does not match it then); 0 = none (any publisher matches, "
+              "a dead one counts until its participant's lease ends)", low=0.0, high=3600.0, read_only=True),
     ParamSpec("level_warn", 0.05, "margin per weight (m) below which SLOW (the monitor's level_warn)",
               low=0.0, high=100.0),
     ParamSpec("level_alarm", 0.02, "margin per weight (m) of the alarm (the monitor's level_alarm; "

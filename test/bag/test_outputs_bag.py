@@ -111,7 +111,7 @@ def reference(ev: Evaluation, cycles: set[int] | None = None) -> list[tuple[str,
         if cycles is not None and i not in cycles:
             continue
         for key, fields in msgs.cycle_fields(cycle, ns, ev.convention, s.joint_names, s["frame_id"],
-                                             s.pipeline.criterion_name):
+                                             s.pipeline.criterion_name, sequence=i):
             msgtype = msgs.OUTPUT_TOPICS[key][1]
             out.append((key, ns, bytes(store.serialize_cdr(msgs.to_rosbags(store, msgtype, fields), msgtype))))
     return out
@@ -326,8 +326,8 @@ def test_all_unknown_cycles_give_empty_numeric_topics(tmp_path: Path) -> None:
     with bag_io.open_writer(tmp_path / "ref" / "outputs") as writer:
         conns = {key: writer.add_connection(topic, msgtype, typestore=store, offered_qos_profiles=msgs.offered_qos(key))
                  for key, (topic, msgtype) in msgs.OUTPUT_TOPICS.items()}
-        for cycle, ns in zip(cycles, stamps):
-            for key, fields in msgs.cycle_fields(cycle, ns, "physical"):
+        for i, (cycle, ns) in enumerate(zip(cycles, stamps)):
+            for key, fields in msgs.cycle_fields(cycle, ns, "physical", sequence=i):
                 msgtype = msgs.OUTPUT_TOPICS[key][1]
                 writer.write(conns[key], ns, store.serialize_cdr(msgs.to_rosbags(store, msgtype, fields), msgtype))
     new, ref = tmp_path / "new" / "outputs", tmp_path / "ref" / "outputs"

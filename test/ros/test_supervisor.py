@@ -35,6 +35,8 @@ class Script:
 
         from rover_stability.ros.qos import STATE_QOS, reliable_qos
         from rover_stability.ros.spinner import BackgroundSpinner
+
+        MONITOR_QOS = monitor_qos()
         from rover_stability_msgs.msg import StabilityMargin, SupervisorState
 
         self.context, self.prefix = context, prefix
@@ -43,7 +45,8 @@ class Script:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.io)
-        self.margin_pub = self.node.create_publisher(StabilityMargin, f"{prefix}/margin", STATE_QOS)
+        # what the monitor offers (results/qos.state_qos): the supervisor requests a liveliness lease
+        self.margin_pub = self.node.create_publisher(StabilityMargin, f"{prefix}/margin", MONITOR_QOS)
         self.cmd_pub = self.io.create_publisher(TwistStamped, f"{prefix}/cmd_vel_in", reliable_qos(10))
         self.out: list[tuple[float, float, float]] = []          # (arrival, vx, wz)
         self.states: list[tuple[float, Any]] = []
@@ -133,6 +136,13 @@ class Script:
         self.executor.shutdown()
         self.node.destroy_node()
         self.io.destroy_node()
+
+
+def monitor_qos() -> Any:
+    from rover_stability.results.qos import state_qos
+    from rover_stability.ros.qos import to_rclpy
+
+    return to_rclpy(state_qos(0.5))
 
 
 def supervisor_process(tmp_path: Path, prefix: str, monitor_name: str, **params: Any) -> NodeProcess:
@@ -266,8 +276,9 @@ def test_scripted_margin_stream(script: tuple[Script, NodeProcess]) -> None:
     time.sleep(RELEASE_TIME + 0.4)
     assert s.last_state().action == SS.PASS
     import rclpy
+    MONITOR_QOS = monitor_qos()
     stray = rclpy.create_node(unique_name("stray_monitor"), context=s.context)
-    stray_pub = stray.create_publisher(SM, f"{s.prefix}/margin", STATE_QOS)
+    stray_pub = stray.create_publisher(SM, f"{s.prefix}/margin", MONITOR_QOS)       # a second monitor
     t_stray = time.monotonic()
     try:
         stray_pub.publish(s.margin_msg(SM.OK, 0.3))

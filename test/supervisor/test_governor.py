@@ -164,6 +164,23 @@ def test_untrusted_publishers_stop_and_disable_passes_through() -> None:
     assert d.action == Action.PASS and not d.enabled and d.command == CMD and "disabled" in d.reason
 
 
+def test_a_refused_margin_is_no_margin_and_its_reason_joins_the_stop() -> None:
+    """Refused margins (supervisor/trust.py) do not move the governor: it stops once the last
+    accepted margin is older than margin_timeout, saying why; an accepted one clears the note."""
+    g = Governor(CFG)
+    assert "no margin received; margin refused: x" in (g.on_refused("margin refused: x") or g.step(0.0, CMD)).reason
+    t = released(g)
+    for k in range(1, 20):                      # OK margins refused for 0.38 s: no new margin
+        g.on_refused("margin refused: auth_code does not verify")
+        d = g.step(t + k * DT, CMD)
+        if k * DT <= CFG.margin_timeout - 1e-9:
+            assert d.action == Action.PASS, k
+        else:
+            assert d.action == Action.STOP and "stale" in d.reason and "auth_code does not verify" in d.reason, k
+    g.on_margin(Margin(t + 20 * DT, t + 20 * DT, OK, 0.2))
+    assert "refused" not in g.step(t + 20 * DT, CMD).reason and g.refusal == ""
+
+
 @pytest.mark.parametrize("field,value", [("level_alarm", 0.1), ("slow_scale_min", 1.5), ("envelope_safety", 0.0),
                                          ("margin_timeout", 0.0)])
 def test_config_is_validated(field: str, value: float) -> None:

@@ -18,7 +18,17 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from bag_helpers import CLI, assert_bags_close, mcap_trees, metadata, rosbags_trees, run_cli, write_bag_without
+from bag_helpers import (
+    CLI,
+    assert_bags_close,
+    mcap_trees,
+    metadata,
+    node_publication,
+    offline_publication,
+    rosbags_trees,
+    run_cli,
+    write_bag_without,
+)
 
 from rover_stability.bag.thesis_bags import generate_bags
 from rover_stability.tools import demo
@@ -92,7 +102,7 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert {"/stability/criteria", "/stability/universal_moment"} <= set(recorded)
     assert len(recorded["/stability/criteria"]) == 200
     assert all(set(tree["attitude"]) == {"x", "y", "z"} for _, tree in recorded["/stability/universal_moment"])
-    assert_bags_close(offline, recorded, tol=1e-9)
+    assert_bags_close(offline_publication(offline), node_publication(recorded), tol=1e-9)
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
     from rover_stability.results.table import load_results, read_csv
 
@@ -119,7 +129,8 @@ def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tm
     assert "101 of 101 cycles with a margin" in result.stdout
     assert time.monotonic() - start > 5.0 / 4  # paced: 5 s of stamps at 4x real time
     _check_recording(rec, "complete")
-    assert_bags_close(rosbags_trees(bags["eval_tiny"]), rosbags_trees(rec), tol=1e-9)
+    assert_bags_close(offline_publication(rosbags_trees(bags["eval_tiny"])), node_publication(rosbags_trees(rec)),
+                      tol=1e-9)
 
 
 def _partial_mcap(parent: Path, name: str) -> Path | None:
@@ -196,8 +207,8 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     import msg_values
 
     expected: dict[str, list[tuple[int, dict[str, Any]]]] = {}
-    for cycle, ns in zip(cycles, stamps):
-        for key, fields in outputs.cycle_fields(cycle, ns, "physical"):
+    for i, (cycle, ns) in enumerate(zip(cycles, stamps)):
+        for key, fields in outputs.cycle_fields(cycle, ns, "physical", sequence=i):
             topic, typename = outputs.OUTPUT_TOPICS[key]
             tree = msg_values.to_tree(store, typename, outputs.to_rosbags(store, typename, fields))
             expected.setdefault(topic, []).append((ns, tree))
@@ -206,7 +217,7 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     for topic in numeric:  # the cycle cut last may lack some numeric topics
         assert len(expected[topic]) - len(recorded.get(topic, [])) in (0, 1), topic
         expected[topic] = expected[topic][: len(recorded.get(topic, []))]
-    assert_bags_close(expected, recorded, tol=1e-9)
+    assert_bags_close(offline_publication(expected), node_publication(recorded), tol=1e-9)
 
 
 def test_replay_without_a_node_fails_clearly(bags: dict[str, Path], tmp_path: Path,
