@@ -23,7 +23,7 @@ messages at the edge and publishes the decisions.
   publishers do not decide trust then.
 * Trust without a key (one startup warning): the publishers of ``margin_topic`` are checked at
   ``lock_publish_rate``; more than one whose liveliness is not lost (the monitor offers AUTOMATIC
-  liveliness with a lease; the margin subscription's liveliness events give the alive count, so a
+  liveliness with a lease; the margin subscription's liveliness events count the lost ones, so a
   killed monitor's publisher, still listed by the DDS graph for its 20 s participant lease, is not
   counted), or one whose node name is not ``margin_publisher`` (empty: any), is a STOP naming them.
 """
@@ -155,7 +155,8 @@ class StabilitySupervisor(LifecycleNode):
         #: one acceptance gate per authenticated topic (margin, limits); empty without a key
         self._gates: dict[str, TrustGate] = {} if key is None else {
             "margin": TrustGate(key, "margin"), "limits": TrustGate(key, "acceleration limits")}
-        self._alive_publishers: int | None = None     # the margin subscription's liveliness alive count
+        self._lost_publishers = 0          # matched margin publishers whose liveliness is lost (events)
+        self._alive_publishers: int | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.governor = Governor(self.settings.governor)
         self._endpoints: list[Any] = []
@@ -273,6 +274,7 @@ class StabilitySupervisor(LifecycleNode):
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         self._alive_publishers = int(info.alive_count)
+        self._lost_publishers = int(info.not_alive_count)
 
     def _on_incompatible(self, info: QoSRequestedIncompatibleQoSInfo) -> None:
         self.get_logger().error(
@@ -341,16 +343,21 @@ class StabilitySupervisor(LifecycleNode):
 
     def _check_publishers(self) -> None:
         """Without a key: STOP while more than one margin publisher is alive or one is not named
-        margin_publisher (a dead one, listed until its participant's lease ends, is not counted;
-        its name still is: which listed one is dead is not known)."""
+        margin_publisher. A dead one, listed until its participant's lease ends (its liveliness
+        lost: the subscription's not_alive_count), is not counted; its name still is checked, as
+        which listed one is dead is not known."""
         if self._gates:
             return                                        # keyed: the auth code decides, not the graph
         s = self.settings
         infos = self.get_publishers_info_by_topic(s["margin_topic"])
-        names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-        alive = len(infos) if self._alive_publishers is None else min(len(infos), self._alive_publishers)
+        def label(i: Any) -> str:
+            return f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+
+        names = sorted(label(i) for i in infos)
+        # every listed publisher counts (a new one at once) except those whose liveliness was lost
+        alive = max(0, len(infos) - self._lost_publishers)
         wanted = s["margin_publisher"]
-        strangers = sorted(n for i, n in zip(infos, names) if wanted and i.node_name != wanted)
+        strangers = sorted(label(i) for i in infos if wanted and i.node_name != wanted)
         reason = ""
         if alive > 1:
             reason = f"{alive} publishers alive on {s['margin_topic']}: {', '.join(names)}"
@@ -402,7 +409,7 @@ class StabilitySupervisor(LifecycleNode):
         if not self._gates:
             return [("authentication", "none: any DDS participant may publish the margin"),
                     ("alive margin publishers", "unknown" if self._alive_publishers is None
-                     else self._alive_publishers)]
+                     else self._alive_publishers), ("lost margin publishers", self._lost_publishers)]
         out: list[tuple[str, object]] = [("authentication", "HMAC-SHA256")]
         for gate in self._gates.values():
             out += [(f"{gate.what} accepted", gate.accepted), (f"{gate.what} refused", gate.refused_total),

@@ -119,3 +119,29 @@ def test_key_file_readable_only_by_its_owner(tmp_path: Path) -> None:
         auth.key_of_parameter(str(tmp_path / "missing"))
     with pytest.raises(auth.KeyFileError, match="not a regular file"):
         auth.read_key_file(tmp_path)
+
+
+def test_rclpy_buffers_are_cut_to_the_message_before_signing() -> None:
+    """rclpy's serialize_message may size its buffer past the message (an UNKNOWN margin's empty
+    float64 sequences): trim_to_tail cuts it at the auth code, found by the session id, so the
+    signed bytes are exactly the CDR rosbags reads (its size check is strict) and verify."""
+    from rclpy.serialization import serialize_message
+
+    from rover_stability.pipeline.cycle_result import unknown_result
+    from rover_stability.ros import conversions as conv
+
+    pubs = auth.Publication.activation(("margin", "acceleration_limits"), KEY)
+    result = unknown_result(1_700_000_000_000_000_001, "no imu received")
+    lengths = []
+    for key, msg in conv.OutputMessages("physical").build(result, conv.time_msg(result.stamp_ns), "base_stabilized"):
+        pub = pubs[key]
+        msg.session_id = pub.session_id
+        raw = serialize_message(msg)
+        signed = pub.stamp(auth.trim_to_tail(raw, pub.session_id))
+        typename = f"rover_stability_msgs/msg/{type(msg).__name__}"
+        tree = decoded(typename, signed)                       # raises on a size mismatch
+        assert (tree["sequence"], tree["session_id"]) == (0, pub.session_id) and auth.verify(KEY, signed)
+        lengths.append((key, len(raw), len(signed)))
+        with pytest.raises(ValueError, match="not found"):
+            auth.trim_to_tail(raw, pub.session_id ^ 1)
+    assert any(n_raw > n for _, n_raw, n in lengths), lengths   # the case this guards against occurs

@@ -280,6 +280,8 @@ def test_a_replay_next_to_the_real_monitor(tmp_path: Path, rig: Rig, ok_bag: Pat
         ok_after = [t for t, s, _, lvl in list(rig.margins) if s == replay_session and lvl == 0 and t > t_kill]
         assert len(ok_after) > 20
         outs = passing(rig.outputs(t_kill))
+        print(f"{'keyed' if keyed else 'unkeyed'}: {len(ok_after)} OK replay margins after the kill, "
+              f"{len(outs)} commands passed")
         if keyed:
             assert outs == [], "an unsigned replay moved the keyed supervisor"
             rig.wait(lambda: "auth_code does not verify" in rig.last_state().reason, 3.0,
@@ -292,6 +294,7 @@ def test_a_replay_next_to_the_real_monitor(tmp_path: Path, rig: Rig, ok_bag: Pat
         else:
             # the threat: a stray monitor's OK margins pass the robot's commands
             assert outs, "expected the unkeyed supervisor to follow the replay"
+            print(f"unkeyed: the replay's OK margins passed a command {outs[0][0] - t_kill:.3f} s after the kill")
             assert outs[0][0] - t_kill <= 0.5 + RELEASE_TIME + 0.6
             assert rig.last_state().action == SS.PASS
         assert sup.alive()
