@@ -109,10 +109,11 @@ def _order(payload: bytes | bytearray | memoryview) -> str:
 
 
 def mac(key: bytes, payload: bytes | bytearray | memoryview) -> bytes:
-    """HMAC-SHA256 of `payload` with its last :data:`MAC_BYTES` bytes taken as zero."""
-    h = hmac.new(key, memoryview(payload)[:-MAC_BYTES], hashlib.sha256)
-    h.update(_ZERO_MAC)
-    return h.digest()
+    """HMAC-SHA256 of `payload` with its last :data:`MAC_BYTES` bytes taken as zero (a zeroed
+    copy through hmac.digest, the one-shot C path)."""
+    zeroed = bytearray(payload)
+    zeroed[-MAC_BYTES:] = _ZERO_MAC
+    return hmac.digest(key, zeroed, hashlib.sha256)
 
 
 def sign(payload: bytes | bytearray | memoryview, *, sequence: int, session_id: int,
