@@ -107,6 +107,12 @@ class Rig:
             self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, q),
             self.node.create_subscription(StabilityMargin, "/stability/margin", self._on_margin, q, raw=True),
         ]
+        from rover_stability.results.qos import state_qos
+        from rover_stability.ros.qos import to_rclpy
+
+        self.margin_pub = self.node.create_publisher(StabilityMargin, "/stability/margin", to_rclpy(state_qos(0.5)))
+        #: when set: this test publishes OK margins itself, signed by it (its key None: unsigned)
+        self.publication: Any = None
         self.imu = True
         self.inputs = True
         self.executor = SingleThreadedExecutor(context=context)
@@ -147,12 +153,27 @@ class Rig:
                 if self.imu:
                     self.pubs["imu"].publish(imu_msg(t))
                 self.pubs["joint"].publish(joint_msg(t, names=JOINTS))
+            publication = self.publication
+            if publication is not None:
+                self.margin_pub.publish(self._signed_margin(publication))
             c = TwistStamped()
             c.header.stamp = self.node.get_clock().now().to_msg()
             c.twist.linear.x, c.twist.angular.z = CMD
             self.pubs["cmd"].publish(c)
             next_t += PERIOD
             time.sleep(max(0.0, next_t - time.monotonic()))
+
+    def _signed_margin(self, publication: Any) -> bytes:
+        """An OK margin stamped now, serialized and signed as the monitor does (ros/node._wire)."""
+        from rclpy.serialization import serialize_message
+
+        from rover_stability.results import authentication as auth
+
+        m = self._margin_cls()
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.level, m.margin_min_per_weight, m.min_edge_name = 0, 0.2, "rear"
+        m.session_id = publication.session_id
+        return publication.stamp(auth.trim_to_tail(serialize_message(m), publication.session_id))
 
     def outputs(self, start: float, end: float = float("inf")) -> list[tuple[float, float]]:
         with self.lock:
@@ -237,9 +258,9 @@ def passing(outs: list[tuple[float, float]]) -> list[tuple[float, float]]:
     return [o for o in outs if o[1] != 0.0]
 
 
-#: Test time: four processes and a 10 s replay make ~25-40 s per variant here, beyond the default
-#: selection's budget: these run with `-m "exhaustive or not exhaustive"`; the keyed respawn below
-#: (~10 s) stays in the default selection and signs and verifies over the wire.
+#: Test time: four processes and a 10 s replay make ~20-40 s per variant here, beyond the default
+#: selection's budget: these run with `-m "exhaustive or not exhaustive"`; in the default selection
+#: test_the_keyed_supervisor_acts_only_on_signed_margins signs and verifies over the wire.
 @pytest.mark.parametrize("keyed", [pytest.param(True, id="keyed", marks=pytest.mark.exhaustive),
                                    pytest.param(False, id="unkeyed", marks=pytest.mark.exhaustive)])
 def test_a_replay_next_to_the_real_monitor(tmp_path: Path, rig: Rig, ok_bag: Path, ros_env: dict[str, str],
@@ -310,7 +331,42 @@ def test_a_replay_next_to_the_real_monitor(tmp_path: Path, rig: Rig, ok_bag: Pat
         sup.close()
 
 
-@pytest.mark.parametrize("keyed", [pytest.param(True, id="keyed"),
+def test_the_keyed_supervisor_acts_only_on_signed_margins(tmp_path: Path, rig: Rig) -> None:
+    """This test signs OK margins with the key (the wire format the monitor uses): PASS; then
+    unsigned ones of another session, stamped now: STOP once margin_timeout passed, the refusal
+    named, counted; then signed ones of a new session, newer: PASS again after release_time."""
+    from rover_stability.results import authentication as auth
+    from rover_stability_msgs.msg import SupervisorState as SS
+
+    path = key_file(tmp_path)
+    key = auth.read_key_file(path)
+    sup = supervisor(tmp_path, path)
+    try:
+        rig.inputs = False
+        rig.publication = auth.Publication(key)
+        rig.wait(lambda: rig.last_state() is not None and rig.last_state().action == SS.PASS, 30.0,
+                 "PASS on signed OK margins", sup)
+        assert passing(rig.outputs(time.monotonic() - 0.3))
+        rig.publication = auth.Publication(None)                   # unsigned: anyone on the domain
+        t_unsigned = time.monotonic()
+        rig.wait(lambda: "auth_code does not verify" in rig.last_state().reason, 2.0, "the refusal", sup)
+        time.sleep(0.5)
+        assert rig.last_state().action == SS.STOP
+        assert passing(rig.outputs(t_unsigned + SUPERVISOR["margin_timeout"] + 0.1)) == []
+        rig.publication = auth.Publication(key)                    # a restarted monitor: new session
+        t_signed = time.monotonic()
+        t_pass = rig.wait(lambda: rig.last_state().action == SS.PASS, RELEASE_TIME + 2.0, "PASS again", sup)
+        assert RELEASE_TIME - 0.05 <= t_pass - t_signed <= RELEASE_TIME + 1.0
+        diag = rig.wait(lambda: bool(rig.diagnostics) and int(rig.diagnostics[-1]["margin session changes"]) >= 1,
+                        3.0, "the counters", sup) and rig.diagnostics[-1]
+        assert int(diag["margin refused: auth_code"]) >= 10 and int(diag["margin accepted"]) >= 20, diag
+        assert log_of(sup, 10**6).count("auth_key_file is not set") == 0
+    finally:
+        sup.close()
+
+
+#: ~10-12 s per variant here (two monitor start-ups): with `-m "exhaustive or not exhaustive"`.
+@pytest.mark.parametrize("keyed", [pytest.param(True, id="keyed", marks=pytest.mark.exhaustive),
                                    pytest.param(False, id="unkeyed", marks=pytest.mark.exhaustive)])
 def test_respawned_monitor_passes_again_within_release_time(tmp_path: Path, rig: Rig, keyed: bool) -> None:
     from rover_stability_msgs.msg import SupervisorState as SS
