@@ -107,11 +107,9 @@ class Rig:
             self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, q),
             self.node.create_subscription(StabilityMargin, "/stability/margin", self._on_margin, q, raw=True),
         ]
-        from rover_stability.results.qos import state_qos
-        from rover_stability.ros.qos import to_rclpy
-
-        self.margin_pub = self.node.create_publisher(StabilityMargin, "/stability/margin", to_rclpy(state_qos(0.5)))
-        #: when set: this test publishes OK margins itself, signed by it (its key None: unsigned)
+        #: set by publish_margins: this test publishes OK margins itself (no publisher otherwise: an
+        #: unkeyed supervisor would count it)
+        self.margin_pub: Any = None
         self.publication: Any = None
         self.imu = True
         self.inputs = True
@@ -154,7 +152,7 @@ class Rig:
                     self.pubs["imu"].publish(imu_msg(t))
                 self.pubs["joint"].publish(joint_msg(t, names=JOINTS))
             publication = self.publication
-            if publication is not None:
+            if publication is not None and self.margin_pub is not None:
                 self.margin_pub.publish(self._signed_margin(publication))
             c = TwistStamped()
             c.header.stamp = self.node.get_clock().now().to_msg()
@@ -162,6 +160,16 @@ class Rig:
             self.pubs["cmd"].publish(c)
             next_t += PERIOD
             time.sleep(max(0.0, next_t - time.monotonic()))
+
+    def publish_margins(self, publication: Any) -> None:
+        """From now on publish OK margins at 50 Hz, signed by `publication` (its key None: unsigned)."""
+        if self.margin_pub is None:
+            from rover_stability.results.qos import state_qos
+            from rover_stability.ros.qos import to_rclpy
+
+            self.margin_pub = self.node.create_publisher(self._margin_cls, "/stability/margin",
+                                                         to_rclpy(state_qos(0.5)))
+        self.publication = publication
 
     def _signed_margin(self, publication: Any) -> bytes:
         """An OK margin stamped now, serialized and signed as the monitor does (ros/node._wire)."""
@@ -343,17 +351,17 @@ def test_the_keyed_supervisor_acts_only_on_signed_margins(tmp_path: Path, rig: R
     sup = supervisor(tmp_path, path)
     try:
         rig.inputs = False
-        rig.publication = auth.Publication(key)
+        rig.publish_margins(auth.Publication(key))
         rig.wait(lambda: rig.last_state() is not None and rig.last_state().action == SS.PASS, 30.0,
                  "PASS on signed OK margins", sup)
         assert passing(rig.outputs(time.monotonic() - 0.3))
-        rig.publication = auth.Publication(None)                   # unsigned: anyone on the domain
+        rig.publish_margins(auth.Publication(None))                # unsigned: anyone on the domain
         t_unsigned = time.monotonic()
         rig.wait(lambda: "auth_code does not verify" in rig.last_state().reason, 2.0, "the refusal", sup)
         time.sleep(0.5)
         assert rig.last_state().action == SS.STOP
         assert passing(rig.outputs(t_unsigned + SUPERVISOR["margin_timeout"] + 0.1)) == []
-        rig.publication = auth.Publication(key)                    # a restarted monitor: new session
+        rig.publish_margins(auth.Publication(key))                 # a restarted monitor: new session
         t_signed = time.monotonic()
         t_pass = rig.wait(lambda: rig.last_state().action == SS.PASS, RELEASE_TIME + 2.0, "PASS again", sup)
         assert RELEASE_TIME - 0.05 <= t_pass - t_signed <= RELEASE_TIME + 1.0
