@@ -23,6 +23,10 @@ published as bytes (:meth:`StabilityMonitor._send`). No physics here.
   every cycle publishes one StabilityMargin (RELIABLE + TRANSIENT_LOCAL, depth 1: a late
   supervisor gets the current state at once; criterion = the ``criterion`` parameter's name,
   time_to_tip) and, just before it, one AccelerationLimits (the same QoS; NaN when UNKNOWN);
+  both with AUTOMATIC liveliness (lease ``liveliness_lease``) and their publication fields:
+  sequence from 0 per activation, a random session id per activation, the HMAC-SHA256
+  auth code with ``auth_key_file`` (zero without; results/authentication.py), written into the
+  serialized bytes just before publishing (``_send``);
   known cycles also publish NormalForces, UniversalMoment (with the attitude),
   CriticalMoments, the joint torques (sensor_msgs/JointState effort) and StabilityCriteria on
   RELIABLE/VOLATILE topics, before the margin; UNKNOWN cycles publish only the margin (level
@@ -71,9 +75,10 @@ from rover_stability.pipeline.monitor_settings import (
     settings_from_values,
 )
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
+from rover_stability.results import authentication as auth
 from rover_stability.results import messages as outputs
 from rover_stability.results.markers import cycle_markers
-from rover_stability.results.qos import MARGIN_QOS, input_qos, output_qos
+from rover_stability.results.qos import input_qos, output_qos, state_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
 from rover_stability.ros.input_losses import sequence_of
@@ -103,6 +108,13 @@ class StabilityMonitor(LifecycleNode):
             self.settings: NodeSettings = settings_from_values(self._parameter_values())
         except ParameterValueError as exc:
             raise StartupError(str(exc)) from None
+        try:
+            self._auth_key = auth.key_of_parameter(self.settings["auth_key_file"])
+        except auth.KeyFileError as exc:
+            raise StartupError(str(ParameterValueError("auth_key_file", str(exc)))) from None
+        if self._auth_key is None:
+            self.get_logger().warning(auth.UNKEYED_WARNING)
+        self._publications: dict[str, auth.Publication] = {}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.engine: Optional[PipelineEngine] = None
         self._decoder: Optional[conv.InputDecoder] = None
@@ -179,8 +191,9 @@ class StabilityMonitor(LifecycleNode):
         out_qos = to_rclpy(output_qos(s["output_depth"]))
         pub = self.create_lifecycle_publisher
         classes = conv.output_classes()
+        offered = to_rclpy(state_qos(s["liveliness_lease"]))
         self._pubs = {key: pub(classes[key], OUTPUT_TOPICS[key],
-                               to_rclpy(MARGIN_QOS) if key in outputs.STATE_KEYS else out_qos)
+                               offered if key in outputs.STATE_KEYS else out_qos)
                       for key in outputs.OUTPUT_TOPICS}
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
         if s["markers_rate_hz"] > 0:
@@ -209,6 +222,7 @@ class StabilityMonitor(LifecycleNode):
         ret = super().on_activate(state)
         s = self.settings
         self._inputs = {k: diag.InputStats() for k in MessageKind}   # counts since activation
+        self._publications = auth.Publication.activation(outputs.STATE_KEYS, self._auth_key)
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
         if s["markers_rate_hz"] > 0:
             self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
@@ -323,9 +337,13 @@ class StabilityMonitor(LifecycleNode):
 
     # --- outputs ------------------------------------------------------------------------------------
     def _send(self, key: str, payload: bytes) -> None:
-        """Publish one serialized /stability/* message (outputs.OUTPUT_TOPICS key) as it is: the
-        one place every output message leaves the node (the margin and the acceleration limits
-        included, outputs.STATE_KEYS)."""
+        """Publish one serialized /stability/* message (outputs.OUTPUT_TOPICS key): the one place
+        every output message leaves the node; the margin and the acceleration limits
+        (outputs.STATE_KEYS) get their publication fields first (results/authentication.Publication:
+        sequence, session id, HMAC auth code with a key)."""
+        publication = self._publications.get(key)
+        if publication is not None:      # a state topic: this activation's sequence, session and code
+            payload = publication.stamp(payload)
         self._pubs[key].publish(payload)
 
     def _publish(self, messages: list[Any], results: list[CycleResult]) -> None:

@@ -25,6 +25,8 @@ from bag_helpers import (
     mcap_trees,
     messages_in_stream,
     metadata,
+    node_publication,
+    offline_publication,
     rosbags_trees,
     run_cli,
     stamp_ns,
@@ -33,9 +35,13 @@ from bag_helpers import (
 )
 
 from rover_stability.bag.thesis_bags import generate_bags
-from rover_stability.results.messages import NODE_OWN_TOPICS
+from rover_stability.results.authentication import TAIL_BYTES as PUBLICATION_TAIL_BYTES
+from rover_stability.results.messages import NODE_OWN_TOPICS, OUTPUT_TOPICS, STATE_KEYS
 from rover_stability.tools import demo
 from rover_stability.tools.evaluate import evaluate_bag
+
+#: The state topics (margin, acceleration limits): their last bytes are the node's publication fields.
+STATE_TOPICS = frozenset(OUTPUT_TOPICS[key][0] for key in STATE_KEYS)
 
 SCENARIO = "case04_test3"
 RATE = 20.0
@@ -122,11 +128,12 @@ def test_fast_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tmp
     assert len(recorded["/stability/criteria"]) == 200
     assert all(set(tree["attitude"]) == {"x", "y", "z"} for _, tree in recorded["/stability/universal_moment"])
     assert set(recorded) == set(offline) | {MARKERS, DIAGNOSTICS}
-    assert_bags_close(offline, recorded, tol=1e-9, topics=sorted(offline))
+    assert_bags_close(offline_publication(offline), node_publication(recorded), tol=1e-9, topics=sorted(offline))
     _check_markers_and_diagnostics(rec, recorded)
     # and byte for byte: the node publishes the CDR evaluate's outputs bag holds (between
     # processes Fast DDS appends zeros up to a multiple of 4 bytes: the recording holds the
-    # node's bytes and that padding)
+    # node's bytes and that padding; the state topics' publication fields differ: the node's
+    # session and sequence)
     _assert_recording_is_evaluates_bytes(rec, bags["eval_short"])
     assert len(_payloads(rec)["/stability/margin"]) == 201
     # evaluate's CSV (attitude, peer criteria, time to tip) equals the recording read as a table
@@ -192,8 +199,10 @@ def _assert_recording_is_evaluates_bytes(rec: Path, offline: Path) -> None:
     for topic, payloads in offline_bytes.items():
         live = live_bytes[topic]
         assert len(live) == len(payloads), topic
+        tail = PUBLICATION_TAIL_BYTES if topic in STATE_TOPICS else 0
         for i, (a, b) in enumerate(zip(live, payloads)):
-            assert a[:len(b)] == b and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
+            body = len(b) - tail
+            assert a[:body] == b[:body] and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
 
 
 @pytest.mark.exhaustive
@@ -228,7 +237,8 @@ def test_paced_replay_through_the_node_equals_evaluate(bags: dict[str, Path], tm
     assert time.monotonic() - start > 5.0 / 4  # paced: 5 s of stamps at 4x real time
     _check_recording(rec, "complete")
     offline = rosbags_trees(bags["eval_tiny"])
-    assert_bags_close(offline, rosbags_trees(rec), tol=1e-9, topics=sorted(offline))
+    assert_bags_close(offline_publication(offline), node_publication(rosbags_trees(rec)), tol=1e-9,
+                      topics=sorted(offline))
 
 
 def _recording_mcap(rec: Path) -> Path | None:
@@ -290,8 +300,8 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     import msg_values
 
     expected: dict[str, list[tuple[int, dict[str, Any]]]] = {}
-    for cycle, ns in zip(cycles, stamps):
-        for key, fields in outputs.cycle_fields(cycle, ns, "physical"):
+    for i, (cycle, ns) in enumerate(zip(cycles, stamps)):
+        for key, fields in outputs.cycle_fields(cycle, ns, "physical", sequence=i):
             topic, typename = outputs.OUTPUT_TOPICS[key]
             tree = msg_values.to_tree(store, typename, outputs.to_rosbags(store, typename, fields))
             expected.setdefault(topic, []).append((ns, tree))
@@ -300,7 +310,8 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     for topic in numeric:  # the cycle cut last may lack some numeric topics
         assert len(expected[topic]) - len(recorded.get(topic, [])) in (0, 1), topic
         expected[topic] = expected[topic][: len(recorded.get(topic, []))]
-    assert_bags_close(expected, recorded, tol=1e-9, topics=sorted(expected))
+    assert_bags_close(offline_publication(expected), node_publication(recorded), tol=1e-9,
+                      topics=sorted(expected))
 
 
 @pytest.mark.slow  # ~15-25 s here: a node, a replay killed after its recording is well under way
