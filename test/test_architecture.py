@@ -14,7 +14,8 @@ import rover_stability
 PACKAGE = Path(rover_stability.__file__).resolve().parent
 #: The layers in order, in tiers: a module may import its own tier and those before it
 #: (results and bag are one tier: the results table reads output bags, bags carry results).
-TIERS: tuple[tuple[str, ...], ...] = (("model",), ("criteria",), ("scenarios",), ("pipeline",), ("results", "bag"),
+TIERS: tuple[tuple[str, ...], ...] = (("model",), ("criteria",), ("scenarios",), ("pipeline",), ("advisor",),
+                                      ("results", "bag"),
                                       ("supervisor",), ("ros",), ("tools",), ("cli",))
 TIER = {layer: k for k, tier in enumerate(TIERS) for layer in tier}
 LAYERS = tuple(TIER)
@@ -22,7 +23,7 @@ LAYERS = tuple(TIER)
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
                 "diagnostic_msgs", "std_srvs", "visualization_msgs", "lifecycle_msgs", "rover_stability_msgs")
 #: Layers that import no ROS package at all (the model, and what the offline tools run on).
-ROS_FREE = ("model", "criteria", "scenarios", "pipeline", "results", "bag", "supervisor")
+ROS_FREE = ("model", "criteria", "scenarios", "pipeline", "advisor", "results", "bag", "supervisor")
 
 
 def _modules() -> list[Path]:

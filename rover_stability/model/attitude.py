@@ -227,10 +227,10 @@ def rotate_about_vertical(v: np.ndarray, psi: np.ndarray | float) -> np.ndarray:
     """Rz(psi) v for REP 103 vectors v (..., 3) and angles psi (...,) rad (broadcast), written
     out: (c x - s y, s x + c y, z) with c, s = cos(psi), sin(psi). With psi = heading(R) it takes
     world-frame vectors into the heading frame."""
-    x = np.asarray(v, dtype=float)
-    p = np.asarray(psi, dtype=float)
+    x, p = (np.asarray(a) if np.iscomplexobj(a) else np.asarray(a, dtype=float) for a in (v, psi))
     c, s = np.cos(p), np.sin(p)
-    out = np.empty(np.broadcast_shapes(x.shape, p.shape + (3,)))
+    # complex in, complex out (the complex step of advisor/sensitivity.py)
+    out = np.empty(np.broadcast_shapes(x.shape, p.shape + (3,)), dtype=np.result_type(x, p))
     out[..., 0] = c * x[..., 0] - s * x[..., 1]
     out[..., 1] = s * x[..., 0] + c * x[..., 1]
     out[..., 2] = x[..., 2]

@@ -124,8 +124,9 @@ def _forward_recursion(R: np.ndarray, o: np.ndarray, com: np.ndarray, qd: np.nda
     (3, 4, 5, N), qd and qdd (4, 4, N), w0, wd0, a0 (3, N). Returns [w, w'] (3, 2, 4, 5, N) and
     the centres of mass' accelerations (3, 4, 5, N)."""
     n = R.shape[-1]
+    dtype = np.result_type(R, o, com, qd, qdd, w0, wd0, a0)      # complex in the complex step
     z = R[:, 2, :, :4]                                   # z_{j-1} of joints j = 1..4: (3, 4, 4, N)
-    ww = np.empty((3, 2, 4, 5, n))
+    ww = np.empty((3, 2, 4, 5, n), dtype=dtype)
     w, wd = ww[:, 0], ww[:, 1]
     # w_j = w_{j-1} + z_{j-1} qd_j
     w[:, :, 0] = w0[:, None]
@@ -133,14 +134,14 @@ def _forward_recursion(R: np.ndarray, o: np.ndarray, com: np.ndarray, qd: np.nda
     vec3.accumulate(w, axis=2)
     # w'_j = (w'_{j-1} + z_{j-1} qdd_j) + (w_{j-1} x z_{j-1}) qd_j: a running sum over the terms
     # interleaved in that order
-    terms = np.empty((3, 4, 9, n))
+    terms = np.empty((3, 4, 9, n), dtype=dtype)
     terms[:, :, 0] = wd0[:, None]
     np.multiply(z, qdd, out=terms[:, :, 1::2])
     np.multiply(vec3.cross(w[:, :, :4], z), qd, out=terms[:, :, 2::2])
     vec3.accumulate(terms, axis=2)
     wd[...] = terms[:, :, ::2]
     # lever arms: centres of mass from their joints (c_j - o_{j-1}), then joint to joint (o_j - o_{j-1})
-    arm = np.empty((3, 4, 9, n))
+    arm = np.empty((3, 4, 9, n), dtype=dtype)
     np.subtract(com, o.take(_PARENT, axis=2), out=arm[:, :, :5])
     np.subtract(o[:, :, 1:], o[:, :, :4], out=arm[:, :, 5:])
     ww9 = ww.take(_ARM_LINK, axis=3)                     # [w, w'] of each arm's link
@@ -148,7 +149,7 @@ def _forward_recursion(R: np.ndarray, o: np.ndarray, com: np.ndarray, qd: np.nda
     acc = vec3.cross(ww9[:, 0], t[:, 0])                 # w x (w x r)
     acc += t[:, 1]                                       # + w' x r
     # a(o_j) = a(o_{j-1}) + (w'_j x r + w_j x (w_j x r)) over the joint-to-joint arms
-    a_o = np.empty((3, 4, 5, n))
+    a_o = np.empty((3, 4, 5, n), dtype=dtype)
     a_o[:, :, 0] = a0[:, None]
     a_o[:, :, 1:] = acc[:, :, 5:]
     vec3.accumulate(a_o, axis=2)
@@ -208,8 +209,9 @@ def _link_loads(params: RoverParams, R: np.ndarray, com: np.ndarray, ww: np.ndar
     weight, m, inertia, diagonal = _load_constants(params)
     Rb = R[:, :, None]                                           # (3, 3, 1, 4, 5, N)
     Iww = vec3.matvec(Rb, _inertia_times(inertia, diagonal, vec3.matTvec(Rb, ww)))   # [I w, I w'] in U
-    Y = np.empty((3, 4, 4, 5, n))
-    fgi = np.empty((3, 2, 4, 5, n))                              # [m g, k m a_c]
+    dtype = np.result_type(R, com, ww, a_com)                    # complex in the complex step
+    Y = np.empty((3, 4, 4, 5, n), dtype=dtype)
+    fgi = np.empty((3, 2, 4, 5, n), dtype=dtype)                 # [m g, k m a_c]
     fgi[:, 0] = weight
     np.multiply(k * m, a_com, out=fgi[:, 1])
     vec3.cross(com[:, None], fgi, out=Y[:, :2])

@@ -67,10 +67,17 @@ def rot_z(t: np.ndarray) -> np.ndarray:
 _ATT_PATTERNS: np.ndarray = _ROT_PATTERNS.transpose(1, 0, 2, 3)[..., None]
 
 
+def _real_or_complex(x: np.ndarray) -> np.ndarray:
+    """x as a float array, or as a complex one when it is complex (the complex-step derivative of
+    advisor/sensitivity.py runs the kinematics and dynamics with complex joints and attitudes)."""
+    a = np.asarray(x)
+    return a if np.iscomplexobj(a) else a.astype(float, copy=False)
+
+
 def attitude_rotation_soa(attitude: np.ndarray) -> np.ndarray:
     """A_U_OR = roty(phi) rotz(theta) rotx(psi) for thesis attitudes [psi, phi, theta] (N, 3),
-    component-first: (3, 3, N)."""
-    att = vec3.soa(np.asarray(attitude, dtype=float))[:, None, None]        # (3, 1, 1, N)
+    component-first: (3, 3, N) (complex for complex attitudes)."""
+    att = vec3.soa(_real_or_complex(attitude))[:, None, None]               # (3, 1, 1, N)
     cc, cs, c1 = _ATT_PATTERNS
     rxyz = np.cos(att) * cc + np.sin(att) * cs + c1                        # (3 axes, 3, 3, N)
     return vec3.matmul(vec3.matmul(rxyz[1], rxyz[2]), rxyz[0])
@@ -153,7 +160,7 @@ def _dh_rotations(params: RoverParams, theta: np.ndarray) -> np.ndarray:
     every entry one product (or a constant), as DHtransformation.m computes it."""
     f_st, f_ct, row2, _, _ = _dh_constants(params)
     ct, st = np.cos(theta), np.sin(theta)
-    local = np.empty((3, 3) + theta.shape)
+    local = np.empty((3, 3) + theta.shape, dtype=theta.dtype)
     local[0, 0] = ct
     local[1, 0] = st
     np.multiply(st, f_st, out=local[0, 1:])
@@ -192,19 +199,21 @@ def frames_soa(params: RoverParams, q: np.ndarray, bz: np.ndarray, pitch: np.nda
 
     DH (DHtransformation.m): frame j+1 = frame j rotz(theta_j) transz(d_j) transx(a_j) rotx(alpha_j),
     so R_{j+1} = R_j rotz(theta_j) rotx(alpha_j) and o_{j+1} = o_j + d_j z_j + a_j x_{j+1}.
+    Complex inputs give complex outputs (the complex-step derivative, advisor/sensitivity.py).
     """
     n = q.shape[-1]
-    theta = np.empty((4, 4, n))
+    dtype = np.result_type(q, bz, pitch, base)
+    theta = np.empty((4, 4, n), dtype=dtype)
     np.add(q, params.theta_offset[:, None], out=theta)
     theta[:, 3] = (-q[:, 0] - q[:, 2]) + _LEG_SIGN * (bz - pitch)    # Kinematic.m's theta4
     local = _dh_rotations(params, theta)                              # (3, 3, 4, 4, N)
     a, d = _dh_constants(params)[3:]
-    R = np.empty((3, 3, 4, 5, n))
+    R = np.empty((3, 3, 4, 5, n), dtype=dtype)
     np.multiply(base[:, :, None], _BASE_COLUMN_SIGN, out=R[:, :, :, 0])
     for j in range(4):
         vec3.matmul(R[:, :, :, j], local[:, :, :, j], out=R[:, :, :, j + 1])
     # o_{j+1} = o_j + a_j x_{j+1} + d_j z_j from o_0 = 0, summed in that order
-    o = np.empty((3, 4, 5, n))
+    o = np.empty((3, 4, 5, n), dtype=dtype)
     o[:, :, 0] = 0.0
     o[:, :, 1:] = R[:, 0, :, 1:] * a + R[:, 2, :, :4] * d
     vec3.accumulate(o, axis=2)

@@ -298,17 +298,8 @@ def kinematic_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz
     n = q.shape[-1]
     geo = _LegGeometry(params, q, bz)
     roll, pitch, _, _ = _rest_pose(geo, h)
-    off = hint == HINT_NO_CONTACT
-    k_r = np.where(off[0] & ~off[1], 1, 0)
-    k_l = np.where(off[2] & ~off[3], 3, 2)
-    rows = np.arange(n)
-    a4 = params.a[3]
-    travel = -a4 * q[k_l, 3, rows] - a4 * q[k_r, 3, rows]
-    if not np.any(travel):
-        return np.array([np.zeros(n), roll, pitch])
-    pk, _ = geo.take(np.arange(4)[None]).at(pitch)            # (3, N, 4) in O_0R
-    yaw = travel / (pk[2, rows, k_r] - pk[2, rows, k_l])
-    if not np.any(yaw):
+    yaw = odometry_yaw(params, geo, q, hint, pitch)
+    if yaw is None or not np.any(yaw):
         return np.array([np.zeros(n), roll, pitch])
     tilt = attitude_rotation_soa(np.stack([np.zeros(n), roll, pitch], axis=-1))   # (3, 3, N)
     c, s = np.cos(yaw), np.sin(yaw)
@@ -320,6 +311,25 @@ def kinematic_attitude_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz
     out[2] = np.arctan2(R[1, 0], np.hypot(R[0, 0], R[2, 0]))
     out[0] = np.arctan2(-R[1, 2], R[1, 1])
     return out
+
+
+def odometry_yaw(params: RoverParams, geo: _LegGeometry, q: np.ndarray, hint: np.ndarray, pitch: np.ndarray
+                 ) -> np.ndarray | None:
+    """The thesis's odometry yaw (eqs 2.59-2.60) (N,) of `kinematic_attitude_soa` (None when no
+    wheel has turned): the supporting legs K chosen by the hints (4, N), the wheels' travel over
+    the lateral distance of their contact points in O_0R at the rest pitch (N,). Complex joints
+    or pitch give a complex yaw (advisor/sensitivity.py)."""
+    n = q.shape[-1]
+    off = hint == HINT_NO_CONTACT
+    k_r = np.where(off[0] & ~off[1], 1, 0)
+    k_l = np.where(off[2] & ~off[3], 3, 2)
+    rows = np.arange(n)
+    a4 = params.a[3]
+    travel = -a4 * q[k_l, 3, rows] - a4 * q[k_r, 3, rows]
+    if not np.any(travel):
+        return None
+    pk, _ = geo.take(np.arange(4)[None]).at(pitch)            # (3, N, 4) in O_0R
+    return np.asarray(travel / (pk[2, rows, k_r] - pk[2, rows, k_l]))
 
 
 def wheel_clearance_soa(params: RoverParams, q: np.ndarray, h: np.ndarray, bz: np.ndarray,

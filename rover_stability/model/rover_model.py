@@ -407,15 +407,9 @@ class RoverModel:
             wd0 = zeros
         else:
             wd0 = rotate_about_vertical_thesis(_vec(inp.angular_acceleration), heading)
-        if inp.linear_acceleration is None:
-            a_fwd = p.a[3] * (qdd[0, 3] - qdd[2, 3]) / 2.0
-            a0 = a_fwd * A[:, 1]
-        else:
-            a0 = rotate_about_vertical_thesis(_vec(inp.linear_acceleration), heading)
-        R, o, com, _ = kin.frames_soa(p, q, bz, att[2], A)
-        assert com is not None
-        ww, a_com = dyn._forward_recursion(R, o, com, qd, qdd, w0, wd0, a0)
-        Y, S = dyn._link_loads(p, R, com, ww, a_com, inertial_sign(self.convention))
+        a0 = (None if inp.linear_acceleration is None
+              else rotate_about_vertical_thesis(_vec(inp.linear_acceleration), heading))
+        R, o, com, Y, S = applied_loads_soa(p, self.convention, q, qd, qdd, bz, att, A, w0, wd0, a0)
         m_gravity, m_inertial, m_torque, F = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
         M = m_gravity + m_inertial + m_torque
         normals = kin.surface_normals_soa(bz, by)                     # (3, 4, N)
@@ -543,6 +537,26 @@ class RoverModel:
         """Alarm levels (N,) over a time series (s), with a fresh LevelMonitor."""
         mon = LevelMonitor(config or LevelConfig())
         return mon.run(np.asarray(t, float), out.margin_min_per_weight, out.reached())
+
+
+def applied_loads_soa(params: RoverParams, convention: str, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                      bz: np.ndarray, att: np.ndarray, A: np.ndarray, w0: np.ndarray, wd0: np.ndarray,
+                      a0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The model's kinematics and link loads (the stage of `RoverModel._evaluate_rows` before the
+    ground), thesis frames, sample-last: joints q, qd, qdd (4 legs, 4 joints, N), slopes bz (4, N),
+    the heading-free attitude att (3, N) and its A_U_OR (3, 3, N), platform rates w0, wd0 and
+    acceleration a0 (3, N; a0 None: the thesis's a4 theta4'' along the platform's forward axis).
+    Returns R (3, 3, 4, 5, N), o, com (3, 4, 5, N) and the link loads Y, S (dynamics._link_loads:
+    the applied force is S[:, 3], the applied moment S[:, 0] + S[:, 1] + S[:, 2]). Complex inputs
+    give complex outputs (advisor/sensitivity.py's complex step)."""
+    if a0 is None:
+        a_fwd = params.a[3] * (qdd[0, 3] - qdd[2, 3]) / 2.0
+        a0 = a_fwd * A[:, 1]
+    R, o, com, _ = kin.frames_soa(params, q, bz, att[2], A)
+    assert com is not None
+    ww, a_com = dyn._forward_recursion(R, o, com, qd, qdd, w0, wd0, a0)
+    Y, S = dyn._link_loads(params, R, com, ww, a_com, inertial_sign(convention))
+    return R, o, com, Y, S
 
 
 #: Largest |joint angle| (rad) the model accepts, continuous joints included: at 1e9 rad one ulp is

@@ -131,12 +131,13 @@ def _edge_margins(p: np.ndarray, nu: np.ndarray, F: np.ndarray, M: np.ndarray, a
     """`edge_margins` on component-first, sample-last arrays: p (3, 4, N), nu, F, M (3, N),
     allowed (4, N), pairs (P, 2) -> (P, N) (NaN where not an edge). The kernel (kernel.py,
     `_edge_margins`) does the same operations in the same order."""
-    is_edge, orient = _hull_edges(p, nu, allowed, pairs)
-    out = np.full(is_edge.shape, np.nan)
+    is_edge, orient = _hull_edges(p.real, nu.real, allowed, pairs)       # complex p: the complex step
+    out = np.full(is_edge.shape, np.nan, dtype=np.result_type(p, F, M))
     for k, (a, b) in enumerate(np.asarray(pairs).tolist()):
         d = p[:, b] - p[:, a]
         e = d / np.sqrt(vec3.dot(d, d))
         m = vec3.dot(M - vec3.cross(p[:, a], F), e)
-        val = np.where(orient[k] == 0.0, -np.abs(m), orient[k] * m)
+        # -|m| as -m sign(m) (the same value; complex-step safe: advisor/sensitivity.py)
+        val = np.where(orient[k] == 0.0, -m * np.sign(m.real), orient[k] * m)
         out[k] = np.where(is_edge[k], val, np.nan)
     return out

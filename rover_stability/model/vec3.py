@@ -65,7 +65,7 @@ def stack1(arrays: list[np.ndarray]) -> np.ndarray:
     """Component-first arrays (3, ...) of one shape -> (3, k, ...) (numpy.stack(axis=1), which
     costs several times more for small arrays)."""
     a0 = arrays[0]
-    out = np.empty((a0.shape[0], len(arrays)) + a0.shape[1:])
+    out = np.empty((a0.shape[0], len(arrays)) + a0.shape[1:], dtype=np.result_type(*arrays))
     for i, a in enumerate(arrays):
         out[:, i] = a
     return out
@@ -80,7 +80,7 @@ def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.nda
     if a.size <= _SMALL and b.size <= _SMALL:
         return np.subtract(a.take(_ROLL1, 0) * b.take(_ROLL2, 0), a.take(_ROLL2, 0) * b.take(_ROLL1, 0), out=out)
     if out is None:
-        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
     a0, a1, a2 = a
     b0, b1, b2 = b
     np.subtract(np.multiply(a1, b2, out=out[0]), a2 * b1, out=out[0])
