@@ -62,6 +62,7 @@ stability_monitor:
     contact_height_tolerance: 0.02   # m
     # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
     markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
+    sensitivity_rate_hz: 10.0        # Hz, /stability/margin_sensitivity of the newest known cycle; 0 = off
     # A real stack's inputs (README "Alongside a rover stack"):
     # where the ground comes from: auto (the terrain topic while it is fresh, else the support plane
     # through the wheel contacts from the joints and the IMU attitude) | topic | support_plane

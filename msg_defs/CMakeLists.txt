@@ -14,13 +14,17 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 
-# Every .msg file in msg/ is an interface of this package.
+# Every .msg file in msg/ and every .srv file in srv/ is an interface of this package.
 file(GLOB _msg_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" CONFIGURE_DEPENDS
   "${CMAKE_CURRENT_SOURCE_DIR}/msg/*.msg")
 list(SORT _msg_files)
+file(GLOB _srv_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" CONFIGURE_DEPENDS
+  "${CMAKE_CURRENT_SOURCE_DIR}/srv/*.srv")
+list(SORT _srv_files)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   ${_msg_files}
+  ${_srv_files}
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

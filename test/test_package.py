@@ -83,7 +83,7 @@ def test_child_processes_import_the_parents_copy(tmp_path: Path, ros_env: dict[s
 
 #: The subcommands of docs/CONTRACT.md, each with the module that must provide it.
 CONTRACT_SUBCOMMANDS = {"scenarios": "scenarios", "evaluate": "evaluate", "replay": "replay", "report": "report",
-                        "bench": "bench", "demo": "demo", "urdf": "urdf"}
+                        "bench": "bench", "demo": "demo", "urdf": "urdf", "advise": "advise"}
 
 
 def test_cli_registry_has_every_contract_subcommand() -> None:

@@ -18,6 +18,8 @@ their exact derivatives g_k (sensitivity.margin_sensitivities),
     maximise t  subject to  t <= m_k + g_k . d  (every edge k),  d in the box, |d|_inf <= r,
 (scipy.optimize.linprog, HiGHS), then the model itself at x + a d for a in STEP_FRACTIONS (one
 batch); the best candidate whose margin is higher by more than GAIN_TOLERANCE is the new x, else
+the 2 k axis points x +- r e_j are tried (one batch, derivative-free: at a support or edge switch
+the derivative is one-sided and the linearisation can mislead), and when none is higher either,
 r shrinks by SHRINK. Every value compared is the model's own margin at that configuration, so
 the prediction is the model's (not the linearisation), and the advice is never worse than the
 current configuration: IMPROVED only for a candidate the model puts higher, otherwise
@@ -180,10 +182,14 @@ class ConfigurationAdvisor:
         self.lower, self.upper = limits[:, 0].copy(), limits[:, 1].copy()
 
     def advise(self, inp: ModelInput, request: AdviceRequest | None = None, *,
-               lifted_wheels: Sequence[str] = ()) -> Advice:
+               lifted_wheels: Sequence[str] = (), output: ModelOutput | None = None,
+               sensitivity: sens.MarginSensitivity | None = None) -> Advice:
         """Advice for one known cycle: `inp` the one-sample input the model ran on
         (CycleResult.model_input), `lifted_wheels` the wheels the geometry lifted
-        (CycleResult.lifted_wheels). Never raises on bad input: UNKNOWN with the reason."""
+        (CycleResult.lifted_wheels), `output` the cycle's model output (CycleResult.output; reused
+        as the current configuration's when the request keeps the cycle's acceleration, else the
+        model runs again), `sensitivity` its margin_sensitivity (reused with `output`, e.g. the one
+        the node published). Never raises on bad input: UNKNOWN with the reason."""
         start = time.perf_counter()
         req = request if request is not None else AdviceRequest()
         problem = req.problem() or self._unsupported(req)
@@ -192,8 +198,9 @@ class ConfigurationAdvisor:
         base = restored_hints(inp, lifted_wheels)
         if req.linear_acceleration is not None:
             base = replace(base, linear_acceleration=np.asarray(req.linear_acceleration, float).reshape(1, 3).copy())
+        known = (inp, output) if output is not None and req.linear_acceleration is None else None
         try:
-            return self._search(base, req, start)
+            return self._search(base, req, start, known, sensitivity if known is not None else None)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return unknown(str(exc) or type(exc).__name__, time.perf_counter() - start)
 
@@ -208,7 +215,9 @@ class ConfigurationAdvisor:
         return ""
 
     # --- the search --------------------------------------------------------------------------
-    def _search(self, base: ModelInput, req: AdviceRequest, start: float) -> Advice:
+    def _search(self, base: ModelInput, req: AdviceRequest, start: float,
+                known: tuple[ModelInput, ModelOutput] | None, known_sensitivity: sens.MarginSensitivity | None
+                ) -> Advice:
         x0 = np.asarray(base.joint_position[0, :8], float).copy()
         moving = np.array([j in req.joints for j in sens.RECONFIGURABLE_JOINTS])
         lo = np.where(moving, np.maximum(self.lower, x0 - req.max_step), x0)
@@ -216,7 +225,8 @@ class ConfigurationAdvisor:
         # a current value a hair outside its limits (the model accepted it) stays where it is
         lo, hi = np.minimum(lo, x0), np.maximum(hi, x0)
         evaluator = _Evaluator(self.model, base, self.tolerance)
-        current = evaluator.run(x0[None])
+        current = evaluator.run(x0[None]) if known is None else _Results(
+            x0[None], np.array([_value(known[1])[0]]), np.zeros(1, bool), [""], [(known[0], known[1], 0)])
         if current.failed[0]:
             return unknown(f"the model refuses the current configuration: {current.reasons[0]}",
                            time.perf_counter() - start)
@@ -224,12 +234,13 @@ class ConfigurationAdvisor:
         now = best_i
         iterations = 0
         radius = float(req.max_step)
-        sensitivity = evaluator.sensitivity(now)
+        sensitivity = (evaluator.sensitivity(now) if known_sensitivity is None
+                       else known_sensitivity if known_sensitivity.valid else None)
         per_iteration = 0.0                               # the longest iteration so far (s)
         while iterations < self.max_iterations and radius >= MIN_RADIUS and sensitivity is not None:
             now_t = time.perf_counter()
-            if self.time_budget is not None and now_t - start + per_iteration > self.time_budget:
-                break                                     # the next iteration would not fit
+            if iterations and self.time_budget is not None and now_t - start + per_iteration > self.time_budget:
+                break                                     # the next iteration would not fit (the first always runs)
             iterations += 1
             d = _lp_step(sensitivity, best_x, lo, hi, radius, moving)
             if d is None or not np.any(d):
@@ -237,6 +248,12 @@ class ConfigurationAdvisor:
             cands = np.clip(best_x[None] + np.array(STEP_FRACTIONS)[:, None] * d[None], lo, hi)
             res = evaluator.run(cands)
             k = int(np.argmax(res.value))
+            if not res.value[k] > best_v + GAIN_TOLERANCE:
+                # the linearisation misled (a support or edge switch: the derivative is one-sided):
+                # the axis points at the trust radius, derivative-free
+                cands = _axis_points(best_x, np.flatnonzero(moving), radius, lo, hi)
+                res = evaluator.run(cands)
+                k = int(np.argmax(res.value))
             if res.value[k] > best_v + GAIN_TOLERANCE:
                 best_x, best_v, best_i = cands[k], res.value[k], res.prediction(k)
                 sensitivity = evaluator.sensitivity(best_i)
@@ -245,10 +262,7 @@ class ConfigurationAdvisor:
             per_iteration = max(per_iteration, time.perf_counter() - now_t)
         if not math.isfinite(best_v):
             # no feasible point yet (fewer than three wheels down): the box's axis points
-            axis = np.flatnonzero(moving)
-            cands = np.repeat(x0[None], 2 * axis.size, axis=0)
-            cands[np.arange(axis.size), axis] = hi[axis]
-            cands[axis.size + np.arange(axis.size), axis] = lo[axis]
+            cands = _axis_points(x0, np.flatnonzero(moving), math.inf, lo, hi)
             res = evaluator.run(cands)
             k = int(np.argmax(res.value))
             if math.isfinite(res.value[k]):
@@ -264,6 +278,15 @@ class ConfigurationAdvisor:
         return Advice(status=AdviceStatus.IMPROVED if improved else AdviceStatus.ALREADY_BEST,
                       recommended=best_i if improved else now, current=now, iterations=iterations,
                       evaluations=evaluator.evaluations, elapsed=elapsed)
+
+
+def _axis_points(x: np.ndarray, axis: np.ndarray, radius: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The 2 k points (2 k, 8) x +- radius e_j along the allowed joints j, clipped to the box."""
+    k = axis.size
+    cands = np.repeat(x[None], 2 * k, axis=0)
+    cands[np.arange(k), axis] = np.minimum(x[axis] + radius, hi[axis])
+    cands[k + np.arange(k), axis] = np.maximum(x[axis] - radius, lo[axis])
+    return cands
 
 
 def _lp_step(s: sens.MarginSensitivity, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, radius: float,
@@ -316,6 +339,11 @@ class _Results:
                           model_input=inp, output=out)
 
 
+def _value(out: ModelOutput) -> np.ndarray:
+    """The objective (K,): margin_min_per_weight (m), -inf with fewer than MIN_SUPPORT wheels."""
+    return np.where(out.support_count >= MIN_SUPPORT, out.margin_min_per_weight, -np.inf)
+
+
 class _Evaluator:
     """The model at candidate configurations of one cycle (`base`: its one-sample input, hints
     restored): the attitude following the configuration, contact from geometry."""
@@ -363,7 +391,7 @@ class _Evaluator:
             self.evaluations -= k
             return _Results(x, np.concatenate([p.value for p in parts]), np.concatenate([p.failed for p in parts]),
                             sum((p.reasons for p in parts), []), sum((p.parts for p in parts), []))
-        value = np.where(out.support_count >= MIN_SUPPORT, out.margin_min_per_weight, -np.inf)
+        value = _value(out)
         return _Results(x, value, np.zeros(k, bool), [""] * k, [(inp, out, i) for i in range(k)])
 
     def sensitivity(self, p: Prediction) -> sens.MarginSensitivity | None:

@@ -186,6 +186,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("markers_rate_hz", 10.0, "rate of /stability/markers (visualization_msgs/MarkerArray of the "
               "newest cycle, on a timer off the fast cycle) (Hz); 0 = not published", read_only=True,
               low=0.0, high=100.0),
+    ParamSpec("sensitivity_rate_hz", 10.0, "rate of /stability/margin_sensitivity (MarginSensitivity: "
+              "d margin_min_per_weight / d joint of the newest known cycle, docs/advisor.md) (Hz); "
+              "0 = not published", read_only=True, low=0.0, high=100.0),
 )
 
 #: PipelineConfig field (ConfigError.field prefix) -> node parameter.

@@ -7,7 +7,10 @@ Columns (docs/CONTRACT.md, exactly and in this order; later issues may append, n
     margin_front, margin_rear, margin_left, margin_right, margin_min, level
 
 then, when present, the optional columns in this order: fasm_min, ssm_min, nesm_min, dsm_min,
-time_to_tip, support, margin_min_edge, tipping, ax_min, ax_max, ay_min, ay_max.
+time_to_tip, support, margin_min_edge, tipping, ax_min, ax_max, ay_min, ay_max,
+dmargin_d_differential_r, dmargin_d_differential_l, dmargin_d_conjunctional_r,
+dmargin_d_conjunctional_l, dmargin_d_shoulder_rf, dmargin_d_shoulder_rr, dmargin_d_shoulder_lf,
+dmargin_d_shoulder_lr.
 t: s from the first stamp; angles rad (REP 103 roll/pitch/yaw); forces N;
 moments N*m (REP 103 axes, gravity-aligned platform frame); contact 0/1; level by name in the
 CSV (OK/WARN/ALARM/UNKNOWN) and as stability.* uint8 codes in memory. UNKNOWN rows: numeric
@@ -24,6 +27,8 @@ margin_front ... margin_right (and crit_*) are empty where that side is not an e
 support polygon.
 ax_min, ax_max, ay_min, ay_max m/s^2: the acceleration envelope (criteria/acceleration_envelope.py;
 ``inf``/``-inf`` when unbounded, empty when UNKNOWN or no admissible range).
+dmargin_d_<joint> m/rad: the margin's sensitivity (advisor/sensitivity.py; evaluate --sensitivity;
+empty when UNKNOWN or without a derivative).
 
 Sources of a :class:`ResultTable`:
 
@@ -48,6 +53,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from rover_stability.advisor.sensitivity import RECONFIGURABLE_JOINTS
 from rover_stability.model.frames import EDGES, WHEELS
 from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 from rover_stability.pipeline.stamps import stamp_ns
@@ -56,7 +62,7 @@ from rover_stability.results.messages import OUTPUT_TOPICS
 __all__ = [
     "ATTITUDE_COLUMNS", "COLUMNS", "CONTACT_COLUMNS", "CRITICAL_COLUMNS", "CSV_NAME",
     "FORCE_COLUMNS", "MARGIN_COLUMNS", "CRITERIA_COLUMNS", "SUPPORT_COLUMNS", "TEXT_COLUMNS",
-    "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS",
+    "MOMENT_COLUMNS", "MOMENT_PARTS", "OPTIONAL_COLUMNS", "SENSITIVITY_COLUMNS",
     "OUTPUT_BAG_NAME", "ResultTable", "ResultsError", "TOPICS", "load_results", "read_csv",
     "float_cells", "table_from_cycles", "table_from_known", "table_from_model", "table_from_output_bag",
     "write_csv", "write_csv_reference",
@@ -84,7 +90,10 @@ TEXT_COLUMNS: tuple[str, ...] = ("support", "margin_min_edge")
 #: Columns appended by the supervisor issue (14): the acceleration envelope (m/s^2; +-inf
 #: unbounded, NaN when UNKNOWN), /stability/acceleration_limits.
 ENVELOPE_COLUMNS: tuple[str, ...] = ("ax_min", "ax_max", "ay_min", "ay_max")
-OPTIONAL_COLUMNS: tuple[str, ...] = CRITERIA_COLUMNS + SUPPORT_COLUMNS + ENVELOPE_COLUMNS
+#: Columns appended by the configuration-advisor issue (21): d margin_min_per_weight / d joint of
+#: the eight reconfigurable joints (m/rad; advisor/sensitivity.py; NaN when UNKNOWN or no derivative).
+SENSITIVITY_COLUMNS: tuple[str, ...] = tuple(f"dmargin_d_{j}" for j in RECONFIGURABLE_JOINTS)
+OPTIONAL_COLUMNS: tuple[str, ...] = CRITERIA_COLUMNS + SUPPORT_COLUMNS + ENVELOPE_COLUMNS + SENSITIVITY_COLUMNS
 #: Numeric columns that are NaN on UNKNOWN rows (everything but t and level).
 VALUE_COLUMNS: tuple[str, ...] = tuple(c for c in COLUMNS if c not in ("t", "level"))
 
@@ -160,6 +169,14 @@ class ResultTable:
     ax_max: Optional[np.ndarray] = None
     ay_min: Optional[np.ndarray] = None
     ay_max: Optional[np.ndarray] = None
+    dmargin_d_differential_r: Optional[np.ndarray] = None
+    dmargin_d_differential_l: Optional[np.ndarray] = None
+    dmargin_d_conjunctional_r: Optional[np.ndarray] = None
+    dmargin_d_conjunctional_l: Optional[np.ndarray] = None
+    dmargin_d_shoulder_rf: Optional[np.ndarray] = None
+    dmargin_d_shoulder_rr: Optional[np.ndarray] = None
+    dmargin_d_shoulder_lf: Optional[np.ndarray] = None
+    dmargin_d_shoulder_lr: Optional[np.ndarray] = None
     name: str = ""
     source: Optional[Path] = None
     t0: float = math.nan

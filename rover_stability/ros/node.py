@@ -47,6 +47,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
+from rover_stability.advisor.configuration_advisor import unknown
 from rover_stability.model.kernel_cache import warm_step
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
@@ -67,11 +68,13 @@ from rover_stability.results.markers import cycle_markers
 from rover_stability.results.qos import MARGIN_QOS, input_qos, output_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
+from rover_stability.ros.advisor_endpoints import ADVISE_SERVICE, SENSITIVITY_TOPIC, AdvisorEndpoints, fill_response
 from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
 from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.qos import to_rclpy
 from rover_stability.ros.spinner import run_lifecycle_node
-from rover_stability_msgs.msg import TerrainContact
+from rover_stability_msgs.msg import MarginSensitivity, TerrainContact
+from rover_stability_msgs.srv import AdviseConfiguration
 
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
 OUTPUT_TOPICS = {**{key: topic for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}, "diagnostics": "/diagnostics"}
@@ -105,6 +108,8 @@ class StabilityMonitor(LifecycleNode):
         self._warned_unknown = False
         self._out_msgs: Optional[conv.OutputMessages] = None
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
+        self._advisor: Optional[AdvisorEndpoints] = None
+        self._services: list[Any] = []
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -172,6 +177,11 @@ class StabilityMonitor(LifecycleNode):
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
         if s["markers_rate_hz"] > 0:
             self._pubs["markers"] = pub(MarkerArray, MARKERS_TOPIC, out_qos)
+        # the configuration advisor (issue 21) on the newest cycle the node keeps (self._cycles.latest)
+        self._advisor = AdvisorEndpoints(self.pipeline.model, s)
+        if s["sensitivity_rate_hz"] > 0:
+            self._pubs["margin_sensitivity"] = pub(MarginSensitivity, SENSITIVITY_TOPIC, out_qos)
+        self._services = [self.create_service(AdviseConfiguration, ADVISE_SERVICE, self._on_advise)]
         in_qos = to_rclpy(input_qos(s["input_reliability"], s["input_depth"]))
         self._subs = [
             self.create_subscription(JointState, s["joint_states_topic"], self._on_joint_state, in_qos),
@@ -190,6 +200,8 @@ class StabilityMonitor(LifecycleNode):
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
         if s["markers_rate_hz"] > 0:
             self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
+        if s["sensitivity_rate_hz"] > 0:
+            self._timers.append(self.create_timer(1.0 / s["sensitivity_rate_hz"], self._publish_sensitivity))
         if s["cycle_mode"] == CycleMode.TIMER:
             self._timers.append(self.create_timer(1.0 / s["cycle_rate_hz"], self._on_cycle_timer))
         elif s["sync_policy"] == SyncPolicy.STAMP:
@@ -227,7 +239,9 @@ class StabilityMonitor(LifecycleNode):
             self.destroy_subscription(sub)
         for p in self._pubs.values():
             self.destroy_lifecycle_publisher(p)
-        self._subs, self._pubs = [], {}
+        for srv in self._services:
+            self.destroy_service(srv)
+        self._subs, self._pubs, self._services = [], {}, []
         self.pipeline = None
 
     # --- inputs -------------------------------------------------------------------------------------
@@ -344,6 +358,18 @@ class StabilityMonitor(LifecycleNode):
         values = cycle_markers(result, self.settings.pipeline.levels)
         self._pubs["markers"].publish(marker_array(values, conv.time_msg(result.stamp_ns),
                                                    self.settings["frame_id"]))
+
+    def _publish_sensitivity(self) -> None:
+        """/stability/margin_sensitivity of the newest cycle, at sensitivity_rate_hz (nothing new: nothing sent)."""
+        msg = self._advisor.sensitivity_msg(self._cycles.latest) if self._advisor is not None else None
+        if msg is not None and self._active and "margin_sensitivity" in self._pubs:
+            self._pubs["margin_sensitivity"].publish(msg)
+
+    def _on_advise(self, req: AdviseConfiguration.Request, res: AdviseConfiguration.Response) -> Any:
+        """~/advise_configuration on the newest cycle (UNKNOWN with the reason when there is none)."""
+        if self._advisor is None:
+            return fill_response(res, unknown("stability_monitor not configured"), (), Header())
+        return self._advisor.advise(req, res, self._cycles.latest, self._active)
 
     def _publish_diagnostics(self) -> None:
         if not self._active or "diagnostics" not in self._pubs or self.pipeline is None:

@@ -68,6 +68,8 @@ class Evaluation:
     decode_elapsed: float = 0.0
     batch: Optional[BatchResult] = None
     method: str = "cycle"
+    #: the results table carries the dmargin_d_<joint> columns (sensitivity_columns)
+    sensitivity: bool = False
 
     @property
     def convention(self) -> str:
@@ -91,8 +93,34 @@ class Evaluation:
 
             b = self.batch
             t = (np.asarray(b.stamp_ns, dtype=np.int64) - first) / 1e9
-            return table_from_known(t, b.level, b.output, b.known, optional=batch_columns(b), t0=first * 1e-9)
-        return table_from_cycles(self.cycles, t0_ns=first, optional=criteria_columns(self.cycles))
+            return table_from_known(t, b.level, b.output, b.known, t0=first * 1e-9,
+                                    optional={**batch_columns(b), **self.sensitivity_columns()})
+        return table_from_cycles(self.cycles, t0_ns=first,
+                                 optional={**criteria_columns(self.cycles), **self.sensitivity_columns()})
+
+    def sensitivity_columns(self) -> dict[str, Any]:
+        """The dmargin_d_<joint> columns (m/rad, advisor.sensitivity.margin_sensitivities of the
+        known cycles, one batch; NaN elsewhere), or none without `sensitivity`."""
+        if not self.sensitivity:
+            return {}
+        import numpy as np
+
+        from rover_stability.advisor.sensitivity import margin_sensitivities
+        from rover_stability.model.rover_model import RoverModel
+        from rover_stability.results.table import SENSITIVITY_COLUMNS
+
+        s = self.settings
+        model = RoverModel(s.rover, self.convention, backend=s.pipeline.model_backend)
+        n = len(self.stamps_ns)
+        d = np.full((n, len(SENSITIVITY_COLUMNS)), np.nan)
+        if self.batch is not None:
+            if self.batch.known.size:
+                d[self.batch.known] = margin_sensitivities(model, self.batch.model_input, self.batch.output).derivative
+        else:
+            for i, c in enumerate(self.cycles):
+                if c.output is not None and c.model_input is not None:
+                    d[i] = margin_sensitivities(model, c.model_input, c.output).derivative[0]
+        return {name: d[:, j] for j, name in enumerate(SENSITIVITY_COLUMNS)}
 
     def output_settings(self) -> outputs.OutputSettings:
         s = self.settings
@@ -179,10 +207,12 @@ METHODS = ("batch", "cycle")
 
 
 def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | None = None,
-            overrides: Mapping[str, Any] | None = None, method: str = "batch") -> Evaluation:
+            overrides: Mapping[str, Any] | None = None, method: str = "batch",
+            sensitivity: bool = False) -> Evaluation:
     """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
     pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
-    pipeline, StabilityPipeline.run_messages); the same results."""
+    pipeline, StabilityPipeline.run_messages); the same results. sensitivity: the table gets the
+    dmargin_d_<joint> columns (Evaluation.sensitivity_columns)."""
     from rover_stability.pipeline.batch import NotBatchable, run_batch
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
@@ -208,13 +238,13 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
         else:
             return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
                               elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
-                              batch=batch, method="batch")
+                              batch=batch, method="batch", sensitivity=sensitivity)
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
     elapsed = time.perf_counter() - decoded
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")
     return Evaluation(inputs=inputs, settings=settings, cycles=cycles, stamps_ns=stamps, elapsed=elapsed,
-                      decode_elapsed=decoded - start)
+                      decode_elapsed=decoded - start, sensitivity=sensitivity)
 
 
 def write_outputs_bag(ev: Evaluation, directory: Path, source: str | None = None) -> dict[str, int]:
@@ -258,10 +288,12 @@ def write_outputs(ev: Evaluation, out: Path, *, no_bag: bool = False, source: st
 
 def evaluate_bag(bag: Path, out: Path, *, convention: str | None = None, params_file: Path | None = None,
                  overrides: Mapping[str, Any] | None = None, no_bag: bool = False,
-                 source: str | None = None, method: str = "batch") -> tuple[Evaluation, dict[str, int]]:
+                 source: str | None = None, method: str = "batch",
+                 sensitivity: bool = False) -> tuple[Evaluation, dict[str, int]]:
     """Evaluate `bag` into the new directory `out` (see the module docstring; no_bag: the CSV
-    only; method: run_bag's). Raises bagio.BagError (bad bag, or `out` exists) or ValueError
-    (bad parameters)."""
+    only; method, sensitivity: run_bag's). Raises bagio.BagError (bad bag, or `out` exists) or
+    ValueError (bad parameters)."""
     bagio.check_new_output(Path(out))
-    ev = run_bag(bag, convention=convention, params_file=params_file, overrides=overrides, method=method)
+    ev = run_bag(bag, convention=convention, params_file=params_file, overrides=overrides, method=method,
+                 sensitivity=sensitivity)
     return ev, write_outputs(ev, out, no_bag=no_bag, source=source)

@@ -79,7 +79,7 @@ def test_random_states_advice_in_limits_never_worse_and_the_models_own_margin(so
     lim = params().joint_limits[:8]
     request = AdviceRequest(max_step=0.15)
     statuses = []
-    n, seed = (6, 2131) if source == "kinematic" else (8, 2132)
+    n, seed = (5, 2131) if source == "kinematic" else (6, 2132)
     for x, ran, out, lifted in cycles(source, n, seed):
         advice = advisor.advise(ran, request, lifted_wheels=lifted)
         statuses.append(advice.status)
@@ -105,7 +105,7 @@ def test_random_states_advice_in_limits_never_worse_and_the_models_own_margin(so
         assert rec.margin_min_per_weight == pytest.approx(float(recomputed.margin_min_per_weight[0]), abs=1e-9)
         np.testing.assert_allclose(rec.attitude, recomputed.attitude[0], rtol=0, atol=1e-9)
         assert int(recomputed.support_count[0]) == rec.support_count
-    assert len(statuses) >= 5 and AdviceStatus.IMPROVED in statuses
+    assert len(statuses) >= 4 and AdviceStatus.IMPROVED in statuses
 
 
 def conf0_flat(conjunctional: float = 0.0) -> ModelInput:

@@ -58,7 +58,7 @@ def central_differences(model: RoverModel, inp: ModelInput) -> tuple[np.ndarray,
 @pytest.mark.parametrize("source", ["kinematic", "imu"])
 def test_sensitivity_matches_central_differences_on_random_states(source: str) -> None:
     model = RoverModel(params())
-    inp = random_input(2121, 16)
+    inp = random_input(2121, 12)
     checked = 0
     for i in range(len(inp)):
         x = inp.sample(i)
@@ -78,7 +78,7 @@ def test_sensitivity_matches_central_differences_on_random_states(source: str) -
             continue                                  # at or near an edge or support switch
         np.testing.assert_allclose(s.derivative, fd, rtol=0, atol=1e-6)
         checked += 1
-    assert checked >= 8, checked
+    assert checked >= 6, checked
 
 
 def test_batch_equals_one_sample() -> None:

@@ -31,6 +31,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params-file", type=Path, default=None, metavar="YAML",
                         help="node params file (default: the installed config/stability_monitor.yaml)")
     parser.add_argument("--no-bag", action="store_true", help="write only the CSV, no outputs bag")
+    parser.add_argument("--sensitivity", action="store_true",
+                        help="append the dmargin_d_<joint> columns to the CSV (the margin's sensitivity to the "
+                             "eight reconfigurable joints, m/rad; docs/advisor.md); one bag")
     parser.add_argument("--method", choices=("batch", "cycle"), default="batch",
                         help="batch (default: the whole bag at once) or cycle (the node's per-cycle "
                              "pipeline); the same results")
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         return _run_fleet(args, prog)
     try:
         ev, counts = evaluate_bag(args.bag[0], args.out, convention=args.convention, params_file=args.params_file,
-                                  no_bag=args.no_bag,
+                                  no_bag=args.no_bag, sensitivity=args.sensitivity,
                                   method=args.method)
     except (BagError, ValueError, OSError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
