@@ -17,6 +17,7 @@ from std_msgs.msg import Header
 
 from rover_stability.advisor.configuration_advisor import (
     DEFAULT_MAX_STEP,
+    NODE_TIME_BUDGET,
     Advice,
     AdviceRequest,
     AdviceStatus,
@@ -37,9 +38,6 @@ from rover_stability_msgs.srv import AdviseConfiguration
 #: The topic and the service (README, Topics and Services).
 SENSITIVITY_TOPIC = "/stability/margin_sensitivity"
 ADVISE_SERVICE = "~/advise_configuration"
-#: The advice's search stops before an iteration that would end after this (s): a call's
-#: compute time stays within the issue's 20 ms (bench key advise_ms_p50).
-ADVICE_TIME_BUDGET = 0.015
 #: AdviseConfiguration.status of each AdviceStatus.
 STATUS_CODES: dict[str, int] = {AdviceStatus.IMPROVED: AdviseConfiguration.Response.IMPROVED,
                                 AdviceStatus.ALREADY_BEST: AdviseConfiguration.Response.ALREADY_BEST,
@@ -57,7 +55,7 @@ class AdvisorEndpoints:
         self._product = {n: j for n, j in zip(self.names, RECONFIGURABLE_JOINTS)}
         self._product.update({j: j for j in RECONFIGURABLE_JOINTS})
         self.advisor = ConfigurationAdvisor(model, contact_height_tolerance=settings.pipeline.contact_height_tolerance,
-                                            criterion=settings.pipeline.criterion, time_budget=ADVICE_TIME_BUDGET)
+                                            criterion=settings.pipeline.criterion, time_budget=NODE_TIME_BUDGET)
         self._sent: Optional[int] = None                    # stamp of the last cycle published
         self._sensitivity: Optional[tuple[int, MarginSensitivity_]] = None   # and its sensitivity
 

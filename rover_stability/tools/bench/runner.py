@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rover_stability.tools.bench.advisor_figures import ADVISOR_KEYS
 from rover_stability.tools.bench.evaluate_figures import EVALUATE_KEYS
 from rover_stability.tools.bench.machine import machine_facts
 from rover_stability.tools.bench.model_figures import MODEL_KEYS
@@ -24,10 +25,10 @@ TARGETS: dict[str, tuple[str, float]] = {
     "node_max_rate_hz": (">=", 1000.0), "node_latency_ms_p99": ("<=", 2.0), "node_rss_mb": ("<=", 200.0),
     "node_rss_growth_mb": ("<=", 5.0),
     "evaluate_no_bag_over_cycle_by_cycle": (">=", 10.0), "evaluate_over_cycle_by_cycle": (">=", 10.0),
-    "evaluate_no_bag_time_over_decode": ("<=", 2.0),
+    "evaluate_no_bag_time_over_decode": ("<=", 2.0), "advise_ms_p50": ("<=", 20.0),
 }
 #: Keys every result has (numbers; `machine` is a dict of facts, `short` the mode).
-NUMERIC_KEYS: tuple[str, ...] = MODEL_KEYS + NODE_KEYS + ("elapsed_s",) + EVALUATE_KEYS
+NUMERIC_KEYS: tuple[str, ...] = MODEL_KEYS + NODE_KEYS + ("elapsed_s",) + EVALUATE_KEYS + ADVISOR_KEYS
 
 
 _ROWS: list[tuple[str, str, str]] = [
@@ -62,6 +63,11 @@ _ROWS: list[tuple[str, str, str]] = [
     ("fleet_jobs1_s", "fleet: 30 bags --no-bag, --jobs 1", "s"),
     ("fleet_jobs2_speedup", "fleet: --jobs 2 speedup", "x"),
     ("fleet_cluster2_speedup", "fleet: 2-worker Dask cluster speedup", "x"),
+    ("advise_ms_p50", "advise_configuration compute p50 (Example 1)", "ms"),
+    ("advise_ms_p99", "advise_configuration compute p99", "ms"),
+    ("advise_cpu_ms_p50", "advise_configuration CPU time p50", "ms"),
+    ("sensitivity_ms_per_cycle", "margin sensitivity, one cycle", "ms"),
+    ("sensitivity_batch_us_per_cycle", "margin sensitivity, batched, per cycle", "us"),
     ("node_max_rate_hz", "node max rate, zero drops", "Hz"),
     ("node_latency_at_max_rate_ms_p50", "node latency at max rate p50", "ms"),
     ("node_latency_ms_p50", "node latency at 500 Hz p50", "ms"),
@@ -112,6 +118,9 @@ def run(opts: BenchOptions, log: Callable[[str], None] = print) -> dict[str, Any
         model = model_figures.bench_model(params, model_figures.SHORT if opts.short else model_figures.FULL, log)
         results["machine"]["model_backend"] = model.pop("model_backend")
         results.update(model)
+        from rover_stability.tools.bench.advisor_figures import bench_advisor
+
+        results.update(bench_advisor(params, opts.short, log))
         if opts.evaluate:
             from rover_stability.tools.bench import evaluate_figures
 
