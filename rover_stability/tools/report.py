@@ -20,6 +20,9 @@ that this report skips, and leaves every other file alone):
   outputs bag does);
 * ``margins.png`` — minimum margin with each run's level as a coloured strip;
 * ``margins_edges.png`` — the margin of each edge;
+* ``advice_margin.png`` — when an ``advice.csv`` (``rover-stability advise BAG --out DIR`` into
+  the run's evaluate DIR) lies beside a run: its minimum margin per weight as recorded and with
+  the configuration advisor's configuration at each cycle (docs/advisor.md);
 * ``summary.md`` — per run: first WARN and ALARM time, per-wheel loss-of-contact intervals,
   minimum margin with its edge and time (:meth:`Summary.to_markdown`);
 * ``report.html`` — the same as one self-contained page (:mod:`rover_stability.tools.html_page`):
@@ -63,8 +66,11 @@ FIGURE_FILES: dict[str, str] = {
     "margins": "margins.png",
     "margins_edges": "margins_edges.png",
 }
+#: The advisor's figure (written only when an advice.csv lies beside a run; not in FIGURE_FILES).
+ADVICE_FIGURE = "advice_margin.png"
 #: What each figure shows (the summary's figure list).
 FIGURE_DESCRIPTIONS: dict[str, str] = {
+    "advice": "minimum margin per weight as recorded and with the advisor's configuration (m) — docs/advisor.md",
     "attitude": "platform roll, pitch, yaw (deg) — Fig. 5.2",
     "normal_forces": "normal forces on the four wheels (N) — Fig. 5.3",
     "moments_lateral": "universal moment about y with the front/rear critical moments (N·m) — Figs 5.4, 5.21, 5.28",
@@ -443,7 +449,45 @@ def _write_figures(runs: Sequence[_Run], out: Path) -> tuple[dict[str, Path], di
     figures["margins_edges"] = _plot_margin_edges(runs, target["margins_edges"])
     for key in skipped:
         target[key].unlink(missing_ok=True)  # a stale figure of an earlier report would mislead
+    advised = [(r, a) for r in runs if (a := _advice_beside(r.table)) is not None]
+    if advised:
+        figures["advice"] = _plot_advice(advised, out / ADVICE_FIGURE)
+    else:
+        (out / ADVICE_FIGURE).unlink(missing_ok=True)
     return figures, skipped
+
+
+def _advice_beside(table: ResultTable) -> Optional[dict[str, np.ndarray]]:
+    """The columns of the advice.csv in the run's directory (the evaluate DIR, or the folder of
+    its CSV or bag), or None."""
+    from rover_stability.tools.advise import ADVICE_CSV, read_advice_csv
+
+    if table.source is None:
+        return None
+    src = Path(table.source)
+    path = (src if src.is_dir() else src.parent) / ADVICE_CSV
+    if not path.is_file():
+        return None
+    try:
+        return read_advice_csv(path)
+    except (ValueError, OSError):
+        return None
+
+
+def _plot_advice(advised: Sequence[tuple[_Run, dict[str, np.ndarray]]], path: Path) -> Path:
+    from matplotlib.lines import Line2D
+
+    fig, axes = _figure(1, 1, (10, 4.5))
+    ax = axes[0, 0]
+    for r, a in advised:
+        ax.plot(a["t"], a["margin_min_per_weight"], color=r.colour, linewidth=r.width)
+        ax.plot(a["t"], a["advised_margin_min_per_weight"], color=r.colour, linewidth=r.width, linestyle="--")
+    ax.axhline(0.0, color="red", linewidth=0.8, linestyle=":")
+    ax.set_ylabel("minimum margin per weight (m)")
+    styles = [Line2D([], [], color="0.3", label="recorded"), Line2D([], [], color="0.3", linestyle="--",
+                                                                     label="advised configuration")]
+    return _finish(fig, axes, path, "Minimum margin as recorded and at the configuration advisor's "
+                   "configuration (m, positive = stable)", [r for r, _ in advised], styles)
 
 
 #: Figures that draw only the runs having their data.

@@ -41,9 +41,10 @@ def rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
 def test_advise_writes_the_issues_columns_never_worse(short_bag: Path, tmp_path: Path) -> None:
     ev = cli_in_process(["evaluate", short_bag, "--out", tmp_path / "ev", "--no-bag"])
     assert ev.returncode == 0, ev.stderr
-    res = cli_in_process(["advise", short_bag, "--out", tmp_path / "adv", "--max-step", "0.1"])
+    # into the evaluate DIR: beside the run, where the report finds it
+    res = cli_in_process(["advise", short_bag, "--out", tmp_path / "ev", "--max-step", "0.1"])
     assert res.returncode == 0, res.stderr
-    header, advice = rows(tmp_path / "adv" / "advice.csv")
+    header, advice = rows(tmp_path / "ev" / "advice.csv")
     assert header == ADVICE_COLUMNS
     _, table = rows(tmp_path / "ev" / "outputs.csv")
     assert len(advice) == len(table)
@@ -63,6 +64,11 @@ def test_advise_writes_the_issues_columns_never_worse(short_bag: Path, tmp_path:
         assert gain >= 0.0 and float(a["gain"]) == pytest.approx(gain, abs=1e-12)
         assert all(math.isfinite(float(a[c])) for c in ADVICE_COLUMNS[2:12])
     assert "IMPROVED" in statuses
+    from rover_stability.tools.report import ADVICE_FIGURE, make_report
+
+    summary = make_report([tmp_path / "ev"], tmp_path / "report")
+    assert summary.figures["advice"] == tmp_path / "report" / ADVICE_FIGURE and summary.figures["advice"].is_file()
+    assert "docs/advisor.md" in summary.to_markdown()
     bad = cli_in_process(["advise", short_bag, "--out", tmp_path / "bad", "--joints", "wheel_rf"])
     assert bad.returncode == 2 and "unknown joints" in bad.stderr
 
