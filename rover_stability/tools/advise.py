@@ -41,7 +41,7 @@ from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rover_model import RoverModel
 
 __all__ = ["ADVICE_COLUMNS", "ADVICE_CSV", "DEFAULT_MAX_STEP", "RECONFIGURABLE_JOINTS", "AdviceRequest", "AdviceRun",
-           "BagError", "advise_bag", "advise_to", "first_zero", "read_advice_csv", "write_advice_csv"]
+           "BagError", "advise_bag", "advise_to", "first_zero", "read_advice_csv", "scenario_table", "write_advice_csv"]
 
 #: The file in DIR.
 ADVICE_CSV = "advice.csv"
@@ -187,3 +187,33 @@ def first_zero(t: np.ndarray, margin: np.ndarray) -> float:
     """The first t where the margin is at or below zero (NaN if never)."""
     hit = np.flatnonzero(np.asarray(margin) <= 0.0)
     return float(t[hit[0]]) if hit.size else math.nan
+
+
+def scenario_table(run_dir: Path, index: Path | None = None) -> str:
+    """The docs/advisor.md table of an advise run over bags (DIR/<bag>/advice.csv): per bag the
+    advised cycles, how many improved, the minimum margin per weight along the run as recorded and
+    with the advisor's configuration at each cycle, and the first time each reaches zero (the
+    rover tips about an edge: a wheel lifts); `index` (bags/thesis/index.yaml) adds the example."""
+    import yaml
+
+    examples: dict[str, Any] = {}
+    if index is not None:
+        for b in yaml.safe_load(Path(index).read_text()).get("bags", []):
+            examples[b["name"]] = b.get("example")
+    lines = ["| bag | example | cycles advised | improved | min margin, recorded (m) | min margin, advised (m) "
+             "| margin reaches 0: recorded (s) | advised (s) |", "|---|---|---|---|---|---|---|---|"]
+    for folder in sorted(p for p in Path(run_dir).iterdir() if (p / ADVICE_CSV).is_file()):
+        c = read_advice_csv(folder / ADVICE_CSV)
+        known = c["status"] != AdviceStatus.UNKNOWN
+        rec, adv = c["margin_min_per_weight"][known], c["advised_margin_min_per_weight"][known]
+        t = c["t"][known]
+        ex = examples.get(folder.name)
+
+        def fmt(v: float, spec: str) -> str:
+            return "never" if math.isnan(v) else format(v, spec)
+
+        improved = int((c["status"] == AdviceStatus.IMPROVED).sum())
+        lines.append(f"| {folder.name} | {'' if ex is None else ex} | {int(known.sum())} | {improved} | "
+                     f"{np.nanmin(rec):.4f} | {np.nanmin(adv):.4f} | "
+                     f"{fmt(first_zero(t, rec), '.1f')} | {fmt(first_zero(t, adv), '.1f')} |")
+    return "\n".join(lines) + "\n"
