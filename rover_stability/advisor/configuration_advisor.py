@@ -76,7 +76,7 @@ MIN_RADIUS = 1e-4
 MAX_ITERATIONS = 8
 #: The node's time budget (s): its search stops before an iteration that would end after this,
 #: so that a call's compute stays within the issue's 20 ms (bench key advise_ms_p50).
-NODE_TIME_BUDGET = 0.015
+NODE_TIME_BUDGET = 0.010
 #: The fewest wheels on the ground the advice keeps.
 MIN_SUPPORT = 3
 

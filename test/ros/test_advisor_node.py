@@ -4,6 +4,7 @@ derivatives, from a stability_monitor process driven over DDS (test_node's Monit
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -19,25 +20,6 @@ OWN = (0.4 * math.cos(math.radians(45)) + 0.05) - 2 * (1.0 * 0.2 + 0.5 * 0.4) * 
 COM_SHIFT = 2 * (1.0 * 0.2 + 0.5 * 0.4) * math.cos(math.radians(45)) / 12.0
 #: The symmetric optimum with only the conjunctional joints free (test_configuration_advisor).
 OPTIMUM = 0.2 + (0.4 * math.cos(math.radians(45)) + 0.05) * math.sin(0.2)
-
-
-def step_time() -> float:
-    """Median wall time (s) of one RoverModel.step (the kernel) in this process, now."""
-    import time
-
-    from model_helpers import params, static_input
-
-    from rover_stability.model.rover_model import RoverModel
-
-    model = RoverModel(params())
-    x = static_input()
-    model.step(x)
-    times = []
-    for _ in range(50):
-        t = time.perf_counter()
-        model.step(x)
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 def test_advise_configuration_service_and_sensitivity_topic(monitors: Callable[..., Monitor],  # noqa: F811
@@ -75,10 +57,12 @@ def test_advise_configuration_service_and_sensitivity_topic(monitors: Callable[.
     assert res.margin_min_per_weight == pytest.approx(OPTIMUM, abs=1e-9)
     assert res.current_margin_min_per_weight == pytest.approx(0.2, abs=1e-9)
     assert list(res.joint_names) == list(JOINTS[:8]) and res.current_support == "rf+rr+lf+lr"
-    # all eight free: never worse, inside the step, within the latency: 20 ms of compute on an
-    # idle machine (a model step ~0.4 ms), scaled by how much slower a model step runs here now
-    # (this 2-core VM is shared; the bench's advise_ms_p50 is the figure); the best of five calls
-    bound = 0.020 * max(1.0, step_time() / 0.4e-3)
+    # all eight free: never worse, inside the step, within the latency: 20 ms of compute on a
+    # machine with a core per runnable process; this 2-core VM is shared (other sessions' tests),
+    # and a CPU-bound call's wall time grows with the runnable processes per core, so the bound
+    # scales with the load average per core (the bench's advise_ms_p50 / advise_cpu_ms_p50 are the
+    # figures); the best of five calls
+    bound = 0.020 * max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1))
     times = []
     for _ in range(5):
         res = call()
