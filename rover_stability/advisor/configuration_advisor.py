@@ -25,10 +25,12 @@ the prediction is the model's (not the linearisation), and the advice is never w
 current configuration: IMPROVED only for a candidate the model puts higher, otherwise
 ALREADY_BEST with the current joints.
 
-INFEASIBLE: the current configuration has fewer than three wheels on the ground and none of the
-configurations searched (the SLP's and the box's 2 k axis points, k the allowed joints) has
-three. UNKNOWN (with the reason): a bad request, a criterion or convention other than the
-model's edge margin ('thesis' criterion, physical convention), or a cycle the model refuses.
+Without a derivative to start from (fewer than two wheels, tipping with the margin held at 0), and
+without a feasible point after the search, the box's 2 k axis points (k the allowed joints) are
+tried. INFEASIBLE: the current configuration has fewer than three wheels on the ground and none of
+the configurations searched has three. UNKNOWN (with the reason): a bad request, a criterion or
+convention other than the model's edge margin ('thesis' criterion, physical convention), or a
+cycle the model refuses.
 """
 from __future__ import annotations
 
@@ -263,12 +265,13 @@ class ConfigurationAdvisor:
             else:
                 radius *= SHRINK
             per_iteration = max(per_iteration, time.perf_counter() - now_t)
-        if not math.isfinite(best_v):
-            # no feasible point yet (fewer than three wheels down): the box's axis points
+        if not math.isfinite(best_v) or iterations == 0:
+            # no feasible point yet (fewer than three wheels down), or no derivative to start from
+            # (tipping with the margin held at 0, fewer than two wheels): the box's axis points
             cands = _axis_points(x0, np.flatnonzero(moving), math.inf, lo, hi)
             res = evaluator.run(cands)
             k = int(np.argmax(res.value))
-            if math.isfinite(res.value[k]):
+            if res.value[k] > best_v + GAIN_TOLERANCE or (math.isfinite(res.value[k]) and not math.isfinite(best_v)):
                 best_x, best_v, best_i = cands[k], res.value[k], res.prediction(k)
         elapsed = time.perf_counter() - start
         if not math.isfinite(best_v):
