@@ -109,7 +109,7 @@ class StabilityMonitor(LifecycleNode):
         self._out_msgs: Optional[conv.OutputMessages] = None
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
         self._advisor: Optional[AdvisorEndpoints] = None
-        self._services: list[Any] = []
+        self._advisor_services: list[Any] = []
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -181,7 +181,8 @@ class StabilityMonitor(LifecycleNode):
         self._advisor = AdvisorEndpoints(self.pipeline.model, s)
         if s["sensitivity_rate_hz"] > 0:
             self._pubs["margin_sensitivity"] = pub(MarginSensitivity, SENSITIVITY_TOPIC, out_qos)
-        self._services = [self.create_service(AdviseConfiguration, ADVISE_SERVICE, self._on_advise)]
+        # (not `_services`: rclpy's Node keeps its own services there)
+        self._advisor_services = [self.create_service(AdviseConfiguration, ADVISE_SERVICE, self._on_advise)]
         in_qos = to_rclpy(input_qos(s["input_reliability"], s["input_depth"]))
         self._subs = [
             self.create_subscription(JointState, s["joint_states_topic"], self._on_joint_state, in_qos),
@@ -239,9 +240,9 @@ class StabilityMonitor(LifecycleNode):
             self.destroy_subscription(sub)
         for p in self._pubs.values():
             self.destroy_lifecycle_publisher(p)
-        for srv in self._services:
+        for srv in self._advisor_services:
             self.destroy_service(srv)
-        self._subs, self._pubs, self._services = [], {}, []
+        self._subs, self._pubs, self._advisor_services = [], {}, []
         self.pipeline = None
 
     # --- inputs -------------------------------------------------------------------------------------

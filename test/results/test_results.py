@@ -35,7 +35,10 @@ def optional_columns_from_doc() -> list[str]:
     assert support, "CONTRACT.md: the support-polygon columns not found"
     envelope = re.search(r"Then by the supervisor\s+issue \(14\): `([^`]+)`", text)
     assert envelope, "CONTRACT.md: the envelope columns not found"
-    return [c.strip() for c in ",".join(m.group(1) for m in (match, support, envelope)).split(",")]
+    sensitivity = re.search(
+        r"Then by the configuration-advisor\s+issue \(21\)[^`]*`evaluate --sensitivity`:\s+`([^`]+)`", text)
+    assert sensitivity, "CONTRACT.md: the sensitivity columns not found"
+    return [c.strip() for c in ",".join(m.group(1) for m in (match, support, envelope, sensitivity)).split(",")]
 
 
 # --- columns -----------------------------------------------------------------------------------
@@ -117,7 +120,7 @@ def _with_optional(table: rs.ResultTable) -> rs.ResultTable:
     n = len(table)
     rng = np.random.default_rng(7)
     cols = table.to_columns()
-    for name in rs.CRITERIA_COLUMNS + rs.ENVELOPE_COLUMNS:
+    for name in rs.CRITERIA_COLUMNS + rs.ENVELOPE_COLUMNS + rs.SENSITIVITY_COLUMNS:
         values = rng.normal(size=n) * 10.0 ** rng.integers(-12, 12, size=n)
         values[~table.known] = np.nan
         cols[name] = values
@@ -349,7 +352,8 @@ def test_output_bag_with_criteria_gives_the_optional_columns(tmp_path: Path) -> 
     criteria = {c: table.column(c) for c in rs.CRITERIA_COLUMNS}
     bag = write_output_bag(tmp_path / "crit", table.t, out, levels, "thesis", criteria=criteria)
     got = rs.table_from_output_bag(bag)
-    present = [c for c in rs.OPTIONAL_COLUMNS if c not in rs.ENVELOPE_COLUMNS]   # the bag has no limits
+    # the bag has no limits, and no sensitivity (an evaluate --sensitivity CSV column only)
+    present = [c for c in rs.OPTIONAL_COLUMNS if c not in rs.ENVELOPE_COLUMNS + rs.SENSITIVITY_COLUMNS]
     assert got.columns == CONTRACT_COLUMNS + present
     for c in present:
         np.testing.assert_array_equal(got.column(c), table.column(c))
