@@ -98,6 +98,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{prog}: error: give --jobs or --scheduler, not both", file=sys.stderr)
         return 2
     if _fleet(args):
+        if args.sensitivity:
+            print(f"{prog}: error: --sensitivity evaluates one bag (the fleet does not run it)", file=sys.stderr)
+            return 2
         return _run_fleet(args, prog)
     try:
         ev, counts = evaluate_bag(args.bag[0], args.out, convention=args.convention, params_file=args.params_file,
