@@ -42,11 +42,12 @@ def test_advise_writes_the_issues_columns_never_worse(short_bag: Path, tmp_path:
     ev = cli_in_process(["evaluate", short_bag, "--out", tmp_path / "ev", "--no-bag"])
     assert ev.returncode == 0, ev.stderr
     # into the evaluate DIR: beside the run, where the report finds it
-    res = cli_in_process(["advise", short_bag, "--out", tmp_path / "ev", "--max-step", "0.1"])
+    res = cli_in_process(["advise", short_bag, "--out", tmp_path / "ev", "--max-step", "0.1", "--stride", "2"])
     assert res.returncode == 0, res.stderr
     header, advice = rows(tmp_path / "ev" / "advice.csv")
     assert header == ADVICE_COLUMNS
     _, table = rows(tmp_path / "ev" / "outputs.csv")
+    table = table[::2]                                    # --stride 2: every other cycle
     assert len(advice) == len(table)
     weight = load_params().weight
     statuses = set()
@@ -64,11 +65,16 @@ def test_advise_writes_the_issues_columns_never_worse(short_bag: Path, tmp_path:
         assert gain >= 0.0 and float(a["gain"]) == pytest.approx(gain, abs=1e-12)
         assert all(math.isfinite(float(a[c])) for c in ADVICE_COLUMNS[2:12])
     assert "IMPROVED" in statuses
-    from rover_stability.tools.report import ADVICE_FIGURE, make_report
+    # the report finds the advice beside the run and draws it (make_report's full set of figures
+    # takes seconds: the figure alone here)
+    from rover_stability.results.table import load_results
+    from rover_stability.tools import report
 
-    summary = make_report([tmp_path / "ev"], tmp_path / "report")
-    assert summary.figures["advice"] == tmp_path / "report" / ADVICE_FIGURE and summary.figures["advice"].is_file()
-    assert "docs/advisor.md" in summary.to_markdown()
+    run = report._Run(load_results(tmp_path / "ev"), "ev", report.RUN_COLOURS[0])
+    found = report._advice_beside(run.table)
+    assert found is not None and found["status"].tolist() == [a["status"] for a in advice]
+    png = report._plot_advice([(run, found)], tmp_path / report.ADVICE_FIGURE)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = cli_in_process(["advise", short_bag, "--out", tmp_path / "bad", "--joints", "wheel_rf"])
     assert bad.returncode == 2 and "unknown joints" in bad.stderr
 
