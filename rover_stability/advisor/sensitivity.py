@@ -42,9 +42,8 @@ from rover_stability.model.dynamics import Convention
 from rover_stability.model.kinematics import attitude_rotation_soa, surface_normals_soa
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel, applied_loads_soa
 
-#: The reconfigurable joints (frames.JOINTS order: differential r/l, conjunctional r/l, the four
-#: shoulders); the wheels' spin is not a configuration.
-RECONFIGURABLE_JOINTS: tuple[str, ...] = fr.JOINTS[:8]
+#: The reconfigurable joints (frames.RECONFIGURABLE_JOINTS: frames.JOINTS without the wheels' spin).
+RECONFIGURABLE_JOINTS: tuple[str, ...] = fr.RECONFIGURABLE_JOINTS
 #: Their columns in frames.JOINTS.
 RECONFIGURABLE_COLUMNS: np.ndarray = np.arange(8)
 #: The complex step (rad): far below rounding, so Im f(x + i h) / h is f'(x) to rounding.

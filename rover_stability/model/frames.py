@@ -56,6 +56,9 @@ JOINTS: tuple[str, ...] = (
     "shoulder_rf", "shoulder_rr", "shoulder_lf", "shoulder_lr",
     "wheel_rf", "wheel_rr", "wheel_lf", "wheel_lr",
 )
+#: The reconfigurable joints (the configuration advisor's, advisor/): JOINTS without the wheels'
+#: spin (differential r/l, conjunctional r/l, the four shoulders).
+RECONFIGURABLE_JOINTS: tuple[str, ...] = JOINTS[:8]
 
 
 def vec_to_rep(v_thesis: np.ndarray) -> np.ndarray:

@@ -53,8 +53,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from rover_stability.advisor.sensitivity import RECONFIGURABLE_JOINTS
-from rover_stability.model.frames import EDGES, WHEELS
+from rover_stability.model.frames import EDGES, RECONFIGURABLE_JOINTS, WHEELS
 from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 from rover_stability.pipeline.stamps import stamp_ns
 from rover_stability.results.messages import OUTPUT_TOPICS
