@@ -41,7 +41,8 @@ from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rover_model import RoverModel
 
 __all__ = ["ADVICE_COLUMNS", "ADVICE_CSV", "DEFAULT_MAX_STEP", "RECONFIGURABLE_JOINTS", "AdviceRequest", "AdviceRun",
-           "BagError", "advise_bag", "advise_to", "first_zero", "read_advice_csv", "scenario_table", "write_advice_csv"]
+           "BagError", "advise_bag", "advise_many", "advise_to", "first_zero", "read_advice_csv", "scenario_table",
+           "write_advice_csv"]
 
 #: The file in DIR.
 ADVICE_CSV = "advice.csv"
@@ -217,3 +218,27 @@ def scenario_table(run_dir: Path, index: Path | None = None) -> str:
                      f"{np.nanmin(rec):.4f} | {np.nanmin(adv):.4f} | "
                      f"{fmt(first_zero(t, rec), '.1f')} | {fmt(first_zero(t, adv), '.1f')} |")
     return "\n".join(lines) + "\n"
+
+
+def _advise_one(task: tuple[Path, Path, dict[str, Any]]) -> tuple[str, int, int, float, str]:
+    """One bag of `advise_many` (a worker process): (bag, cycles, improved, seconds, error)."""
+    bag, out, kwargs = task
+    try:
+        run = advise_to(bag, out, **kwargs)
+    except (BagError, ValueError, OSError) as exc:
+        return str(bag), 0, 0, 0.0, str(exc)
+    return str(bag), len(run), sum(s == AdviceStatus.IMPROVED for s in run.status), run.elapsed, ""
+
+
+def advise_many(bags: list[Path], out: Path, *, jobs: int = 1,
+                **kwargs: Any) -> list[tuple[str, int, int, float, str]]:
+    """advise_to for several bags into out/<bag name>/ on `jobs` worker processes (1: in this
+    process), in the order given: per bag (bag, cycles advised, improved, seconds, error; "" when
+    it succeeded)."""
+    tasks = [(Path(b), Path(out) / Path(b).name.removesuffix(".mcap"), kwargs) for b in bags]
+    if jobs <= 1:
+        return [_advise_one(t) for t in tasks]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return list(pool.map(_advise_one, tasks))

@@ -75,6 +75,11 @@ def test_advise_writes_the_issues_columns_never_worse(short_bag: Path, tmp_path:
     assert found is not None and found["status"].tolist() == [a["status"] for a in advice]
     png = report._plot_advice([(run, found)], tmp_path / report.ADVICE_FIGURE)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # several bags: DIR/<bag>/advice.csv, one worker process per bag (the same rows)
+    many = cli_in_process(["advise", short_bag, short_bag.with_suffix(".missing"), "--out", tmp_path / "many",
+                           "--max-step", "0.1", "--stride", "2", "--jobs", "2"])
+    assert many.returncode == 1 and "case04_test3.missing" in many.stderr     # the missing bag, named
+    assert rows(tmp_path / "many" / short_bag.name / "advice.csv")[1] == advice
     bad = cli_in_process(["advise", short_bag, "--out", tmp_path / "bad", "--joints", "wheel_rf"])
     assert bad.returncode == 2 and "unknown joints" in bad.stderr
 

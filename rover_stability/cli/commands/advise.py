@@ -30,6 +30,8 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="largest change per joint (rad, default 0.2)")
     parser.add_argument("--stride", type=int, default=1, metavar="N",
                         help="advise on every N-th cycle only (default 1: every cycle)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="several BAGs: N worker processes, one bag each (default 1)")
 
 
 @register("advise", help="advise joint configurations that restore the margin, over recordings",
@@ -41,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
         RECONFIGURABLE_JOINTS,
         AdviceRequest,
         BagError,
+        advise_many,
         advise_to,
     )
 
@@ -54,14 +57,22 @@ def run(args: argparse.Namespace) -> int:
     if problem:
         print(f"rover-stability advise: error: {problem}", file=sys.stderr)
         return 2
-    for bag in args.bag:
-        out = args.out if len(args.bag) == 1 else args.out / bag.name.removesuffix(".mcap")
-        try:
-            result = advise_to(bag, out, params_file=args.params_file, request=request, stride=args.stride)
-        except (BagError, ValueError, OSError) as exc:
-            print(f"rover-stability advise: error: {bag}: {exc}", file=sys.stderr)
-            return 1
-        improved = sum(s == "IMPROVED" for s in result.status)
-        print(f"{bag}: {len(result)} cycles advised ({improved} improved) in {result.elapsed:.1f} s; "
-              f"{out / ADVICE_CSV}")
+    kwargs = {"params_file": args.params_file, "request": request, "stride": args.stride}
+    if len(args.bag) > 1:
+        failed = 0
+        for bag, cycles, improved, seconds, error in advise_many(args.bag, args.out, jobs=args.jobs, **kwargs):
+            if error:
+                failed += 1
+                print(f"rover-stability advise: error: {bag}: {error}", file=sys.stderr)
+            else:
+                print(f"{bag}: {cycles} cycles advised ({improved} improved) in {seconds:.1f} s")
+        return 1 if failed else 0
+    try:
+        result = advise_to(args.bag[0], args.out, **kwargs)
+    except (BagError, ValueError, OSError) as exc:
+        print(f"rover-stability advise: error: {args.bag[0]}: {exc}", file=sys.stderr)
+        return 1
+    improved = sum(s == "IMPROVED" for s in result.status)
+    print(f"{args.bag[0]}: {len(result)} cycles advised ({improved} improved) in {result.elapsed:.1f} s; "
+          f"{args.out / ADVICE_CSV}")
     return 0
