@@ -310,7 +310,8 @@ def _lp_step(s: sens.MarginSensitivity, x: np.ndarray, lo: np.ndarray, hi: np.nd
     # variables [d (k), t]; minimise -t; t - g d <= m
     a_ub = np.column_stack([-g, np.ones(len(m))])
     bounds = [(max(lo[j] - x[j], -radius), min(hi[j] - x[j], radius)) for j in cols.tolist()] + [(None, None)]
-    res = linprog(np.r_[np.zeros(cols.size), -1.0], A_ub=a_ub, b_ub=m, bounds=bounds, method="highs")
+    res = linprog(np.r_[np.zeros(cols.size), -1.0], A_ub=a_ub, b_ub=m, bounds=bounds, method="highs",
+                  options={"presolve": False})             # a few rows: presolve costs more than it saves
     if res.status != 0 or res.x is None:
         return None
     d = np.zeros(8)
