@@ -66,6 +66,7 @@ stability_monitor:
     contact_height_tolerance: 0.02   # m
     # /stability/markers (visualization_msgs/MarkerArray, RViz2/Foxglove) of the newest cycle
     markers_rate_hz: 10.0            # Hz, on a timer off the fast cycle; 0 = not published
+    sensitivity_rate_hz: 10.0        # Hz, /stability/margin_sensitivity of the newest known cycle; 0 = off
     # Trust (docs/reliability.md): key file (chmod 600) of the HMAC-SHA256 auth_code on the margin
     # and acceleration limits, the same on stability_supervisor; "" = unsigned (a startup warning)
     auth_key_file: ""

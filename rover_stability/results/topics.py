@@ -90,6 +90,10 @@ MONITOR_TOPICS: tuple[TopicSpec, ...] = (
               "the margins (N*m and m) of every edge of the support polygon, their minimum and its edge, "
               "the support, `tipping`, level, reason, criterion, convention, terrain source, `time_to_tip`; "
               "UNKNOWN: NaN margins"),
+    TopicSpec("/stability/margin_sensitivity", "rover_stability_msgs/msg/MarginSensitivity", Direction.PUBLISHED,
+              _OUTPUT_QOS, "at `sensitivity_rate_hz` when a new known cycle ran",
+              "d margin_min_per_weight / d joint (m/rad) of the eight reconfigurable joints, the active edge, "
+              "valid (docs/advisor.md)"),
     TopicSpec("/stability/markers", "visualization_msgs/msg/MarkerArray", Direction.PUBLISHED, _OUTPUT_QOS,
               "at `markers_rate_hz` when a new cycle ran",
               "support polygon, contacts, normal forces, centre of mass, universal force, level (RViz2, "
@@ -100,6 +104,10 @@ MONITOR_TOPICS: tuple[TopicSpec, ...] = (
               "activation; WARN while losses exceed `loss_warn_fraction`) and "
               "`stability_monitor: stability` (cycles, UNKNOWN cycles, compute time, tilt discrepancy, level, "
               "reason, terrain source); OK/WARN/ERROR/STALE for OK/WARN/ALARM/UNKNOWN"),
+    TopicSpec("~/advise_configuration", "rover_stability_msgs/srv/AdviseConfiguration", Direction.SERVICE,
+              "service", "on request",
+              "the joint configuration (within the limits and the largest change) that maximises the minimum "
+              "edge margin on the newest cycle, its predicted attitude, support and margins (docs/advisor.md)"),
 )
 
 #: The stability_supervisor's topics and services.

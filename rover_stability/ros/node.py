@@ -60,6 +60,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
+from rover_stability.advisor.configuration_advisor import unknown
 from rover_stability.model.kernel_cache import warm_step
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.config import TerrainSource
@@ -81,13 +82,15 @@ from rover_stability.results.markers import cycle_markers
 from rover_stability.results.qos import input_qos, output_qos, state_qos
 from rover_stability.ros import conversions as conv
 from rover_stability.ros import diagnostics as diag
+from rover_stability.ros.advisor_endpoints import ADVISE_SERVICE, SENSITIVITY_TOPIC, AdvisorEndpoints, fill_response
 from rover_stability.ros.input_losses import sequence_of
 from rover_stability.ros.markers import MARKERS_TOPIC, marker_array
 from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.pipeline_engine import PipelineEngine
 from rover_stability.ros.qos import to_rclpy
 from rover_stability.ros.spinner import WithMessageInfo, run_lifecycle_node
-from rover_stability_msgs.msg import TerrainContact
+from rover_stability_msgs.msg import MarginSensitivity, TerrainContact
+from rover_stability_msgs.srv import AdviseConfiguration
 
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
 OUTPUT_TOPICS = {**{key: topic for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}, "diagnostics": "/diagnostics"}
@@ -129,6 +132,8 @@ class StabilityMonitor(LifecycleNode):
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
+        self._advisor: Optional[AdvisorEndpoints] = None
+        self._advisor_services: list[Any] = []
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self) -> None:
@@ -162,6 +167,8 @@ class StabilityMonitor(LifecycleNode):
             # the engine restarts (estimators, buffers, level monitor) with the new values
             self.engine = PipelineEngine(settings)
             self._sync = StampSynchronizer(settings["sync_timeout"])
+            if self._advisor is not None:        # the advisor on the new engine's model and settings
+                self._advisor = AdvisorEndpoints(self.engine.pipeline.model, settings)
             self.get_logger().info("parameters changed: pipeline restarted")
         return SetParametersResult(successful=True)
 
@@ -198,6 +205,12 @@ class StabilityMonitor(LifecycleNode):
         self._pubs["diagnostics"] = pub(DiagnosticArray, OUTPUT_TOPICS["diagnostics"], out_qos)
         if s["markers_rate_hz"] > 0:
             self._pubs["markers"] = pub(MarkerArray, MARKERS_TOPIC, out_qos)
+        # the configuration advisor (issue 21) on the newest cycle the node keeps (self._cycles.latest)
+        self._advisor = AdvisorEndpoints(self.engine.pipeline.model, s)
+        if s["sensitivity_rate_hz"] > 0:
+            self._pubs["margin_sensitivity"] = pub(MarginSensitivity, SENSITIVITY_TOPIC, out_qos)
+        # (not `_services`: rclpy's Node keeps its own services there)
+        self._advisor_services = [self.create_service(AdviseConfiguration, ADVISE_SERVICE, self._on_advise)]
         in_qos = to_rclpy(input_qos(s["input_reliability"], s["input_depth"]))
         # raw: the callbacks get the serialized bytes and the MessageInfo (sequence numbers)
         self._subs = [
@@ -226,6 +239,8 @@ class StabilityMonitor(LifecycleNode):
         self._timers = [self.create_timer(s["diagnostics_period"], self._publish_diagnostics)]
         if s["markers_rate_hz"] > 0:
             self._timers.append(self.create_timer(1.0 / s["markers_rate_hz"], self._publish_markers))
+        if s["sensitivity_rate_hz"] > 0:
+            self._timers.append(self.create_timer(1.0 / s["sensitivity_rate_hz"], self._publish_sensitivity))
         if s["cycle_mode"] == CycleMode.TIMER:
             self._timers.append(self.create_timer(1.0 / s["cycle_rate_hz"], self._on_cycle_timer))
         elif s["sync_policy"] == SyncPolicy.STAMP:
@@ -263,7 +278,9 @@ class StabilityMonitor(LifecycleNode):
             self.destroy_subscription(sub)
         for p in self._pubs.values():
             self.destroy_lifecycle_publisher(p)
-        self._subs, self._pubs = [], {}
+        for srv in self._advisor_services:
+            self.destroy_service(srv)
+        self._subs, self._pubs, self._advisor_services = [], {}, []
         self.engine = None
 
     # --- inputs -------------------------------------------------------------------------------------
@@ -382,6 +399,18 @@ class StabilityMonitor(LifecycleNode):
         values = cycle_markers(result, self.settings.pipeline.levels)
         self._pubs["markers"].publish(marker_array(values, conv.time_msg(result.stamp_ns),
                                                    self.settings["frame_id"]))
+
+    def _publish_sensitivity(self) -> None:
+        """/stability/margin_sensitivity of the newest cycle, at sensitivity_rate_hz (nothing new: nothing sent)."""
+        msg = self._advisor.sensitivity_msg(self._cycles.latest) if self._advisor is not None else None
+        if msg is not None and self._active and "margin_sensitivity" in self._pubs:
+            self._pubs["margin_sensitivity"].publish(msg)
+
+    def _on_advise(self, req: AdviseConfiguration.Request, res: AdviseConfiguration.Response) -> Any:
+        """~/advise_configuration on the newest cycle (UNKNOWN with the reason when there is none)."""
+        if self._advisor is None:
+            return fill_response(res, unknown("stability_monitor not configured"), (), Header())
+        return self._advisor.advise(req, res, self._cycles.latest, self._active)
 
     def _publish_diagnostics(self) -> None:
         if not self._active or "diagnostics" not in self._pubs or self.engine is None:
