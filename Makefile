@@ -88,6 +88,12 @@ $(DEPS_STAMP):
 
 setup-parts: $(MSGS_STAMP) $(PKG_STAMP)
 
+# The two steps below write into the venv's site-packages side by side: pip (installing this
+# package) reads every installed distribution's metadata, which a `cmake --install` (or the removal
+# of a previous build's files) half-written makes fail ("expected string or bytes-like object").
+# Each writing step holds this lock; the builds and the kernel compile run in parallel.
+SITE_LOCK = flock $(STAMPS)/site-packages.lock
+
 # 2. The interface packages (msg_defs/<pkg>/, ament_cmake + rosidl) built and installed into the
 # venv, one CMake build each; one of UNDERLAY_OPTIONAL is skipped when the venv already has it
 # from elsewhere (checked after removing what a previous build of ours installed).
@@ -96,7 +102,7 @@ $(MSGS_STAMP): $(DEPS_STAMP)
 	rm -f $(STAMPS)/msgs-*
 	# Remove what a previous build installed (e.g. a renamed .msg), then build from scratch.
 	if [ -f $(STAMPS)/msgs.manifest ]; then \
-	  tr '\n' '\0' < $(STAMPS)/msgs.manifest | xargs -0 rm -f; rm -f $(STAMPS)/msgs.manifest; fi
+	  tr '\n' '\0' < $(STAMPS)/msgs.manifest | $(SITE_LOCK) xargs -0 rm -f; rm -f $(STAMPS)/msgs.manifest; fi
 	rm -rf $(MSG_BUILD) $(BUILD)/rover_stability_msgs
 	: > $(MSG_BUILD).manifest
 	for pkg in $(MSG_PACKAGES); do \
@@ -106,7 +112,7 @@ $(MSGS_STAMP): $(DEPS_STAMP)
 	    -DCMAKE_INSTALL_PREFIX=$(VENV) -DPython3_EXECUTABLE=$(VPY) \
 	    -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF --log-level=WARNING; \
 	  AMENT_PREFIX_PATH=$(VENV) CMAKE_PREFIX_PATH=$(VENV) cmake --build $(MSG_BUILD)/$$pkg -j $(JOBS) -- --no-print-directory -s; \
-	  cmake --install $(MSG_BUILD)/$$pkg > $(MSG_BUILD)/$$pkg/install.log; \
+	  $(SITE_LOCK) cmake --install $(MSG_BUILD)/$$pkg > $(MSG_BUILD)/$$pkg/install.log; \
 	  { cat $(MSG_BUILD)/$$pkg/install_manifest.txt; echo; } >> $(MSG_BUILD).manifest; \
 	done
 	grep -v '^$$' $(MSG_BUILD).manifest > $(STAMPS)/msgs.manifest || true
@@ -121,7 +127,7 @@ $(PKG_STAMP): $(DEPS_STAMP)
 	@echo "== rover_stability: pip install . (key $(PKG_KEY))"
 	rm -f $(STAMPS)/pkg-*
 	rm -rf $(BUILD)/lib $(BUILD)/bdist.* rover_stability.egg-info
-	$(VPIP) install -q --no-deps --no-build-isolation --use-pep517 .
+	$(SITE_LOCK) $(VPIP) install -q --no-deps --no-build-isolation --use-pep517 .
 	rm -rf $(BUILD)/lib $(BUILD)/bdist.* rover_stability.egg-info
 	@echo "== rover_stability: compiling the model's kernels into the installed package's cache"
 	cd $(BUILD) && $(VPY) -m rover_stability.model.kernel_cache --fresh
