@@ -170,8 +170,8 @@ def node_publication(recorded: Trees) -> Trees:
     sessions = set()
     out: Trees = {}
     for topic, items in recorded.items():
-        items = sorted(items, key=lambda item: stamp_ns(item[1]))
-        if items and "sequence" in items[0][1]:
+        if items and "sequence" in items[0][1]:        # the state topics (others may have no header)
+            items = sorted(items, key=lambda item: stamp_ns(item[1]))
             seqs = [tree["sequence"] for _, tree in items]
             assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), f"{topic}: sequences {seqs[:5]}..."
             sessions |= {tree["session_id"] for _, tree in items}
@@ -187,8 +187,8 @@ def offline_publication(offline: Trees) -> Trees:
     0, session 0, zero code) and left out."""
     out: Trees = {}
     for topic, items in offline.items():
-        items = sorted(items, key=lambda item: stamp_ns(item[1]))
         if items and "sequence" in items[0][1]:
+            items = sorted(items, key=lambda item: stamp_ns(item[1]))
             assert [(tree["sequence"], tree["session_id"], any(tree["auth_code"])) for _, tree in items] == \
                 [(i, 0, False) for i in range(len(items))], topic
             items = [(t, {k: v for k, v in tree.items() if k not in PUBLICATION}) for t, tree in items]

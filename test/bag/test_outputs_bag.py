@@ -37,6 +37,7 @@ from rover_stability.bag import cdr_columns as cc
 from rover_stability.bag.bulk_writer import qos_dicts, yaml_text
 from rover_stability.bag.typestore import typestore
 from rover_stability.results import messages as msgs
+from rover_stability.results.authentication import TAIL_BYTES
 from rover_stability.results.message_columns import Ragged, Strings, columns_from_cycles
 from rover_stability.tools.evaluate import Evaluation, run_bag, write_outputs, write_outputs_bag
 
@@ -199,7 +200,10 @@ def test_node_edge_bytes_equal_rosbags_cycle_by_cycle(irregular_bag: Path) -> No
     for published in (by_values, by_columns):
         assert [item[:2] for item in published] == [item[:2] for item in ref]
         for i, (a, b) in enumerate(zip(published, ref)):
-            assert a[2] == b[2], (i, a[0], a[1], a[2].hex(), b[2].hex())
+            # the state topics' publication fields (sequence, session, code) are the node's own:
+            # results/authentication.Publication writes them into these bytes just before publish
+            body = len(b[2]) - (TAIL_BYTES if a[0] in msgs.STATE_KEYS else 0)
+            assert len(a[2]) == len(b[2]) and a[2][:body] == b[2][:body], (i, a[0], a[1], a[2].hex(), b[2].hex())
 
 
 def test_stream_encoder_refuses_what_encode_refuses() -> None:

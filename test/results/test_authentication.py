@@ -124,16 +124,24 @@ def test_key_file_readable_only_by_its_owner(tmp_path: Path) -> None:
 def test_rclpy_buffers_are_cut_to_the_message_before_signing() -> None:
     """rclpy's serialize_message may size its buffer past the message (an UNKNOWN margin's empty
     float64 sequences): trim_to_tail cuts it at the auth code, found by the session id, so the
-    signed bytes are exactly the CDR rosbags reads (its size check is strict) and verify."""
+    signed bytes are exactly the CDR rosbags reads (its size check is strict) and verify. (The
+    node publishes cdr_columns' exact bytes; this serves a publisher of rclpy messages, as the
+    trust tests' rig.)"""
     from rclpy.serialization import serialize_message
 
-    from rover_stability.pipeline.cycle_result import unknown_result
     from rover_stability.ros import conversions as conv
+    from rover_stability_msgs.msg import AccelerationLimits, StabilityMargin
 
     pubs = auth.Publication.activation(("margin", "acceleration_limits"), KEY)
-    result = unknown_result(1_700_000_000_000_000_001, "no imu received")
+    nan = float("nan")
+    unknown = StabilityMargin(margin=[nan] * 4, margin_per_weight=[nan] * 4, margin_min=nan,
+                              margin_min_per_weight=nan, time_to_tip=nan, level=StabilityMargin.UNKNOWN,
+                              reason="no imu received", convention="physical", criterion="thesis_moment")
+    limits = AccelerationLimits(ax_min=nan, ax_max=nan, ay_min=nan, ay_max=nan, level=0.02)
     lengths = []
-    for key, msg in conv.OutputMessages("physical").build(result, conv.time_msg(result.stamp_ns), "base_stabilized"):
+    for key, msg in (("margin", unknown), ("acceleration_limits", limits)):
+        msg.header.stamp = conv.time_msg(1_700_000_000_000_000_001)
+        msg.header.frame_id = "base_stabilized"
         pub = pubs[key]
         msg.session_id = pub.session_id
         raw = serialize_message(msg)

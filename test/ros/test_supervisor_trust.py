@@ -354,7 +354,8 @@ def test_the_keyed_supervisor_acts_only_on_signed_margins(tmp_path: Path, rig: R
         rig.publish_margins(auth.Publication(key))
         rig.wait(lambda: rig.last_state() is not None and rig.last_state().action == SS.PASS, 30.0,
                  "PASS on signed OK margins", sup)
-        assert passing(rig.outputs(time.monotonic() - 0.3))
+        t_pass = time.monotonic()          # the commands after the PASS state pass (the next one on)
+        rig.wait(lambda: bool(passing(rig.outputs(t_pass))), 2.0, "a command passed after PASS", sup)
         rig.publish_margins(auth.Publication(None))                # unsigned: anyone on the domain
         t_unsigned = time.monotonic()
         rig.wait(lambda: "auth_code does not verify" in rig.last_state().reason, 2.0, "the refusal", sup)
