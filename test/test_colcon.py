@@ -1,7 +1,8 @@
 """The colcon workspace build, the way a ROS user builds the two packages (docs/guide/monitor.md,
 "In a colcon workspace"): the repository cloned into ``ws/src/rover_stability``, colcon from PyPI (pinned,
-in the venv) builds ``rover_stability_msgs`` and ``grid_map_msgs`` (msg_defs/*, ament_cmake) and ``rover_stability``
-(ament_python) into ``ws/install`` against the pinned wheels, and the node started from that
+in the venv) lists ``rover_stability_msgs`` and ``grid_map_msgs`` (msg_defs/*, ament_cmake) and ``rover_stability``
+and builds the first and the last (ament_python) into ``ws/install`` against the pinned wheels (grid_map_msgs
+from the underlay, the venv, as a mapping stack has it), and the node started from that
 install space's setup script (``install/setup.sh``) imports both packages from there and
 publishes margins equal to the model's.
 
@@ -53,6 +54,9 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     start = time.monotonic()
     r = subprocess.run(
         [str(COLCON), "--log-base", "log", "build", "--base-paths", *BASE_PATHS,
+         # grid_map_msgs is on this underlay (make setup built it into the venv), as it is on a
+         # stack that maps its terrain: ignored, as a user with it on the underlay does (~40 s)
+         "--packages-ignore", "grid_map_msgs",
          "--event-handlers", "console_direct+", "--cmake-args", "-DBUILD_TESTING=OFF",
          f"-DPython3_EXECUTABLE={sys.executable}"],
         cwd=ws, env=env, capture_output=True, text=True, timeout=900, check=False)
