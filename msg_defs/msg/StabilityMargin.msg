@@ -43,9 +43,58 @@ string min_edge_name
 # NaN when unknown.
 float64 time_to_tip
 
-# Level (OK, WARN, ALARM, UNKNOWN) and why (empty when OK).
+# Level (OK, WARN, ALARM, UNKNOWN) and why (empty when OK): every reason, most important first,
+# joined by "; " (worded from the codes below by rover_stability/pipeline/reasons.py).
 uint8 level
 string reason
+
+# The first reason as data: its code (REASON_*; REASON_NONE when OK), the edge or input field it is
+# about (a support edge such as "rf-lr" or a side such as "right"; for an input the field, joint
+# or wheel, e.g. "orientation", "wheel_rf", "lf"; "" when none) and its value (the margin in the
+# criterion's unit, m or rad; a time to tip, age or gap in s; a count; a stamp in s; NaN when none).
+uint8 REASON_NONE=0
+uint8 REASON_BELOW_ALARM=1           # the driving minimum holds the level at ALARM
+uint8 REASON_BELOW_WARN=2            # the driving minimum holds the level at WARN
+uint8 REASON_TIME_TO_TIP=3           # WARN early: the predicted time to tip is below time_to_tip_warn
+uint8 REASON_TIPPING=4               # no non-negative normal-force distribution balances the load
+uint8 REASON_KNIFE_EDGE=5            # two wheels may carry load
+uint8 REASON_ONE_WHEEL=6             # one wheel may carry load
+uint8 REASON_AIRBORNE=7              # no wheel may carry load
+uint8 REASON_NO_SUPPORT_POLYGON=8    # a peer criterion without a support polygon
+uint8 REASON_MODEL_ERROR=9
+uint8 REASON_SUPPORT_PLANE_ERROR=10
+uint8 REASON_NO_JOINT_STATES=20
+uint8 REASON_JOINT_STATES_STALE=21
+uint8 REASON_JOINT_STATES_BACKWARDS=22
+uint8 REASON_JOINT_STATES_NOT_NUMERIC=23
+uint8 REASON_JOINT_STATES_WRONG_SIZE=24
+uint8 REASON_JOINT_STATES_NO_VELOCITY=25
+uint8 REASON_JOINT_NAME_TWICE=26
+uint8 REASON_JOINT_MISSING=27
+uint8 REASON_JOINT_NOT_FINITE=28
+uint8 REASON_JOINT_ACCELERATION_PENDING=29
+uint8 REASON_NO_IMU=30
+uint8 REASON_IMU_NOT_BEFORE=31
+uint8 REASON_IMU_STALE=32
+uint8 REASON_IMU_BACKWARDS=33
+uint8 REASON_IMU_NOT_NUMERIC=34
+uint8 REASON_IMU_WRONG_SIZE=35
+uint8 REASON_IMU_NOT_FINITE=36
+uint8 REASON_IMU_NO_ORIENTATION=37
+uint8 REASON_IMU_BAD_QUATERNION=38
+uint8 REASON_NO_TERRAIN=40
+uint8 REASON_TERRAIN_NOT_BEFORE=41
+uint8 REASON_TERRAIN_STALE=42
+uint8 REASON_TERRAIN_BACKWARDS=43
+uint8 REASON_TERRAIN_NOT_NUMERIC=44
+uint8 REASON_TERRAIN_WRONG_SIZE=45
+uint8 REASON_TERRAIN_NOT_FINITE=46
+uint8 REASON_TERRAIN_BAD_HINT=47
+uint8 REASON_INACTIVE=50
+uint8 REASON_INTERNAL_ERROR=51
+uint8 reason_code
+string reason_edge
+float64 reason_value
 
 # The criterion that drives the level and time_to_tip: "thesis_moment" (the margins above),
 # "dynamic_margin", "static_margin", "energy_margin" or "force_angle" (the minima of

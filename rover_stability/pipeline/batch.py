@@ -31,11 +31,11 @@ path.
 """
 from __future__ import annotations
 
-import math
+import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, overload
+from typing import Any, TypeVar, overload
 
 import numpy as np
 
@@ -43,21 +43,16 @@ from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import HINT_NO_CONTACT, rotate_about_vertical
-from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
+from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
-from rover_stability.pipeline.config import (
-    CRITERION_UNITS,
-    AccelerationSource,
-    AttitudeSource,
-    Criterion,
-    PipelineConfig,
-)
+from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
 from rover_stability.pipeline.cycle_result import CycleResult
 from rover_stability.pipeline.estimation import imu_in_heading_frame_numpy
 from rover_stability.pipeline.input_stage import _joint_index
-from rover_stability.pipeline.level_policy import NO_SUPPORT_REASON
+from rover_stability.pipeline.level_policy import PolicyState, decide
+from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.terrain_source import USED_SUPPORT_PLANE, USED_TOPIC, choose
 
 
@@ -69,15 +64,15 @@ class NotBatchable(ValueError):
 class BatchResult:
     """The cycles of a recording as arrays. n joint states, k of them known (not UNKNOWN).
 
-    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reason: n strings (made
-    on first access: LazyTexts);
+    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reasons: n tuples of
+    reasons.Reason (made on first access: Lazy), :attr:`reason` their texts;
     known: (k,) indices of the known
     cycles; output: ModelOutput of the k known cycles; model_input: their ModelInput;
     criteria: CriteriaOutput of the k; time_to_tip: (n,) s (NaN when UNKNOWN); elapsed: s."""
 
     stamp_ns: np.ndarray
     level: np.ndarray
-    reason: Sequence[str]
+    reasons: Sequence[tuple[Reason, ...]]
     known: np.ndarray
     output: ModelOutput
     model_input: ModelInput
@@ -90,6 +85,11 @@ class BatchResult:
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
+
+    @functools.cached_property
+    def reason(self) -> Sequence[str]:
+        """The reasons' texts (reasons.reason_text), n strings made on first access."""
+        return Lazy(len(self), lambda: [reason_text(r) for r in self.reasons])
 
     def cycles(self) -> list[CycleResult]:
         """One CycleResult per joint state, as the per-cycle pipeline returns them (output and
@@ -108,7 +108,7 @@ class BatchResult:
             j = int(where[i])
             if j < 0:
                 result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
-                                          reason=self.reason[i], output=None, model_input=None,
+                                          reasons=self.reasons[i], output=None, model_input=None,
                                           compute_time=per))
                 continue
             s = slice(j, j + 1)
@@ -117,7 +117,7 @@ class BatchResult:
             inp = ModelInput(**in_kw)
             peers = crit.CriteriaOutput(**{k: v[s] for k, v in cr_fields})
             result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
-                                      reason=self.reason[i], output=out, model_input=inp, compute_time=per,
+                                      reasons=self.reasons[i], output=out, model_input=inp, compute_time=per,
                                       criteria=peers, time_to_tip=float(self.time_to_tip[i]),
                                       lifted_wheels=self.lifted[j] if self.lifted else (),
                                       terrain_source=USED_TOPIC,
@@ -146,8 +146,8 @@ def _joint_arrays(arrays: Any, config: PipelineConfig) -> tuple[np.ndarray, np.n
     if any(n is not first and n != first for n in names):
         raise NotBatchable("joint-state names change")
     duplicate, missing, idx = _joint_index(list(first), [config.joint_names[j] for j in fr.JOINTS])
-    if duplicate or missing or idx is None:
-        raise NotBatchable(duplicate or missing)
+    if duplicate is not None or missing is not None or idx is None:
+        raise NotBatchable(reason_text(r for r in (duplicate, missing) if r is not None))
     k = len(first)
     pos, vel = js.columns["position"], js.columns["velocity"]
     if not (np.all(js.counts["position"] == k) and np.all(js.counts["velocity"] == k)):
@@ -159,24 +159,24 @@ def _joint_arrays(arrays: Any, config: PipelineConfig) -> tuple[np.ndarray, np.n
 
 
 def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, time_constant: float, max_gap: float
-                        ) -> tuple[np.ndarray, list[str]]:
+                        ) -> tuple[np.ndarray, dict[int, float]]:
     """JointAccelerationEstimator over a whole stream (int ns stamps, increasing): (n, 12)
     accelerations (NaN rows where it gives none) and per sample the note ("" or why none).
     The differences are array operations; the low-pass recursion loops over the samples with
     the estimator's expression, a + dt / (tau + dt) * (raw - a), on 12-vectors."""
     n = stamps_ns.shape[0]
     acc = np.full(velocity.shape, np.nan)
-    notes = [""] * n
+    notes: dict[int, float] = {}
     if n == 0:
         return acc, notes
     dt = seconds(np.diff(stamps_ns))
     raw = (velocity[1:] - velocity[:-1]) / dt[:, None]
     tau = float(time_constant)
-    notes[0] = "first joint state"
+    notes[0] = np.nan
     a: np.ndarray | None = None
     for k, d in enumerate(dt.tolist(), start=1):
         if d > max_gap:
-            notes[k] = f"estimator reset after a gap of {d:.3f} s"
+            notes[k] = d
             a = None
             continue
         r = raw[k - 1]
@@ -235,53 +235,27 @@ def _terrain(arrays: Any) -> dict[str, np.ndarray]:
     return cols
 
 
-def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float) -> tuple[np.ndarray, list[str]]:
+#: per kind: the reason codes of no sample received and of one older than the timeout
+_SELECT_CODES = {"imu": (ReasonCode.NO_IMU, ReasonCode.IMU_STALE),
+                 "terrain": (ReasonCode.NO_TERRAIN, ReasonCode.TERRAIN_STALE)}
+
+
+def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float
+            ) -> tuple[np.ndarray, dict[int, Reason]]:
     """Index of the latest sample at or before each joint state ((n,), -1 none) and the
     pipeline's reason where there is no fresh one ("" otherwise)."""
     sample_ns = np.asarray(sample_ns, dtype=np.int64)
     idx = np.searchsorted(sample_ns, joint_ns, side="right") - 1
-    reasons = [""] * joint_ns.size
+    none, stale = _SELECT_CODES[kind]
+    reasons: dict[int, Reason] = {}
     for i in np.flatnonzero(idx < 0).tolist():
-        reasons[i] = f"no {kind} received"
+        reasons[i] = Reason(none)
     has = idx >= 0
     age = np.full(joint_ns.size, -np.inf)
     age[has] = seconds(joint_ns[has] - sample_ns[idx[has]])
     for i in np.flatnonzero(age > timeout).tolist():
-        reasons[i] = f"{kind} older than {timeout:g} s (age {age[i]:.3f} s)"
+        reasons[i] = Reason(stale, "", float(age[i]), timeout)
     return idx, reasons
-
-
-# --- time to tip ---------------------------------------------------------------------------------
-def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: crit.TimeToTipConfig) -> np.ndarray:
-    """TimeToTip.update over known cycles in order: t (k,) s increasing, value (k,) the driving
-    value, segment (k,) int: a new segment where TimeToTip restarts (its history is empty)."""
-    k = t.shape[0]
-    out = np.full(k, math.inf)
-    if k == 0:
-        return out
-    # window start: the first sample of the segment with t >= t_i - window (drop_before)
-    new = np.flatnonzero(np.diff(segment) != 0) + 1
-    starts = np.concatenate([[0], new])
-    seg_of = np.repeat(np.arange(starts.size), np.diff(np.append(starts, k)))
-    seg_start = starts[seg_of]
-    lo = np.searchsorted(t, t - config.window, side="left")
-    lo = np.maximum(lo, seg_start)
-    count = np.arange(k) - lo + 1
-    reached = value <= 0.0
-    out[reached] = 0.0
-    fit = ~reached & (count >= config.min_samples) & (count >= 2)
-    rows = np.flatnonzero(fit)
-    if rows.size == 0:
-        return out
-    width = int(count[rows].max())
-    chunk = max(1, 500_000 // max(width, 1))                 # rows per pass: ~20 MB of window sums
-    offs = np.arange(width)[None, :]
-    for a in range(0, rows.size, chunk):
-        r = rows[a:a + chunk]
-        j = np.minimum(lo[r][:, None] + offs, r[:, None])    # the window, oldest first
-        s = (t[j] - t[r][:, None]) / config.window
-        out[r] = crit.fit_time_to_tip(s, value[j], count[r], config)
-    return out
 
 
 # --- the whole recording -------------------------------------------------------------------------
@@ -304,27 +278,25 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     acc, notes = joint_accelerations(joint_ns, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
     # why each cycle is UNKNOWN, in the pipeline's order (joints, imu, terrain): only the cycles
     # that have a reason get a list (a recording has few)
-    reasons: dict[int, list[str]] = {}
+    reasons: dict[int, list[Reason]] = {}
 
-    def add(i: int, text: str) -> None:
-        reasons.setdefault(i, []).append(text)
+    def add(i: int, reason: Reason) -> None:
+        reasons.setdefault(i, []).append(reason)
 
-    for i, note in enumerate(notes):
-        if note:
-            add(i, f"estimating joint accelerations ({note})")
+    for i, gap in notes.items():
+        add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", gap))
     imu = None
     if c.imu_required:
         imu = _imu(arrays, params, c)
         imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout)
-        for i, r in enumerate(imu_reason):
-            if r:
-                add(i, r)
+        for i, r in sorted(imu_reason.items()):
+            add(i, r)
     terrain = _terrain(arrays)
     ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], joint_ns, c.terrain_timeout)
     # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
     plane = c.support_plane_possible
     used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
-    stale = [i for i, r in enumerate(ter_reason) if r]
+    stale = sorted(ter_reason)
     present = ({False} if stale else set()) | ({True} if len(stale) < n else set())
     for fresh in present:
         if used[fresh] == USED_SUPPORT_PLANE:
@@ -334,7 +306,7 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             add(i, ter_reason[i])
     if not used[True]:                                       # (a valid configuration never has it)
         for i in sorted(set(range(n)) - set(stale)):
-            add(i, "")
+            add(i, Reason(ReasonCode.NONE))
     is_known = np.ones(n, dtype=bool)
     is_known[list(reasons)] = False
     known = np.flatnonzero(is_known)
@@ -358,19 +330,25 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise NotBatchable(f"the model refused a sample ({exc})") from None
-    level, known_reasons, ttt = _levels(seconds(joint_ns), known, n, out, peers, c)
+    restart = np.ones(known.size, dtype=bool)        # the policy restarts after an UNKNOWN cycle
+    restart[1:] = np.diff(known) != 1
+    policy, _ = decide(joint_ns[known], out, peers, restart, PolicyState(), c)
+    level = np.full(n, UNKNOWN, dtype=np.uint8)
+    level[known] = policy.level
+    ttt = np.full(n, np.nan)
+    ttt[known] = policy.time_to_tip
 
-    def reason_texts() -> list[str]:
-        texts = [""] * n
+    def reason_items() -> list[tuple[Reason, ...]]:
+        items: list[tuple[Reason, ...]] = [()] * n
         for i, r in reasons.items():
-            texts[i] = "; ".join(r)
-        for j, text in zip(known.tolist(), known_reasons()):
-            texts[j] = text
-        return texts
+            items[i] = tuple(r)
+        for j, i in enumerate(known.tolist()):
+            items[i] = policy.reasons(j)
+        return items
 
     envelopes = ([cycle_envelope(model, inp.sample(j), c.levels.alarm, out.sample(j)) for j in range(len(known))]
                  if c.acceleration_envelope else [])
-    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=LazyTexts(n, reason_texts), known=known,
+    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
                        elapsed=time.perf_counter() - start, envelopes=envelopes)
 
@@ -402,135 +380,37 @@ def _evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tol
     return inp, out, names
 
 
-def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """LevelPolicy.driving_value for every sample: (value (k,), edge (k,); NaN, -1
-    without a support polygon)."""
-    name = config.criterion
-    if name == Criterion.THESIS:
-        return np.asarray(out.margin_min_per_weight, float), np.asarray(out.min_edge).astype(np.intp)
-    values = {Criterion.DYNAMIC_MARGIN: peers.dynamic_margin, Criterion.STATIC_MARGIN: peers.static_margin,
-              Criterion.ENERGY_MARGIN: peers.energy_margin,
-              Criterion.FORCE_ANGLE: peers.force_angle / float(out.weight)}[name]
-    ok = np.all(np.isfinite(values), axis=1)
-    edge = np.where(ok, np.argmin(np.where(ok[:, None], values, 0.0), axis=1), -1)
-    value = np.where(ok, np.take_along_axis(values, np.maximum(edge, 0)[:, None], axis=1)[:, 0], np.nan)
-    return value, edge
+T = TypeVar("T")
 
 
-def _edge_name(out: ModelOutput, j: int, edge: int, criterion: str) -> str:
-    """level_policy._edge_name of sample j."""
-    if criterion != Criterion.THESIS or out.convention == "thesis":
-        return f"{fr.EDGES[edge]} edge"
-    name = out.margin_min_edge_name(j)
-    return f"{fr.EDGES[edge]} edge ({name})" if edge < len(fr.EDGES) else f"{name or 'no'} edge"
+class Lazy(Sequence[T]):
+    """n items made on first access by `make` (BatchResult.reasons: the CSV needs none)."""
 
-
-def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: crit.CriteriaOutput,
-            c: PipelineConfig) -> tuple[np.ndarray, Callable[[], list[str]], np.ndarray]:
-    """LevelPolicy.decide over the known cycles, with the monitors restarted on every
-    UNKNOWN cycle: (levels (n,), a function giving the reasons of the known cycles, time to tip
-    (n,)). The levels are computed here; the reasons' text (LevelPolicy's words, needed by the
-    outputs bag and the cycles, not by the CSV) when the function is called."""
-    level = np.full(n, UNKNOWN, dtype=np.uint8)
-    ttt_all = np.full(n, np.nan)
-    k = known.size
-    if k == 0:
-        return level, lambda: [], ttt_all
-    value, edge = driving_values(out, peers, c)
-    tk = t[known]
-    no_support = np.isnan(value)
-    # TimeToTip restarts after an UNKNOWN cycle (restart_monitors) and on no support (reset)
-    gap = np.ones(k, dtype=bool)
-    gap[1:] = np.diff(known) != 1
-    restart = gap | np.concatenate([[False], no_support[:-1]])
-    segment = np.cumsum(restart)
-    ttt = np.full(k, np.nan)
-    fit = ~no_support
-    ttt[fit] = time_to_tip(tk[fit], value[fit], segment[fit], c.time_to_tip_config())
-    ttt[no_support] = 0.0
-    if c.criterion == Criterion.THESIS:
-        reached = np.asarray(out.reached(c.levels.reached_tolerance), bool)
-    else:
-        reached = value <= c.levels.reached_tolerance
-    # ModelOutput.alarm_reason is not empty exactly where the rover is tipping or fewer than
-    # three wheels may carry load, in the physical convention (margins.support_alarm_reason)
-    if out.convention != "thesis":
-        has_sr = np.asarray(out.tipping, bool) | (np.asarray(out.support_count) < 3)
-    else:
-        has_sr = np.zeros(k, dtype=bool)
-    early = np.zeros(k, dtype=bool)
-    if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
-        early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
-    monitor = LevelMonitor(c.levels)
-    warn = c.levels.warn
-    lv = np.empty(k, dtype=np.uint8)
-    driving = np.where(early, np.minimum(value, warn), value).tolist()
-    tl, nl, gl, ul = tk.tolist(), no_support.tolist(), gap.tolist(), (reached | has_sr).tolist()
-    update, reset = monitor.update, monitor.reset
-    for j in range(k):
-        if gl[j]:
-            reset()
-        if nl[j]:
-            update(tl[j], -math.inf, True)
-            lv[j] = ALARM
-            continue
-        lv[j] = update(tl[j], driving[j], ul[j])
-    level[known] = lv
-    ttt_all[known] = ttt
-
-    def reasons() -> list[str]:
-        thesis = c.criterion == Criterion.THESIS
-        what = "margin" if thesis else (
-            "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
-        unit = CRITERION_UNITS[c.criterion]
-        texts = [""] * k
-        vl, el, xl, ttl, codes = value.tolist(), edge.tolist(), early.tolist(), ttt.tolist(), lv.tolist()
-        for j in np.flatnonzero(no_support).tolist():
-            texts[j] = NO_SUPPORT_REASON
-        for j in np.flatnonzero((lv != OK) & ~no_support).tolist():
-            v, code = vl[j], codes[j]
-            text = f"minimum {what} {v:.4f} {unit} at the {_edge_name(out, j, el[j], c.criterion)}"
-            if has_sr[j]:
-                sr = out.alarm_reason(j)
-                no_edge = thesis and not out.margin_min_edge_name(j)
-                text = sr if no_edge else f"{sr}; {text}"
-            if xl[j] and code == WARN and v > warn:
-                text = f"time to tip {ttl[j]:.2f} s below {c.time_to_tip_warn:g} s; {text}"
-            texts[j] = text
-        return texts
-
-    return level, reasons, ttt_all
-
-
-class LazyTexts(Sequence[str]):
-    """n strings made on first access by `make` (BatchResult.reason: the CSV needs none)."""
-
-    def __init__(self, n: int, make: Callable[[], list[str]]) -> None:
+    def __init__(self, n: int, make: Callable[[], list[T]]) -> None:
         self._n = n
-        self._make: Callable[[], list[str]] | None = make
-        self._texts: list[str] | None = None
+        self._make: Callable[[], list[T]] | None = make
+        self._items: list[T] | None = None
 
-    def _all(self) -> list[str]:
-        if self._texts is None:
+    def _all(self) -> list[T]:
+        if self._items is None:
             assert self._make is not None
-            self._texts = self._make()
+            self._items = self._make()
             self._make = None
-        return self._texts
+        return self._items
 
     def __len__(self) -> int:
         return self._n
 
     @overload
-    def __getitem__(self, i: int) -> str: ...
+    def __getitem__(self, i: int) -> T: ...
 
     @overload
-    def __getitem__(self, i: slice) -> list[str]: ...
+    def __getitem__(self, i: slice) -> list[T]: ...
 
-    def __getitem__(self, i: int | slice) -> str | list[str]:
+    def __getitem__(self, i: int | slice) -> T | list[T]:
         return self._all()[i]
 
-    def __iter__(self) -> Iterator[str]:
+    def __iter__(self) -> Iterator[T]:
         return iter(self._all())
 
     def __eq__(self, other: object) -> bool:

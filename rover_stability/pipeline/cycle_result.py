@@ -2,13 +2,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 from rover_stability.model.rover_model import ModelInput, ModelOutput
+from rover_stability.pipeline.reasons import Reason, reason_text
 from rover_stability.pipeline.stamps import seconds
 
 
@@ -43,8 +44,8 @@ class CycleResult:
 
     stamp_ns: the joint-state header stamp of the inputs (int ns), or the cycle time when there
       was none; the outputs' header stamp.
-    level: margins.Level (OK / WARN / ALARM / UNKNOWN); reason: why UNKNOWN (or WARN/ALARM: the
-      edge), empty when OK.
+    level: margins.Level (OK / WARN / ALARM / UNKNOWN); reasons: why UNKNOWN (or WARN/ALARM: the
+      edge), most important first (pipeline/reasons.py), empty when OK; :attr:`reason` words them.
     output: the model output (one sample), None when UNKNOWN.
     model_input: the ModelInput the model ran on (also when the model then refused it), None when
       the inputs were missing or bad before the model.
@@ -66,7 +67,7 @@ class CycleResult:
 
     stamp_ns: int
     level: int
-    reason: str
+    reasons: tuple[Reason, ...]
     output: Optional[ModelOutput]
     model_input: Optional[ModelInput]
     compute_time: float
@@ -84,6 +85,11 @@ class CycleResult:
         return self.__dict__
 
     @property
+    def reason(self) -> str:
+        """The published text of the reasons (reasons.reason_text; "" when OK)."""
+        return reason_text(self.reasons)
+
+    @property
     def stamp(self) -> float:
         """The stamp in seconds (float; for display and time axes: the stamp is `stamp_ns`)."""
         return seconds(self.stamp_ns)
@@ -97,12 +103,13 @@ class CycleResult:
         return self.level != UNKNOWN
 
 
-def unknown_result(stamp_ns: int, reason: str, *, model_input: Optional[ModelInput] = None,
+def unknown_result(stamp_ns: int, reasons: Reason | Sequence[Reason], *, model_input: Optional[ModelInput] = None,
                    compute_time: float = 0.0,
                    attitude_discrepancy: float | Callable[[], float] = math.nan,
                    terrain_source: str = "") -> CycleResult:
     """The UNKNOWN CycleResult (no output, NaN margins and time to tip downstream): the one
     constructor the pipeline, the node's guards and its inactive state use."""
-    return CycleResult(stamp_ns=int(stamp_ns), level=UNKNOWN, reason=reason, output=None, model_input=model_input,
+    items = (reasons,) if isinstance(reasons, Reason) else tuple(reasons)
+    return CycleResult(stamp_ns=int(stamp_ns), level=UNKNOWN, reasons=items, output=None, model_input=model_input,
                        compute_time=compute_time, attitude_discrepancy=attitude_discrepancy,
                        terrain_source=terrain_source)

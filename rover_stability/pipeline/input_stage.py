@@ -10,6 +10,7 @@ IMU and terrain samples stamped at or before it, each within its timeout, or the
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Generic, Optional, TypeVar
@@ -28,7 +29,8 @@ from rover_stability.pipeline.estimation import (
     StampedBuffer,
     imu_in_heading_frame,
 )
-from rover_stability.pipeline.stamps import format_stamp, seconds
+from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
+from rover_stability.pipeline.stamps import seconds
 from rover_stability.pipeline.terrain_source import USED_TOPIC, choose, topic_required
 
 
@@ -48,6 +50,21 @@ STEP_ORDER: tuple[str, ...] = (MessageKind.IMU, MessageKind.TERRAIN, MessageKind
 KIND_ORDER: dict[str, int] = {MessageKind.IMU: 0, MessageKind.TERRAIN: 0, MessageKind.JOINT_STATES: 1}
 
 
+#: per input kind, the reason codes of: never received, none at or before the joint-state stamp,
+#: older than its timeout, stamp went backwards, not numeric, wrong size, not finite
+_CODES: dict[str, tuple[ReasonCode, ...]] = {
+    "joint_states": (ReasonCode.NO_JOINT_STATES, ReasonCode.NO_JOINT_STATES, ReasonCode.JOINT_STATES_STALE,
+                     ReasonCode.JOINT_STATES_BACKWARDS, ReasonCode.JOINT_STATES_NOT_NUMERIC,
+                     ReasonCode.JOINT_STATES_WRONG_SIZE, ReasonCode.JOINT_NOT_FINITE),
+    "imu": (ReasonCode.NO_IMU, ReasonCode.IMU_NOT_BEFORE, ReasonCode.IMU_STALE, ReasonCode.IMU_BACKWARDS,
+            ReasonCode.IMU_NOT_NUMERIC, ReasonCode.IMU_WRONG_SIZE, ReasonCode.IMU_NOT_FINITE),
+    "terrain": (ReasonCode.NO_TERRAIN, ReasonCode.TERRAIN_NOT_BEFORE, ReasonCode.TERRAIN_STALE,
+                ReasonCode.TERRAIN_BACKWARDS, ReasonCode.TERRAIN_NOT_NUMERIC, ReasonCode.TERRAIN_WRONG_SIZE,
+                ReasonCode.TERRAIN_NOT_FINITE),
+}
+_MISSING, _NOT_BEFORE, _STALE, _BACKWARDS, _NOT_NUMERIC, _WRONG_SIZE, _NOT_FINITE = range(7)
+
+
 class StampGuard:
     """Refuses a stamp that is not after the last accepted one of the same input (one per kind)."""
 
@@ -55,13 +72,12 @@ class StampGuard:
         self.kind = kind
         self.last_accepted: Optional[int] = None
 
-    def check(self, stamp_ns: int) -> str:
-        """"" when `stamp_ns` may be accepted, else the reason ("<kind> stamp went backwards ...")."""
+    def check(self, stamp_ns: int) -> Optional[Reason]:
+        """None when `stamp_ns` may be accepted, else the reason ("<kind> stamp went backwards ...")."""
         last = self.last_accepted
         if last is not None and not stamp_ns > last:
-            return (f"{self.kind} stamp went backwards ({format_stamp(stamp_ns)} s after the last accepted "
-                    f"{format_stamp(last)} s)")
-        return ""
+            return Reason(_CODES[self.kind][_BACKWARDS], "", stamp_ns, last)
+        return None
 
     def accept(self, stamp_ns: int) -> None:
         self.last_accepted = stamp_ns
@@ -76,7 +92,7 @@ class JointRecord:
     position: Optional[np.ndarray] = None
     velocity: Optional[np.ndarray] = None
     acceleration: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -86,7 +102,7 @@ class ImuRecord:
 
     frame: Optional[ImuFrameSample] = None
     angular_acceleration: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -98,7 +114,7 @@ class TerrainRecord:
     slope_longitudinal: Optional[np.ndarray] = None
     slope_lateral: Optional[np.ndarray] = None
     contact_hint: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -113,35 +129,38 @@ class SelectedInputs:
     terrain_source: str = USED_TOPIC
 
 
-def _vector(value: Any, n: int, what: str) -> tuple[Optional[np.ndarray], str]:
-    """(array (n,), "") or (None, reason)."""
+def _vector(value: Any, n: int, kind: str, name: str) -> tuple[Optional[np.ndarray], Optional[Reason]]:
+    """(array (n,), None) or (None, the reason): field `name` of a `kind` message."""
     try:
         a = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        return None, f"{what} is not numeric"
+        return None, Reason(_CODES[kind][_NOT_NUMERIC], name)
     if a.size != n:
-        return None, f"{what} has {a.size} values, expected {n}"
-    return a, ""
+        return None, Reason(_CODES[kind][_WRONG_SIZE], name, a.size, n)
+    return a, None
 
 
 #: Distinct JointState name lists whose joint indices a stage keeps.
 _JOINT_INDEX_CACHE_SIZE = 64
 
 
-def _joint_index(names: list[str], wanted: list[str]) -> tuple[str, str, Optional[np.ndarray]]:
+#: (duplicate-name reason, missing-joint reason, indices) of a JointState name list
+_JointIndex = tuple[Optional[Reason], Optional[Reason], Optional[np.ndarray]]
+
+
+def _joint_index(names: list[str], wanted: list[str]) -> _JointIndex:
     """(duplicate-name reason, missing-joint reason, indices into `names` of `wanted` (the
-    JointState names of frames.JOINTS, in that order)); a reason is "" when there is none, the
+    JointState names of frames.JOINTS, in that order)); a reason is None when there is none, the
     indices None when a joint is missing."""
-    duplicate = ""
+    duplicate = None
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
-        duplicate = f"joint_states has the name '{dup}' twice"
+        duplicate = Reason(ReasonCode.JOINT_NAME_TWICE, dup)
     index = {n: i for i, n in enumerate(names)}
     for joint, name in zip(fr.JOINTS, wanted):
         if name not in index:
-            shown = f"'{joint}'" if name == joint else f"'{joint}' (name '{name}')"
-            return duplicate, f"joint_states lacks joint {shown}", None
-    return duplicate, "", np.array([index[name] for name in wanted], dtype=np.intp)
+            return duplicate, Reason(ReasonCode.JOINT_MISSING, joint, detail="" if name == joint else name), None
+    return duplicate, None, np.array([index[name] for name in wanted], dtype=np.intp)
 
 
 R = TypeVar("R", ImuRecord, TerrainRecord)
@@ -155,19 +174,20 @@ class _Selector(Generic[R]):
         self.timeout = float(timeout)
         self.buffer: StampedBuffer[R] = StampedBuffer(duration)
 
-    def select(self, t_ns: int) -> tuple[Optional[R], str]:
+    def select(self, t_ns: int) -> tuple[Optional[R], Optional[Reason]]:
         found = self.buffer.latest_at(t_ns)
+        codes = _CODES[self.kind]
         if found is None:
             if self.buffer.newest_stamp is None:
-                return None, f"no {self.kind} received"
-            return None, f"no {self.kind} at or before the joint-state stamp"
+                return None, Reason(codes[_MISSING])
+            return None, Reason(codes[_NOT_BEFORE])
         stamp, record = found
         age = seconds(t_ns - stamp)
         if age > self.timeout:
-            return None, f"{self.kind} older than {self.timeout:g} s (age {age:.3f} s)"
-        if record.error:
+            return None, Reason(codes[_STALE], "", age, self.timeout)
+        if record.error is not None:
             return None, record.error
-        return record, ""
+        return record, None
 
 
 class InputStage:
@@ -183,7 +203,7 @@ class InputStage:
         self._imu: _Selector[ImuRecord] = _Selector("imu", c.buffer_duration, c.imu_timeout)
         self._terrain: _Selector[TerrainRecord] = _Selector("terrain", c.buffer_duration, c.terrain_timeout)
         self._names = [c.joint_names[j] for j in fr.JOINTS]      # product joint -> JointState name
-        self._joint_index_cache: dict[tuple[str, ...], tuple[str, str, Optional[np.ndarray]]] = {}
+        self._joint_index_cache: dict[tuple[str, ...], _JointIndex] = {}
 
     # --- what has arrived ------------------------------------------------------------------------
     def latest_stamp(self, kind: str) -> Optional[int]:
@@ -214,46 +234,48 @@ class InputStage:
         guard = self._guards[MessageKind.JOINT_STATES]
         error = guard.check(stamp_ns)
         pos = vel = None
-        if not error:
+        if error is None:
             pos, vel, error = self._map_joints(list(names), position, velocity)
-        if error:
+        if error is not None:
             self.joint = JointRecord(stamp_ns=stamp_ns, error=error)
-            return error
+            return reason_text((error,))
         assert pos is not None and vel is not None
         guard.accept(stamp_ns)
-        acc, note = self._joint_est.update(stamp_ns, vel)
-        if acc is None:
-            error = f"estimating joint accelerations ({note})"
+        prev = self._joint_est.last_stamp
+        acc, _ = self._joint_est.update(stamp_ns, vel)
+        if acc is None:      # the first joint state (value NaN) or the first after a gap (s)
+            error = Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "",
+                           math.nan if prev is None else seconds(stamp_ns - prev))
         self.joint = JointRecord(stamp_ns=stamp_ns, position=pos, velocity=vel, acceleration=acc, error=error)
-        return error
+        return "" if error is None else reason_text((error,))
 
     def _map_joints(self, names: list[str], position: Any, velocity: Any
-                    ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], str]:
+                    ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
         try:
             p = np.asarray(position, dtype=float).reshape(-1)
             v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            return None, None, "joint_states position/velocity is not numeric"
+            return None, None, Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
         duplicate, missing, idx = self._joint_index(names)
-        if duplicate:
+        if duplicate is not None:
             return None, None, duplicate
         if p.size != len(names):
-            return None, None, f"joint_states has {len(names)} names but {p.size} positions"
+            return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
         if v.size == 0:
-            return None, None, "joint_states has no velocity"
+            return None, None, Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
         if v.size != len(names):
-            return None, None, f"joint_states has {len(names)} names but {v.size} velocities"
-        if missing:
+            return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
+        if missing is not None:
             return None, None, missing
         assert idx is not None
         pos, vel = p[idx], v[idx]
         for what, arr in (("position", pos), ("velocity", vel)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                return None, None, f"joint_states {what} of joint '{fr.JOINTS[bad[0]]}' is not finite"
-        return pos, vel, ""
+                return None, None, Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[bad[0]], detail=what)
+        return pos, vel, None
 
-    def _joint_index(self, names: list[str]) -> tuple[str, str, Optional[np.ndarray]]:
+    def _joint_index(self, names: list[str]) -> _JointIndex:
         """`_joint_index` cached per name list (a driver sends the same one every time)."""
         key = tuple(names)
         found = self._joint_index_cache.get(key)
@@ -264,12 +286,12 @@ class InputStage:
             self._joint_index_cache[key] = found
         return found
 
-    def _refuse_backwards(self, selector: _Selector[Any], make: Any, stamp_ns: int) -> str:
+    def _refuse_backwards(self, selector: _Selector[Any], make: Any, stamp_ns: int) -> Optional[Reason]:
         """The stamp guard of a buffered input: a stamp not after the last accepted one is recorded
         as a fault at the last accepted stamp (the buffer stays ordered). Returns the reason."""
         guard = self._guards[MessageKind(selector.kind)]
         err = guard.check(stamp_ns)
-        if err:
+        if err is not None:
             assert guard.last_accepted is not None
             selector.buffer.append(guard.last_accepted, make(error=err))
         return err
@@ -279,37 +301,37 @@ class InputStage:
         """A sensor_msgs/Imu (REP 145). Returns "" or what is wrong with it."""
         stamp_ns = int(stamp_ns)
         err = self._refuse_backwards(self._imu, ImuRecord, stamp_ns)
-        if err:
-            return err
-        q, e1 = _vector(orientation_xyzw, 4, "imu orientation")
-        w, e2 = _vector(angular_velocity_body, 3, "imu angular_velocity")
-        f, e3 = _vector(linear_acceleration_body, 3, "imu linear_acceleration")
+        if err is not None:
+            return reason_text((err,))
+        q, e1 = _vector(orientation_xyzw, 4, "imu", "orientation")
+        w, e2 = _vector(angular_velocity_body, 3, "imu", "angular_velocity")
+        f, e3 = _vector(linear_acceleration_body, 3, "imu", "linear_acceleration")
         err = e1 or e2 or e3
         try:
             no_orientation = float(orientation_covariance0) == -1.0
         except (TypeError, ValueError):
             no_orientation = False
-            err = err or "imu orientation_covariance[0] is not numeric"
-        if not err and no_orientation:
-            err = "imu has no orientation (orientation_covariance[0] = -1)"
-        if not err and w is not None and not np.all(np.isfinite(w)):
-            err = "imu angular_velocity is not finite"
-        if not err and f is not None and not np.all(np.isfinite(f)):
-            err = "imu linear_acceleration is not finite"
+            err = err or Reason(ReasonCode.IMU_NOT_NUMERIC, "orientation_covariance[0]")
+        if err is None and no_orientation:
+            err = Reason(ReasonCode.IMU_NO_ORIENTATION)
+        if err is None and w is not None and not np.all(np.isfinite(w)):
+            err = Reason(ReasonCode.IMU_NOT_FINITE, "angular_velocity")
+        if err is None and f is not None and not np.all(np.isfinite(f)):
+            err = Reason(ReasonCode.IMU_NOT_FINITE, "linear_acceleration")
         frame = None
         mounting = self.config.imu_mounting
-        if not err:
+        if err is None:
             assert q is not None and w is not None and f is not None
             if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
                 q, w, f = rotate_sample(mounting, q, w, f)
             try:
                 frame = imu_in_heading_frame(q, w, f, self.params.gravity, self.config.quaternion_tolerance)
             except QuaternionError as exc:
-                err = f"imu {exc}"
+                err = Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=str(exc))
         self._guards[MessageKind.IMU].accept(stamp_ns)     # a bad sample also holds its place in time
-        if err or frame is None:
+        if err is not None or frame is None:
             self._imu.buffer.append(stamp_ns, ImuRecord(error=err))
-            return err
+            return reason_text(() if err is None else (err,))
         alpha = self._ang_est.update(stamp_ns, frame)
         if any(mounting.xyz):
             # specific force at the platform centre: the lever arm's terms removed (heading frame)
@@ -325,61 +347,62 @@ class InputStage:
         slopes rad, hints 0 unknown / 1 contact / 2 no contact). Returns "" or what is wrong."""
         stamp_ns = int(stamp_ns)
         err = self._refuse_backwards(self._terrain, TerrainRecord, stamp_ns)
-        if err:
-            return err
+        if err is not None:
+            return reason_text((err,))
         vals: dict[str, np.ndarray] = {}
         for name, value in (("ground_height", ground_height), ("slope_longitudinal", slope_longitudinal),
                             ("slope_lateral", slope_lateral), ("contact_hint", contact_hint)):
-            a, e = _vector(value, 4, f"terrain {name}")
-            if e:
+            a, e = _vector(value, 4, "terrain", name)
+            if e is not None:
                 err = e
                 break
             assert a is not None
             bad = np.flatnonzero(~np.isfinite(a))
             if bad.size:
-                err = f"terrain {name} is not finite at wheel {fr.WHEELS[bad[0]]}"
+                err = Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=name)
                 break
             if name == "contact_hint":
                 bad = np.flatnonzero(~np.isin(a, (0.0, 1.0, 2.0)))
                 if bad.size:
-                    err = f"terrain contact_hint must be 0, 1 or 2, got {a[bad[0]]:g} at wheel {fr.WHEELS[bad[0]]}"
+                    err = Reason(ReasonCode.TERRAIN_BAD_HINT, fr.WHEELS[bad[0]], float(a[bad[0]]))
                     break
                 a = a.astype(np.uint8)
             vals[name] = a
         self._guards[MessageKind.TERRAIN].accept(stamp_ns)
-        if err:
+        if err is not None:
             self._terrain.buffer.append(stamp_ns, TerrainRecord(error=err))
-            return err
+            return reason_text((err,))
         self._terrain.buffer.append(stamp_ns, TerrainRecord(
             ground_height=vals["ground_height"], slope_longitudinal=vals["slope_longitudinal"],
             slope_lateral=vals["slope_lateral"], contact_hint=vals["contact_hint"]))
         return ""
 
     # --- one cycle's inputs ------------------------------------------------------------------------
-    def select(self, now_ns: int) -> tuple[int, Optional[SelectedInputs], list[str]]:
+    def select(self, now_ns: int) -> tuple[int, Optional[SelectedInputs], list[Reason]]:
         """The inputs of the cycle at time `now_ns` (ns): (t, inputs, reasons). t is the latest
         joint state's stamp (`now_ns` without one); inputs is None when a reason makes the cycle
         UNKNOWN: no or a bad joint state, one older than joint_timeout behind `now_ns`, no fresh
         good terrain, or no fresh good IMU sample when one is required (config.imu_required)."""
         c = self.config
-        reasons: list[str] = []
+        reasons: list[Reason] = []
         joint = self.joint
         t = int(now_ns)
         if joint is None:
-            reasons.append("no joint_states received")
+            reasons.append(Reason(ReasonCode.NO_JOINT_STATES))
         else:
             t = joint.stamp_ns
             age = seconds(int(now_ns) - t)
-            if joint.error:
+            if joint.error is not None:
                 reasons.append(joint.error)
             elif age > c.joint_timeout:
-                reasons.append(f"joint_states older than {c.joint_timeout:g} s (age {age:.3f} s)")
+                reasons.append(Reason(ReasonCode.JOINT_STATES_STALE, "", age, c.joint_timeout))
         imu, imu_err = self._imu.select(t)
-        if imu_err and c.imu_required:
+        if imu_err is not None and c.imu_required:
             reasons.append(imu_err)
         terrain, terrain_err = self._terrain.select(t)
-        used = choose(c.terrain_source, not terrain_err, c.support_plane_possible)
+        used = choose(c.terrain_source, terrain_err is None, c.support_plane_possible)
         if not used:
+            assert terrain_err is not None
             reasons.append(terrain_err)
         elif used != USED_TOPIC:
             terrain = None

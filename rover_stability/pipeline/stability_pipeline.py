@@ -57,8 +57,12 @@ from rover_stability.pipeline.input_stage import (
     MessageKind,
     TerrainRecord,
 )
-from rover_stability.pipeline.level_policy import LevelPolicy
+from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
+from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import PlaneTerrain, plane_terrain
+
+_NO_RESTART = np.zeros(1, dtype=bool)
+_NO_RESTART.flags.writeable = False
 
 #: A pipeline message: (kind, header stamp in ns, payload).
 Message = tuple[str, int, Any]
@@ -78,11 +82,11 @@ class StabilityPipeline:
         self.config.validate()
         self.model = RoverModel(params, self.config.convention, backend=self.config.model_backend)
         self.inputs = InputStage(params, self.config)
-        self.policy = LevelPolicy(self.config)
+        self.policy_state = PolicyState()
 
     def restart_monitors(self) -> None:
         """Restart the level monitor and the time-to-tip history (as an UNKNOWN cycle does)."""
-        self.policy.reset()
+        self.policy_state = PolicyState()
 
     # --- inputs (the input stage's) ---------------------------------------------------------------
     @property
@@ -121,7 +125,7 @@ class StabilityPipeline:
         start = time.perf_counter()
         t, selected, reasons = self.inputs.select(int(now_ns))
         if selected is None:
-            return self._unknown(t, "; ".join(reasons), None, start, math.nan)
+            return self._unknown(t, reasons, None, start, math.nan)
         imu = selected.imu
         source = selected.terrain_source
         terrain: TerrainRecord | PlaneTerrain | None = selected.terrain
@@ -132,18 +136,21 @@ class StabilityPipeline:
                 with np.errstate(all="ignore"):
                     terrain = plane_terrain(self.params, selected.joint.position, imu.frame.attitude)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                return self._unknown(t, str(exc) or type(exc).__name__, None, start, math.nan, source)
+                return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=str(exc) or type(exc).__name__)],
+                                     None, start, math.nan, source)
         inp = self._model_input(selected.joint, imu, terrain)
         try:
             with np.errstate(all="ignore"):
                 inp, out, lifted = self._step_with_contact_from_geometry(inp)
                 peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return self._unknown(t, str(exc) or type(exc).__name__, inp, start,
+            return self._unknown(t, [Reason(ReasonCode.MODEL_ERROR, detail=str(exc) or type(exc).__name__)], inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None), source)
-        level, reason, ttt = self.policy.decide(t, out, peers)
+        policy, self.policy_state = decide(np.array([t], dtype=np.int64), out, peers, _NO_RESTART,
+                                           self.policy_state, self.config)
+        level, reasons_, ttt = int(policy.level[0]), policy.reasons(0), float(policy.time_to_tip[0])
         envelope = self._envelope(inp, out) if self.config.acceleration_envelope else None
-        return CycleResult(stamp_ns=t, level=level, reason=reason, output=out, model_input=inp,
+        return CycleResult(stamp_ns=t, level=level, reasons=reasons_, output=out, model_input=inp,
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
                            criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
@@ -173,13 +180,14 @@ class StabilityPipeline:
         return cycle_envelope(self.model, inp, self.config.levels.alarm, out)
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
-        """See LevelPolicy.driving_value."""
-        return self.policy.driving_value(out, peers)
+        """level_policy.driving_values of sample 0: (value, edge)."""
+        value, edge = driving_values(out, peers, self.config)
+        return float(value[0]), int(edge[0])
 
-    def _unknown(self, t: int, reason: str, inp: Optional[ModelInput], start: float,
+    def _unknown(self, t: int, reasons: Sequence[Reason], inp: Optional[ModelInput], start: float,
                  discrepancy: float | Callable[[], float], terrain_source: str = "") -> CycleResult:
         self.restart_monitors()
-        return unknown_result(t, reason, model_input=inp, compute_time=time.perf_counter() - start,
+        return unknown_result(t, reasons, model_input=inp, compute_time=time.perf_counter() - start,
                               attitude_discrepancy=discrepancy, terrain_source=terrain_source)
 
     def _model_input(self, joint: JointRecord, imu: Optional[ImuRecord],

@@ -273,6 +273,7 @@ def columns_from_batch(batch: BatchResult, settings: msgs.OutputSettings,
     ns_known = ns[known]
     level = np.asarray(batch.level).astype(np.int64)
     reason = Strings.of(batch.reason)
+    reason_cols = _reason_columns(batch)
     ttt = np.asarray(batch.time_to_tip, dtype=np.float64)
     result: dict[str, TopicColumns] = {}
     if k:
@@ -316,7 +317,7 @@ def columns_from_batch(batch: BatchResult, settings: msgs.OutputSettings,
             result[key] = _topic(key, np.arange(n), ns, frame_id, _envelope_values(batch))
         elif key == msgs.MARGIN_KEY:
             result[key] = _topic(key, np.arange(n), ns, frame_id,
-                                 _margin_values(batch, settings, reason, ttt, terrain_source))
+                                 _margin_values(batch, settings, reason, reason_cols, ttt, terrain_source))
         elif k:
             result[key] = _topic(key, known, ns_known, frame_id, known_values[key])
         else:  # every cycle UNKNOWN: no numeric messages
@@ -324,8 +325,18 @@ def columns_from_batch(batch: BatchResult, settings: msgs.OutputSettings,
     return result
 
 
-def _margin_values(batch: BatchResult, settings: msgs.OutputSettings, reason: Strings, ttt: np.ndarray,
-                  terrain_source: str) -> dict[str, Column]:
+def _reason_columns(batch: BatchResult) -> dict[str, Column]:
+    """StabilityMargin's reason_code, reason_edge, reason_value of every cycle
+    (messages.reason_fields of each cycle's reasons)."""
+    rows = [msgs.reason_fields(r) for r in batch.reasons]
+    n = len(rows)
+    return {"reason_code": np.array([r[0] for r in rows], dtype=np.int64).reshape(n),
+            "reason_edge": Strings.of(r[1] for r in rows),
+            "reason_value": np.array([r[2] for r in rows], dtype=np.float64).reshape(n)}
+
+
+def _margin_values(batch: BatchResult, settings: msgs.OutputSettings, reason: Strings,
+                   reason_cols: dict[str, Column], ttt: np.ndarray, terrain_source: str) -> dict[str, Column]:
     """messages._margin_values for every cycle (UNKNOWN: NaN margins, min_edge 0, "" names, no
     edges, not tipping, terrain_source "")."""
     n = len(batch)
@@ -345,6 +356,7 @@ def _margin_values(batch: BatchResult, settings: msgs.OutputSettings, reason: St
         "time_to_tip": ttt,
         "level": np.asarray(batch.level).astype(np.int64),
         "reason": reason,
+        **reason_cols,
         "criterion": Strings.constant(settings.criterion, n),
         "convention": Strings.constant(settings.convention, n),
         "support": Strings(_expand(_support_codes(out.support), known, n, len(_SUPPORT_NAMES)),

@@ -43,6 +43,7 @@ import numpy as np
 from rover_stability.model.contact import CASE_NAMES, CASE_NONE
 from rover_stability.model.frames import EDGES, JOINTS
 from rover_stability.model.support import PAIR_NAMES, support_name
+from rover_stability.pipeline.reasons import Reason, message_value
 from rover_stability.pipeline.stamps import split_ns
 
 if TYPE_CHECKING:
@@ -101,7 +102,8 @@ MESSAGE_FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
                             ("dmargin_dax", F64), ("dmargin_day", F64)),
     "margin": (("margin", F64_ARRAY), ("margin_per_weight", F64_ARRAY), ("margin_min", F64),
                ("margin_min_per_weight", F64), ("min_edge", INT), ("min_edge_name", STR),
-               ("time_to_tip", F64), ("level", INT), ("reason", STR), ("criterion", STR),
+               ("time_to_tip", F64), ("level", INT), ("reason", STR), ("reason_code", INT), ("reason_edge", STR),
+               ("reason_value", F64), ("criterion", STR),
                ("convention", STR), ("support", STR), ("edge_names", STR_LIST), ("edge_margin", F64_ARRAY),
                ("edge_margin_per_weight", F64_ARRAY), ("margin_min_edge", STR), ("tipping", BOOL),
                ("terrain_source", STR)),
@@ -130,7 +132,8 @@ _EMPTY.flags.writeable = False
 def _margin_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
     """StabilityMargin of any cycle (NaN margins, min_edge 0, empty names and edges when UNKNOWN)."""
     out = result.output
-    tail = (_time_to_tip(result), int(result.level), str(result.reason), str(s.criterion), str(s.convention))
+    tail = (_time_to_tip(result), int(result.level), str(result.reason)) + reason_fields(result.reasons) + (
+        str(s.criterion), str(s.convention))
     source = (str(getattr(result, "terrain_source", "")),)
     if out is None:
         return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False) + source
@@ -141,6 +144,15 @@ def _margin_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
              else out.margin_min_edge_name(0)) + tail
             + (support_name(out.support[0]), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0]))
             + source)
+
+
+def reason_fields(reasons: Sequence[Reason]) -> tuple[int, str, float]:
+    """StabilityMargin's (reason_code, reason_edge, reason_value): the first reason's
+    (pipeline/reasons.py), (0, "", NaN) without one."""
+    if not reasons:
+        return 0, "", math.nan
+    first = reasons[0]
+    return int(first.code), first.edge, message_value(first)
 
 
 def _support_edges(out: Any) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:

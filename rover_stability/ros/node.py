@@ -60,6 +60,7 @@ from rover_stability.pipeline.monitor_settings import (
     SyncPolicy,
     settings_from_values,
 )
+from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
 from rover_stability.results import messages as outputs
@@ -75,7 +76,7 @@ from rover_stability_msgs.msg import TerrainContact
 
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
 OUTPUT_TOPICS = {**{key: topic for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}, "diagnostics": "/diagnostics"}
-INACTIVE_REASON = "stability_monitor inactive"
+INACTIVE_REASON = Reason(ReasonCode.INACTIVE)
 
 
 class StartupError(RuntimeError):
@@ -305,7 +306,8 @@ class StabilityMonitor(LifecycleNode):
                 stamp = self.get_clock().now().nanoseconds
             if self.pipeline is not None:
                 self.pipeline.restart_monitors()
-            self._publish(unknown_result(stamp, reason))
+            self._publish(unknown_result(stamp, Reason(ReasonCode.INTERNAL_ERROR,
+                                                       detail=f"{what}: {type(exc).__name__}: {exc}")))
             return None
 
     # --- outputs ------------------------------------------------------------------------------------

@@ -313,7 +313,10 @@ def test_all_unknown_cycles_give_empty_numeric_topics(tmp_path: Path) -> None:
 
     store = typestore()
     stamps = [1_700_000_000_000_000_000 + k * 20_000_000 for k in range(5)]
-    cycles = [CycleResult(stamp_ns=ns, level=3, reason="no imu received" if k else "first joint state",
+    from rover_stability.pipeline.reasons import Reason, ReasonCode
+
+    cycles = [CycleResult(stamp_ns=ns, level=3, reasons=(Reason(ReasonCode.NO_IMU if k else
+                                                                ReasonCode.JOINT_ACCELERATION_PENDING),),
                           output=None, model_input=None, compute_time=0.0) for k, ns in enumerate(stamps)]
     settings = msgs.OutputSettings("physical")
     cols = columns_from_cycles(cycles, stamps, settings)

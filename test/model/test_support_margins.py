@@ -462,21 +462,21 @@ def test_step_equals_evaluate_on_every_support(params, convention) -> None:
 
 
 def test_batch_levels_never_ok_with_a_destabilising_edge(params) -> None:
-    """evaluate's batch level path (pipeline.batch._levels: LevelMonitor over precomputed values)
-    on the random states, every cycle after a gap (a fresh monitor each): the level of a fresh
+    """The level policy (pipeline.level_policy.decide: the one implementation, over all samples
+    at once) on the random states, every cycle restarted (a fresh monitor each): the level of a fresh
     LevelMonitor on the sample (level_of), and never OK while an edge of the support polygon has
     a non-restoring moment, the rover tips or fewer than three wheels may carry load."""
-    from rover_stability.pipeline import batch
+    from rover_stability.pipeline import level_policy
     from rover_stability.pipeline.config import PipelineConfig
 
     model = RoverModel(params, "physical")
     inp, out = valid_states(model, random_input(20261218, 1200))
     n = len(inp)
-    known = np.arange(0, 2 * n, 2)                      # an UNKNOWN cycle between any two
     peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-    level, reasons, _ = batch._levels(np.arange(2 * n) * 0.05, known, 2 * n, out, peers, PipelineConfig())
-    got = level[known]
-    assert (level[1::2] == 3).all()
+    restart = np.ones(n, dtype=bool)                    # every cycle after an UNKNOWN one
+    policy, _ = level_policy.decide(np.arange(0, 2 * n, 2, dtype=np.int64) * 50_000_000, out, peers, restart,
+                                    level_policy.PolicyState(), PipelineConfig())
+    got = policy.level
     counts = {"ok": 0, "alarm": 0}
     for i in range(n):
         assert got[i] == level_of(out, i), i
@@ -490,5 +490,4 @@ def test_batch_levels_never_ok_with_a_destabilising_edge(params) -> None:
             counts["alarm"] += int(got[i] == ALARM)
             assert got[i] != OK, i
     assert min(counts.values()) > 20, counts
-    texts = reasons()
-    assert all(texts[j] for j in range(n) if got[j] != OK)   # every non-OK cycle says why
+    assert all(policy.reasons(j) for j in range(n) if got[j] != OK)   # every non-OK cycle says why

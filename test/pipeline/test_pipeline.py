@@ -110,7 +110,7 @@ def test_attitude_discrepancy_is_computed_on_first_read_and_kept() -> None:
     copy = pickle.loads(pickle.dumps(results[2]))
     assert copy.attitude_discrepancy == results[2].attitude_discrepancy == late.attitude_discrepancy
     assert all(not callable(v) for v in vars(copy).values())
-    assert math.isnan(CycleResult(stamp_ns=ns(0.0), level=UNKNOWN, reason="", output=None, model_input=None,
+    assert math.isnan(CycleResult(stamp_ns=ns(0.0), level=UNKNOWN, reasons=(), output=None, model_input=None,
                                   compute_time=0.0).attitude_discrepancy)   # NaN by default
 
 
@@ -625,7 +625,7 @@ def test_level_monitor_restarts_after_unknown() -> None:
     assert p.cycle(ns(0.03)).level == UNKNOWN
     r = good_cycle(p, 0.04)
     assert r.level == WARN
-    assert p.policy.monitor.level == WARN
+    assert p.policy_state.level == WARN
     # the same stream through a fresh pipeline with a lower warn level gives OK at once
     p2 = pipeline(levels=LevelConfig(warn=0.05, alarm=0.02, min_duration=10.0))
     good_cycle(p2, 0.0)

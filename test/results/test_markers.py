@@ -10,6 +10,7 @@ from model_helpers import params
 from results_helpers import example1
 
 from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelConfig
+from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.stability_pipeline import CycleResult
 from rover_stability.results import markers as mk
 
@@ -24,7 +25,8 @@ EDGE_WHEELS = [(0, 2), (1, 3), (2, 3), (0, 1), (0, 3), (1, 2)]
 def _cycle(level: int) -> CycleResult:
     t, out, levels = example1("physical")
     i = int(np.flatnonzero(levels == level)[0])
-    return CycleResult(stamp_ns=int(round(float(t[i]) * 1e9)), level=level, reason="" if level == OK else "edge front",
+    return CycleResult(stamp_ns=int(round(float(t[i]) * 1e9)), level=level,
+                       reasons=() if level == OK else (Reason(ReasonCode.BELOW_WARN, "front", 0.03),),
                        output=out.sample(i), model_input=None, compute_time=0.0)
 
 
@@ -92,7 +94,8 @@ def test_markers_of_a_known_cycle(level):
 
 
 def test_markers_of_an_unknown_cycle():
-    result = CycleResult(stamp_ns=1_000_000_000, level=UNKNOWN, reason="no imu", output=None, model_input=None,
+    result = CycleResult(stamp_ns=1_000_000_000, level=UNKNOWN, reasons=(Reason(ReasonCode.NO_IMU),), output=None,
+                         model_input=None,
                          compute_time=0.0)
     markers = mk.cycle_markers(result, LEVELS)
     assert [(m.ns, m.id, m.action) for m in markers] == [("", 0, mk.DELETEALL), ("level", 0, mk.ADD)]

@@ -927,6 +927,7 @@ def test_reused_output_messages_serialize_as_fresh_ones() -> None:
     from rover_stability.bag.typestore import typestore
     from rover_stability.model.rover_parameters import load_params
     from rover_stability.pipeline.cycle_result import unknown_result
+    from rover_stability.pipeline.reasons import Reason, ReasonCode
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
     from rover_stability.results import messages as outputs
     from rover_stability.ros import conversions as conv
@@ -937,7 +938,7 @@ def test_reused_output_messages_serialize_as_fresh_ones() -> None:
     messages = [(kind, ns, bagio.payload_of(kind, msg)) for kind, ns, msg in bagio.scenario_messages(series)]
     results = StabilityPipeline(params).run_messages(messages)
     for k in range(3, len(results), 4):  # UNKNOWN between known cycles
-        results[k] = unknown_result(results[k].stamp_ns, f"bad input {k}")
+        results[k] = unknown_result(results[k].stamp_ns, Reason(ReasonCode.INTERNAL_ERROR, detail=f"bad input {k}"))
     assert sum(r.output is not None for r in results) > 10 and sum(r.output is None for r in results) > 5
     reused = conv.OutputMessages("physical", JOINTS, "dynamic_margin")
     store = typestore()
