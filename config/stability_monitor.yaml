@@ -43,6 +43,7 @@ stability_monitor:
     quaternion_tolerance: 0.001      # accepted | |q| - 1 |
     joint_accel_time_constant: 0.02  # s, low-pass of the joint accelerations (0 = raw difference)
     max_stamp_gap: 0.5               # s, a larger gap restarts the acceleration estimators
+    time_jump_tolerance: 1.0         # s, a stamp this far behind the newest is a jump back: state cleared
     # alarm levels on the minimum margin per weight (m)
     level_warn: 0.05
     level_alarm: 0.02

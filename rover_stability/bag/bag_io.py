@@ -504,18 +504,37 @@ class InputArrays:
                      "contact_hint": c["contact_hint"][i].astype(np.uint8)} for i in range(n)]
         raise ValueError(f"unknown message kind {kind!r}")
 
-    def pipeline_messages(self) -> list[tuple[str, int, dict[str, Any]]]:
+    def timelines(self, tolerance: float) -> dict[str, np.ndarray]:
+        """kind -> (n,) the timeline of each row (0, then 1 after the first jump back in time,
+        ...: pipeline/time_jump.py applied in recording order, i.e. by log time, imu and terrain
+        before joint_states at equal log times, as a node receives them)."""
+        from rover_stability.pipeline.time_jump import timelines
+
+        rows = [(int(t), KIND_ORDER[kind], kind, i, int(s))
+                for kind in STEP_ORDER if kind in self.arrays
+                for i, (t, s) in enumerate(zip(self.arrays[kind].log_time_ns.tolist(), self.stamp_ns[kind].tolist()))]
+        rows.sort(key=lambda r: (r[0], r[1]))
+        line = timelines([r[2] for r in rows], np.array([r[4] for r in rows], dtype=np.int64), tolerance)
+        out = {kind: np.zeros(len(self.arrays[kind]), dtype=np.int64) for kind in self.arrays}
+        for r, tl in zip(rows, line.tolist()):
+            out[r[2]][r[3]] = tl
+        return out
+
+    def pipeline_messages(self, timelines: dict[str, np.ndarray] | None = None
+                          ) -> list[tuple[str, int, dict[str, Any]]]:
         """(kind, stamp ns, payload) for StabilityPipeline.run_messages, in the order of
-        InputBag.pipeline_messages (by stamp, imu and terrain before joint_states)."""
+        InputBag.pipeline_messages (by stamp, imu and terrain before joint_states); with
+        `timelines` (:meth:`timelines`), timeline by timeline, each in that order."""
         keyed = []
         for kind in STEP_ORDER:
             if kind not in self.arrays:
                 continue
             ns = self.stamp_ns[kind].tolist()
+            line = timelines[kind].tolist() if timelines is not None else [0] * len(ns)
             for i, payload in enumerate(self.payloads(kind)):
-                keyed.append((ns[i], KIND_ORDER[kind], kind, payload))
-        keyed.sort(key=lambda m: (m[0], m[1]))
-        return [(kind, ns, payload) for ns, _r, kind, payload in keyed]
+                keyed.append((line[i], ns[i], KIND_ORDER[kind], kind, payload))
+        keyed.sort(key=lambda m: (m[0], m[1], m[2]))
+        return [(kind, ns, payload) for _l, ns, _r, kind, payload in keyed]
 
 
 def _plain_mcap_bag(path: Path, topics: dict[str, str] | None, store: Typestore,

@@ -141,6 +141,10 @@ class PipelineConfig:
       support plane otherwise; with attitude_source 'kinematic' the topic alone).
     imu_mounting: the pose of the IMU frame in the platform frame (model/imu_mounting.py); the
       default is the platform centre with the platform's axes.
+    time_jump_tolerance: a stamp of any input more than this (s) behind the newest one received
+      since the last jump is a jump back in time (a bag that loops, a simulator reset, a clock
+      correction; pipeline/time_jump.py): every buffer and estimator state is cleared and the
+      pipeline resumes on the new timeline. Smaller backward steps are refused as before.
     acceleration_envelope: compute CycleResult.envelope every known cycle (the admissible
       ax, ay ranges keeping margin_min_per_weight above levels.alarm,
       criteria.acceleration_envelope).
@@ -167,6 +171,7 @@ class PipelineConfig:
     terrain_source: TerrainSource = TerrainSource.AUTO
     imu_mounting: ImuMounting = field(default_factory=ImuMounting)
     acceleration_envelope: bool = False
+    time_jump_tolerance: float = 1.0
 
     def __post_init__(self) -> None:
         # strings of a closed vocabulary become its enum member (ConfigError for others)
@@ -223,7 +228,7 @@ class PipelineConfig:
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(name, f"must be one of {[str(m) for m in kind]}, got {getattr(self, name)!r}")
         for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "quaternion_tolerance",
-                     "max_stamp_gap", "buffer_duration"):
+                     "max_stamp_gap", "buffer_duration", "time_jump_tolerance"):
             _check_number(name, getattr(self, name), positive=True)
         _check_number("joint_accel_time_constant", self.joint_accel_time_constant, positive=False)
         _check_number("contact_height_tolerance", self.contact_height_tolerance, positive=False)

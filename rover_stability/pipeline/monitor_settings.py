@@ -152,6 +152,9 @@ SPECS: tuple[ParamSpec, ...] = (
               "0 = raw backward difference (lag tau + dt/2)", low=0.0, high=10.0),
     ParamSpec("max_stamp_gap", 0.5, "a gap between consecutive joint states / IMU samples above this "
               "restarts the acceleration estimators (s)", low=0.0, high=3600.0),
+    ParamSpec("time_jump_tolerance", 1.0, "a stamp of any input more than this behind the newest one is a "
+              "jump back in time: buffers and estimators are cleared, the node resumes on the new timeline (s)",
+              low=0.0, high=1e9),
     ParamSpec("level_warn", 0.05, "WARN at or below this minimum margin per weight (m)", low=0.0, high=100.0),
     ParamSpec("level_alarm", 0.02, "ALARM at or below this minimum margin per weight (m)", low=0.0, high=100.0),
     ParamSpec("level_hysteresis", 0.005, "a level is left only this far above its threshold (m)",
@@ -248,7 +251,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     """Validate a complete set of parameter values; ParameterValueError names the bad one."""
     check_values(SPECS, values)
     v = dict(values)
-    for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "max_stamp_gap",
+    for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "max_stamp_gap", "time_jump_tolerance",
                  "quaternion_tolerance", "cycle_rate_hz"):
         if v[name] <= 0:
             raise ParameterValueError(name, f"must be positive, got {v[name]!r}")
@@ -264,7 +267,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
             terrain_timeout=float(v["terrain_timeout"]), joint_timeout=float(v["joint_timeout"]),
             quaternion_tolerance=float(v["quaternion_tolerance"]),
             joint_accel_time_constant=float(v["joint_accel_time_constant"]),
-            max_stamp_gap=float(v["max_stamp_gap"]),
+            max_stamp_gap=float(v["max_stamp_gap"]), time_jump_tolerance=float(v["time_jump_tolerance"]),
             levels=LevelConfig(warn=float(v["level_warn"]), alarm=float(v["level_alarm"]),
                                hysteresis=float(v["level_hysteresis"]),
                                min_duration=float(v["level_min_duration"]),

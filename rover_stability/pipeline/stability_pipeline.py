@@ -60,6 +60,7 @@ from rover_stability.pipeline.input_stage import (
 from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
 from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import PlaneTerrain, plane_terrain
+from rover_stability.pipeline.time_jump import TimeJumpDetector
 
 _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
@@ -83,6 +84,14 @@ class StabilityPipeline:
         self.model = RoverModel(params, self.config.convention, backend=self.config.model_backend)
         self.inputs = InputStage(params, self.config)
         self.policy_state = PolicyState()
+        self.time_jumps = TimeJumpDetector(self.config.time_jump_tolerance)
+
+    def _check_time(self, kind: str, stamp_ns: int) -> None:
+        """A jump back in time (pipeline/time_jump.py) clears every buffer and estimator state
+        and the level policy's; the message then starts the new timeline."""
+        if self.time_jumps.check(kind, int(stamp_ns)) is not None:
+            self.inputs = InputStage(self.params, self.config)
+            self.policy_state = PolicyState()
 
     def restart_monitors(self) -> None:
         """Restart the level monitor and the time-to-tip history (as an UNKNOWN cycle does)."""
@@ -103,18 +112,21 @@ class StabilityPipeline:
         return self.inputs.required_kinds()
 
     def on_joint_state(self, stamp_ns: int, names: Sequence[str], position: Any, velocity: Any) -> str:
-        """See InputStage.on_joint_state."""
+        """See InputStage.on_joint_state (after the time-jump check)."""
+        self._check_time(MessageKind.JOINT_STATES, stamp_ns)
         return self.inputs.on_joint_state(stamp_ns, names, position, velocity)
 
     def on_imu(self, stamp_ns: int, orientation_xyzw: Any, orientation_covariance0: float,
                angular_velocity_body: Any, linear_acceleration_body: Any) -> str:
-        """See InputStage.on_imu."""
+        """See InputStage.on_imu (after the time-jump check)."""
+        self._check_time(MessageKind.IMU, stamp_ns)
         return self.inputs.on_imu(stamp_ns, orientation_xyzw, orientation_covariance0, angular_velocity_body,
                                   linear_acceleration_body)
 
     def on_terrain(self, stamp_ns: int, ground_height: Any, slope_longitudinal: Any,
                    slope_lateral: Any, contact_hint: Any) -> str:
-        """See InputStage.on_terrain."""
+        """See InputStage.on_terrain (after the time-jump check)."""
+        self._check_time(MessageKind.TERRAIN, stamp_ns)
         return self.inputs.on_terrain(stamp_ns, ground_height, slope_longitudinal, slope_lateral, contact_hint)
 
     # --- cycle ----------------------------------------------------------------------------------

@@ -80,8 +80,9 @@ def _kv(key: str, value: object) -> KeyValue:
 
 
 def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: CycleStats,
-          required: tuple[str, ...], held: int, header: Header) -> DiagnosticArray:
-    """The DiagnosticArray of one period (now_ns: ROS time in ns); resets the per-period counters."""
+          required: tuple[str, ...], held: int, header: Header, *, time_jumps: int = 0) -> DiagnosticArray:
+    """The DiagnosticArray of one period (now_ns: ROS time in ns); resets the per-period counters.
+    time_jumps: the jumps back in time since the pipeline started (pipeline/time_jump.py)."""
     status_in = DiagnosticStatus(name="stability_monitor: inputs", hardware_id=HARDWARE_ID)
     missing = []
     for name, st in inputs.items():
@@ -92,6 +93,7 @@ def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: Cyc
             missing.append(name)
         st.count = 0
     status_in.values.append(_kv("joint states held for sync", held))
+    status_in.values.append(_kv("time jumps", time_jumps))
     status_in.level = DiagnosticStatus.WARN if missing else DiagnosticStatus.OK
     status_in.message = ("no message in the last period: " + ", ".join(missing)) if missing else "inputs arriving"
 

@@ -104,6 +104,7 @@ class StabilityMonitor(LifecycleNode):
         self._cycles = diag.CycleStats()
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
+        self._time_jumps_logged = 0
         self._out_msgs: Optional[conv.OutputMessages] = None
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
 
@@ -139,6 +140,7 @@ class StabilityMonitor(LifecycleNode):
         if self.pipeline is not None:
             # the pipeline restarts (estimators, buffers, level monitor) with the new values
             self.pipeline = StabilityPipeline(settings.rover, settings.pipeline)
+            self._time_jumps_logged = 0
             self._sync = StampSynchronizer(settings["sync_timeout"])
             self.get_logger().info("parameters changed: pipeline restarted")
         return SetParametersResult(successful=True)
@@ -156,6 +158,7 @@ class StabilityMonitor(LifecycleNode):
     def _configure(self) -> None:
         s = self.settings
         self.pipeline = StabilityPipeline(s.rover, s.pipeline)
+        self._time_jumps_logged = 0
         # load (or compile) the model's kernel before any endpoint exists: no first cycle waits
         # for it, and a replay or test that waits for the node's topics waits for this too
         try:
@@ -259,6 +262,7 @@ class StabilityMonitor(LifecycleNode):
         pipeline = self.pipeline
         handler = pipeline.on_imu if kind == MessageKind.IMU else pipeline.on_terrain
         problem = self._guard(kind, lambda: handler(stamp, **payload)) or ""
+        self._log_time_jump()
         self._inputs[kind].arrived(stamp, problem)
         if problem:
             self._warn(problem, f"bad {kind} message: {problem}")
@@ -268,10 +272,18 @@ class StabilityMonitor(LifecycleNode):
     def _ingest_joint(self, stamp: int, payload: dict[str, Any]) -> str:
         assert self.pipeline is not None
         problem = self.pipeline.on_joint_state(stamp, **payload)
+        self._log_time_jump()
         if problem and not problem.startswith("estimating"):
             self._inputs[MessageKind.JOINT_STATES].bad += 1
             self._warn(problem, f"bad joint_states message: {problem}")
         return problem
+
+    def _log_time_jump(self) -> None:
+        """Log each jump back in time once (pipeline/time_jump.py; /diagnostics counts them)."""
+        jumps = self.pipeline.time_jumps if self.pipeline is not None else None
+        if jumps is not None and jumps.count != self._time_jumps_logged and jumps.last is not None:
+            self._time_jumps_logged = jumps.count
+            self.get_logger().warning(jumps.last.describe())
 
     def _process(self, stamp: int, payload: dict[str, Any]) -> None:
         assert self.pipeline is not None
@@ -353,7 +365,8 @@ class StabilityMonitor(LifecycleNode):
         now = self.get_clock().now()
         header = Header(stamp=now.to_msg(), frame_id=self.settings["frame_id"])
         arr = diag.build(now.nanoseconds, self.settings["diagnostics_period"], self._inputs, self._cycles,
-                         self.pipeline.required_kinds(), len(self._sync), header)
+                         self.pipeline.required_kinds(), len(self._sync), header,
+                         time_jumps=self.pipeline.time_jumps.count)
         self._pubs["diagnostics"].publish(arr)
 
     # --- throttled warnings ------------------------------------------------------------------------

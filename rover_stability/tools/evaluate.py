@@ -199,8 +199,13 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     start = time.perf_counter()
     inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
     decoded = time.perf_counter()
-    stamps = inputs.joint_stamps_ns()
-    if method == "batch":
+    timelines = inputs.timelines(settings.pipeline.time_jump_tolerance)
+    jumps = any(t.size and int(t.max()) > 0 for t in timelines.values())
+    if jumps:       # a recording that jumps back in time: the cycles timeline by timeline
+        stamps = [ns for kind, ns, _ in inputs.pipeline_messages(timelines) if kind == "joint_states"]
+    else:
+        stamps = inputs.joint_stamps_ns()
+    if method == "batch" and not jumps:
         try:
             batch = run_batch(inputs, settings.rover, settings.pipeline)
         except NotBatchable:
@@ -209,7 +214,8 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
             return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
                               elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
                               batch=batch, method="batch")
-    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages())
+    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(
+        inputs.pipeline_messages(timelines if jumps else None))
     elapsed = time.perf_counter() - decoded
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")

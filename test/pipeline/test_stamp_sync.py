@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Optional
 
 from rover_stability.pipeline.input_stage import StampGuard
+from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
 from rover_stability.pipeline.stamps import format_stamp, ns_from_seconds, seconds, split_ns, stamp_ns
 
@@ -51,12 +52,13 @@ def test_a_held_joint_state_is_released_after_the_timeout_in_order() -> None:
 
 def test_stamp_guard_refuses_repeated_and_older_stamps() -> None:
     guard = StampGuard("imu")
-    assert guard.check(5) == ""
+    assert guard.check(5) is None
     guard.accept(1_700_000_000_050_000_000)
-    assert guard.check(1_700_000_000_050_000_001) == ""
-    assert guard.check(1_700_000_000_050_000_000) == (
+    assert guard.check(1_700_000_000_050_000_001) is None
+    assert reason_text([guard.check(1_700_000_000_050_000_000)]) == (
         "imu stamp went backwards (1700000000.050000000 s after the last accepted 1700000000.050000000 s)")
-    assert guard.check(1).startswith("imu stamp went backwards (0.000000001 s")
+    assert reason_text([guard.check(1)]).startswith("imu stamp went backwards (0.000000001 s")
+    assert guard.check(1) == Reason(ReasonCode.IMU_BACKWARDS, "", 1, 1_700_000_000_050_000_000)
 
 
 def test_stamps_round_trip_exactly() -> None:
