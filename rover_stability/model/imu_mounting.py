@@ -15,7 +15,7 @@ specific force f_I in I) becomes the platform's:
   lever arm), and the specific force is a − g, so the lever-arm terms are removed from it.
 
 Rotation (:func:`rotate_sample`) and lever arm (:func:`remove_lever_arm`) are separate because
-ω̇ is estimated from consecutive gyro samples (the pipeline's AngularAccelerationEstimator) after
+ω̇ is estimated from consecutive gyro samples (the pipeline's estimation.angular_accelerations) after
 the rotation. Pure numpy; the pipeline's input stage calls these.
 """
 from __future__ import annotations

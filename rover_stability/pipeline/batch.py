@@ -8,20 +8,16 @@
    states' names mapped once to frames.JOINTS; every IMU sample turned into the heading frame
    at once (estimation.imu_in_heading_frame_numpy on stacked arrays: the model's heading
    removal, model.attitude.remove_heading);
-2. **causal estimators, vectorised, the same filters and lags**: the joint velocities' backward
-   difference over consecutive stamps and the first-order low-pass (estimation.
-   JointAccelerationEstimator: restarted after a gap above max_stamp_gap; its recursion is a
-   loop over samples on 12-vectors, the rest array operations); the IMU's angular acceleration
-   by backward difference of its world angular velocity (AngularAccelerationEstimator);
+2. **causal estimators, the node's own functions over the whole recording** (estimation.
+   joint_accelerations, angular_accelerations: their state starts fresh here; the node calls
+   them one message at a time with its state);
 3. **selection**: per joint state the latest IMU and terrain sample at or before it (a
    searchsorted on the ns stamps, the order run_messages feeds them), UNKNOWN with the
    pipeline's reasons when missing or older than the timeouts;
 4. **the model in one batch call** (RoverModel.evaluate: the compiled kernel, parallel from
    fastpath.PARALLEL_MIN_SAMPLES samples) and the peer criteria in one vectorised call;
-5. **sequentially**: the level monitor (stability.LevelMonitor, one update per cycle, restarted
-   on UNKNOWN) and the time to tip: TimeToTip's sliding-window least-squares fit, solved for all
-   cycles at once from the window sums (the normal equations of the same fit; its rounding
-   differs from lstsq's by ~1e-15 relative), restarted where TimeToTip restarts.
+5. **the level policy over every known cycle** (level_policy.decide, the node's own, restarted
+   after every UNKNOWN cycle: the level monitor and the time to tip).
 
 Inputs the batch path does not reproduce message by message (a message the pipeline would
 refuse: non-finite or non-unit values, stamps that do not increase, joint-name lists that change,
@@ -42,14 +38,20 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_NO_CONTACT, rotate_about_vertical
+from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
 from rover_stability.pipeline.cycle_result import CycleResult
-from rover_stability.pipeline.estimation import imu_in_heading_frame_numpy
+from rover_stability.pipeline.estimation import (
+    AngularFilterState,
+    JointFilterState,
+    angular_accelerations,
+    imu_in_heading_frame_numpy,
+    joint_accelerations,
+)
 from rover_stability.pipeline.input_stage import _joint_index
 from rover_stability.pipeline.level_policy import PolicyState, decide
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
@@ -158,33 +160,6 @@ def _joint_arrays(arrays: Any, config: PipelineConfig) -> tuple[np.ndarray, np.n
     return p, v
 
 
-def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, time_constant: float, max_gap: float
-                        ) -> tuple[np.ndarray, dict[int, float]]:
-    """JointAccelerationEstimator over a whole stream (int ns stamps, increasing): (n, 12)
-    accelerations (NaN rows where it gives none) and per sample the note ("" or why none).
-    The differences are array operations; the low-pass recursion loops over the samples with
-    the estimator's expression, a + dt / (tau + dt) * (raw - a), on 12-vectors."""
-    n = stamps_ns.shape[0]
-    acc = np.full(velocity.shape, np.nan)
-    notes: dict[int, float] = {}
-    if n == 0:
-        return acc, notes
-    dt = seconds(np.diff(stamps_ns))
-    raw = (velocity[1:] - velocity[:-1]) / dt[:, None]
-    tau = float(time_constant)
-    notes[0] = np.nan
-    a: np.ndarray | None = None
-    for k, d in enumerate(dt.tolist(), start=1):
-        if d > max_gap:
-            notes[k] = d
-            a = None
-            continue
-        r = raw[k - 1]
-        a = r if tau <= 0.0 or a is None else a + (d / (tau + d)) * (r - a)
-        acc[k] = a
-    return acc, notes
-
-
 @dataclass
 class _Imu:
     stamp_ns: np.ndarray          # (m,) int64
@@ -212,13 +187,8 @@ def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
     if np.any(norm < 1e-12) or np.any(np.abs(norm - 1.0) > config.quaternion_tolerance):
         raise NotBatchable("an imu quaternion is not unit")
     frame = imu_in_heading_frame_numpy(q, w, f, params.gravity, config.quaternion_tolerance)
-    w_world = frame.angular_velocity_world
-    alpha = np.zeros_like(w_world)
-    if ns.size > 1:                                          # AngularAccelerationEstimator
-        dt = seconds(np.diff(ns))
-        d = rotate_about_vertical((w_world[1:] - w_world[:-1]) / dt[:, None], frame.heading[1:])
-        ok = ~(dt > config.max_stamp_gap)
-        alpha[1:][ok] = d[ok]
+    alpha, _ = angular_accelerations(ns, frame.angular_velocity_world, frame.heading, AngularFilterState(),
+                                     max_gap=config.max_stamp_gap)
     return _Imu(ns, frame.attitude, frame.angular_velocity, frame.linear_acceleration, alpha)
 
 
@@ -275,7 +245,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     _increasing(joint_ns, "joint_states")
     n = joint_ns.size
     position, velocity = _joint_arrays(arrays, c)
-    acc, notes = joint_accelerations(joint_ns, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
+    acc, gap, _ = joint_accelerations(joint_ns, velocity, JointFilterState(),
+                                      time_constant=c.joint_accel_time_constant, max_gap=c.max_stamp_gap)
     # why each cycle is UNKNOWN, in the pipeline's order (joints, imu, terrain): only the cycles
     # that have a reason get a list (a recording has few)
     reasons: dict[int, list[Reason]] = {}
@@ -283,8 +254,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     def add(i: int, reason: Reason) -> None:
         reasons.setdefault(i, []).append(reason)
 
-    for i, gap in notes.items():
-        add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", gap))
+    for i in np.flatnonzero(np.isnan(acc[:, 0])).tolist():        # the first, and the first after a gap
+        add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[i])))
     imu = None
     if c.imu_required:
         imu = _imu(arrays, params, c)

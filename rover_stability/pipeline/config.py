@@ -100,7 +100,7 @@ class PipelineConfig:
       time (matters when cycles run on a timer).
     quaternion_tolerance: accepted | |q| - 1 | of the IMU quaternion.
     joint_accel_time_constant: tau (s) of the joint-acceleration low-pass; 0 = raw backward
-      difference (see estimation.JointAccelerationEstimator for the filter and its lag).
+      difference (see estimation.joint_accelerations for the filter and its lag).
     max_stamp_gap: a gap (s) between consecutive joint states (or IMU samples) above this resets
       the joint-acceleration (angular-acceleration) estimator.
     levels: thresholds of the alarm levels (stability.LevelConfig), applied to the driving value.

@@ -1,10 +1,14 @@
 """Causal input estimators of the stability pipeline (pure numpy, no ROS).
 
-* :class:`JointAccelerationEstimator`: joint accelerations from a stamped joint-velocity stream
+* :func:`joint_accelerations`: joint accelerations from a stamped joint-velocity stream
   (backward difference, optional first-order low-pass);
-* :func:`imu_in_heading_frame` and :class:`AngularAccelerationEstimator`: a REP 145 IMU sample
+* :func:`imu_in_heading_frame` and :func:`angular_accelerations`: a REP 145 IMU sample
   expressed in the model's gravity-aligned, heading-following frame (the heading removal is the
   model's, model/attitude.py);
+
+the estimators over k samples with their state passed in and returned (one call per message in
+the node, one per recording in evaluate: the same function; plain per-sample reference
+versions for the tests in reference/estimators.py);
 * :class:`StampedBuffer`: the latest sample at or before a stamp.
 
 Stamps are header stamps in integer nanoseconds (pipeline/stamps.py); durations (dt, gaps,
@@ -29,13 +33,28 @@ from rover_stability.model.attitude import (
     rotation_rep_to_thesis,
     rotation_to_attitude,
 )
-from rover_stability.pipeline.stamps import ns_from_seconds, seconds
+from rover_stability.pipeline.stamps import ns_from_seconds
 
 
-class JointAccelerationEstimator:
-    """Joint accelerations (rad/s^2) estimated causally from stamped joint velocities (rad/s).
+@dataclass(frozen=True)
+class JointFilterState:
+    """The joint-acceleration filter's state between calls: the last accepted stamp (ns) and
+    velocity (12,) rad/s, and the last estimate (12,) rad/s^2 (None before the first sample,
+    or the first after a reset)."""
 
-    Filter: for consecutive accepted samples (t_{k-1}, v_{k-1}), (t_k, v_k), dt = t_k - t_{k-1}:
+    last_ns: Optional[int] = None
+    velocity: Optional[np.ndarray] = None
+    acceleration: Optional[np.ndarray] = None
+
+
+def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, state: JointFilterState, *,
+                        time_constant: float, max_gap: float
+                        ) -> tuple[np.ndarray, np.ndarray, JointFilterState]:
+    """Joint accelerations (rad/s^2) estimated causally from accepted, stamped joint velocities,
+    k samples at once with the filter's state passed in and returned (the zi pattern of
+    scipy.signal.lfilter: a block gives the same bits as its samples one call each).
+
+    For consecutive samples (t_{k-1}, v_{k-1}), (t_k, v_k), dt = t_k - t_{k-1} (s):
 
         raw_k = (v_k - v_{k-1}) / dt                      (backward difference)
         a_k   = raw_k                                     if time_constant == 0 or k is the first
@@ -44,52 +63,72 @@ class JointAccelerationEstimator:
     The low-pass is the backward-Euler discretisation of tau * da/dt + a = raw, started at the
     first difference, so a constant acceleration (velocity ramp) comes out exactly from the
     first difference on (DC gain 1). Lag: the backward difference is the exact acceleration at the
-    interval midpoint, i.e. it lags by dt/2 on a smooth signal; the low-pass adds exactly tau on an
-    acceleration ramp (steady state at constant dt), so the estimate is a(t - dt/2 - tau); after a
-    step in acceleration it has covered 1 - (tau / (tau + dt))^k of the step after k samples
-    (63 % after about tau).
+    interval midpoint (dt/2 late on a smooth signal); the low-pass adds exactly tau on an
+    acceleration ramp, so the estimate is a(t - dt/2 - tau); after a step in acceleration it has
+    covered 1 - (tau / (tau + dt))^k of the step after k samples.
 
-    State rules: the first sample (or the first after a reset) gives no acceleration (None); a
-    sample whose stamp is not after the last accepted one is rejected and the state is kept; a
-    gap dt > max_gap resets the estimator (that sample starts it again).
-    """
+    The first sample (or the first after a reset) gives no acceleration; a gap dt > max_gap
+    resets the filter (that sample starts it again). stamps_ns (k,) int64 increasing and after
+    state.last_ns; velocity (k, 12). Returns (acceleration (k, 12), NaN rows where there is none;
+    gap (k,) s: where there is none, NaN for a first sample or the gap that reset the filter;
+    the state after the last sample). The plain reference: reference/estimators.py."""
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    v_all = np.asarray(velocity, dtype=float)
+    k = stamps.shape[0]
+    acc = np.full(v_all.shape, np.nan)
+    gap = np.full(k, np.nan)
+    tau = float(time_constant)
+    last, v_prev, a = state.last_ns, state.velocity, state.acceleration
+    for j, ns in enumerate(stamps.tolist()):
+        v = v_all[j]
+        if last is not None and v_prev is not None:
+            dt = int(ns - last) * 1e-9                          # stamps.seconds
+            if dt > max_gap:
+                gap[j] = dt
+                last, v_prev, a = ns, v, None
+                continue
+            raw = (v - v_prev) / dt
+            a = raw if tau <= 0.0 or a is None else a + (dt / (tau + dt)) * (raw - a)
+            acc[j] = a
+        last, v_prev = ns, v
+    return acc, gap, JointFilterState(last, None if v_prev is None else np.array(v_prev),
+                                      None if a is None else np.array(a))
 
-    def __init__(self, time_constant: float, max_gap: float) -> None:
-        self.time_constant = float(time_constant)
-        self.max_gap = float(max_gap)
-        self.reset()
 
-    def reset(self) -> None:
-        """Forget the history: the next sample gives no acceleration."""
-        self.last_stamp: Optional[int] = None
-        self._last_velocity: Optional[np.ndarray] = None
-        self._accel: Optional[np.ndarray] = None
+@dataclass(frozen=True)
+class AngularFilterState:
+    """The angular-acceleration estimate's state between calls: the last IMU stamp (ns) and its
+    world angular velocity (3,) rad/s (None before the first)."""
 
-    def rejects(self, stamp: int) -> bool:
-        """True if a sample at `stamp` would be rejected (stamp not after the last accepted)."""
-        return self.last_stamp is not None and not stamp > self.last_stamp
+    last_ns: Optional[int] = None
+    angular_velocity_world: Optional[np.ndarray] = None
 
-    def update(self, stamp: int, velocity: np.ndarray) -> tuple[Optional[np.ndarray], str]:
-        """Accept a sample at `stamp` (ns); returns (acceleration (12,) or None, note). The note is empty, or says
-        why there is no acceleration ("first sample", "reset after a gap of X s")."""
-        if self.rejects(stamp):
-            raise ValueError("stamp not after the last accepted sample (call rejects() first)")
-        v = np.array(velocity, dtype=float)
-        note = ""
-        if self.last_stamp is not None and seconds(stamp - self.last_stamp) > self.max_gap:
-            note = f"estimator reset after a gap of {seconds(stamp - self.last_stamp):.3f} s"
-            self.reset()
-        if self.last_stamp is None or self._last_velocity is None:
-            self.last_stamp, self._last_velocity = stamp, v
-            return None, note or "first joint state"
-        dt = seconds(stamp - self.last_stamp)
-        raw = (v - self._last_velocity) / dt
-        if self.time_constant <= 0.0 or self._accel is None:
-            accel = raw
-        else:
-            accel = self._accel + (dt / (self.time_constant + dt)) * (raw - self._accel)
-        self.last_stamp, self._last_velocity, self._accel = stamp, v, accel
-        return accel.copy(), ""
+
+def angular_accelerations(stamps_ns: np.ndarray, angular_velocity_world: np.ndarray, heading: np.ndarray,
+                          state: AngularFilterState, *, max_gap: float) -> tuple[np.ndarray, AngularFilterState]:
+    """Platform angular accelerations (rad/s^2) of m good IMU samples in order: the backward
+    difference of omega_world over consecutive IMU stamps, expressed in each sample's heading
+    frame (rotate_about_vertical by heading (m,) rad); zero for the first sample and after a gap
+    > max_gap (no low-pass: the IMU rate is usually high and its gyro clean). State passed in
+    and returned as joint_accelerations' (a block gives its samples' bits). Returns ((m, 3),
+    the state after the last sample)."""
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    w = np.asarray(angular_velocity_world, dtype=float).reshape(-1, 3)
+    m = stamps.shape[0]
+    alpha = np.zeros((m, 3))
+    if m == 0:
+        return alpha, state
+    if state.last_ns is not None and state.angular_velocity_world is not None:
+        prev_ns = np.concatenate([[state.last_ns], stamps[:-1]])
+        prev_w = np.concatenate([state.angular_velocity_world[None, :], w[:-1]])
+        rows = np.arange(m)
+    else:
+        prev_ns, prev_w, rows = stamps[:-1], w[:-1], np.arange(1, m)
+    dt = (stamps[rows] - prev_ns).astype(np.float64) * 1e-9
+    d = rotate_about_vertical((w[rows] - prev_w) / dt[:, None], np.asarray(heading, dtype=float).reshape(-1)[rows])
+    ok = ~(dt > max_gap)
+    alpha[rows[ok]] = d[ok]
+    return alpha, AngularFilterState(int(stamps[-1]), np.array(w[-1]))
 
 
 @dataclass(frozen=True)
@@ -153,26 +192,6 @@ def imu_in_heading_frame_numpy(orientation_xyzw: np.ndarray, angular_velocity_bo
     return ImuFrameSample(rotation=Rh, attitude=np.asarray(att, float), angular_velocity_world=w_world,
                           heading=psi, angular_velocity=rotate_about_vertical(w_world, psi),
                           linear_acceleration=rotate_about_vertical(a_world, psi))
-
-
-class AngularAccelerationEstimator:
-    """Platform angular acceleration (rad/s^2) by backward difference of omega_world over
-    consecutive IMU stamps, expressed in the current heading frame; zero for the first sample
-    and after a gap > max_gap (no low-pass: the IMU rate is usually high and its gyro clean)."""
-
-    def __init__(self, max_gap: float) -> None:
-        self.max_gap = float(max_gap)
-        self.last_stamp: Optional[int] = None
-        self._last_w: Optional[np.ndarray] = None
-
-    def update(self, stamp: int, sample: ImuFrameSample) -> np.ndarray:
-        """The angular acceleration (3,) rad/s^2 at `stamp` (ns), in the sample's heading frame."""
-        prev_t, prev_w = self.last_stamp, self._last_w
-        self.last_stamp, self._last_w = stamp, sample.angular_velocity_world
-        if prev_t is None or prev_w is None or seconds(stamp - prev_t) > self.max_gap:
-            return np.zeros(3)
-        return rotate_about_vertical((sample.angular_velocity_world - prev_w) / seconds(stamp - prev_t),
-                                     sample.heading)
 
 
 T = TypeVar("T")

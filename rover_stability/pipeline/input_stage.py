@@ -10,7 +10,6 @@ IMU and terrain samples stamped at or before it, each within its timeout, or the
 from __future__ import annotations
 
 import enum
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Generic, Optional, TypeVar
@@ -23,11 +22,13 @@ from rover_stability.model.imu_mounting import remove_lever_arm, rotate_sample
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import PipelineConfig
 from rover_stability.pipeline.estimation import (
-    AngularAccelerationEstimator,
+    AngularFilterState,
     ImuFrameSample,
-    JointAccelerationEstimator,
+    JointFilterState,
     StampedBuffer,
+    angular_accelerations,
     imu_in_heading_frame,
+    joint_accelerations,
 )
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.stamps import seconds
@@ -196,8 +197,8 @@ class InputStage:
     def __init__(self, params: RoverParams, config: PipelineConfig) -> None:
         self.params = params
         self.config = c = config
-        self._joint_est = JointAccelerationEstimator(c.joint_accel_time_constant, c.max_stamp_gap)
-        self._ang_est = AngularAccelerationEstimator(c.max_stamp_gap)
+        self._joint_filter = JointFilterState()
+        self._angular_filter = AngularFilterState()
         self._guards = {kind: StampGuard(str(kind)) for kind in MessageKind}
         self.joint: Optional[JointRecord] = None
         self._imu: _Selector[ImuRecord] = _Selector("imu", c.buffer_duration, c.imu_timeout)
@@ -241,11 +242,14 @@ class InputStage:
             return reason_text((error,))
         assert pos is not None and vel is not None
         guard.accept(stamp_ns)
-        prev = self._joint_est.last_stamp
-        acc, _ = self._joint_est.update(stamp_ns, vel)
-        if acc is None:      # the first joint state (value NaN) or the first after a gap (s)
-            error = Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "",
-                           math.nan if prev is None else seconds(stamp_ns - prev))
+        c = self.config
+        accs, gap, self._joint_filter = joint_accelerations(
+            np.array([stamp_ns], dtype=np.int64), vel[None, :], self._joint_filter,
+            time_constant=c.joint_accel_time_constant, max_gap=c.max_stamp_gap)
+        acc: Optional[np.ndarray] = accs[0]
+        if np.isnan(accs[0, 0]):  # none yet: the first joint state (gap NaN) or the first after a gap (s)
+            acc = None
+            error = Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[0]))
         self.joint = JointRecord(stamp_ns=stamp_ns, position=pos, velocity=vel, acceleration=acc, error=error)
         return "" if error is None else reason_text((error,))
 
@@ -332,7 +336,10 @@ class InputStage:
         if err is not None or frame is None:
             self._imu.buffer.append(stamp_ns, ImuRecord(error=err))
             return reason_text(() if err is None else (err,))
-        alpha = self._ang_est.update(stamp_ns, frame)
+        alphas, self._angular_filter = angular_accelerations(
+            np.array([stamp_ns], dtype=np.int64), frame.angular_velocity_world[None, :], np.array([frame.heading]),
+            self._angular_filter, max_gap=self.config.max_stamp_gap)
+        alpha = alphas[0]
         if any(mounting.xyz):
             # specific force at the platform centre: the lever arm's terms removed (heading frame)
             r = frame.rotation @ mounting.lever_arm

@@ -17,7 +17,8 @@ from rover_stability.model.rover_model import ModelInput, RoverModel
 from rover_stability.model.rover_parameters import load_params
 from rover_stability.pipeline.config import ConfigError, PipelineConfig
 from rover_stability.pipeline.cycle_result import CycleResult
-from rover_stability.pipeline.estimation import JointAccelerationEstimator, StampedBuffer
+from rover_stability.pipeline.estimation import StampedBuffer
+from rover_stability.pipeline.reference.estimators import JointAccelerationEstimator
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
 from rover_stability.pipeline.stamps import ns_from_seconds as ns
 

@@ -1,0 +1,1 @@
+"""Plain reference versions of pipeline stages, for the tests only."""
