@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from typing import Any, TypeVar, overload
 
 import numpy as np
@@ -38,9 +38,7 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.margins import UNKNOWN
-from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
@@ -54,6 +52,7 @@ from rover_stability.pipeline.estimation import (
 )
 from rover_stability.pipeline.input_stage import _joint_index
 from rover_stability.pipeline.level_policy import PolicyState, decide
+from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.terrain_source import USED_SUPPORT_PLANE, USED_TOPIC, choose
 
@@ -296,8 +295,7 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
     try:
         with np.errstate(all="ignore"):
-            inp, out, lifted = _evaluate_with_contact_from_geometry(model, inp,
-                                                                    c.contact_height_tolerance)
+            inp, out, lifted = evaluate_with_contact_from_geometry(model, inp, c.contact_height_tolerance)
             peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise NotBatchable(f"the model refused a sample ({exc})") from None
@@ -322,33 +320,6 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
                        elapsed=time.perf_counter() - start, envelopes=envelopes)
-
-
-def _evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tolerance: float
-                                        ) -> tuple[ModelInput, ModelOutput, list[tuple[str, ...]]]:
-    """StabilityPipeline._step_with_contact_from_geometry for all samples: one batch, then the
-    samples with a wheel above `tolerance` again with those wheels NO_CONTACT (one batch)."""
-    out = model.evaluate(inp)
-    clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
-    lifted = np.asarray(lifted_wheels(clearance, tolerance), bool)
-    rows = np.flatnonzero(lifted.any(axis=1))
-    names: list[tuple[str, ...]] = [()] * len(inp)
-    if rows.size == 0:
-        return inp, out, names
-    hint = inp.contact_hint.copy()
-    hint[lifted] = HINT_NO_CONTACT
-    inp = replace(inp, contact_hint=hint)
-    sub_kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
-                              for f in fields(inp)}
-    sub = ModelInput(**sub_kw)
-    again = model.evaluate(sub)
-    for f in fields(out):
-        if f.name in ("weight", "convention"):
-            continue
-        getattr(out, f.name)[rows] = getattr(again, f.name)
-    for j in rows.tolist():
-        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
-    return inp, out, names
 
 
 T = TypeVar("T")

@@ -34,7 +34,6 @@ import functools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import replace
 from typing import Any, Optional
 
 import numpy as np
@@ -42,8 +41,7 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude, tilt_discrepancy
-from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
+from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
@@ -58,6 +56,7 @@ from rover_stability.pipeline.input_stage import (
     TerrainRecord,
 )
 from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
+from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import PlaneTerrain, plane_terrain
 from rover_stability.pipeline.time_jump import TimeJumpDetector
@@ -153,7 +152,9 @@ class StabilityPipeline:
         inp = self._model_input(selected.joint, imu, terrain)
         try:
             with np.errstate(all="ignore"):
-                inp, out, lifted = self._step_with_contact_from_geometry(inp)
+                inp, out, lifted_rows = evaluate_with_contact_from_geometry(
+                    self.model, inp, self.config.contact_height_tolerance)
+                lifted = lifted_rows[0]
                 peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return self._unknown(t, [Reason(ReasonCode.MODEL_ERROR, detail=str(exc) or type(exc).__name__)], inp, start,
@@ -167,24 +168,6 @@ class StabilityPipeline:
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
                            criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
                            terrain_source=source, envelope=envelope)
-
-    def _step_with_contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, ModelOutput, tuple[str, ...]]:
-        """One model step with wheel contact from geometry: at the cycle's attitude (the IMU's, or
-        the kinematic rest pose) the clearance of each wheel's contact point above its ground, the
-        platform height fitted to the lowest (rest_pose.contact_clearance of the step's own contact
-        points); the wheels above contact_height_tolerance get the hint NO_CONTACT and the step
-        runs again without them (the attitude, hence the geometry, does not depend on the hints).
-        Returns the input the model ran on, its output and the lifted wheels' labels."""
-        out = self.model.step(inp)
-        clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
-        lifted = lifted_wheels(clearance, self.config.contact_height_tolerance)[0]
-        if not lifted.any():
-            return inp, out, ()
-        hint = inp.contact_hint.copy()
-        hint[0, lifted] = HINT_NO_CONTACT
-        inp = replace(inp, contact_hint=hint)
-        names = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted) if off)
-        return inp, self.model.step(inp), names
 
     def _envelope(self, inp: ModelInput, out: ModelOutput) -> AccelerationEnvelope:
         """The acceleration envelope of a known cycle (criteria.acceleration_envelope, keeping
