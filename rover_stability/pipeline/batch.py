@@ -54,7 +54,13 @@ from rover_stability.pipeline.input_stage import _joint_index
 from rover_stability.pipeline.level_policy import PolicyState, decide
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
-from rover_stability.pipeline.terrain_source import USED_SUPPORT_PLANE, USED_TOPIC, choose
+from rover_stability.pipeline.terrain_source import (
+    TERRAIN_FIELDS,
+    USED_SUPPORT_PLANE,
+    USED_TOPIC,
+    choose,
+    cycle_terrain,
+)
 
 
 class NotBatchable(ValueError):
@@ -83,6 +89,9 @@ class BatchResult:
     lifted: list[tuple[str, ...]] = field(default_factory=list)
     #: the acceleration envelope of each known cycle (config.acceleration_envelope), else empty
     envelopes: list[AccelerationEnvelope] = field(default_factory=list)
+    #: (n,) str: the ground each cycle used (terrain_source.USED_*; "" when UNKNOWN before a
+    #: choice), None: the topic for every known cycle
+    terrain_source: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -110,7 +119,8 @@ class BatchResult:
             if j < 0:
                 result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
                                           reasons=self.reasons[i], output=None, model_input=None,
-                                          compute_time=per))
+                                          compute_time=per, terrain_source=(
+                                              "" if self.terrain_source is None else str(self.terrain_source[i]))))
                 continue
             s = slice(j, j + 1)
             out = ModelOutput(**{k: (v if k in ("weight", "convention") else v[s]) for k, v in out_fields})
@@ -121,7 +131,8 @@ class BatchResult:
                                       reasons=self.reasons[i], output=out, model_input=inp, compute_time=per,
                                       criteria=peers, time_to_tip=float(self.time_to_tip[i]),
                                       lifted_wheels=self.lifted[j] if self.lifted else (),
-                                      terrain_source=USED_TOPIC,
+                                      terrain_source=(USED_TOPIC if self.terrain_source is None
+                                                      else str(self.terrain_source[i])),
                                       envelope=self.envelopes[j] if self.envelopes else None))
         return result
 
@@ -234,8 +245,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     module docstring); NotBatchable when they need the per-cycle pipeline."""
     start = time.perf_counter()
     c = config
-    if "joint_states" not in arrays.arrays or "terrain" not in arrays.arrays:
-        raise NotBatchable("no joint states or terrain")
+    if "joint_states" not in arrays.arrays:
+        raise NotBatchable("no joint states")
     if not c.imu_mounting.is_identity:
         raise NotBatchable("a mounted IMU (imu_mounting_*): the per-cycle pipeline brings it to the platform")
     if c.imu_required and "imu" not in arrays.arrays:
@@ -261,16 +272,14 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
         imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout)
         for i, r in sorted(imu_reason.items()):
             add(i, r)
-    terrain = _terrain(arrays)
-    ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], joint_ns, c.terrain_timeout)
+    has_topic = "terrain" in arrays.arrays
+    terrain = _terrain(arrays) if has_topic else {name: np.zeros((0, 4)) for name in TERRAIN_FIELDS}
+    ter_ns = arrays.stamp_ns["terrain"] if has_topic else np.zeros(0, dtype=np.int64)
+    ter_idx, ter_reason = _select("terrain", ter_ns, joint_ns, c.terrain_timeout)
     # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
     plane = c.support_plane_possible
     used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
     stale = sorted(ter_reason)
-    present = ({False} if stale else set()) | ({True} if len(stale) < n else set())
-    for fresh in present:
-        if used[fresh] == USED_SUPPORT_PLANE:
-            raise NotBatchable("a cycle would use the support plane (terrain_source): the per-cycle pipeline")
     if not used[False]:
         for i in stale:
             add(i, ter_reason[i])
@@ -280,11 +289,29 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     is_known = np.ones(n, dtype=bool)
     is_known[list(reasons)] = False
     known = np.flatnonzero(is_known)
+    # the terrain stage: the topic's sample, or the support plane where the cycle uses it
+    fresh_topic = np.ones(n, dtype=bool)
+    fresh_topic[stale] = False
+    source = np.where(fresh_topic, used[True], used[False]).astype(object)
+    ii = imu_idx[known] if imu is not None else None
     ti = ter_idx[known]
-    rows = {name: terrain[name][ti] for name in terrain}
+    topic = {name: (terrain[name][ti] if terrain[name].shape[0] else np.zeros((known.size, 4), terrain[name].dtype))
+             for name in TERRAIN_FIELDS}
+    use_plane = source[known] == USED_SUPPORT_PLANE
+    rows, plane_errors = cycle_terrain(params, use_plane, topic, position[known],
+                                       imu.attitude[ii] if imu is not None and ii is not None else None)
+    if plane_errors:                        # those cycles are UNKNOWN: no support plane under them
+        for j in sorted(plane_errors):
+            reasons[int(known[j])] = [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=plane_errors[j])]
+        keep = np.setdiff1d(np.arange(known.size), np.array(sorted(plane_errors), dtype=np.intp))
+        known, ti = known[keep], ti[keep]
+        ii = ii[keep] if ii is not None else None
+        rows = {name: v[keep] for name, v in rows.items()}
+    source_all = np.where(is_known, source, "").astype(object)
+    source_all[[int(k) for k in np.setdiff1d(np.flatnonzero(is_known), known)]] = USED_SUPPORT_PLANE
     kw: dict[str, Any] = {}
     if imu is not None:
-        ii = imu_idx[known]
+        assert ii is not None
         kw["attitude"] = imu.attitude[ii] if c.attitude_source == AttitudeSource.IMU else None
         kw["angular_velocity"] = imu.angular_velocity[ii]
         kw["angular_acceleration"] = imu.angular_acceleration[ii]
@@ -319,7 +346,7 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
                  if c.acceleration_envelope else [])
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
-                       elapsed=time.perf_counter() - start, envelopes=envelopes)
+                       elapsed=time.perf_counter() - start, envelopes=envelopes, terrain_source=source_all)
 
 
 T = TypeVar("T")

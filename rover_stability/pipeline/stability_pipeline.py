@@ -58,9 +58,10 @@ from rover_stability.pipeline.input_stage import (
 from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode
-from rover_stability.pipeline.terrain_source import PlaneTerrain, plane_terrain
+from rover_stability.pipeline.terrain_source import TERRAIN_FIELDS, PlaneTerrain, cycle_terrain
 from rover_stability.pipeline.time_jump import TimeJumpDetector
 
+_NO_TOPIC = {name: np.zeros((1, 4), dtype=np.uint8 if name == "contact_hint" else float) for name in TERRAIN_FIELDS}
 _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
 
@@ -139,16 +140,18 @@ class StabilityPipeline:
             return self._unknown(t, reasons, None, start, math.nan)
         imu = selected.imu
         source = selected.terrain_source
-        terrain: TerrainRecord | PlaneTerrain | None = selected.terrain
-        if terrain is None:
-            # the support plane under the wheels from the joints and the IMU attitude
-            assert imu is not None and imu.frame is not None and selected.joint.position is not None
-            try:
-                with np.errstate(all="ignore"):
-                    terrain = plane_terrain(self.params, selected.joint.position, imu.frame.attitude)
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=str(exc) or type(exc).__name__)],
-                                     None, start, math.nan, source)
+        assert selected.joint.position is not None
+        record = selected.terrain
+        topic = ({name: np.asarray(getattr(record, name))[None, :] for name in TERRAIN_FIELDS} if record is not None
+                 else _NO_TOPIC)
+        # the support plane under the wheels from the joints and the IMU attitude, when chosen
+        attitude = imu.frame.attitude[None, :] if imu is not None and imu.frame is not None else None
+        columns, errors = cycle_terrain(self.params, np.array([record is None]), topic,
+                                        selected.joint.position[None, :], attitude)
+        if errors:
+            return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=errors[0])],
+                                 None, start, math.nan, source)
+        terrain = PlaneTerrain(**{name: columns[name][0] for name in TERRAIN_FIELDS})
         inp = self._model_input(selected.joint, imu, terrain)
         try:
             with np.errstate(all="ignore"):

@@ -59,10 +59,39 @@ class PlaneTerrain:
     contact_hint: np.ndarray
 
 
-def plane_terrain(params: RoverParams, joint_position: np.ndarray, attitude: np.ndarray) -> PlaneTerrain:
-    """The support plane under the wheels for one joint state (12,) and REP attitude (3,)
-    (raises support_plane.SupportPlaneError, a ValueError, when there is none)."""
-    t = support_plane_terrain(params, np.asarray(joint_position, dtype=float)[None, :],
-                              np.asarray(attitude, dtype=float)[None, :])
-    return PlaneTerrain(ground_height=t.ground_height[0], slope_longitudinal=t.slope_longitudinal[0],
-                        slope_lateral=t.slope_lateral[0], contact_hint=t.contact_hint[0])
+#: The terrain columns of a cycle, (k, 4) each, physical wheel order (ModelInput's fields).
+TERRAIN_FIELDS = ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")
+
+
+def cycle_terrain(params: RoverParams, use_plane: np.ndarray, topic: dict[str, np.ndarray],
+                  joint_position: np.ndarray, attitude: np.ndarray | None
+                  ) -> tuple[dict[str, np.ndarray], dict[int, str]]:
+    """The terrain stage: the ground under the wheels of k cycles from each one's source, the
+    topic's rows (`topic`: TERRAIN_FIELDS -> (k, 4), its rows where `use_plane` is False) or the
+    support plane from the joints (k, 12) and the IMU attitude (k, 3) where `use_plane` (k,) is
+    True. Returns the columns and, per cycle without a support plane, why (the support plane's
+    error). A new source slots in here."""
+    out = {name: np.array(topic[name]) for name in TERRAIN_FIELDS}
+    rows = np.flatnonzero(np.asarray(use_plane, bool))
+    errors: dict[int, str] = {}
+    if rows.size == 0:
+        return out, errors
+    assert attitude is not None
+    pos, att = np.asarray(joint_position, float)[rows], np.asarray(attitude, float)[rows]
+    # one cycle per call: the plane's least squares (einsum) round differently in a stack, and a
+    # cycle must give the same bits whatever block it comes in (the node's one, evaluate's many)
+    planes, kept = [], []
+    with np.errstate(all="ignore"):
+        for j, r in enumerate(rows.tolist()):
+            try:
+                planes.append(support_plane_terrain(params, pos[j:j + 1], att[j:j + 1]))
+                kept.append(r)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                errors[r] = str(exc) or type(exc).__name__
+    good = np.array(kept, dtype=np.intp)
+    for name in TERRAIN_FIELDS:
+        if planes:
+            column = np.concatenate([getattr(p, name) for p in planes])
+            out[name] = out[name].astype(column.dtype, copy=False)
+            out[name][good] = column
+    return out, errors

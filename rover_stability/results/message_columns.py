@@ -366,5 +366,6 @@ def _margin_values(batch: BatchResult, settings: msgs.OutputSettings, reason: St
         "edge_margin_per_weight": _expand_ragged(empw, known, n),
         "margin_min_edge": Strings(_expand(pair_codes, known, n, len(PAIR_NAMES)), _PAIR_NAMES_OR_NONE),
         "tipping": _expand(np.asarray(out.tipping, bool), known, n, False),
-        "terrain_source": Strings(_expand(np.zeros(known.size, np.intp), known, n, 1), (terrain_source, "")),
+        "terrain_source": (Strings.of(str(s) for s in batch.terrain_source) if batch.terrain_source is not None
+                           else Strings(_expand(np.zeros(known.size, np.intp), known, n, 1), (terrain_source, ""))),
     }

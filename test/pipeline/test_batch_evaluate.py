@@ -115,7 +115,9 @@ def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
     {}, {"convention": "thesis"},
     {"criterion": "dynamic_margin", "time_to_tip_warn": 3.0, "level_min_duration": 0.1},
     {"criterion": "force_angle", "time_to_tip_order": 2, "joint_accel_time_constant": 0.0},
-], ids=["default", "thesis", "dynamic-warn-early", "force-angle-quadratic"])
+    pytest.param({"terrain_source": "support_plane"}, marks=pytest.mark.exhaustive), {"terrain_timeout": 0.01},
+], ids=["default", "thesis", "dynamic-warn-early", "force-angle-quadratic", "support-plane",
+        "auto-topic-and-plane"])
 def test_batch_equals_cycle_by_cycle_on_irregular_inputs(tmp_path: Path, overrides: dict[str, Any]) -> None:
     bag = tmp_path / "irregular"
     _irregular_bag(bag)
@@ -125,6 +127,13 @@ def test_batch_equals_cycle_by_cycle_on_irregular_inputs(tmp_path: Path, overrid
     assert "estimating joint accelerations" in reasons       # first cycle and the restart after the gap
     assert any(r.startswith("imu older than") for r in reasons)
     assert_same_evaluation(batch, cycle)
+    if overrides.get("terrain_source") == "support_plane":
+        want = {"support_plane"}
+    elif "terrain_timeout" in overrides:                     # every second step: the topic is stale
+        want = {"topic", "support_plane"}
+    else:
+        want = {"topic"}
+    assert {c.terrain_source for c in cycle.cycles if c.level != 3} == want
 
 
 def test_refused_inputs_run_cycle_by_cycle(tmp_path: Path) -> None:
