@@ -47,8 +47,10 @@ from rover_stability.pipeline.estimation import (
     AngularFilterState,
     JointFilterState,
     angular_accelerations,
+    at_platform_centre,
     imu_in_heading_frame_numpy,
     joint_accelerations,
+    mounted_in_platform_axes,
 )
 from rover_stability.pipeline.input_stage import _joint_index
 from rover_stability.pipeline.level_policy import PolicyState, decide
@@ -193,13 +195,19 @@ def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
         raise NotBatchable("an imu sample has no orientation")
     if not (np.all(np.isfinite(w)) and np.all(np.isfinite(f)) and np.all(np.isfinite(q))):
         raise NotBatchable("an imu sample is not finite")
+    mounting = config.imu_mounting
+    if not mounting.is_identity:        # the samples in the platform's axes (model/imu_mounting.py)
+        q, w, f = mounted_in_platform_axes(mounting, q, w, f)
     norm = np.linalg.norm(q, axis=-1)
     if np.any(norm < 1e-12) or np.any(np.abs(norm - 1.0) > config.quaternion_tolerance):
         raise NotBatchable("an imu quaternion is not unit")
     frame = imu_in_heading_frame_numpy(q, w, f, params.gravity, config.quaternion_tolerance)
     alpha, _ = angular_accelerations(ns, frame.angular_velocity_world, frame.heading, AngularFilterState(),
                                      max_gap=config.max_stamp_gap)
-    return _Imu(ns, frame.attitude, frame.angular_velocity, frame.linear_acceleration, alpha)
+    linear = frame.linear_acceleration
+    if any(mounting.xyz):               # the specific force at the platform centre
+        linear = at_platform_centre(mounting, frame.rotation, linear, frame.angular_velocity, alpha)
+    return _Imu(ns, frame.attitude, frame.angular_velocity, linear, alpha)
 
 
 def _terrain(arrays: Any) -> dict[str, np.ndarray]:
@@ -247,8 +255,6 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     c = config
     if "joint_states" not in arrays.arrays:
         raise NotBatchable("no joint states")
-    if not c.imu_mounting.is_identity:
-        raise NotBatchable("a mounted IMU (imu_mounting_*): the per-cycle pipeline brings it to the platform")
     if c.imu_required and "imu" not in arrays.arrays:
         raise NotBatchable("no imu")
     joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)

@@ -33,6 +33,7 @@ from rover_stability.model.attitude import (
     rotation_rep_to_thesis,
     rotation_to_attitude,
 )
+from rover_stability.model.imu_mounting import ImuMounting, remove_lever_arm, rotate_sample
 from rover_stability.pipeline.stamps import ns_from_seconds
 
 
@@ -93,6 +94,28 @@ def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, state: Join
         last, v_prev = ns, v
     return acc, gap, JointFilterState(last, None if v_prev is None else np.array(v_prev),
                                       None if a is None else np.array(a))
+
+
+def mounted_in_platform_axes(mounting: ImuMounting, orientation_xyzw: np.ndarray, angular_velocity_imu: np.ndarray,
+                             specific_force_imu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """m IMU samples (orientations (m, 4), vectors (m, 3)) of a mounted IMU in the platform's
+    axes (model/imu_mounting.rotate_sample, one sample per call: the node's bits)."""
+    q, w, f = (np.array(a, dtype=float) for a in (orientation_xyzw, angular_velocity_imu, specific_force_imu))
+    for j in range(q.shape[0]):
+        q[j], w[j], f[j] = rotate_sample(mounting, q[j], w[j], f[j])
+    return q, w, f
+
+
+def at_platform_centre(mounting: ImuMounting, rotation: np.ndarray, linear_acceleration: np.ndarray,
+                       angular_velocity: np.ndarray, angular_acceleration: np.ndarray) -> np.ndarray:
+    """The heading frame's linear accelerations (m, 3) of m samples of an IMU mounted off the
+    platform centre at the centre: the lever arm's terms removed (imu_mounting.remove_lever_arm
+    with r = rotation (m, 3, 3) @ the lever arm, one sample per call: the node's bits)."""
+    out = np.array(linear_acceleration, dtype=float)
+    for j in range(out.shape[0]):
+        out[j] = remove_lever_arm(out[j], angular_velocity[j], angular_acceleration[j],
+                                  rotation[j] @ mounting.lever_arm)
+    return out
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,6 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import QuaternionError
-from rover_stability.model.imu_mounting import remove_lever_arm, rotate_sample
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import PipelineConfig
 from rover_stability.pipeline.estimation import (
@@ -27,8 +26,10 @@ from rover_stability.pipeline.estimation import (
     JointFilterState,
     StampedBuffer,
     angular_accelerations,
+    at_platform_centre,
     imu_in_heading_frame,
     joint_accelerations,
+    mounted_in_platform_axes,
 )
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.stamps import seconds
@@ -327,7 +328,8 @@ class InputStage:
         if err is None:
             assert q is not None and w is not None and f is not None
             if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
-                q, w, f = rotate_sample(mounting, q, w, f)
+                qs, ws, fs = mounted_in_platform_axes(mounting, q[None, :], w[None, :], f[None, :])
+                q, w, f = qs[0], ws[0], fs[0]
             try:
                 frame = imu_in_heading_frame(q, w, f, self.params.gravity, self.config.quaternion_tolerance)
             except QuaternionError as exc:
@@ -342,9 +344,9 @@ class InputStage:
         alpha = alphas[0]
         if any(mounting.xyz):
             # specific force at the platform centre: the lever arm's terms removed (heading frame)
-            r = frame.rotation @ mounting.lever_arm
-            frame = replace(frame, linear_acceleration=remove_lever_arm(
-                frame.linear_acceleration, frame.angular_velocity, alpha, r))
+            frame = replace(frame, linear_acceleration=at_platform_centre(
+                mounting, frame.rotation[None], frame.linear_acceleration[None], frame.angular_velocity[None],
+                alpha[None])[0])
         self._imu.buffer.append(stamp_ns, ImuRecord(frame=frame, angular_acceleration=alpha))
         return ""
 

@@ -116,8 +116,9 @@ def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
     {"criterion": "dynamic_margin", "time_to_tip_warn": 3.0, "level_min_duration": 0.1},
     {"criterion": "force_angle", "time_to_tip_order": 2, "joint_accel_time_constant": 0.0},
     pytest.param({"terrain_source": "support_plane"}, marks=pytest.mark.exhaustive), {"terrain_timeout": 0.01},
+    {"imu_mounting_xyz": [0.12, -0.05, 0.2], "imu_mounting_rpy": [0.02, -0.01, 0.4]},
 ], ids=["default", "thesis", "dynamic-warn-early", "force-angle-quadratic", "support-plane",
-        "auto-topic-and-plane"])
+        "auto-topic-and-plane", "mounted-imu"])
 def test_batch_equals_cycle_by_cycle_on_irregular_inputs(tmp_path: Path, overrides: dict[str, Any]) -> None:
     bag = tmp_path / "irregular"
     _irregular_bag(bag)
