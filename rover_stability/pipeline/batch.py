@@ -327,11 +327,25 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
                      joint_acceleration=acc[known], **rows, **kw)
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
     try:
-        with np.errstate(all="ignore"):
-            inp, out, lifted = evaluate_with_contact_from_geometry(model, inp, c.contact_height_tolerance)
-            peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise NotBatchable(f"the model refused a sample ({exc})") from None
+        inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
+    except _MODEL_ERRORS:
+        # the cycles the model refuses, each alone (its own message), are UNKNOWN; the rest again
+        refused: dict[int, str] = {}
+        for j in range(len(inp)):
+            try:
+                _model_stage(model, inp.sample(j), c.contact_height_tolerance)
+            except _MODEL_ERRORS as exc:
+                refused[j] = str(exc) or type(exc).__name__
+        if not refused:
+            raise NotBatchable("the model refused the batch but no cycle alone") from None
+        for j, text in refused.items():
+            reasons[int(known[j])] = [Reason(ReasonCode.MODEL_ERROR, detail=text)]
+        keep = np.setdiff1d(np.arange(len(inp)), np.array(sorted(refused), dtype=np.intp))
+        known = known[keep]
+        kept: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[keep])
+                                for f in fields(inp)}
+        inp = ModelInput(**kept)
+        inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
     restart = np.ones(known.size, dtype=bool)        # the policy restarts after an UNKNOWN cycle
     restart[1:] = np.diff(known) != 1
     policy, _ = decide(joint_ns[known], out, peers, restart, PolicyState(), c)
@@ -353,6 +367,18 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
                        elapsed=time.perf_counter() - start, envelopes=envelopes, terrain_source=source_all)
+
+
+_MODEL_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _model_stage(model: RoverModel, inp: ModelInput, tolerance: float
+                 ) -> tuple[ModelInput, ModelOutput, list[tuple[str, ...]], crit.CriteriaOutput]:
+    """The model stage and the peer criteria of k cycles (raises what the model raises)."""
+    with np.errstate(all="ignore"):
+        inp, out, lifted = evaluate_with_contact_from_geometry(model, inp, tolerance)
+        peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
+    return inp, out, lifted, peers
 
 
 T = TypeVar("T")

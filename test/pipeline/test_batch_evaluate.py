@@ -85,10 +85,11 @@ def test_batch_equals_cycle_by_cycle_on_thesis_bags(bag: str, convention: str) -
     assert_same_evaluation(batch, cycle)
 
 
-def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
+def _irregular_bag(path: Path, *, refuse: bool = False, beyond: bool = False) -> None:
     """Example 1 from 108 s with: a 0.6 s gap in every topic (the joint-acceleration estimator
     restarts), 0.35 s without IMU (stale: UNKNOWN), terrain every second step only; with refuse,
-    one joint state with a non-finite position (the pipeline refuses it: no batch)."""
+    one joint state with a non-finite position (the pipeline refuses it: no batch); with beyond,
+    one outside the joint limits (the model refuses it: UNKNOWN in the batch too)."""
     from rover_stability.bag.thesis_bags import slice_series
     from rover_stability.model.rover_parameters import load_params
     from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
@@ -105,6 +106,8 @@ def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
             continue
         if refuse and kind == "joint_states" and abs(t - 8.0) < 1e-9:
             msg.position[3] = math.nan
+        if beyond and kind == "joint_states" and abs(t - 5.0) < 1e-9:
+            msg.position[6] = math.pi                        # shoulder_lf: outside its limits
         msgs.append((kind, ns, msg))
     qos = [bag_io.input_qos()]
     topics = [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER]
@@ -143,3 +146,13 @@ def test_refused_inputs_run_cycle_by_cycle(tmp_path: Path) -> None:
     ev = run_bag(bag)
     assert ev.method == "cycle"                               # the batch path declined
     assert any("is not finite" in c.reason for c in ev.cycles)
+
+
+def test_a_cycle_the_model_refuses_stays_in_the_batch(tmp_path: Path) -> None:
+    bag = tmp_path / "beyond"
+    _irregular_bag(bag, beyond=True)
+    batch = run_bag(bag)
+    cycle = run_bag(bag, method="cycle")
+    refused = [c for c in cycle.cycles if c.reason.startswith("shoulder_lf at 3.142 rad outside")]
+    assert len(refused) == 1 and refused[0].level == 3
+    assert_same_evaluation(batch, cycle)                     # (the batch path ran: asserted there)
