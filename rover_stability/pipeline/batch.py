@@ -420,3 +420,65 @@ class Lazy(Sequence[T]):
         return NotImplemented
 
     __hash__ = None  # type: ignore[assignment]   # (a list's equality)
+
+
+def _concatenate_rows(parts: Sequence[Any]) -> Any:
+    """One dataclass of per-sample arrays from several (the arrays concatenated along the
+    samples; other fields, weight and convention, from the first)."""
+    first = parts[0]
+    kw: dict[str, Any] = {}
+    for f in fields(first):
+        values = [getattr(p, f.name) for p in parts]
+        if isinstance(values[0], np.ndarray):
+            kw[f.name] = np.concatenate(values)
+        else:
+            kw[f.name] = values[0]
+    return type(first)(**kw)
+
+
+def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverParams, config: PipelineConfig,
+                  model: RoverModel | None = None) -> BatchResult:
+    """The cycles of a recording that jumps back in time (time_jump.py; `timelines`: kind ->
+    (n,) the timeline of each row, bag_io.InputArrays.timelines): run_batch over each timeline
+    from a fresh state, as the pipeline restarts on a jump, the results one after the other."""
+    model = model if model is not None else RoverModel(params, config.convention, backend=config.model_backend)
+    count = 1 + max(int(t.max()) for t in timelines.values() if t.size)
+    parts = []
+    for line in range(count):
+        rows = {kind: np.flatnonzero(timelines[kind] == line) for kind in arrays.arrays}
+        if rows.get("joint_states") is None or rows["joint_states"].size == 0:
+            continue                                         # no cycle on this timeline
+        sub = _Rows({kind: a.take(rows[kind]) for kind, a in arrays.arrays.items()},
+                    {kind: np.asarray(arrays.stamp_ns[kind])[rows[kind]] for kind in arrays.arrays})
+        parts.append(run_batch(sub, params, config, model))
+    if not parts:
+        raise NotBatchable("no joint states")
+    return concatenate(parts)
+
+
+@dataclass
+class _Rows:
+    """The rows of one timeline, as run_batch reads bag_io.InputArrays (arrays, stamp_ns)."""
+
+    arrays: dict[str, Any]
+    stamp_ns: dict[str, np.ndarray]
+
+
+def concatenate(parts: Sequence[BatchResult]) -> BatchResult:
+    """BatchResults of consecutive stretches of cycles as one."""
+    if len(parts) == 1:
+        return parts[0]
+    offsets = np.cumsum([0] + [len(p) for p in parts[:-1]])
+    n = sum(len(p) for p in parts)
+    sources = [p.terrain_source if p.terrain_source is not None else
+               np.where(np.isin(np.arange(len(p)), p.known), USED_TOPIC, "").astype(object) for p in parts]
+    return BatchResult(
+        stamp_ns=np.concatenate([p.stamp_ns for p in parts]), level=np.concatenate([p.level for p in parts]),
+        reasons=Lazy(n, lambda: [r for p in parts for r in p.reasons]),
+        known=np.concatenate([p.known + off for p, off in zip(parts, offsets.tolist())]),
+        output=_concatenate_rows([p.output for p in parts]),
+        model_input=_concatenate_rows([p.model_input for p in parts]),
+        criteria=_concatenate_rows([p.criteria for p in parts]),
+        time_to_tip=np.concatenate([p.time_to_tip for p in parts]), elapsed=sum(p.elapsed for p in parts),
+        lifted=[x for p in parts for x in (p.lifted or [()] * p.known.size)],
+        envelopes=[e for p in parts for e in p.envelopes], terrain_source=np.concatenate(sources))

@@ -183,7 +183,7 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
     pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
     pipeline, StabilityPipeline.run_messages); the same results."""
-    from rover_stability.pipeline.batch import NotBatchable, run_batch
+    from rover_stability.pipeline.batch import NotBatchable, run_batch, run_timelines
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
@@ -205,9 +205,10 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
         stamps = [ns for kind, ns, _ in inputs.pipeline_messages(timelines) if kind == "joint_states"]
     else:
         stamps = inputs.joint_stamps_ns()
-    if method == "batch" and not jumps:
+    if method == "batch":
         try:
-            batch = run_batch(inputs, settings.rover, settings.pipeline)
+            batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline) if jumps
+                     else run_batch(inputs, settings.rover, settings.pipeline))
         except NotBatchable:
             pass
         else:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_batch_evaluate import assert_same_evaluation
 
 from rover_stability.bag import bag_io
 from rover_stability.model.margins import OK, UNKNOWN
@@ -108,7 +109,7 @@ def test_evaluate_of_a_looping_bag(tmp_path: Path, overrides: dict) -> None:
     _loop_bag(tmp_path / "once", 1)
     looped = run_bag(tmp_path / "loop", overrides=overrides)
     once = run_bag(tmp_path / "once", overrides=overrides)
-    assert len(looped.cycles) == 2 * n and len(once.cycles) == n and once.method == "batch"
+    assert len(looped.cycles) == 2 * n and len(once.cycles) == n and once.method == looped.method == "batch"
     assert looped.stamps_ns == once.stamps_ns * 2
     # the second loop starts afresh: its cycles are the first loop's, field for field
     for a, b, c in zip(looped.cycles[:n], looped.cycles[n:], once.cycles):
@@ -117,6 +118,8 @@ def test_evaluate_of_a_looping_bag(tmp_path: Path, overrides: dict) -> None:
             for x in (a, b):
                 np.testing.assert_allclose(x.output.margin_min, c.output.margin_min, rtol=1e-9, atol=1e-12)
     assert sum(c.level != UNKNOWN for c in looped.cycles[n:]) == n - 1
+    # the batch (timeline by timeline) equals the per-cycle pipeline on every column and field
+    assert_same_evaluation(looped, run_bag(tmp_path / "loop", overrides=overrides, method="cycle"))
     # the node's order: every message as recorded (log time), one pipeline, one jump
     settings = looped.settings
     p = StabilityPipeline(settings.rover, settings.pipeline)
