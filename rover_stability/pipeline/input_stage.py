@@ -165,6 +165,95 @@ def _joint_index(names: list[str], wanted: list[str]) -> _JointIndex:
     return duplicate, None, np.array([index[name] for name in wanted], dtype=np.intp)
 
 
+def map_joints(names: list[str], position: Any, velocity: Any, index: _JointIndex
+               ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
+    """A JointState's positions and velocities (12,) in frames.JOINTS order, or the reason it is
+    refused (index: _joint_index of its names): the one validation of a joint state, the node's
+    per message and evaluate's for the messages its vectorised check does not pass."""
+    try:
+        p = np.asarray(position, dtype=float).reshape(-1)
+        v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None, None, Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
+    duplicate, missing, idx = index
+    if duplicate is not None:
+        return None, None, duplicate
+    if p.size != len(names):
+        return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
+    if v.size == 0:
+        return None, None, Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
+    if v.size != len(names):
+        return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
+    if missing is not None:
+        return None, None, missing
+    assert idx is not None
+    pos, vel = p[idx], v[idx]
+    for what, arr in (("position", pos), ("velocity", vel)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            return None, None, Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[bad[0]], detail=what)
+    return pos, vel, None
+
+
+def imu_sample(params: RoverParams, config: PipelineConfig, orientation_xyzw: Any, orientation_covariance0: float,
+               angular_velocity_body: Any, linear_acceleration_body: Any
+               ) -> tuple[Optional[ImuFrameSample], Optional[Reason]]:
+    """A sensor_msgs/Imu (REP 145) in the model's heading frame (mounting removed, the lever arm
+    not yet: it needs the angular acceleration), or the reason it is refused: the one validation
+    of an IMU sample, the node's per message and evaluate's for the samples its vectorised check
+    does not pass."""
+    q, e1 = _vector(orientation_xyzw, 4, "imu", "orientation")
+    w, e2 = _vector(angular_velocity_body, 3, "imu", "angular_velocity")
+    f, e3 = _vector(linear_acceleration_body, 3, "imu", "linear_acceleration")
+    err = e1 or e2 or e3
+    try:
+        no_orientation = float(orientation_covariance0) == -1.0
+    except (TypeError, ValueError):
+        no_orientation = False
+        err = err or Reason(ReasonCode.IMU_NOT_NUMERIC, "orientation_covariance[0]")
+    if err is None and no_orientation:
+        err = Reason(ReasonCode.IMU_NO_ORIENTATION)
+    if err is None and w is not None and not np.all(np.isfinite(w)):
+        err = Reason(ReasonCode.IMU_NOT_FINITE, "angular_velocity")
+    if err is None and f is not None and not np.all(np.isfinite(f)):
+        err = Reason(ReasonCode.IMU_NOT_FINITE, "linear_acceleration")
+    if err is not None:
+        return None, err
+    assert q is not None and w is not None and f is not None
+    mounting = config.imu_mounting
+    if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
+        qs, ws, fs = mounted_in_platform_axes(mounting, q[None, :], w[None, :], f[None, :])
+        q, w, f = qs[0], ws[0], fs[0]
+    try:
+        return imu_in_heading_frame(q, w, f, params.gravity, config.quaternion_tolerance), None
+    except QuaternionError as exc:
+        return None, Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=str(exc))
+
+
+def terrain_sample(ground_height: Any, slope_longitudinal: Any, slope_lateral: Any, contact_hint: Any
+                   ) -> tuple[dict[str, np.ndarray], Optional[Reason]]:
+    """A TerrainContact's fields (4,) each (contact_hint uint8), or the reason it is refused: the
+    one validation of a terrain sample (the node's per message, evaluate's for the samples its
+    vectorised check does not pass)."""
+    vals: dict[str, np.ndarray] = {}
+    for name, value in (("ground_height", ground_height), ("slope_longitudinal", slope_longitudinal),
+                        ("slope_lateral", slope_lateral), ("contact_hint", contact_hint)):
+        a, e = _vector(value, 4, "terrain", name)
+        if e is not None:
+            return vals, e
+        assert a is not None
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            return vals, Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=name)
+        if name == "contact_hint":
+            bad = np.flatnonzero(~np.isin(a, (0.0, 1.0, 2.0)))
+            if bad.size:
+                return vals, Reason(ReasonCode.TERRAIN_BAD_HINT, fr.WHEELS[bad[0]], float(a[bad[0]]))
+            a = a.astype(np.uint8)
+        vals[name] = a
+    return vals, None
+
+
 R = TypeVar("R", ImuRecord, TerrainRecord)
 
 
@@ -256,29 +345,7 @@ class InputStage:
 
     def _map_joints(self, names: list[str], position: Any, velocity: Any
                     ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
-        try:
-            p = np.asarray(position, dtype=float).reshape(-1)
-            v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            return None, None, Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
-        duplicate, missing, idx = self._joint_index(names)
-        if duplicate is not None:
-            return None, None, duplicate
-        if p.size != len(names):
-            return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
-        if v.size == 0:
-            return None, None, Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
-        if v.size != len(names):
-            return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
-        if missing is not None:
-            return None, None, missing
-        assert idx is not None
-        pos, vel = p[idx], v[idx]
-        for what, arr in (("position", pos), ("velocity", vel)):
-            bad = np.flatnonzero(~np.isfinite(arr))
-            if bad.size:
-                return None, None, Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[bad[0]], detail=what)
-        return pos, vel, None
+        return map_joints(names, position, velocity, self._joint_index(names))
 
     def _joint_index(self, names: list[str]) -> _JointIndex:
         """`_joint_index` cached per name list (a driver sends the same one every time)."""
@@ -308,32 +375,9 @@ class InputStage:
         err = self._refuse_backwards(self._imu, ImuRecord, stamp_ns)
         if err is not None:
             return reason_text((err,))
-        q, e1 = _vector(orientation_xyzw, 4, "imu", "orientation")
-        w, e2 = _vector(angular_velocity_body, 3, "imu", "angular_velocity")
-        f, e3 = _vector(linear_acceleration_body, 3, "imu", "linear_acceleration")
-        err = e1 or e2 or e3
-        try:
-            no_orientation = float(orientation_covariance0) == -1.0
-        except (TypeError, ValueError):
-            no_orientation = False
-            err = err or Reason(ReasonCode.IMU_NOT_NUMERIC, "orientation_covariance[0]")
-        if err is None and no_orientation:
-            err = Reason(ReasonCode.IMU_NO_ORIENTATION)
-        if err is None and w is not None and not np.all(np.isfinite(w)):
-            err = Reason(ReasonCode.IMU_NOT_FINITE, "angular_velocity")
-        if err is None and f is not None and not np.all(np.isfinite(f)):
-            err = Reason(ReasonCode.IMU_NOT_FINITE, "linear_acceleration")
-        frame = None
+        frame, err = imu_sample(self.params, self.config, orientation_xyzw, orientation_covariance0,
+                                angular_velocity_body, linear_acceleration_body)
         mounting = self.config.imu_mounting
-        if err is None:
-            assert q is not None and w is not None and f is not None
-            if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
-                qs, ws, fs = mounted_in_platform_axes(mounting, q[None, :], w[None, :], f[None, :])
-                q, w, f = qs[0], ws[0], fs[0]
-            try:
-                frame = imu_in_heading_frame(q, w, f, self.params.gravity, self.config.quaternion_tolerance)
-            except QuaternionError as exc:
-                err = Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=str(exc))
         self._guards[MessageKind.IMU].accept(stamp_ns)     # a bad sample also holds its place in time
         if err is not None or frame is None:
             self._imu.buffer.append(stamp_ns, ImuRecord(error=err))
@@ -358,25 +402,7 @@ class InputStage:
         err = self._refuse_backwards(self._terrain, TerrainRecord, stamp_ns)
         if err is not None:
             return reason_text((err,))
-        vals: dict[str, np.ndarray] = {}
-        for name, value in (("ground_height", ground_height), ("slope_longitudinal", slope_longitudinal),
-                            ("slope_lateral", slope_lateral), ("contact_hint", contact_hint)):
-            a, e = _vector(value, 4, "terrain", name)
-            if e is not None:
-                err = e
-                break
-            assert a is not None
-            bad = np.flatnonzero(~np.isfinite(a))
-            if bad.size:
-                err = Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=name)
-                break
-            if name == "contact_hint":
-                bad = np.flatnonzero(~np.isin(a, (0.0, 1.0, 2.0)))
-                if bad.size:
-                    err = Reason(ReasonCode.TERRAIN_BAD_HINT, fr.WHEELS[bad[0]], float(a[bad[0]]))
-                    break
-                a = a.astype(np.uint8)
-            vals[name] = a
+        vals, err = terrain_sample(ground_height, slope_longitudinal, slope_lateral, contact_hint)
         self._guards[MessageKind.TERRAIN].accept(stamp_ns)
         if err is not None:
             self._terrain.buffer.append(stamp_ns, TerrainRecord(error=err))
