@@ -4,26 +4,28 @@
 :meth:`StabilityPipeline.run_messages` gives for the same messages, cycle by cycle to 1e-9
 (test_batch_evaluate checks every output field on every thesis bag in both conventions):
 
-1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); the joint
-   states' names mapped once to frames.JOINTS; every IMU sample turned into the heading frame
-   at once (estimation.imu_in_heading_frame_numpy on stacked arrays: the model's heading
-   removal, model.attitude.remove_heading);
+1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); a
+   vectorised check passes the regular messages (the joint states' names mapped once to
+   frames.JOINTS; every good IMU sample turned into the heading frame at once,
+   estimation.imu_in_heading_frame_numpy on stacked arrays); the others go through the node's
+   own validation (input_stage.map_joints, imu_sample, terrain_sample, and its stamp guard),
+   which gives their reasons;
 2. **causal estimators, the node's own functions over the whole recording** (estimation.
    joint_accelerations, angular_accelerations: their state starts fresh here; the node calls
    them one message at a time with its state);
 3. **selection**: per joint state the latest IMU and terrain sample at or before it (a
    searchsorted on the ns stamps, the order run_messages feeds them), UNKNOWN with the
-   pipeline's reasons when missing or older than the timeouts;
-4. **the model in one batch call** (RoverModel.evaluate: the compiled kernel, parallel from
-   fastpath.PARALLEL_MIN_SAMPLES samples) and the peer criteria in one vectorised call;
+   pipeline's reasons when missing, older than the timeouts or refused; the ground from
+   terrain_source.cycle_terrain (the topic or the support plane);
+4. **the model in one batch call** (model_stage.evaluate_with_contact_from_geometry:
+   RoverModel.evaluate, the compiled kernel, parallel from fastpath.PARALLEL_MIN_SAMPLES
+   samples; a cycle the model refuses is UNKNOWN with its message) and the peer criteria in one
+   vectorised call;
 5. **the level policy over every known cycle** (level_policy.decide, the node's own, restarted
    after every UNKNOWN cycle: the level monitor and the time to tip).
 
-Inputs the batch path does not reproduce message by message (a message the pipeline would
-refuse: non-finite or non-unit values, stamps that do not increase, joint-name lists that change,
-an IMU without orientation; a model error) make :func:`run_batch` raise :class:`NotBatchable`;
-the caller then runs the per-cycle pipeline, which handles them, so results never depend on the
-path.
+There is no fallback: every input the per-cycle pipeline takes, the batch takes. A recording
+that jumps back in time runs timeline by timeline (:func:`run_timelines`).
 """
 from __future__ import annotations
 
@@ -52,7 +54,7 @@ from rover_stability.pipeline.estimation import (
     joint_accelerations,
     mounted_in_platform_axes,
 )
-from rover_stability.pipeline.input_stage import _joint_index
+from rover_stability.pipeline.input_stage import _joint_index, imu_sample, map_joints, terrain_sample
 from rover_stability.pipeline.level_policy import PolicyState, decide
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
@@ -63,10 +65,6 @@ from rover_stability.pipeline.terrain_source import (
     choose,
     cycle_terrain,
 )
-
-
-class NotBatchable(ValueError):
-    """The inputs need the per-cycle pipeline (the message says why)."""
 
 
 @dataclass
@@ -145,82 +143,136 @@ def seconds(ns: np.ndarray) -> np.ndarray:
     return np.asarray(ns, dtype=np.int64).astype(np.float64) * 1e-9
 
 
-def _increasing(ns: np.ndarray, what: str) -> None:
-    """The stamp guard: every stamp after the last accepted one (else NotBatchable)."""
-    if ns.size > 1 and not np.all(ns[1:] > ns[:-1]):
-        raise NotBatchable(f"{what} stamps do not increase")
+def _backwards(ns: np.ndarray) -> np.ndarray:
+    """(m,) bool: the rows of a stamp-sorted input the stamp guard refuses (a stamp not after the
+    previous row's, which the guard accepted or which repeats it)."""
+    out = np.zeros(ns.shape[0], dtype=bool)
+    out[1:] = ns[1:] <= ns[:-1]
+    return out
 
 
-def _joint_arrays(arrays: Any, config: PipelineConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(position, velocity) (n, 12) in frames.JOINTS order; NotBatchable unless every joint
-    state has the same names, all joints, and finite positions and velocities."""
+def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, Reason]]:
+    """(position, velocity) (n, 12) in frames.JOINTS order, good (n,) bool and the reason of
+    every refused joint state: a stamp not after the last good one (the guard), or what
+    input_stage.map_joints (the node's validation) says of a message the vectorised check does
+    not pass (other names, other counts, not finite)."""
     js = arrays.arrays["joint_states"]
+    n = len(js)
     names = js.columns["name"]
-    first = names[0]
-    if any(n is not first and n != first for n in names):
-        raise NotBatchable("joint-state names change")
-    duplicate, missing, idx = _joint_index(list(first), [config.joint_names[j] for j in fr.JOINTS])
-    if duplicate is not None or missing is not None or idx is None:
-        raise NotBatchable(reason_text(r for r in (duplicate, missing) if r is not None))
+    wanted = [config.joint_names[j] for j in fr.JOINTS]
+    first = names[0] if n else ()
+    index = _joint_index(list(first), wanted)
     k = len(first)
-    pos, vel = js.columns["position"], js.columns["velocity"]
-    if not (np.all(js.counts["position"] == k) and np.all(js.counts["velocity"] == k)):
-        raise NotBatchable("joint-state positions/velocities do not match the names")
-    p, v = np.asarray(pos, float)[:, idx], np.asarray(vel, float)[:, idx]
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-        raise NotBatchable("a joint state is not finite")
-    return p, v
+    pos_c, vel_c = np.asarray(js.columns["position"], float), np.asarray(js.columns["velocity"], float)
+    npos, nvel = np.asarray(js.counts["position"]), np.asarray(js.counts["velocity"])
+    clean = np.array([nm is first or nm == first for nm in names], dtype=bool) & (npos == k) & (nvel == k)
+    if index[0] is not None or index[1] is not None or index[2] is None:
+        clean[:] = False
+    p = np.full((n, 12), np.nan)
+    v = np.full((n, 12), np.nan)
+    if clean.any():
+        assert index[2] is not None
+        p[clean] = pos_c[clean][:, index[2]]
+        v[clean] = vel_c[clean][:, index[2]]
+        clean &= np.isfinite(p).all(axis=1) & np.isfinite(v).all(axis=1)
+    refused: dict[int, Reason] = {}
+    good = clean.copy()
+    if not clean.all() or _backwards(joint_ns).any():
+        last: int | None = None
+        cache: dict[tuple[str, ...], Any] = {}
+        for i, ns in enumerate(joint_ns.tolist()):
+            if last is not None and not ns > last:
+                refused[i] = Reason(ReasonCode.JOINT_STATES_BACKWARDS, "", ns, last)
+                good[i] = False
+                continue
+            if not clean[i]:
+                key = tuple(names[i])
+                found = cache.get(key)
+                if found is None:
+                    found = cache[key] = _joint_index(list(key), wanted)
+                pi, vi, err = map_joints(list(key), pos_c[i, :npos[i]], vel_c[i, :nvel[i]], found)
+                if err is not None:
+                    refused[i] = err
+                    continue
+                assert pi is not None and vi is not None
+                p[i], v[i], good[i] = pi, vi, True
+            last = ns
+    return p, v, good, refused
 
 
 @dataclass
 class _Imu:
     stamp_ns: np.ndarray          # (m,) int64
-    attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw
+    attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw (NaN rows: refused samples)
     angular_velocity: np.ndarray  # (m, 3) heading frame
     linear_acceleration: np.ndarray
     angular_acceleration: np.ndarray
+    refused: dict[int, Reason]    # the refused samples' reasons
 
 
 def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
-    """imu_in_heading_frame and the angular-acceleration estimate for every IMU sample;
-    NotBatchable when a sample would be refused (no orientation, not finite, not unit)."""
+    """imu_in_heading_frame and the angular-acceleration estimate for every good IMU sample;
+    the refused ones' reasons: a repeated stamp (the guard), or what input_stage.imu_sample (the
+    node's validation) says of a sample the vectorised check does not pass."""
     imu = arrays.arrays["imu"]
     c = imu.columns
     ns = np.asarray(arrays.stamp_ns["imu"], dtype=np.int64)
-    _increasing(ns, "imu")
-    q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"])
-    w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"])
-    f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"])
-    if np.any(np.asarray(c["orientation_covariance"], float)[:, 0] == -1.0):
-        raise NotBatchable("an imu sample has no orientation")
-    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(f)) and np.all(np.isfinite(q))):
-        raise NotBatchable("an imu sample is not finite")
+    m = ns.shape[0]
+    q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"]).reshape(m, 4)
+    w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"]).reshape(m, 3)
+    f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"]).reshape(m, 3)
+    cov0 = np.asarray(c["orientation_covariance"], float).reshape(m, -1)[:, 0]
+    raw = (q.copy(), w.copy(), f.copy())
+    backwards = _backwards(ns)
+    good = ~backwards & (cov0 != -1.0) & np.isfinite(q).all(axis=1) & np.isfinite(w).all(axis=1) \
+        & np.isfinite(f).all(axis=1)
     mounting = config.imu_mounting
-    if not mounting.is_identity:        # the samples in the platform's axes (model/imu_mounting.py)
-        q, w, f = mounted_in_platform_axes(mounting, q, w, f)
+    if not mounting.is_identity and good.any():     # the samples in the platform's axes (model/imu_mounting.py)
+        q[good], w[good], f[good] = mounted_in_platform_axes(mounting, q[good], w[good], f[good])
     norm = np.linalg.norm(q, axis=-1)
-    if np.any(norm < 1e-12) or np.any(np.abs(norm - 1.0) > config.quaternion_tolerance):
-        raise NotBatchable("an imu quaternion is not unit")
-    frame = imu_in_heading_frame_numpy(q, w, f, params.gravity, config.quaternion_tolerance)
-    alpha, _ = angular_accelerations(ns, frame.angular_velocity_world, frame.heading, AngularFilterState(),
-                                     max_gap=config.max_stamp_gap)
-    linear = frame.linear_acceleration
+    good &= ~(norm < 1e-12) & ~(np.abs(norm - 1.0) > config.quaternion_tolerance)
+    refused: dict[int, Reason] = {}
+    for i in np.flatnonzero(~good).tolist():
+        if backwards[i]:
+            refused[i] = Reason(ReasonCode.IMU_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
+            continue
+        _, err = imu_sample(params, config, raw[0][i], cov0[i], raw[1][i], raw[2][i])
+        refused[i] = err if err is not None else Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation")
+    rows = np.flatnonzero(good)
+    attitude, w_h, linear, alpha = (np.full((m, 3), np.nan) for _ in range(4))
+    frame = imu_in_heading_frame_numpy(q[rows], w[rows], f[rows], params.gravity, config.quaternion_tolerance)
+    a, _ = angular_accelerations(ns[rows], frame.angular_velocity_world, frame.heading, AngularFilterState(),
+                                 max_gap=config.max_stamp_gap)
+    lin = frame.linear_acceleration
     if any(mounting.xyz):               # the specific force at the platform centre
-        linear = at_platform_centre(mounting, frame.rotation, linear, frame.angular_velocity, alpha)
-    return _Imu(ns, frame.attitude, frame.angular_velocity, linear, alpha)
+        lin = at_platform_centre(mounting, frame.rotation, lin, frame.angular_velocity, a)
+    attitude[rows], w_h[rows], linear[rows], alpha[rows] = frame.attitude, frame.angular_velocity, lin, a
+    return _Imu(ns, attitude, w_h, linear, alpha, refused)
 
 
-def _terrain(arrays: Any) -> dict[str, np.ndarray]:
+def _terrain(arrays: Any) -> tuple[dict[str, np.ndarray], dict[int, Reason]]:
+    """The terrain samples' columns and the refused ones' reasons: a repeated stamp (the guard),
+    or what input_stage.terrain_sample (the node's validation) says of a sample the vectorised
+    check does not pass."""
     ter = arrays.arrays["terrain"]
-    _increasing(np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64), "terrain")
-    cols = {name: np.asarray(ter.columns[name], float) for name in
-            ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")}
-    if not all(np.all(np.isfinite(v)) for v in cols.values()):
-        raise NotBatchable("a terrain sample is not finite")
-    if not np.all(np.isin(cols["contact_hint"], (0.0, 1.0, 2.0))):
-        raise NotBatchable("a terrain contact hint is not 0, 1 or 2")
-    cols["contact_hint"] = cols["contact_hint"].astype(np.uint8)
-    return cols
+    ns = np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64)
+    raw = {name: np.asarray(ter.columns[name]) for name in TERRAIN_FIELDS}
+    cols = {name: v.astype(float) for name, v in raw.items()}
+    backwards = _backwards(ns)
+    good = ~backwards & np.isin(cols["contact_hint"], (0.0, 1.0, 2.0)).all(axis=1)
+    for name in TERRAIN_FIELDS:
+        good &= np.isfinite(cols[name]).all(axis=1)
+    refused: dict[int, Reason] = {}
+    for i in np.flatnonzero(~good).tolist():
+        if backwards[i]:
+            refused[i] = Reason(ReasonCode.TERRAIN_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
+            continue
+        _, err = terrain_sample(*(raw[name][i] for name in TERRAIN_FIELDS))
+        assert err is not None
+        refused[i] = err
+    cols["contact_hint"] = np.where(good[:, None], cols["contact_hint"], 0).astype(np.uint8)
+    return cols, refused
 
 
 #: per kind: the reason codes of no sample received and of one older than the timeout
@@ -228,10 +280,11 @@ _SELECT_CODES = {"imu": (ReasonCode.NO_IMU, ReasonCode.IMU_STALE),
                  "terrain": (ReasonCode.NO_TERRAIN, ReasonCode.TERRAIN_STALE)}
 
 
-def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float
-            ) -> tuple[np.ndarray, dict[int, Reason]]:
+def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float,
+            refused: dict[int, Reason]) -> tuple[np.ndarray, dict[int, Reason]]:
     """Index of the latest sample at or before each joint state ((n,), -1 none) and the
-    pipeline's reason where there is no fresh one ("" otherwise)."""
+    pipeline's reason where there is no fresh good one: none, too old, or the selected sample's
+    refusal (`refused`: sample row -> its reason)."""
     sample_ns = np.asarray(sample_ns, dtype=np.int64)
     idx = np.searchsorted(sample_ns, joint_ns, side="right") - 1
     none, stale = _SELECT_CODES[kind]
@@ -243,6 +296,11 @@ def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: flo
     age[has] = seconds(joint_ns[has] - sample_ns[idx[has]])
     for i in np.flatnonzero(age > timeout).tolist():
         reasons[i] = Reason(stale, "", float(age[i]), timeout)
+    if refused:
+        bad = np.zeros(sample_ns.shape[0] + 1, dtype=bool)   # (the last entry: no sample)
+        bad[list(refused)] = True
+        for i in np.flatnonzero(bad[idx] & (idx >= 0)).tolist():
+            reasons.setdefault(i, refused[int(idx[i])])
     return idx, reasons
 
 
@@ -250,19 +308,19 @@ def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: flo
 def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
               model: RoverModel | None = None) -> BatchResult:
     """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
-    module docstring); NotBatchable when they need the per-cycle pipeline."""
+    module docstring). ValueError without joint states (a bag reader requires them)."""
     start = time.perf_counter()
     c = config
     if "joint_states" not in arrays.arrays:
-        raise NotBatchable("no joint states")
-    if c.imu_required and "imu" not in arrays.arrays:
-        raise NotBatchable("no imu")
+        raise ValueError("run_batch: no joint states")
     joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)
-    _increasing(joint_ns, "joint_states")
     n = joint_ns.size
-    position, velocity = _joint_arrays(arrays, c)
-    acc, gap, _ = joint_accelerations(joint_ns, velocity, JointFilterState(),
-                                      time_constant=c.joint_accel_time_constant, max_gap=c.max_stamp_gap)
+    position, velocity, good, joint_refused = _joint_arrays(arrays, c, joint_ns)
+    acc, gap = np.full((n, 12), np.nan), np.full(n, np.nan)
+    rows_good = np.flatnonzero(good)           # the estimator sees the good joint states only
+    acc[rows_good], gap[rows_good], _ = joint_accelerations(
+        joint_ns[rows_good], velocity[rows_good], JointFilterState(), time_constant=c.joint_accel_time_constant,
+        max_gap=c.max_stamp_gap)
     # why each cycle is UNKNOWN, in the pipeline's order (joints, imu, terrain): only the cycles
     # that have a reason get a list (a recording has few)
     reasons: dict[int, list[Reason]] = {}
@@ -270,18 +328,25 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     def add(i: int, reason: Reason) -> None:
         reasons.setdefault(i, []).append(reason)
 
-    for i in np.flatnonzero(np.isnan(acc[:, 0])).tolist():        # the first, and the first after a gap
-        add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[i])))
+    for i in np.flatnonzero(np.isnan(acc[:, 0])).tolist():
+        if i in joint_refused:
+            add(i, joint_refused[i])
+        else:                                  # the first good one, and the first after a gap
+            add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[i])))
     imu = None
-    if c.imu_required:
+    if c.imu_required and "imu" not in arrays.arrays:
+        for i in range(n):
+            add(i, Reason(ReasonCode.NO_IMU))
+    elif c.imu_required:
         imu = _imu(arrays, params, c)
-        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout)
+        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout, imu.refused)
         for i, r in sorted(imu_reason.items()):
             add(i, r)
     has_topic = "terrain" in arrays.arrays
-    terrain = _terrain(arrays) if has_topic else {name: np.zeros((0, 4)) for name in TERRAIN_FIELDS}
+    terrain, ter_refused = (_terrain(arrays) if has_topic
+                            else ({name: np.zeros((0, 4)) for name in TERRAIN_FIELDS}, {}))
     ter_ns = arrays.stamp_ns["terrain"] if has_topic else np.zeros(0, dtype=np.int64)
-    ter_idx, ter_reason = _select("terrain", ter_ns, joint_ns, c.terrain_timeout)
+    ter_idx, ter_reason = _select("terrain", ter_ns, joint_ns, c.terrain_timeout, ter_refused)
     # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
     plane = c.support_plane_possible
     used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
@@ -337,7 +402,7 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             except _MODEL_ERRORS as exc:
                 refused[j] = str(exc) or type(exc).__name__
         if not refused:
-            raise NotBatchable("the model refused the batch but no cycle alone") from None
+            raise RuntimeError("the model refused the batch but no cycle alone") from None
         for j, text in refused.items():
             reasons[int(known[j])] = [Reason(ReasonCode.MODEL_ERROR, detail=text)]
         keep = np.setdiff1d(np.arange(len(inp)), np.array(sorted(refused), dtype=np.intp))
@@ -452,7 +517,7 @@ def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverPa
                     {kind: np.asarray(arrays.stamp_ns[kind])[rows[kind]] for kind in arrays.arrays})
         parts.append(run_batch(sub, params, config, model))
     if not parts:
-        raise NotBatchable("no joint states")
+        raise ValueError("run_timelines: no joint states")
     return concatenate(parts)
 
 

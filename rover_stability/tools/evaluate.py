@@ -19,8 +19,9 @@ ros/parameters.settings_from_values; ``convention`` overridable), and DIR receiv
 
 How: by default the batch evaluation (:mod:`rover_stability.pipeline.batch`: the estimators
 vectorised, the model in one batch call, then the level monitor and time to tip in order), which
-equals the per-cycle pipeline to 1e-9; inputs it declines (NotBatchable) and ``method="cycle"``
-run StabilityPipeline.run_messages cycle by cycle. ``no_bag``: only the CSV.
+equals the per-cycle pipeline to 1e-9 (on every input, refused messages and jumps back in time
+included: there is no fallback); ``method="cycle"`` runs StabilityPipeline.run_messages cycle by
+cycle (the node's path, for comparison). ``no_bag``: only the CSV.
 
 Model inputs with the default parameters: attitude from the IMU orientation (attitude_source
 imu; the heading drops out), platform linear acceleration from the IMU specific force minus
@@ -181,9 +182,9 @@ METHODS = ("batch", "cycle")
 def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | None = None,
             overrides: Mapping[str, Any] | None = None, method: str = "batch") -> Evaluation:
     """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
-    pipeline.batch, the per-cycle pipeline when the inputs need it) or "cycle" (the per-cycle
+    pipeline.batch over the whole recording) or "cycle" (the per-cycle
     pipeline, StabilityPipeline.run_messages); the same results."""
-    from rover_stability.pipeline.batch import NotBatchable, run_batch, run_timelines
+    from rover_stability.pipeline.batch import run_batch, run_timelines
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
@@ -206,15 +207,11 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     else:
         stamps = inputs.joint_stamps_ns()
     if method == "batch":
-        try:
-            batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline) if jumps
-                     else run_batch(inputs, settings.rover, settings.pipeline))
-        except NotBatchable:
-            pass
-        else:
-            return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
-                              elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
-                              batch=batch, method="batch")
+        batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline) if jumps
+                 else run_batch(inputs, settings.rover, settings.pipeline))
+        return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
+                          elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
+                          batch=batch, method="batch")
     cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(
         inputs.pipeline_messages(timelines if jumps else None))
     elapsed = time.perf_counter() - decoded

@@ -417,7 +417,10 @@ def test_messages_carry_the_support_polygon(params) -> None:
     from rover_stability.results import messages as msgs
 
     out = RoverModel(params, "physical").evaluate(case_input("A"))
-    result = SimpleNamespace(output=out, level=ALARM, reason=out.alarm_reason(0), time_to_tip=0.0, criteria=None)
+    from rover_stability.pipeline.reasons import Reason, ReasonCode
+
+    result = SimpleNamespace(output=out, level=ALARM, reason=out.alarm_reason(0), time_to_tip=0.0, criteria=None,
+                             reasons=(Reason(ReasonCode.TIPPING, "rr-lf"),))
     fields = dict(msgs.cycle_fields(result, 1_000_000_123, "physical"))
     margin, cm = fields["margin"], fields["critical_moments"]
     assert margin["edge_names"] == ["rf-lf", "rf-rr", "rr-lf"]                 # PAIRS order
@@ -426,6 +429,7 @@ def test_messages_carry_the_support_polygon(params) -> None:
     assert (margin["margin_min_edge"], margin["min_edge"], margin["min_edge_name"]) == ("rr-lf", 255, "rr-lf")
     assert margin["support"] == "rf+rr+lf" and margin["tipping"] is True
     assert margin["reason"].startswith("tipping about the rr-lf edge")
+    assert (margin["reason_code"], margin["reason_edge"]) == (4, "rr-lf")       # REASON_TIPPING
     assert math.isnan(margin["margin"][1]) and math.isnan(margin["margin"][2])     # rear, left: no edges
     assert cm["edge_names"] == margin["edge_names"] and cm["margin_min"] == margin["margin_min"]
     assert math.isnan(cm["rear"]) and math.isnan(cm["left"]) and not math.isnan(cm["front"])
@@ -436,9 +440,11 @@ def test_messages_carry_the_support_polygon(params) -> None:
         raw = store.serialize_cdr(msgs.to_rosbags(store, msgtype, fields[key]), msgtype)
         back = store.deserialize_cdr(raw, msgtype)
         assert list(back.edge_names) == margin["edge_names"]
-    unknown = dict(msgs.cycle_fields(SimpleNamespace(output=None, level=3, reason="stale", time_to_tip=math.nan),
-                                     1, "physical"))["margin"]
+    stale = SimpleNamespace(output=None, level=3, reason="stale", time_to_tip=math.nan,
+                            reasons=(Reason(ReasonCode.IMU_STALE, "", 0.25, 0.2),))
+    unknown = dict(msgs.cycle_fields(stale, 1, "physical"))["margin"]
     assert unknown["edge_names"] == [] and unknown["support"] == "" and unknown["tipping"] is False
+    assert (unknown["reason_code"], unknown["reason_edge"], unknown["reason_value"]) == (32, "", 0.25)
 
 
 @pytest.mark.parametrize("convention", ["physical", "thesis"])

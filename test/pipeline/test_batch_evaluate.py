@@ -5,8 +5,10 @@ messages: every column of the results table and every field of every output mess
 
 The per-cycle side is the real per-cycle pipeline, unchanged. Default run: Example 1 (physical)
 and the last case (thesis convention), plus irregular bags (gaps that restart the
-estimators, a stale IMU, a joint state the pipeline refuses) with the peer-criterion and
-WARN-early settings; the other 58 bag-convention pairs are marked exhaustive.
+estimators, a stale IMU, the support plane, a mounted IMU, messages the pipeline refuses, a
+joint state outside the joint limits) with the peer-criterion and WARN-early settings; the
+other 58 bag-convention pairs are marked exhaustive. There is no fallback: the batch path runs
+on every one of them (assert_same_evaluation checks it).
 """
 from __future__ import annotations
 
@@ -88,7 +90,7 @@ def test_batch_equals_cycle_by_cycle_on_thesis_bags(bag: str, convention: str) -
 def _irregular_bag(path: Path, *, refuse: bool = False, beyond: bool = False) -> None:
     """Example 1 from 108 s with: a 0.6 s gap in every topic (the joint-acceleration estimator
     restarts), 0.35 s without IMU (stale: UNKNOWN), terrain every second step only; with refuse,
-    one joint state with a non-finite position (the pipeline refuses it: no batch); with beyond,
+    inputs the pipeline refuses (_refused); with beyond,
     one outside the joint limits (the model refuses it: UNKNOWN in the batch too)."""
     from rover_stability.bag.thesis_bags import slice_series
     from rover_stability.model.rover_parameters import load_params
@@ -104,8 +106,8 @@ def _irregular_bag(path: Path, *, refuse: bool = False, beyond: bool = False) ->
             continue                                         # stale IMU
         if kind == "terrain" and round(t * 50) % 2:
             continue
-        if refuse and kind == "joint_states" and abs(t - 8.0) < 1e-9:
-            msg.position[3] = math.nan
+        if refuse:
+            msg = _refused(kind, t, ns, msg, msgs)
         if beyond and kind == "joint_states" and abs(t - 5.0) < 1e-9:
             msg.position[6] = math.pi                        # shoulder_lf: outside its limits
         msgs.append((kind, ns, msg))
@@ -140,12 +142,56 @@ def test_batch_equals_cycle_by_cycle_on_irregular_inputs(tmp_path: Path, overrid
     assert {c.terrain_source for c in cycle.cycles if c.level != 3} == want
 
 
-def test_refused_inputs_run_cycle_by_cycle(tmp_path: Path) -> None:
+def _refused(kind: str, t: float, ns: int, msg: Any, msgs: list) -> Any:
+    """The message at t (s from the slice's start), made one the pipeline refuses where the bag
+    has one: a non-finite position, a renamed joint, a repeated stamp (joint states, IMU), an IMU
+    without orientation, with a non-unit quaternion, with a non-finite rate, terrain with a
+    non-finite height and with a bad contact hint."""
+    import copy
+
+    def at(x: float) -> bool:
+        return abs(t - x) < 1e-9
+
+    if kind == "joint_states":
+        if at(8.0):
+            msg.position[3] = math.nan
+        elif at(8.5):
+            msg.name = ["other", *msg.name[1:]]
+        elif at(8.7):
+            msgs.append((kind, ns, copy.deepcopy(msg)))
+    elif kind == "imu":
+        if at(7.0):
+            msg.orientation_covariance[0] = -1.0
+        elif at(7.2):
+            msg.orientation.w = 1.2
+        elif at(7.4):
+            msg.angular_velocity.x = math.nan
+        elif at(7.6):
+            msgs.append((kind, ns, copy.deepcopy(msg)))
+    elif kind == "terrain":
+        if at(9.0):
+            msg.ground_height[1] = math.nan
+        elif at(9.2):
+            msg.contact_hint[2] = 3
+    return msg
+
+
+@pytest.mark.parametrize("overrides", [{}, {"terrain_source": "topic"}], ids=["auto", "topic"])
+def test_refused_inputs_stay_in_the_batch(tmp_path: Path, overrides: dict[str, Any]) -> None:
     bag = tmp_path / "refused"
     _irregular_bag(bag, refuse=True)
-    ev = run_bag(bag)
-    assert ev.method == "cycle"                               # the batch path declined
-    assert any("is not finite" in c.reason for c in ev.cycles)
+    batch = run_bag(bag, overrides=overrides)
+    cycle = run_bag(bag, overrides=overrides, method="cycle")
+    reasons = " | ".join(c.reason for c in cycle.cycles)
+    for text in ("joint_states position of joint 'conjunctional_l' is not finite",
+                 "joint_states lacks joint 'differential_r'", "joint_states stamp went backwards",
+                 "imu has no orientation", "imu orientation quaternion is not unit",
+                 "imu angular_velocity is not finite", "imu stamp went backwards"):
+        assert text in reasons, text
+    if overrides:                                            # the topic alone: its refusals show
+        assert "terrain ground_height is not finite at wheel rr" in reasons
+        assert "terrain contact_hint must be 0, 1 or 2, got 3 at wheel lf" in reasons
+    assert_same_evaluation(batch, cycle)                     # (the batch path ran: asserted there)
 
 
 def test_a_cycle_the_model_refuses_stays_in_the_batch(tmp_path: Path) -> None:
