@@ -1,7 +1,7 @@
 """Batch evaluation (pipeline/batch.py, evaluate's default) equals the per-cycle pipeline
 (StabilityPipeline.run_messages, evaluate --method cycle: the node's code path) on the same
 messages: every column of the results table and every field of every output message
-(results/messages.py's value functions, generic: whatever fields they produce), to 1e-9.
+(results/messages.py's value functions, generic: whatever fields they produce), bit for bit.
 
 The per-cycle side is the real per-cycle pipeline, unchanged. Default run: Example 1 (physical)
 and the last case (thesis convention), plus irregular bags (gaps that restart the
@@ -29,7 +29,8 @@ BAGS = sorted(p.name for p in THESIS.iterdir() if (p / "metadata.yaml").is_file(
 #: In the default run (Example 1 physical, the last case thesis: both conventions, two cases); the other
 #: 58 are marked exhaustive.
 REPRESENTATIVE = (("case04_test3", "physical"), ("case10_test3", "thesis"))
-TOL = 1e-9
+#: Bit for bit: the batch runs the node's own stage functions (issue 19), so every float is equal.
+TOL = 0.0
 CASES = [pytest.param(b, conv, id=f"{b}-{conv}", marks=() if (b, conv) in REPRESENTATIVE else pytest.mark.exhaustive)
          for b in BAGS for conv in ("physical", "thesis")]
 
