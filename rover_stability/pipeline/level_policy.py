@@ -119,6 +119,17 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
     out = np.full(m - first, math.inf)
     if m == first:
         return out
+    if m - first == 1:                  # one new cycle (the node's): the same window, found directly
+        r = m - 1
+        lo1 = max(int(np.searchsorted(t, t[r] - config.window, side="left")),
+                  int(np.searchsorted(segment, segment[r], side="left")))
+        count1 = r - lo1 + 1
+        if value[r] <= 0.0:
+            out[0] = 0.0
+        elif count1 >= config.min_samples and count1 >= 2:
+            j1 = np.arange(lo1, r + 1)[None, :]
+            out[0] = crit.fit_time_to_tip((t[j1] - t[r]) / config.window, value[j1], np.array([count1]), config)[0]
+        return out
     new = np.flatnonzero(np.diff(segment) != 0) + 1
     starts = np.concatenate([[0], new])
     seg_of = np.repeat(np.arange(starts.size), np.diff(np.append(starts, m)))
