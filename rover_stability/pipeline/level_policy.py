@@ -127,8 +127,8 @@ def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: c
         if value[r] <= 0.0:
             out[0] = 0.0
         elif count1 >= config.min_samples and count1 >= 2:
-            j1 = np.arange(lo1, r + 1)[None, :]
-            out[0] = crit.fit_time_to_tip((t[j1] - t[r]) / config.window, value[j1], np.array([count1]), config)[0]
+            # the scalar form of fit_time_to_tip's row (the same sums and closed form: the same bits)
+            out[0] = crit._fit_one((t[lo1:r + 1] - t[r]) / config.window, value[lo1:r + 1], config)
         return out
     new = np.flatnonzero(np.diff(segment) != 0) + 1
     starts = np.concatenate([[0], new])
@@ -216,7 +216,8 @@ def decide(t_ns: np.ndarray, out: ModelOutput, peers: crit.CriteriaOutput, resta
     early = np.zeros(k, dtype=bool)
     if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
         early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
-    monitor = LevelMonitor(c.levels)
+    monitor = object.__new__(LevelMonitor)          # (c.levels was validated with the config)
+    monitor.config = c.levels
     monitor.level, monitor._pending, monitor._pending_since = (
         state.level, None if state.pending < 0 else state.pending, state.pending_since)
     level = np.empty(k, dtype=np.uint8)
