@@ -10,7 +10,7 @@ Problem, for a known cycle (its ModelInput, the hints the geometry set restored)
     with      the attitude following x: the kinematic rest pose on the same terrain, or the
               measured (IMU) attitude plus the rest pose's change from x0 to x (as
               sensitivity.py), and wheel contact from geometry (the pipeline's rule,
-              pipeline.batch._evaluate_with_contact_from_geometry): at least three wheels on
+              pipeline.model_stage.evaluate_with_contact_from_geometry): at least three wheels on
               the ground (support_count >= 3).
 m is the minimum of the support polygon's edge margins, piecewise smooth. Method: sequential
 linear programming in epigraph form with a trust region: at x, with the edge margins m_k and
@@ -50,8 +50,8 @@ from rover_stability.model.attitude import HINT_UNKNOWN
 from rover_stability.model.dynamics import Convention
 from rover_stability.model.rest_pose import rest_pose_soa
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
-from rover_stability.pipeline.batch import _evaluate_with_contact_from_geometry
 from rover_stability.pipeline.config import Criterion
+from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 
 
 class AdviceStatus(enum.StrEnum):
@@ -390,7 +390,7 @@ class _Evaluator:
         try:
             with np.errstate(all="ignore"):
                 inp = self._inputs(x)
-                inp, out, _ = _evaluate_with_contact_from_geometry(self.model, inp, self.tolerance)
+                inp, out, _ = evaluate_with_contact_from_geometry(self.model, inp, self.tolerance)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             if k == 1:
                 return _Results(x, np.array([-np.inf]), np.array([True]), [str(exc) or type(exc).__name__], [None])

@@ -4,81 +4,82 @@
 :meth:`StabilityPipeline.run_messages` gives for the same messages, cycle by cycle to 1e-9
 (test_batch_evaluate checks every output field on every thesis bag in both conventions):
 
-1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); the joint
-   states' names mapped once to frames.JOINTS; every IMU sample turned into the heading frame
-   at once (estimation.imu_in_heading_frame_numpy on stacked arrays: the model's heading
-   removal, model.attitude.remove_heading);
-2. **causal estimators, vectorised, the same filters and lags**: the joint velocities' backward
-   difference over consecutive stamps and the first-order low-pass (estimation.
-   JointAccelerationEstimator: restarted after a gap above max_stamp_gap; its recursion is a
-   loop over samples on 12-vectors, the rest array operations); the IMU's angular acceleration
-   by backward difference of its world angular velocity (AngularAccelerationEstimator);
+1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); a
+   vectorised check passes the regular messages (the joint states' names mapped once to
+   frames.JOINTS; every good IMU sample turned into the heading frame at once,
+   estimation.imu_in_heading_frame_numpy on stacked arrays); the others go through the node's
+   own validation (input_stage.map_joints, imu_sample, terrain_sample, and its stamp guard),
+   which gives their reasons;
+2. **causal estimators, the node's own functions over the whole recording** (estimation.
+   joint_accelerations, angular_accelerations: their state starts fresh here; the node calls
+   them one message at a time with its state);
 3. **selection**: per joint state the latest IMU and terrain sample at or before it (a
    searchsorted on the ns stamps, the order run_messages feeds them), UNKNOWN with the
-   pipeline's reasons when missing or older than the timeouts;
-4. **the model in one batch call** (RoverModel.evaluate: the compiled kernel, parallel from
-   fastpath.PARALLEL_MIN_SAMPLES samples) and the peer criteria in one vectorised call;
-5. **sequentially**: the level monitor (stability.LevelMonitor, one update per cycle, restarted
-   on UNKNOWN) and the time to tip: TimeToTip's sliding-window least-squares fit, solved for all
-   cycles at once from the window sums (the normal equations of the same fit; its rounding
-   differs from lstsq's by ~1e-15 relative), restarted where TimeToTip restarts.
+   pipeline's reasons when missing, older than the timeouts or refused; the ground from
+   terrain_source.cycle_terrain (the topic or the support plane);
+4. **the model in one batch call** (model_stage.evaluate_with_contact_from_geometry:
+   RoverModel.evaluate, the compiled kernel, parallel from fastpath.PARALLEL_MIN_SAMPLES
+   samples; a cycle the model refuses is UNKNOWN with its message) and the peer criteria in one
+   vectorised call;
+5. **the level policy over every known cycle** (level_policy.decide, the node's own, restarted
+   after every UNKNOWN cycle: the level monitor and the time to tip).
 
-Inputs the batch path does not reproduce message by message (a message the pipeline would
-refuse: non-finite or non-unit values, stamps that do not increase, joint-name lists that change,
-an IMU without orientation; a model error) make :func:`run_batch` raise :class:`NotBatchable`;
-the caller then runs the per-cycle pipeline, which handles them, so results never depend on the
-path.
+There is no fallback: every input the per-cycle pipeline takes, the batch takes. A recording
+that jumps back in time runs timeline by timeline (:func:`run_timelines`).
 """
 from __future__ import annotations
 
-import math
+import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, overload
+from typing import Any, TypeVar, overload
 
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import EnvelopeArrays, envelope
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_NO_CONTACT, rotate_about_vertical
-from rover_stability.model.margins import ALARM, OK, UNKNOWN, WARN, LevelMonitor
-from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
+from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
-from rover_stability.pipeline.config import (
-    CRITERION_UNITS,
-    AccelerationSource,
-    AttitudeSource,
-    Criterion,
-    PipelineConfig,
-    TerrainSource,
-)
+from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig, TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult
-from rover_stability.pipeline.estimation import imu_in_heading_frame_numpy
-from rover_stability.pipeline.input_stage import _joint_index
-from rover_stability.pipeline.level_policy import NO_SUPPORT_REASON
-from rover_stability.pipeline.terrain_source import USED_SUPPORT_PLANE, USED_TOPIC, choose
-
-
-class NotBatchable(ValueError):
-    """The inputs need the per-cycle pipeline (the message says why)."""
+from rover_stability.pipeline.estimation import (
+    AngularFilterState,
+    JointFilterState,
+    angular_accelerations,
+    at_platform_centre,
+    imu_in_heading_frame_numpy,
+    joint_accelerations,
+    mounted_in_platform_axes,
+)
+from rover_stability.pipeline.input_stage import _joint_index, imu_sample, map_joints, terrain_sample
+from rover_stability.pipeline.level_policy import PolicyState, decide
+from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
+from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
+from rover_stability.pipeline.terrain_source import (
+    TERRAIN_FIELDS,
+    USED_SUPPORT_PLANE,
+    USED_TOPIC,
+    choose,
+    cycle_terrain,
+)
 
 
 @dataclass
 class BatchResult:
     """The cycles of a recording as arrays. n joint states, k of them known (not UNKNOWN).
 
-    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reason: n strings (made
-    on first access: LazyTexts);
+    stamp_ns: (n,) int64 joint-state stamps; level: (n,) uint8 codes; reasons: n tuples of
+    reasons.Reason (made on first access: Lazy), :attr:`reason` their texts;
     known: (k,) indices of the known
     cycles; output: ModelOutput of the k known cycles; model_input: their ModelInput;
     criteria: CriteriaOutput of the k; time_to_tip: (n,) s (NaN when UNKNOWN); elapsed: s."""
 
     stamp_ns: np.ndarray
     level: np.ndarray
-    reason: Sequence[str]
+    reasons: Sequence[tuple[Reason, ...]]
     known: np.ndarray
     output: ModelOutput
     model_input: ModelInput
@@ -88,9 +89,17 @@ class BatchResult:
     lifted: list[tuple[str, ...]] = field(default_factory=list)
     #: the acceleration envelopes of the known cycles (config.computes_envelope), else None
     envelopes: EnvelopeArrays | None = None
+    #: (n,) str: the ground each cycle used (terrain_source.USED_*; "" when UNKNOWN before a
+    #: choice), None: the topic for every known cycle
+    terrain_source: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
+
+    @functools.cached_property
+    def reason(self) -> Sequence[str]:
+        """The reasons' texts (reasons.reason_text), n strings made on first access."""
+        return Lazy(len(self), lambda: [reason_text(r) for r in self.reasons])
 
     def cycles(self) -> list[CycleResult]:
         """One CycleResult per joint state, as the per-cycle pipeline returns them (output and
@@ -109,8 +118,9 @@ class BatchResult:
             j = int(where[i])
             if j < 0:
                 result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
-                                          reason=self.reason[i], output=None, model_input=None,
-                                          compute_time=per))
+                                          reasons=self.reasons[i], output=None, model_input=None,
+                                          compute_time=per, terrain_source=(
+                                              "" if self.terrain_source is None else str(self.terrain_source[i]))))
                 continue
             s = slice(j, j + 1)
             out = ModelOutput(**{k: (v if k in ("weight", "convention") else v[s]) for k, v in out_fields})
@@ -118,10 +128,11 @@ class BatchResult:
             inp = ModelInput(**in_kw)
             peers = crit.CriteriaOutput(**{k: v[s] for k, v in cr_fields})
             result.append(CycleResult(stamp_ns=stamps[i], level=int(self.level[i]),
-                                      reason=self.reason[i], output=out, model_input=inp, compute_time=per,
+                                      reasons=self.reasons[i], output=out, model_input=inp, compute_time=per,
                                       criteria=peers, time_to_tip=float(self.time_to_tip[i]),
                                       lifted_wheels=self.lifted[j] if self.lifted else (),
-                                      terrain_source=USED_TOPIC,
+                                      terrain_source=(USED_TOPIC if self.terrain_source is None
+                                                      else str(self.terrain_source[i])),
                                       envelope=None if self.envelopes is None else self.envelopes.cycle(j)))
         return result
 
@@ -132,220 +143,248 @@ def seconds(ns: np.ndarray) -> np.ndarray:
     return np.asarray(ns, dtype=np.int64).astype(np.float64) * 1e-9
 
 
-def _increasing(ns: np.ndarray, what: str) -> None:
-    """The stamp guard: every stamp after the last accepted one (else NotBatchable)."""
-    if ns.size > 1 and not np.all(ns[1:] > ns[:-1]):
-        raise NotBatchable(f"{what} stamps do not increase")
+def _backwards(ns: np.ndarray) -> np.ndarray:
+    """(m,) bool: the rows of a stamp-sorted input the stamp guard refuses (a stamp not after the
+    previous row's, which the guard accepted or which repeats it)."""
+    out = np.zeros(ns.shape[0], dtype=bool)
+    out[1:] = ns[1:] <= ns[:-1]
+    return out
 
 
-def _joint_arrays(arrays: Any, config: PipelineConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(position, velocity) (n, 12) in frames.JOINTS order; NotBatchable unless every joint
-    state has the same names, all joints, and finite positions and velocities."""
+def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, Reason]]:
+    """(position, velocity) (n, 12) in frames.JOINTS order, good (n,) bool and the reason of
+    every refused joint state: a stamp not after the last good one (the guard), or what
+    input_stage.map_joints (the node's validation) says of a message the vectorised check does
+    not pass (other names, other counts, not finite)."""
     js = arrays.arrays["joint_states"]
+    n = len(js)
     names = js.columns["name"]
-    first = names[0]
-    if any(n is not first and n != first for n in names):
-        raise NotBatchable("joint-state names change")
-    duplicate, missing, idx = _joint_index(list(first), [config.joint_names[j] for j in fr.JOINTS])
-    if duplicate or missing or idx is None:
-        raise NotBatchable(duplicate or missing)
+    wanted = [config.joint_names[j] for j in fr.JOINTS]
+    first = names[0] if n else ()
+    index = _joint_index(list(first), wanted)
     k = len(first)
-    pos, vel = js.columns["position"], js.columns["velocity"]
-    if not (np.all(js.counts["position"] == k) and np.all(js.counts["velocity"] == k)):
-        raise NotBatchable("joint-state positions/velocities do not match the names")
-    p, v = np.asarray(pos, float)[:, idx], np.asarray(vel, float)[:, idx]
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-        raise NotBatchable("a joint state is not finite")
-    return p, v
-
-
-def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, time_constant: float, max_gap: float
-                        ) -> tuple[np.ndarray, list[str]]:
-    """JointAccelerationEstimator over a whole stream (int ns stamps, increasing): (n, 12)
-    accelerations (NaN rows where it gives none) and per sample the note ("" or why none).
-    The differences are array operations; the low-pass recursion loops over the samples with
-    the estimator's expression, a + dt / (tau + dt) * (raw - a), on 12-vectors."""
-    n = stamps_ns.shape[0]
-    acc = np.full(velocity.shape, np.nan)
-    notes = [""] * n
-    if n == 0:
-        return acc, notes
-    dt = seconds(np.diff(stamps_ns))
-    raw = (velocity[1:] - velocity[:-1]) / dt[:, None]
-    tau = float(time_constant)
-    notes[0] = "first joint state"
-    a: np.ndarray | None = None
-    for k, d in enumerate(dt.tolist(), start=1):
-        if d > max_gap:
-            notes[k] = f"estimator reset after a gap of {d:.3f} s"
-            a = None
-            continue
-        r = raw[k - 1]
-        a = r if tau <= 0.0 or a is None else a + (d / (tau + d)) * (r - a)
-        acc[k] = a
-    return acc, notes
+    pos_c, vel_c = np.asarray(js.columns["position"], float), np.asarray(js.columns["velocity"], float)
+    npos, nvel = np.asarray(js.counts["position"]), np.asarray(js.counts["velocity"])
+    clean = np.array([nm is first or nm == first for nm in names], dtype=bool) & (npos == k) & (nvel == k)
+    if index[0] is not None or index[1] is not None or index[2] is None:
+        clean[:] = False
+    p = np.full((n, 12), np.nan)
+    v = np.full((n, 12), np.nan)
+    if clean.any():
+        assert index[2] is not None
+        p[clean] = pos_c[clean][:, index[2]]
+        v[clean] = vel_c[clean][:, index[2]]
+        clean &= np.isfinite(p).all(axis=1) & np.isfinite(v).all(axis=1)
+    refused: dict[int, Reason] = {}
+    good = clean.copy()
+    if not clean.all() or _backwards(joint_ns).any():
+        last: int | None = None
+        cache: dict[tuple[str, ...], Any] = {}
+        for i, ns in enumerate(joint_ns.tolist()):
+            if last is not None and not ns > last:
+                refused[i] = Reason(ReasonCode.JOINT_STATES_BACKWARDS, "", ns, last)
+                good[i] = False
+                continue
+            if not clean[i]:
+                key = tuple(names[i])
+                found = cache.get(key)
+                if found is None:
+                    found = cache[key] = _joint_index(list(key), wanted)
+                pi, vi, err = map_joints(list(key), pos_c[i, :npos[i]], vel_c[i, :nvel[i]], found)
+                if err is not None:
+                    refused[i] = err
+                    continue
+                assert pi is not None and vi is not None
+                p[i], v[i], good[i] = pi, vi, True
+            last = ns
+    return p, v, good, refused
 
 
 @dataclass
 class _Imu:
     stamp_ns: np.ndarray          # (m,) int64
-    attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw
+    attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw (NaN rows: refused samples)
     angular_velocity: np.ndarray  # (m, 3) heading frame
     linear_acceleration: np.ndarray
     angular_acceleration: np.ndarray
+    refused: dict[int, Reason]    # the refused samples' reasons
 
 
 def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
-    """imu_in_heading_frame and the angular-acceleration estimate for every IMU sample;
-    NotBatchable when a sample would be refused (no orientation, not finite, not unit)."""
+    """imu_in_heading_frame and the angular-acceleration estimate for every good IMU sample;
+    the refused ones' reasons: a repeated stamp (the guard), or what input_stage.imu_sample (the
+    node's validation) says of a sample the vectorised check does not pass."""
     imu = arrays.arrays["imu"]
     c = imu.columns
     ns = np.asarray(arrays.stamp_ns["imu"], dtype=np.int64)
-    _increasing(ns, "imu")
-    q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"])
-    w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"])
-    f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"])
-    if np.any(np.asarray(c["orientation_covariance"], float)[:, 0] == -1.0):
-        raise NotBatchable("an imu sample has no orientation")
-    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(f)) and np.all(np.isfinite(q))):
-        raise NotBatchable("an imu sample is not finite")
+    m = ns.shape[0]
+    q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"]).reshape(m, 4)
+    w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"]).reshape(m, 3)
+    f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"]).reshape(m, 3)
+    cov0 = np.asarray(c["orientation_covariance"], float).reshape(m, -1)[:, 0]
+    raw = (q.copy(), w.copy(), f.copy())
+    backwards = _backwards(ns)
+    good = ~backwards & (cov0 != -1.0) & np.isfinite(q).all(axis=1) & np.isfinite(w).all(axis=1) \
+        & np.isfinite(f).all(axis=1)
+    mounting = config.imu_mounting
+    if not mounting.is_identity and good.any():     # the samples in the platform's axes (model/imu_mounting.py)
+        q[good], w[good], f[good] = mounted_in_platform_axes(mounting, q[good], w[good], f[good])
     norm = np.linalg.norm(q, axis=-1)
-    if np.any(norm < 1e-12) or np.any(np.abs(norm - 1.0) > config.quaternion_tolerance):
-        raise NotBatchable("an imu quaternion is not unit")
-    frame = imu_in_heading_frame_numpy(q, w, f, params.gravity, config.quaternion_tolerance)
-    w_world = frame.angular_velocity_world
-    alpha = np.zeros_like(w_world)
-    if ns.size > 1:                                          # AngularAccelerationEstimator
-        dt = seconds(np.diff(ns))
-        d = rotate_about_vertical((w_world[1:] - w_world[:-1]) / dt[:, None], frame.heading[1:])
-        ok = ~(dt > config.max_stamp_gap)
-        alpha[1:][ok] = d[ok]
-    return _Imu(ns, frame.attitude, frame.angular_velocity, frame.linear_acceleration, alpha)
+    good &= ~(norm < 1e-12) & ~(np.abs(norm - 1.0) > config.quaternion_tolerance)
+    refused: dict[int, Reason] = {}
+    for i in np.flatnonzero(~good).tolist():
+        if backwards[i]:
+            refused[i] = Reason(ReasonCode.IMU_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
+            continue
+        _, err = imu_sample(params, config, raw[0][i], cov0[i], raw[1][i], raw[2][i])
+        refused[i] = err if err is not None else Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation")
+    rows = np.flatnonzero(good)
+    attitude, w_h, linear, alpha = (np.full((m, 3), np.nan) for _ in range(4))
+    frame = imu_in_heading_frame_numpy(q[rows], w[rows], f[rows], params.gravity, config.quaternion_tolerance)
+    a, _ = angular_accelerations(ns[rows], frame.angular_velocity_world, frame.heading, AngularFilterState(),
+                                 max_gap=config.max_stamp_gap)
+    lin = frame.linear_acceleration
+    if any(mounting.xyz):               # the specific force at the platform centre
+        lin = at_platform_centre(mounting, frame.rotation, lin, frame.angular_velocity, a)
+    attitude[rows], w_h[rows], linear[rows], alpha[rows] = frame.attitude, frame.angular_velocity, lin, a
+    return _Imu(ns, attitude, w_h, linear, alpha, refused)
 
 
-def _terrain(arrays: Any) -> dict[str, np.ndarray]:
+def _terrain(arrays: Any) -> tuple[dict[str, np.ndarray], dict[int, Reason]]:
+    """The terrain samples' columns and the refused ones' reasons: a repeated stamp (the guard),
+    or what input_stage.terrain_sample (the node's validation) says of a sample the vectorised
+    check does not pass."""
     ter = arrays.arrays["terrain"]
-    _increasing(np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64), "terrain")
-    cols = {name: np.asarray(ter.columns[name], float) for name in
-            ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")}
-    if not all(np.all(np.isfinite(v)) for v in cols.values()):
-        raise NotBatchable("a terrain sample is not finite")
-    if not np.all(np.isin(cols["contact_hint"], (0.0, 1.0, 2.0))):
-        raise NotBatchable("a terrain contact hint is not 0, 1 or 2")
-    cols["contact_hint"] = cols["contact_hint"].astype(np.uint8)
-    return cols
+    ns = np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64)
+    raw = {name: np.asarray(ter.columns[name]) for name in TERRAIN_FIELDS}
+    cols = {name: v.astype(float) for name, v in raw.items()}
+    backwards = _backwards(ns)
+    good = ~backwards & np.isin(cols["contact_hint"], (0.0, 1.0, 2.0)).all(axis=1)
+    for name in TERRAIN_FIELDS:
+        good &= np.isfinite(cols[name]).all(axis=1)
+    refused: dict[int, Reason] = {}
+    for i in np.flatnonzero(~good).tolist():
+        if backwards[i]:
+            refused[i] = Reason(ReasonCode.TERRAIN_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
+            continue
+        _, err = terrain_sample(*(raw[name][i] for name in TERRAIN_FIELDS))
+        assert err is not None
+        refused[i] = err
+    cols["contact_hint"] = np.where(good[:, None], cols["contact_hint"], 0).astype(np.uint8)
+    return cols, refused
 
 
-def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float) -> tuple[np.ndarray, list[str]]:
+#: per kind: the reason codes of no sample received and of one older than the timeout
+_SELECT_CODES = {"imu": (ReasonCode.NO_IMU, ReasonCode.IMU_STALE),
+                 "terrain": (ReasonCode.NO_TERRAIN, ReasonCode.TERRAIN_STALE)}
+
+
+def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float,
+            refused: dict[int, Reason]) -> tuple[np.ndarray, dict[int, Reason]]:
     """Index of the latest sample at or before each joint state ((n,), -1 none) and the
-    pipeline's reason where there is no fresh one ("" otherwise)."""
+    pipeline's reason where there is no fresh good one: none, too old, or the selected sample's
+    refusal (`refused`: sample row -> its reason)."""
     sample_ns = np.asarray(sample_ns, dtype=np.int64)
     idx = np.searchsorted(sample_ns, joint_ns, side="right") - 1
-    reasons = [""] * joint_ns.size
+    none, stale = _SELECT_CODES[kind]
+    reasons: dict[int, Reason] = {}
     for i in np.flatnonzero(idx < 0).tolist():
-        reasons[i] = f"no {kind} received"
+        reasons[i] = Reason(none)
     has = idx >= 0
     age = np.full(joint_ns.size, -np.inf)
     age[has] = seconds(joint_ns[has] - sample_ns[idx[has]])
     for i in np.flatnonzero(age > timeout).tolist():
-        reasons[i] = f"{kind} older than {timeout:g} s (age {age[i]:.3f} s)"
+        reasons[i] = Reason(stale, "", float(age[i]), timeout)
+    if refused:
+        bad = np.zeros(sample_ns.shape[0] + 1, dtype=bool)   # (the last entry: no sample)
+        bad[list(refused)] = True
+        for i in np.flatnonzero(bad[idx] & (idx >= 0)).tolist():
+            reasons.setdefault(i, refused[int(idx[i])])
     return idx, reasons
-
-
-# --- time to tip ---------------------------------------------------------------------------------
-def time_to_tip(t: np.ndarray, value: np.ndarray, segment: np.ndarray, config: crit.TimeToTipConfig) -> np.ndarray:
-    """TimeToTip.update over known cycles in order: t (k,) s increasing, value (k,) the driving
-    value, segment (k,) int: a new segment where TimeToTip restarts (its history is empty)."""
-    k = t.shape[0]
-    out = np.full(k, math.inf)
-    if k == 0:
-        return out
-    # window start: the first sample of the segment with t >= t_i - window (drop_before)
-    new = np.flatnonzero(np.diff(segment) != 0) + 1
-    starts = np.concatenate([[0], new])
-    seg_of = np.repeat(np.arange(starts.size), np.diff(np.append(starts, k)))
-    seg_start = starts[seg_of]
-    lo = np.searchsorted(t, t - config.window, side="left")
-    lo = np.maximum(lo, seg_start)
-    count = np.arange(k) - lo + 1
-    reached = value <= 0.0
-    out[reached] = 0.0
-    fit = ~reached & (count >= config.min_samples) & (count >= 2)
-    rows = np.flatnonzero(fit)
-    if rows.size == 0:
-        return out
-    width = int(count[rows].max())
-    chunk = max(1, 500_000 // max(width, 1))                 # rows per pass: ~20 MB of window sums
-    offs = np.arange(width)[None, :]
-    for a in range(0, rows.size, chunk):
-        r = rows[a:a + chunk]
-        j = np.minimum(lo[r][:, None] + offs, r[:, None])    # the window, oldest first
-        s = (t[j] - t[r][:, None]) / config.window
-        out[r] = crit.fit_time_to_tip(s, value[j], count[r], config)
-    return out
 
 
 # --- the whole recording -------------------------------------------------------------------------
 def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
               model: RoverModel | None = None) -> BatchResult:
     """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
-    module docstring); NotBatchable when they need the per-cycle pipeline."""
+    module docstring). ValueError without joint states (a bag reader requires them)."""
     start = time.perf_counter()
     c = config
-    if "joint_states" not in arrays.arrays or "terrain" not in arrays.arrays:
-        raise NotBatchable("no joint states or terrain")
-    if not c.imu_mounting.is_identity:
-        raise NotBatchable("a mounted IMU (imu_mounting_*): the per-cycle pipeline brings it to the platform")
-    if c.imu_required and "imu" not in arrays.arrays:
-        raise NotBatchable("no imu")
+    if "joint_states" not in arrays.arrays:
+        raise ValueError("run_batch: no joint states")
     joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)
-    _increasing(joint_ns, "joint_states")
     n = joint_ns.size
-    position, velocity = _joint_arrays(arrays, c)
-    acc, notes = joint_accelerations(joint_ns, velocity, c.joint_accel_time_constant, c.max_stamp_gap)
+    position, velocity, good, joint_refused = _joint_arrays(arrays, c, joint_ns)
+    acc, gap = np.full((n, 12), np.nan), np.full(n, np.nan)
+    rows_good = np.flatnonzero(good)           # the estimator sees the good joint states only
+    acc[rows_good], gap[rows_good], _ = joint_accelerations(
+        joint_ns[rows_good], velocity[rows_good], JointFilterState(), time_constant=c.joint_accel_time_constant,
+        max_gap=c.max_stamp_gap)
     # why each cycle is UNKNOWN, in the pipeline's order (joints, imu, terrain): only the cycles
     # that have a reason get a list (a recording has few)
-    reasons: dict[int, list[str]] = {}
+    reasons: dict[int, list[Reason]] = {}
 
-    def add(i: int, text: str) -> None:
-        reasons.setdefault(i, []).append(text)
+    def add(i: int, reason: Reason) -> None:
+        reasons.setdefault(i, []).append(reason)
 
-    for i, note in enumerate(notes):
-        if note:
-            add(i, f"estimating joint accelerations ({note})")
+    for i in np.flatnonzero(np.isnan(acc[:, 0])).tolist():
+        if i in joint_refused:
+            add(i, joint_refused[i])
+        else:                                  # the first good one, and the first after a gap
+            add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[i])))
     imu = None
-    if c.imu_required:
+    if c.imu_required and "imu" not in arrays.arrays:
+        for i in range(n):
+            add(i, Reason(ReasonCode.NO_IMU))
+    elif c.imu_required:
         imu = _imu(arrays, params, c)
-        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout)
-        for i, r in enumerate(imu_reason):
-            if r:
-                add(i, r)
-    terrain = _terrain(arrays)
-    ter_idx, ter_reason = _select("terrain", arrays.stamp_ns["terrain"], joint_ns, c.terrain_timeout)
+        imu_idx, imu_reason = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout, imu.refused)
+        for i, r in sorted(imu_reason.items()):
+            add(i, r)
+    has_topic = "terrain" in arrays.arrays
+    terrain, ter_refused = (_terrain(arrays) if has_topic
+                            else ({name: np.zeros((0, 4)) for name in TERRAIN_FIELDS}, {}))
+    ter_ns = arrays.stamp_ns["terrain"] if has_topic else np.zeros(0, dtype=np.int64)
+    ter_idx, ter_reason = _select("terrain", ter_ns, joint_ns, c.terrain_timeout, ter_refused)
     # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
     plane = c.support_plane_possible
     used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
-    stale = [i for i, r in enumerate(ter_reason) if r]
-    present = ({False} if stale else set()) | ({True} if len(stale) < n else set())
-    for fresh in present:
-        if used[fresh] == USED_SUPPORT_PLANE:
-            raise NotBatchable("a cycle would use the support plane (terrain_source): the per-cycle pipeline")
-    if c.terrain_source == TerrainSource.GRID_MAP:
-        raise NotBatchable("terrain_source grid_map: the per-cycle pipeline samples the map")
+    stale = sorted(ter_reason)
+    if c.terrain_source == TerrainSource.GRID_MAP:     # (tools/evaluate runs map bags per cycle)
+        raise ValueError("terrain_source grid_map: the batch has no map stage; evaluate runs the per-cycle pipeline")
     if not used[False]:
         for i in stale:
             add(i, ter_reason[i])
     if not used[True]:                                       # (a valid configuration never has it)
         for i in sorted(set(range(n)) - set(stale)):
-            add(i, "")
+            add(i, Reason(ReasonCode.NONE))
     is_known = np.ones(n, dtype=bool)
     is_known[list(reasons)] = False
     known = np.flatnonzero(is_known)
+    # the terrain stage: the topic's sample, or the support plane where the cycle uses it
+    fresh_topic = np.ones(n, dtype=bool)
+    fresh_topic[stale] = False
+    source = np.where(fresh_topic, used[True], used[False]).astype(object)
+    ii = imu_idx[known] if imu is not None else None
     ti = ter_idx[known]
-    rows = {name: terrain[name][ti] for name in terrain}
+    topic = {name: (terrain[name][ti] if terrain[name].shape[0] else np.zeros((known.size, 4), terrain[name].dtype))
+             for name in TERRAIN_FIELDS}
+    use_plane = source[known] == USED_SUPPORT_PLANE
+    rows, plane_errors = cycle_terrain(params, use_plane, topic, position[known],
+                                       imu.attitude[ii] if imu is not None and ii is not None else None)
+    if plane_errors:                        # those cycles are UNKNOWN: no support plane under them
+        for j in sorted(plane_errors):
+            reasons[int(known[j])] = [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=plane_errors[j])]
+        keep = np.setdiff1d(np.arange(known.size), np.array(sorted(plane_errors), dtype=np.intp))
+        known, ti = known[keep], ti[keep]
+        ii = ii[keep] if ii is not None else None
+        rows = {name: v[keep] for name, v in rows.items()}
+    source_all = np.where(is_known, source, "").astype(object)
+    source_all[[int(k) for k in np.setdiff1d(np.flatnonzero(is_known), known)]] = USED_SUPPORT_PLANE
     kw: dict[str, Any] = {}
     if imu is not None:
-        ii = imu_idx[known]
+        assert ii is not None
         kw["attitude"] = imu.attitude[ii] if c.attitude_source == AttitudeSource.IMU else None
         kw["angular_velocity"] = imu.angular_velocity[ii]
         kw["angular_acceleration"] = imu.angular_acceleration[ii]
@@ -355,184 +394,90 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
                      joint_acceleration=acc[known], **rows, **kw)
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
     try:
-        with np.errstate(all="ignore"):
-            inp, out, lifted = _evaluate_with_contact_from_geometry(model, inp,
-                                                                    c.contact_height_tolerance)
-            peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise NotBatchable(f"the model refused a sample ({exc})") from None
-    level, known_reasons, ttt = _levels(seconds(joint_ns), known, n, out, peers, c)
+        inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
+    except _MODEL_ERRORS:
+        # the cycles the model refuses, each alone (its own message), are UNKNOWN; the rest again
+        refused: dict[int, str] = {}
+        for j in range(len(inp)):
+            try:
+                _model_stage(model, inp.sample(j), c.contact_height_tolerance)
+            except _MODEL_ERRORS as exc:
+                refused[j] = str(exc) or type(exc).__name__
+        if not refused:
+            raise RuntimeError("the model refused the batch but no cycle alone") from None
+        for j, text in refused.items():
+            reasons[int(known[j])] = [Reason(ReasonCode.MODEL_ERROR, detail=text)]
+        keep = np.setdiff1d(np.arange(len(inp)), np.array(sorted(refused), dtype=np.intp))
+        known = known[keep]
+        kept: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[keep])
+                                for f in fields(inp)}
+        inp = ModelInput(**kept)
+        inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
+    restart = np.ones(known.size, dtype=bool)        # the policy restarts after an UNKNOWN cycle
+    restart[1:] = np.diff(known) != 1
+    policy, _ = decide(joint_ns[known], out, peers, restart, PolicyState(), c)
+    level = np.full(n, UNKNOWN, dtype=np.uint8)
+    level[known] = policy.level
+    ttt = np.full(n, np.nan)
+    ttt[known] = policy.time_to_tip
 
-    def reason_texts() -> list[str]:
-        texts = [""] * n
+    def reason_items() -> list[tuple[Reason, ...]]:
+        items: list[tuple[Reason, ...]] = [()] * n
         for i, r in reasons.items():
-            texts[i] = "; ".join(r)
-        for j, text in zip(known.tolist(), known_reasons()):
-            texts[j] = text
-        return texts
+            items[i] = tuple(r)
+        for j, i in enumerate(known.tolist()):
+            items[i] = policy.reasons(j)
+        return items
 
     envelopes = envelope(model, inp, out, c.levels.alarm) if c.computes_envelope else None
-    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reason=LazyTexts(n, reason_texts), known=known,
+    return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
-                       elapsed=time.perf_counter() - start, envelopes=envelopes)
+                       elapsed=time.perf_counter() - start, envelopes=envelopes, terrain_source=source_all)
 
 
-def _evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tolerance: float
-                                        ) -> tuple[ModelInput, ModelOutput, list[tuple[str, ...]]]:
-    """StabilityPipeline._step_with_contact_from_geometry for all samples: one batch, then the
-    samples with a wheel above `tolerance` again with those wheels NO_CONTACT (one batch)."""
-    out = model.evaluate(inp)
-    clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
-    lifted = np.asarray(lifted_wheels(clearance, tolerance), bool)
-    rows = np.flatnonzero(lifted.any(axis=1))
-    names: list[tuple[str, ...]] = [()] * len(inp)
-    if rows.size == 0:
-        return inp, out, names
-    hint = inp.contact_hint.copy()
-    hint[lifted] = HINT_NO_CONTACT
-    inp = replace(inp, contact_hint=hint)
-    sub_kw: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[rows])
-                              for f in fields(inp)}
-    sub = ModelInput(**sub_kw)
-    again = model.evaluate(sub)
-    for f in fields(out):
-        if f.name in ("weight", "convention"):
-            continue
-        getattr(out, f.name)[rows] = getattr(again, f.name)
-    for j in rows.tolist():
-        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
-    return inp, out, names
+_MODEL_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 
-def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """LevelPolicy.driving_value for every sample: (value (k,), edge (k,); NaN, -1
-    without a support polygon)."""
-    name = config.criterion
-    if name == Criterion.THESIS:
-        return np.asarray(out.margin_min_per_weight, float), np.asarray(out.min_edge).astype(np.intp)
-    values = {Criterion.DYNAMIC_MARGIN: peers.dynamic_margin, Criterion.STATIC_MARGIN: peers.static_margin,
-              Criterion.ENERGY_MARGIN: peers.energy_margin,
-              Criterion.FORCE_ANGLE: peers.force_angle / float(out.weight)}[name]
-    ok = np.all(np.isfinite(values), axis=1)
-    edge = np.where(ok, np.argmin(np.where(ok[:, None], values, 0.0), axis=1), -1)
-    value = np.where(ok, np.take_along_axis(values, np.maximum(edge, 0)[:, None], axis=1)[:, 0], np.nan)
-    return value, edge
+def _model_stage(model: RoverModel, inp: ModelInput, tolerance: float
+                 ) -> tuple[ModelInput, ModelOutput, list[tuple[str, ...]], crit.CriteriaOutput]:
+    """The model stage and the peer criteria of k cycles (raises what the model raises)."""
+    with np.errstate(all="ignore"):
+        inp, out, lifted = evaluate_with_contact_from_geometry(model, inp, tolerance)
+        peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
+    return inp, out, lifted, peers
 
 
-def _edge_name(out: ModelOutput, j: int, edge: int, criterion: str) -> str:
-    """level_policy._edge_name of sample j."""
-    if criterion != Criterion.THESIS or out.convention == "thesis":
-        return f"{fr.EDGES[edge]} edge"
-    name = out.margin_min_edge_name(j)
-    return f"{fr.EDGES[edge]} edge ({name})" if edge < len(fr.EDGES) else f"{name or 'no'} edge"
+T = TypeVar("T")
 
 
-def _levels(t: np.ndarray, known: np.ndarray, n: int, out: ModelOutput, peers: crit.CriteriaOutput,
-            c: PipelineConfig) -> tuple[np.ndarray, Callable[[], list[str]], np.ndarray]:
-    """LevelPolicy.decide over the known cycles, with the monitors restarted on every
-    UNKNOWN cycle: (levels (n,), a function giving the reasons of the known cycles, time to tip
-    (n,)). The levels are computed here; the reasons' text (LevelPolicy's words, needed by the
-    outputs bag and the cycles, not by the CSV) when the function is called."""
-    level = np.full(n, UNKNOWN, dtype=np.uint8)
-    ttt_all = np.full(n, np.nan)
-    k = known.size
-    if k == 0:
-        return level, lambda: [], ttt_all
-    value, edge = driving_values(out, peers, c)
-    tk = t[known]
-    no_support = np.isnan(value)
-    # TimeToTip restarts after an UNKNOWN cycle (restart_monitors) and on no support (reset)
-    gap = np.ones(k, dtype=bool)
-    gap[1:] = np.diff(known) != 1
-    restart = gap | np.concatenate([[False], no_support[:-1]])
-    segment = np.cumsum(restart)
-    ttt = np.full(k, np.nan)
-    fit = ~no_support
-    ttt[fit] = time_to_tip(tk[fit], value[fit], segment[fit], c.time_to_tip_config())
-    ttt[no_support] = 0.0
-    if c.criterion == Criterion.THESIS:
-        reached = np.asarray(out.reached(c.levels.reached_tolerance), bool)
-    else:
-        reached = value <= c.levels.reached_tolerance
-    # ModelOutput.alarm_reason is not empty exactly where the rover is tipping or fewer than
-    # three wheels may carry load, in the physical convention (margins.support_alarm_reason)
-    if out.convention != "thesis":
-        has_sr = np.asarray(out.tipping, bool) | (np.asarray(out.support_count) < 3)
-    else:
-        has_sr = np.zeros(k, dtype=bool)
-    early = np.zeros(k, dtype=bool)
-    if c.time_to_tip_warn > 0 and c.levels.warn > c.levels.alarm:
-        early = np.asarray(crit.warn_early(ttt, c.time_to_tip_warn), bool)
-    monitor = LevelMonitor(c.levels)
-    warn = c.levels.warn
-    lv = np.empty(k, dtype=np.uint8)
-    driving = np.where(early, np.minimum(value, warn), value).tolist()
-    tl, nl, gl, ul = tk.tolist(), no_support.tolist(), gap.tolist(), (reached | has_sr).tolist()
-    update, reset = monitor.update, monitor.reset
-    for j in range(k):
-        if gl[j]:
-            reset()
-        if nl[j]:
-            update(tl[j], -math.inf, True)
-            lv[j] = ALARM
-            continue
-        lv[j] = update(tl[j], driving[j], ul[j])
-    level[known] = lv
-    ttt_all[known] = ttt
+class Lazy(Sequence[T]):
+    """n items made on first access by `make` (BatchResult.reasons: the CSV needs none)."""
 
-    def reasons() -> list[str]:
-        thesis = c.criterion == Criterion.THESIS
-        what = "margin" if thesis else (
-            "force_angle / weight" if c.criterion == Criterion.FORCE_ANGLE else str(c.criterion))
-        unit = CRITERION_UNITS[c.criterion]
-        texts = [""] * k
-        vl, el, xl, ttl, codes = value.tolist(), edge.tolist(), early.tolist(), ttt.tolist(), lv.tolist()
-        for j in np.flatnonzero(no_support).tolist():
-            texts[j] = NO_SUPPORT_REASON
-        for j in np.flatnonzero((lv != OK) & ~no_support).tolist():
-            v, code = vl[j], codes[j]
-            text = f"minimum {what} {v:.4f} {unit} at the {_edge_name(out, j, el[j], c.criterion)}"
-            if has_sr[j]:
-                sr = out.alarm_reason(j)
-                no_edge = thesis and not out.margin_min_edge_name(j)
-                text = sr if no_edge else f"{sr}; {text}"
-            if xl[j] and code == WARN and v > warn:
-                text = f"time to tip {ttl[j]:.2f} s below {c.time_to_tip_warn:g} s; {text}"
-            texts[j] = text
-        return texts
-
-    return level, reasons, ttt_all
-
-
-class LazyTexts(Sequence[str]):
-    """n strings made on first access by `make` (BatchResult.reason: the CSV needs none)."""
-
-    def __init__(self, n: int, make: Callable[[], list[str]]) -> None:
+    def __init__(self, n: int, make: Callable[[], list[T]]) -> None:
         self._n = n
-        self._make: Callable[[], list[str]] | None = make
-        self._texts: list[str] | None = None
+        self._make: Callable[[], list[T]] | None = make
+        self._items: list[T] | None = None
 
-    def _all(self) -> list[str]:
-        if self._texts is None:
+    def _all(self) -> list[T]:
+        if self._items is None:
             assert self._make is not None
-            self._texts = self._make()
+            self._items = self._make()
             self._make = None
-        return self._texts
+        return self._items
 
     def __len__(self) -> int:
         return self._n
 
     @overload
-    def __getitem__(self, i: int) -> str: ...
+    def __getitem__(self, i: int) -> T: ...
 
     @overload
-    def __getitem__(self, i: slice) -> list[str]: ...
+    def __getitem__(self, i: slice) -> list[T]: ...
 
-    def __getitem__(self, i: int | slice) -> str | list[str]:
+    def __getitem__(self, i: int | slice) -> T | list[T]:
         return self._all()[i]
 
-    def __iter__(self) -> Iterator[str]:
+    def __iter__(self) -> Iterator[T]:
         return iter(self._all())
 
     def __eq__(self, other: object) -> bool:
@@ -541,3 +486,75 @@ class LazyTexts(Sequence[str]):
         return NotImplemented
 
     __hash__ = None  # type: ignore[assignment]   # (a list's equality)
+
+
+def _concatenate_rows(parts: Sequence[Any]) -> Any:
+    """One dataclass of per-sample arrays from several (the arrays concatenated along the
+    samples; other fields, weight and convention, from the first)."""
+    first = parts[0]
+    kw: dict[str, Any] = {}
+    for f in fields(first):
+        values = [getattr(p, f.name) for p in parts]
+        if isinstance(values[0], np.ndarray):
+            kw[f.name] = np.concatenate(values)
+        else:
+            kw[f.name] = values[0]
+    return type(first)(**kw)
+
+
+def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverParams, config: PipelineConfig,
+                  model: RoverModel | None = None) -> BatchResult:
+    """The cycles of a recording that jumps back in time (time_jump.py; `timelines`: kind ->
+    (n,) the timeline of each row, bag_io.InputArrays.timelines): run_batch over each timeline
+    from a fresh state, as the pipeline restarts on a jump, the results one after the other."""
+    model = model if model is not None else RoverModel(params, config.convention, backend=config.model_backend)
+    count = 1 + max(int(t.max()) for t in timelines.values() if t.size)
+    parts = []
+    for line in range(count):
+        rows = {kind: np.flatnonzero(timelines[kind] == line) for kind in arrays.arrays}
+        if rows.get("joint_states") is None or rows["joint_states"].size == 0:
+            continue                                         # no cycle on this timeline
+        sub = _Rows({kind: a.take(rows[kind]) for kind, a in arrays.arrays.items()},
+                    {kind: np.asarray(arrays.stamp_ns[kind])[rows[kind]] for kind in arrays.arrays})
+        parts.append(run_batch(sub, params, config, model))
+    if not parts:
+        raise ValueError("run_timelines: no joint states")
+    return concatenate(parts)
+
+
+@dataclass
+class _Rows:
+    """The rows of one timeline, as run_batch reads bag_io.InputArrays (arrays, stamp_ns)."""
+
+    arrays: dict[str, Any]
+    stamp_ns: dict[str, np.ndarray]
+
+
+def _concatenate_envelopes(parts: Sequence[EnvelopeArrays | None]) -> EnvelopeArrays | None:
+    """The envelopes of consecutive stretches as one (None when the stretches have none)."""
+    if any(p is None for p in parts):
+        return None
+    arrays = [p for p in parts if p is not None]
+    columns: dict[str, Any] = {f.name: np.concatenate([getattr(p, f.name) for p in arrays])
+                               for f in fields(arrays[0]) if f.name != "level"}
+    return replace(arrays[0], **columns)
+
+
+def concatenate(parts: Sequence[BatchResult]) -> BatchResult:
+    """BatchResults of consecutive stretches of cycles as one."""
+    if len(parts) == 1:
+        return parts[0]
+    offsets = np.cumsum([0] + [len(p) for p in parts[:-1]])
+    n = sum(len(p) for p in parts)
+    sources = [p.terrain_source if p.terrain_source is not None else
+               np.where(np.isin(np.arange(len(p)), p.known), USED_TOPIC, "").astype(object) for p in parts]
+    return BatchResult(
+        stamp_ns=np.concatenate([p.stamp_ns for p in parts]), level=np.concatenate([p.level for p in parts]),
+        reasons=Lazy(n, lambda: [r for p in parts for r in p.reasons]),
+        known=np.concatenate([p.known + off for p, off in zip(parts, offsets.tolist())]),
+        output=_concatenate_rows([p.output for p in parts]),
+        model_input=_concatenate_rows([p.model_input for p in parts]),
+        criteria=_concatenate_rows([p.criteria for p in parts]),
+        time_to_tip=np.concatenate([p.time_to_tip for p in parts]), elapsed=sum(p.elapsed for p in parts),
+        lifted=[x for p in parts for x in (p.lifted or [()] * p.known.size)],
+        envelopes=_concatenate_envelopes([p.envelopes for p in parts]), terrain_source=np.concatenate(sources))

@@ -107,7 +107,7 @@ class PipelineConfig:
       time (matters when cycles run on a timer).
     quaternion_tolerance: accepted | |q| - 1 | of the IMU quaternion.
     joint_accel_time_constant: tau (s) of the joint-acceleration low-pass; 0 = raw backward
-      difference (see estimation.JointAccelerationEstimator for the filter and its lag).
+      difference (see estimation.joint_accelerations for the filter and its lag).
     max_stamp_gap: a gap (s) between consecutive joint states (or IMU samples) above this resets
       the joint-acceleration (angular-acceleration) estimator.
     levels: thresholds of the alarm levels (stability.LevelConfig), applied to the driving value.
@@ -151,6 +151,10 @@ class PipelineConfig:
     grid_map_layer: the GridMap layer holding the elevation (m).
     imu_mounting: the pose of the IMU frame in the platform frame (model/imu_mounting.py); the
       default is the platform centre with the platform's axes.
+    time_jump_tolerance: a stamp of any input more than this (s) behind the newest one received
+      since the last jump is a jump back in time (a bag that loops, a simulator reset, a clock
+      correction; pipeline/time_jump.py): every buffer and estimator state is cleared and the
+      pipeline resumes on the new timeline. Smaller backward steps are refused as before.
     acceleration_envelope: compute CycleResult.envelope every known cycle (the admissible
       ax, ay ranges keeping margin_min_per_weight above levels.alarm,
       criteria.acceleration_envelope; on by default: closed form, a few percent of a cycle) in
@@ -187,6 +191,7 @@ class PipelineConfig:
         """Whether the pipeline computes the acceleration envelope (acceleration_envelope, in the
         physical convention)."""
         return self.acceleration_envelope and self.convention == Convention.PHYSICAL
+    time_jump_tolerance: float = 1.0
 
     def __post_init__(self) -> None:
         # strings of a closed vocabulary become its enum member (ConfigError for others)
@@ -244,7 +249,7 @@ class PipelineConfig:
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(name, f"must be one of {one_of(kind)}; got {str(getattr(self, name))!r}")
         for name in ("imu_timeout", "terrain_timeout", "joint_timeout", "quaternion_tolerance",
-                     "max_stamp_gap", "buffer_duration"):
+                     "max_stamp_gap", "buffer_duration", "time_jump_tolerance"):
             _check_number(name, getattr(self, name), positive=True)
         _check_number("joint_accel_time_constant", self.joint_accel_time_constant, positive=False)
         _check_number("contact_height_tolerance", self.contact_height_tolerance, positive=False)

@@ -18,18 +18,22 @@ import numpy as np
 
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import QuaternionError
-from rover_stability.model.imu_mounting import remove_lever_arm, rotate_sample
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import PipelineConfig, TerrainSource
 from rover_stability.pipeline.estimation import (
-    AngularAccelerationEstimator,
+    AngularFilterState,
     ImuFrameSample,
-    JointAccelerationEstimator,
+    JointFilterState,
     StampedBuffer,
+    angular_accelerations,
+    at_platform_centre,
     imu_in_heading_frame,
+    joint_accelerations,
+    mounted_in_platform_axes,
 )
 from rover_stability.pipeline.grid_map_terrain import ElevationMap, GridMapError, elevation_map
-from rover_stability.pipeline.stamps import format_stamp, seconds
+from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
+from rover_stability.pipeline.stamps import seconds
 from rover_stability.pipeline.terrain_source import (
     USED_GRID_MAP,
     USED_TOPIC,
@@ -60,6 +64,27 @@ KIND_ORDER: dict[str, int] = {MessageKind.IMU: 0, MessageKind.TERRAIN: 0, Messag
                               MessageKind.ODOMETRY: 0, MessageKind.JOINT_STATES: 1}
 
 
+#: per input kind, the reason codes of: never received, none at or before the joint-state stamp,
+#: older than its timeout, stamp went backwards, not numeric, wrong size, not finite
+_CODES: dict[str, tuple[ReasonCode, ...]] = {
+    "joint_states": (ReasonCode.NO_JOINT_STATES, ReasonCode.NO_JOINT_STATES, ReasonCode.JOINT_STATES_STALE,
+                     ReasonCode.JOINT_STATES_BACKWARDS, ReasonCode.JOINT_STATES_NOT_NUMERIC,
+                     ReasonCode.JOINT_STATES_WRONG_SIZE, ReasonCode.JOINT_NOT_FINITE),
+    "imu": (ReasonCode.NO_IMU, ReasonCode.IMU_NOT_BEFORE, ReasonCode.IMU_STALE, ReasonCode.IMU_BACKWARDS,
+            ReasonCode.IMU_NOT_NUMERIC, ReasonCode.IMU_WRONG_SIZE, ReasonCode.IMU_NOT_FINITE),
+    "terrain": (ReasonCode.NO_TERRAIN, ReasonCode.TERRAIN_NOT_BEFORE, ReasonCode.TERRAIN_STALE,
+                ReasonCode.TERRAIN_BACKWARDS, ReasonCode.TERRAIN_NOT_NUMERIC, ReasonCode.TERRAIN_WRONG_SIZE,
+                ReasonCode.TERRAIN_NOT_FINITE),
+    "grid_map": (ReasonCode.NO_GRID_MAP, ReasonCode.GRID_MAP_NOT_BEFORE, ReasonCode.GRID_MAP_STALE,
+                 ReasonCode.GRID_MAP_BACKWARDS, ReasonCode.GRID_MAP_BAD, ReasonCode.GRID_MAP_BAD,
+                 ReasonCode.GRID_MAP_BAD),
+    "odometry": (ReasonCode.NO_ODOMETRY, ReasonCode.ODOMETRY_NOT_BEFORE, ReasonCode.ODOMETRY_STALE,
+                 ReasonCode.ODOMETRY_BACKWARDS, ReasonCode.ODOMETRY_NOT_NUMERIC, ReasonCode.ODOMETRY_WRONG_SIZE,
+                 ReasonCode.ODOMETRY_NOT_FINITE),
+}
+_MISSING, _NOT_BEFORE, _STALE, _BACKWARDS, _NOT_NUMERIC, _WRONG_SIZE, _NOT_FINITE = range(7)
+
+
 class StampGuard:
     """Refuses a stamp that is not after the last accepted one of the same input (one per kind)."""
 
@@ -67,13 +92,12 @@ class StampGuard:
         self.kind = kind
         self.last_accepted: Optional[int] = None
 
-    def check(self, stamp_ns: int) -> str:
-        """"" when `stamp_ns` may be accepted, else the reason ("<kind> stamp went backwards ...")."""
+    def check(self, stamp_ns: int) -> Optional[Reason]:
+        """None when `stamp_ns` may be accepted, else the reason ("<kind> stamp went backwards ...")."""
         last = self.last_accepted
         if last is not None and not stamp_ns > last:
-            return (f"{self.kind} stamp went backwards ({format_stamp(stamp_ns)} s after the last accepted "
-                    f"{format_stamp(last)} s)")
-        return ""
+            return Reason(_CODES[self.kind][_BACKWARDS], "", stamp_ns, last)
+        return None
 
     def accept(self, stamp_ns: int) -> None:
         self.last_accepted = stamp_ns
@@ -88,7 +112,7 @@ class JointRecord:
     position: Optional[np.ndarray] = None
     velocity: Optional[np.ndarray] = None
     acceleration: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -98,7 +122,7 @@ class ImuRecord:
 
     frame: Optional[ImuFrameSample] = None
     angular_acceleration: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -110,7 +134,7 @@ class TerrainRecord:
     slope_longitudinal: Optional[np.ndarray] = None
     slope_lateral: Optional[np.ndarray] = None
     contact_hint: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -118,7 +142,7 @@ class GridMapRecord:
     """An elevation map (grid_map_terrain.ElevationMap), or the reason it cannot be used."""
 
     elevation_map: Optional[ElevationMap] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 @dataclass(frozen=True)
@@ -136,35 +160,127 @@ class SelectedInputs:
     odometry: Optional[OdometryRecord] = None
 
 
-def _vector(value: Any, n: int, what: str) -> tuple[Optional[np.ndarray], str]:
-    """(array (n,), "") or (None, reason)."""
+def _vector(value: Any, n: int, kind: str, name: str) -> tuple[Optional[np.ndarray], Optional[Reason]]:
+    """(array (n,), None) or (None, the reason): field `name` of a `kind` message."""
     try:
         a = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        return None, f"{what} is not numeric"
+        return None, Reason(_CODES[kind][_NOT_NUMERIC], name)
     if a.size != n:
-        return None, f"{what} has {a.size} values, expected {n}"
-    return a, ""
+        return None, Reason(_CODES[kind][_WRONG_SIZE], name, a.size, n)
+    return a, None
 
 
 #: Distinct JointState name lists whose joint indices a stage keeps.
 _JOINT_INDEX_CACHE_SIZE = 64
 
 
-def _joint_index(names: list[str], wanted: list[str]) -> tuple[str, str, Optional[np.ndarray]]:
+#: (duplicate-name reason, missing-joint reason, indices) of a JointState name list
+_JointIndex = tuple[Optional[Reason], Optional[Reason], Optional[np.ndarray]]
+
+
+def _joint_index(names: list[str], wanted: list[str]) -> _JointIndex:
     """(duplicate-name reason, missing-joint reason, indices into `names` of `wanted` (the
-    JointState names of frames.JOINTS, in that order)); a reason is "" when there is none, the
+    JointState names of frames.JOINTS, in that order)); a reason is None when there is none, the
     indices None when a joint is missing."""
-    duplicate = ""
+    duplicate = None
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
-        duplicate = f"joint_states has the name '{dup}' twice"
+        duplicate = Reason(ReasonCode.JOINT_NAME_TWICE, dup)
     index = {n: i for i, n in enumerate(names)}
     for joint, name in zip(fr.JOINTS, wanted):
         if name not in index:
-            shown = f"'{joint}'" if name == joint else f"'{joint}' (name '{name}')"
-            return duplicate, f"joint_states lacks joint {shown}", None
-    return duplicate, "", np.array([index[name] for name in wanted], dtype=np.intp)
+            return duplicate, Reason(ReasonCode.JOINT_MISSING, joint, detail="" if name == joint else name), None
+    return duplicate, None, np.array([index[name] for name in wanted], dtype=np.intp)
+
+
+def map_joints(names: list[str], position: Any, velocity: Any, index: _JointIndex
+               ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
+    """A JointState's positions and velocities (12,) in frames.JOINTS order, or the reason it is
+    refused (index: _joint_index of its names): the one validation of a joint state, the node's
+    per message and evaluate's for the messages its vectorised check does not pass."""
+    try:
+        p = np.asarray(position, dtype=float).reshape(-1)
+        v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None, None, Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
+    duplicate, missing, idx = index
+    if duplicate is not None:
+        return None, None, duplicate
+    if p.size != len(names):
+        return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
+    if v.size == 0:
+        return None, None, Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
+    if v.size != len(names):
+        return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
+    if missing is not None:
+        return None, None, missing
+    assert idx is not None
+    pos, vel = p[idx], v[idx]
+    for what, arr in (("position", pos), ("velocity", vel)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            return None, None, Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[bad[0]], detail=what)
+    return pos, vel, None
+
+
+def imu_sample(params: RoverParams, config: PipelineConfig, orientation_xyzw: Any, orientation_covariance0: float,
+               angular_velocity_body: Any, linear_acceleration_body: Any
+               ) -> tuple[Optional[ImuFrameSample], Optional[Reason]]:
+    """A sensor_msgs/Imu (REP 145) in the model's heading frame (mounting removed, the lever arm
+    not yet: it needs the angular acceleration), or the reason it is refused: the one validation
+    of an IMU sample, the node's per message and evaluate's for the samples its vectorised check
+    does not pass."""
+    q, e1 = _vector(orientation_xyzw, 4, "imu", "orientation")
+    w, e2 = _vector(angular_velocity_body, 3, "imu", "angular_velocity")
+    f, e3 = _vector(linear_acceleration_body, 3, "imu", "linear_acceleration")
+    err = e1 or e2 or e3
+    try:
+        no_orientation = float(orientation_covariance0) == -1.0
+    except (TypeError, ValueError):
+        no_orientation = False
+        err = err or Reason(ReasonCode.IMU_NOT_NUMERIC, "orientation_covariance[0]")
+    if err is None and no_orientation:
+        err = Reason(ReasonCode.IMU_NO_ORIENTATION)
+    if err is None and w is not None and not np.all(np.isfinite(w)):
+        err = Reason(ReasonCode.IMU_NOT_FINITE, "angular_velocity")
+    if err is None and f is not None and not np.all(np.isfinite(f)):
+        err = Reason(ReasonCode.IMU_NOT_FINITE, "linear_acceleration")
+    if err is not None:
+        return None, err
+    assert q is not None and w is not None and f is not None
+    mounting = config.imu_mounting
+    if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
+        qs, ws, fs = mounted_in_platform_axes(mounting, q[None, :], w[None, :], f[None, :])
+        q, w, f = qs[0], ws[0], fs[0]
+    try:
+        return imu_in_heading_frame(q, w, f, params.gravity, config.quaternion_tolerance), None
+    except QuaternionError as exc:
+        return None, Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=str(exc))
+
+
+def terrain_sample(ground_height: Any, slope_longitudinal: Any, slope_lateral: Any, contact_hint: Any
+                   ) -> tuple[dict[str, np.ndarray], Optional[Reason]]:
+    """A TerrainContact's fields (4,) each (contact_hint uint8), or the reason it is refused: the
+    one validation of a terrain sample (the node's per message, evaluate's for the samples its
+    vectorised check does not pass)."""
+    vals: dict[str, np.ndarray] = {}
+    for name, value in (("ground_height", ground_height), ("slope_longitudinal", slope_longitudinal),
+                        ("slope_lateral", slope_lateral), ("contact_hint", contact_hint)):
+        a, e = _vector(value, 4, "terrain", name)
+        if e is not None:
+            return vals, e
+        assert a is not None
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            return vals, Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=name)
+        if name == "contact_hint":
+            bad = np.flatnonzero(~np.isin(a, (0.0, 1.0, 2.0)))
+            if bad.size:
+                return vals, Reason(ReasonCode.TERRAIN_BAD_HINT, fr.WHEELS[bad[0]], float(a[bad[0]]))
+            a = a.astype(np.uint8)
+        vals[name] = a
+    return vals, None
 
 
 R = TypeVar("R", ImuRecord, TerrainRecord, GridMapRecord, OdometryRecord)
@@ -178,19 +294,20 @@ class _Selector(Generic[R]):
         self.timeout = float(timeout)
         self.buffer: StampedBuffer[R] = StampedBuffer(duration)
 
-    def select(self, t_ns: int) -> tuple[Optional[R], str]:
+    def select(self, t_ns: int) -> tuple[Optional[R], Optional[Reason]]:
         found = self.buffer.latest_at(t_ns)
+        codes = _CODES[self.kind]
         if found is None:
             if self.buffer.newest_stamp is None:
-                return None, f"no {self.kind} received"
-            return None, f"no {self.kind} at or before the joint-state stamp"
+                return None, Reason(codes[_MISSING])
+            return None, Reason(codes[_NOT_BEFORE])
         stamp, record = found
         age = seconds(t_ns - stamp)
         if age > self.timeout:
-            return None, f"{self.kind} older than {self.timeout:g} s (age {age:.3f} s)"
-        if record.error:
+            return None, Reason(codes[_STALE], "", age, self.timeout)
+        if record.error is not None:
             return None, record.error
-        return record, ""
+        return record, None
 
 
 class InputStage:
@@ -199,8 +316,8 @@ class InputStage:
     def __init__(self, params: RoverParams, config: PipelineConfig) -> None:
         self.params = params
         self.config = c = config
-        self._joint_est = JointAccelerationEstimator(c.joint_accel_time_constant, c.max_stamp_gap)
-        self._ang_est = AngularAccelerationEstimator(c.max_stamp_gap)
+        self._joint_filter = JointFilterState()
+        self._angular_filter = AngularFilterState()
         self._guards = {kind: StampGuard(str(kind)) for kind in MessageKind}
         self.joint: Optional[JointRecord] = None
         self._imu: _Selector[ImuRecord] = _Selector("imu", c.buffer_duration, c.imu_timeout)
@@ -209,7 +326,7 @@ class InputStage:
         self._grid_map: _Selector[GridMapRecord] = _Selector("grid_map", c.buffer_duration, c.terrain_timeout)
         self._odometry: _Selector[OdometryRecord] = _Selector("odometry", c.buffer_duration, c.terrain_timeout)
         self._names = [c.joint_names[j] for j in fr.JOINTS]      # product joint -> JointState name
-        self._joint_index_cache: dict[tuple[str, ...], tuple[str, str, Optional[np.ndarray]]] = {}
+        self._joint_index_cache: dict[tuple[str, ...], _JointIndex] = {}
 
     # --- what has arrived ------------------------------------------------------------------------
     def latest_stamp(self, kind: str) -> Optional[int]:
@@ -250,46 +367,29 @@ class InputStage:
         guard = self._guards[MessageKind.JOINT_STATES]
         error = guard.check(stamp_ns)
         pos = vel = None
-        if not error:
+        if error is None:
             pos, vel, error = self._map_joints(list(names), position, velocity)
-        if error:
+        if error is not None:
             self.joint = JointRecord(stamp_ns=stamp_ns, error=error)
-            return error
+            return reason_text((error,))
         assert pos is not None and vel is not None
         guard.accept(stamp_ns)
-        acc, note = self._joint_est.update(stamp_ns, vel)
-        if acc is None:
-            error = f"estimating joint accelerations ({note})"
+        c = self.config
+        accs, gap, self._joint_filter = joint_accelerations(
+            np.array([stamp_ns], dtype=np.int64), vel[None, :], self._joint_filter,
+            time_constant=c.joint_accel_time_constant, max_gap=c.max_stamp_gap)
+        acc: Optional[np.ndarray] = accs[0]
+        if np.isnan(accs[0, 0]):  # none yet: the first joint state (gap NaN) or the first after a gap (s)
+            acc = None
+            error = Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[0]))
         self.joint = JointRecord(stamp_ns=stamp_ns, position=pos, velocity=vel, acceleration=acc, error=error)
-        return error
+        return "" if error is None else reason_text((error,))
 
     def _map_joints(self, names: list[str], position: Any, velocity: Any
-                    ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], str]:
-        try:
-            p = np.asarray(position, dtype=float).reshape(-1)
-            v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            return None, None, "joint_states position/velocity is not numeric"
-        duplicate, missing, idx = self._joint_index(names)
-        if duplicate:
-            return None, None, duplicate
-        if p.size != len(names):
-            return None, None, f"joint_states has {len(names)} names but {p.size} positions"
-        if v.size == 0:
-            return None, None, "joint_states has no velocity"
-        if v.size != len(names):
-            return None, None, f"joint_states has {len(names)} names but {v.size} velocities"
-        if missing:
-            return None, None, missing
-        assert idx is not None
-        pos, vel = p[idx], v[idx]
-        for what, arr in (("position", pos), ("velocity", vel)):
-            bad = np.flatnonzero(~np.isfinite(arr))
-            if bad.size:
-                return None, None, f"joint_states {what} of joint '{fr.JOINTS[bad[0]]}' is not finite"
-        return pos, vel, ""
+                    ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
+        return map_joints(names, position, velocity, self._joint_index(names))
 
-    def _joint_index(self, names: list[str]) -> tuple[str, str, Optional[np.ndarray]]:
+    def _joint_index(self, names: list[str]) -> _JointIndex:
         """`_joint_index` cached per name list (a driver sends the same one every time)."""
         key = tuple(names)
         found = self._joint_index_cache.get(key)
@@ -300,12 +400,12 @@ class InputStage:
             self._joint_index_cache[key] = found
         return found
 
-    def _refuse_backwards(self, selector: _Selector[Any], make: Any, stamp_ns: int) -> str:
+    def _refuse_backwards(self, selector: _Selector[Any], make: Any, stamp_ns: int) -> Optional[Reason]:
         """The stamp guard of a buffered input: a stamp not after the last accepted one is recorded
         as a fault at the last accepted stamp (the buffer stays ordered). Returns the reason."""
         guard = self._guards[MessageKind(selector.kind)]
         err = guard.check(stamp_ns)
-        if err:
+        if err is not None:
             assert guard.last_accepted is not None
             selector.buffer.append(guard.last_accepted, make(error=err))
         return err
@@ -315,43 +415,24 @@ class InputStage:
         """A sensor_msgs/Imu (REP 145). Returns "" or what is wrong with it."""
         stamp_ns = int(stamp_ns)
         err = self._refuse_backwards(self._imu, ImuRecord, stamp_ns)
-        if err:
-            return err
-        q, e1 = _vector(orientation_xyzw, 4, "imu orientation")
-        w, e2 = _vector(angular_velocity_body, 3, "imu angular_velocity")
-        f, e3 = _vector(linear_acceleration_body, 3, "imu linear_acceleration")
-        err = e1 or e2 or e3
-        try:
-            no_orientation = float(orientation_covariance0) == -1.0
-        except (TypeError, ValueError):
-            no_orientation = False
-            err = err or "imu orientation_covariance[0] is not numeric"
-        if not err and no_orientation:
-            err = "imu has no orientation (orientation_covariance[0] = -1)"
-        if not err and w is not None and not np.all(np.isfinite(w)):
-            err = "imu angular_velocity is not finite"
-        if not err and f is not None and not np.all(np.isfinite(f)):
-            err = "imu linear_acceleration is not finite"
-        frame = None
+        if err is not None:
+            return reason_text((err,))
+        frame, err = imu_sample(self.params, self.config, orientation_xyzw, orientation_covariance0,
+                                angular_velocity_body, linear_acceleration_body)
         mounting = self.config.imu_mounting
-        if not err:
-            assert q is not None and w is not None and f is not None
-            if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
-                q, w, f = rotate_sample(mounting, q, w, f)
-            try:
-                frame = imu_in_heading_frame(q, w, f, self.params.gravity, self.config.quaternion_tolerance)
-            except QuaternionError as exc:
-                err = f"imu {exc}"
         self._guards[MessageKind.IMU].accept(stamp_ns)     # a bad sample also holds its place in time
-        if err or frame is None:
+        if err is not None or frame is None:
             self._imu.buffer.append(stamp_ns, ImuRecord(error=err))
-            return err
-        alpha = self._ang_est.update(stamp_ns, frame)
+            return reason_text(() if err is None else (err,))
+        alphas, self._angular_filter = angular_accelerations(
+            np.array([stamp_ns], dtype=np.int64), frame.angular_velocity_world[None, :], np.array([frame.heading]),
+            self._angular_filter, max_gap=self.config.max_stamp_gap)
+        alpha = alphas[0]
         if any(mounting.xyz):
             # specific force at the platform centre: the lever arm's terms removed (heading frame)
-            r = frame.rotation @ mounting.lever_arm
-            frame = replace(frame, linear_acceleration=remove_lever_arm(
-                frame.linear_acceleration, frame.angular_velocity, alpha, r))
+            frame = replace(frame, linear_acceleration=at_platform_centre(
+                mounting, frame.rotation[None], frame.linear_acceleration[None], frame.angular_velocity[None],
+                alpha[None])[0])
         self._imu.buffer.append(stamp_ns, ImuRecord(frame=frame, angular_acceleration=alpha))
         return ""
 
@@ -361,31 +442,13 @@ class InputStage:
         slopes rad, hints 0 unknown / 1 contact / 2 no contact). Returns "" or what is wrong."""
         stamp_ns = int(stamp_ns)
         err = self._refuse_backwards(self._terrain, TerrainRecord, stamp_ns)
-        if err:
-            return err
-        vals: dict[str, np.ndarray] = {}
-        for name, value in (("ground_height", ground_height), ("slope_longitudinal", slope_longitudinal),
-                            ("slope_lateral", slope_lateral), ("contact_hint", contact_hint)):
-            a, e = _vector(value, 4, f"terrain {name}")
-            if e:
-                err = e
-                break
-            assert a is not None
-            bad = np.flatnonzero(~np.isfinite(a))
-            if bad.size:
-                err = f"terrain {name} is not finite at wheel {fr.WHEELS[bad[0]]}"
-                break
-            if name == "contact_hint":
-                bad = np.flatnonzero(~np.isin(a, (0.0, 1.0, 2.0)))
-                if bad.size:
-                    err = f"terrain contact_hint must be 0, 1 or 2, got {a[bad[0]]:g} at wheel {fr.WHEELS[bad[0]]}"
-                    break
-                a = a.astype(np.uint8)
-            vals[name] = a
+        if err is not None:
+            return reason_text((err,))
+        vals, err = terrain_sample(ground_height, slope_longitudinal, slope_lateral, contact_hint)
         self._guards[MessageKind.TERRAIN].accept(stamp_ns)
-        if err:
+        if err is not None:
             self._terrain.buffer.append(stamp_ns, TerrainRecord(error=err))
-            return err
+            return reason_text((err,))
         self._terrain.buffer.append(stamp_ns, TerrainRecord(
             ground_height=vals["ground_height"], slope_longitudinal=vals["slope_longitudinal"],
             slope_lateral=vals["slope_lateral"], contact_hint=vals["contact_hint"]))
@@ -396,15 +459,16 @@ class InputStage:
         stamp and the layer (PipelineConfig.grid_map_layer). Returns "" or what is wrong with it."""
         stamp_ns = int(stamp_ns)
         err = self._refuse_backwards(self._grid_map, GridMapRecord, stamp_ns)
-        if err:
-            return err
+        if err is not None:
+            return reason_text((err,))
         self._guards[MessageKind.GRID_MAP].accept(stamp_ns)
         try:
             emap = elevation_map(stamp_ns=stamp_ns, layer=self.config.grid_map_layer, **fields)
         except (GridMapError, QuaternionError, KeyError, IndexError, TypeError, ValueError) as exc:
-            err = str(exc) if isinstance(exc, GridMapError) else f"grid map is malformed ({exc})"
+            err = Reason(ReasonCode.GRID_MAP_BAD, detail=str(exc) if isinstance(exc, GridMapError)
+                         else f"grid map is malformed ({exc})")
             self._grid_map.buffer.append(stamp_ns, GridMapRecord(error=err))
-            return err
+            return reason_text((err,))
         self._grid_map.buffer.append(stamp_ns, GridMapRecord(elevation_map=emap))
         return ""
 
@@ -413,74 +477,81 @@ class InputStage:
         orientation x, y, z, w. Returns "" or what is wrong with it."""
         stamp_ns = int(stamp_ns)
         err = self._refuse_backwards(self._odometry, OdometryRecord, stamp_ns)
-        if err:
-            return err
-        p, e1 = _vector(position, 3, "odometry position")
-        q, e2 = _vector(orientation_xyzw, 4, "odometry orientation")
-        err = e1 or e2
-        if not err and p is not None and q is not None:
+        if err is not None:
+            return reason_text((err,))
+        p, err = _vector(position, 3, "odometry", "position")
+        q = None
+        if err is None:
+            q, err = _vector(orientation_xyzw, 4, "odometry", "orientation")
+        if err is None and p is not None and q is not None:
+            norm = float(np.linalg.norm(q))
             if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
-                err = "odometry pose is not finite"
-            elif abs(float(np.linalg.norm(q)) - 1.0) > self.config.quaternion_tolerance:
-                err = f"odometry orientation is not a unit quaternion (|q| = {float(np.linalg.norm(q)):.6f})"
+                err = Reason(ReasonCode.ODOMETRY_NOT_FINITE)
+            elif abs(norm - 1.0) > self.config.quaternion_tolerance:
+                err = Reason(ReasonCode.ODOMETRY_BAD_QUATERNION, "", norm)
         self._guards[MessageKind.ODOMETRY].accept(stamp_ns)
-        record = (OdometryRecord(error=err) if err else
+        record = (OdometryRecord(error=err) if err is not None else
                   OdometryRecord(frame_id=str(frame_id), position=p, orientation_xyzw=q))
         self._odometry.buffer.append(stamp_ns, record)
-        return err
+        return "" if err is None else reason_text((err,))
 
-    def _select_map(self, t_ns: int) -> tuple[Optional[ElevationMap], Optional[OdometryRecord], str, bool]:
+    def _select_map(self, t_ns: int) -> tuple[Optional[ElevationMap], Optional[OdometryRecord], Optional[Reason], bool]:
         """(map, odometry, reason, refuse): the map and the odometry of the cycle at t within
         terrain_timeout, or why not; refuse: the reason is the frames' mismatch (a configuration
         error that makes the cycle UNKNOWN whatever terrain_source says)."""
         rec, err = self._grid_map.select(t_ns)
-        if err:
+        if err is not None:
             return None, None, err, False
         odom, err = self._odometry.select(t_ns)
-        if err:
+        if err is not None:
             return None, None, err, False
         assert rec is not None and rec.elevation_map is not None and odom is not None
         emap = rec.elevation_map
         if emap.frame_id != odom.frame_id:
-            return None, None, (f"grid map frame '{emap.frame_id}' is not the odometry's frame '{odom.frame_id}' "
-                                "(no tf2 here: the map's header.frame_id must equal the odometry's)"), True
-        return emap, odom, "", False
+            return None, None, Reason(ReasonCode.GRID_MAP_FRAME, detail=(
+                f"grid map frame '{emap.frame_id}' is not the odometry's frame '{odom.frame_id}' "
+                "(no tf2 here: the map's header.frame_id must equal the odometry's)")), True
+        return emap, odom, None, False
 
     # --- one cycle's inputs ------------------------------------------------------------------------
-    def select(self, now_ns: int) -> tuple[int, Optional[SelectedInputs], list[str]]:
+    def select(self, now_ns: int) -> tuple[int, Optional[SelectedInputs], list[Reason]]:
         """The inputs of the cycle at time `now_ns` (ns): (t, inputs, reasons). t is the latest
         joint state's stamp (`now_ns` without one); inputs is None when a reason makes the cycle
         UNKNOWN: no or a bad joint state, one older than joint_timeout behind `now_ns`, no fresh
         good terrain, or no fresh good IMU sample when one is required (config.imu_required)."""
         c = self.config
-        reasons: list[str] = []
+        reasons: list[Reason] = []
         joint = self.joint
         t = int(now_ns)
         if joint is None:
-            reasons.append("no joint_states received")
+            reasons.append(Reason(ReasonCode.NO_JOINT_STATES))
         else:
             t = joint.stamp_ns
             age = seconds(int(now_ns) - t)
-            if joint.error:
+            if joint.error is not None:
                 reasons.append(joint.error)
             elif age > c.joint_timeout:
-                reasons.append(f"joint_states older than {c.joint_timeout:g} s (age {age:.3f} s)")
+                reasons.append(Reason(ReasonCode.JOINT_STATES_STALE, "", age, c.joint_timeout))
         imu, imu_err = self._imu.select(t)
-        if imu_err and c.imu_required:
+        if imu_err is not None and c.imu_required:
             reasons.append(imu_err)
         terrain, terrain_err = self._terrain.select(t)
-        emap, odom, map_err, refuse = None, None, "", False
+        emap, odom, map_err, refuse = None, None, None, False
         if c.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) and (
-                c.terrain_source == TerrainSource.GRID_MAP or terrain_err):
+                c.terrain_source == TerrainSource.GRID_MAP or terrain_err is not None):
             emap, odom, map_err, refuse = self._select_map(t)
             if c.terrain_source == TerrainSource.AUTO and self._grid_map.buffer.newest_stamp is None:
-                map_err = ""                   # a stack without a map: the topic's reason
-        used = choose(c.terrain_source, not terrain_err, c.support_plane_possible, emap is not None)
+                map_err = None                 # a stack without a map: the topic's reason
+        used = choose(c.terrain_source, terrain_err is None, c.support_plane_possible, emap is not None)
         if refuse:
+            assert map_err is not None
             reasons.append(map_err)
         elif not used:
-            reasons.append(map_err if c.terrain_source == TerrainSource.GRID_MAP else
-                           "; ".join(r for r in (terrain_err, map_err) if r))
+            if c.terrain_source == TerrainSource.GRID_MAP:
+                assert map_err is not None
+                reasons.append(map_err)
+            else:
+                reasons.extend(r for r in (terrain_err, map_err) if r is not None)
         if used != USED_TOPIC:
             terrain = None
         if used != USED_GRID_MAP:

@@ -34,7 +34,6 @@ import functools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import replace
 from typing import Any, Optional
 
 import numpy as np
@@ -42,8 +41,7 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
-from rover_stability.model.attitude import HINT_NO_CONTACT, kinematic_attitude, tilt_discrepancy
-from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
+from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
@@ -57,8 +55,21 @@ from rover_stability.pipeline.input_stage import (
     MessageKind,
     TerrainRecord,
 )
-from rover_stability.pipeline.level_policy import LevelPolicy
-from rover_stability.pipeline.terrain_source import USED_GRID_MAP, PlaneTerrain, map_terrain, plane_terrain
+from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
+from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
+from rover_stability.pipeline.reasons import Reason, ReasonCode
+from rover_stability.pipeline.terrain_source import (
+    TERRAIN_FIELDS,
+    USED_GRID_MAP,
+    PlaneTerrain,
+    cycle_terrain,
+    map_terrain,
+)
+from rover_stability.pipeline.time_jump import TimeJumpDetector
+
+_NO_TOPIC = {name: np.zeros((1, 4), dtype=np.uint8 if name == "contact_hint" else float) for name in TERRAIN_FIELDS}
+_NO_RESTART = np.zeros(1, dtype=bool)
+_NO_RESTART.flags.writeable = False
 
 #: A pipeline message: (kind, header stamp in ns, payload).
 Message = tuple[str, int, Any]
@@ -78,11 +89,19 @@ class StabilityPipeline:
         self.config.validate()
         self.model = RoverModel(params, self.config.convention, backend=self.config.model_backend)
         self.inputs = InputStage(params, self.config)
-        self.policy = LevelPolicy(self.config)
+        self.policy_state = PolicyState()
+        self.time_jumps = TimeJumpDetector(self.config.time_jump_tolerance)
+
+    def _check_time(self, kind: str, stamp_ns: int) -> None:
+        """A jump back in time (pipeline/time_jump.py) clears every buffer and estimator state
+        and the level policy's; the message then starts the new timeline."""
+        if self.time_jumps.check(kind, int(stamp_ns)) is not None:
+            self.inputs = InputStage(self.params, self.config)
+            self.policy_state = PolicyState()
 
     def restart_monitors(self) -> None:
         """Restart the level monitor and the time-to-tip history (as an UNKNOWN cycle does)."""
-        self.policy.reset()
+        self.policy_state = PolicyState()
 
     # --- inputs (the input stage's) ---------------------------------------------------------------
     @property
@@ -99,18 +118,21 @@ class StabilityPipeline:
         return self.inputs.required_kinds()
 
     def on_joint_state(self, stamp_ns: int, names: Sequence[str], position: Any, velocity: Any) -> str:
-        """See InputStage.on_joint_state."""
+        """See InputStage.on_joint_state (after the time-jump check)."""
+        self._check_time(MessageKind.JOINT_STATES, stamp_ns)
         return self.inputs.on_joint_state(stamp_ns, names, position, velocity)
 
     def on_imu(self, stamp_ns: int, orientation_xyzw: Any, orientation_covariance0: float,
                angular_velocity_body: Any, linear_acceleration_body: Any) -> str:
-        """See InputStage.on_imu."""
+        """See InputStage.on_imu (after the time-jump check)."""
+        self._check_time(MessageKind.IMU, stamp_ns)
         return self.inputs.on_imu(stamp_ns, orientation_xyzw, orientation_covariance0, angular_velocity_body,
                                   linear_acceleration_body)
 
     def on_terrain(self, stamp_ns: int, ground_height: Any, slope_longitudinal: Any,
                    slope_lateral: Any, contact_hint: Any) -> str:
-        """See InputStage.on_terrain."""
+        """See InputStage.on_terrain (after the time-jump check)."""
+        self._check_time(MessageKind.TERRAIN, stamp_ns)
         return self.inputs.on_terrain(stamp_ns, ground_height, slope_longitudinal, slope_lateral, contact_hint)
 
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
@@ -129,61 +151,53 @@ class StabilityPipeline:
         start = time.perf_counter()
         t, selected, reasons = self.inputs.select(int(now_ns))
         if selected is None:
-            return self._unknown(t, "; ".join(reasons), None, start, math.nan)
+            return self._unknown(t, reasons, None, start, math.nan)
         imu = selected.imu
         source = selected.terrain_source
-        terrain: TerrainRecord | PlaneTerrain | None = selected.terrain
+        assert selected.joint.position is not None
+        record = selected.terrain
         notes: tuple[str, ...] = ()
-        if terrain is None:
-            assert selected.joint.position is not None
+        if source == USED_GRID_MAP:
+            # the elevation map under the wheels at the odometry's pose (a wheel without map
+            # cells: the support plane, noted)
+            assert selected.grid_map is not None and selected.odometry is not None
             try:
                 with np.errstate(all="ignore"):
-                    if source == USED_GRID_MAP:
-                        # the elevation map under the wheels at the odometry's pose (a wheel
-                        # without map cells: the support plane, noted)
-                        assert selected.grid_map is not None and selected.odometry is not None
-                        terrain, notes = map_terrain(self.params, selected.grid_map, selected.odometry,
-                                                     selected.joint.position)
-                    else:
-                        # the support plane under the wheels from the joints and the IMU attitude
-                        assert imu is not None and imu.frame is not None
-                        terrain = plane_terrain(self.params, selected.joint.position, imu.frame.attitude)
+                    terrain, notes = map_terrain(self.params, selected.grid_map, selected.odometry,
+                                                 selected.joint.position)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                return self._unknown(t, str(exc) or type(exc).__name__, None, start, math.nan, source)
+                return self._unknown(t, [Reason(ReasonCode.GRID_MAP_BAD, detail=str(exc) or type(exc).__name__)],
+                                     None, start, math.nan, source)
+        else:
+            topic = ({name: np.asarray(getattr(record, name))[None, :] for name in TERRAIN_FIELDS}
+                     if record is not None else _NO_TOPIC)
+            # the support plane under the wheels from the joints and the IMU attitude, when chosen
+            attitude = imu.frame.attitude[None, :] if imu is not None and imu.frame is not None else None
+            columns, errors = cycle_terrain(self.params, np.array([record is None]), topic,
+                                            selected.joint.position[None, :], attitude)
+            if errors:
+                return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=errors[0])],
+                                     None, start, math.nan, source)
+            terrain = PlaneTerrain(**{name: columns[name][0] for name in TERRAIN_FIELDS})
         inp = self._model_input(selected.joint, imu, terrain)
         try:
             with np.errstate(all="ignore"):
-                inp, out, lifted = self._step_with_contact_from_geometry(inp)
+                inp, out, lifted_rows = evaluate_with_contact_from_geometry(
+                    self.model, inp, self.config.contact_height_tolerance)
+                lifted = lifted_rows[0]
                 peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return self._unknown(t, str(exc) or type(exc).__name__, inp, start,
+            return self._unknown(t, [Reason(ReasonCode.MODEL_ERROR, detail=str(exc) or type(exc).__name__)], inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None), source)
-        level, reason, ttt = self.policy.decide(t, out, peers)
+        policy, self.policy_state = decide(np.array([t], dtype=np.int64), out, peers, _NO_RESTART,
+                                           self.policy_state, self.config)
+        level, reasons_, ttt = int(policy.level[0]), policy.reasons(0), float(policy.time_to_tip[0])
         envelope = self._envelope(inp, out) if self.config.computes_envelope else None
-        return CycleResult(stamp_ns=t, level=level, reason=reason, output=out, model_input=inp,
+        return CycleResult(stamp_ns=t, level=level, reasons=reasons_, output=out, model_input=inp,
                            compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
                            criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
                            terrain_source=source, envelope=envelope, terrain_notes=notes)
-
-    def _step_with_contact_from_geometry(self, inp: ModelInput) -> tuple[ModelInput, ModelOutput, tuple[str, ...]]:
-        """One model step with wheel contact from geometry: at the cycle's attitude (the IMU's, or
-        the kinematic rest pose) the clearance of each wheel's contact point above its ground, the
-        platform height fitted to the lowest (rest_pose.contact_clearance of the step's own contact
-        points); the wheels above contact_height_tolerance get the hint NO_CONTACT and the step
-        runs again without them (the attitude, hence the geometry, stays: the IMU's does not depend
-        on the hints, and hints on the wheels the rest pose lifts do not change its choice).
-        Returns the input the model ran on, its output and the lifted wheels' labels."""
-        out = self.model.step(inp)
-        clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
-        lifted = lifted_wheels(clearance, self.config.contact_height_tolerance)[0]
-        if not lifted.any():
-            return inp, out, ()
-        hint = inp.contact_hint.copy()
-        hint[0, lifted] = HINT_NO_CONTACT
-        inp = replace(inp, contact_hint=hint)
-        names = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted) if off)
-        return inp, self.model.step(inp), names
 
     def _envelope(self, inp: ModelInput, out: ModelOutput) -> AccelerationEnvelope:
         """The acceleration envelope of a known cycle (criteria.acceleration_envelope, keeping
@@ -191,13 +205,14 @@ class StabilityPipeline:
         return cycle_envelope(self.model, inp, self.config.levels.alarm, out)
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
-        """See LevelPolicy.driving_value."""
-        return self.policy.driving_value(out, peers)
+        """level_policy.driving_values of sample 0: (value, edge)."""
+        value, edge = driving_values(out, peers, self.config)
+        return float(value[0]), int(edge[0])
 
-    def _unknown(self, t: int, reason: str, inp: Optional[ModelInput], start: float,
+    def _unknown(self, t: int, reasons: Sequence[Reason], inp: Optional[ModelInput], start: float,
                  discrepancy: float | Callable[[], float], terrain_source: str = "") -> CycleResult:
         self.restart_monitors()
-        return unknown_result(t, reason, model_input=inp, compute_time=time.perf_counter() - start,
+        return unknown_result(t, reasons, model_input=inp, compute_time=time.perf_counter() - start,
                               attitude_discrepancy=discrepancy, terrain_source=terrain_source)
 
     def _model_input(self, joint: JointRecord, imu: Optional[ImuRecord],

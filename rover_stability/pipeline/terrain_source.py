@@ -24,6 +24,7 @@ from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.model.support_plane import HINT_CONTACT, support_plane_terrain
 from rover_stability.pipeline.config import TerrainSource
 from rover_stability.pipeline.grid_map_terrain import ElevationMap, pose_attitude, wheel_terrain
+from rover_stability.pipeline.reasons import Reason
 
 #: StabilityMargin.terrain_source of a cycle (never "auto": what was used).
 USED_TOPIC = "topic"
@@ -88,7 +89,7 @@ class OdometryRecord:
     frame_id: str = ""
     position: Optional[np.ndarray] = None
     orientation_xyzw: Optional[np.ndarray] = None
-    error: str = ""
+    error: Optional[Reason] = None
 
 
 def map_terrain(params: RoverParams, emap: ElevationMap, odom: OdometryRecord,
@@ -115,3 +116,41 @@ def map_terrain(params: RoverParams, emap: ElevationMap, odom: OdometryRecord,
         notes = tuple(f"{r}: support plane used" for r in t.reasons[0][bad])
     return PlaneTerrain(ground_height=height, slope_longitudinal=long, slope_lateral=lat,
                         contact_hint=np.full(4, HINT_CONTACT, dtype=np.uint8)), notes
+
+
+#: The terrain columns of a cycle, (k, 4) each, physical wheel order (ModelInput's fields).
+TERRAIN_FIELDS = ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")
+
+
+def cycle_terrain(params: RoverParams, use_plane: np.ndarray, topic: dict[str, np.ndarray],
+                  joint_position: np.ndarray, attitude: np.ndarray | None
+                  ) -> tuple[dict[str, np.ndarray], dict[int, str]]:
+    """The terrain stage: the ground under the wheels of k cycles from each one's source, the
+    topic's rows (`topic`: TERRAIN_FIELDS -> (k, 4), its rows where `use_plane` is False) or the
+    support plane from the joints (k, 12) and the IMU attitude (k, 3) where `use_plane` (k,) is
+    True. Returns the columns and, per cycle without a support plane, why (the support plane's
+    error). A new source slots in here."""
+    out = {name: np.array(topic[name]) for name in TERRAIN_FIELDS}
+    rows = np.flatnonzero(np.asarray(use_plane, bool))
+    errors: dict[int, str] = {}
+    if rows.size == 0:
+        return out, errors
+    assert attitude is not None
+    pos, att = np.asarray(joint_position, float)[rows], np.asarray(attitude, float)[rows]
+    # one cycle per call: the plane's least squares (einsum) round differently in a stack, and a
+    # cycle must give the same bits whatever block it comes in (the node's one, evaluate's many)
+    planes, kept = [], []
+    with np.errstate(all="ignore"):
+        for j, r in enumerate(rows.tolist()):
+            try:
+                planes.append(support_plane_terrain(params, pos[j:j + 1], att[j:j + 1]))
+                kept.append(r)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                errors[r] = str(exc) or type(exc).__name__
+    good = np.array(kept, dtype=np.intp)
+    for name in TERRAIN_FIELDS:
+        if planes:
+            column = np.concatenate([getattr(p, name) for p in planes])
+            out[name] = out[name].astype(column.dtype, copy=False)
+            out[name][good] = column
+    return out, errors

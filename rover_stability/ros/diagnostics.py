@@ -94,9 +94,10 @@ def _kv(key: str, value: object) -> KeyValue:
 
 
 def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: CycleStats,
-          required: tuple[str, ...], held: int, header: Header, *, loss_warn_fraction: float = 0.01
-          ) -> DiagnosticArray:
-    """The DiagnosticArray of one period (now_ns: ROS time in ns); resets the per-period counters."""
+          required: tuple[str, ...], held: int, header: Header, *, loss_warn_fraction: float = 0.01,
+          time_jumps: int = 0) -> DiagnosticArray:
+    """The DiagnosticArray of one period (now_ns: ROS time in ns); resets the per-period counters.
+    time_jumps: the jumps back in time since the pipeline started (pipeline/time_jump.py)."""
     status_in = DiagnosticStatus(name="stability_monitor: inputs", hardware_id=HARDWARE_ID)
     missing, lossy = [], []
     for name, st in inputs.items():
@@ -111,6 +112,7 @@ def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: Cyc
             lossy.append(f"{name} {lost} of {received + lost}")
         st.count = 0
     status_in.values.append(_kv("joint states held for sync", held))
+    status_in.values.append(_kv("time jumps", time_jumps))
     status_in.level = DiagnosticStatus.WARN if missing or lossy else DiagnosticStatus.OK
     problems = ((["no message in the last period: " + ", ".join(missing)] if missing else [])
                 + (["messages lost in the last period: " + ", ".join(lossy)] if lossy else []))

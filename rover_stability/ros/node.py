@@ -75,6 +75,7 @@ from rover_stability.pipeline.monitor_settings import (
     SyncPolicy,
     settings_from_values,
 )
+from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.stamp_sync import StampSynchronizer
 from rover_stability.results import authentication as auth
 from rover_stability.results import messages as outputs
@@ -94,7 +95,7 @@ from rover_stability_msgs.srv import AdviseConfiguration
 
 #: key -> topic: the /stability/* outputs (outputs.OUTPUT_TOPICS, publish order) and /diagnostics.
 OUTPUT_TOPICS = {**{key: topic for key, (topic, _) in outputs.OUTPUT_TOPICS.items()}, "diagnostics": "/diagnostics"}
-INACTIVE_REASON = "stability_monitor inactive"
+INACTIVE_REASON = Reason(ReasonCode.INACTIVE)
 
 
 class StartupError(RuntimeError):
@@ -131,6 +132,7 @@ class StabilityMonitor(LifecycleNode):
         self._cycles = diag.CycleStats()
         self._loggers: dict[str, RcutilsLogger] = {}
         self._warned_unknown = False
+        self._time_jumps_logged = 0
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
         self._advisor: Optional[AdvisorEndpoints] = None
         self._advisor_services: list[Any] = []
@@ -166,6 +168,7 @@ class StabilityMonitor(LifecycleNode):
         if self.engine is not None:
             # the engine restarts (estimators, buffers, level monitor) with the new values
             self.engine = PipelineEngine(settings)
+            self._time_jumps_logged = 0
             self._sync = StampSynchronizer(settings["sync_timeout"])
             if self._advisor is not None:        # the advisor on the new engine's model and settings
                 self._advisor = AdvisorEndpoints(self.engine.pipeline.model, settings)
@@ -186,6 +189,7 @@ class StabilityMonitor(LifecycleNode):
         s = self.settings
         self.engine = PipelineEngine(s)
         model = self.engine.pipeline.model
+        self._time_jumps_logged = 0
         # load (or compile) the model's kernel before any endpoint exists: no first cycle waits
         # for it, and a replay or test that waits for the node's topics waits for this too
         try:
@@ -315,10 +319,18 @@ class StabilityMonitor(LifecycleNode):
         messages) and the publication of its outputs."""
         assert self.engine is not None
         out = self.engine.run(inputs, cycle_at=cycle_at)
+        self._log_time_jump()
         for refused in out.refused:
             self._inputs[refused.kind].refused()
             self._warn(refused.reason, f"bad {refused.kind} message: {refused.reason}")
         self._publish(out.messages, out.results)
+
+    def _log_time_jump(self) -> None:
+        """Log each jump back in time once (pipeline/time_jump.py; /diagnostics counts them)."""
+        jumps = self.engine.pipeline.time_jumps if self.engine is not None else None
+        if jumps is not None and jumps.count != self._time_jumps_logged and jumps.last is not None:
+            self._time_jumps_logged = jumps.count
+            self.get_logger().warning(jumps.last.describe())
 
     def _drain(self) -> None:
         """Process held joint states (FIFO) whose inputs have arrived or whose wait timed out."""
@@ -348,7 +360,8 @@ class StabilityMonitor(LifecycleNode):
                 stamp = self.get_clock().now().nanoseconds
             if engine is not None:
                 engine.restart_monitors()
-                result = unknown_result(stamp, reason)
+                result = unknown_result(stamp, Reason(ReasonCode.INTERNAL_ERROR,
+                                                      detail=f"{what}: {type(exc).__name__}: {exc}"))
                 self._publish(engine.outputs([result]), [result])
             return None
 
@@ -420,7 +433,8 @@ class StabilityMonitor(LifecycleNode):
         header = Header(stamp=now.to_msg(), frame_id=s["frame_id"])
         arr = diag.build(now.nanoseconds, s["diagnostics_period"], self._inputs, self._cycles,
                          self.engine.required_kinds(), len(self._sync), header,
-                         loss_warn_fraction=s["loss_warn_fraction"])
+                         loss_warn_fraction=s["loss_warn_fraction"],
+                         time_jumps=self.engine.pipeline.time_jumps.count)
         self._pubs["diagnostics"].publish(arr)
 
     # --- throttled warnings ------------------------------------------------------------------------

@@ -417,7 +417,10 @@ def test_messages_carry_the_support_polygon(params) -> None:
     from rover_stability.results import messages as msgs
 
     out = RoverModel(params, "physical").evaluate(case_input("A"))
-    result = SimpleNamespace(output=out, level=ALARM, reason=out.alarm_reason(0), time_to_tip=0.0, criteria=None)
+    from rover_stability.pipeline.reasons import Reason, ReasonCode
+
+    result = SimpleNamespace(output=out, level=ALARM, reason=out.alarm_reason(0), time_to_tip=0.0, criteria=None,
+                             reasons=(Reason(ReasonCode.TIPPING, "rr-lf"),))
     fields = dict(msgs.cycle_fields(result, 1_000_000_123, "physical"))
     margin, cm = fields["margin"], fields["critical_moments"]
     assert margin["edge_names"] == ["rf-lf", "rf-rr", "rr-lf"]                 # PAIRS order
@@ -426,6 +429,7 @@ def test_messages_carry_the_support_polygon(params) -> None:
     assert (margin["margin_min_edge"], margin["min_edge"], margin["min_edge_name"]) == ("rr-lf", 255, "rr-lf")
     assert margin["support"] == "rf+rr+lf" and margin["tipping"] is True
     assert margin["reason"].startswith("tipping about the rr-lf edge")
+    assert (margin["reason_code"], margin["reason_edge"]) == (4, "rr-lf")       # REASON_TIPPING
     assert math.isnan(margin["margin"][1]) and math.isnan(margin["margin"][2])     # rear, left: no edges
     assert cm["edge_names"] == margin["edge_names"] and cm["margin_min"] == margin["margin_min"]
     assert math.isnan(cm["rear"]) and math.isnan(cm["left"]) and not math.isnan(cm["front"])
@@ -436,9 +440,11 @@ def test_messages_carry_the_support_polygon(params) -> None:
         raw = store.serialize_cdr(msgs.to_rosbags(store, msgtype, fields[key]), msgtype)
         back = store.deserialize_cdr(raw, msgtype)
         assert list(back.edge_names) == margin["edge_names"]
-    unknown = dict(msgs.cycle_fields(SimpleNamespace(output=None, level=3, reason="stale", time_to_tip=math.nan),
-                                     1, "physical"))["margin"]
+    stale = SimpleNamespace(output=None, level=3, reason="stale", time_to_tip=math.nan,
+                            reasons=(Reason(ReasonCode.IMU_STALE, "", 0.25, 0.2),))
+    unknown = dict(msgs.cycle_fields(stale, 1, "physical"))["margin"]
     assert unknown["edge_names"] == [] and unknown["support"] == "" and unknown["tipping"] is False
+    assert (unknown["reason_code"], unknown["reason_edge"], unknown["reason_value"]) == (32, "", 0.25)
 
 
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
@@ -462,21 +468,21 @@ def test_step_equals_evaluate_on_every_support(params, convention) -> None:
 
 
 def test_batch_levels_never_ok_with_a_destabilising_edge(params) -> None:
-    """evaluate's batch level path (pipeline.batch._levels: LevelMonitor over precomputed values)
-    on the random states, every cycle after a gap (a fresh monitor each): the level of a fresh
+    """The level policy (pipeline.level_policy.decide: the one implementation, over all samples
+    at once) on the random states, every cycle restarted (a fresh monitor each): the level of a fresh
     LevelMonitor on the sample (level_of), and never OK while an edge of the support polygon has
     a non-restoring moment, the rover tips or fewer than three wheels may carry load."""
-    from rover_stability.pipeline import batch
+    from rover_stability.pipeline import level_policy
     from rover_stability.pipeline.config import PipelineConfig
 
     model = RoverModel(params, "physical")
     inp, out = valid_states(model, random_input(20261218, 1200))
     n = len(inp)
-    known = np.arange(0, 2 * n, 2)                      # an UNKNOWN cycle between any two
     peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-    level, reasons, _ = batch._levels(np.arange(2 * n) * 0.05, known, 2 * n, out, peers, PipelineConfig())
-    got = level[known]
-    assert (level[1::2] == 3).all()
+    restart = np.ones(n, dtype=bool)                    # every cycle after an UNKNOWN one
+    policy, _ = level_policy.decide(np.arange(0, 2 * n, 2, dtype=np.int64) * 50_000_000, out, peers, restart,
+                                    level_policy.PolicyState(), PipelineConfig())
+    got = policy.level
     counts = {"ok": 0, "alarm": 0}
     for i in range(n):
         assert got[i] == level_of(out, i), i
@@ -490,5 +496,4 @@ def test_batch_levels_never_ok_with_a_destabilising_edge(params) -> None:
             counts["alarm"] += int(got[i] == ALARM)
             assert got[i] != OK, i
     assert min(counts.values()) > 20, counts
-    texts = reasons()
-    assert all(texts[j] for j in range(n) if got[j] != OK)   # every non-OK cycle says why
+    assert all(policy.reasons(j) for j in range(n) if got[j] != OK)   # every non-OK cycle says why

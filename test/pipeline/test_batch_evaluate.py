@@ -1,12 +1,14 @@
 """Batch evaluation (pipeline/batch.py, evaluate's default) equals the per-cycle pipeline
 (StabilityPipeline.run_messages, evaluate --method cycle: the node's code path) on the same
 messages: every column of the results table and every field of every output message
-(results/messages.py's value functions, generic: whatever fields they produce), to 1e-9.
+(results/messages.py's value functions, generic: whatever fields they produce), bit for bit.
 
 The per-cycle side is the real per-cycle pipeline, unchanged. Default run: Example 1 (physical)
 and the last case (thesis convention), plus irregular bags (gaps that restart the
-estimators, a stale IMU, a joint state the pipeline refuses) with the peer-criterion and
-WARN-early settings; the other 58 bag-convention pairs are marked exhaustive.
+estimators, a stale IMU, the support plane, a mounted IMU, messages the pipeline refuses, a
+joint state outside the joint limits) with the peer-criterion and WARN-early settings; the
+other 58 bag-convention pairs are marked exhaustive. There is no fallback: the batch path runs
+on every one of them (assert_same_evaluation checks it).
 """
 from __future__ import annotations
 
@@ -27,7 +29,8 @@ BAGS = sorted(p.name for p in THESIS.iterdir() if (p / "metadata.yaml").is_file(
 #: In the default run (Example 1 physical, the last case thesis: both conventions, two cases); the other
 #: 58 are marked exhaustive.
 REPRESENTATIVE = (("case04_test3", "physical"), ("case10_test3", "thesis"))
-TOL = 1e-9
+#: Bit for bit: the batch runs the node's own stage functions (issue 19), so every float is equal.
+TOL = 0.0
 CASES = [pytest.param(b, conv, id=f"{b}-{conv}", marks=() if (b, conv) in REPRESENTATIVE else pytest.mark.exhaustive)
          for b in BAGS for conv in ("physical", "thesis")]
 
@@ -85,10 +88,11 @@ def test_batch_equals_cycle_by_cycle_on_thesis_bags(bag: str, convention: str) -
     assert_same_evaluation(batch, cycle)
 
 
-def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
+def _irregular_bag(path: Path, *, refuse: bool = False, beyond: bool = False) -> None:
     """Example 1 from 108 s with: a 0.6 s gap in every topic (the joint-acceleration estimator
     restarts), 0.35 s without IMU (stale: UNKNOWN), terrain every second step only; with refuse,
-    one joint state with a non-finite position (the pipeline refuses it: no batch)."""
+    inputs the pipeline refuses (_refused); with beyond,
+    one outside the joint limits (the model refuses it: UNKNOWN in the batch too)."""
     from rover_stability.bag.thesis_bags import slice_series
     from rover_stability.model.rover_parameters import load_params
     from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
@@ -103,8 +107,10 @@ def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
             continue                                         # stale IMU
         if kind == "terrain" and round(t * 50) % 2:
             continue
-        if refuse and kind == "joint_states" and abs(t - 8.0) < 1e-9:
-            msg.position[3] = math.nan
+        if refuse:
+            msg = _refused(kind, t, ns, msg, msgs)
+        if beyond and kind == "joint_states" and abs(t - 5.0) < 1e-9:
+            msg.position[6] = math.pi                        # shoulder_lf: outside its limits
         msgs.append((kind, ns, msg))
     qos = [bag_io.input_qos()]
     topics = [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER]
@@ -115,7 +121,10 @@ def _irregular_bag(path: Path, *, refuse: bool = False) -> None:
     {}, {"convention": "thesis"},
     {"criterion": "dynamic_margin", "time_to_tip_warn": 3.0, "level_min_duration": 0.1},
     {"criterion": "force_angle", "time_to_tip_order": 2, "joint_accel_time_constant": 0.0},
-], ids=["default", "thesis", "dynamic-warn-early", "force-angle-quadratic"])
+    pytest.param({"terrain_source": "support_plane"}, marks=pytest.mark.exhaustive), {"terrain_timeout": 0.01},
+    {"imu_mounting_xyz": [0.12, -0.05, 0.2], "imu_mounting_rpy": [0.02, -0.01, 0.4]},
+], ids=["default", "thesis", "dynamic-warn-early", "force-angle-quadratic", "support-plane",
+        "auto-topic-and-plane", "mounted-imu"])
 def test_batch_equals_cycle_by_cycle_on_irregular_inputs(tmp_path: Path, overrides: dict[str, Any]) -> None:
     bag = tmp_path / "irregular"
     _irregular_bag(bag)
@@ -125,11 +134,72 @@ def test_batch_equals_cycle_by_cycle_on_irregular_inputs(tmp_path: Path, overrid
     assert "estimating joint accelerations" in reasons       # first cycle and the restart after the gap
     assert any(r.startswith("imu older than") for r in reasons)
     assert_same_evaluation(batch, cycle)
+    if overrides.get("terrain_source") == "support_plane":
+        want = {"support_plane"}
+    elif "terrain_timeout" in overrides:                     # every second step: the topic is stale
+        want = {"topic", "support_plane"}
+    else:
+        want = {"topic"}
+    assert {c.terrain_source for c in cycle.cycles if c.level != 3} == want
 
 
-def test_refused_inputs_run_cycle_by_cycle(tmp_path: Path) -> None:
+def _refused(kind: str, t: float, ns: int, msg: Any, msgs: list) -> Any:
+    """The message at t (s from the slice's start), made one the pipeline refuses where the bag
+    has one: a non-finite position, a renamed joint, a repeated stamp (joint states, IMU), an IMU
+    without orientation, with a non-unit quaternion, with a non-finite rate, terrain with a
+    non-finite height and with a bad contact hint."""
+    import copy
+
+    def at(x: float) -> bool:
+        return abs(t - x) < 1e-9
+
+    if kind == "joint_states":
+        if at(8.0):
+            msg.position[3] = math.nan
+        elif at(8.5):
+            msg.name = ["other", *msg.name[1:]]
+        elif at(8.7):
+            msgs.append((kind, ns, copy.deepcopy(msg)))
+    elif kind == "imu":
+        if at(7.0):
+            msg.orientation_covariance[0] = -1.0
+        elif at(7.2):
+            msg.orientation.w = 1.2
+        elif at(7.4):
+            msg.angular_velocity.x = math.nan
+        elif at(7.6):
+            msgs.append((kind, ns, copy.deepcopy(msg)))
+    elif kind == "terrain":
+        if at(9.0):
+            msg.ground_height[1] = math.nan
+        elif at(9.2):
+            msg.contact_hint[2] = 3
+    return msg
+
+
+@pytest.mark.parametrize("overrides", [{}, {"terrain_source": "topic"}], ids=["auto", "topic"])
+def test_refused_inputs_stay_in_the_batch(tmp_path: Path, overrides: dict[str, Any]) -> None:
     bag = tmp_path / "refused"
     _irregular_bag(bag, refuse=True)
-    ev = run_bag(bag)
-    assert ev.method == "cycle"                               # the batch path declined
-    assert any("is not finite" in c.reason for c in ev.cycles)
+    batch = run_bag(bag, overrides=overrides)
+    cycle = run_bag(bag, overrides=overrides, method="cycle")
+    reasons = " | ".join(c.reason for c in cycle.cycles)
+    for text in ("joint_states position of joint 'conjunctional_l' is not finite",
+                 "joint_states lacks joint 'differential_r'", "joint_states stamp went backwards",
+                 "imu has no orientation", "imu orientation quaternion is not unit",
+                 "imu angular_velocity is not finite", "imu stamp went backwards"):
+        assert text in reasons, text
+    if overrides:                                            # the topic alone: its refusals show
+        assert "terrain ground_height is not finite at wheel rr" in reasons
+        assert "terrain contact_hint must be 0, 1 or 2, got 3 at wheel lf" in reasons
+    assert_same_evaluation(batch, cycle)                     # (the batch path ran: asserted there)
+
+
+def test_a_cycle_the_model_refuses_stays_in_the_batch(tmp_path: Path) -> None:
+    bag = tmp_path / "beyond"
+    _irregular_bag(bag, beyond=True)
+    batch = run_bag(bag)
+    cycle = run_bag(bag, method="cycle")
+    refused = [c for c in cycle.cycles if c.reason.startswith("shoulder_lf at 3.142 rad outside")]
+    assert len(refused) == 1 and refused[0].level == 3
+    assert_same_evaluation(batch, cycle)                     # (the batch path ran: asserted there)

@@ -28,14 +28,14 @@ def bench_advisor(params: Any, short: bool, log: Callable[[str], None] = print) 
     from rover_stability.advisor.configuration_advisor import NODE_TIME_BUDGET, ConfigurationAdvisor
     from rover_stability.advisor.sensitivity import margin_sensitivities, margin_sensitivity
     from rover_stability.model.rover_model import RoverModel
-    from rover_stability.pipeline.batch import _evaluate_with_contact_from_geometry
     from rover_stability.pipeline.config import PipelineConfig
+    from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
     from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
 
     tolerance = PipelineConfig().contact_height_tolerance
     series = generate(get_scenario(4, 3), params, 20.0)
     model = RoverModel(params)
-    inp, out, lifted = _evaluate_with_contact_from_geometry(model, series.model_input(), tolerance)
+    inp, out, lifted = evaluate_with_contact_from_geometry(model, series.model_input(), tolerance)
     every = 40 if short else 8
     rows = range(0, len(inp), every)
     advisor = ConfigurationAdvisor(model, contact_height_tolerance=tolerance, time_budget=NODE_TIME_BUDGET)
