@@ -177,7 +177,8 @@ def _refused(kind: str, t: float, ns: int, msg: Any, msgs: list) -> Any:
     return msg
 
 
-@pytest.mark.parametrize("overrides", [{}, {"terrain_source": "topic"}], ids=["auto", "topic"])
+@pytest.mark.parametrize("overrides", [{}, pytest.param({"terrain_source": "topic"}, marks=pytest.mark.exhaustive)],
+                         ids=["auto", "topic"])
 def test_refused_inputs_stay_in_the_batch(tmp_path: Path, overrides: dict[str, Any]) -> None:
     bag = tmp_path / "refused"
     _irregular_bag(bag, refuse=True)
