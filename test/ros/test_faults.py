@@ -1,12 +1,8 @@
-"""Faults against the live ``stability_monitor`` (its own process, real DDS; docs/reliability.md):
-a time jump back (a looping bag, a simulator reset) resumes on the new timeline, a small backward
-step stays refused, and a soak at 200 Hz loses no margin and grows the node's memory by at most
-5 MB (``soak``: 60 s, deselected by default like ``exhaustive``).
-
-Expected levels and reasons are written out here from the issue's rules (a jump clears the
-estimators: the first joint state of the new timeline has no acceleration yet), not taken from the
-node's own pipeline.
-"""
+"""The live ``stability_monitor`` over a long run (its own process, real DDS; docs/reliability.md):
+a soak at 200 Hz loses no margin and grows the node's memory by at most 5 MB (``soak``: 60 s,
+deselected by default like ``exhaustive``). The other faults have their tests beside the code
+they exercise (test_node_time_jump, test_node's losses, test_replay's killed recording,
+test_supervisor_trust)."""
 from __future__ import annotations
 
 import time
@@ -25,54 +21,7 @@ from test_node import (  # noqa: F401 (fixtures)
     send_cycle,
 )
 
-from rover_stability.model.margins import OK, UNKNOWN
-
 pytestmark = pytest.mark.ros
-
-
-def _margin_at(d: Driver, t: float, timeout: float = 10.0) -> object:
-    """The margin of the cycle stamped `t` (s), once it has arrived."""
-    found: list[object] = []
-
-    def arrived() -> bool:
-        found[:] = [m for m in d.margins() if abs(seconds(m.header.stamp) - t) < 1e-9]
-        return bool(found)
-
-    d.spin_until(arrived, timeout, f"the margin stamped {t}")
-    return found[-1]
-
-
-def test_a_time_jump_back_resumes_on_the_new_timeline(monitors: Callable[..., Monitor],  # noqa: F811
-                                                      driver_for: Callable[[Monitor], Driver],  # noqa: F811
-                                                      ) -> None:
-    mon = monitors(params={"terrain_source": "topic"})
-    d = driver_for(mon)
-    mon.wait_for_log("active")
-    d.wait_connected()
-    t = T0
-    for _ in range(5):                      # normal operation: known margins from the second cycle on
-        send_cycle(d, t)
-        t += DT
-    assert _margin_at(d, t - DT).level == OK
-    # a small step back (0.5 s < time_jump_tolerance 1 s): refused as before, nothing cleared
-    send_cycle(d, t - 0.5)
-    small = _margin_at(d, t - 0.5)
-    assert small.level == UNKNOWN and "went backwards" in small.reason, small.reason
-    send_cycle(d, t)
-    assert _margin_at(d, t).level == OK, "the old timeline goes on after a refused step"
-    t += DT
-    # the jump: the inputs restart 10 s in the past
-    t_new = T0 - 10.0
-    send_cycle(d, t_new)
-    first = _margin_at(d, t_new)
-    assert first.level == UNKNOWN and "estimating joint accelerations" in first.reason, first.reason
-    send_cycle(d, t_new + DT)
-    second = _margin_at(d, t_new + DT)
-    assert second.level == OK, f"known one cycle after the new timeline's inputs: {second.reason!r}"
-    for k in range(2, 5):
-        send_cycle(d, t_new + k * DT)
-    assert _margin_at(d, t_new + 4 * DT).level == OK
-    assert "time jump" in mon.log().lower(), "the jump is logged"
 
 
 def _rss_mb(pid: int) -> float:
