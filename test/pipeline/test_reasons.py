@@ -11,7 +11,7 @@ from conftest import REPO_ROOT
 
 from rover_stability.pipeline.reasons import Reason, ReasonCode, edge_phrase, message_value, reason_text
 
-MSG = REPO_ROOT / "msg_defs" / "msg" / "StabilityMargin.msg"
+MSG = REPO_ROOT / "msg_defs" / "rover_stability_msgs" / "msg" / "StabilityMargin.msg"
 
 
 def test_the_codes_are_the_message_constants() -> None:
