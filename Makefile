@@ -104,6 +104,7 @@ $(MSGS_STAMP): $(DEPS_STAMP)
 	if [ -f $(STAMPS)/msgs.manifest ]; then \
 	  tr '\n' '\0' < $(STAMPS)/msgs.manifest | $(SITE_LOCK) xargs -0 rm -f; rm -f $(STAMPS)/msgs.manifest; fi
 	rm -rf $(MSG_BUILD) $(BUILD)/rover_stability_msgs
+	mkdir -p $(BUILD)
 	: > $(MSG_BUILD).manifest
 	for pkg in $(MSG_PACKAGES); do \
 	  if [[ " $(UNDERLAY_OPTIONAL) " == *" $$pkg "* && -f $(VENV)/share/$$pkg/package.xml ]]; then \
