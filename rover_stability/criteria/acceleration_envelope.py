@@ -541,33 +541,24 @@ class _Line:
 
 
 def _run(walks: list[_Walk]) -> list[Any]:
-    """Run the walks side by side, every round's requests of all of them in one model call (they
-    are independent: each sample's output depends on that sample only); returns their results."""
-    results: list[Any] = [None] * len(walks)
-    pending: dict[int, _Request] = {}
-    for k, walk in enumerate(walks):
-        try:
-            pending[k] = next(walk)
-        except StopIteration as stop:
-            results[k] = stop.value
-    while pending:
-        todo: dict[tuple[int, float], tuple[_Line, float]] = {}
-        for request in pending.values():
+    """Run the walks side by side (`_parallel`), every round's requests of all of them in one
+    model call (they are independent: each sample's output depends on that sample only); returns
+    their results."""
+    merged = _parallel(walks)
+    try:
+        request = next(merged)
+        while True:
+            todo: dict[tuple[int, float], tuple[_Line, float]] = {}
             for line, s in request:
                 s = float(s)
                 if s not in line.cache:
                     todo[(id(line), s)] = (line, s)
-        if todo:
-            points = list(todo.values())
-            points[0][0].lines.evaluate(points)
-        advanced: dict[int, _Request] = {}
-        for k in pending:
-            try:
-                advanced[k] = walks[k].send(None)
-            except StopIteration as stop:
-                results[k] = stop.value
-        pending = advanced
-    return results
+            if todo:
+                points = list(todo.values())
+                points[0][0].lines.evaluate(points)
+            request = merged.send(None)
+    except StopIteration as stop:
+        return list(stop.value)
 
 
 def _parallel(walks: list[_Walk]) -> _Walk:

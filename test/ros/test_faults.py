@@ -37,7 +37,7 @@ def test_soak_200hz_loses_no_margin_and_keeps_its_memory(monitors: Callable[...,
                                                          driver_for: Callable[[Monitor], Driver],  # noqa: F811
                                                          ) -> None:
     """60 s at 200 Hz (12 000 cycles after a 5 s warm-up): every joint state gets its margin,
-    consecutive sequence numbers where the message has them, and VmRSS grows by at most 5 MB."""
+    with consecutive sequence numbers (StabilityMargin.sequence), and VmRSS grows by at most 5 MB."""
     mon = monitors(params={"terrain_source": "topic", "diagnostics_period": 1.0})
     d = driver_for(mon)
     mon.wait_for_log("active")
@@ -65,9 +65,8 @@ def test_soak_200hz_loses_no_margin_and_keeps_its_memory(monitors: Callable[...,
     expected = {round(T0 + k / rate, 6) for k in range(sent)}
     missing = expected - stamps
     assert not missing, f"{len(missing)} of {sent} margins lost (first {sorted(missing)[:3]})"
-    seq = [m.sequence for m in d.margins()] if hasattr(d.margins()[0], "sequence") else []
-    if seq:
-        assert all(b == a + 1 for a, b in zip(seq, seq[1:])), "a gap in the margin's sequence"
+    seq = [int(m.sequence) for m in d.margins()]
+    assert all(b == a + 1 for a, b in zip(seq, seq[1:])), "a gap in the margin's sequence"
     assert rss_start is not None
     growth = rss_end - rss_start
     print(f"soak: {sent - first_counted} cycles at {rate:g} Hz after the warm-up, VmRSS {rss_start:.1f} -> "
