@@ -206,8 +206,9 @@ def hints_contact(messages):
 
 
 def write_map_bag(path: Path, messages, store) -> None:
-    """A rosbag2 MCAP bag of pipeline messages (joint states and IMU from their payloads, the map
-    and odometry as GridMap and Odometry), through rosbags."""
+    """A rosbag2 MCAP bag of pipeline messages (joint states, IMU and terrain from their payloads,
+    the map and odometry as GridMap and Odometry; a topic only for the kinds present), through
+    rosbags."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from rover_stability.pipeline.stamps import split_ns
@@ -241,6 +242,12 @@ def write_map_bag(path: Path, messages, store) -> None:
                                             angular_velocity_covariance=cov,
                                             linear_acceleration=vec(p["linear_acceleration_body"]),
                                             linear_acceleration_covariance=cov)
+        if kind == "terrain":
+            return T["rover_stability_msgs/msg/TerrainContact"](
+                header=header(ns, "odom"), ground_height=np.asarray(p["ground_height"], float),
+                slope_longitudinal=np.asarray(p["slope_longitudinal"], float),
+                slope_lateral=np.asarray(p["slope_lateral"], float),
+                contact_hint=np.asarray(p["contact_hint"], np.uint8))
         if kind == "odometry":
             return T["nav_msgs/msg/Odometry"](
                 header=header(ns, p["frame_id"]), child_frame_id="base_link",
@@ -262,8 +269,8 @@ def write_map_bag(path: Path, messages, store) -> None:
                                               outer_start_index=p["outer_start_index"],
                                               inner_start_index=p["inner_start_index"])
 
-    topics = {"joint_states": ("/joint_states", "sensor_msgs/msg/JointState"),
-              "imu": ("/imu/data", "sensor_msgs/msg/Imu"), **bag_io.MAP_TOPICS}
+    kinds = {k for k, _, _ in messages}
+    topics = {k: v for k, v in {**bag_io.INPUT_TOPICS, **bag_io.MAP_TOPICS}.items() if k in kinds}
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {k: writer.add_connection(t, m, typestore=store) for k, (t, m) in topics.items()}
         for kind, ns, p in messages:

@@ -16,7 +16,8 @@
 3. **selection**: per joint state the latest IMU and terrain sample at or before it (a
    searchsorted on the ns stamps, the order run_messages feeds them), UNKNOWN with the
    pipeline's reasons when missing, older than the timeouts or refused; the ground from
-   terrain_source.cycle_terrain (the topic or the support plane);
+   terrain_source.cycle_terrain (the topic or the support plane) or, with an elevation map and
+   odometry, pipeline/map_stage (the input stage's own map intake and choice, cycle by cycle);
 4. **the model in one batch call** (model_stage.evaluate_with_contact_from_geometry:
    RoverModel.evaluate, the compiled kernel, parallel from fastpath.PARALLEL_MIN_SAMPLES
    samples; a cycle the model refuses is UNKNOWN with its message) and the peer criteria in one
@@ -54,12 +55,15 @@ from rover_stability.pipeline.estimation import (
     joint_accelerations,
     mounted_in_platform_axes,
 )
-from rover_stability.pipeline.input_stage import _joint_index, imu_sample, map_joints, terrain_sample
+from rover_stability.pipeline.input_stage import _joint_index, imu_sample, map_joints, terrain_reasons, terrain_sample
 from rover_stability.pipeline.level_policy import PolicyState, decide
+from rover_stability.pipeline.map_stage import MapMessage, map_ground, select_maps
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
+from rover_stability.pipeline.stamps import ns_from_seconds
 from rover_stability.pipeline.terrain_source import (
     TERRAIN_FIELDS,
+    USED_GRID_MAP,
     USED_SUPPORT_PLANE,
     USED_TOPIC,
     choose,
@@ -92,6 +96,9 @@ class BatchResult:
     #: (n,) str: the ground each cycle used (terrain_source.USED_*; "" when UNKNOWN before a
     #: choice), None: the topic for every known cycle
     terrain_source: np.ndarray | None = None
+    #: cycle index -> the wheels that got the support plane instead of the map, and why
+    #: (CycleResult.terrain_notes; only the cycles that have notes)
+    terrain_notes: dict[int, tuple[str, ...]] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -133,7 +140,8 @@ class BatchResult:
                                       lifted_wheels=self.lifted[j] if self.lifted else (),
                                       terrain_source=(USED_TOPIC if self.terrain_source is None
                                                       else str(self.terrain_source[i])),
-                                      envelope=None if self.envelopes is None else self.envelopes.cycle(j)))
+                                      envelope=None if self.envelopes is None else self.envelopes.cycle(j),
+                                      terrain_notes=self.terrain_notes.get(i, ())))
         return result
 
 
@@ -306,9 +314,11 @@ def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: flo
 
 # --- the whole recording -------------------------------------------------------------------------
 def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
-              model: RoverModel | None = None) -> BatchResult:
+              model: RoverModel | None = None, *, maps: Sequence[MapMessage] = ()) -> BatchResult:
     """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
-    module docstring). ValueError without joint states (a bag reader requires them)."""
+    module docstring); maps: the recording's grid map and odometry messages
+    (bag_io.read_map_messages), used under terrain_source grid_map or auto (pipeline/map_stage).
+    ValueError without joint states (a bag reader requires them)."""
     start = time.perf_counter()
     c = config
     if "joint_states" not in arrays.arrays:
@@ -349,23 +359,32 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     ter_idx, ter_reason = _select("terrain", ter_ns, joint_ns, c.terrain_timeout, ter_refused)
     # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
     plane = c.support_plane_possible
-    used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
     stale = sorted(ter_reason)
-    if c.terrain_source == TerrainSource.GRID_MAP:     # (tools/evaluate runs map bags per cycle)
-        raise ValueError("terrain_source grid_map: the batch has no map stage; evaluate runs the per-cycle pipeline")
-    if not used[False]:
-        for i in stale:
-            add(i, ter_reason[i])
-    if not used[True]:                                       # (a valid configuration never has it)
-        for i in sorted(set(range(n)) - set(stale)):
-            add(i, Reason(ReasonCode.NONE))
+    selection = None
+    if c.terrain_source == TerrainSource.GRID_MAP or (c.terrain_source == TerrainSource.AUTO and maps):
+        # the map inputs cycle by cycle (map_stage: the input stage's own intake and choice)
+        selection = select_maps(params, c, maps, joint_ns, ter_reason)
+        source = np.empty(n, dtype=object)
+        for i in range(n):
+            source[i] = choose(c.terrain_source, i not in ter_reason, plane, selection.maps[i] is not None)
+            for r in terrain_reasons(c.terrain_source, source[i], bool(selection.refuse[i]), ter_reason.get(i),
+                                     selection.reasons[i]):
+                add(i, r)
+    else:
+        used = {fresh: choose(c.terrain_source, fresh, plane) for fresh in (True, False)}
+        if not used[False]:
+            for i in stale:
+                add(i, ter_reason[i])
+        if not used[True]:                                   # (a valid configuration never has it)
+            for i in sorted(set(range(n)) - set(stale)):
+                add(i, Reason(ReasonCode.NONE))
+        fresh_topic = np.ones(n, dtype=bool)
+        fresh_topic[stale] = False
+        source = np.where(fresh_topic, used[True], used[False]).astype(object)
     is_known = np.ones(n, dtype=bool)
     is_known[list(reasons)] = False
     known = np.flatnonzero(is_known)
-    # the terrain stage: the topic's sample, or the support plane where the cycle uses it
-    fresh_topic = np.ones(n, dtype=bool)
-    fresh_topic[stale] = False
-    source = np.where(fresh_topic, used[True], used[False]).astype(object)
+    # the terrain stage: the topic's sample, the map or the support plane, as the cycle uses it
     ii = imu_idx[known] if imu is not None else None
     ti = ter_idx[known]
     topic = {name: (terrain[name][ti] if terrain[name].shape[0] else np.zeros((known.size, 4), terrain[name].dtype))
@@ -373,15 +392,30 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     use_plane = source[known] == USED_SUPPORT_PLANE
     rows, plane_errors = cycle_terrain(params, use_plane, topic, position[known],
                                        imu.attitude[ii] if imu is not None and ii is not None else None)
-    if plane_errors:                        # those cycles are UNKNOWN: no support plane under them
-        for j in sorted(plane_errors):
-            reasons[int(known[j])] = [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=plane_errors[j])]
-        keep = np.setdiff1d(np.arange(known.size), np.array(sorted(plane_errors), dtype=np.intp))
+    ground_errors = {j: Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=text) for j, text in plane_errors.items()}
+    notes: dict[int, tuple[str, ...]] = {}
+    if selection is not None:
+        for j in np.flatnonzero(source[known] == USED_GRID_MAP).tolist():
+            i = int(known[j])
+            emap, odom = selection.maps[i], selection.odometry[i]
+            assert emap is not None and odom is not None
+            ground, notes_i, error = map_ground(params, emap, odom, position[i])
+            if error is not None:
+                ground_errors[j] = error
+                continue
+            assert ground is not None
+            for name in TERRAIN_FIELDS:
+                rows[name][j] = getattr(ground, name)
+            if notes_i:
+                notes[i] = notes_i
+    if ground_errors:                        # those cycles are UNKNOWN: no ground under them
+        for j in sorted(ground_errors):
+            reasons[int(known[j])] = [ground_errors[j]]
+        keep = np.setdiff1d(np.arange(known.size), np.array(sorted(ground_errors), dtype=np.intp))
         known, ti = known[keep], ti[keep]
         ii = ii[keep] if ii is not None else None
         rows = {name: v[keep] for name, v in rows.items()}
     source_all = np.where(is_known, source, "").astype(object)
-    source_all[[int(k) for k in np.setdiff1d(np.flatnonzero(is_known), known)]] = USED_SUPPORT_PLANE
     kw: dict[str, Any] = {}
     if imu is not None:
         assert ii is not None
@@ -393,6 +427,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     inp = ModelInput(joint_position=position[known], joint_velocity=velocity[known],
                      joint_acceleration=acc[known], **rows, **kw)
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
+    if known.size == 0:                  # not one known cycle: the outputs with no rows
+        return _no_known_cycle(model, c, joint_ns, reasons, source_all, start)
     try:
         inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
     except _MODEL_ERRORS:
@@ -412,6 +448,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
         kept: dict[str, Any] = {f.name: (None if getattr(inp, f.name) is None else getattr(inp, f.name)[keep])
                                 for f in fields(inp)}
         inp = ModelInput(**kept)
+        if known.size == 0:
+            return _no_known_cycle(model, c, joint_ns, reasons, source_all, start)
         inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
     restart = np.ones(known.size, dtype=bool)        # the policy restarts after an UNKNOWN cycle
     restart[1:] = np.diff(known) != 1
@@ -432,10 +470,36 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     envelopes = envelope(model, inp, out, c.levels.alarm) if c.computes_envelope else None
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
-                       elapsed=time.perf_counter() - start, envelopes=envelopes, terrain_source=source_all)
+                       elapsed=time.perf_counter() - start, envelopes=envelopes, terrain_source=source_all,
+                       terrain_notes=notes)
 
 
 _MODEL_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _no_rows(x: Any) -> Any:
+    """A one-row result dataclass (ModelInput, ModelOutput, CriteriaOutput, EnvelopeArrays) with
+    no rows: every per-row array cut to [:0], scalars kept."""
+    return replace(x, **{f.name: v[:0] for f in fields(x)
+                         if isinstance(v := getattr(x, f.name), np.ndarray) and v.ndim and v.shape[0] == 1})
+
+
+def _no_known_cycle(model: RoverModel, c: PipelineConfig, joint_ns: np.ndarray, reasons: dict[int, list[Reason]],
+                    source: np.ndarray, start: float) -> BatchResult:
+    """The BatchResult of a recording without one known cycle: every cycle UNKNOWN with its
+    reasons; the outputs with the shapes of the model's but no rows (the model refuses an empty
+    input: its shapes come from one cycle of Conf_0 at rest, kernel_cache.warm_input, cut away)."""
+    from rover_stability.model.kernel_cache import warm_input
+
+    inp, out, _lifted, peers = _model_stage(model, warm_input(1), c.contact_height_tolerance)
+    envelopes = envelope(model, inp, out, c.levels.alarm) if c.computes_envelope else None
+    n = int(joint_ns.shape[0])
+    items = [tuple(reasons.get(i, ())) for i in range(n)]
+    return BatchResult(lifted=[], stamp_ns=joint_ns, level=np.full(n, UNKNOWN, dtype=np.uint8),
+                       reasons=items, known=np.zeros(0, dtype=np.intp), output=_no_rows(out),
+                       model_input=_no_rows(inp), criteria=_no_rows(peers), time_to_tip=np.full(n, np.nan),
+                       elapsed=time.perf_counter() - start,
+                       envelopes=None if envelopes is None else _no_rows(envelopes), terrain_source=source)
 
 
 def _model_stage(model: RoverModel, inp: ModelInput, tolerance: float
@@ -503,10 +567,12 @@ def _concatenate_rows(parts: Sequence[Any]) -> Any:
 
 
 def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverParams, config: PipelineConfig,
-                  model: RoverModel | None = None) -> BatchResult:
+                  model: RoverModel | None = None, *, maps: Sequence[MapMessage] = ()) -> BatchResult:
     """The cycles of a recording that jumps back in time (time_jump.py; `timelines`: kind ->
     (n,) the timeline of each row, bag_io.InputArrays.timelines): run_batch over each timeline
-    from a fresh state, as the pipeline restarts on a jump, the results one after the other."""
+    from a fresh state, as the pipeline restarts on a jump, the results one after the other.
+    maps (bag_io.read_map_messages, by stamp): each timeline gets those stamped from its first
+    input's stamp minus terrain_timeout to its last joint state's."""
     model = model if model is not None else RoverModel(params, config.convention, backend=config.model_backend)
     count = 1 + max(int(t.max()) for t in timelines.values() if t.size)
     parts = []
@@ -516,7 +582,10 @@ def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverPa
             continue                                         # no cycle on this timeline
         sub = _Rows({kind: a.take(rows[kind]) for kind, a in arrays.arrays.items()},
                     {kind: np.asarray(arrays.stamp_ns[kind])[rows[kind]] for kind in arrays.arrays})
-        parts.append(run_batch(sub, params, config, model))
+        first = min(int(v.min()) for v in sub.stamp_ns.values() if v.size)
+        last = int(sub.stamp_ns["joint_states"].max())
+        low = first - ns_from_seconds(config.terrain_timeout)
+        parts.append(run_batch(sub, params, config, model, maps=[m for m in maps if low <= int(m[1]) <= last]))
     if not parts:
         raise ValueError("run_timelines: no joint states")
     return concatenate(parts)
@@ -557,4 +626,5 @@ def concatenate(parts: Sequence[BatchResult]) -> BatchResult:
         criteria=_concatenate_rows([p.criteria for p in parts]),
         time_to_tip=np.concatenate([p.time_to_tip for p in parts]), elapsed=sum(p.elapsed for p in parts),
         lifted=[x for p in parts for x in (p.lifted or [()] * p.known.size)],
-        envelopes=_concatenate_envelopes([p.envelopes for p in parts]), terrain_source=np.concatenate(sources))
+        envelopes=_concatenate_envelopes([p.envelopes for p in parts]), terrain_source=np.concatenate(sources),
+        terrain_notes={i + off: v for p, off in zip(parts, offsets.tolist()) for i, v in p.terrain_notes.items()})

@@ -283,6 +283,22 @@ def terrain_sample(ground_height: Any, slope_longitudinal: Any, slope_lateral: A
     return vals, None
 
 
+def terrain_reasons(source: str, used: str, refuse: bool, terrain_err: Optional[Reason],
+                    map_err: Optional[Reason]) -> list[Reason]:
+    """Why a cycle has no ground (empty when it has one: `used`, terrain_source.choose): the
+    map's frame mismatch (`refuse`) whatever the source; under grid_map the map's reason; else
+    the topic's, then the map's (InputStage.select and pipeline/batch, cycle by cycle)."""
+    if refuse:
+        assert map_err is not None
+        return [map_err]
+    if used:
+        return []
+    if source == TerrainSource.GRID_MAP:
+        assert map_err is not None
+        return [map_err]
+    return [r for r in (terrain_err, map_err) if r is not None]
+
+
 R = TypeVar("R", ImuRecord, TerrainRecord, GridMapRecord, OdometryRecord)
 
 
@@ -513,6 +529,21 @@ class InputStage:
                 "(no tf2 here: the map's header.frame_id must equal the odometry's)")), True
         return emap, odom, None, False
 
+    def map_inputs(self, t_ns: int, terrain_err: Optional[Reason]
+                   ) -> tuple[Optional[ElevationMap], Optional[OdometryRecord], Optional[Reason], bool]:
+        """The map part of the cycle at t (:meth:`select`; `pipeline/batch` asks it per cycle of a
+        recording): (map, odometry, reason, refuse) as :meth:`_select_map`, consulted only for
+        terrain_source grid_map, or auto when the topic is not usable (`terrain_err`); under auto
+        a stack that never received a map has no map reason (the topic's stands)."""
+        c = self.config
+        if c.terrain_source not in (TerrainSource.GRID_MAP, TerrainSource.AUTO) or (
+                c.terrain_source == TerrainSource.AUTO and terrain_err is None):
+            return None, None, None, False
+        emap, odom, map_err, refuse = self._select_map(t_ns)
+        if c.terrain_source == TerrainSource.AUTO and self._grid_map.buffer.newest_stamp is None:
+            map_err = None                 # a stack without a map: the topic's reason
+        return emap, odom, map_err, refuse
+
     # --- one cycle's inputs ------------------------------------------------------------------------
     def select(self, now_ns: int) -> tuple[int, Optional[SelectedInputs], list[Reason]]:
         """The inputs of the cycle at time `now_ns` (ns): (t, inputs, reasons). t is the latest
@@ -536,22 +567,9 @@ class InputStage:
         if imu_err is not None and c.imu_required:
             reasons.append(imu_err)
         terrain, terrain_err = self._terrain.select(t)
-        emap, odom, map_err, refuse = None, None, None, False
-        if c.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) and (
-                c.terrain_source == TerrainSource.GRID_MAP or terrain_err is not None):
-            emap, odom, map_err, refuse = self._select_map(t)
-            if c.terrain_source == TerrainSource.AUTO and self._grid_map.buffer.newest_stamp is None:
-                map_err = None                 # a stack without a map: the topic's reason
+        emap, odom, map_err, refuse = self.map_inputs(t, terrain_err)
         used = choose(c.terrain_source, terrain_err is None, c.support_plane_possible, emap is not None)
-        if refuse:
-            assert map_err is not None
-            reasons.append(map_err)
-        elif not used:
-            if c.terrain_source == TerrainSource.GRID_MAP:
-                assert map_err is not None
-                reasons.append(map_err)
-            else:
-                reasons.extend(r for r in (terrain_err, map_err) if r is not None)
+        reasons.extend(terrain_reasons(c.terrain_source, used, refuse, terrain_err, map_err))
         if used != USED_TOPIC:
             terrain = None
         if used != USED_GRID_MAP:

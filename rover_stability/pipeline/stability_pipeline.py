@@ -56,6 +56,7 @@ from rover_stability.pipeline.input_stage import (
     TerrainRecord,
 )
 from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
+from rover_stability.pipeline.map_stage import map_ground
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import (
@@ -63,7 +64,6 @@ from rover_stability.pipeline.terrain_source import (
     USED_GRID_MAP,
     PlaneTerrain,
     cycle_terrain,
-    map_terrain,
 )
 from rover_stability.pipeline.time_jump import TimeJumpDetector
 
@@ -161,13 +161,12 @@ class StabilityPipeline:
             # the elevation map under the wheels at the odometry's pose (a wheel without map
             # cells: the support plane, noted)
             assert selected.grid_map is not None and selected.odometry is not None
-            try:
-                with np.errstate(all="ignore"):
-                    terrain, notes = map_terrain(self.params, selected.grid_map, selected.odometry,
-                                                 selected.joint.position)
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                return self._unknown(t, [Reason(ReasonCode.GRID_MAP_BAD, detail=str(exc) or type(exc).__name__)],
-                                     None, start, math.nan, source)
+            ground, notes, error = map_ground(self.params, selected.grid_map, selected.odometry,
+                                              selected.joint.position)
+            if error is not None:
+                return self._unknown(t, [error], None, start, math.nan, source)
+            assert ground is not None
+            terrain = ground
         else:
             topic = ({name: np.asarray(getattr(record, name))[None, :] for name in TERRAIN_FIELDS}
                      if record is not None else _NO_TOPIC)

@@ -211,9 +211,8 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
             overrides: Mapping[str, Any] | None = None, method: str = "batch",
             sensitivity: bool = False) -> Evaluation:
     """Read a bag and run the pipeline over it (nothing written). method: "batch" (default:
-    pipeline.batch over the whole recording; a bag with an elevation map, or terrain_source
-    grid_map, the per-cycle pipeline: the batch has no map stage) or "cycle" (the per-cycle
-    pipeline, StabilityPipeline.run_messages); the same results. sensitivity: the table gets the
+    pipeline.batch over the whole recording, an elevation map and odometry included) or "cycle"
+    (the per-cycle pipeline, StabilityPipeline.run_messages); the same results. sensitivity: the table gets the
     dmargin_d_<joint> columns (Evaluation.sensitivity_columns)."""
     from rover_stability.pipeline.batch import run_batch, run_timelines
     from rover_stability.pipeline.config import TerrainSource
@@ -232,7 +231,7 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
                 + (("imu",) if settings.pipeline.imu_required else ()))
     start = time.perf_counter()
     inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
-    # an elevation map and odometry (terrain_source grid_map, or auto): the per-cycle pipeline
+    # an elevation map and odometry (terrain_source grid_map, or auto): pipeline/map_stage
     maps = (bagio.read_map_messages(bag, topics=input_topics(settings))
             if settings.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) else [])
     decoded = time.perf_counter()
@@ -242,9 +241,9 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
         stamps = [ns for kind, ns, _ in inputs.pipeline_messages(timelines) if kind == "joint_states"]
     else:
         stamps = inputs.joint_stamps_ns()
-    if method == "batch" and not maps and settings.pipeline.terrain_source != TerrainSource.GRID_MAP:
-        batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline) if jumps
-                 else run_batch(inputs, settings.rover, settings.pipeline))
+    if method == "batch":
+        batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline, maps=maps) if jumps
+                 else run_batch(inputs, settings.rover, settings.pipeline, maps=maps))
         return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
                           elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
                           batch=batch, method="batch", sensitivity=sensitivity)

@@ -389,3 +389,85 @@ def test_the_stamp_sync_waits_for_the_map_and_the_odometry() -> None:
     kind, ns, payload = next(m for m in map_messages(_one_window(), 1, 1, res=0.05) if m[0] == "grid_map")
     auto.feed(kind, ns, payload)
     assert set(MAP_KINDS) <= set(auto.required_kinds())
+
+
+# --- evaluate's batch == the per-cycle pipeline on map bags -----------------------------------------
+def _broken(messages):
+    """A malformed map and an odometry with a non-unit quaternion among good ones."""
+    maps = sorted(s for k, s, _ in messages if k == "grid_map")
+    out = []
+    for k, s, p in messages:
+        if k == "grid_map" and s == maps[5]:
+            p = dict(p, length_x=p["length_x"] + 1.0)
+        if k == "odometry" and s == maps[10]:
+            p = dict(p, orientation_xyzw=[0.0, 0.0, 0.0, 2.0])
+        out.append((k, s, p))
+    return out
+
+
+def _stale(messages):
+    first = min(s for k, s, _ in messages if k == "grid_map")
+    return [m for m in messages if m[0] != "grid_map" or m[1] == first]
+
+
+def _map_sets():
+    window = _one_window()
+    topic = [m for m in window if m[0] == "terrain"]
+    with_map = map_messages(window, 1, 1, res=0.05)
+    return {
+        "map": (with_map, {"terrain_source": "grid_map"}),
+        "hole": (map_messages(window, 1, 1, res=0.05, hole=1), {"terrain_source": "grid_map"}),
+        "other-frame": (map_messages(window, 1, 1, res=0.05, frame_id="map"), {"terrain_source": "grid_map"}),
+        "other-frame-auto": (map_messages(window, 1, 1, res=0.05, frame_id="map"), {}),
+        "auto-topic-and-map": (sort_messages(topic + with_map), {}),
+        "auto-map": (with_map, {}),
+        "stale-map": (_stale(with_map), {"terrain_source": "grid_map", "terrain_timeout": 0.2}),
+        "stale-map-auto": (_stale(with_map), {"terrain_timeout": 0.2}),
+        "broken": (_broken(with_map), {"terrain_source": "grid_map"}),
+        "no-map": ([m for m in window if m[0] != "terrain"], {"terrain_source": "grid_map"}),
+    }
+
+
+MAP_SETS = ("map", "hole", "other-frame", "other-frame-auto", "auto-topic-and-map", "auto-map", "stale-map",
+            "stale-map-auto", "broken", "no-map")
+
+
+@pytest.fixture(scope="module")
+def map_sets():
+    return _map_sets()
+
+
+@pytest.mark.parametrize("name", MAP_SETS)
+def test_evaluate_batch_equals_the_per_cycle_pipeline_on_map_bags(name: str, map_sets, tmp_path: Path) -> None:
+    """evaluate's batch (pipeline/map_stage) gives the per-cycle pipeline's cycles on bags with an
+    elevation map and odometry: levels, reasons, the ground each cycle used, the wheels the map
+    could not give, every margin bit for bit."""
+    from rover_stability.bag.typestore import typestore
+    from rover_stability.tools.evaluate import run_bag
+
+    messages, overrides = map_sets[name]
+    bag = tmp_path / "bag"
+    write_map_bag(bag, messages, typestore())
+    batch = run_bag(bag, overrides=overrides, method="batch")
+    cycle = run_bag(bag, overrides=overrides, method="cycle")
+    assert batch.method == "batch" and batch.batch is not None
+    a, e = list(batch.cycles), list(cycle.cycles)
+    assert len(a) == len(e) > 15
+    for x, y in zip(a, e):
+        assert (x.stamp_ns, x.level, x.reason, x.terrain_source, x.terrain_notes, x.lifted_wheels) == (
+            y.stamp_ns, y.level, y.reason, y.terrain_source, y.terrain_notes, y.lifted_wheels)
+        if y.output is None:
+            assert x.output is None
+            continue
+        for field in ("margin_per_weight", "margin_min_per_weight", "normal_force", "edge_margin_per_weight"):
+            np.testing.assert_array_equal(getattr(x.output, field), getattr(y.output, field))
+        np.testing.assert_array_equal(x.model_input.ground_height, y.model_input.ground_height)
+    levels = {c.level for c in e}
+    if name in ("map", "hole", "auto-map", "auto-topic-and-map"):
+        assert sum(c.level != UNKNOWN for c in e) >= len(e) - 2
+    if name in ("other-frame", "other-frame-auto", "no-map"):
+        assert levels == {UNKNOWN}
+    if name == "hole":
+        assert any(c.terrain_notes for c in a)
+    if name == "stale-map-auto":
+        assert {c.terrain_source for c in a if c.known} == {USED_GRID_MAP, USED_SUPPORT_PLANE}
