@@ -32,6 +32,7 @@ Header stamps are integer ns (pipeline/stamps.py) from the bag to the pipeline a
 """
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import tempfile
@@ -466,6 +467,9 @@ def read_map_messages(path: Path, *, topics: dict[str, str] | None = None,
     wanted = {kind: (topics or {}).get(kind, MAP_TOPICS[kind][0]) for kind in MAP_TOPICS}
     kind_of_topic = {topic: kind for kind, topic in wanted.items()}
     out: list[tuple[str, int, dict[str, Any]]] = []
+    listed = _listed_topics(bag)
+    if listed is not None and not listed & set(kind_of_topic):
+        return out                 # no map topic (rosbags' Reader would take ~0.1 s to say so)
     reader = open_reader(bag)
     try:
         selected = [c for c in reader.connections if c.topic in kind_of_topic]
@@ -553,16 +557,28 @@ class InputArrays:
         """kind -> (n,) the timeline of each row (0, then 1 after the first jump back in time,
         ...: pipeline/time_jump.py applied in recording order, i.e. by log time, imu and terrain
         before joint_states at equal log times, as a node receives them)."""
+        from rover_stability.pipeline.stamps import ns_from_seconds
         from rover_stability.pipeline.time_jump import timelines
 
-        rows = [(int(t), KIND_ORDER[kind], kind, i, int(s))
-                for kind in STEP_ORDER if kind in self.arrays
-                for i, (t, s) in enumerate(zip(self.arrays[kind].log_time_ns.tolist(), self.stamp_ns[kind].tolist()))]
-        rows.sort(key=lambda r: (r[0], r[1]))
-        line = timelines([r[2] for r in rows], np.array([r[4] for r in rows], dtype=np.int64), tolerance)
+        kinds = [kind for kind in STEP_ORDER if kind in self.arrays]
         out = {kind: np.zeros(len(self.arrays[kind]), dtype=np.int64) for kind in self.arrays}
-        for r, tl in zip(rows, line.tolist()):
-            out[r[2]][r[3]] = tl
+        if not kinds:
+            return out
+        log = np.concatenate([np.asarray(self.arrays[k].log_time_ns, dtype=np.int64) for k in kinds])
+        rank = np.concatenate([np.full(len(self.arrays[k]), KIND_ORDER[k]) for k in kinds])
+        stamp = np.concatenate([np.asarray(self.stamp_ns[k], dtype=np.int64) for k in kinds])
+        which = np.concatenate([np.full(len(self.arrays[k]), j) for j, k in enumerate(kinds)])
+        row = np.concatenate([np.arange(len(self.arrays[k])) for k in kinds])
+        order = np.lexsort((rank, log))          # by log time, then kind rank; stable
+        s = stamp[order]
+        # no stamp more than the tolerance behind the newest before it: no jump (the detector's
+        # newest stamp is then the running maximum), every message on timeline 0
+        if not np.any(s < np.maximum.accumulate(s) - ns_from_seconds(tolerance)):
+            return out
+        line = timelines([kinds[j] for j in which[order].tolist()], s, tolerance)
+        for j, kind in enumerate(kinds):
+            mine = which[order] == j
+            out[kind][row[order][mine]] = line[mine]
         return out
 
     def pipeline_messages(self, timelines: dict[str, np.ndarray] | None = None
@@ -582,6 +598,33 @@ class InputArrays:
         return [(kind, ns, payload) for _l, ns, _r, kind, payload in keyed]
 
 
+def _metadata(bag: Path) -> Any:
+    """metadata.yaml's rosbag2_bagfile_information, read with PyYAML's C loader (~100x faster
+    than rosbags' ruamel; parsed once per file version: evaluate asks for the inputs and then
+    the maps); KeyError, OSError or yaml.YAMLError when it is not there or unusual."""
+    path = bag / "metadata.yaml"
+    st = path.stat()
+    return _parsed_metadata(str(path), st.st_mtime_ns, st.st_size)["rosbag2_bagfile_information"]
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed_metadata(path: str, _mtime_ns: int, _size: int) -> Any:
+    import yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    return yaml.load(Path(path).read_text(encoding="utf-8"), Loader=loader)
+
+
+def _listed_topics(bag: Path) -> set[str] | None:
+    """The topics metadata.yaml lists, or None when it cannot say (rosbags then opens the bag)."""
+    import yaml
+
+    try:
+        return {str(entry["topic_metadata"]["name"]) for entry in _metadata(bag)["topics_with_message_count"]}
+    except (OSError, KeyError, TypeError, yaml.YAMLError):
+        return None
+
+
 def _plain_mcap_bag(path: Path, topics: dict[str, str] | None, store: Typestore,
                     required: Sequence[str]) -> tuple[Path, str, dict[str, str], list[Path], dict[str, str]] | None:
     """The fast path's view of a regular bag: (bag, where, kind -> topic, .mcap files, topic ->
@@ -591,9 +634,7 @@ def _plain_mcap_bag(path: Path, topics: dict[str, str] | None, store: Typestore,
 
     try:
         bag = bag_directory(path)
-        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-        info = yaml.load((bag / "metadata.yaml").read_text(encoding="utf-8"), Loader=loader)
-        info = info["rosbag2_bagfile_information"]
+        info = _metadata(bag)
         if int(info["version"]) > 9 or info["storage_identifier"] != "mcap" or info.get("compression_mode"):
             return None
         files = [bag / Path(str(x)).name for x in info["relative_file_paths"]]

@@ -392,13 +392,13 @@ def _blocks(raw: RawChannel, rows: np.ndarray, length: int) -> list[tuple[np.nda
 
 def _ranges(positions: list[int]) -> list[tuple[int, int]]:
     """Sorted positions as contiguous [a, b) ranges."""
-    out: list[tuple[int, int]] = []
-    for p in sorted(set(positions)):
-        if out and out[-1][1] == p:
-            out[-1] = (out[-1][0], p + 1)
-        else:
-            out.append((p, p + 1))
-    return out
+    p = np.unique(np.asarray(positions, dtype=np.int64))
+    if p.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(p) != 1) + 1                # where a new range starts
+    first = p[np.concatenate([[0], cut])]
+    last = p[np.concatenate([cut - 1, [p.size - 1]])]
+    return list(zip(first.tolist(), (last + 1).tolist()))
 
 
 def decode_topic(raw: RawChannel, msgtype: str, store: Typestore) -> DecodedTopic:
