@@ -1,4 +1,4 @@
-"""Peer stability criteria next to the thesis margin, and a time-to-tip predictor (pure numpy).
+"""Peer stability criteria next to the thesis margin, and a time-to-tip predictor.
 
 Everything here works on a :class:`~rover_stability.model.rover_model.ModelOutput` (or any object with the
 same fields, see :class:`CriteriaInput`): REP 103 axes (x forward, y left, z up) in the
@@ -7,6 +7,11 @@ FRONT, REAR, LEFT, RIGHT (``frames.EDGES``), vectorised over N samples. Sign con
 criterion, as for the thesis margins: positive = stable, zero = tipping about that edge,
 negative = past it.
 
+The criteria of N samples are one compiled call (criteria_kernel.criteria_rows, numba: each
+sample on its own, so a sample alone, as the node's cycle, gives the bits it gives among the
+others, as evaluate's recording); their numpy formulation is the test oracle
+(criteria/reference/peer_criteria_numpy.py).
+
 Support polygon and edges
 -------------------------
 The edges pair the wheels as contact.py does (front = RF + LF, rear = RR + LR, left = LF + LR,
@@ -14,8 +19,8 @@ right = RF + RR). Each edge is the tip-over axis through its two contact points,
 CLOCKWISE seen from above (LF -> RF, RR -> LR, LR -> LF, RF -> RR; the numbering of Papadopoulos
 & Rey), so that with the right-hand rule a positive moment about the axis presses the other
 wheels onto the ground (restoring). The polygon is the model's support polygon
-(model/support.py, the one computation the thesis-margin path uses too): the convex hull of the
-supporting wheels' contacts seen along the support normal. A supporting wheel inside the hull of
+(model/support.py; the same side test as the model kernel's, model/kernel._edge_side): the convex
+hull of the supporting wheels' contacts seen along the support normal. A supporting wheel inside the hull of
 the others (a non-convex footprint, e.g. large conjunctional angles) is left out like a lifted
 wheel: the named edges that used it report the hull's side across it.
 
@@ -97,7 +102,6 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rover_stability.model import support as sp
 from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.frames import WHEELS
 
@@ -110,6 +114,8 @@ CLOCKWISE: np.ndarray = np.array([LF, RF, RR, LR])
 EDGE_WHEELS: np.ndarray = np.array([[LF, RF], [RR, LR], [LR, LF], [RF, RR]])
 
 _EPS = 1e-12
+#: HINT_NO_CONTACT as the hints' dtype (a comparison without a scalar conversion).
+_HINT_NO_CONTACT = np.uint8(HINT_NO_CONTACT)
 
 
 class CriteriaInput(Protocol):
@@ -156,7 +162,7 @@ class CriteriaOutput:
 
 def support_from_hint(contact_hint: np.ndarray) -> np.ndarray:
     """(N, 4) bool support set from ModelInput.contact_hint: every wheel not known to be off."""
-    return np.asarray(contact_hint) != HINT_NO_CONTACT
+    return np.not_equal(contact_hint, _HINT_NO_CONTACT)
 
 
 def edge_wheels(support: np.ndarray) -> np.ndarray:
@@ -166,261 +172,93 @@ def edge_wheels(support: np.ndarray) -> np.ndarray:
     clockwise cycle, an end wheel by the next one (so the triangle's side spans the gap). Rows
     with fewer than two supporting wheels get -1.
     """
-    support = np.asarray(support, dtype=bool)
-    n = support.shape[0]
-    pos = np.empty(4, dtype=int)
-    pos[CLOCKWISE] = np.arange(4)                       # cycle position of each wheel
-    sup_cycle = support[:, CLOCKWISE]                   # (N, 4) support in cycle order
-    out = np.full((n, 4, 2), -1, dtype=int)
-    for e, (s, t) in enumerate(EDGE_WHEELS):
-        back = (pos[s] - np.arange(4)) % 4              # s, its predecessor, ...
-        fwd = (pos[t] + np.arange(4)) % 4               # t, its successor, ...
-        ks = back[np.argmax(sup_cycle[:, back], axis=1)]
-        kt = fwd[np.argmax(sup_cycle[:, fwd], axis=1)]
-        out[:, e, 0] = CLOCKWISE[ks]
-        out[:, e, 1] = CLOCKWISE[kt]
-    out[support.sum(axis=1) < 2] = -1
+    support = np.ascontiguousarray(support, dtype=np.bool_)
+    if support.ndim != 2 or support.shape[1] != 4:
+        raise ValueError(f"edge_wheels: support must have shape (N, 4), got {support.shape}")
+    out = np.empty((support.shape[0], 4, 2), np.int64)
+    _compiled().edge_wheels_rows(support, out)
     return out
 
 
-_PAIR_LIST: list[tuple[int, int]] = [(int(a), int(b)) for a, b in sp.PAIRS]
-
-
 def hull_wheels(out: CriteriaInput, support: np.ndarray) -> np.ndarray:
-    """(N, 4) bool: the supporting wheels that are vertices of the support polygon
-    (support.hull_wheels). A ModelOutput computed with the same support set carries its polygon
-    (edge_margin's edges): taken from there; otherwise computed from the contact points and
-    surface normals (vertical normals when `out` has none)."""
-    em = getattr(out, "edge_margin", None)
-    own = getattr(out, "support", None)
-    if em is not None and own is not None and support.shape[0] == 1 and own.shape == support.shape:
-        if own[0].tolist() == support[0].tolist():
-            present = [m == m for m in em[0].tolist()]               # not NaN
-            wheels = [False] * 4
-            for (a, b), p in zip(_PAIR_LIST, present):
-                if p:
-                    wheels[a] = wheels[b] = True
-            return np.array([wheels])
-    if em is not None and own is not None and np.array_equal(own, support):
-        is_edge = ~np.isnan(np.asarray(em))
-        hull = np.zeros(support.shape, bool)
-        for k, (a, b) in enumerate(sp.PAIRS.tolist()):
-            hull[:, a] |= is_edge[:, k]
-            hull[:, b] |= is_edge[:, k]
-        return hull
-    P = np.asarray(out.contact_points, dtype=float)
+    """(N, 4) bool: the supporting wheels that are vertices of the support polygon, the convex
+    hull of their contacts seen along the support normal (the normalised sum of `out`'s surface
+    normals; vertical normals when `out` has none), by the model's own side test: for a
+    ModelOutput and its own support set, the polygon of its edge_margin."""
+    P, nrm, _, _, _, _, support = _kernel_arrays(out, support)
+    hull = np.empty(support.shape, np.bool_)
+    _compiled().hull_rows(P, nrm, support, hull)
+    return hull
+
+
+def _kernel_arrays(out: CriteriaInput, support: np.ndarray | None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """The kernel's arrays of `out` and a support set, checked: contact points, surface normals
+    ((N, 4, 3), or (1, 4, 3) vertical ones for every sample), centre of mass, applied force and
+    moment, the weight and the support (N, 4) bool (default all four wheels)."""
+    P = np.ascontiguousarray(out.contact_points, dtype=np.float64)           # (N, 4, 3)
+    c = np.ascontiguousarray(out.centre_of_mass, dtype=np.float64)           # (N, 3)
+    F = np.ascontiguousarray(out.applied_force, dtype=np.float64)            # (N, 3)
+    Mo = np.ascontiguousarray(out.applied_moment, dtype=np.float64)          # (N, 3)
+    W = float(out.weight)
+    n = P.shape[0] if P.ndim else 0
+    if P.shape != (n, 4, 3) or c.shape != (n, 3) or F.shape != (n, 3) or Mo.shape != (n, 3):
+        raise ValueError("criteria: expected contact_points (N, 4, 3) and centre_of_mass, "
+                         "applied_force, applied_moment (N, 3)")
+    if not (math.isfinite(W) and W > 0):
+        raise ValueError(f"criteria: the weight must be positive, got {W!r}")
     normals = getattr(out, "surface_normals", None)
     if normals is None:
-        normals = np.broadcast_to(np.array([0.0, 0.0, 1.0]), P.shape)
-    return sp.hull_wheels(P, normals, support)
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.sum(a * b, axis=-1)
+        nrm = _compiled().VERTICAL_NORMALS
+    else:
+        nrm = np.ascontiguousarray(normals, dtype=np.float64)
+        if nrm.shape != (n, 4, 3):
+            raise ValueError(f"criteria: surface_normals must have shape ({n}, 4, 3), got {nrm.shape}")
+    if support is None:
+        support = np.ones((n, 4), dtype=np.bool_)
+    support = np.ascontiguousarray(support, dtype=np.bool_)
+    if support.shape != (n, 4):
+        raise ValueError(f"criteria: support must have shape ({n}, 4), got {support.shape}")
+    return P, nrm, c, F, Mo, W, support
 
 
 def criteria(out: CriteriaInput, support: np.ndarray | None = None) -> CriteriaOutput:
-    """The four peer criteria per edge for N samples (see the module docstring for the formulas).
+    """The four peer criteria per edge for N samples (see the module docstring for the formulas),
+    computed by criteria_kernel.criteria_rows sample by sample (the same bits for a sample alone
+    as among others).
 
     out: a ModelOutput (or a CriteriaInput). support: (N, 4) bool wheels spanning the support
     polygon (default all four; pass support_from_hint(inp.contact_hint) for the wheels known to
     be on the ground).
     """
-    P = np.asarray(out.contact_points, dtype=float)            # (N, 4, 3)
-    c = np.asarray(out.centre_of_mass, dtype=float)            # (N, 3)
-    F = np.asarray(out.applied_force, dtype=float)             # (N, 3)
-    Mo = np.asarray(out.applied_moment, dtype=float)           # (N, 3)
-    W = float(out.weight)
+    ck = _kernel or _compiled()
+    P, nrm, c, F, Mo, W, support = _kernel_arrays(out, support)
     n = P.shape[0]
-    if P.shape != (n, 4, 3) or c.shape != (n, 3) or F.shape != (n, 3) or Mo.shape != (n, 3):
-        raise ValueError("criteria: expected contact_points (N, 4, 3) and centre_of_mass, "
-                         "applied_force, applied_moment (N, 3)")
-    if not (np.isfinite(W) and W > 0):
-        raise ValueError(f"criteria: the weight must be positive, got {W!r}")
-    if support is None:
-        support = np.ones((n, 4), dtype=bool)
-    support = np.asarray(support, dtype=bool)
-    if support.shape != (n, 4):
-        raise ValueError(f"criteria: support must have shape ({n}, 4), got {support.shape}")
-    hull = hull_wheels(out, support)
-    if n == 1:
-        return _criteria_one(P[0], c[0], F[0], Mo[0], W, support, hull)
-    ew = edge_wheels(hull)                                     # (N, 4, 2)
-    defined = ew[:, 0, 0] >= 0
-    idx = np.where(ew >= 0, ew, 0)
-    rows = np.arange(n)[:, None]
-    pa = P[rows, idx[:, :, 0]]                                 # (N, 4, 3)
-    pb = P[rows, idx[:, :, 1]]
-    cc = c[:, None, :]
-    FF = np.broadcast_to(F[:, None, :], pa.shape)
-    d = pb - pa
-    d[~defined] = (1.0, 0.0, 0.0)                              # placeholders, NaN at the end
-    a = d / np.linalg.norm(d, axis=-1, keepdims=True)          # unit axes, clockwise
-
-    # static stability margin: horizontal signed distance, interior on the right of the
-    # clockwise edge -> ssm = -(e_h x r_h)_z / |e_h|
-    dh = d[..., :2]
-    rh = (cc - pa)[..., :2]
-    len_h = np.linalg.norm(dh, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ssm = -(dh[..., 0] * rh[..., 1] - dh[..., 1] * rh[..., 0]) / len_h
-
-    # normalised energy stability margin
-    r = (cc - pa) - _dot(cc - pa, a)[..., None] * a             # perpendicular edge line -> c
-    cos_psi = np.sqrt(np.clip(1.0 - a[..., 2] ** 2, 0.0, 1.0))
-    h = np.maximum(np.linalg.norm(r, axis=-1) * cos_psi - r[..., 2], 0.0)
-    nesm = np.where(ssm < 0, -h, h)
-
-    # dynamic stability margin: moment of the applied load about the directed edge line
-    m_edge = _dot(Mo[:, None, :] - np.cross(pa, FF), a)
-    dsm = m_edge / W
-
-    # force-angle stability measure
-    nc = Mo - np.cross(c, F)                                   # net moment about c
-    l_vec = (pb - cc) - _dot(pb - cc, a)[..., None] * a
-    l_len = np.linalg.norm(l_vec, axis=-1)
-    l_hat = l_vec / np.maximum(l_len, _EPS)[..., None]
-    f_perp = FF - _dot(FF, a)[..., None] * a
-    n_ax = _dot(nc[:, None, :], a)[..., None] * a
-    f_n = np.cross(l_hat, n_ax) / np.maximum(l_len, _EPS)[..., None]
-    f_star = f_perp + f_n
-    fs_len = np.linalg.norm(f_star, axis=-1)
-    # f* and l are both normal to the axis: the signed angle from l to f* about the axis,
-    # sigma * arccos(f*^ . l^), computed as atan2 (accurate near 0)
-    theta = np.arctan2(_dot(np.cross(f_star, l_hat), a), _dot(f_star, l_hat))
-    theta = np.where(fs_len > _EPS * max(W, 1.0), theta, 0.0)
-    fasm = theta * np.linalg.norm(F, axis=-1)[:, None]
-
-    # two supporting wheels: a segment has no inside
-    two = hull.sum(axis=1) == 2
-    vals = []
-    for v in (fasm, theta, ssm, nesm, dsm):
-        v = np.where(two[:, None], -np.abs(v), v)
-        v = np.where(defined[:, None], v, np.nan)
-        vals.append(v)
-    fasm, theta, ssm, nesm, dsm = vals
+    values = np.empty((ck.N_VALUES, n, 4))
+    minima = np.empty((ck.N_VALUES, n))
+    ew = np.empty((n, 4, 2), np.int64)
+    ck.criteria_rows(P, nrm, c, F, Mo, W, support, values, minima, ew)
     return CriteriaOutput(
-        force_angle=fasm, force_angle_angle=theta, static_margin=ssm, energy_margin=nesm,
-        dynamic_margin=dsm,
-        force_angle_min=fasm.min(axis=1), static_margin_min=ssm.min(axis=1),
-        energy_margin_min=nesm.min(axis=1), dynamic_margin_min=dsm.min(axis=1),
-        edge_wheels=ew, support=support,
+        force_angle=values[ck.FORCE_ANGLE], force_angle_angle=values[ck.FORCE_ANGLE_ANGLE],
+        static_margin=values[ck.STATIC_MARGIN], energy_margin=values[ck.ENERGY_MARGIN],
+        dynamic_margin=values[ck.DYNAMIC_MARGIN], force_angle_min=minima[ck.FORCE_ANGLE],
+        static_margin_min=minima[ck.STATIC_MARGIN], energy_margin_min=minima[ck.ENERGY_MARGIN],
+        dynamic_margin_min=minima[ck.DYNAMIC_MARGIN], edge_wheels=ew, support=support,
     )
 
 
-# --- one sample: the same formulas in scalar float arithmetic ----------------------------------
-# A cycle of the node evaluates one sample; numpy's per-call overhead on (1, 4, 3) arrays costs
-# ~300 us there, scalar floats ~40 us. Every operation below is the one of the vectorised code in
-# the same order (elementwise IEEE arithmetic, sums left to right, numpy's cross product formula),
-# and the angle goes through np.arctan2 on the same 4 values, so both give identical bits
-# (test_criteria checks it on every thesis scenario).
-
-Vec = tuple[float, float, float]
+#: criteria_kernel once imported (it imports this module's tables, so not at the top).
+_kernel: Any = None
 
 
-def _sub(u: Vec, v: Vec) -> Vec:
-    return (u[0] - v[0], u[1] - v[1], u[2] - v[2])
+def _compiled() -> Any:
+    """The compiled criteria (criteria_kernel), imported on first use."""
+    global _kernel
+    if _kernel is None:
+        from rover_stability.criteria import criteria_kernel
 
-
-def _dot3(u: Vec, v: Vec) -> float:
-    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
-
-
-def _cross3(u: Vec, v: Vec) -> Vec:
-    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
-
-
-def _scale(u: Vec, k: float) -> Vec:
-    return (u[0] * k, u[1] * k, u[2] * k)
-
-
-def _reject(u: Vec, a: Vec) -> Vec:
-    """u - (u . a) a (the part of u normal to the unit axis a)."""
-    k = _dot3(u, a)
-    return (u[0] - k * a[0], u[1] - k * a[1], u[2] - k * a[2])
-
-
-def _norm3(u: Vec) -> float:
-    return math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-
-
-def _div(x: float, y: float) -> float:
-    """x / y with numpy's IEEE result for y == 0 (inf or NaN instead of ZeroDivisionError)."""
-    if y != 0.0 or math.isnan(y):
-        return x / y
-    if x == 0.0 or math.isnan(x):
-        return math.nan
-    return math.copysign(math.inf, x) * math.copysign(1.0, y)
-
-
-def _fmax(x: float, y: float) -> float:
-    """np.maximum for floats (NaN propagates)."""
-    return x if (x >= y or math.isnan(x)) else y
-
-
-#: edge_wheels of one sample, by its support tuple (16 possible sets).
-_EDGE_WHEELS_ONE: dict[tuple[bool, ...], np.ndarray] = {}
-
-
-def _edge_wheels_one(support: tuple[bool, ...]) -> np.ndarray:
-    """edge_wheels of one support set (4,) as a (1, 4, 2) array (cached; a fresh copy)."""
-    ew = _EDGE_WHEELS_ONE.get(support)
-    if ew is None:
-        ew = _EDGE_WHEELS_ONE[support] = edge_wheels(np.array([support], dtype=bool))
-    return ew.copy()
-
-
-def _edge_one(pa: Vec, pb: Vec, c: Vec, F: Vec, Mo: Vec, nc: Vec, W: float, defined: bool
-              ) -> tuple[float, float, float, float, float, float]:
-    """(ssm, nesm, dsm, theta numerator, theta denominator, |f*|) of one edge pa -> pb."""
-    d = _sub(pb, pa) if defined else (1.0, 0.0, 0.0)
-    nd = _norm3(d)
-    a = (_div(d[0], nd), _div(d[1], nd), _div(d[2], nd))
-    ca = _sub(c, pa)
-    ssm = _div(-(d[0] * ca[1] - d[1] * ca[0]), math.sqrt(d[0] * d[0] + d[1] * d[1]))
-    r = _reject(ca, a)
-    cos_psi = math.sqrt(min(max(1.0 - a[2] * a[2], 0.0), 1.0)) if not math.isnan(a[2]) else math.nan
-    h = _fmax(_norm3(r) * cos_psi - r[2], 0.0)
-    nesm = -h if ssm < 0 else h
-    dsm = _dot3(_sub(Mo, _cross3(pa, F)), a) / W
-    l_vec = _reject(_sub(pb, c), a)
-    l_len = _fmax(_norm3(l_vec), _EPS)
-    l_hat = (l_vec[0] / l_len, l_vec[1] / l_len, l_vec[2] / l_len)
-    f_perp = _reject(F, a)
-    f_n = _cross3(l_hat, _scale(a, _dot3(nc, a)))
-    f_star = (f_perp[0] + f_n[0] / l_len, f_perp[1] + f_n[1] / l_len, f_perp[2] + f_n[2] / l_len)
-    return ssm, nesm, dsm, _dot3(_cross3(f_star, l_hat), a), _dot3(f_star, l_hat), _norm3(f_star)
-
-
-def _criteria_one(P: np.ndarray, c: np.ndarray, F: np.ndarray, Mo: np.ndarray, W: float,
-                  support: np.ndarray, hull: np.ndarray) -> CriteriaOutput:
-    """criteria() of one sample (P (4, 3), c, F, Mo (3,), support and its hull wheels (1, 4)):
-    the same values."""
-    sup = tuple(bool(x) for x in hull[0])
-    ew = _edge_wheels_one(sup)
-    defined = bool(ew[0, 0, 0] >= 0)
-    pts = [tuple(p) for p in P.tolist()]
-    cv, Fv, Mv = tuple(c.tolist()), tuple(F.tolist()), tuple(Mo.tolist())
-    nc = _sub(Mv, _cross3(cv, Fv))
-    cols = [_edge_one(pts[max(int(i), 0)], pts[max(int(j), 0)], cv, Fv, Mv, nc, W, defined)
-            for i, j in ew[0].tolist()]
-    ssm, nesm, dsm, ty, tx, fs_len = (list(v) for v in zip(*cols))
-    theta = np.arctan2(np.array([ty]), np.array([tx]))[0].tolist()
-    f_min = _EPS * max(W, 1.0)
-    theta = [t if fs > f_min else 0.0 for t, fs in zip(theta, fs_len)]
-    f_len = _norm3(Fv)
-    fasm = [t * f_len for t in theta]
-    vals = np.array([fasm, theta, ssm, nesm, dsm])             # (5, 4)
-    if sum(sup) == 2:
-        vals = -np.abs(vals)
-    if not defined:
-        vals[:] = np.nan
-    mins = vals.min(axis=1)
-    return CriteriaOutput(
-        force_angle=vals[0:1], force_angle_angle=vals[1:2], static_margin=vals[2:3], energy_margin=vals[3:4],
-        dynamic_margin=vals[4:5], force_angle_min=mins[0:1], static_margin_min=mins[2:3],
-        energy_margin_min=mins[3:4], dynamic_margin_min=mins[4:5], edge_wheels=ew, support=support,
-    )
+        _kernel = criteria_kernel
+    return _kernel
 
 
 def force_angle_threshold(margin_threshold: float, weight: float, com_height: float) -> float:

@@ -614,6 +614,32 @@ ROW_SOURCES: tuple[str, ...] = (
 
 
 @nb.njit(**_JIT_NO_NRT)
+def _edge_side(p: np.ndarray, nu: np.ndarray, allowed: np.ndarray, a: int, b: int, x: np.ndarray,
+               y: np.ndarray) -> float:
+    """support._hull_edges of one pair (a, b): NaN when it is not an edge of the polygon of the
+    allowed wheels, else its orientation (+1: the other allowed wheels on the right of a -> b seen
+    along nu, -1 on its left, 0 none off the line). p (4, 3) contacts, nu (3,) the unit support
+    normal, allowed (4,); x returns p_b - p_a, y scratch. The same operations in the same order
+    (also the peer criteria's polygon: criteria/criteria_kernel.py)."""
+    for c in range(3):
+        x[c] = p[b, c] - p[a, c]
+    right = False
+    left = False
+    for w in range(4):
+        if w == a or w == b:
+            continue
+        for c in range(3):
+            y[c] = p[w, c] - p[a, c]
+        sw = (((y[1] * x[2] - y[2] * x[1]) * nu[0] + (y[2] * x[0] - y[0] * x[2]) * nu[1])
+              + (y[0] * x[1] - y[1] * x[0]) * nu[2])
+        right = right or (allowed[w] and sw > SIDE_TOLERANCE)
+        left = left or (allowed[w] and sw < -SIDE_TOLERANCE)
+    if not (allowed[a] and allowed[b]) or (right and left):
+        return np.nan
+    return 1.0 if right else (-1.0 if left else 0.0)
+
+
+@nb.njit(**_JIT_NO_NRT)
 def _edge_margins(p: np.ndarray, nu: np.ndarray, Mc: np.ndarray, allowed: np.ndarray, pairs: np.ndarray,
                   rows: np.ndarray, row: int, i: int, x: np.ndarray, y: np.ndarray) -> None:
     """support._edge_margins of one sample into rows[row:row + P, i]: p (4, 3) contacts, nu (3,)
@@ -622,25 +648,13 @@ def _edge_margins(p: np.ndarray, nu: np.ndarray, Mc: np.ndarray, allowed: np.nda
     operations in the same order."""
     for k in range(pairs.shape[0]):
         a, b = pairs[k, 0], pairs[k, 1]
-        for c in range(3):
-            x[c] = p[b, c] - p[a, c]
-        right = False
-        left = False
-        for w in range(4):
-            if w == a or w == b:
-                continue
-            for c in range(3):
-                y[c] = p[w, c] - p[a, c]
-            sw = (((y[1] * x[2] - y[2] * x[1]) * nu[0] + (y[2] * x[0] - y[0] * x[2]) * nu[1])
-                  + (y[0] * x[1] - y[1] * x[0]) * nu[2])
-            right = right or (allowed[w] and sw > SIDE_TOLERANCE)
-            left = left or (allowed[w] and sw < -SIDE_TOLERANCE)
-        if not (allowed[a] and allowed[b]) or (right and left):
+        side = _edge_side(p, nu, allowed, a, b, x, y)
+        if side != side:
             rows[row + k, i] = np.nan
             continue
         norm = math.sqrt(_dot(x, x))
         m = (Mc[a, 0] * (x[0] / norm) + Mc[a, 1] * (x[1] / norm)) + Mc[a, 2] * (x[2] / norm)
-        rows[row + k, i] = m if right else (-m if left else -abs(m))
+        rows[row + k, i] = m if side > 0.0 else (-m if side < 0.0 else -abs(m))
 
 
 @nb.njit(**_JIT_NO_NRT)

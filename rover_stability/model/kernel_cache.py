@@ -9,20 +9,23 @@ tool compiles on its first cycle.
 
 numba checks a cached kernel against its own source file only, not against the constants it
 takes from other modules (contact.py, dynamics.py, ...). ``--fresh`` therefore first removes the
-package's cached kernels (``__pycache__/kernel.*.nbi|nbc`` and ``rest_pose_kernel.*.nbi|nbc``);
-`make setup` warms with it after every reinstall.
+package's cached kernels (``__pycache__/kernel.*.nbi|nbc`` and ``rest_pose_kernel.*.nbi|nbc``,
+and those of the later layers' compiled modules, e.g. the peer criteria's
+``criteria/__pycache__/criteria_kernel.*``); `make setup` warms with it after every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
 kernel; then the acceleration envelope's kernel, envelope_kernel.py) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
-and with the kinematic attitude. Prints where the package lives, the backend and the time taken;
-exit code 0, or 1 when the numba backend is not available (the numpy path then serves).
+and with the kinematic attitude, then each later layer's module's ``warm()``. Prints where the
+package lives, the backend and the time taken; exit code 0, or 1 when the numba backend is not
+available (the numpy path then serves).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -36,6 +39,9 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 WARM_SAMPLES = 1024
 #: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py).
 _COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel")
+#: Compiled modules of later layers (imported lazily: the model imports no later layer), as
+#: paths below the package; each has a ``warm()`` that compiles (or loads) its entry points.
+_COMPILED_ELSEWHERE = ("criteria/criteria_kernel",)
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 
@@ -70,7 +76,15 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
             model.evaluate(inp)
         if backend == "numba" and convention == "physical":
             warm_envelope(model, series)
+    if backend == "numba":
+        warm_elsewhere()
     return backend, time.perf_counter() - t0
+
+
+def warm_elsewhere() -> None:
+    """Compile (or load) the later layers' compiled modules (_COMPILED_ELSEWHERE)."""
+    for path in _COMPILED_ELSEWHERE:
+        importlib.import_module("rover_stability." + path.replace("/", ".")).warm()
 
 
 def warm_envelope(model: RoverModel, series: ModelInput) -> None:
@@ -96,14 +110,17 @@ def warm_step(model: RoverModel) -> float:
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
+    if model.backend == "numba":
+        warm_elsewhere()
     return time.perf_counter() - t0
 
 
 def remove_cached_kernels() -> list[Path]:
     """Delete this copy of the package's cached numba kernels; returns the files removed."""
-    cache = Path(__file__).resolve().parent / "__pycache__"
-    removed = [path for module in _COMPILED_MODULES for ext in ("nbi", "nbc")
-               for path in sorted(cache.glob(f"{module}.*.{ext}"))]
+    package = Path(__file__).resolve().parents[1]
+    modules = [Path("model", module) for module in _COMPILED_MODULES] + [Path(p) for p in _COMPILED_ELSEWHERE]
+    removed = [path for module in modules for ext in ("nbi", "nbc")
+               for path in sorted((package / module.parent / "__pycache__").glob(f"{module.name}.*.{ext}"))]
     for path in removed:
         path.unlink(missing_ok=True)
     return removed

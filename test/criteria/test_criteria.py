@@ -390,8 +390,9 @@ _CRITERIA_FIELDS = (
 
 @pytest.mark.parametrize("case,test", [(1, 1), (4, 3), (5, 1), (9, 1)])
 def test_one_sample_path_gives_the_batch_bits(case: int, test: int) -> None:
-    # criteria() of one sample (the node's cycle) runs scalar code: the same bits as the
-    # vectorised batch, for every support set (four, three, two, one wheel) and sign of zero
+    # criteria() of one sample (the node's cycle, here a stand-in without surface normals) gives
+    # the bits of the whole batch (evaluate's call), for every support set (four, three, two,
+    # one wheel) and sign of zero
     s, out = run(case, test, "physical", 2.0)
     n = len(s.t)
     rng = np.random.default_rng(case * 10 + test)

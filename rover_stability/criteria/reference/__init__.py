@@ -1,0 +1,1 @@
+"""Plain reference versions of the criteria, for the tests only."""
