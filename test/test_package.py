@@ -54,6 +54,9 @@ def test_installed_package_has_its_kernels_compiled(run_python: Callable[..., su
     assert sorted((installed / "model" / "__pycache__").glob("kernel.*.nbi")), (
         "no numba cache index in the installed package"
     )
+    assert sorted((installed / "criteria" / "__pycache__").glob("criteria_kernel.criteria_rows-*.nbi")), (
+        "the peer criteria's kernel is not cached in the installed package"
+    )
     warm = run_python(
         "import runpy; runpy.run_module('rover_stability.model.kernel_cache', run_name='__main__')",
         cwd=tmp_path,

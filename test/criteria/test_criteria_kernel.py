@@ -20,6 +20,7 @@ import itertools
 import math
 import sys
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -185,3 +186,15 @@ def test_the_polygon_is_the_models(convention: str) -> None:
 def test_edge_wheels_equal_the_oracle_on_every_support_set() -> None:
     np.testing.assert_array_equal(crit.edge_wheels(ALL_SETS), ref.edge_wheels(ALL_SETS))
     assert crit.edge_wheels(ALL_SETS).dtype == np.int64
+
+
+def test_the_kernel_is_registered_with_the_cache_warm_up() -> None:
+    """make setup's kernel_cache --fresh removes this module's cached code with the model's and
+    warms it (criteria_kernel.warm), so no node or test compiles it on its first cycle."""
+    from rover_stability.criteria import criteria_kernel
+    from rover_stability.model import kernel_cache
+
+    assert "criteria/criteria_kernel" in kernel_cache._COMPILED_ELSEWHERE
+    assert Path(criteria_kernel.__file__).with_suffix("") == (Path(kernel_cache.__file__).parents[1]
+                                                               / "criteria" / "criteria_kernel")
+    criteria_kernel.warm()
