@@ -13,7 +13,8 @@ package's cached kernels (``__pycache__/kernel.*.nbi|nbc`` and ``rest_pose_kerne
 `make setup` warms with it after every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
-kernel; then the acceleration envelope's kernel, envelope_kernel.py) of Conf_0 at rest
+kernel; then the acceleration envelope's kernel, envelope_kernel.py; then the compiled stages
+above the model: the level policy's and the time to tip's, `warm_elsewhere`) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
 and with the kinematic attitude. Prints where the package lives, the backend and the time taken;
 exit code 0, or 1 when the numba backend is not available (the numpy path then serves).
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -36,6 +38,11 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 WARM_SAMPLES = 1024
 #: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py).
 _COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel")
+#: Compiled modules of the layers above the model, as (layer folder, module): their cached files
+#: (remove_cached_kernels), and the modules whose ``warm()`` compiles them, imported by name (this
+#: module may not import those layers: docs/ARCHITECTURE.md).
+_COMPILED_ELSEWHERE = (("criteria", "time_to_tip_kernel"), ("pipeline", "level_policy_kernel"))
+_WARM_UPS = ("rover_stability.pipeline.level_policy",)
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 
@@ -70,7 +77,14 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
             model.evaluate(inp)
         if backend == "numba" and convention == "physical":
             warm_envelope(model, series)
+    warm_elsewhere()
     return backend, time.perf_counter() - t0
+
+
+def warm_elsewhere() -> None:
+    """Compile (or load) the kernels of the layers above the model (_WARM_UPS' ``warm()``)."""
+    for name in _WARM_UPS:
+        importlib.import_module(name).warm()
 
 
 def warm_envelope(model: RoverModel, series: ModelInput) -> None:
@@ -96,14 +110,18 @@ def warm_step(model: RoverModel) -> float:
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
+    if model.backend == "numba":
+        warm_elsewhere()
     return time.perf_counter() - t0
 
 
 def remove_cached_kernels() -> list[Path]:
     """Delete this copy of the package's cached numba kernels; returns the files removed."""
-    cache = Path(__file__).resolve().parent / "__pycache__"
-    removed = [path for module in _COMPILED_MODULES for ext in ("nbi", "nbc")
-               for path in sorted(cache.glob(f"{module}.*.{ext}"))]
+    here = Path(__file__).resolve().parent
+    places = [(here, module) for module in _COMPILED_MODULES] + [
+        (here.parent / layer, module) for layer, module in _COMPILED_ELSEWHERE]
+    removed = [path for folder, module in places for ext in ("nbi", "nbc")
+               for path in sorted((folder / "__pycache__").glob(f"{module}.*.{ext}"))]
     for path in removed:
         path.unlink(missing_ok=True)
     return removed

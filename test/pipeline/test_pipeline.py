@@ -746,6 +746,7 @@ def test_stamped_buffer_prunes_but_keeps_one_older_sample() -> None:
 
 # --- peer criteria, the driving criterion and the time to tip ---------------------------------------
 from rover_stability.criteria import peer_criteria as crit  # noqa: E402
+from rover_stability.criteria.reference.time_to_tip import TimeToTip as ReferenceTimeToTip  # noqa: E402
 
 #: Side margin per weight of Conf_0 at rest (m), and its change per m/s^2 of lateral acceleration:
 #: computed here by the model on hand-built inputs (the margin is linear in the applied load).
@@ -789,7 +790,7 @@ def hand_lateral(accel: np.ndarray, hint: Any = (0, 0, 0, 0)) -> tuple[Any, Mode
 
 def test_cycles_carry_the_peer_criteria_and_the_time_to_tip() -> None:
     """criteria() of the model output on the hint's support polygon, and the time to tip of the
-    thesis margin series (TimeToTip on the model's margins): equal to 1e-9; UNKNOWN: none, NaN."""
+    thesis margin series (the reference TimeToTip on the model's margins): equal to 1e-9; UNKNOWN: none, NaN."""
     margins = np.linspace(0.2, 0.1, 60)
     results, stamps, accel = lateral_run(pipeline(), margins)
     assert results[0].level == UNKNOWN and results[0].criteria is None and math.isnan(results[0].time_to_tip)
@@ -808,7 +809,7 @@ def test_cycles_carry_the_peer_criteria_and_the_time_to_tip() -> None:
     ):
         got = np.concatenate([getattr(r.criteria, name) for r in results[1:]])
         np.testing.assert_allclose(got, getattr(peers, name), atol=1e-9, rtol=0, err_msg=name)
-    expected = crit.TimeToTip().run(stamps[1:], out.margin_min_per_weight)
+    expected = ReferenceTimeToTip().run(stamps[1:], out.margin_min_per_weight)
     got = np.array([r.time_to_tip for r in results[1:]])
     assert np.all(np.isinf(got[:4])) and np.all(np.isfinite(got[4:]))  # min_samples = 5
     np.testing.assert_allclose(got, expected, atol=1e-9, rtol=0)
@@ -860,7 +861,7 @@ def test_time_to_tip_restarts_after_unknown() -> None:
     assert bad.level == UNKNOWN and math.isnan(bad.time_to_tip) and bad.criteria is None
     after, stamps, accel = lateral_run(p, margins[21:], t0=t_bad + 0.02)
     out, _ = hand_lateral(accel)
-    expected = crit.TimeToTip().run(stamps, out.margin_min_per_weight)
+    expected = ReferenceTimeToTip().run(stamps, out.margin_min_per_weight)
     got = np.array([r.time_to_tip for r in after])
     assert np.all(np.isinf(got[:4])) and np.isfinite(got[4])
     np.testing.assert_allclose(got, expected, atol=1e-9, rtol=0)
@@ -889,7 +890,7 @@ def test_the_criterion_drives_the_level(criterion: str, name: str) -> None:
         "energy_margin": peers.energy_margin_min,
         "force_angle": peers.force_angle_min / out.weight,
     }[criterion]
-    ttt = crit.TimeToTip().run(stamps[1:], value)
+    ttt = ReferenceTimeToTip().run(stamps[1:], value)
     for r, v, tt in zip(results[1:], value, ttt):
         assert r.time_to_tip == tt
         expected = ALARM if v <= 0.02 else WARN if v <= 0.05 else OK

@@ -298,9 +298,10 @@ def test_outputs_equal_the_model(monitors: Callable[..., Monitor], driver_for: C
                                  implementation: dict[str, str]) -> None:
     """A static rover (10.89 N per wheel), an accelerating one and a rolled one: every published
     value equals RoverModel.evaluate on the same inputs (1e-9), the peer criteria equal
-    criteria.criteria of that output and the time to tip TimeToTip on its margin series, one margin
+    criteria.criteria of that output and the time to tip (the reference TimeToTip) on its margin series, one margin
     per joint state, and the same results as StabilityPipeline.run_messages on the same messages."""
-    from rover_stability.criteria.peer_criteria import TimeToTip, criteria, support_from_hint
+    from rover_stability.criteria.peer_criteria import criteria, support_from_hint
+    from rover_stability.criteria.reference.time_to_tip import TimeToTip
     from rover_stability.model.margins import OK, UNKNOWN, LevelConfig
     from rover_stability.model.rover_model import ModelInput, RoverModel
     from rover_stability.model.rover_parameters import load_params

@@ -22,7 +22,8 @@ from bag_helpers import cli_in_process, copy_bag, corrupt, metadata, rosbags_tre
 from conftest import REPO_ROOT
 
 from rover_stability.bag.thesis_bags import generate_bags, slice_series
-from rover_stability.criteria.peer_criteria import TimeToTip, TimeToTipConfig, criteria, support_from_hint
+from rover_stability.criteria.peer_criteria import TimeToTipConfig, criteria, support_from_hint
+from rover_stability.criteria.reference.time_to_tip import TimeToTip
 from rover_stability.model.frames import EDGES, JOINTS
 from rover_stability.model.margins import LEVEL_NAMES, UNKNOWN
 from rover_stability.model.rover_model import ModelInput, RoverModel
