@@ -156,8 +156,9 @@ class LevelConfig:
 
 
 class LevelMonitor:
-    """Stateful level with hysteresis and a minimum duration; the same code serves the on-line
-    node (one sample at a time) and the batch evaluation (a loop over samples)."""
+    """Stateful level with hysteresis and a minimum duration, one sample at a time: the rule the
+    level policy applies (its compiled form: pipeline/level_policy_kernel.decide_rows, tested
+    against this class cycle by cycle) and RoverModel.levels' own."""
 
     def __init__(self, config: LevelConfig) -> None:
         config.validate()

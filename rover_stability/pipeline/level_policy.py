@@ -35,6 +35,7 @@ from rover_stability.pipeline.reasons import Reason, ReasonCode, support_reason
 
 class PolicyState:
     """The level policy's state between calls; ``PolicyState()`` is the state after a restart.
+    decide advances it in place (``copy()`` keeps an independent one).
 
     Held as level_policy_kernel's arrays: ints (6,) int64, reals (2,) float64, window (2, C) the
     time-to-tip window (level_policy_kernel's docstring). Read as: level, pending, pending_since
