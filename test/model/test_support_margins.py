@@ -497,3 +497,8 @@ def test_batch_levels_never_ok_with_a_destabilising_edge(params) -> None:
             assert got[i] != OK, i
     assert min(counts.values()) > 20, counts
     assert all(policy.reasons(j) for j in range(n) if got[j] != OK)   # every non-OK cycle says why
+    from rover_stability.pipeline.reference import level_policy as reference  # the plain oracle, cycle by cycle
+    expected = reference.decide(np.arange(0, 2 * n, 2, dtype=np.int64) * 50_000_000, out, peers, restart,
+                                reference.initial_state(PipelineConfig()), PipelineConfig())
+    assert got.tolist() == expected.level and policy.support.tolist() == expected.support
+    np.testing.assert_array_equal(policy.time_to_tip, expected.time_to_tip)
