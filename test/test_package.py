@@ -54,6 +54,8 @@ def test_installed_package_has_its_kernels_compiled(run_python: Callable[..., su
     assert sorted((installed / "model" / "__pycache__").glob("kernel.*.nbi")), (
         "no numba cache index in the installed package"
     )
+    for layer, module in (("pipeline", "level_policy_kernel"), ("criteria", "time_to_tip_kernel")):
+        assert sorted((installed / layer / "__pycache__").glob(f"{module}.*.nbi")), f"{module} not compiled"
     warm = run_python(
         "import runpy; runpy.run_module('rover_stability.model.kernel_cache', run_name='__main__')",
         cwd=tmp_path,

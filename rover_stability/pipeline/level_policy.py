@@ -161,7 +161,9 @@ _PARAMS: dict[int, tuple[PipelineConfig, bool, float, np.ndarray]] = {}
 
 
 def _params(config: PipelineConfig, physical: bool, weight: float) -> np.ndarray:
-    """level_policy_kernel.params_array of a configuration, the convention and the weight."""
+    """level_policy_kernel.params_array of a configuration, the convention and the weight (cached
+    by the configuration's identity: a PipelineConfig is frozen and its LevelConfig is not
+    changed after validation)."""
     hit = _PARAMS.get(id(config))
     if hit is not None and hit[0] is config and hit[1] == physical and hit[2] == weight:
         return hit[3]
