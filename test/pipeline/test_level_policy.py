@@ -189,7 +189,7 @@ def test_level_monitor_is_the_oracle_of_the_compiled_hysteresis() -> None:
 # --- real model outputs: a thesis run in both conventions ---------------------------------------------
 @pytest.mark.parametrize("convention", ["physical", "thesis"])
 def test_thesis_run_equals_the_oracle(convention: str) -> None:
-    s, out = run(4, 3, convention, rate=10.0)
+    s, out = run(4, 3, convention, rate=4.0)
     peers = crit.criteria(out)
     ns = np.round(np.asarray(s.t) * 1e9).astype(np.int64)
     k = ns.shape[0]
