@@ -1,1 +1,2 @@
-"""Plain reference versions of the criteria, for the tests only."""
+"""Plain reference versions of the criteria and their compiled stages (the peer criteria in
+numpy, the time to tip), for the tests only."""
