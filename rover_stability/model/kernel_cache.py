@@ -34,8 +34,9 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 
 #: Samples of the warm-up batch: enough for the parallel kernel (kernel.PARALLEL_MIN_SAMPLES).
 WARM_SAMPLES = 1024
-#: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py).
-_COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel")
+#: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py, envelope_kernel.py,
+#: output_kernel.py: `step` and `evaluate` compile it).
+_COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel", "output_kernel")
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 

@@ -7,13 +7,12 @@ follows the thesis in its own frames; frames.py holds the mapping.
 """
 from __future__ import annotations
 
-import array
 import copy
 import enum
-import itertools
-import math
+import functools
 import operator
 import os
+import types
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, Optional
@@ -344,16 +343,15 @@ class RoverModel:
     def _step_kernel(self, arrays: list[np.ndarray | None]) -> ModelOutput | None:
         """`step` by the serial kernel on a one-sample input's arrays (`_one_sample_arrays`); None
         where the kernel (or the kinematic attitude) refuses the sample."""
-        from rover_stability.model.kernel import evaluate_rows
         par = self._kernel_params
         assert par is not None
         kernel_input = _kernel_input_of(par, arrays)
         if kernel_input is None:
             return None
-        out = evaluate_rows(kernel_input, par)
+        out = _compiled().evaluate_rows(kernel_input, par)
         if out.status[0]:
             return None
-        return self._output_one(out.rows, out.in_contact, out.case)
+        return self._output_compiled(out.rows, out.in_contact, out.case)
 
     def evaluate(self, inp: ModelInput) -> ModelOutput:
         """N samples, vectorised. Raises InputError, AttitudeError or ContactError on bad input.
@@ -403,9 +401,7 @@ class RoverModel:
         out = kernel(kernel_input, self._kernel_params)
         if out.status.any():
             return None
-        if out.rows.shape[1] == 1:
-            return self._output_one(out.rows, out.in_contact, out.case)
-        return self._output(out.rows, out.in_contact, out.case)
+        return self._output_compiled(out.rows, out.in_contact, out.case)
 
     def _evaluate(self, inp: ModelInput) -> ModelOutput:
         """`evaluate` of validated input in one pass (numpy)."""
@@ -483,49 +479,28 @@ class RoverModel:
         out = {name: _field(flat[:, a:b], shape) for name, (a, b, shape) in _OUT_FIELDS.items()}
         return self._finish(out, _field(in_contact.take(fr.THESIS_TO_PHYSICAL, axis=0).T, (4,)), case)
 
-    def _output_one(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
-        """`_output` for one sample (rows (_N_ROWS, 1), in_contact (4, 1), case (1,)) in scalar
-        arithmetic (a cycle of the node): the same fields, values, dtypes and shapes. Every field
-        is a C-contiguous view of one of three records (numpy structured scalars of shape (1,)):
-        the table's columns (`_ROW_RECORD`), the derived margins (`_DERIVED_RECORD`) and the flags
-        and codes (`_FLAG_RECORD`): one array per record instead of one per field."""
-        rec = np.frombuffer(rows.take(_OUT_TAKE), _ROW_RECORD)       # (1,): the columns of _OUT_FIELDS
-        v = rows.take(_FINISH_TAKE).tolist()                         # the values the finish reads
+    def _output_compiled(self, rows: np.ndarray, in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
+        """`_output` by the compiled finish (output_kernel.finish_rows, `_finish`'s rules; the numba
+        backend's one output path, n = 1 for `step` and n samples for `evaluate`): rows (_N_ROWS, n),
+        in_contact (4, n) (thesis order), case (n,). The fields are views of three records (the
+        table's columns `_ROW_RECORD`, the derived margins `_DERIVED_RECORD`, the flags and codes
+        `_FLAG_RECORD`): one array per record instead of one per field; C-contiguous for n = 1,
+        copied to C-contiguous arrays for n > 1."""
+        compiled = _compiled()
+        n = rows.shape[1]
+        table, derived = np.empty((n, _N_TAKE)), np.empty((n, compiled.N_DERIVED))
+        flags = np.empty((n, compiled.N_FLAGS), np.uint8)
         weight = self.params.weight
-        edges = v[_EDGE_COLUMNS]
-        support = [x > 0.5 for x in v[_SUPPORT_COLUMNS]]
-        tol = stab.TIPPING_TOLERANCE * weight
-        tipping = any(abs(r) > tol for r in v[_RESIDUAL_COLUMNS])
-        tie = 1e-12 * weight
-        present = [m == m for m in edges]                            # not NaN
-        if self.convention == "thesis":
-            sides = v[_MARGIN_COLUMNS]
-            mmin = min(sides)
-            min_edge = next(e for e, m in enumerate(sides) if m <= mmin + tie)
-            min_pair = _RECTANGLE_PAIRS[min_edge]
-            crit = v[_CRITICAL_COLUMNS]
+        compiled.finish_rows(rows, in_contact, _FINISH_INDEX, _N_TAKE, self.convention == "thesis", weight,
+                             stab.TIPPING_TOLERANCE * weight, table, derived, flags)
+        records = (np.frombuffer(table, _ROW_RECORD), np.frombuffer(derived, _DERIVED_RECORD),
+                   np.frombuffer(flags, _FLAG_RECORD))
+        if n == 1:
+            values = [case if source < 0 else records[source][name] for source, name in _OUTPUT_SOURCES]
         else:
-            candidates = [m for m, p in zip(edges, present) if p]
-            if candidates:
-                mmin = min(candidates)
-                min_pair = next(k for k, (m, p) in enumerate(zip(edges, present)) if p and m <= mmin + tie)
-            else:
-                mmin, min_pair = 0.0, sp.NO_EDGE
-            if tipping:
-                mmin = min(mmin, 0.0)
-            sides = [edges[k] for k in _RECTANGLE_PAIRS]
-            # a rectangle side that is not an edge of the support has no critical moment either
-            crit = [c if m == m else math.nan for c, m in zip(v[_CRITICAL_COLUMNS], sides)]
-            min_edge = int(_PAIR_TO_EDGE[min_pair])
-        derived = np.frombuffer(array.array("d", sides + crit + [m / weight for m in sides]
-                                            + [e / weight for e in edges] + [mmin, mmin / weight]), _DERIVED_RECORD)
-        contact = in_contact[:, 0].tolist()
-        flags = np.frombuffer(bytearray([contact[k] for k in _THESIS_TO_PHYSICAL] + support
-                                        + [tipping, min_edge, sum(present), sum(support), min_pair]), _FLAG_RECORD)
-        return ModelOutput(
-            **{name: rec[name] for name in _ROW_FIELDS}, **{name: derived[name] for name in _DERIVED_FIELDS},
-            **{name: flags[name] for name in _FLAG_FIELDS}, contact_case=case, weight=weight,
-            convention=self.convention)
+            values = [case if source < 0 else np.ascontiguousarray(records[source][name])
+                      for source, name in _OUTPUT_SOURCES]
+        return ModelOutput(*values, weight, self.convention)  # type: ignore[arg-type]
 
     def _finish(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
         """ModelOutput from the table's fields (REP 103, physical order): the margins by
@@ -698,24 +673,38 @@ def _field(cols: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
 _OUT_FIRST, _OUT_TAKE, _OUT_FIELDS, _CHECKED_ROWS = _output_layout()
 #: Rows of the output table.
 _N_ROWS = _OUT_FIRST["rows"]
-#: `_OUT_FIELDS` for one sample: (name, first column, end column, (1,) + shape).
-_OUT_FIELDS_ONE = [(name, a, b, (1,) + shape) for name, (a, b, shape) in _OUT_FIELDS.items()]
-#: One sample's output columns (the table's rows taken by _OUT_TAKE) as one record: each field's
-#: view has the shape (1,) + shape of `_output`'s (`RoverModel._output_one`).
+#: The output columns (the table's rows taken by _OUT_TAKE) of a sample as one record: each
+#: field's view has the shape of `_output`'s (`RoverModel._output_compiled`).
 _ROW_RECORD = np.dtype([(name, np.float64, shape) for name, (_, _, shape) in _OUT_FIELDS.items()])
-#: The record's fields that ModelOutput takes as they are (margin, critical_moments and support
-#: are derived: `_DERIVED_RECORD`, `_FLAG_RECORD`).
-_ROW_FIELDS = tuple(name for name in _OUT_FIELDS if name not in ("margin", "critical_moments", "support"))
-#: The derived margins of one sample, in the order `_output_one` lists them.
+#: Its column count.
+_N_TAKE = len(_OUT_TAKE)
+#: The derived margins of a sample, in the order output_kernel.finish_rows writes them.
 _DERIVED_RECORD = np.dtype([("margin", np.float64, (4,)), ("critical_moments", np.float64, (4,)),
                             ("margin_per_weight", np.float64, (4,)), ("edge_margin_per_weight", np.float64, (6,)),
                             ("margin_min", np.float64), ("margin_min_per_weight", np.float64)])
-_DERIVED_FIELDS: tuple[str, ...] = tuple(_DERIVED_RECORD.names or ())
-#: The flags and codes of one sample (one byte each), in the order `_output_one` lists them.
+#: The flags and codes of a sample (one byte each), in the order output_kernel.finish_rows writes them.
 _FLAG_RECORD = np.dtype([("in_contact", np.bool_, (4,)), ("support", np.bool_, (4,)), ("tipping", np.bool_),
                          ("min_edge", np.uint8), ("edge_count", np.uint8), ("support_count", np.uint8),
                          ("margin_min_edge", np.uint8)])
-_FLAG_FIELDS: tuple[str, ...] = tuple(_FLAG_RECORD.names or ())
+
+
+def _output_sources() -> tuple[tuple[int, str], ...]:
+    """Where each per-sample field of ModelOutput (in its field order) comes from in
+    `_output_compiled`: (0 the table's record, 1 the derived, 2 the flags; -1 the contact case,
+    field name). The table's margin, critical_moments and support are not taken: derived."""
+    derived = set(_DERIVED_RECORD.names or ())
+    flags = set(_FLAG_RECORD.names or ())
+    out = []
+    for f in fields(ModelOutput):
+        if f.name in _SCALAR_FIELDS:
+            continue
+        out.append((-1 if f.name == "contact_case" else 1 if f.name in derived else 2 if f.name in flags else 0,
+                    f.name))
+    assert all(name in _OUT_FIELDS for source, name in out if source == 0)
+    return tuple(out)
+
+
+_OUTPUT_SOURCES = _output_sources()
 
 
 def _columns(name: str) -> slice:
@@ -724,21 +713,17 @@ def _columns(name: str) -> slice:
     return slice(a, b)
 
 
-#: The table rows `_output_one` reads as floats (their output columns, in this order) and where
-#: each field lies in that list.
+#: output_kernel.finish_rows' `index`: the table rows of the output columns (_OUT_TAKE), of the
+#: values the finish reads (edge margins, allowed flags, residual, margins, critical moments),
+#: support.RECTANGLE_PAIRS and frames.THESIS_TO_PHYSICAL.
 _FINISH_NAMES = ("edge_margin", "support", "balance_residual", "margin", "critical_moments")
-_FINISH_TAKE = np.concatenate([_OUT_TAKE[_columns(name)] for name in _FINISH_NAMES])
-_EDGE_COLUMNS, _SUPPORT_COLUMNS, _RESIDUAL_COLUMNS, _MARGIN_COLUMNS, _CRITICAL_COLUMNS = (
-    slice(a, b) for a, b in itertools.pairwise(np.cumsum([0] + [_OUT_FIELDS[n][1] - _OUT_FIELDS[n][0]
-                                                                  for n in _FINISH_NAMES]).tolist()))
-#: frames.THESIS_TO_PHYSICAL as a list (the thesis leg of each physical wheel).
-_THESIS_TO_PHYSICAL: list[int] = fr.THESIS_TO_PHYSICAL.tolist()
+_FINISH_INDEX = np.concatenate([_OUT_TAKE] + [_OUT_TAKE[_columns(name)] for name in _FINISH_NAMES]
+                               + [sp.RECTANGLE_PAIRS, fr.THESIS_TO_PHYSICAL]).astype(np.int64)
 #: Wheel pairs (support.PAIRS) in the thesis's leg order, for the table's edge_margin rows.
 _THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
 #: EDGES index of each support.PAIRS index (and of NO_EDGE at 255): NO_EDGE for the diagonals.
 _PAIR_TO_EDGE = np.full(256, sp.NO_EDGE, np.uint8)
 _PAIR_TO_EDGE[sp.RECTANGLE_PAIRS] = np.arange(4)
-_RECTANGLE_PAIRS: list[int] = sp.RECTANGLE_PAIRS.tolist()
 #: thesis [psi, phi, theta] -> REP 103 [roll, pitch, yaw] (the inverse of _REP_ATTITUDE_TO_THESIS).
 _THESIS_ATTITUDE_TO_REP = np.argsort(_REP_ATTITUDE_TO_THESIS)
 #: The same as int64 (the compiled kinematic attitude's argument).
@@ -806,15 +791,14 @@ def _kernel_input_of(par: KernelParams, arrays: Sequence[np.ndarray | None]) -> 
     when it has none (compiled, rest_pose_kernel.kinematic_attitude_rows, with the rover's
     KernelParams); absent vectors as `_NO_VECTOR` with has_* False. None when a sample has no
     kinematic attitude (or a non-finite input): the numpy path then runs and raises."""
-    from rover_stability.model.kernel import KernelInput
+    KernelInput = _compiled().KernelInput
     (joint_position, joint_velocity, joint_acceleration, ground_height, slope_longitudinal, slope_lateral,
      contact_hint, attitude, angular_velocity, angular_acceleration, linear_acceleration) = arrays
     assert (joint_position is not None and joint_velocity is not None and joint_acceleration is not None
             and ground_height is not None and slope_longitudinal is not None and slope_lateral is not None
             and contact_hint is not None)                          # required fields (_REQUIRED)
     if attitude is None:
-        from rover_stability.model.rest_pose_kernel import kinematic_attitude_rows
-        attitude, status = kinematic_attitude_rows(
+        attitude, status = _compiled().kinematic_attitude_rows(
             joint_position, ground_height, slope_longitudinal, contact_hint, par.leg_joints, par.wheel_order,
             _THESIS_ATTITUDE_TO_REP_INT, par.dh, par.leg_sign, par.rc, par.masses, par.total_mass)
         if status.any():
@@ -825,6 +809,19 @@ def _kernel_input_of(par: KernelParams, arrays: Sequence[np.ndarray | None]) -> 
                        slope_lateral, contact_hint, attitude, _NO_VECTOR if av is None else av,
                        _NO_VECTOR if aa is None else aa, _NO_VECTOR if la is None else la,
                        av is not None, aa is not None, la is not None)
+
+
+@functools.cache
+def _compiled() -> Any:
+    """The numba backend's compiled functions (kernel.evaluate_rows and KernelInput,
+    rest_pose_kernel.kinematic_attitude_rows, output_kernel.finish_rows and its record widths),
+    imported once, at the backend's first use (numba loads only then): one cached call per step
+    instead of an import statement per function."""
+    from rover_stability.model import kernel, output_kernel, rest_pose_kernel
+    return types.SimpleNamespace(evaluate_rows=kernel.evaluate_rows, KernelInput=kernel.KernelInput,
+                                 kinematic_attitude_rows=rest_pose_kernel.kinematic_attitude_rows,
+                                 finish_rows=output_kernel.finish_rows, N_DERIVED=output_kernel.N_DERIVED,
+                                 N_FLAGS=output_kernel.N_FLAGS)
 
 
 def _writeable(a: np.ndarray) -> np.ndarray:

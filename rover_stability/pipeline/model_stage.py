@@ -26,10 +26,18 @@ def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tole
     ContactError: ValueErrors)."""
     run = model.step if len(inp) == 1 else model.evaluate
     out = run(inp)
+    # the clearance of each wheel's contact point above its ground, the platform height fitted to
+    # the lowest (rest_pose.contact_clearance)
     clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
-    lifted = np.asarray(lifted_wheels(clearance, tolerance), bool)
-    rows = np.flatnonzero(lifted.any(axis=1))
+    lifted = lifted_wheels(clearance, tolerance)
     names: list[tuple[str, ...]] = [()] * len(inp)
+    if not lifted.any():
+        return inp, out, names
+    # only the samples where a lifted wheel is not hinted NO_CONTACT yet run again (elsewhere the
+    # hints, hence the output, stay as they are)
+    rows = np.flatnonzero((lifted & (inp.contact_hint != HINT_NO_CONTACT)).any(axis=1))
+    for j in np.flatnonzero(lifted.any(axis=1)).tolist():
+        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
     if rows.size == 0:
         return inp, out, names
     hint = inp.contact_hint.copy()
@@ -45,6 +53,4 @@ def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tole
             if f.name in ("weight", "convention"):
                 continue
             getattr(out, f.name)[rows] = getattr(again, f.name)
-    for j in rows.tolist():
-        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
     return inp, out, names

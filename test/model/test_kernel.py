@@ -430,7 +430,7 @@ def test_read_only_inputs_use_the_compiled_kernels(convention: str) -> None:
 @pytest.mark.parametrize("convention", CONVENTIONS)
 def test_step_outputs_are_separate_writeable_arrays(convention: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """RoverModel.step's one-sample output (fields as views of three records,
-    rover_model._output_one): every field C-contiguous and writeable, no two fields sharing a byte.
+    rover_model._output_compiled): every field C-contiguous and writeable, no two fields sharing a byte.
     A sample whose arrays are not C-contiguous, or read-only, takes the same compiled path (copied,
     not respecialised, not through evaluate) with the attitude given and with the kinematic attitude."""
     from rover_stability.model import rest_pose_kernel
@@ -467,3 +467,40 @@ def test_step_outputs_are_separate_writeable_arrays(convention: str, monkeypatch
         frozen[f.name] = a
     assert_same(m.step(ModelInput(**frozen).sample(7)), want_kinematic, "read-only kinematic step")
     assert (len(fastpath._rows_serial.overloads), len(rest_pose_kernel._attitude_rows.overloads)) == before
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS)
+def test_compiled_finish_equals_the_numpy_finish(convention: str) -> None:
+    """output_kernel.finish_rows (the numba backend's one output path, RoverModel._output_compiled)
+    against RoverModel._output (the numpy backend's `_finish`, its oracle) on the same kernel
+    table of the random states (every support, tipping, diagonals, no edge): every field equal
+    bit for bit (NaN where NaN), dtypes and shapes too; and the n samples at once equal the
+    samples one at a time, bit for bit."""
+    from rover_stability.model import rover_model
+
+    m = model(convention, "numba")
+    assert m._kernel_params is not None
+    checked = 0
+    for inp in random_batches():
+        kernel_input = rover_model._kernel_input(m._kernel_params, rover_model._contiguous(inp.validated()))
+        if kernel_input is None:
+            continue
+        table = fastpath.evaluate_rows(kernel_input, m._kernel_params)
+        ok = np.flatnonzero(table.status == 0)
+        rows, in_contact, case = table.rows[:, ok], table.in_contact[:, ok], table.case[ok]
+        compiled, oracle = m._output_compiled(rows, in_contact, case), m._output(rows, in_contact, case)
+        for f in fields(ModelOutput):
+            a, b = getattr(compiled, f.name), getattr(oracle, f.name)
+            if f.name in ("weight", "convention"):
+                assert a == b
+                continue
+            assert a.dtype == b.dtype and a.shape == b.shape and a.flags.c_contiguous, f.name
+            np.testing.assert_array_equal(a, b, err_msg=f.name, strict=True)
+        for i in range(0, len(ok), 5):
+            one = m._output_compiled(rows[:, i:i + 1], in_contact[:, i:i + 1], case[i:i + 1])
+            for f in fields(ModelOutput):
+                if f.name not in ("weight", "convention"):
+                    np.testing.assert_array_equal(getattr(one, f.name), getattr(compiled, f.name)[i:i + 1],
+                                                  err_msg=f.name, strict=True)
+        checked += len(ok)
+    assert checked > 400
