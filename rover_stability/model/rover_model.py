@@ -500,7 +500,7 @@ class RoverModel:
         else:
             values = [case if source < 0 else np.ascontiguousarray(records[source][name])
                       for source, name in _OUTPUT_SOURCES]
-        return ModelOutput(*values, weight, self.convention)  # type: ignore[arg-type]
+        return ModelOutput(*values, weight, self.convention)  # type: ignore[arg-type,call-arg]
 
     def _finish(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
         """ModelOutput from the table's fields (REP 103, physical order): the margins by
