@@ -53,7 +53,6 @@ from rover_stability.pipeline.input_stage import (
     InputStage,
     JointRecord,
     MessageKind,
-    TerrainRecord,
 )
 from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
@@ -61,15 +60,22 @@ from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import (
     TERRAIN_FIELDS,
     USED_GRID_MAP,
-    PlaneTerrain,
     cycle_terrain,
     map_terrain,
 )
 from rover_stability.pipeline.time_jump import TimeJumpDetector
 
 _NO_TOPIC = {name: np.zeros((1, 4), dtype=np.uint8 if name == "contact_hint" else float) for name in TERRAIN_FIELDS}
+#: cycle_terrain's use_plane of one cycle: the support plane, or the topic's sample.
+_PLANE, _NO_PLANE = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
+_PLANE.flags.writeable = _NO_PLANE.flags.writeable = False
 _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
+
+def _row(a: Any) -> np.ndarray:
+    """A record's (k,) values as a (1, k) float row (ModelInput's one sample)."""
+    return np.asarray(a, dtype=float)[None, :]
+
 
 #: A pipeline message: (kind, header stamp in ns, payload).
 Message = tuple[str, int, Any]
@@ -163,22 +169,23 @@ class StabilityPipeline:
             assert selected.grid_map is not None and selected.odometry is not None
             try:
                 with np.errstate(all="ignore"):
-                    terrain, notes = map_terrain(self.params, selected.grid_map, selected.odometry,
-                                                 selected.joint.position)
+                    plane, notes = map_terrain(self.params, selected.grid_map, selected.odometry,
+                                               selected.joint.position)
+                terrain = {name: getattr(plane, name)[None, :] for name in TERRAIN_FIELDS}
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 return self._unknown(t, [Reason(ReasonCode.GRID_MAP_BAD, detail=str(exc) or type(exc).__name__)],
                                      None, start, math.nan, source)
         else:
-            topic = ({name: np.asarray(getattr(record, name))[None, :] for name in TERRAIN_FIELDS}
-                     if record is not None else _NO_TOPIC)
-            # the support plane under the wheels from the joints and the IMU attitude, when chosen
-            attitude = imu.frame.attitude[None, :] if imu is not None and imu.frame is not None else None
-            columns, errors = cycle_terrain(self.params, np.array([record is None]), topic,
+            # the topic's sample as (1, 4) rows, or the support plane under the wheels from the
+            # joints and the IMU attitude, when chosen
+            use_plane = record is None
+            topic = _NO_TOPIC if use_plane else {name: getattr(record, name)[None, :] for name in TERRAIN_FIELDS}
+            attitude = imu.frame.attitude[None, :] if use_plane and imu is not None and imu.frame is not None else None
+            terrain, errors = cycle_terrain(self.params, _PLANE if use_plane else _NO_PLANE, topic,
                                             selected.joint.position[None, :], attitude)
             if errors:
                 return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=errors[0])],
                                      None, start, math.nan, source)
-            terrain = PlaneTerrain(**{name: columns[name][0] for name in TERRAIN_FIELDS})
         inp = self._model_input(selected.joint, imu, terrain)
         try:
             with np.errstate(all="ignore"):
@@ -216,28 +223,22 @@ class StabilityPipeline:
                               attitude_discrepancy=discrepancy, terrain_source=terrain_source)
 
     def _model_input(self, joint: JointRecord, imu: Optional[ImuRecord],
-                     terrain: TerrainRecord | PlaneTerrain) -> ModelInput:
-        """One-sample ModelInput. IMU quantities are used only when the IMU is required (then
-        `imu` is a good, fresh record); otherwise rates are None (zero in the model)."""
+                     terrain: Mapping[str, np.ndarray]) -> ModelInput:
+        """One-sample ModelInput from the joint record, the IMU record and the terrain stage's
+        (1, 4) rows (terrain_source.TERRAIN_FIELDS). IMU quantities are used only when the IMU is
+        required (then `imu` is a good, fresh record); otherwise rates are None (zero in the model)."""
         c = self.config
-
-        def row(a: Any) -> np.ndarray:
-            return np.asarray(a, dtype=float)[None, :]
-
         frame = imu.frame if c.imu_required and imu is not None else None
         alpha = imu.angular_acceleration if frame is not None and imu is not None else None
         return ModelInput(
-            joint_position=row(joint.position), joint_velocity=row(joint.velocity),
-            joint_acceleration=row(joint.acceleration),
-            ground_height=row(terrain.ground_height), slope_longitudinal=row(terrain.slope_longitudinal),
-            slope_lateral=row(terrain.slope_lateral),
-            contact_hint=np.asarray(terrain.contact_hint, dtype=np.uint8)[None, :],
-            attitude=row(frame.attitude) if frame is not None and c.attitude_source == AttitudeSource.IMU else None,
-            angular_velocity=row(frame.angular_velocity) if frame is not None else None,
-            angular_acceleration=row(alpha) if alpha is not None else None,
-            linear_acceleration=(row(frame.linear_acceleration)
-                                 if frame is not None and c.acceleration_source == AccelerationSource.IMU else None),
-        )
+            _row(joint.position), _row(joint.velocity), _row(joint.acceleration),
+            np.asarray(terrain["ground_height"], dtype=float), np.asarray(terrain["slope_longitudinal"], dtype=float),
+            np.asarray(terrain["slope_lateral"], dtype=float), np.asarray(terrain["contact_hint"], dtype=np.uint8),
+            _row(frame.attitude) if frame is not None and c.attitude_source == AttitudeSource.IMU else None,
+            _row(frame.angular_velocity) if frame is not None else None,
+            _row(alpha) if alpha is not None else None,
+            _row(frame.linear_acceleration) if frame is not None and c.acceleration_source == AccelerationSource.IMU
+            else None)
 
     def _discrepancy(self, inp: ModelInput, imu: Optional[ImuRecord], out: Optional[ModelOutput]) -> float:
         """tilt_discrepancy between the IMU attitude and the kinematic one (rad), NaN if either
