@@ -381,23 +381,45 @@ def _physical_envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, lev
     if model.backend != "numba":
         with np.errstate(all="ignore"):
             return _numpy_physical_envelope(model, inp, out, level, limit)
-    from rover_stability.model.envelope_kernel import envelope_rows
-
-    n = len(out)
-    values, edges = np.empty((n, 9)), np.empty((n, 5), np.int64)
-    la = inp.linear_acceleration
-    has_la = la is not None
-    a_fwd = _NO_VALUES if has_la else np.ascontiguousarray(_forward_acceleration(model, inp))
-    envelope_rows(_c(out.contact_points), _c(out.surface_normals), _c(out.applied_force), _c(out.applied_moment),
-                  _c(out.centre_of_mass), _c(out.edge_margin_per_weight), _c(out.support, np.bool_),
-                  _c(out.attitude), _NO_VECTORS if la is None else _c(la), a_fwd, has_la, float(out.weight),
-                  float(inertial_sign(model.convention) * model.params.total_mass), float(level), float(limit),
-                  NULL_TOLERANCE, values, edges)
+    values, edges = _physical_rows(model, inp, out, level, limit)
     e = edges.astype(np.intp)
     return EnvelopeArrays(
         ax_min=values[:, 0], ax_max=values[:, 1], ay_min=values[:, 2], ay_max=values[:, 3],
         ax_min_edge=e[:, 0], ax_max_edge=e[:, 1], ay_min_edge=e[:, 2], ay_max_edge=e[:, 3],
         measured=values[:, 4:7], level=level, min_edge=e[:, 4], dmargin_dax=values[:, 7], dmargin_day=values[:, 8])
+
+
+@functools.cache
+def _envelope_rows() -> Callable[..., None]:
+    """model/envelope_kernel.envelope_rows, imported at its first use (numba loads only then)."""
+    from rover_stability.model.envelope_kernel import envelope_rows
+    return envelope_rows
+
+
+def _physical_rows(model: RoverModel, inp: ModelInput, out: ModelOutput, level: float,
+                   limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled closed form (model/envelope_kernel.envelope_rows) of n cycles: its values
+    (n, 9) and edges (n, 5) int64 (ax_min, ax_max, ay_min, ay_max, the measured acceleration (3),
+    dmargin_dax, dmargin_day; the four bounds' edges and the minimum edge)."""
+    n = len(out)
+    values, edges = np.empty((n, 9)), np.empty((n, 5), np.int64)
+    la = inp.linear_acceleration
+    has_la = la is not None
+    a_fwd = _NO_VALUES if has_la else np.ascontiguousarray(_forward_acceleration(model, inp))
+    _envelope_rows()(_c(out.contact_points), _c(out.surface_normals), _c(out.applied_force), _c(out.applied_moment),
+                     _c(out.centre_of_mass), _c(out.edge_margin_per_weight), _c(out.support, np.bool_),
+                     _c(out.attitude), _NO_VECTORS if la is None else _c(la), a_fwd, has_la, float(out.weight),
+                     float(inertial_sign(model.convention) * model.params.total_mass), float(level), float(limit),
+                     NULL_TOLERANCE, values, edges)
+    return values, edges
+
+
+def _cycle_of_rows(values: list[float], edges: list[int], measured: np.ndarray, level: float) -> AccelerationEnvelope:
+    """One cycle's AccelerationEnvelope from its `_physical_rows` (as lists; measured (3,) its
+    own array): the values EnvelopeArrays.cycle gives, without the n-cycle arrays."""
+    return AccelerationEnvelope(AxisEnvelope(values[0], values[1], edges[0], edges[1]),
+                                AxisEnvelope(values[2], values[3], edges[2], edges[3]), measured, level, edges[4],
+                                values[7], values[8])
 
 
 #: Stand-ins for the kernel's absent inputs (never read).
@@ -799,7 +821,12 @@ def acceleration_envelope(model: RoverModel, inp: ModelInput, level: float, *, o
     if out is None:
         with np.errstate(all="ignore"):
             out = model.step(one)
-    return envelope(model, one, out if len(out) == 1 else out.sample(0), level, search_limit=search_limit).cycle(0)
+    one_out = out if len(out) == 1 else out.sample(0)
+    if model.backend == "numba" and model.convention != Convention.THESIS and level >= 0.0:
+        # `envelope`'s compiled physical branch for one cycle, without the n-cycle arrays
+        values, edges = _physical_rows(model, one, one_out, level, search_limit)
+        return _cycle_of_rows(values[0].tolist(), edges[0].tolist(), values[0, 4:7].copy(), level)
+    return envelope(model, one, one_out, level, search_limit=search_limit).cycle(0)
 
 
 def cycle_envelope(model: RoverModel, inp: ModelInput, level: float, out: ModelOutput) -> AccelerationEnvelope:

@@ -28,7 +28,7 @@ import numpy as np
 
 from rover_stability.model.contact import CASE_NAMES, CASE_NONE
 from rover_stability.model.frames import EDGES
-from rover_stability.model.support import NO_EDGE, PAIR_NAMES, support_name
+from rover_stability.model.support import NO_EDGE, PAIR_NAMES
 from rover_stability.pipeline.stamps import NS_PER_S
 from rover_stability.pipeline.terrain_source import USED_TOPIC
 from rover_stability.results import messages as msgs
@@ -196,7 +196,7 @@ _MIN_EDGE_NAMES = tuple(EDGES) + PAIR_NAMES + ("",)
 #: pair_name(margin_min_edge): code = margin_min_edge (NO_EDGE -> the last, "").
 _PAIR_NAMES_OR_NONE = PAIR_NAMES + ("",)
 #: support_name of the 16 support masks, code = sum of 2**wheel.
-_SUPPORT_NAMES = tuple(support_name(np.array([(b >> w) & 1 for w in range(4)], bool)) for b in range(16))
+_SUPPORT_NAMES = msgs.SUPPORT_NAMES
 
 
 def _pair_codes(margin_min_edge: np.ndarray) -> np.ndarray:

@@ -168,7 +168,7 @@ def _margin_values(result: CycleResult, s: OutputSettings, sequence: int = 0) ->
     return ((out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
              float(out.margin_min_per_weight[0]), edge, EDGES[edge] if edge < len(EDGES)
              else out.margin_min_edge_name(0)) + tail
-            + (support_name(out.support[0]), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0]))
+            + (_support_name(out), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0]))
             + source)
 
 
@@ -181,11 +181,31 @@ def reason_fields(reasons: Sequence[Reason]) -> tuple[int, str, float]:
     return int(first.code), first.edge, message_value(first)
 
 
+#: support.support_name of the 16 support masks, code = sum of 2**wheel (physical order).
+SUPPORT_NAMES: tuple[str, ...] = tuple(support_name(np.array([(b >> w) & 1 for w in range(4)], bool))
+                                       for b in range(16))
+#: The support polygon's edges for each of the 64 patterns of present edges (code = sum of
+#: 2**pair, support.PAIRS order): their names and their indices.
+_EDGE_PATTERNS: tuple[tuple[tuple[str, ...], np.ndarray], ...] = tuple(
+    (tuple(PAIR_NAMES[k] for k in range(len(PAIR_NAMES)) if b >> k & 1),
+     np.array([k for k in range(len(PAIR_NAMES)) if b >> k & 1], dtype=np.intp)) for b in range(1 << len(PAIR_NAMES)))
+
+
 def _support_edges(out: Any) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
     """(edge names, margins N*m, per weight m) of sample 0's support polygon (PAIRS order)."""
-    present = ~np.isnan(out.edge_margin[0])
-    names = tuple(n for n, p in zip(PAIR_NAMES, present.tolist()) if p)
-    return names, out.edge_margin[0][present], out.edge_margin_per_weight[0][present]
+    em = out.edge_margin[0]
+    code = 0
+    for k, m in enumerate(em.tolist()):
+        if m == m:                                  # not NaN: an edge of the support polygon
+            code |= 1 << k
+    names, index = _EDGE_PATTERNS[code]
+    return names, em[index], out.edge_margin_per_weight[0][index]
+
+
+def _support_name(out: Any) -> str:
+    """support.support_name of sample 0's support (by lookup)."""
+    rf, rr, lf, lr = out.support[0].tolist()
+    return SUPPORT_NAMES[rf + 2 * rr + 4 * lf + 8 * lr]
 
 
 def _criteria_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
