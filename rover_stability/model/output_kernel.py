@@ -126,3 +126,23 @@ def finish_rows(rows: np.ndarray, in_contact: np.ndarray, index: np.ndarray, n_t
         flags[i, 10] = edge_count
         flags[i, 11] = count
         flags[i, 12] = min_pair
+
+
+@nb.njit(**_JIT_NO_NRT)
+def lifted_rows(contact_points: np.ndarray, ground_height: np.ndarray, tolerance: float, lifted: np.ndarray) -> bool:
+    """rest_pose.lifted_wheels(rest_pose.contact_clearance(contact_points[..., 2], ground_height),
+    tolerance) for n samples (the same arithmetic, bit for bit): contact_points (n, 4, 3) m
+    (ModelOutput's), ground_height (n, 4) m; writes lifted (n, 4) bool, the wheels whose contact
+    point is more than `tolerance` (m) above its ground with the platform height fitted to the
+    lowest. Returns whether any wheel is lifted."""
+    n = contact_points.shape[0]
+    anything = False
+    for i in range(n):
+        low = np.inf
+        for w in range(4):
+            low = min(low, contact_points[i, w, 2] - ground_height[i, w])
+        for w in range(4):
+            off = (contact_points[i, w, 2] - ground_height[i, w]) - low > tolerance
+            lifted[i, w] = off
+            anything = anything or off
+    return anything

@@ -3,6 +3,8 @@ call with wheel contact from geometry, for the node (k = 1, RoverModel.step) and
 whole recording, RoverModel.evaluate) alike."""
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import fields, replace
 from typing import Any
 
@@ -12,6 +14,13 @@ from rover_stability.model import frames as fr
 from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
+
+
+@functools.cache
+def _lifted_rows() -> Callable[[np.ndarray, np.ndarray, float, np.ndarray], bool]:
+    """model/output_kernel.lifted_rows, imported at its first use (numba loads only then)."""
+    from rover_stability.model.output_kernel import lifted_rows
+    return lifted_rows
 
 
 def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tolerance: float
@@ -28,11 +37,15 @@ def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tole
     out = run(inp)
     # the clearance of each wheel's contact point above its ground, the platform height fitted to
     # the lowest (rest_pose.contact_clearance)
-    clearance = contact_clearance(out.contact_points[..., 2], inp.ground_height)
-    lifted = lifted_wheels(clearance, tolerance)
     names: list[tuple[str, ...]] = [()] * len(inp)
-    if not lifted.any():
-        return inp, out, names
+    if model.backend == "numba":               # compiled (output_kernel.lifted_rows, the same arithmetic)
+        lifted = np.empty(inp.ground_height.shape, dtype=bool)
+        if not _lifted_rows()(out.contact_points, inp.ground_height, float(tolerance), lifted):
+            return inp, out, names
+    else:
+        lifted = lifted_wheels(contact_clearance(out.contact_points[..., 2], inp.ground_height), tolerance)
+        if not lifted.any():
+            return inp, out, names
     # only the samples where a lifted wheel is not hinted NO_CONTACT yet run again (elsewhere the
     # hints, hence the output, stay as they are)
     rows = np.flatnonzero((lifted & (inp.contact_hint != HINT_NO_CONTACT)).any(axis=1))

@@ -504,3 +504,24 @@ def test_compiled_finish_equals_the_numpy_finish(convention: str) -> None:
                                                   err_msg=f.name, strict=True)
         checked += len(ok)
     assert checked > 400
+
+
+def test_compiled_lifted_wheels_equal_the_numpy_clearance() -> None:
+    """output_kernel.lifted_rows (the model stage's wheels off the ground, numba backend) equals
+    rest_pose.lifted_wheels(contact_clearance(...)) on the random states' outputs, at several
+    tolerances, bit for bit (the same arithmetic), and its 'any' is the numpy one's."""
+    from rover_stability.model.output_kernel import lifted_rows
+    from rover_stability.model.rest_pose import contact_clearance, lifted_wheels
+
+    m = model("physical", "numba")
+    seen = set()
+    for inp in random_batches():
+        out = m.evaluate(inp)
+        ground = inp.ground_height + np.linspace(-0.02, 0.02, 4 * len(inp)).reshape(-1, 4)
+        for tolerance in (0.0, 1e-3, 0.01, 0.05):
+            want = lifted_wheels(contact_clearance(out.contact_points[..., 2], ground), tolerance)
+            got = np.empty_like(want)
+            assert lifted_rows(out.contact_points, ground, tolerance, got) == bool(want.any())
+            np.testing.assert_array_equal(got, want, err_msg=str(tolerance))
+            seen |= set(want.any(axis=1).tolist())
+    assert seen == {False, True}
