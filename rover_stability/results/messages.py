@@ -158,18 +158,24 @@ def publication_values(sequence: int = 0) -> tuple[Any, ...]:
 def _margin_values(result: CycleResult, s: OutputSettings, sequence: int = 0) -> tuple[Any, ...]:
     """StabilityMargin of any cycle (NaN margins, min_edge 0, empty names and edges when UNKNOWN)."""
     out = result.output
-    tail = (_time_to_tip(result), int(result.level), str(result.reason)) + reason_fields(result.reasons) + (
+    return _margin_of(result, s, sequence, None if out is None else _support_edges(out), str(result.reason))
+
+
+def _margin_of(result: CycleResult, s: OutputSettings, sequence: int,
+               edges: tuple[tuple[str, ...], np.ndarray, np.ndarray] | None, reason: str) -> tuple[Any, ...]:
+    """`_margin_values` with the cycle's `_support_edges` (None when UNKNOWN) and reason text."""
+    out = result.output
+    tail = (_time_to_tip(result), int(result.level), reason) + reason_fields(result.reasons) + (
         str(s.criterion), str(s.convention))
     source = (str(getattr(result, "terrain_source", "")),) + publication_values(sequence)
-    if out is None:
+    if out is None or edges is None:
         return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False) + source
     edge = int(out.min_edge[0])
-    names, em, empw = _support_edges(out)
+    names, em, empw = edges
+    pair = _PAIR_NAMES_OR_NONE[out.margin_min_edge[0]]
     return ((out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
-             float(out.margin_min_per_weight[0]), edge, EDGES[edge] if edge < len(EDGES)
-             else out.margin_min_edge_name(0)) + tail
-            + (_support_name(out), names, em, empw, out.margin_min_edge_name(0), bool(out.tipping[0]))
-            + source)
+             float(out.margin_min_per_weight[0]), edge, EDGES[edge] if edge < len(EDGES) else pair) + tail
+            + (_support_name(out), names, em, empw, pair, bool(out.tipping[0])) + source)
 
 
 def reason_fields(reasons: Sequence[Reason]) -> tuple[int, str, float]:
@@ -200,6 +206,10 @@ def _support_edges(out: Any) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
             code |= 1 << k
     names, index = _EDGE_PATTERNS[code]
     return names, em[index], out.edge_margin_per_weight[0][index]
+
+
+#: support.pair_name by index (NO_EDGE, 255, and any other index past the pairs: "").
+_PAIR_NAMES_OR_NONE: tuple[str, ...] = PAIR_NAMES + ("",) * (256 - len(PAIR_NAMES))
 
 
 def _support_name(out: Any) -> str:
@@ -240,10 +250,16 @@ def _universal_moment_values(result: CycleResult, s: OutputSettings) -> tuple[An
 
 def _critical_moments_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
     out = _known_output(result)
+    return _critical_moments_of(out, _support_edges(out), int(result.level), str(result.reason))
+
+
+def _critical_moments_of(out: Any, edges: tuple[tuple[str, ...], np.ndarray, np.ndarray], level: int,
+                         reason: str) -> tuple[Any, ...]:
+    """`_critical_moments_values` of a known cycle's output with its `_support_edges`."""
     crit, cnf = out.critical_moments[0].tolist(), out.critical_normal_forces[0]
-    names, em, empw = _support_edges(out)
+    names, em, empw = edges
     return (crit[0], crit[1], crit[2], crit[3], cnf[0], cnf[1], cnf[2], cnf[3], names, em, empw,
-            float(out.margin_min[0]), out.margin_min_edge_name(0), int(result.level), str(result.reason))
+            float(out.margin_min[0]), _PAIR_NAMES_OR_NONE[out.margin_min_edge[0]], level, reason)
 
 
 def _joint_torques_values(result: CycleResult, s: OutputSettings) -> tuple[Any, ...]:
@@ -287,15 +303,19 @@ def cycle_values(result: CycleResult, settings: OutputSettings, *, sequence: int
     (the criteria when the result has them), then the margin. sequence: the state topics'
     PUBLICATION_FIELDS sequence (the cycle's index from 0 in an evaluation)."""
     items: list[tuple[str, tuple[Any, ...]]] = []
-    if result.output is not None:
+    out = result.output
+    reason = str(result.reason)
+    edges = None
+    if out is not None:
+        edges = _support_edges(out)                # shared by the critical moments and the margin
         items.append(("normal_forces", _normal_forces_values(result, settings)))
         items.append(("universal_moment", _universal_moment_values(result, settings)))
-        items.append(("critical_moments", _critical_moments_values(result, settings)))
+        items.append(("critical_moments", _critical_moments_of(out, edges, int(result.level), reason)))
         items.append(("joint_torques", _joint_torques_values(result, settings)))
         if getattr(result, "criteria", None) is not None:
             items.append(("criteria", _criteria_values(result, settings)))
     items.append((LIMITS_KEY, _limits_values(result, settings, sequence)))
-    items.append((MARGIN_KEY, _margin_values(result, settings, sequence)))
+    items.append((MARGIN_KEY, _margin_of(result, settings, sequence, edges, reason)))
     return items
 
 
