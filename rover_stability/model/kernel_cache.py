@@ -13,7 +13,8 @@ package's cached kernels (``__pycache__/kernel.*.nbi|nbc`` and ``rest_pose_kerne
 `make setup` warms with it after every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
-kernel; then the acceleration envelope's kernel, envelope_kernel.py) of Conf_0 at rest
+kernel; then the acceleration envelope's kernel, envelope_kernel.py, and the model stage's lifted
+wheels, output_kernel.lifted_rows) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
 and with the kinematic attitude. Prints where the package lives, the backend and the time taken;
 exit code 0, or 1 when the numba backend is not available (the numpy path then serves).
@@ -71,7 +72,17 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
             model.evaluate(inp)
         if backend == "numba" and convention == "physical":
             warm_envelope(model, series)
+            warm_lifted(model, series)
     return backend, time.perf_counter() - t0
+
+
+def warm_lifted(model: RoverModel, series: ModelInput) -> None:
+    """Compile (or load) the model stage's lifted wheels (output_kernel.lifted_rows; `step` and
+    `evaluate` compile the rest of output_kernel.py)."""
+    from rover_stability.model.output_kernel import lifted_rows
+
+    out = model.step(series.sample(0))
+    lifted_rows(out.contact_points, series.ground_height[:1], 0.01, np.empty((1, 4), dtype=bool))
 
 
 def warm_envelope(model: RoverModel, series: ModelInput) -> None:
@@ -97,6 +108,7 @@ def warm_step(model: RoverModel) -> float:
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
+        warm_lifted(model, sample)
     return time.perf_counter() - t0
 
 
