@@ -128,14 +128,13 @@ def cycle_terrain(params: RoverParams, use_plane: np.ndarray, topic: dict[str, n
     """The terrain stage: the ground under the wheels of k cycles from each one's source, the
     topic's rows (`topic`: TERRAIN_FIELDS -> (k, 4), its rows where `use_plane` is False) or the
     support plane from the joints (k, 12) and the IMU attitude (k, 3) where `use_plane` (k,) is
-    True. Returns the columns (the topic's own arrays when no cycle uses the plane, else new
-    ones) and, per cycle without a support plane, why (the support plane's error). A new source
-    slots in here."""
-    errors: dict[int, str] = {}
-    if not use_plane.any():
-        return {name: topic[name] for name in TERRAIN_FIELDS}, errors
+    True. Returns the columns and, per cycle without a support plane, why (the support plane's
+    error). A new source slots in here."""
     out = {name: np.array(topic[name]) for name in TERRAIN_FIELDS}
     rows = np.flatnonzero(np.asarray(use_plane, bool))
+    errors: dict[int, str] = {}
+    if rows.size == 0:
+        return out, errors
     assert attitude is not None
     pos, att = np.asarray(joint_position, float)[rows], np.asarray(attitude, float)[rows]
     # one cycle per call: the plane's least squares (einsum) round differently in a stack, and a
