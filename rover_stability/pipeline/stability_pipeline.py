@@ -72,6 +72,7 @@ _PLANE.flags.writeable = _NO_PLANE.flags.writeable = False
 _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
 
+
 def _row(a: Any) -> np.ndarray:
     """A record's (k,) values as a (1, k) float row (ModelInput's one sample)."""
     return np.asarray(a, dtype=float)[None, :]
@@ -179,7 +180,8 @@ class StabilityPipeline:
             # the topic's sample as (1, 4) rows, or the support plane under the wheels from the
             # joints and the IMU attitude, when chosen
             use_plane = record is None
-            topic = _NO_TOPIC if use_plane else {name: getattr(record, name)[None, :] for name in TERRAIN_FIELDS}
+            topic = (_NO_TOPIC if use_plane
+                     else {name: np.asarray(getattr(record, name))[None, :] for name in TERRAIN_FIELDS})
             attitude = imu.frame.attitude[None, :] if use_plane and imu is not None and imu.frame is not None else None
             terrain, errors = cycle_terrain(self.params, _PLANE if use_plane else _NO_PLANE, topic,
                                             selected.joint.position[None, :], attitude)
