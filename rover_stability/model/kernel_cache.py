@@ -14,8 +14,9 @@ and those of the later layers' compiled modules, e.g. the peer criteria's
 ``criteria/__pycache__/criteria_kernel.*``); `make setup` warms with it after every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
-kernel; then the acceleration envelope's kernel, envelope_kernel.py; then the compiled stages
-above the model: the level policy's and the time to tip's, `warm_elsewhere`) of Conf_0 at rest
+kernel; then the acceleration envelope's kernel, envelope_kernel.py, and the model stage's lifted
+wheels, output_kernel.lifted_rows; then the compiled stages above the model: the peer criteria's,
+the level policy's and the time to tip's, `warm_elsewhere`) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
 and with the kinematic attitude, then each later layer's module's ``warm()``. Prints where the
 package lives, the backend and the time taken; exit code 0, or 1 when the numba backend is not
@@ -38,8 +39,9 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 
 #: Samples of the warm-up batch: enough for the parallel kernel (kernel.PARALLEL_MIN_SAMPLES).
 WARM_SAMPLES = 1024
-#: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py).
-_COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel")
+#: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py, envelope_kernel.py,
+#: output_kernel.py: `step` and `evaluate` compile it).
+_COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel", "output_kernel")
 #: Compiled modules of the layers above the model, as (layer folder, module): their cached files
 #: (remove_cached_kernels), and the modules whose ``warm()`` compiles them, imported by name (this
 #: module may not import those layers: docs/ARCHITECTURE.md).
@@ -80,6 +82,7 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
             model.evaluate(inp)
         if backend == "numba" and convention == "physical":
             warm_envelope(model, series)
+            warm_lifted(model, series)
     warm_elsewhere()
     return backend, time.perf_counter() - t0
 
@@ -88,6 +91,15 @@ def warm_elsewhere() -> None:
     """Compile (or load) the kernels of the layers above the model (_WARM_UPS' ``warm()``)."""
     for name in _WARM_UPS:
         importlib.import_module(name).warm()
+
+
+def warm_lifted(model: RoverModel, series: ModelInput) -> None:
+    """Compile (or load) the model stage's lifted wheels (output_kernel.lifted_rows; `step` and
+    `evaluate` compile the rest of output_kernel.py)."""
+    from rover_stability.model.output_kernel import lifted_rows
+
+    out = model.step(series.sample(0))
+    lifted_rows(out.contact_points, series.ground_height[:1], 0.01, np.empty((1, 4), dtype=bool))
 
 
 def warm_envelope(model: RoverModel, series: ModelInput) -> None:
@@ -113,6 +125,7 @@ def warm_step(model: RoverModel) -> float:
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
+        warm_lifted(model, sample)
     if model.backend == "numba":
         warm_elsewhere()
     return time.perf_counter() - t0
