@@ -194,7 +194,8 @@ def test_the_kernel_is_registered_with_the_cache_warm_up() -> None:
     from rover_stability.criteria import criteria_kernel
     from rover_stability.model import kernel_cache
 
-    assert "criteria/criteria_kernel" in kernel_cache._COMPILED_ELSEWHERE
+    assert ("criteria", "criteria_kernel") in kernel_cache._COMPILED_ELSEWHERE
+    assert "rover_stability.criteria.criteria_kernel" in kernel_cache._WARM_UPS
     assert Path(criteria_kernel.__file__).with_suffix("") == (Path(kernel_cache.__file__).parents[1]
                                                                / "criteria" / "criteria_kernel")
     criteria_kernel.warm()
