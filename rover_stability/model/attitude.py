@@ -203,8 +203,9 @@ def rotation_thesis_to_rep(R_thesis: np.ndarray) -> np.ndarray:
 # orientation reads yaw = 0 in the model's convention, Rz(psi) R = Rx(roll) Ry(pitch); the tilt
 # is unchanged. RoverModel removes the heading of its attitude (remove_heading_thesis,
 # rotate_about_vertical_thesis: these functions in thesis axes; the compiled kernel carries a
-# mirror of their operations, kernel._samples), the pipeline that of the IMU
-# (pipeline/estimation.imu_in_heading_frame, batch._imu).
+# mirror of their operations, kernel._samples), the pipeline that of the IMU (its compiled
+# scalar form pipeline/input_kernel.imu_rows; the numpy oracle
+# pipeline/reference/estimators.imu_in_heading_frame_numpy).
 
 def heading(R_world_body: np.ndarray) -> np.ndarray:
     """The heading psi (...,) rad of body orientations R (..., 3, 3) (body to a gravity-aligned

@@ -15,8 +15,9 @@ specific force f_I in I) becomes the platform's:
   lever arm), and the specific force is a − g, so the lever-arm terms are removed from it.
 
 Rotation (:func:`rotate_sample`) and lever arm (:func:`remove_lever_arm`) are separate because
-ω̇ is estimated from consecutive gyro samples (the pipeline's estimation.angular_accelerations) after
-the rotation. Pure numpy; the pipeline's input stage calls these.
+ω̇ is estimated from consecutive gyro samples (the pipeline's input_kernel.imu_rows) after
+the rotation. Pure numpy: the definitions, which the pipeline's compiled IMU step
+(pipeline/input_kernel.imu_rows) writes out in scalar code and is tested against.
 """
 from __future__ import annotations
 

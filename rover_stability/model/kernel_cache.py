@@ -13,7 +13,8 @@ package's cached kernels (``__pycache__/kernel.*.nbi|nbc`` and ``rest_pose_kerne
 `make setup` warms with it after every reinstall.
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
-kernel; then the acceleration envelope's kernel, envelope_kernel.py) of Conf_0 at rest
+kernel; then the acceleration envelope's kernel, envelope_kernel.py, and the input stage's
+steps, pipeline/input_kernel.py) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
 and with the kinematic attitude. Prints where the package lives, the backend and the time taken;
 exit code 0, or 1 when the numba backend is not available (the numpy path then serves).
@@ -36,6 +37,9 @@ from rover_stability.model.rover_parameters import RoverParams, load_params
 WARM_SAMPLES = 1024
 #: The modules of the model whose numba code is cached (kernel.py, rest_pose_kernel.py).
 _COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel")
+#: Compiled modules outside model/: (subpackage, module); each has a ``warm()`` that compiles
+#: (or loads) its functions, imported lazily here (the model does not import the pipeline).
+_OTHER_COMPILED_MODULES = (("pipeline", "input_kernel"),)
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 
@@ -70,7 +74,18 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
             model.evaluate(inp)
         if backend == "numba" and convention == "physical":
             warm_envelope(model, series)
+    if backend == "numba":
+        warm_others()
     return backend, time.perf_counter() - t0
+
+
+def warm_others() -> None:
+    """Compile (or load) the compiled modules outside model/ (_OTHER_COMPILED_MODULES: the input
+    stage's steps, pipeline/input_kernel.py)."""
+    import importlib
+
+    for package, module in _OTHER_COMPILED_MODULES:
+        importlib.import_module(f"rover_stability.{package}.{module}").warm()
 
 
 def warm_envelope(model: RoverModel, series: ModelInput) -> None:
@@ -96,13 +111,17 @@ def warm_step(model: RoverModel) -> float:
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
+    if model.backend == "numba":
+        warm_others()
     return time.perf_counter() - t0
 
 
 def remove_cached_kernels() -> list[Path]:
     """Delete this copy of the package's cached numba kernels; returns the files removed."""
-    cache = Path(__file__).resolve().parent / "__pycache__"
-    removed = [path for module in _COMPILED_MODULES for ext in ("nbi", "nbc")
+    here = Path(__file__).resolve().parent
+    where = [(here / "__pycache__", module) for module in _COMPILED_MODULES] + [
+        (here.parent / package / "__pycache__", module) for package, module in _OTHER_COMPILED_MODULES]
+    removed = [path for cache, module in where for ext in ("nbi", "nbc")
                for path in sorted(cache.glob(f"{module}.*.{ext}"))]
     for path in removed:
         path.unlink(missing_ok=True)

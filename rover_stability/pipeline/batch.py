@@ -1,22 +1,24 @@
-"""The stability pipeline over a whole recording at once (offline evaluation; pure numpy).
+"""The stability pipeline over a whole recording at once (offline evaluation; no ROS).
 
 :func:`run_batch` gives, for decoded input arrays (bag_io.InputArrays), the cycles that
 :meth:`StabilityPipeline.run_messages` gives for the same messages, cycle by cycle to 1e-9
 (test_batch_evaluate checks every output field on every thesis bag in both conventions):
 
-1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); a
-   vectorised check passes the regular messages (the joint states' names mapped once to
-   frames.JOINTS; every good IMU sample turned into the heading frame at once,
-   estimation.imu_in_heading_frame_numpy on stacked arrays); the others go through the node's
-   own validation (input_stage.map_joints, imu_sample, terrain_sample, and its stamp guard),
-   which gives their reasons;
-2. **causal estimators, the node's own functions over the whole recording** (estimation.
-   joint_accelerations, angular_accelerations: their state starts fresh here; the node calls
-   them one message at a time with its state);
-3. **selection**: per joint state the latest IMU and terrain sample at or before it (a
-   searchsorted on the ns stamps, the order run_messages feeds them), UNKNOWN with the
-   pipeline's reasons when missing, older than the timeouts or refused; the ground from
-   terrain_source.cycle_terrain (the topic or the support plane);
+1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); every
+   message through the node's own compiled steps at once (pipeline/input_kernel.py, from a
+   fresh state: joint_rows the joint-state guard, checks and acceleration filter, after the
+   names mapped once for the recording's first name list and per message for the others,
+   input_stage.map_joints; imu_rows the IMU's checks, mounting, heading frame, angular
+   acceleration and lever arm; terrain_rows the terrain check), the refused ones' reasons
+   worded by the input stage's functions (joint_reason, imu_reason, terrain_reason);
+2. **causal estimators, the node's own functions over the whole recording**: inside those
+   steps (joint_rows, imu_rows; their state starts fresh here, the node calls them one message
+   at a time with its state);
+3. **selection**: per joint state the latest IMU and terrain sample at or before it
+   (input_kernel.select_rows, the node's selection, over every cycle; the samples in stamp
+   order, as run_messages feeds them), UNKNOWN with the pipeline's reasons when missing, older
+   than the timeouts or refused; the ground from terrain_source.cycle_terrain (the topic or the
+   support plane);
 4. **the model in one batch call** (model_stage.evaluate_with_contact_from_geometry:
    RoverModel.evaluate, the compiled kernel, parallel from fastpath.PARALLEL_MIN_SAMPLES
    samples; a cycle the model refuses is UNKNOWN with its message) and the peer criteria in one
@@ -43,18 +45,24 @@ from rover_stability.model import frames as fr
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig, TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult
 from rover_stability.pipeline.estimation import (
     AngularFilterState,
     JointFilterState,
-    angular_accelerations,
-    at_platform_centre,
-    imu_in_heading_frame_numpy,
-    joint_accelerations,
-    mounted_in_platform_axes,
+    imu_constants,
+    imu_frames,
+    imu_raw,
 )
-from rover_stability.pipeline.input_stage import _joint_index, imu_sample, map_joints, terrain_sample
+from rover_stability.pipeline.input_stage import (
+    _joint_index,
+    imu_reason,
+    joint_reason,
+    map_joints,
+    selection_reason,
+    terrain_reason,
+)
 from rover_stability.pipeline.level_policy import PolicyState, decide
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
@@ -151,12 +159,19 @@ def _backwards(ns: np.ndarray) -> np.ndarray:
     return out
 
 
-def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, Reason]]:
-    """(position, velocity) (n, 12) in frames.JOINTS order, good (n,) bool and the reason of
-    every refused joint state: a stamp not after the last good one (the guard), or what
-    input_stage.map_joints (the node's validation) says of a message the vectorised check does
-    not pass (other names, other counts, not finite)."""
+@dataclass
+class _Joints:
+    position: np.ndarray          # (n, 12) frames.JOINTS order (rows of refused states: whatever was there)
+    velocity: np.ndarray          # (n, 12)
+    acceleration: np.ndarray      # (n, 12) NaN rows where there is none
+    reasons: dict[int, Reason]    # the refused or pending joint states' reasons
+
+
+def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray) -> _Joints:
+    """The joint states through the node's steps: the layout (input_stage.map_joints, once for
+    the recording's first name list and counts, per message for the others), then the stamp
+    guard, the finiteness check and the acceleration filter over the whole recording at once
+    (input_kernel.joint_rows, from a fresh state); the reasons worded by input_stage.joint_reason."""
     js = arrays.arrays["joint_states"]
     n = len(js)
     names = js.columns["name"]
@@ -167,38 +182,35 @@ def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray
     pos_c, vel_c = np.asarray(js.columns["position"], float), np.asarray(js.columns["velocity"], float)
     npos, nvel = np.asarray(js.counts["position"]), np.asarray(js.counts["velocity"])
     clean = np.array([nm is first or nm == first for nm in names], dtype=bool) & (npos == k) & (nvel == k)
-    if index[0] is not None or index[1] is not None or index[2] is None:
+    if index[0] is not None or index[1] is not None or index[2] is None or k == 0:
         clean[:] = False
-    p = np.full((n, 12), np.nan)
-    v = np.full((n, 12), np.nan)
+    rows = np.zeros((n, kern.JOINT_COLUMNS))
+    meta = np.zeros((n, 2), np.int64)
     if clean.any():
         assert index[2] is not None
-        p[clean] = pos_c[clean][:, index[2]]
-        v[clean] = vel_c[clean][:, index[2]]
-        clean &= np.isfinite(p).all(axis=1) & np.isfinite(v).all(axis=1)
-    refused: dict[int, Reason] = {}
-    good = clean.copy()
-    if not clean.all() or _backwards(joint_ns).any():
-        last: int | None = None
-        cache: dict[tuple[str, ...], Any] = {}
-        for i, ns in enumerate(joint_ns.tolist()):
-            if last is not None and not ns > last:
-                refused[i] = Reason(ReasonCode.JOINT_STATES_BACKWARDS, "", ns, last)
-                good[i] = False
-                continue
-            if not clean[i]:
-                key = tuple(names[i])
-                found = cache.get(key)
-                if found is None:
-                    found = cache[key] = _joint_index(list(key), wanted)
-                pi, vi, err = map_joints(list(key), pos_c[i, :npos[i]], vel_c[i, :nvel[i]], found)
-                if err is not None:
-                    refused[i] = err
-                    continue
-                assert pi is not None and vi is not None
-                p[i], v[i], good[i] = pi, vi, True
-            last = ns
-    return p, v, good, refused
+        rows[clean, kern.J_POSITION:kern.J_POSITION + 12] = pos_c[clean][:, index[2]]
+        rows[clean, kern.J_VELOCITY:kern.J_VELOCITY + 12] = vel_c[clean][:, index[2]]
+    pre: dict[int, Reason] = {}
+    cache: dict[tuple[str, ...], Any] = {}
+    for i in np.flatnonzero(~clean).tolist():
+        key = tuple(names[i])
+        found = cache.get(key)
+        if found is None:
+            found = cache[key] = _joint_index(list(key), wanted)
+        err = map_joints(list(key), pos_c[i, :npos[i]], vel_c[i, :nvel[i]], found, rows[i])
+        if err is not None:
+            pre[i] = err
+            meta[i, 0] = kern.JOINT_PRE_REFUSED
+    state = JointFilterState()
+    kern.joint_rows(np.ascontiguousarray(joint_ns, dtype=np.int64), rows, meta, state.ints, state.floats,
+                    float(config.joint_accel_time_constant), float(config.max_stamp_gap))
+    reasons: dict[int, Reason] = {}
+    for i in np.flatnonzero(meta[:, 0] != kern.JOINT_OK).tolist():
+        r = joint_reason(int(meta[i, 0]), int(meta[i, 1]), float(rows[i, kern.J_GAP]), int(joint_ns[i]), pre.get(i))
+        assert r is not None
+        reasons[i] = r
+    return _Joints(rows[:, kern.J_POSITION:kern.J_POSITION + 12], rows[:, kern.J_VELOCITY:kern.J_VELOCITY + 12],
+                   rows[:, kern.J_ACCELERATION:kern.J_ACCELERATION + 12], reasons)
 
 
 @dataclass
@@ -212,96 +224,88 @@ class _Imu:
 
 
 def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
-    """imu_in_heading_frame and the angular-acceleration estimate for every good IMU sample;
-    the refused ones' reasons: a repeated stamp (the guard), or what input_stage.imu_sample (the
-    node's validation) says of a sample the vectorised check does not pass."""
+    """Every IMU sample through the node's step at once (input_kernel.imu_rows from a fresh
+    state over the rows the stamp guard passes: checks, mounting, heading frame, angular
+    acceleration, lever arm); the refused ones' reasons: a repeated stamp (the guard), or
+    input_stage.imu_reason of the step's status."""
     imu = arrays.arrays["imu"]
     c = imu.columns
     ns = np.asarray(arrays.stamp_ns["imu"], dtype=np.int64)
     m = ns.shape[0]
-    q = np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"]).reshape(m, 4)
-    w = np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"]).reshape(m, 3)
-    f = np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"]).reshape(m, 3)
-    cov0 = np.asarray(c["orientation_covariance"], float).reshape(m, -1)[:, 0]
-    raw = (q.copy(), w.copy(), f.copy())
+    raw = imu_raw(np.column_stack([np.asarray(c[f"orientation.{k}"], float) for k in "xyzw"]).reshape(m, 4),
+                  np.asarray(c["orientation_covariance"], float).reshape(m, -1)[:, 0],
+                  np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"]).reshape(m, 3),
+                  np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"]).reshape(m, 3))
     backwards = _backwards(ns)
-    good = ~backwards & (cov0 != -1.0) & np.isfinite(q).all(axis=1) & np.isfinite(w).all(axis=1) \
-        & np.isfinite(f).all(axis=1)
-    mounting = config.imu_mounting
-    if not mounting.is_identity and good.any():     # the samples in the platform's axes (model/imu_mounting.py)
-        q[good], w[good], f[good] = mounted_in_platform_axes(mounting, q[good], w[good], f[good])
-    norm = np.linalg.norm(q, axis=-1)
-    good &= ~(norm < 1e-12) & ~(np.abs(norm - 1.0) > config.quaternion_tolerance)
+    rows = np.flatnonzero(~backwards)
+    constants = imu_constants(config.imu_mounting, params.gravity, config.quaternion_tolerance, config.max_stamp_gap)
+    out = np.full((m, kern.IMU_COLUMNS), np.nan)
+    status = np.full(m, -1, np.int64)
+    frames, status[rows], _ = imu_frames(ns[rows], raw[rows], constants, AngularFilterState())
+    good = status == kern.IMU_OK
+    out[rows] = frames
+    out[~good] = np.nan
     refused: dict[int, Reason] = {}
     for i in np.flatnonzero(~good).tolist():
         if backwards[i]:
             refused[i] = Reason(ReasonCode.IMU_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
             continue
-        _, err = imu_sample(params, config, raw[0][i], cov0[i], raw[1][i], raw[2][i])
-        refused[i] = err if err is not None else Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation")
-    rows = np.flatnonzero(good)
-    attitude, w_h, linear, alpha = (np.full((m, 3), np.nan) for _ in range(4))
-    frame = imu_in_heading_frame_numpy(q[rows], w[rows], f[rows], params.gravity, config.quaternion_tolerance)
-    a, _ = angular_accelerations(ns[rows], frame.angular_velocity_world, frame.heading, AngularFilterState(),
-                                 max_gap=config.max_stamp_gap)
-    lin = frame.linear_acceleration
-    if any(mounting.xyz):               # the specific force at the platform centre
-        lin = at_platform_centre(mounting, frame.rotation, lin, frame.angular_velocity, a)
-    attitude[rows], w_h[rows], linear[rows], alpha[rows] = frame.attitude, frame.angular_velocity, lin, a
-    return _Imu(ns, attitude, w_h, linear, alpha, refused)
+        err = imu_reason(int(status[i]), float(frames[np.searchsorted(rows, i), kern.I_NORM]))
+        assert err is not None
+        refused[i] = err
+    return _Imu(ns, out[:, kern.I_ATTITUDE:kern.I_ATTITUDE + 3],
+                out[:, kern.I_ANGULAR_VELOCITY:kern.I_ANGULAR_VELOCITY + 3],
+                out[:, kern.I_LINEAR_ACCELERATION:kern.I_LINEAR_ACCELERATION + 3],
+                out[:, kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3], refused)
 
 
 def _terrain(arrays: Any) -> tuple[dict[str, np.ndarray], dict[int, Reason]]:
     """The terrain samples' columns and the refused ones' reasons: a repeated stamp (the guard),
-    or what input_stage.terrain_sample (the node's validation) says of a sample the vectorised
-    check does not pass."""
+    or input_stage.terrain_reason of the node's check over every sample at once
+    (input_kernel.terrain_rows)."""
     ter = arrays.arrays["terrain"]
     ns = np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64)
-    raw = {name: np.asarray(ter.columns[name]) for name in TERRAIN_FIELDS}
-    cols = {name: v.astype(float) for name, v in raw.items()}
+    rows = np.stack([np.asarray(ter.columns[name], dtype=float).reshape(-1, 4) for name in TERRAIN_FIELDS], axis=1)
+    status = np.empty((rows.shape[0], 3), np.int64)
+    kern.terrain_rows(rows, status)
     backwards = _backwards(ns)
-    good = ~backwards & np.isin(cols["contact_hint"], (0.0, 1.0, 2.0)).all(axis=1)
-    for name in TERRAIN_FIELDS:
-        good &= np.isfinite(cols[name]).all(axis=1)
+    good = ~backwards & (status[:, 0] == kern.TERRAIN_OK)
     refused: dict[int, Reason] = {}
     for i in np.flatnonzero(~good).tolist():
         if backwards[i]:
             refused[i] = Reason(ReasonCode.TERRAIN_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
             continue
-        _, err = terrain_sample(*(raw[name][i] for name in TERRAIN_FIELDS))
+        err = terrain_reason(status[i], rows[i])
         assert err is not None
         refused[i] = err
+    cols = {name: rows[:, f] for f, name in enumerate(TERRAIN_FIELDS)}
     cols["contact_hint"] = np.where(good[:, None], cols["contact_hint"], 0).astype(np.uint8)
     return cols, refused
-
-
-#: per kind: the reason codes of no sample received and of one older than the timeout
-_SELECT_CODES = {"imu": (ReasonCode.NO_IMU, ReasonCode.IMU_STALE),
-                 "terrain": (ReasonCode.NO_TERRAIN, ReasonCode.TERRAIN_STALE)}
 
 
 def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float,
             refused: dict[int, Reason]) -> tuple[np.ndarray, dict[int, Reason]]:
     """Index of the latest sample at or before each joint state ((n,), -1 none) and the
-    pipeline's reason where there is no fresh good one: none, too old, or the selected sample's
-    refusal (`refused`: sample row -> its reason)."""
-    sample_ns = np.asarray(sample_ns, dtype=np.int64)
-    idx = np.searchsorted(sample_ns, joint_ns, side="right") - 1
-    none, stale = _SELECT_CODES[kind]
+    pipeline's reason where there is no fresh good one (input_kernel.select_rows, the node's
+    selection, over every cycle at once; the samples arrive in stamp order, as run_messages
+    feeds them): none, too old, or the selected sample's refusal (`refused`: sample row -> its
+    reason)."""
+    sample_ns = np.ascontiguousarray(sample_ns, dtype=np.int64)
+    usable = np.ones(sample_ns.shape[0], dtype=np.bool_)
+    usable[list(refused)] = False
+    n = joint_ns.shape[0]
+    out = np.empty((n, 2), np.int64)
+    age = np.empty(n)
+    kern.select_rows(sample_ns, usable, np.ascontiguousarray(joint_ns, dtype=np.int64), float(timeout), True,
+                     out, age)
     reasons: dict[int, Reason] = {}
-    for i in np.flatnonzero(idx < 0).tolist():
-        reasons[i] = Reason(none)
-    has = idx >= 0
-    age = np.full(joint_ns.size, -np.inf)
-    age[has] = seconds(joint_ns[has] - sample_ns[idx[has]])
-    for i in np.flatnonzero(age > timeout).tolist():
-        reasons[i] = Reason(stale, "", float(age[i]), timeout)
-    if refused:
-        bad = np.zeros(sample_ns.shape[0] + 1, dtype=bool)   # (the last entry: no sample)
-        bad[list(refused)] = True
-        for i in np.flatnonzero(bad[idx] & (idx >= 0)).tolist():
-            reasons.setdefault(i, refused[int(idx[i])])
-    return idx, reasons
+    for i in np.flatnonzero(out[:, 1] != kern.SELECT_OK).tolist():
+        status = int(out[i, 1])
+        r = (refused[int(out[i, 0])] if status == kern.SELECT_REFUSED
+             else selection_reason(kind, status, float(age[i]), timeout))
+        assert r is not None
+        reasons[i] = r
+    return out[:, 0], reasons
 
 
 # --- the whole recording -------------------------------------------------------------------------
@@ -315,12 +319,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
         raise ValueError("run_batch: no joint states")
     joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)
     n = joint_ns.size
-    position, velocity, good, joint_refused = _joint_arrays(arrays, c, joint_ns)
-    acc, gap = np.full((n, 12), np.nan), np.full(n, np.nan)
-    rows_good = np.flatnonzero(good)           # the estimator sees the good joint states only
-    acc[rows_good], gap[rows_good], _ = joint_accelerations(
-        joint_ns[rows_good], velocity[rows_good], JointFilterState(), time_constant=c.joint_accel_time_constant,
-        max_gap=c.max_stamp_gap)
+    joints = _joint_arrays(arrays, c, joint_ns)
+    position, velocity, acc = joints.position, joints.velocity, joints.acceleration
     # why each cycle is UNKNOWN, in the pipeline's order (joints, imu, terrain): only the cycles
     # that have a reason get a list (a recording has few)
     reasons: dict[int, list[Reason]] = {}
@@ -328,11 +328,8 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     def add(i: int, reason: Reason) -> None:
         reasons.setdefault(i, []).append(reason)
 
-    for i in np.flatnonzero(np.isnan(acc[:, 0])).tolist():
-        if i in joint_refused:
-            add(i, joint_refused[i])
-        else:                                  # the first good one, and the first after a gap
-            add(i, Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[i])))
+    for i, r in sorted(joints.reasons.items()):    # refused, or no acceleration yet (pending)
+        add(i, r)
     imu = None
     if c.imu_required and "imu" not in arrays.arrays:
         for i in range(n):

@@ -1,51 +1,62 @@
-"""Causal input estimators of the stability pipeline (pure numpy, no ROS).
+"""Causal input estimators of the stability pipeline (no ROS): the public face of the input
+stage's compiled steps (pipeline/input_kernel.py), each written once over k samples with its
+state passed in and returned (the zi pattern of scipy.signal.lfilter: one call per message in
+the node, one per recording in evaluate, the same bits):
 
 * :func:`joint_accelerations`: joint accelerations from a stamped joint-velocity stream
-  (backward difference, optional first-order low-pass);
-* :func:`imu_in_heading_frame` and :func:`angular_accelerations`: a REP 145 IMU sample
-  expressed in the model's gravity-aligned, heading-following frame (the heading removal is the
-  model's, model/attitude.py);
+  (backward difference, optional first-order low-pass; input_kernel.joint_rows);
+* :func:`imu_frames`: REP 145 IMU samples in the model's gravity-aligned, heading-following
+  frame, the IMU's mounting removed (model/imu_mounting.py), with the angular acceleration and
+  the specific force at the platform centre (input_kernel.imu_rows; the heading removal is the
+  model's, model/attitude.remove_heading, in scalar code);
+* :class:`StampedBuffer`: the latest sample at or before a stamp (its stamps as an int64 array,
+  for input_kernel.select_rows).
 
-the estimators over k samples with their state passed in and returned (one call per message in
-the node, one per recording in evaluate: the same function; plain per-sample reference
-versions for the tests in reference/estimators.py);
-* :class:`StampedBuffer`: the latest sample at or before a stamp.
-
-Stamps are header stamps in integer nanoseconds (pipeline/stamps.py); durations (dt, gaps,
-time constants) are seconds. The model's frame (model.py) is gravity-aligned at
-the platform centre with REP 103 axes; its attitude convention is R = Rx(roll) Ry(pitch) Rz(yaw).
+Plain reference versions for the tests: reference/estimators.py. Stamps are header stamps in
+integer nanoseconds (pipeline/stamps.py); durations (dt, gaps, time constants) are seconds. The
+model's frame is gravity-aligned at the platform centre with REP 103 axes; its attitude
+convention is R = Rx(roll) Ry(pitch) Rz(yaw).
 """
 from __future__ import annotations
 
-import bisect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Generic, Optional, TypeVar
 
 import numpy as np
 
-from rover_stability.model import frames as fr
-from rover_stability.model.attitude import (
-    quaternion_to_rotation_rep,
-    quaternion_to_rotation_rep_one,
-    remove_heading,
-    rotate_about_vertical,
-    rotation_rep_to_rep_attitude_one,
-    rotation_rep_to_thesis,
-    rotation_to_attitude,
-)
-from rover_stability.model.imu_mounting import ImuMounting, remove_lever_arm, rotate_sample
+from rover_stability.model.imu_mounting import ImuMounting
+from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.stamps import ns_from_seconds
 
 
 @dataclass(frozen=True)
 class JointFilterState:
-    """The joint-acceleration filter's state between calls: the last accepted stamp (ns) and
-    velocity (12,) rad/s, and the last estimate (12,) rad/s^2 (None before the first sample,
-    or the first after a reset)."""
+    """The joint-acceleration filter's state between calls (input_kernel.joint_rows' arrays):
+    ints (3,) int64 [has a last sample, its stamp ns, has an estimate], floats (2, 12) [the last
+    velocity rad/s, the last estimate rad/s^2]. Fresh: no sample yet. The arrays are the
+    state: joint_accelerations never changes the ones it is given (the node's input stage
+    passes its own and lets the kernel update them)."""
 
-    last_ns: Optional[int] = None
-    velocity: Optional[np.ndarray] = None
-    acceleration: Optional[np.ndarray] = None
+    ints: np.ndarray = field(default_factory=lambda: np.zeros(kern.JOINT_STATE_INTS, np.int64))
+    floats: np.ndarray = field(default_factory=lambda: np.zeros(kern.JOINT_STATE_FLOATS))
+
+    @property
+    def last_ns(self) -> Optional[int]:
+        """The last accepted stamp (ns), None before the first."""
+        return int(self.ints[1]) if self.ints[0] else None
+
+    @property
+    def velocity(self) -> Optional[np.ndarray]:
+        """The last accepted velocity (12,) rad/s, None before the first."""
+        return self.floats[0].copy() if self.ints[0] else None
+
+    @property
+    def acceleration(self) -> Optional[np.ndarray]:
+        """The last estimate (12,) rad/s^2, None before one (or after a reset)."""
+        return self.floats[1].copy() if self.ints[2] else None
+
+    def copy(self) -> JointFilterState:
+        return JointFilterState(self.ints.copy(), self.floats.copy())
 
 
 def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, state: JointFilterState, *,
@@ -72,187 +83,207 @@ def joint_accelerations(stamps_ns: np.ndarray, velocity: np.ndarray, state: Join
     resets the filter (that sample starts it again). stamps_ns (k,) int64 increasing and after
     state.last_ns; velocity (k, 12). Returns (acceleration (k, 12), NaN rows where there is none;
     gap (k,) s: where there is none, NaN for a first sample or the gap that reset the filter;
-    the state after the last sample). The plain reference: reference/estimators.py."""
-    stamps = np.asarray(stamps_ns, dtype=np.int64)
-    v_all = np.asarray(velocity, dtype=float)
+    the state after the last sample). The compiled step: input_kernel.joint_rows (which the
+    input stage and the batch call with the stamp guard and the checks); the plain reference:
+    reference/estimators.py."""
+    stamps = np.ascontiguousarray(stamps_ns, dtype=np.int64)
     k = stamps.shape[0]
-    acc = np.full(v_all.shape, np.nan)
-    gap = np.full(k, np.nan)
-    tau = float(time_constant)
-    last, v_prev, a = state.last_ns, state.velocity, state.acceleration
-    for j, ns in enumerate(stamps.tolist()):
-        v = v_all[j]
-        if last is not None and v_prev is not None:
-            dt = int(ns - last) * 1e-9                          # stamps.seconds
-            if dt > max_gap:
-                gap[j] = dt
-                last, v_prev, a = ns, v, None
-                continue
-            raw = (v - v_prev) / dt
-            a = raw if tau <= 0.0 or a is None else a + (dt / (tau + dt)) * (raw - a)
-            acc[j] = a
-        last, v_prev = ns, v
-    return acc, gap, JointFilterState(last, None if v_prev is None else np.array(v_prev),
-                                      None if a is None else np.array(a))
-
-
-def mounted_in_platform_axes(mounting: ImuMounting, orientation_xyzw: np.ndarray, angular_velocity_imu: np.ndarray,
-                             specific_force_imu: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """m IMU samples (orientations (m, 4), vectors (m, 3)) of a mounted IMU in the platform's
-    axes (model/imu_mounting.rotate_sample, one sample per call: the node's bits)."""
-    q, w, f = (np.array(a, dtype=float) for a in (orientation_xyzw, angular_velocity_imu, specific_force_imu))
-    for j in range(q.shape[0]):
-        q[j], w[j], f[j] = rotate_sample(mounting, q[j], w[j], f[j])
-    return q, w, f
-
-
-def at_platform_centre(mounting: ImuMounting, rotation: np.ndarray, linear_acceleration: np.ndarray,
-                       angular_velocity: np.ndarray, angular_acceleration: np.ndarray) -> np.ndarray:
-    """The heading frame's linear accelerations (m, 3) of m samples of an IMU mounted off the
-    platform centre at the centre: the lever arm's terms removed (imu_mounting.remove_lever_arm
-    with r = rotation (m, 3, 3) @ the lever arm, one sample per call: the node's bits)."""
-    out = np.array(linear_acceleration, dtype=float)
-    for j in range(out.shape[0]):
-        out[j] = remove_lever_arm(out[j], angular_velocity[j], angular_acceleration[j],
-                                  rotation[j] @ mounting.lever_arm)
-    return out
+    rows = np.zeros((k, kern.JOINT_COLUMNS))
+    v = np.asarray(velocity, dtype=float).reshape(k, 12)
+    rows[:, kern.J_VELOCITY:kern.J_VELOCITY + 12] = v
+    meta = np.zeros((k, 2), np.int64)
+    out = state.copy()
+    kern.joint_rows(stamps, rows, meta, out.ints, out.floats, float(time_constant), float(max_gap))
+    if np.any((meta[:, 0] != kern.JOINT_OK) & (meta[:, 0] != kern.JOINT_PENDING)):
+        raise ValueError("joint_accelerations: stamps must increase and follow state.last_ns")
+    return rows[:, kern.J_ACCELERATION:kern.J_ACCELERATION + 12], rows[:, kern.J_GAP], out
 
 
 @dataclass(frozen=True)
 class AngularFilterState:
-    """The angular-acceleration estimate's state between calls: the last IMU stamp (ns) and its
-    world angular velocity (3,) rad/s (None before the first)."""
+    """The angular-acceleration estimate's state between calls (input_kernel.imu_rows' arrays):
+    ints (2,) int64 [has a last good sample, its stamp ns], floats (3,) its world angular
+    velocity rad/s."""
 
-    last_ns: Optional[int] = None
-    angular_velocity_world: Optional[np.ndarray] = None
+    ints: np.ndarray = field(default_factory=lambda: np.zeros(2, np.int64))
+    floats: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def last_ns(self) -> Optional[int]:
+        return int(self.ints[1]) if self.ints[0] else None
+
+    @property
+    def angular_velocity_world(self) -> Optional[np.ndarray]:
+        return self.floats.copy() if self.ints[0] else None
+
+    def copy(self) -> AngularFilterState:
+        return AngularFilterState(self.ints.copy(), self.floats.copy())
 
 
-def angular_accelerations(stamps_ns: np.ndarray, angular_velocity_world: np.ndarray, heading: np.ndarray,
-                          state: AngularFilterState, *, max_gap: float) -> tuple[np.ndarray, AngularFilterState]:
-    """Platform angular accelerations (rad/s^2) of m good IMU samples in order: the backward
-    difference of omega_world over consecutive IMU stamps, expressed in each sample's heading
-    frame (rotate_about_vertical by heading (m,) rad); zero for the first sample and after a gap
-    > max_gap (no low-pass: the IMU rate is usually high and its gyro clean). State passed in
-    and returned as joint_accelerations' (a block gives its samples' bits). Returns ((m, 3),
-    the state after the last sample)."""
-    stamps = np.asarray(stamps_ns, dtype=np.int64)
-    w = np.asarray(angular_velocity_world, dtype=float).reshape(-1, 3)
+def imu_constants(mounting: ImuMounting, gravity: float, unit_tolerance: float, max_gap: float) -> np.ndarray:
+    """input_kernel.imu_rows' constants (IMU_CONSTANTS,) of a configuration: gravity (m/s^2), the
+    quaternion's unit tolerance, max_gap (s) and the mounting (model/imu_mounting.py)."""
+    par = np.zeros(kern.IMU_CONSTANTS)
+    par[0], par[1], par[2] = float(gravity), float(unit_tolerance), float(max_gap)
+    par[3] = 0.0 if mounting.is_identity else 1.0
+    par[4] = 1.0 if any(mounting.xyz) else 0.0
+    par[5:14] = np.asarray(mounting.rotation, dtype=float).reshape(9)
+    q = mounting.quaternion
+    par[14:18] = (-q[0], -q[1], -q[2], q[3])                  # q_PI^-1 (rotate_sample's q_ip)
+    par[18:21] = mounting.lever_arm
+    return par
+
+
+def imu_raw(orientation_xyzw: np.ndarray, orientation_covariance0: np.ndarray, angular_velocity_body: np.ndarray,
+            specific_force_body: np.ndarray) -> np.ndarray:
+    """input_kernel.imu_rows' raw rows (m, IMU_RAW_COLUMNS) of m samples: orientations (m, 4)
+    x, y, z, w, orientation_covariance[0] (m,), angular velocities and specific forces (m, 3)."""
+    q = np.asarray(orientation_xyzw, dtype=float).reshape(-1, 4)
+    raw = np.empty((q.shape[0], kern.IMU_RAW_COLUMNS))
+    raw[:, 0:4] = q
+    raw[:, 4:7] = np.asarray(angular_velocity_body, dtype=float).reshape(-1, 3)
+    raw[:, 7:10] = np.asarray(specific_force_body, dtype=float).reshape(-1, 3)
+    raw[:, 10] = np.asarray(orientation_covariance0, dtype=float).reshape(-1)
+    return raw
+
+
+def imu_frames(stamps_ns: np.ndarray, raw: np.ndarray, constants: np.ndarray, state: AngularFilterState
+               ) -> tuple[np.ndarray, np.ndarray, AngularFilterState]:
+    """m IMU samples in the model's heading frame with their angular accelerations
+    (input_kernel.imu_rows, whose docstring states the formulas), the state passed in and
+    returned (a block gives its samples' bits). stamps_ns (m,) int64 in order; raw (m,
+    IMU_RAW_COLUMNS) (:func:`imu_raw`); constants: :func:`imu_constants`. Returns (rows (m,
+    IMU_COLUMNS): :class:`ImuFrameSample` reads one; status (m,) int64: input_kernel.IMU_OK or
+    why the sample is refused; the state after the last sample)."""
+    stamps = np.ascontiguousarray(stamps_ns, dtype=np.int64)
     m = stamps.shape[0]
-    alpha = np.zeros((m, 3))
-    if m == 0:
-        return alpha, state
-    if state.last_ns is not None and state.angular_velocity_world is not None:
-        prev_ns = np.concatenate([[state.last_ns], stamps[:-1]])
-        prev_w = np.concatenate([state.angular_velocity_world[None, :], w[:-1]])
-        rows = np.arange(m)
-    else:
-        prev_ns, prev_w, rows = stamps[:-1], w[:-1], np.arange(1, m)
-    dt = (stamps[rows] - prev_ns).astype(np.float64) * 1e-9
-    d = rotate_about_vertical((w[rows] - prev_w) / dt[:, None], np.asarray(heading, dtype=float).reshape(-1)[rows])
-    ok = ~(dt > max_gap)
-    alpha[rows[ok]] = d[ok]
-    return alpha, AngularFilterState(int(stamps[-1]), np.array(w[-1]))
+    out = np.full((m, kern.IMU_COLUMNS), np.nan)
+    status = np.empty(m, np.int64)
+    new = state.copy()
+    kern.imu_rows(stamps, np.ascontiguousarray(raw, dtype=float), constants, new.ints, new.floats, out, status)
+    return out, status, new
 
 
-@dataclass(frozen=True)
 class ImuFrameSample:
-    """One IMU sample in the model's frame (or m samples: every field with a leading (m,) axis,
-    from :func:`imu_in_heading_frame_numpy`).
+    """One IMU sample in the model's frame: a view of one row of :func:`imu_frames` (its
+    IMU_COLUMNS layout, input_kernel.py).
 
     rotation: (3, 3) body to heading frame (REP 103); attitude: (3,) [roll, pitch, yaw = 0] (rad)
     in the model's convention; angular_velocity_world: (3,) rad/s in the IMU's world frame (for
-    differencing); heading: () rad, the world frame's turn into the heading frame
+    differencing); heading: rad, the world frame's turn into the heading frame
     (model.attitude.heading); angular_velocity: (3,) rad/s and linear_acceleration: (3,) m/s^2
-    without gravity, both in the heading frame.
+    without gravity at the platform centre, both in the heading frame; angular_acceleration:
+    (3,) rad/s^2 in the heading frame.
     """
 
-    rotation: np.ndarray
-    attitude: np.ndarray
-    angular_velocity_world: np.ndarray
-    heading: np.ndarray
-    angular_velocity: np.ndarray
-    linear_acceleration: np.ndarray
+    __slots__ = ("row",)
 
+    def __init__(self, row: np.ndarray) -> None:
+        self.row = row
 
-def imu_in_heading_frame(orientation_xyzw: np.ndarray, angular_velocity_body: np.ndarray,
-                         specific_force_body: np.ndarray, gravity: float,
-                         unit_tolerance: float) -> ImuFrameSample:
-    """Convert one REP 145 IMU sample (orientation of the body in a gravity-aligned world frame,
-    angular velocity and specific force in the body frame) to the model's frame.
+    @property
+    def attitude(self) -> np.ndarray:
+        return self.row[kern.I_ATTITUDE:kern.I_ATTITUDE + 3]
 
-    omega_world = R omega_body; a_world = R f + (0, 0, -g); the orientation and both vectors are
-    then turned about z into the heading frame by the model's heading removal
-    (model.attitude.remove_heading, rotate_about_vertical: the one definition, which RoverModel
-    applies to a given attitude too). Raises attitude.QuaternionError for a non-finite, zero or
-    non-unit quaternion.
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        return self.row[kern.I_ANGULAR_VELOCITY:kern.I_ANGULAR_VELOCITY + 3]
 
-    One sample: the quaternion -> rotation and the attitude angles in scalar code, the rest as
-    :func:`imu_in_heading_frame_numpy` (the stacked formulation, pipeline/batch.py) computes it,
-    so both give identical bits (test_pipeline checks it) at a fraction of the per-call overhead.
-    """
-    x, y, z, w = (float(v) for v in orientation_xyzw)
-    R = np.array(quaternion_to_rotation_rep_one(x, y, z, w, unit_tolerance)).reshape(3, 3)
-    w_world = (R @ np.asarray(angular_velocity_body, dtype=float)[:, None])[:, 0]
-    a_world = (R @ np.asarray(specific_force_body, dtype=float)[:, None])[:, 0] + np.array((0.0, 0.0, -gravity))
-    psi, Rh = remove_heading(R)
-    att: np.ndarray = np.array(rotation_rep_to_rep_attitude_one(Rh.ravel().tolist()))
-    return ImuFrameSample(rotation=Rh, attitude=att, angular_velocity_world=w_world, heading=psi,
-                          angular_velocity=rotate_about_vertical(w_world, psi),
-                          linear_acceleration=rotate_about_vertical(a_world, psi))
+    @property
+    def linear_acceleration(self) -> np.ndarray:
+        return self.row[kern.I_LINEAR_ACCELERATION:kern.I_LINEAR_ACCELERATION + 3]
 
+    @property
+    def angular_acceleration(self) -> np.ndarray:
+        return self.row[kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3]
 
-def imu_in_heading_frame_numpy(orientation_xyzw: np.ndarray, angular_velocity_body: np.ndarray,
-                               specific_force_body: np.ndarray, gravity: float,
-                               unit_tolerance: float) -> ImuFrameSample:
-    """imu_in_heading_frame with numpy arrays, for one sample or m stacked ones: orientations
-    (..., 4), angular velocities and specific forces (..., 3) -> an ImuFrameSample whose fields
-    have the same leading axes (pipeline/batch.py brings a whole recording at once)."""
-    R = quaternion_to_rotation_rep(np.asarray(orientation_xyzw, dtype=float), unit_tolerance)
-    w_world = (R @ np.asarray(angular_velocity_body, dtype=float)[..., None])[..., 0]
-    a_world = (R @ np.asarray(specific_force_body, dtype=float)[..., None])[..., 0] + np.array([0.0, 0.0, -gravity])
-    psi, Rh = remove_heading(R)
-    att = fr.attitude_to_rep(rotation_to_attitude(rotation_rep_to_thesis(Rh)))
-    return ImuFrameSample(rotation=Rh, attitude=np.asarray(att, float), angular_velocity_world=w_world,
-                          heading=psi, angular_velocity=rotate_about_vertical(w_world, psi),
-                          linear_acceleration=rotate_about_vertical(a_world, psi))
+    @property
+    def heading(self) -> float:
+        return float(self.row[kern.I_HEADING])
+
+    @property
+    def angular_velocity_world(self) -> np.ndarray:
+        return self.row[kern.I_ANGULAR_VELOCITY_WORLD:kern.I_ANGULAR_VELOCITY_WORLD + 3]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return self.row[kern.I_ROTATION:kern.I_ROTATION + 9].reshape(3, 3)
 
 
 T = TypeVar("T")
 
 
 class StampedBuffer(Generic[T]):
-    """Samples ordered by stamp (ns, appended in increasing stamp order), pruned to `duration` s
-    behind the newest (one older sample is kept so that a lookup just behind still succeeds)."""
+    """Samples ordered by stamp (ns, appended in non-decreasing stamp order), pruned to
+    `duration` s behind the newest (one older sample is kept so that a lookup just behind still
+    succeeds) and to max_len samples. The stamps and whether each sample is usable (not refused)
+    are int64 / bool arrays (:attr:`stamps`, :attr:`usable`: input_kernel.select_rows reads them);
+    the items a list beside them."""
 
     def __init__(self, duration: float, max_len: int = 20000) -> None:
         self.duration = float(duration)
         self._duration_ns = ns_from_seconds(duration)
         self.max_len = int(max_len)
-        self._stamps: list[int] = []
+        self._ns = np.empty(64, np.int64)
+        self._ok = np.empty(64, np.bool_)
         self._items: list[T] = []
+        self._start = 0                  # the first kept sample (the arrays and the list alike)
+        self._newest: Optional[int] = None
 
     def __len__(self) -> int:
-        return len(self._items)
+        return len(self._items) - self._start
 
     @property
     def newest_stamp(self) -> Optional[int]:
-        return self._stamps[-1] if self._stamps else None
+        return self._newest
 
-    def append(self, stamp: int, item: T) -> None:
-        if self._stamps and stamp < self._stamps[-1]:
+    @property
+    def stamps(self) -> np.ndarray:
+        """(len,) int64: the kept samples' stamps (a view, valid until the next append)."""
+        return self._ns[self._start:len(self._items)]
+
+    @property
+    def usable(self) -> np.ndarray:
+        """(len,) bool: whether each kept sample is usable (a view, valid until the next append)."""
+        return self._ok[self._start:len(self._items)]
+
+    def item(self, i: int) -> T:
+        """The i-th kept sample (the index :attr:`stamps` gives)."""
+        return self._items[self._start + i]
+
+    def append(self, stamp: int, item: T, usable: bool = True) -> None:
+        newest = self._newest
+        if newest is not None and stamp < newest:
             raise ValueError("StampedBuffer.append: stamps must not decrease")
-        self._stamps.append(stamp)
+        end = len(self._items)
+        if end == self._ns.shape[0]:
+            self._compact()
+            end = len(self._items)
+        self._ns[end] = stamp
+        self._ok[end] = usable
         self._items.append(item)
+        self._newest = stamp
         horizon = stamp - self._duration_ns
-        cut = bisect.bisect_left(self._stamps, horizon) - 1   # keep one sample before the horizon
-        cut = max(cut, len(self._stamps) - self.max_len)
-        if cut > 0:
-            del self._stamps[:cut]
-            del self._items[:cut]
+        start = self._start
+        ns = self._ns
+        while end - start >= 1 and ns[start + 1] < horizon:     # keep one sample before the horizon
+            start += 1
+        self._start = max(start, end + 1 - self.max_len)
+
+    def _compact(self) -> None:
+        """Drop the pruned samples from the front, and grow the arrays when more than half is kept."""
+        start, end = self._start, len(self._items)
+        keep = end - start
+        size = self._ns.shape[0] * (2 if keep > self._ns.shape[0] // 2 else 1)
+        ns, ok = np.empty(size, np.int64), np.empty(size, np.bool_)
+        ns[:keep], ok[:keep] = self._ns[start:end], self._ok[start:end]
+        self._ns, self._ok = ns, ok
+        del self._items[:start]
+        self._start = 0
 
     def latest_at(self, stamp: int) -> Optional[tuple[int, T]]:
         """(stamp, item) of the last sample with sample stamp <= `stamp`, or None."""
-        i = bisect.bisect_right(self._stamps, stamp)
+        i = int(np.searchsorted(self.stamps, stamp, side="right"))
         if i == 0:
             return None
-        return self._stamps[i - 1], self._items[i - 1]
+        return int(self._ns[self._start + i - 1]), self._items[self._start + i - 1]

@@ -1,17 +1,24 @@
-"""The pipeline's input stage (pure numpy, no ROS): validate and keep the latest inputs.
+"""The pipeline's input stage (no ROS): validate and keep the latest inputs.
 
 Each input (a sensor_msgs/JointState, a REP 145 sensor_msgs/Imu, a TerrainContact) arrives as
 plain values with its header stamp (int ns). The stage validates it (never raising on bad data:
 a bad message is recorded with its reason), estimates the joint and angular accelerations
-(estimation.py) and keeps the IMU and terrain samples in stamp-ordered buffers.
-:meth:`InputStage.select` then picks the inputs of the cycle at a joint-state stamp: the latest
-IMU and terrain samples stamped at or before it, each within its timeout, or the reasons why not.
+and keeps the IMU and terrain samples in stamp-ordered buffers. :meth:`InputStage.select` then
+picks the inputs of the cycle at a joint-state stamp: the latest IMU and terrain samples
+stamped at or before it, each within its timeout, or the reasons why not.
+
+The checks on values, the estimators and the selection are the compiled steps of
+input_kernel.py, called here with one message (n = 1) and by pipeline/batch.py with a whole
+recording; what Python checks here is only what a compiled step cannot see (a field that is not
+numeric or has the wrong size, a JointState's names). The reasons are worded from the steps'
+status codes by the functions below (:func:`joint_reason`, :func:`imu_reason`,
+:func:`terrain_reason`, :func:`selection_reason`), the node's and evaluate's alike.
 """
 from __future__ import annotations
 
 import enum
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Generic, Optional, TypeVar
 
 import numpy as np
@@ -19,17 +26,14 @@ import numpy as np
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import QuaternionError
 from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.config import PipelineConfig, TerrainSource
 from rover_stability.pipeline.estimation import (
     AngularFilterState,
     ImuFrameSample,
     JointFilterState,
     StampedBuffer,
-    angular_accelerations,
-    at_platform_centre,
-    imu_in_heading_frame,
-    joint_accelerations,
-    mounted_in_platform_axes,
+    imu_constants,
 )
 from rover_stability.pipeline.grid_map_terrain import ElevationMap, GridMapError, elevation_map
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
@@ -115,14 +119,23 @@ class JointRecord:
     error: Optional[Reason] = None
 
 
-@dataclass(frozen=True)
 class ImuRecord:
-    """One IMU sample in the model's frame and its angular acceleration (3,) rad/s^2, or the
-    reason it cannot be used."""
+    """One IMU sample in the model's frame (frame: a view of its input_kernel.imu_rows row) and
+    its angular acceleration (3,) rad/s^2, or the reason it cannot be used."""
 
-    frame: Optional[ImuFrameSample] = None
-    angular_acceleration: Optional[np.ndarray] = None
-    error: Optional[Reason] = None
+    __slots__ = ("row", "error")
+
+    def __init__(self, row: Optional[np.ndarray] = None, error: Optional[Reason] = None) -> None:
+        self.row = row
+        self.error = error
+
+    @property
+    def frame(self) -> Optional[ImuFrameSample]:
+        return None if self.row is None else ImuFrameSample(self.row)
+
+    @property
+    def angular_acceleration(self) -> Optional[np.ndarray]:
+        return None if self.row is None else self.row[kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3]
 
 
 @dataclass(frozen=True)
@@ -194,120 +207,168 @@ def _joint_index(names: list[str], wanted: list[str]) -> _JointIndex:
     return duplicate, None, np.array([index[name] for name in wanted], dtype=np.intp)
 
 
-def map_joints(names: list[str], position: Any, velocity: Any, index: _JointIndex
-               ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
-    """A JointState's positions and velocities (12,) in frames.JOINTS order, or the reason it is
-    refused (index: _joint_index of its names): the one validation of a joint state, the node's
-    per message and evaluate's for the messages its vectorised check does not pass."""
+def map_joints(names: list[str], position: Any, velocity: Any, index: _JointIndex, row: np.ndarray
+               ) -> Optional[Reason]:
+    """A JointState's layout check (what the compiled input_kernel.joint_rows cannot see):
+    numeric fields, no name twice, as many positions and velocities as names, every joint named
+    (index: _joint_index of its names). None and the positions and velocities in frames.JOINTS
+    order written into row[J_POSITION:J_POSITION + 12] and row[J_VELOCITY:J_VELOCITY + 12]
+    (a joint_rows row), or the reason it is refused. The node's per message and evaluate's for
+    the messages whose names or counts are not the recording's first."""
     try:
         p = np.asarray(position, dtype=float).reshape(-1)
         v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        return None, None, Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
+        return Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
     duplicate, missing, idx = index
     if duplicate is not None:
-        return None, None, duplicate
+        return duplicate
     if p.size != len(names):
-        return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
+        return Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
     if v.size == 0:
-        return None, None, Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
+        return Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
     if v.size != len(names):
-        return None, None, Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
+        return Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
     if missing is not None:
-        return None, None, missing
+        return missing
     assert idx is not None
-    pos, vel = p[idx], v[idx]
-    for what, arr in (("position", pos), ("velocity", vel)):
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            return None, None, Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[bad[0]], detail=what)
-    return pos, vel, None
+    np.take(p, idx, out=row[kern.J_POSITION:kern.J_POSITION + 12])
+    np.take(v, idx, out=row[kern.J_VELOCITY:kern.J_VELOCITY + 12])
+    return None
 
 
-def imu_sample(params: RoverParams, config: PipelineConfig, orientation_xyzw: Any, orientation_covariance0: float,
-               angular_velocity_body: Any, linear_acceleration_body: Any
-               ) -> tuple[Optional[ImuFrameSample], Optional[Reason]]:
-    """A sensor_msgs/Imu (REP 145) in the model's heading frame (mounting removed, the lever arm
-    not yet: it needs the angular acceleration), or the reason it is refused: the one validation
-    of an IMU sample, the node's per message and evaluate's for the samples its vectorised check
-    does not pass."""
-    q, e1 = _vector(orientation_xyzw, 4, "imu", "orientation")
-    w, e2 = _vector(angular_velocity_body, 3, "imu", "angular_velocity")
-    f, e3 = _vector(linear_acceleration_body, 3, "imu", "linear_acceleration")
-    err = e1 or e2 or e3
-    try:
-        no_orientation = float(orientation_covariance0) == -1.0
-    except (TypeError, ValueError):
-        no_orientation = False
-        err = err or Reason(ReasonCode.IMU_NOT_NUMERIC, "orientation_covariance[0]")
-    if err is None and no_orientation:
-        err = Reason(ReasonCode.IMU_NO_ORIENTATION)
-    if err is None and w is not None and not np.all(np.isfinite(w)):
-        err = Reason(ReasonCode.IMU_NOT_FINITE, "angular_velocity")
-    if err is None and f is not None and not np.all(np.isfinite(f)):
-        err = Reason(ReasonCode.IMU_NOT_FINITE, "linear_acceleration")
-    if err is not None:
-        return None, err
-    assert q is not None and w is not None and f is not None
-    mounting = config.imu_mounting
-    if not mounting.is_identity:        # the sample in the platform's axes (model/imu_mounting.py)
-        qs, ws, fs = mounted_in_platform_axes(mounting, q[None, :], w[None, :], f[None, :])
-        q, w, f = qs[0], ws[0], fs[0]
-    try:
-        return imu_in_heading_frame(q, w, f, params.gravity, config.quaternion_tolerance), None
-    except QuaternionError as exc:
-        return None, Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=str(exc))
+def joint_reason(status: int, value: int, gap: float, stamp_ns: int, pre: Optional[Reason]) -> Optional[Reason]:
+    """The reason of a joint state from input_kernel.joint_rows' status and value (meta row), the
+    gap (s) of a PENDING one, its stamp (ns) and the Python check's reason (PRE_REFUSED); None
+    when it is OK."""
+    if status == kern.JOINT_OK:
+        return None
+    if status == kern.JOINT_PENDING:
+        return Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap))
+    if status == kern.JOINT_BACKWARDS:
+        return Reason(ReasonCode.JOINT_STATES_BACKWARDS, "", stamp_ns, int(value))
+    if status == kern.JOINT_POSITION_NOT_FINITE:
+        return Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[int(value)], detail="position")
+    if status == kern.JOINT_VELOCITY_NOT_FINITE:
+        return Reason(ReasonCode.JOINT_NOT_FINITE, fr.JOINTS[int(value)], detail="velocity")
+    assert pre is not None
+    return pre
 
 
-def terrain_sample(ground_height: Any, slope_longitudinal: Any, slope_lateral: Any, contact_hint: Any
-                   ) -> tuple[dict[str, np.ndarray], Optional[Reason]]:
-    """A TerrainContact's fields (4,) each (contact_hint uint8), or the reason it is refused: the
-    one validation of a terrain sample (the node's per message, evaluate's for the samples its
-    vectorised check does not pass)."""
-    vals: dict[str, np.ndarray] = {}
-    for name, value in (("ground_height", ground_height), ("slope_longitudinal", slope_longitudinal),
-                        ("slope_lateral", slope_lateral), ("contact_hint", contact_hint)):
-        a, e = _vector(value, 4, "terrain", name)
+def imu_row(orientation_xyzw: Any, orientation_covariance0: Any, angular_velocity_body: Any,
+            linear_acceleration_body: Any, row: np.ndarray) -> Optional[Reason]:
+    """An IMU sample's fields into `row` (an input_kernel.imu_rows raw row), or the reason it is
+    refused before its values are checked: a field not numeric or of the wrong size."""
+    err = None
+    for name, value, n, at in (("orientation", orientation_xyzw, 4, 0),
+                               ("angular_velocity", angular_velocity_body, 3, 4),
+                               ("linear_acceleration", linear_acceleration_body, 3, 7)):
+        a, e = _vector(value, n, "imu", name)
         if e is not None:
-            return vals, e
-        assert a is not None
-        bad = np.flatnonzero(~np.isfinite(a))
-        if bad.size:
-            return vals, Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=name)
-        if name == "contact_hint":
-            bad = np.flatnonzero(~np.isin(a, (0.0, 1.0, 2.0)))
-            if bad.size:
-                return vals, Reason(ReasonCode.TERRAIN_BAD_HINT, fr.WHEELS[bad[0]], float(a[bad[0]]))
-            a = a.astype(np.uint8)
-        vals[name] = a
-    return vals, None
+            err = err or e
+        elif err is None:
+            row[at:at + n] = a
+    try:
+        row[10] = float(orientation_covariance0)
+    except (TypeError, ValueError):
+        err = err or Reason(ReasonCode.IMU_NOT_NUMERIC, "orientation_covariance[0]")
+    return err
+
+
+def imu_reason(status: int, norm: float) -> Optional[Reason]:
+    """The reason of an IMU sample from input_kernel.imu_rows' status (norm: |q| after the
+    mounting); None when it is OK."""
+    if status == kern.IMU_OK:
+        return None
+    if status == kern.IMU_NO_ORIENTATION:
+        return Reason(ReasonCode.IMU_NO_ORIENTATION)
+    if status == kern.IMU_ANGULAR_VELOCITY_NOT_FINITE:
+        return Reason(ReasonCode.IMU_NOT_FINITE, "angular_velocity")
+    if status == kern.IMU_LINEAR_ACCELERATION_NOT_FINITE:
+        return Reason(ReasonCode.IMU_NOT_FINITE, "linear_acceleration")
+    if status == kern.IMU_QUATERNION_NOT_FINITE:
+        text = "orientation quaternion is not finite"
+    elif status == kern.IMU_QUATERNION_ZERO:
+        text = "orientation quaternion is zero"
+    else:
+        text = f"orientation quaternion is not unit (|q| = {abs(float(norm) - 1.0) + 1.0:.6f})"
+    return Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=text)
+
+
+#: TerrainContact's fields, in the order of input_kernel.terrain_rows' rows
+_TERRAIN_FIELDS = ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")
+
+
+def terrain_row(ground_height: Any, slope_longitudinal: Any, slope_lateral: Any, contact_hint: Any,
+                row: np.ndarray) -> Optional[Reason]:
+    """A TerrainContact's fields into `row` (4, 4) (an input_kernel.terrain_rows row), or the
+    reason it is refused before its values are checked: a field not numeric or of the wrong size.
+    The fields are checked in order, each one's values before the next one's shape (a non-finite
+    value of an earlier field is the reason)."""
+    for f, value in enumerate((ground_height, slope_longitudinal, slope_lateral, contact_hint)):
+        a, e = _vector(value, 4, "terrain", _TERRAIN_FIELDS[f])
+        if e is not None:
+            for g in range(f):
+                bad = np.flatnonzero(~np.isfinite(row[g]))
+                if bad.size:
+                    return Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=_TERRAIN_FIELDS[g])
+            return e
+        row[f] = a
+    return None
+
+
+def terrain_reason(status: np.ndarray, rows: np.ndarray) -> Optional[Reason]:
+    """The reason of a terrain sample from input_kernel.terrain_rows' status (3,) and its row
+    (4, 4); None when it is OK."""
+    code, f, wheel = int(status[0]), int(status[1]), int(status[2])
+    if code == kern.TERRAIN_OK:
+        return None
+    if code == kern.TERRAIN_NOT_FINITE:
+        return Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[wheel], detail=_TERRAIN_FIELDS[f])
+    return Reason(ReasonCode.TERRAIN_BAD_HINT, fr.WHEELS[wheel], float(rows[3, wheel]))
+
+
+def selection_reason(kind: str, status: int, age: float, timeout: float) -> Optional[Reason]:
+    """The reason of input_kernel.select_rows' status for `kind` (age, timeout: s); None for
+    OK and for REFUSED (the selected sample's own reason applies)."""
+    codes = _CODES[kind]
+    if status == kern.SELECT_MISSING:
+        return Reason(codes[_MISSING])
+    if status == kern.SELECT_NOT_BEFORE:
+        return Reason(codes[_NOT_BEFORE])
+    if status == kern.SELECT_STALE:
+        return Reason(codes[_STALE], "", float(age), timeout)
+    return None
 
 
 R = TypeVar("R", ImuRecord, TerrainRecord, GridMapRecord, OdometryRecord)
 
 
 class _Selector(Generic[R]):
-    """A stamp-ordered buffer of one input kind and its timeout."""
+    """A stamp-ordered buffer of one input kind and its timeout; :meth:`select` is
+    input_kernel.select_rows at one cycle."""
 
     def __init__(self, kind: str, duration: float, timeout: float) -> None:
         self.kind = kind
         self.timeout = float(timeout)
         self.buffer: StampedBuffer[R] = StampedBuffer(duration)
+        self._t = np.zeros(1, np.int64)
+        self._out = np.zeros((1, 2), np.int64)
+        self._age = np.zeros(1)
+
+    def append(self, stamp_ns: int, record: R) -> None:
+        self.buffer.append(stamp_ns, record, record.error is None)
 
     def select(self, t_ns: int) -> tuple[Optional[R], Optional[Reason]]:
-        found = self.buffer.latest_at(t_ns)
-        codes = _CODES[self.kind]
-        if found is None:
-            if self.buffer.newest_stamp is None:
-                return None, Reason(codes[_MISSING])
-            return None, Reason(codes[_NOT_BEFORE])
-        stamp, record = found
-        age = seconds(t_ns - stamp)
-        if age > self.timeout:
-            return None, Reason(codes[_STALE], "", age, self.timeout)
-        if record.error is not None:
-            return None, record.error
-        return record, None
+        buf = self.buffer
+        self._t[0] = t_ns
+        kern.select_rows(buf.stamps, buf.usable, self._t, self.timeout, False, self._out, self._age)
+        status = int(self._out[0, 1])
+        if status == kern.SELECT_OK:
+            return buf.item(int(self._out[0, 0])), None
+        if status == kern.SELECT_REFUSED:
+            return None, buf.item(int(self._out[0, 0])).error
+        return None, selection_reason(self.kind, status, float(self._age[0]), self.timeout)
 
 
 class InputStage:
@@ -316,8 +377,13 @@ class InputStage:
     def __init__(self, params: RoverParams, config: PipelineConfig) -> None:
         self.params = params
         self.config = c = config
+        # the compiled steps' state (input_kernel.joint_rows, imu_rows), updated in place
         self._joint_filter = JointFilterState()
         self._angular_filter = AngularFilterState()
+        self._imu_constants = imu_constants(c.imu_mounting, params.gravity, c.quaternion_tolerance, c.max_stamp_gap)
+        self._stamp = np.zeros(1, np.int64)
+        self._imu_status = np.zeros(1, np.int64)
+        self._terrain_status = np.zeros((1, 3), np.int64)
         self._guards = {kind: StampGuard(str(kind)) for kind in MessageKind}
         self.joint: Optional[JointRecord] = None
         self._imu: _Selector[ImuRecord] = _Selector("imu", c.buffer_duration, c.imu_timeout)
@@ -364,30 +430,29 @@ class InputStage:
         """A sensor_msgs/JointState (names, positions in rad, velocities in rad/s, any order,
         extra joints ignored). Returns "" or the reason the next cycle will be UNKNOWN."""
         stamp_ns = int(stamp_ns)
-        guard = self._guards[MessageKind.JOINT_STATES]
-        error = guard.check(stamp_ns)
-        pos = vel = None
-        if error is None:
-            pos, vel, error = self._map_joints(list(names), position, velocity)
-        if error is not None:
-            self.joint = JointRecord(stamp_ns=stamp_ns, error=error)
-            return reason_text((error,))
-        assert pos is not None and vel is not None
-        guard.accept(stamp_ns)
+        names = list(names)
+        rows = np.empty((1, kern.JOINT_COLUMNS))
+        meta = np.zeros((1, 2), np.int64)
+        pre = map_joints(names, position, velocity, self._joint_index(names), rows[0])
+        if pre is not None:
+            meta[0, 0] = kern.JOINT_PRE_REFUSED
+        self._stamp[0] = stamp_ns
         c = self.config
-        accs, gap, self._joint_filter = joint_accelerations(
-            np.array([stamp_ns], dtype=np.int64), vel[None, :], self._joint_filter,
-            time_constant=c.joint_accel_time_constant, max_gap=c.max_stamp_gap)
-        acc: Optional[np.ndarray] = accs[0]
-        if np.isnan(accs[0, 0]):  # none yet: the first joint state (gap NaN) or the first after a gap (s)
-            acc = None
-            error = Reason(ReasonCode.JOINT_ACCELERATION_PENDING, "", float(gap[0]))
-        self.joint = JointRecord(stamp_ns=stamp_ns, position=pos, velocity=vel, acceleration=acc, error=error)
+        state = self._joint_filter
+        # the stamp guard, the finiteness check and the filter (its state updated in place)
+        kern.joint_rows(self._stamp, rows, meta, state.ints, state.floats, c.joint_accel_time_constant,
+                        c.max_stamp_gap)
+        status = int(meta[0, 0])
+        error = joint_reason(status, int(meta[0, 1]), float(rows[0, kern.J_GAP]), stamp_ns, pre)
+        if status not in (kern.JOINT_OK, kern.JOINT_PENDING):
+            self.joint = JointRecord(stamp_ns=stamp_ns, error=error)
+            return reason_text((error,) if error is not None else ())
+        row = rows[0]
+        self.joint = JointRecord(stamp_ns=stamp_ns, position=row[kern.J_POSITION:kern.J_POSITION + 12],
+                                 velocity=row[kern.J_VELOCITY:kern.J_VELOCITY + 12],
+                                 acceleration=(row[kern.J_ACCELERATION:kern.J_ACCELERATION + 12]
+                                               if status == kern.JOINT_OK else None), error=error)
         return "" if error is None else reason_text((error,))
-
-    def _map_joints(self, names: list[str], position: Any, velocity: Any
-                    ) -> tuple[Optional[np.ndarray], Optional[np.ndarray], Optional[Reason]]:
-        return map_joints(names, position, velocity, self._joint_index(names))
 
     def _joint_index(self, names: list[str]) -> _JointIndex:
         """`_joint_index` cached per name list (a driver sends the same one every time)."""
@@ -407,7 +472,7 @@ class InputStage:
         err = guard.check(stamp_ns)
         if err is not None:
             assert guard.last_accepted is not None
-            selector.buffer.append(guard.last_accepted, make(error=err))
+            selector.append(guard.last_accepted, make(error=err))
         return err
 
     def on_imu(self, stamp_ns: int, orientation_xyzw: Any, orientation_covariance0: float,
@@ -417,24 +482,21 @@ class InputStage:
         err = self._refuse_backwards(self._imu, ImuRecord, stamp_ns)
         if err is not None:
             return reason_text((err,))
-        frame, err = imu_sample(self.params, self.config, orientation_xyzw, orientation_covariance0,
-                                angular_velocity_body, linear_acceleration_body)
-        mounting = self.config.imu_mounting
+        raw = np.empty((1, kern.IMU_RAW_COLUMNS))
+        err = imu_row(orientation_xyzw, orientation_covariance0, angular_velocity_body, linear_acceleration_body,
+                      raw[0])
         self._guards[MessageKind.IMU].accept(stamp_ns)     # a bad sample also holds its place in time
-        if err is not None or frame is None:
-            self._imu.buffer.append(stamp_ns, ImuRecord(error=err))
-            return reason_text(() if err is None else (err,))
-        alphas, self._angular_filter = angular_accelerations(
-            np.array([stamp_ns], dtype=np.int64), frame.angular_velocity_world[None, :], np.array([frame.heading]),
-            self._angular_filter, max_gap=self.config.max_stamp_gap)
-        alpha = alphas[0]
-        if any(mounting.xyz):
-            # specific force at the platform centre: the lever arm's terms removed (heading frame)
-            frame = replace(frame, linear_acceleration=at_platform_centre(
-                mounting, frame.rotation[None], frame.linear_acceleration[None], frame.angular_velocity[None],
-                alpha[None])[0])
-        self._imu.buffer.append(stamp_ns, ImuRecord(frame=frame, angular_acceleration=alpha))
-        return ""
+        if err is None:
+            out = np.empty((1, kern.IMU_COLUMNS))
+            self._stamp[0] = stamp_ns
+            state = self._angular_filter
+            kern.imu_rows(self._stamp, raw, self._imu_constants, state.ints, state.floats, out, self._imu_status)
+            err = imu_reason(int(self._imu_status[0]), float(out[0, kern.I_NORM]))
+            if err is None:
+                self._imu.append(stamp_ns, ImuRecord(out[0]))
+                return ""
+        self._imu.append(stamp_ns, ImuRecord(error=err))
+        return reason_text((err,))
 
     def on_terrain(self, stamp_ns: int, ground_height: Any, slope_longitudinal: Any,
                    slope_lateral: Any, contact_hint: Any) -> str:
@@ -444,14 +506,18 @@ class InputStage:
         err = self._refuse_backwards(self._terrain, TerrainRecord, stamp_ns)
         if err is not None:
             return reason_text((err,))
-        vals, err = terrain_sample(ground_height, slope_longitudinal, slope_lateral, contact_hint)
+        rows = np.empty((1, 4, 4))
+        err = terrain_row(ground_height, slope_longitudinal, slope_lateral, contact_hint, rows[0])
         self._guards[MessageKind.TERRAIN].accept(stamp_ns)
+        if err is None:
+            kern.terrain_rows(rows, self._terrain_status)
+            err = terrain_reason(self._terrain_status[0], rows[0])
         if err is not None:
-            self._terrain.buffer.append(stamp_ns, TerrainRecord(error=err))
+            self._terrain.append(stamp_ns, TerrainRecord(error=err))
             return reason_text((err,))
-        self._terrain.buffer.append(stamp_ns, TerrainRecord(
-            ground_height=vals["ground_height"], slope_longitudinal=vals["slope_longitudinal"],
-            slope_lateral=vals["slope_lateral"], contact_hint=vals["contact_hint"]))
+        row = rows[0]
+        self._terrain.append(stamp_ns, TerrainRecord(ground_height=row[0], slope_longitudinal=row[1],
+                                                     slope_lateral=row[2], contact_hint=row[3].astype(np.uint8)))
         return ""
 
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
@@ -467,9 +533,9 @@ class InputStage:
         except (GridMapError, QuaternionError, KeyError, IndexError, TypeError, ValueError) as exc:
             err = Reason(ReasonCode.GRID_MAP_BAD, detail=str(exc) if isinstance(exc, GridMapError)
                          else f"grid map is malformed ({exc})")
-            self._grid_map.buffer.append(stamp_ns, GridMapRecord(error=err))
+            self._grid_map.append(stamp_ns, GridMapRecord(error=err))
             return reason_text((err,))
-        self._grid_map.buffer.append(stamp_ns, GridMapRecord(elevation_map=emap))
+        self._grid_map.append(stamp_ns, GridMapRecord(elevation_map=emap))
         return ""
 
     def on_odometry(self, stamp_ns: int, frame_id: str, position: Any, orientation_xyzw: Any) -> str:
@@ -492,7 +558,7 @@ class InputStage:
         self._guards[MessageKind.ODOMETRY].accept(stamp_ns)
         record = (OdometryRecord(error=err) if err is not None else
                   OdometryRecord(frame_id=str(frame_id), position=p, orientation_xyzw=q))
-        self._odometry.buffer.append(stamp_ns, record)
+        self._odometry.append(stamp_ns, record)
         return "" if err is None else reason_text((err,))
 
     def _select_map(self, t_ns: int) -> tuple[Optional[ElevationMap], Optional[OdometryRecord], Optional[Reason], bool]:

@@ -1,21 +1,29 @@
-"""The estimators with their state passed in and returned (pipeline/estimation.py): a block of
-samples gives the same bits as the same samples one call each (how the node calls them), and
-the values of the plain per-sample reference (pipeline/reference/estimators.py), on irregular
-stamps with gaps that reset them."""
+"""The estimators with their state passed in and returned (pipeline/estimation.py, compiled in
+pipeline/input_kernel.py): a block of samples gives the same bits as the same samples one call
+each (how the node calls them), and the values of the plain references
+(pipeline/reference/estimators.py, model/imu_mounting.py), on irregular stamps with gaps that
+reset them."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from rover_stability.model.imu_mounting import ImuMounting, remove_lever_arm, rotate_sample
+from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.estimation import (
     AngularFilterState,
     ImuFrameSample,
     JointFilterState,
-    angular_accelerations,
-    imu_in_heading_frame_numpy,
+    imu_constants,
+    imu_frames,
+    imu_raw,
     joint_accelerations,
 )
-from rover_stability.pipeline.reference.estimators import AngularAccelerationEstimator, JointAccelerationEstimator
+from rover_stability.pipeline.reference.estimators import (
+    AngularAccelerationEstimator,
+    JointAccelerationEstimator,
+    imu_in_heading_frame_numpy,
+)
 
 S = 1_000_000_000
 
@@ -52,27 +60,57 @@ def test_joint_filter_block_equals_one_at_a_time_and_the_reference(tau: float) -
     assert gap_block[40] == pytest.approx(0.7) and np.isnan(gap_block[0])
 
 
-def test_angular_acceleration_block_equals_one_at_a_time_and_the_reference() -> None:
+MOUNTINGS = [ImuMounting(), ImuMounting(rpy=(0.1, -0.2, 2.5)),
+             ImuMounting(xyz=(0.12, -0.05, 0.2), rpy=(0.3, 0.1, -0.4))]
+
+
+@pytest.mark.parametrize("mounting", MOUNTINGS, ids=["identity", "rotated", "rotated-offset"])
+def test_imu_frames_block_equals_one_at_a_time_and_the_reference(mounting: ImuMounting) -> None:
+    """The compiled IMU step (mounting, heading frame, angular acceleration, lever arm) over a
+    recording equals it one sample per call bit for bit, and the plain numpy formulation
+    (reference.imu_in_heading_frame_numpy after imu_mounting.rotate_sample, the per-sample
+    angular estimator, imu_mounting.remove_lever_arm) to 1e-12 relative (the float operations
+    are ordered differently: numpy's matrix products); refused samples leave the state alone."""
     rng = np.random.default_rng(7)
-    n = 150
+    n, g, tol, max_gap = 150, 3.63, 1e-3, 0.5
     ns = _stamps(rng, n)
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1)[:, None]
-    frame = imu_in_heading_frame_numpy(q, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), 3.63, 1e-3)
-    block, end = angular_accelerations(ns, frame.angular_velocity_world, frame.heading, AngularFilterState(),
-                                       max_gap=0.5)
+    q *= 1.0 + rng.normal(size=(n, 1)) * 1e-4
+    w, f = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 5.0
+    cov0 = np.zeros(n)
+    cov0[10] = -1.0
+    w[20, 1] = np.nan
+    f[30, 2] = np.inf
+    q[50] *= 1.01
+    q[60] = 0.0
+    q[70, 0] = np.nan
+    refused = {10: kern.IMU_NO_ORIENTATION, 20: kern.IMU_ANGULAR_VELOCITY_NOT_FINITE,
+               30: kern.IMU_LINEAR_ACCELERATION_NOT_FINITE, 50: kern.IMU_QUATERNION_NOT_UNIT,
+               60: kern.IMU_QUATERNION_ZERO, 70: kern.IMU_QUATERNION_NOT_FINITE}
+    raw = imu_raw(q, cov0, w, f)
+    const = imu_constants(mounting, g, tol, max_gap)
+    block, status, end = imu_frames(ns, raw, const, AngularFilterState())
     state = AngularFilterState()
-    rows = []
     for k in range(n):
-        a, state = angular_accelerations(ns[k:k + 1], frame.angular_velocity_world[k:k + 1], frame.heading[k:k + 1],
-                                         state, max_gap=0.5)
-        rows.append(a[0])
-    np.testing.assert_array_equal(np.array(rows), block)
-    assert state.last_ns == end.last_ns
-    ref = AngularAccelerationEstimator(0.5)
-    for k in range(n):
-        sample = ImuFrameSample(rotation=frame.rotation[k], attitude=frame.attitude[k],
-                           angular_velocity_world=frame.angular_velocity_world[k], heading=frame.heading[k],
-                           angular_velocity=frame.angular_velocity[k], linear_acceleration=frame.linear_acceleration[k])
-        np.testing.assert_allclose(ref.update(int(ns[k]), sample), block[k], rtol=1e-12, atol=1e-12)
-    assert not block[[0, 40, 90]].any() and block[[1, 41, 91]].any()
+        row, st, state = imu_frames(ns[k:k + 1], raw[k:k + 1], const, state)
+        np.testing.assert_array_equal(row[0], block[k])            # bit for bit, NaN alike
+        assert st[0] == status[k]
+    np.testing.assert_array_equal(state.ints, end.ints)
+    np.testing.assert_array_equal(state.floats, end.floats)
+    assert {k: int(status[k]) for k in np.flatnonzero(status != kern.IMU_OK)} == refused
+    ref = AngularAccelerationEstimator(max_gap)
+    for k in np.flatnonzero(status == kern.IMU_OK).tolist():
+        qm, wm, fm = rotate_sample(mounting, q[k], w[k], f[k]) if not mounting.is_identity else (q[k], w[k], f[k])
+        frame = imu_in_heading_frame_numpy(qm, wm, fm, g, tol)
+        alpha = ref.update(int(ns[k]), frame)
+        lin = remove_lever_arm(frame.linear_acceleration, frame.angular_velocity, alpha,
+                               frame.rotation @ mounting.lever_arm)
+        got = ImuFrameSample(block[k])
+        for name, expected in (("rotation", frame.rotation), ("attitude", frame.attitude),
+                               ("angular_velocity_world", frame.angular_velocity_world), ("heading", frame.heading),
+                               ("angular_velocity", frame.angular_velocity), ("linear_acceleration", lin),
+                               ("angular_acceleration", alpha)):
+            np.testing.assert_allclose(getattr(got, name), expected, rtol=1e-12, atol=1e-12, err_msg=f"{name} {k}")
+    alpha = block[:, kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3]
+    assert not alpha[[0, 40, 90]].any() and alpha[[1, 41, 91]].any()     # restarts after the gaps

@@ -938,32 +938,3 @@ def test_criterion_and_time_to_tip_config_errors_name_the_field(kwargs: dict[str
     with pytest.raises(ConfigError) as info:
         PipelineConfig(**kwargs)
     assert info.value.field == field
-
-
-def test_imu_in_heading_frame_scalar_path_is_bit_identical() -> None:
-    """The node's one-sample IMU path (estimation.imu_in_heading_frame) gives the same bits as
-    the array formulation (imu_in_heading_frame_numpy) on one sample, and as the batch's
-    stacked call (all samples at once) to rounding, on random orientations."""
-    import numpy as np
-
-    from rover_stability.pipeline import estimation as est
-
-    rng = np.random.default_rng(5)
-    names = ("rotation", "attitude", "angular_velocity_world", "heading", "angular_velocity", "linear_acceleration")
-    qs, ws, fs, ones = [], [], [], []
-    for _ in range(500):
-        q = rng.normal(size=4)
-        q = q / np.linalg.norm(q) * (1.0 + rng.normal() * 1e-4)
-        w, f = rng.normal(size=3), rng.normal(size=3) * 5.0
-        a = est.imu_in_heading_frame(q, w, f, 3.63, 1e-3)
-        b = est.imu_in_heading_frame_numpy(q, w, f, 3.63, 1e-3)
-        for name in names:
-            assert np.array_equal(getattr(a, name), getattr(b, name)), name
-        qs.append(q)
-        ws.append(w)
-        fs.append(f)
-        ones.append(a)
-    stacked = est.imu_in_heading_frame_numpy(np.array(qs), np.array(ws), np.array(fs), 3.63, 1e-3)
-    for name in names:
-        np.testing.assert_allclose(getattr(stacked, name), np.array([getattr(a, name) for a in ones]),
-                                   rtol=0, atol=1e-14, err_msg=name)

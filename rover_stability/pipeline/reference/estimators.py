@@ -1,15 +1,53 @@
-"""Plain per-sample versions of the pipeline's estimators (pipeline/estimation.py), kept as test
-oracles only (as model/reference/ keeps the plain recursion): the same filters, one sample per
-call on objects holding their state."""
+"""Plain versions of the pipeline's estimators (pipeline/estimation.py, compiled in
+pipeline/input_kernel.py), kept as test oracles only (as model/reference/ keeps the plain
+recursion): the same filters, one sample per call on objects holding their state, and the IMU's
+heading frame in stacked numpy (the formulation the compiled imu_rows replaced)."""
 from __future__ import annotations
 
-from typing import Optional
+from dataclasses import dataclass
+from typing import Any, Optional
 
 import numpy as np
 
-from rover_stability.model.attitude import rotate_about_vertical
-from rover_stability.pipeline.estimation import ImuFrameSample
+from rover_stability.model import frames as fr
+from rover_stability.model.attitude import (
+    quaternion_to_rotation_rep,
+    remove_heading,
+    rotate_about_vertical,
+    rotation_rep_to_thesis,
+    rotation_to_attitude,
+)
 from rover_stability.pipeline.stamps import seconds
+
+
+@dataclass(frozen=True)
+class HeadingFrameSample:
+    """m IMU samples in the model's frame (every field with a leading (m,) axis, or none): the
+    fields of estimation.ImuFrameSample but the angular acceleration (see there)."""
+
+    rotation: np.ndarray
+    attitude: np.ndarray
+    angular_velocity_world: np.ndarray
+    heading: np.ndarray
+    angular_velocity: np.ndarray
+    linear_acceleration: np.ndarray
+
+
+def imu_in_heading_frame_numpy(orientation_xyzw: np.ndarray, angular_velocity_body: np.ndarray,
+                               specific_force_body: np.ndarray, gravity: float,
+                               unit_tolerance: float) -> HeadingFrameSample:
+    """REP 145 IMU samples (orientations (..., 4), angular velocities and specific forces (...,
+    3), body frame) in the model's heading frame with numpy arrays: omega_world = R omega_body,
+    a_world = R f + (0, 0, -g), both turned about z by the heading (model.attitude.remove_heading,
+    rotate_about_vertical). Raises attitude.QuaternionError as quaternion_to_rotation_rep."""
+    R = quaternion_to_rotation_rep(np.asarray(orientation_xyzw, dtype=float), unit_tolerance)
+    w_world = (R @ np.asarray(angular_velocity_body, dtype=float)[..., None])[..., 0]
+    a_world = (R @ np.asarray(specific_force_body, dtype=float)[..., None])[..., 0] + np.array([0.0, 0.0, -gravity])
+    psi, Rh = remove_heading(R)
+    att = fr.attitude_to_rep(rotation_to_attitude(rotation_rep_to_thesis(Rh)))
+    return HeadingFrameSample(rotation=Rh, attitude=np.asarray(att, float), angular_velocity_world=w_world,
+                              heading=psi, angular_velocity=rotate_about_vertical(w_world, psi),
+                              linear_acceleration=rotate_about_vertical(a_world, psi))
 
 
 class JointAccelerationEstimator:
@@ -82,8 +120,9 @@ class AngularAccelerationEstimator:
         self.last_stamp: Optional[int] = None
         self._last_w: Optional[np.ndarray] = None
 
-    def update(self, stamp: int, sample: ImuFrameSample) -> np.ndarray:
-        """The angular acceleration (3,) rad/s^2 at `stamp` (ns), in the sample's heading frame."""
+    def update(self, stamp: int, sample: Any) -> np.ndarray:
+        """The angular acceleration (3,) rad/s^2 at `stamp` (ns), in the sample's heading frame
+        (sample: its angular_velocity_world (3,) and heading, a HeadingFrameSample's row)."""
         prev_t, prev_w = self.last_stamp, self._last_w
         self.last_stamp, self._last_w = stamp, sample.angular_velocity_world
         if prev_t is None or prev_w is None or seconds(stamp - prev_t) > self.max_gap:
