@@ -296,8 +296,8 @@ def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: flo
     n = joint_ns.shape[0]
     out = np.empty((n, 2), np.int64)
     age = np.empty(n)
-    kern.select_rows(sample_ns, usable, np.ascontiguousarray(joint_ns, dtype=np.int64), float(timeout), True,
-                     out, age)
+    kern.select_rows(sample_ns, usable, 0, sample_ns.shape[0], np.ascontiguousarray(joint_ns, dtype=np.int64),
+                     float(timeout), True, out, age)
     reasons: dict[int, Reason] = {}
     for i in np.flatnonzero(out[:, 1] != kern.SELECT_OK).tolist():
         status = int(out[i, 1])

@@ -251,6 +251,15 @@ class StampedBuffer(Generic[T]):
         """The i-th kept sample (the index :attr:`stamps` gives)."""
         return self._items[self._start + i]
 
+    def window(self) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """(stamps, usable, lo, hi): the whole arrays and the kept samples' range lo <= j < hi
+        (input_kernel.select_rows' arguments; :meth:`at` gives sample j)."""
+        return self._ns, self._ok, self._start, len(self._items)
+
+    def at(self, j: int) -> T:
+        """Sample j of :meth:`window`'s range."""
+        return self._items[j]
+
     def append(self, stamp: int, item: T, usable: bool = True) -> None:
         newest = self._newest
         if newest is not None and stamp < newest:

@@ -263,30 +263,30 @@ SELECT_OK, SELECT_MISSING, SELECT_NOT_BEFORE, SELECT_STALE, SELECT_REFUSED = ran
 
 
 @nb.njit(**_JIT)
-def select_rows(sample_ns: np.ndarray, usable: np.ndarray, t_ns: np.ndarray, timeout: float, stamp_order: bool,
-                out: np.ndarray, age: np.ndarray) -> None:
-    """The selection of n cycles at stamps t_ns (n,) int64 among m samples (sample_ns (m,) int64
-    non-decreasing, usable (m,) bool: not refused): the latest sample stamped <= t (out[:, 0],
-    -1 none) and the status (out[:, 1]): MISSING (no sample received: none at all, or, with
+def select_rows(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t_ns: np.ndarray, timeout: float,
+                stamp_order: bool, out: np.ndarray, age: np.ndarray) -> None:
+    """The selection of n cycles at stamps t_ns (n,) int64 among the samples lo <= j < hi of
+    sample_ns (int64, non-decreasing there) and usable (bool: not refused): the latest sample
+    stamped <= t (out[:, 0], -1 none) and the status (out[:, 1]): MISSING (no sample received: none at all, or, with
     stamp_order, none at or before t: samples then arrive in stamp order, so a cycle has received
     exactly those stamped at or before it), NOT_BEFORE (none at or before t), STALE (its age
     (t - stamp) * 1e-9 s in age (n,) above timeout s), REFUSED (the sample was refused), OK."""
-    m = sample_ns.shape[0]
     for i in range(t_ns.shape[0]):
         t = t_ns[i]
-        lo, hi = 0, m                   # bisect_right
-        while lo < hi:
-            mid = (lo + hi) // 2
+        a, b = lo, hi                   # bisect_right
+        while a < b:
+            mid = (a + b) // 2
             if t < sample_ns[mid]:
-                hi = mid
+                b = mid
             else:
-                lo = mid + 1
-        j = lo - 1
-        out[i, 0] = j
+                a = mid + 1
+        j = a - 1
         age[i] = np.nan
-        if j < 0:
-            out[i, 1] = SELECT_MISSING if (m == 0 or stamp_order) else SELECT_NOT_BEFORE
+        if j < lo:
+            out[i, 0] = -1
+            out[i, 1] = SELECT_MISSING if (hi == lo or stamp_order) else SELECT_NOT_BEFORE
             continue
+        out[i, 0] = j
         a = float(t - sample_ns[j]) * 1e-9
         age[i] = a
         if a > timeout:
@@ -307,5 +307,5 @@ def warm() -> None:
     imu_rows(np.arange(2, dtype=np.int64), raw, np.zeros(IMU_CONSTANTS), np.zeros(2, np.int64), np.zeros(3),
              np.empty((2, IMU_COLUMNS)), np.empty(2, np.int64))
     terrain_rows(np.zeros((2, 4, 4)), np.empty((2, 3), np.int64))
-    select_rows(np.zeros(2, np.int64), np.ones(2, np.bool_), np.zeros(1, np.int64), 0.1, False,
+    select_rows(np.zeros(2, np.int64), np.ones(2, np.bool_), 0, 2, np.zeros(1, np.int64), 0.1, False,
                 np.empty((1, 2), np.int64), np.empty(1))

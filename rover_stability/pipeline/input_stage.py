@@ -107,10 +107,11 @@ class StampGuard:
         self.last_accepted = stamp_ns
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class JointRecord:
     """The latest joint state: positions, velocities (12,) rad, rad/s and the estimated
-    accelerations (12,) rad/s^2 in frames.JOINTS order, or the reason it cannot be used."""
+    accelerations (12,) rad/s^2 in frames.JOINTS order, or the reason it cannot be used. (The
+    records are slotted, not frozen, for their cost per message; nothing changes one once made.)"""
 
     stamp_ns: int
     position: Optional[np.ndarray] = None
@@ -138,7 +139,7 @@ class ImuRecord:
         return None if self.row is None else self.row[kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class TerrainRecord:
     """Ground under each wheel (4,) in physical order RF, RR, LF, LR: heights m, slopes rad,
     contact hints (uint8), or the reason it cannot be used."""
@@ -158,7 +159,7 @@ class GridMapRecord:
     error: Optional[Reason] = None
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class SelectedInputs:
     """The inputs of one cycle: the joint state, the IMU sample (None when not needed and not
     usable), the terrain sample (None when the support plane or the map stands in for it), the
@@ -182,6 +183,22 @@ def _vector(value: Any, n: int, kind: str, name: str) -> tuple[Optional[np.ndarr
     if a.size != n:
         return None, Reason(_CODES[kind][_WRONG_SIZE], name, a.size, n)
     return a, None
+
+
+def _fill(row: np.ndarray, at: int, value: Any, n: int, kind: str, name: str) -> Optional[Reason]:
+    """Field `name` of a `kind` message (n values) into row[at:at + n], or the reason it cannot
+    be (_vector's). A list, tuple or 1-d array of n is assigned directly (the node's case: no
+    array made); anything else, or what the assignment refuses, goes through _vector."""
+    if (type(value) is np.ndarray and value.shape == (n,)) or (type(value) in (list, tuple) and len(value) == n):
+        try:
+            row[at:at + n] = value
+            return None
+        except (TypeError, ValueError):
+            pass
+    a, err = _vector(value, n, kind, name)
+    if err is None:
+        row[at:at + n] = a
+    return err
 
 
 #: Distinct JointState name lists whose joint indices a stage keeps.
@@ -232,8 +249,8 @@ def map_joints(names: list[str], position: Any, velocity: Any, index: _JointInde
     if missing is not None:
         return missing
     assert idx is not None
-    np.take(p, idx, out=row[kern.J_POSITION:kern.J_POSITION + 12])
-    np.take(v, idx, out=row[kern.J_VELOCITY:kern.J_VELOCITY + 12])
+    row[kern.J_POSITION:kern.J_POSITION + 12] = p[idx]       # (np.take with out= costs 6x more)
+    row[kern.J_VELOCITY:kern.J_VELOCITY + 12] = v[idx]
     return None
 
 
@@ -259,15 +276,9 @@ def imu_row(orientation_xyzw: Any, orientation_covariance0: Any, angular_velocit
             linear_acceleration_body: Any, row: np.ndarray) -> Optional[Reason]:
     """An IMU sample's fields into `row` (an input_kernel.imu_rows raw row), or the reason it is
     refused before its values are checked: a field not numeric or of the wrong size."""
-    err = None
-    for name, value, n, at in (("orientation", orientation_xyzw, 4, 0),
-                               ("angular_velocity", angular_velocity_body, 3, 4),
-                               ("linear_acceleration", linear_acceleration_body, 3, 7)):
-        a, e = _vector(value, n, "imu", name)
-        if e is not None:
-            err = err or e
-        elif err is None:
-            row[at:at + n] = a
+    err = (_fill(row, 0, orientation_xyzw, 4, "imu", "orientation")
+           or _fill(row, 4, angular_velocity_body, 3, "imu", "angular_velocity")
+           or _fill(row, 7, linear_acceleration_body, 3, "imu", "linear_acceleration"))
     try:
         row[10] = float(orientation_covariance0)
     except (TypeError, ValueError):
@@ -295,6 +306,8 @@ def imu_reason(status: int, norm: float) -> Optional[Reason]:
     return Reason(ReasonCode.IMU_BAD_QUATERNION, "orientation", detail=text)
 
 
+_FOUR = (4,)
+_FLOAT = np.dtype(np.float64)
 #: TerrainContact's fields, in the order of input_kernel.terrain_rows' rows
 _TERRAIN_FIELDS = ("ground_height", "slope_longitudinal", "slope_lateral", "contact_hint")
 
@@ -305,15 +318,22 @@ def terrain_row(ground_height: Any, slope_longitudinal: Any, slope_lateral: Any,
     reason it is refused before its values are checked: a field not numeric or of the wrong size.
     The fields are checked in order, each one's values before the next one's shape (a non-finite
     value of an earlier field is the reason)."""
+    if (type(ground_height) is np.ndarray and ground_height.shape == _FOUR and type(slope_longitudinal) is np.ndarray
+            and slope_longitudinal.shape == _FOUR and type(slope_lateral) is np.ndarray
+            and slope_lateral.shape == _FOUR and type(contact_hint) is np.ndarray and contact_hint.shape == _FOUR
+            and contact_hint.dtype.kind in "uif" and ground_height.dtype == slope_longitudinal.dtype
+            == slope_lateral.dtype == _FLOAT):                 # the node's payload: no array made
+        row[0], row[1], row[2], row[3] = ground_height, slope_longitudinal, slope_lateral, contact_hint
+        return None
+    flat = row.reshape(16)
     for f, value in enumerate((ground_height, slope_longitudinal, slope_lateral, contact_hint)):
-        a, e = _vector(value, 4, "terrain", _TERRAIN_FIELDS[f])
+        e = _fill(flat, 4 * f, value, 4, "terrain", _TERRAIN_FIELDS[f])
         if e is not None:
             for g in range(f):
                 bad = np.flatnonzero(~np.isfinite(row[g]))
                 if bad.size:
                     return Reason(ReasonCode.TERRAIN_NOT_FINITE, fr.WHEELS[bad[0]], detail=_TERRAIN_FIELDS[g])
             return e
-        row[f] = a
     return None
 
 
@@ -351,6 +371,7 @@ class _Selector(Generic[R]):
     def __init__(self, kind: str, duration: float, timeout: float) -> None:
         self.kind = kind
         self.timeout = float(timeout)
+        self.guard = StampGuard(kind)
         self.buffer: StampedBuffer[R] = StampedBuffer(duration)
         self._t = np.zeros(1, np.int64)
         self._out = np.zeros((1, 2), np.int64)
@@ -362,12 +383,13 @@ class _Selector(Generic[R]):
     def select(self, t_ns: int) -> tuple[Optional[R], Optional[Reason]]:
         buf = self.buffer
         self._t[0] = t_ns
-        kern.select_rows(buf.stamps, buf.usable, self._t, self.timeout, False, self._out, self._age)
-        status = int(self._out[0, 1])
+        ns, usable, lo, hi = buf.window()
+        kern.select_rows(ns, usable, lo, hi, self._t, self.timeout, False, self._out, self._age)
+        j, status = self._out[0].tolist()
         if status == kern.SELECT_OK:
-            return buf.item(int(self._out[0, 0])), None
+            return buf.at(j), None
         if status == kern.SELECT_REFUSED:
-            return None, buf.item(int(self._out[0, 0])).error
+            return None, buf.at(j).error
         return None, selection_reason(self.kind, status, float(self._age[0]), self.timeout)
 
 
@@ -384,7 +406,6 @@ class InputStage:
         self._stamp = np.zeros(1, np.int64)
         self._imu_status = np.zeros(1, np.int64)
         self._terrain_status = np.zeros((1, 3), np.int64)
-        self._guards = {kind: StampGuard(str(kind)) for kind in MessageKind}
         self.joint: Optional[JointRecord] = None
         self._imu: _Selector[ImuRecord] = _Selector("imu", c.buffer_duration, c.imu_timeout)
         self._terrain: _Selector[TerrainRecord] = _Selector("terrain", c.buffer_duration, c.terrain_timeout)
@@ -468,7 +489,7 @@ class InputStage:
     def _refuse_backwards(self, selector: _Selector[Any], make: Any, stamp_ns: int) -> Optional[Reason]:
         """The stamp guard of a buffered input: a stamp not after the last accepted one is recorded
         as a fault at the last accepted stamp (the buffer stays ordered). Returns the reason."""
-        guard = self._guards[MessageKind(selector.kind)]
+        guard = selector.guard
         err = guard.check(stamp_ns)
         if err is not None:
             assert guard.last_accepted is not None
@@ -485,7 +506,7 @@ class InputStage:
         raw = np.empty((1, kern.IMU_RAW_COLUMNS))
         err = imu_row(orientation_xyzw, orientation_covariance0, angular_velocity_body, linear_acceleration_body,
                       raw[0])
-        self._guards[MessageKind.IMU].accept(stamp_ns)     # a bad sample also holds its place in time
+        self._imu.guard.accept(stamp_ns)     # a bad sample also holds its place in time
         if err is None:
             out = np.empty((1, kern.IMU_COLUMNS))
             self._stamp[0] = stamp_ns
@@ -508,16 +529,16 @@ class InputStage:
             return reason_text((err,))
         rows = np.empty((1, 4, 4))
         err = terrain_row(ground_height, slope_longitudinal, slope_lateral, contact_hint, rows[0])
-        self._guards[MessageKind.TERRAIN].accept(stamp_ns)
+        self._terrain.guard.accept(stamp_ns)
         if err is None:
             kern.terrain_rows(rows, self._terrain_status)
-            err = terrain_reason(self._terrain_status[0], rows[0])
+            if self._terrain_status[0, 0] != kern.TERRAIN_OK:
+                err = terrain_reason(self._terrain_status[0], rows[0])
         if err is not None:
             self._terrain.append(stamp_ns, TerrainRecord(error=err))
             return reason_text((err,))
-        row = rows[0]
-        self._terrain.append(stamp_ns, TerrainRecord(ground_height=row[0], slope_longitudinal=row[1],
-                                                     slope_lateral=row[2], contact_hint=row[3].astype(np.uint8)))
+        height, slope_longitudinal, slope_lateral, hint = rows[0]
+        self._terrain.append(stamp_ns, TerrainRecord(height, slope_longitudinal, slope_lateral, hint.astype(np.uint8)))
         return ""
 
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
@@ -527,7 +548,7 @@ class InputStage:
         err = self._refuse_backwards(self._grid_map, GridMapRecord, stamp_ns)
         if err is not None:
             return reason_text((err,))
-        self._guards[MessageKind.GRID_MAP].accept(stamp_ns)
+        self._grid_map.guard.accept(stamp_ns)
         try:
             emap = elevation_map(stamp_ns=stamp_ns, layer=self.config.grid_map_layer, **fields)
         except (GridMapError, QuaternionError, KeyError, IndexError, TypeError, ValueError) as exc:
@@ -555,7 +576,7 @@ class InputStage:
                 err = Reason(ReasonCode.ODOMETRY_NOT_FINITE)
             elif abs(norm - 1.0) > self.config.quaternion_tolerance:
                 err = Reason(ReasonCode.ODOMETRY_BAD_QUATERNION, "", norm)
-        self._guards[MessageKind.ODOMETRY].accept(stamp_ns)
+        self._odometry.guard.accept(stamp_ns)
         record = (OdometryRecord(error=err) if err is not None else
                   OdometryRecord(frame_id=str(frame_id), position=p, orientation_xyzw=q))
         self._odometry.append(stamp_ns, record)

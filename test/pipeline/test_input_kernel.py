@@ -135,11 +135,11 @@ def test_select_rows_is_the_latest_at_or_before_within_the_timeout() -> None:
     usable = rng.random(m) > 0.1
     t = rng.integers(-S // 10, 3 * S + S // 10, n).astype(np.int64)
     block, age = np.empty((n, 2), np.int64), np.empty(n)
-    kern.select_rows(sample, usable, t, timeout, False, block, age)
+    kern.select_rows(sample, usable, 0, m, t, timeout, False, block, age)
     one, one_age = np.empty((1, 2), np.int64), np.empty(1)
     listed = sample.tolist()
     for i in range(n):
-        kern.select_rows(sample, usable, t[i:i + 1], timeout, False, one, one_age)
+        kern.select_rows(sample, usable, 0, m, t[i:i + 1], timeout, False, one, one_age)
         assert tuple(one[0]) == tuple(block[i]) and (one_age[0] == age[i] or math.isnan(age[i]))
         j = bisect.bisect_right(listed, int(t[i])) - 1
         assert block[i, 0] == j
@@ -152,9 +152,13 @@ def test_select_rows_is_the_latest_at_or_before_within_the_timeout() -> None:
         assert block[i, 1] == expected, i
     assert set(block[:, 1].tolist()) == {kern.SELECT_OK, kern.SELECT_NOT_BEFORE, kern.SELECT_STALE,
                                          kern.SELECT_REFUSED}
-    kern.select_rows(sample, usable, t, timeout, True, block, age)     # samples arriving in stamp order
+    kern.select_rows(sample, usable, 0, m, t, timeout, True, block, age)     # samples arriving in stamp order
     assert set(block[block[:, 0] < 0, 1].tolist()) == {kern.SELECT_MISSING}
-    kern.select_rows(sample[:0], usable[:0], t, timeout, False, block, age)
+    kern.select_rows(sample, usable, 100, 200, t, timeout, False, block, age)     # a buffer's kept range
+    for i in range(n):
+        j = bisect.bisect_right(listed, int(t[i]), 100, 200) - 1
+        assert block[i, 0] == (j if j >= 100 else -1)
+    kern.select_rows(sample, usable, 7, 7, t, timeout, False, block, age)
     assert set(block[:, 1].tolist()) == {kern.SELECT_MISSING}
 
 
