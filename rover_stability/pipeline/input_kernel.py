@@ -287,9 +287,9 @@ def select_rows(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t_n
             out[i, 1] = SELECT_MISSING if (hi == lo or stamp_order) else SELECT_NOT_BEFORE
             continue
         out[i, 0] = j
-        a = float(t - sample_ns[j]) * 1e-9
-        age[i] = a
-        if a > timeout:
+        seconds = float(t - sample_ns[j]) * 1e-9
+        age[i] = seconds
+        if seconds > timeout:
             out[i, 1] = SELECT_STALE
         elif not usable[j]:
             out[i, 1] = SELECT_REFUSED
