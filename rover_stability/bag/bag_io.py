@@ -491,26 +491,30 @@ def read_map_messages(path: Path, *, topics: dict[str, str] | None = None,
 def column_payloads(kind: str, a: Any) -> list[dict[str, Any]]:
     """The pipeline payloads (as :func:`payload_of`) of the rows of a
     :class:`fast_decode.DecodedTopic` of `kind`, in order (InputArrays.payloads, and the node's
-    raw subscriptions through fast_decode.StreamDecoder)."""
+    raw subscriptions through fast_decode.StreamDecoder). Array fields are views of the columns
+    (float64 as decoded; the input stage copies what it keeps), the IMU's vectors lists of floats."""
     c = a.columns
     n = len(a)
     if kind == "joint_states":
-        pos, vel = c["position"], c["velocity"]
-        npos, nvel = a.counts["position"], a.counts["velocity"]
-        return [{"names": list(c["name"][i]), "position": pos[i, :npos[i]].astype(float),
-                 "velocity": vel[i, :nvel[i]].astype(float)} for i in range(n)]
+        pos, vel = np.asarray(c["position"], dtype=float), np.asarray(c["velocity"], dtype=float)
+        npos, nvel = a.counts["position"].tolist(), a.counts["velocity"].tolist()
+        names = c["name"]
+        return [{"names": list(names[i]), "position": pos[i, :npos[i]], "velocity": vel[i, :nvel[i]]}
+                for i in range(n)]
     if kind == "imu":
-        q = np.column_stack([c[f"orientation.{k}"] for k in "xyzw"]).tolist()
-        w = np.column_stack([c[f"angular_velocity.{k}"] for k in "xyz"]).tolist()
-        f = np.column_stack([c[f"linear_acceleration.{k}"] for k in "xyz"]).tolist()
+        qx, qy, qz, qw = (c[f"orientation.{k}"].tolist() for k in "xyzw")
+        wx, wy, wz = (c[f"angular_velocity.{k}"].tolist() for k in "xyz")
+        fx, fy, fz = (c[f"linear_acceleration.{k}"].tolist() for k in "xyz")
         cov0 = c["orientation_covariance"][:, 0].tolist()
-        return [{"orientation_xyzw": q[i], "orientation_covariance0": cov0[i],
-                 "angular_velocity_body": w[i], "linear_acceleration_body": f[i]} for i in range(n)]
+        return [{"orientation_xyzw": [qx[i], qy[i], qz[i], qw[i]], "orientation_covariance0": cov0[i],
+                 "angular_velocity_body": [wx[i], wy[i], wz[i]], "linear_acceleration_body": [fx[i], fy[i], fz[i]]}
+                for i in range(n)]
     if kind == "terrain":
-        return [{"ground_height": c["ground_height"][i].astype(float),
-                 "slope_longitudinal": c["slope_longitudinal"][i].astype(float),
-                 "slope_lateral": c["slope_lateral"][i].astype(float),
-                 "contact_hint": c["contact_hint"][i].astype(np.uint8)} for i in range(n)]
+        gh, sl, sla = (np.asarray(c[name], dtype=float) for name in ("ground_height", "slope_longitudinal",
+                                                                    "slope_lateral"))
+        hint = np.asarray(c["contact_hint"], dtype=np.uint8)
+        return [{"ground_height": gh[i], "slope_longitudinal": sl[i], "slope_lateral": sla[i], "contact_hint": hint[i]}
+                for i in range(n)]
     raise ValueError(f"unknown message kind {kind!r}")
 
 
