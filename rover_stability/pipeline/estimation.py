@@ -224,9 +224,11 @@ class StampedBuffer(Generic[T]):
         self.duration = float(duration)
         self._duration_ns = ns_from_seconds(duration)
         self.max_len = int(max_len)
-        self._ns = np.empty(64, np.int64)
-        self._ok = np.empty(64, np.bool_)
+        self._capacity = 64
+        self._ns = np.empty(self._capacity, np.int64)
+        self._ok = np.empty(self._capacity, np.bool_)
         self._items: list[T] = []
+        self._stamps: list[int] = []
         self._start = 0                  # the first kept sample (the arrays and the list alike)
         self._newest: Optional[int] = None
 
@@ -265,29 +267,32 @@ class StampedBuffer(Generic[T]):
         if newest is not None and stamp < newest:
             raise ValueError("StampedBuffer.append: stamps must not decrease")
         end = len(self._items)
-        if end == self._ns.shape[0]:
+        if end == self._capacity:
             self._compact()
             end = len(self._items)
         self._ns[end] = stamp
         self._ok[end] = usable
         self._items.append(item)
+        stamps = self._stamps                    # the same stamps as Python ints, for the pruning
+        stamps.append(stamp)
         self._newest = stamp
         horizon = stamp - self._duration_ns
         start = self._start
-        ns = self._ns
-        while end - start >= 1 and ns[start + 1] < horizon:     # keep one sample before the horizon
+        while start < end and stamps[start + 1] < horizon:     # keep one sample before the horizon
             start += 1
-        self._start = max(start, end + 1 - self.max_len)
+        low = end + 1 - self.max_len
+        self._start = start if start >= low else low
 
     def _compact(self) -> None:
         """Drop the pruned samples from the front, and grow the arrays when more than half is kept."""
         start, end = self._start, len(self._items)
         keep = end - start
-        size = self._ns.shape[0] * (2 if keep > self._ns.shape[0] // 2 else 1)
+        size = self._capacity * (2 if keep > self._capacity // 2 else 1)
         ns, ok = np.empty(size, np.int64), np.empty(size, np.bool_)
         ns[:keep], ok[:keep] = self._ns[start:end], self._ok[start:end]
-        self._ns, self._ok = ns, ok
+        self._ns, self._ok, self._capacity = ns, ok, size
         del self._items[:start]
+        del self._stamps[:start]
         self._start = 0
 
     def latest_at(self, stamp: int) -> Optional[tuple[int, T]]:

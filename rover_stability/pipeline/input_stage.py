@@ -139,16 +139,30 @@ class ImuRecord:
         return None if self.row is None else self.row[kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3]
 
 
-@dataclass(slots=True)
 class TerrainRecord:
-    """Ground under each wheel (4,) in physical order RF, RR, LF, LR: heights m, slopes rad,
-    contact hints (uint8), or the reason it cannot be used."""
+    """Ground under each wheel (4,) in physical order RF, RR, LF, LR: heights m, slopes rad
+    (views of one input_kernel.terrain_rows row (4, 4): ground_height, slope_longitudinal,
+    slope_lateral, contact_hint), contact hints (uint8), or the reason it cannot be used."""
 
-    ground_height: Optional[np.ndarray] = None
-    slope_longitudinal: Optional[np.ndarray] = None
-    slope_lateral: Optional[np.ndarray] = None
-    contact_hint: Optional[np.ndarray] = None
-    error: Optional[Reason] = None
+    __slots__ = ("row", "contact_hint", "error")
+
+    def __init__(self, row: Optional[np.ndarray] = None, contact_hint: Optional[np.ndarray] = None,
+                 error: Optional[Reason] = None) -> None:
+        self.row = row
+        self.contact_hint = contact_hint
+        self.error = error
+
+    @property
+    def ground_height(self) -> Optional[np.ndarray]:
+        return None if self.row is None else self.row[0]
+
+    @property
+    def slope_longitudinal(self) -> Optional[np.ndarray]:
+        return None if self.row is None else self.row[1]
+
+    @property
+    def slope_lateral(self) -> Optional[np.ndarray]:
+        return None if self.row is None else self.row[2]
 
 
 @dataclass(frozen=True)
@@ -414,6 +428,9 @@ class InputStage:
         self._odometry: _Selector[OdometryRecord] = _Selector("odometry", c.buffer_duration, c.terrain_timeout)
         self._names = [c.joint_names[j] for j in fr.JOINTS]      # product joint -> JointState name
         self._joint_index_cache: dict[tuple[str, ...], _JointIndex] = {}
+        self._last_names: Optional[list[str]] = None          # the last name list seen and its index
+        self._last_index: _JointIndex = (None, None, None)
+        self._joint_meta = np.zeros((1, 2), np.int64)
 
     # --- what has arrived ------------------------------------------------------------------------
     def latest_stamp(self, kind: str) -> Optional[int]:
@@ -453,18 +470,18 @@ class InputStage:
         stamp_ns = int(stamp_ns)
         names = list(names)
         rows = np.empty((1, kern.JOINT_COLUMNS))
-        meta = np.zeros((1, 2), np.int64)
+        meta = self._joint_meta
         pre = map_joints(names, position, velocity, self._joint_index(names), rows[0])
-        if pre is not None:
-            meta[0, 0] = kern.JOINT_PRE_REFUSED
+        meta[0, 0] = kern.JOINT_OK if pre is None else kern.JOINT_PRE_REFUSED
         self._stamp[0] = stamp_ns
         c = self.config
         state = self._joint_filter
         # the stamp guard, the finiteness check and the filter (its state updated in place)
         kern.joint_rows(self._stamp, rows, meta, state.ints, state.floats, c.joint_accel_time_constant,
                         c.max_stamp_gap)
-        status = int(meta[0, 0])
-        error = joint_reason(status, int(meta[0, 1]), float(rows[0, kern.J_GAP]), stamp_ns, pre)
+        status, value = meta[0].tolist()
+        error = None if status == kern.JOINT_OK else joint_reason(status, value, float(rows[0, kern.J_GAP]),
+                                                                  stamp_ns, pre)
         if status not in (kern.JOINT_OK, kern.JOINT_PENDING):
             self.joint = JointRecord(stamp_ns=stamp_ns, error=error)
             return reason_text((error,) if error is not None else ())
@@ -477,6 +494,8 @@ class InputStage:
 
     def _joint_index(self, names: list[str]) -> _JointIndex:
         """`_joint_index` cached per name list (a driver sends the same one every time)."""
+        if names == self._last_names:            # the same names as the last message (the usual case)
+            return self._last_index
         key = tuple(names)
         found = self._joint_index_cache.get(key)
         if found is None:
@@ -484,6 +503,7 @@ class InputStage:
             if len(self._joint_index_cache) >= _JOINT_INDEX_CACHE_SIZE:
                 self._joint_index_cache.clear()
             self._joint_index_cache[key] = found
+        self._last_names, self._last_index = names, found
         return found
 
     def _refuse_backwards(self, selector: _Selector[Any], make: Any, stamp_ns: int) -> Optional[Reason]:
@@ -537,8 +557,8 @@ class InputStage:
         if err is not None:
             self._terrain.append(stamp_ns, TerrainRecord(error=err))
             return reason_text((err,))
-        height, slope_longitudinal, slope_lateral, hint = rows[0]
-        self._terrain.append(stamp_ns, TerrainRecord(height, slope_longitudinal, slope_lateral, hint.astype(np.uint8)))
+        row = rows[0]
+        self._terrain.append(stamp_ns, TerrainRecord(row, row[3].astype(np.uint8)))
         return ""
 
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
