@@ -7,9 +7,9 @@
 1. **inputs**: stamps as int ns (durations and ages as stamps.seconds, vectorised); every
    message through the node's own compiled steps at once (pipeline/input_kernel.py, from a
    fresh state: joint_rows the joint-state guard, checks and acceleration filter, after the
-   names mapped once for the recording's first name list and per message for the others,
-   input_stage.map_joints; imu_rows the IMU's checks, mounting, heading frame, angular
-   acceleration and lever arm; terrain_rows the terrain check), the refused ones' reasons
+   layout rule once per distinct name list and counts, input_stage.joint_layout; imu_rows the
+   IMU's checks, mounting, heading frame, angular acceleration and lever arm; terrain_rows the
+   terrain check), the refused ones' reasons
    worded by the input stage's functions (joint_reason, imu_reason, terrain_reason);
 2. **causal estimators, the node's own functions over the whole recording**: inside those
    steps (joint_rows, imu_rows; their state starts fresh here, the node calls them one message
@@ -58,8 +58,8 @@ from rover_stability.pipeline.estimation import (
 from rover_stability.pipeline.input_stage import (
     _joint_index,
     imu_reason,
+    joint_layout,
     joint_reason,
-    map_joints,
     selection_reason,
     terrain_reason,
 )
@@ -168,39 +168,38 @@ class _Joints:
 
 
 def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray) -> _Joints:
-    """The joint states through the node's steps: the layout (input_stage.map_joints, once for
-    the recording's first name list and counts, per message for the others), then the stamp
-    guard, the finiteness check and the acceleration filter over the whole recording at once
-    (input_kernel.joint_rows, from a fresh state); the reasons worded by input_stage.joint_reason."""
+    """The joint states through the node's steps: the layout (input_stage.joint_layout, once per
+    distinct name list and counts of the recording, the positions and velocities then mapped to
+    frames.JOINTS for all its rows at once), then the stamp guard, the finiteness check and the
+    acceleration filter over the whole recording at once (input_kernel.joint_rows, from a fresh
+    state); the reasons worded by input_stage.joint_reason."""
     js = arrays.arrays["joint_states"]
     n = len(js)
     names = js.columns["name"]
     wanted = [config.joint_names[j] for j in fr.JOINTS]
-    first = names[0] if n else ()
-    index = _joint_index(list(first), wanted)
-    k = len(first)
     pos_c, vel_c = np.asarray(js.columns["position"], float), np.asarray(js.columns["velocity"], float)
-    npos, nvel = np.asarray(js.counts["position"]), np.asarray(js.counts["velocity"])
-    clean = np.array([nm is first or nm == first for nm in names], dtype=bool) & (npos == k) & (nvel == k)
-    if index[0] is not None or index[1] is not None or index[2] is None or k == 0:
-        clean[:] = False
+    npos, nvel = js.counts["position"].tolist(), js.counts["velocity"].tolist()
     rows = np.zeros((n, kern.JOINT_COLUMNS))
     meta = np.zeros((n, 2), np.int64)
-    if clean.any():
-        assert index[2] is not None
-        rows[clean, kern.J_POSITION:kern.J_POSITION + 12] = pos_c[clean][:, index[2]]
-        rows[clean, kern.J_VELOCITY:kern.J_VELOCITY + 12] = vel_c[clean][:, index[2]]
+    layouts: dict[tuple[tuple[str, ...], int, int], list[int]] = {}
+    last: Any = None
+    for i in range(n):                   # group the rows by layout (a recording has one or a few)
+        nm = names[i]
+        if nm is not last:
+            key_names, last = tuple(nm), nm
+        layouts.setdefault((key_names, npos[i], nvel[i]), []).append(i)
     pre: dict[int, Reason] = {}
-    cache: dict[tuple[str, ...], Any] = {}
-    for i in np.flatnonzero(~clean).tolist():
-        key = tuple(names[i])
-        found = cache.get(key)
-        if found is None:
-            found = cache[key] = _joint_index(list(key), wanted)
-        err = map_joints(list(key), pos_c[i, :npos[i]], vel_c[i, :nvel[i]], found, rows[i])
+    for (key, n_position, n_velocity), members in layouts.items():
+        index = _joint_index(list(key), wanted)
+        err = joint_layout(key, n_position, n_velocity, index)
+        group = np.array(members, dtype=np.intp)
         if err is not None:
-            pre[i] = err
-            meta[i, 0] = kern.JOINT_PRE_REFUSED
+            pre.update((i, err) for i in members)
+            meta[group, 0] = kern.JOINT_PRE_REFUSED
+            continue
+        assert index[2] is not None
+        rows[group, kern.J_POSITION:kern.J_POSITION + 12] = pos_c[group][:, index[2]]
+        rows[group, kern.J_VELOCITY:kern.J_VELOCITY + 12] = vel_c[group][:, index[2]]
     state = JointFilterState()
     kern.joint_rows(np.ascontiguousarray(joint_ns, dtype=np.int64), rows, meta, state.ints, state.floats,
                     float(config.joint_accel_time_constant), float(config.max_stamp_gap))

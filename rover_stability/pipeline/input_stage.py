@@ -238,30 +238,38 @@ def _joint_index(names: list[str], wanted: list[str]) -> _JointIndex:
     return duplicate, None, np.array([index[name] for name in wanted], dtype=np.intp)
 
 
+def joint_layout(names: Sequence[str], n_position: int, n_velocity: int, index: _JointIndex) -> Optional[Reason]:
+    """A JointState's layout rule (what the compiled input_kernel.joint_rows cannot see): no name
+    twice, as many positions and velocities as names, every joint named (index: _joint_index of
+    its names); None or the reason it is refused. The node's per message (map_joints), evaluate's
+    once per distinct layout of a recording (pipeline/batch._joint_arrays)."""
+    duplicate, missing, _ = index
+    if duplicate is not None:
+        return duplicate
+    if n_position != len(names):
+        return Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", n_position, len(names))
+    if n_velocity == 0:
+        return Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
+    if n_velocity != len(names):
+        return Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", n_velocity, len(names))
+    return missing
+
+
 def map_joints(names: list[str], position: Any, velocity: Any, index: _JointIndex, row: np.ndarray
                ) -> Optional[Reason]:
-    """A JointState's layout check (what the compiled input_kernel.joint_rows cannot see):
-    numeric fields, no name twice, as many positions and velocities as names, every joint named
-    (index: _joint_index of its names). None and the positions and velocities in frames.JOINTS
-    order written into row[J_POSITION:J_POSITION + 12] and row[J_VELOCITY:J_VELOCITY + 12]
-    (a joint_rows row), or the reason it is refused. The node's per message and evaluate's for
-    the messages whose names or counts are not the recording's first."""
+    """A JointState's numeric fields and :func:`joint_layout`: None and the positions and
+    velocities in frames.JOINTS order written into row[J_POSITION:J_POSITION + 12] and
+    row[J_VELOCITY:J_VELOCITY + 12] (a joint_rows row), or the reason it is refused (the node's
+    check per message)."""
     try:
         p = np.asarray(position, dtype=float).reshape(-1)
         v = np.asarray(velocity if velocity is not None else [], dtype=float).reshape(-1)
     except (TypeError, ValueError):
         return Reason(ReasonCode.JOINT_STATES_NOT_NUMERIC, "position/velocity")
-    duplicate, missing, idx = index
-    if duplicate is not None:
-        return duplicate
-    if p.size != len(names):
-        return Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "positions", p.size, len(names))
-    if v.size == 0:
-        return Reason(ReasonCode.JOINT_STATES_NO_VELOCITY)
-    if v.size != len(names):
-        return Reason(ReasonCode.JOINT_STATES_WRONG_SIZE, "velocities", v.size, len(names))
-    if missing is not None:
-        return missing
+    err = joint_layout(names, p.size, v.size, index)
+    if err is not None:
+        return err
+    idx = index[2]
     assert idx is not None
     row[kern.J_POSITION:kern.J_POSITION + 12] = p[idx]       # (np.take with out= costs 6x more)
     row[kern.J_VELOCITY:kern.J_VELOCITY + 12] = v[idx]
