@@ -74,8 +74,7 @@ def warm(params: RoverParams | None = None) -> tuple[str, float]:
             model.evaluate(inp)
         if backend == "numba" and convention == "physical":
             warm_envelope(model, series)
-    if backend == "numba":
-        warm_others()
+    warm_others()
     return backend, time.perf_counter() - t0
 
 
@@ -104,15 +103,18 @@ def warm_envelope(model: RoverModel, series: ModelInput) -> None:
 
 def warm_step(model: RoverModel) -> float:
     """One `model.step` on a sample at rest (attitude given), so that the kernel (and the
-    envelope's) is loaded (or compiled) before the first real cycle; returns the seconds it took.
-    The node calls it while it configures."""
+    envelope's, and the compiled modules outside model/ whatever the backend) is loaded (or
+    compiled) before the first real cycle; returns the seconds it took. The node calls it while
+    it configures."""
     sample = warm_input(1)
     t0 = time.perf_counter()
+    # first and whatever the model's backend (or a rover the warm-up sample does not fit): the
+    # input stage is compiled for every backend, and loading it and numba itself on the first
+    # message would stall the node for ~0.5 s
+    warm_others()
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
-    if model.backend == "numba":
-        warm_others()
     return time.perf_counter() - t0
 
 
