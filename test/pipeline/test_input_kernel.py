@@ -173,6 +173,10 @@ def test_stamped_buffer_arrays_follow_its_items_through_pruning_and_compaction()
     assert len(buf) == 1000 - first == 102
     np.testing.assert_array_equal(buf.stamps, np.arange(first, 1000) * 5_000_000)
     np.testing.assert_array_equal(buf.usable, np.arange(first, 1000) % 7 != 0)
+    short: StampedBuffer[int] = StampedBuffer(10.0, max_len=30)                # max_len bounds it
+    for k in range(500):
+        short.append(k, k)
+    assert len(short) == 30 and short.item(0) == 470 and short.latest_at(469) is None
 
 
 @pytest.mark.parametrize("tau", [0.0, 0.02])
