@@ -15,8 +15,8 @@ and those of the later layers' compiled modules, e.g. the peer criteria's
 
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
 kernel; then the acceleration envelope's kernel, envelope_kernel.py, and the model stage's lifted
-wheels, output_kernel.lifted_rows; then the compiled stages above the model: the peer criteria's,
-the level policy's and the time to tip's, `warm_elsewhere`) of Conf_0 at rest
+wheels, output_kernel.lifted_rows; then the compiled stages above the model: the input stage's,
+the peer criteria's, the level policy's and the time to tip's, `warm_elsewhere`) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
 and with the kinematic attitude, then each later layer's module's ``warm()``. Prints where the
 package lives, the backend and the time taken; exit code 0, or 1 when the numba backend is not
@@ -46,8 +46,9 @@ _COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel", "output_ke
 #: (remove_cached_kernels), and the modules whose ``warm()`` compiles them, imported by name (this
 #: module may not import those layers: docs/ARCHITECTURE.md).
 _COMPILED_ELSEWHERE = (("criteria", "criteria_kernel"), ("criteria", "time_to_tip_kernel"),
-                       ("pipeline", "level_policy_kernel"))
-_WARM_UPS = ("rover_stability.criteria.criteria_kernel", "rover_stability.pipeline.level_policy")
+                       ("pipeline", "level_policy_kernel"), ("pipeline", "input_kernel"))
+_WARM_UPS = ("rover_stability.criteria.criteria_kernel", "rover_stability.pipeline.level_policy",
+             "rover_stability.pipeline.input_kernel")
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 
@@ -118,16 +119,19 @@ def warm_envelope(model: RoverModel, series: ModelInput) -> None:
 
 def warm_step(model: RoverModel) -> float:
     """One `model.step` on a sample at rest (attitude given), so that the kernel (and the
-    envelope's) is loaded (or compiled) before the first real cycle; returns the seconds it took.
-    The node calls it while it configures."""
+    envelope's, and the compiled modules outside model/ whatever the backend) is loaded (or
+    compiled) before the first real cycle; returns the seconds it took. The node calls it while
+    it configures."""
     sample = warm_input(1)
     t0 = time.perf_counter()
+    # first and whatever the model's backend (or a rover the warm-up sample does not fit): the
+    # input stage, the criteria and the level policy are compiled for every backend, and loading
+    # them and numba itself on the first message would stall the node for ~0.5 s
+    warm_elsewhere()
     model.step(sample)
     if model.backend == "numba" and model.convention == "physical":
         warm_envelope(model, sample)
         warm_lifted(model, sample)
-    if model.backend == "numba":
-        warm_elsewhere()
     return time.perf_counter() - t0
 
 
