@@ -25,9 +25,9 @@ ValueError naming the field.
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Optional
+from typing import TYPE_CHECKING, Any, NamedTuple, Optional
 
 import numpy as np
 
@@ -495,11 +495,34 @@ _STRUCT_CODES = {"u1": "B", "i1": "b", "<i2": "h", "<u2": "H", "<i4": "i", "<u4"
                  "<f4": "f", "<f8": "d"}
 
 
-@dataclass(frozen=True)
-class _Run:
+def _compiled(name: str, args: str, body: list[str], env: dict[str, Any]) -> Any:
+    """The function `name`(args) of the generated statements `body` (names from `env`): a
+    StreamEncoder's per-layout writer, made once per layout (as dataclasses and namedtuple make
+    their methods)."""
+    source = f"def {name}({args}):\n" + "".join(f"    {line}\n" for line in body)
+    exec(compile(source, f"<cdr_columns.StreamEncoder {name}>", "exec"), env)  # noqa: S102 - our own source
+    return env[name]
+
+
+def _flat(v: Any) -> list[Any]:
+    """A fixed array leaf's items as a list (struct's arguments)."""
+    return v.tolist() if type(v) is np.ndarray and v.ndim == 1 else np.asarray(v).reshape(-1).tolist()
+
+
+def _sequence_bytes(v: Any, leaf: Leaf, path: str) -> bytes:
+    """A numeric sequence leaf's elements as bytes (a float64 array as it is; else _numeric)."""
+    if type(v) is np.ndarray and v.dtype == _F8 and leaf.dtype == "<f8" and v.ndim == 1:
+        return v.tobytes()
+    return _numeric(v, leaf, path).reshape(-1).tobytes()
+
+
+_F8 = np.dtype("<f8")
+
+
+class _Run(NamedTuple):
     """Consecutive fixed-size leaves (scalars, fixed arrays) of a layout: one struct write at
     `offset` (their alignment padding included: zeros); items: (index into the message's
-    values, count or 0 for a scalar)."""
+    values, count or 0 for a scalar). A tuple: unpacked per message on the node's hot path."""
 
     offset: int
     packer: struct.Struct
@@ -510,11 +533,13 @@ class _Run:
 class _Layout:
     """One layout of a StreamEncoder: the template payload, the runs of fixed-size leaves and
     the variable parts rewritten per message: (index into the values, leaf, absolute offset of
-    the data: a string's first byte, a sequence's first element)."""
+    the data: a string's first byte, a sequence's first element; its size in bytes, fixed by
+    the layout's key)."""
 
     template: bytes
     runs: tuple[_Run, ...]
-    variable: tuple[tuple[int, Leaf, int], ...]
+    variable: tuple[tuple[int, Leaf, int, int], ...]
+    fill: Callable[[bytearray, Any], None]
 
 
 class StreamEncoder:
@@ -536,7 +561,13 @@ class StreamEncoder:
         self.msgtype = msgtype
         self.leaves = layout(store, msgtype)
         self._names = frozenset(leaf.path for leaf in self.leaves)
-        self._variable_index = tuple(i for i, leaf in enumerate(self.leaves) if leaf.kind in _VARIABLE)
+        #: (leaf index, kind) of the variable-length leaves: a layout's key is, per such leaf, a
+        #: sequence's length, a string's length in UTF-8, a string sequence's strings
+        self._variable_kinds = tuple((i, leaf.kind) for i, leaf in enumerate(self.leaves) if leaf.kind in _VARIABLE)
+        self._key: Callable[[Sequence[Any]], tuple[Any, ...]] = _compiled(
+            "key", "L", ["return (" + "".join(f"len(L[{i}])," if kind == SEQUENCE else f"len(L[{i}].encode()),"
+                                             if kind == STRING else f"L[{i}]," for i, kind in self._variable_kinds)
+                         + ")"], {})
         self._layouts: dict[tuple[Any, ...], _Layout] = {}
 
     def payloads(self, columns: Mapping[str, Column], m: int) -> list[bytes]:
@@ -550,33 +581,18 @@ class StreamEncoder:
         cols = [(leaf, columns[leaf.path], starts.get(leaf.path)) for leaf in self.leaves]
         return [self.payload([_row_value(leaf, col, i, st) for leaf, col, st in cols]) for i in range(m)]
 
-    def payload(self, values: list[Any]) -> bytes:
+    def payload(self, values: Sequence[Any]) -> bytes:
         """One message from its leaf values in layout order (a string: str; a string sequence:
         a tuple of str; numbers: scalars or 1-D arrays)."""
-        leaves = self.leaves
-        key = tuple(len(values[i].encode()) if leaves[i].kind == STRING else
-                    len(values[i]) if leaves[i].kind == SEQUENCE else values[i] for i in self._variable_index)
+        key = self._key(values)
         lay = self._layouts.get(key)
         if lay is None:
             return self._new_layout(key, values)
         buf = bytearray(lay.template)
         try:
-            for run in lay.runs:
-                flat: list[Any] = []
-                for i, count in run.items:
-                    if count:
-                        flat.extend(np.asarray(values[i]).reshape(-1).tolist())
-                    else:
-                        flat.append(values[i])
-                run.packer.pack_into(buf, run.offset, *flat)
+            lay.fill(buf, values)
         except (struct.error, TypeError, ValueError, OverflowError):
             return self._encoded(values)[0]       # encode's bytes, or its ValueError
-        for i, leaf, offset in lay.variable:
-            if leaf.kind == STRING:
-                data = values[i].encode()
-            else:
-                data = _numeric(values[i], leaf, f"{self.msgtype}.{leaf.path}").reshape(-1).tobytes()
-            buf[offset:offset + len(data)] = data
         return bytes(buf)
 
     def _encoded(self, values: list[Any]) -> tuple[bytes, dict[str, np.ndarray]]:
@@ -616,15 +632,34 @@ class StreamEncoder:
                 runs.append(_Run(start, struct.Struct(fmt), tuple(items)))
                 fmt, items, start, end = "<", [], -1, -1
             if leaf.kind == STRING:
-                variable.append((i, leaf, at + 4))
+                variable.append((i, leaf, at + 4, len(values[i].encode())))
             elif leaf.kind == SEQUENCE:
-                variable.append((i, leaf, at))
+                variable.append((i, leaf, at, len(values[i]) * np.dtype(leaf.dtype).itemsize))
         if start >= 0:
             runs.append(_Run(start, struct.Struct(fmt), tuple(items)))
         if len(self._layouts) >= MAX_STREAM_LAYOUTS:
             self._layouts.clear()
-        self._layouts[key] = _Layout(payload, tuple(runs), tuple(variable))
+        self._layouts[key] = _Layout(payload, tuple(runs), tuple(variable), self._fill(runs, variable))
         return payload
+
+    def _fill(self, runs: list[_Run], variable: list[tuple[int, Leaf, int, int]]) -> Callable[[bytearray, Any], None]:
+        """The layout's writer fill(buf, L): every run packed by its struct (an array's items
+        through ``_flat``), every string and sequence written at its offset (a sequence through
+        ``_sequence_bytes``; its length is the layout's). Generated source, one statement per
+        write, so a message costs no loop over its leaves."""
+        env: dict[str, Any] = {"_flat": _flat, "_sequence_bytes": _sequence_bytes}
+        lines: list[str] = []
+        for j, run in enumerate(runs):
+            env[f"P{j}"] = run.packer.pack_into
+            args = ", ".join(f"*_flat(L[{i}])" if count else f"L[{i}]" for i, count in run.items)
+            lines.append(f"P{j}(buf, {run.offset}, {args})")
+        for i, leaf, offset, size in variable:
+            if leaf.kind == STRING:
+                lines.append(f"buf[{offset}:{offset + size}] = L[{i}].encode()")
+            else:
+                env[f"S{i}"] = (leaf, f"{self.msgtype}.{leaf.path}")
+                lines.append(f"buf[{offset}:{offset + size}] = _sequence_bytes(L[{i}], *S{i})")
+        return _compiled("fill", "buf, L", lines or ["pass"], env)
 
 
 def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:

@@ -16,8 +16,10 @@ No computation beyond copying values; nothing here imports rclpy except the Time
 """
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from rover_stability.bag.bag_io import INPUT_TOPICS, MAP_TOPICS
 from rover_stability.bag.cdr_columns import StreamEncoder
@@ -115,6 +117,37 @@ def _leaf_sources(key: str, encoder: StreamEncoder) -> list[Any]:
     return sources
 
 
+def _vec3(v: Any) -> list[float]:
+    """A VEC3 value's x, y, z as floats."""
+    return v.tolist() if type(v) is np.ndarray and v.shape == (3,) and v.dtype.kind == "f" else \
+        [float(v[0]), float(v[1]), float(v[2])]
+
+
+def _leaves_function(key: str, sources: list[Any]) -> Callable[..., list[Any]]:
+    """leaves(values, sec, nanosec, frame_id) -> the leaf values of output `key` in the
+    encoder's layout order (its _leaf_sources: a header part, a field, a VEC3 field's x, y, z
+    through _vec3): generated source, one list display, so a message costs no loop over its leaves."""
+    items: list[str] = []
+    k = 0
+    while k < len(sources):
+        src = sources[k]
+        if isinstance(src, str):
+            items.append({_SEC: "sec", _NANOSEC: "nanosec", _FRAME: "frame_id"}[src])
+            k += 1
+        elif src[1] is None:
+            items.append(f"v[{src[0]}]")
+            k += 1
+        else:                                # a VEC3 field: its three leaves x, y, z in a row
+            if [s for s in sources[k:k + 3]] != [(src[0], 0), (src[0], 1), (src[0], 2)]:
+                raise TypeError(f"{key}: the axes of field {src[0]} are not x, y, z in a row")
+            items.append(f"*_vec3(v[{src[0]}])")
+            k += 3
+    env: dict[str, Any] = {"_vec3": _vec3}
+    source = f"def leaves(v, sec, nanosec, frame_id):\n    return [{', '.join(items)}]\n"
+    exec(compile(source, f"<conversions.OutputEncoder {key}>", "exec"), env)  # noqa: S102 - our own source
+    return env["leaves"]  # type: ignore[no-any-return]
+
+
 class OutputEncoder:
     """Output messages -> their CDR bytes, with cdr_columns.StreamEncoder (encode's bytes) per
     output (outputs.OUTPUT_TOPICS key). Two inputs: the values of messages.cycle_values (one
@@ -126,19 +159,17 @@ class OutputEncoder:
         store = typestore() if store is None else store
         self._encoders = {key: StreamEncoder(store, msgtype) for key, msgtype in OUTPUT_TYPES.items()}
         self._sources = {key: _leaf_sources(key, enc) for key, enc in self._encoders.items()}
+        self._leaves = {key: _leaves_function(key, sources) for key, sources in self._sources.items()}
 
     def encode_values(self, messages: Iterable[tuple[str, int, Sequence[Any]]], frame_id: str
                       ) -> list[tuple[str, bytes]]:
         """(key, CDR bytes) of each (key, header stamp ns, values of MESSAGE_FIELDS[key]), in
         the given order (messages.cycle_values: publish order)."""
         out: list[tuple[str, bytes]] = []
+        encoders, leaves = self._encoders, self._leaves
         for key, stamp_ns, values in messages:
             sec, nanosec = stamps.split_ns(stamp_ns)
-            header = {_SEC: sec, _NANOSEC: nanosec, _FRAME: frame_id}
-            leaves = [header[src] if isinstance(src, str) else
-                      values[src[0]] if src[1] is None else float(values[src[0]][src[1]])
-                      for src in self._sources[key]]
-            out.append((key, self._encoders[key].payload(leaves)))
+            out.append((key, encoders[key].payload(leaves[key](values, sec, nanosec, frame_id))))
         return out
 
     def encode(self, columns: Mapping[str, TopicColumns]) -> list[tuple[str, bytes]]:
