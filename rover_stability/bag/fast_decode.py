@@ -520,41 +520,70 @@ class StreamDecoder:
         self.topic = topic
         self.msgtype = msgtype
         self.store = store
-        #: payload length -> [(template, layout byte ranges, the first payload's bytes)]
-        self._templates: dict[int, list[tuple[_Template, list[tuple[int, int]], bytes]]] = {}
+        #: payload length -> [(template, layout byte ranges, the first payload's bytes, its blocks)]
+        self._templates: dict[int, list[tuple[_Template, list[tuple[int, int]], bytes, list[_FieldRun]]]] = {}
 
-    def _match(self, payload: bytes) -> _Template | None:
+    def _match(self, payload: bytes) -> tuple[_Template, list[_FieldRun]] | None:
         kept = self._templates.get(len(payload))
         if kept is None:
             kept = self._templates[len(payload)] = []
-        for template, spans, first in kept:
+        for template, spans, first, blocks in kept:
             if all(payload[a:b] == first[a:b] for a, b in spans):
-                return template
+                return template, blocks
         if len(kept) >= MAX_TEMPLATES:
             return None
         t = _template_of(self.store, self.msgtype, payload)
-        if t is not None:
-            kept.append((t, _ranges(t.layout), payload))
-        return t
+        if t is None:
+            return None
+        blocks = _field_runs(t)
+        kept.append((t, _ranges(t.layout), payload, blocks))
+        return t, blocks
 
     def decode(self, payload: bytes, log_time_ns: int = 0) -> DecodedTopic:
         """One payload as a DecodedTopic of one row (see :class:`DecodedTopic`)."""
-        t = self._match(payload)
-        if t is None:
+        match = self._match(payload)
+        if match is None:
             buffer = np.frombuffer(payload, dtype=np.uint8)
             one = np.zeros(1, dtype=np.int64)
             raw = RawChannel(self.topic, buffer, one + log_time_ns, one, one + len(payload))
             return decode_topic(raw, self.msgtype, self.store)
+        t, blocks = match
         columns: dict[str, np.ndarray] = {}
-        for path, dtype, off, count in t.numeric:
-            values = np.frombuffer(payload, dtype=dtype, count=1 if count is None else count, offset=off)
-            columns[path] = values.copy() if count is None else values.reshape(1, count).copy()
+        for dtype, offset, total, fields in blocks:
+            values = np.frombuffer(payload, dtype=dtype, count=total, offset=offset).copy()
+            for path, start, count in fields:
+                columns[path] = values[start:start + 1] if count is None else \
+                    values[start:start + count].reshape(1, count)
         for path, value in t.strings.items():
             holder = np.empty(1, dtype=object)
             holder[0] = value
             columns[path] = holder
         counts = {path: np.full(1, c, dtype=np.int64) for path, c in t.counts.items()}
         return DecodedTopic(self.topic, self.msgtype, np.full(1, log_time_ns, dtype=np.int64), columns, counts)
+
+
+#: A run of a template's numeric fields of one dtype that lie back to back in the payload: its
+#: dtype, byte offset, element count and fields (path, first element, count or None for a scalar).
+_FieldRun = tuple[str, int, int, list[tuple[str, int, "int | None"]]]
+
+
+def _field_runs(t: _Template) -> list[_FieldRun]:
+    """The template's numeric fields grouped into _FieldRuns (in payload order), so a payload is
+    read with one frombuffer per run: the columns are views of one copy per run (each
+    contiguous: (1,) or (1, count))."""
+    blocks: list[_FieldRun] = []
+    end = -1
+    for path, dtype, off, count in sorted(t.numeric, key=lambda f: f[2]):
+        n = 1 if count is None else count
+        size = np.dtype(dtype).itemsize
+        if blocks and blocks[-1][0] == dtype and off == end:
+            d, o, total, fields = blocks[-1]
+            fields.append((path, total, count))
+            blocks[-1] = (d, o, total + n, fields)
+        else:
+            blocks.append((dtype, off, n, [(path, 0, count)]))
+        end = off + n * size
+    return blocks
 
 
 def _walk_defs(store: Typestore, msgtype: str, prefix: str, visit: Any) -> None:
