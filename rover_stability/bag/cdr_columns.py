@@ -595,7 +595,7 @@ class StreamEncoder:
             return self._encoded(values)[0]       # encode's bytes, or its ValueError
         return bytes(buf)
 
-    def _encoded(self, values: list[Any]) -> tuple[bytes, dict[str, np.ndarray]]:
+    def _encoded(self, values: Sequence[Any]) -> tuple[bytes, dict[str, np.ndarray]]:
         """encode (m = 1) of one message: its payload and the leaves' positions."""
         row: dict[str, Column] = {}
         for leaf, v in zip(self.leaves, values):
@@ -611,11 +611,11 @@ class StreamEncoder:
         positions: dict[str, np.ndarray] = {}
         return encode(self.store, self.msgtype, row, 1, positions=positions).payloads()[0], positions
 
-    def _new_layout(self, key: tuple[Any, ...], values: list[Any]) -> bytes:
+    def _new_layout(self, key: tuple[Any, ...], values: Sequence[Any]) -> bytes:
         payload, positions = self._encoded(values)
         head = ENCAPSULATION_LE.size
         runs: list[_Run] = []
-        variable: list[tuple[int, Leaf, int]] = []
+        variable: list[tuple[int, Leaf, int, int]] = []
         fmt, items, start, end = "<", [], -1, -1     # the open run: its format, items, start, end
         for i, leaf in enumerate(self.leaves):
             at = head + int(positions[leaf.path][0])

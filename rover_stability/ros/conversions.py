@@ -145,7 +145,7 @@ def _leaves_function(key: str, sources: list[Any]) -> Callable[..., list[Any]]:
     env: dict[str, Any] = {"_vec3": _vec3}
     source = f"def leaves(v, sec, nanosec, frame_id):\n    return [{', '.join(items)}]\n"
     exec(compile(source, f"<conversions.OutputEncoder {key}>", "exec"), env)  # noqa: S102 - our own source
-    return env["leaves"]  # type: ignore[no-any-return]
+    return env["leaves"]
 
 
 class OutputEncoder:
