@@ -42,6 +42,7 @@ published as bytes (:meth:`StabilityMonitor._send`). No physics here.
 from __future__ import annotations
 
 import functools
+import gc
 import re
 import sys
 from collections.abc import Callable
@@ -62,6 +63,7 @@ from visualization_msgs.msg import MarkerArray
 
 from rover_stability.advisor.configuration_advisor import unknown
 from rover_stability.model.kernel_cache import warm_step
+from rover_stability.model.kernel_runtime import load_numba_targets
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.config import TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
@@ -187,6 +189,8 @@ class StabilityMonitor(LifecycleNode):
 
     def _configure(self) -> None:
         s = self.settings
+        if s["model_backend"] != "numpy":    # numba without scipy.linalg and coverage (-21 MB resident)
+            load_numba_targets()
         self.engine = PipelineEngine(s)
         model = self.engine.pipeline.model
         self._time_jumps_logged = 0
@@ -229,6 +233,10 @@ class StabilityMonitor(LifecycleNode):
                                          in_qos, raw=True)
                 for kind, cls, topic in ((MessageKind.GRID_MAP, GridMap, "grid_map_topic"),
                                          (MessageKind.ODOMETRY, Odometry, "odom_topic"))]
+        # everything imported and loaded: the garbage collector's full passes skip these objects
+        # from now on (hundreds of thousands, mostly numba's), so no cycle waits tens of ms for one
+        gc.collect()
+        gc.freeze()
         self.get_logger().info(
             f"configured: rover '{s.rover.name}' (g = {s.rover.gravity} m/s^2), attitude from "
             f"{s['attitude_source']}, acceleration from {s['acceleration_source']}, convention "
@@ -277,6 +285,7 @@ class StabilityMonitor(LifecycleNode):
         self._timers = []
 
     def _release(self) -> None:
+        gc.unfreeze()          # what configure froze may be garbage now (the engine's cycles)
         self._destroy_timers()
         for sub in self._subs:
             self.destroy_subscription(sub)
