@@ -36,7 +36,7 @@ import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -520,24 +520,24 @@ class StreamDecoder:
         self.topic = topic
         self.msgtype = msgtype
         self.store = store
-        #: payload length -> [(template, layout byte ranges, the first payload's bytes, its blocks)]
-        self._templates: dict[int, list[tuple[_Template, list[tuple[int, int]], bytes, list[_FieldRun]]]] = {}
+        #: payload length -> [(template, layout byte ranges, the first payload's bytes, its reading)]
+        self._templates: dict[int, list[tuple[_Template, list[tuple[int, int]], bytes, _Reading]]] = {}
 
-    def _match(self, payload: bytes) -> tuple[_Template, list[_FieldRun]] | None:
+    def _match(self, payload: bytes) -> tuple[_Template, _Reading] | None:
         kept = self._templates.get(len(payload))
         if kept is None:
             kept = self._templates[len(payload)] = []
-        for template, spans, first, blocks in kept:
+        for template, spans, first, reading in kept:
             if all(payload[a:b] == first[a:b] for a, b in spans):
-                return template, blocks
+                return template, reading
         if len(kept) >= MAX_TEMPLATES:
             return None
         t = _template_of(self.store, self.msgtype, payload)
         if t is None:
             return None
-        blocks = _field_runs(t)
-        kept.append((t, _ranges(t.layout), payload, blocks))
-        return t, blocks
+        reading = _Reading(_field_runs(t), {path: np.full(1, c, dtype=np.int64) for path, c in t.counts.items()})
+        kept.append((t, _ranges(t.layout), payload, reading))
+        return t, reading
 
     def decode(self, payload: bytes, log_time_ns: int = 0) -> DecodedTopic:
         """One payload as a DecodedTopic of one row (see :class:`DecodedTopic`)."""
@@ -547,43 +547,57 @@ class StreamDecoder:
             one = np.zeros(1, dtype=np.int64)
             raw = RawChannel(self.topic, buffer, one + log_time_ns, one, one + len(payload))
             return decode_topic(raw, self.msgtype, self.store)
-        t, blocks = match
+        t, reading = match
         columns: dict[str, np.ndarray] = {}
-        for dtype, offset, total, fields in blocks:
+        for dtype, offset, total, fields in reading.runs:
             values = np.frombuffer(payload, dtype=dtype, count=total, offset=offset).copy()
-            for path, start, count in fields:
-                columns[path] = values[start:start + 1] if count is None else \
-                    values[start:start + count].reshape(1, count)
+            for path, start, count, view in fields:
+                col = values[start:start + 1] if count is None else values[start:start + count].reshape(1, count)
+                columns[path] = col if view is None else col.view(view)
         for path, value in t.strings.items():
             holder = np.empty(1, dtype=object)
             holder[0] = value
             columns[path] = holder
-        counts = {path: np.full(1, c, dtype=np.int64) for path, c in t.counts.items()}
-        return DecodedTopic(self.topic, self.msgtype, np.full(1, log_time_ns, dtype=np.int64), columns, counts)
+        counts = {path: c.copy() for path, c in reading.counts.items()}
+        return DecodedTopic(self.topic, self.msgtype, np.array([log_time_ns], dtype=np.int64), columns, counts)
 
 
-#: A run of a template's numeric fields of one dtype that lie back to back in the payload: its
-#: dtype, byte offset, element count and fields (path, first element, count or None for a scalar).
-_FieldRun = tuple[str, int, int, list[tuple[str, int, "int | None"]]]
+#: A run of a template's numeric fields that lie back to back in the payload, all of one dtype
+#: or integers of one size: the dtype it is read as, byte offset, element count and fields
+#: (path, first element, count or None for a scalar, the field's own dtype when it differs: a view).
+_FieldRun = tuple[str, int, int, list[tuple[str, int, "int | None", "str | None"]]]
+
+
+class _Reading(NamedTuple):
+    """How a StreamDecoder reads one template: its _FieldRuns and its count columns (copied per message)."""
+
+    runs: list[_FieldRun]
+    counts: dict[str, np.ndarray]
 
 
 def _field_runs(t: _Template) -> list[_FieldRun]:
     """The template's numeric fields grouped into _FieldRuns (in payload order), so a payload is
     read with one frombuffer per run: the columns are views of one copy per run (each
-    contiguous: (1,) or (1, count))."""
-    blocks: list[_FieldRun] = []
+    contiguous: (1,) or (1, count); an integer field of another signedness a dtype view)."""
+    runs: list[_FieldRun] = []
     end = -1
     for path, dtype, off, count in sorted(t.numeric, key=lambda f: f[2]):
         n = 1 if count is None else count
-        size = np.dtype(dtype).itemsize
-        if blocks and blocks[-1][0] == dtype and off == end:
-            d, o, total, fields = blocks[-1]
-            fields.append((path, total, count))
-            blocks[-1] = (d, o, total + n, fields)
+        dt = np.dtype(dtype)
+        if runs and off == end and _joins(np.dtype(runs[-1][0]), dt):
+            d, o, total, fields = runs[-1]
+            fields.append((path, total, count, None if dtype == d else dtype))
+            runs[-1] = (d, o, total + n, fields)
         else:
-            blocks.append((dtype, off, n, [(path, 0, count)]))
-        end = off + n * size
-    return blocks
+            runs.append((dtype, off, n, [(path, 0, count, None)]))
+        end = off + n * dt.itemsize
+    return runs
+
+
+def _joins(run: np.dtype, field: np.dtype) -> bool:
+    """Whether a field of dtype `field` can be read in a run of dtype `run` (the same dtype, or
+    integers of the same size: header.stamp's int32 sec and uint32 nanosec)."""
+    return run == field or (run.kind in "iu" and field.kind in "iu" and run.itemsize == field.itemsize)
 
 
 def _walk_defs(store: Typestore, msgtype: str, prefix: str, visit: Any) -> None:

@@ -86,8 +86,9 @@ class InputDecoder:
     @staticmethod
     def stamp_ns(decoded: Any) -> int:
         """The header stamp (ns) of a one-row DecodedTopic or of a map kind's message."""
-        if isinstance(decoded, DecodedTopic):
-            return int(decoded.stamp_ns[0])
+        if isinstance(decoded, DecodedTopic):    # its header's two columns (stamp_ns: the n-row form)
+            c = decoded.columns
+            return stamps.stamp_ns(int(c["header.stamp.sec"][0]), int(c["header.stamp.nanosec"][0]))
         return stamps.stamp_ns(decoded.header.stamp.sec, decoded.header.stamp.nanosec)
 
 

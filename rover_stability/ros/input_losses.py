@@ -75,7 +75,11 @@ class LossCounter:
         return lost
 
     def _by_sequence(self, seq: int) -> int:
-        below = [i for i, last in enumerate(self._streams) if last < seq]
+        streams = self._streams
+        if len(streams) == 1 and streams[0] == seq - 1:    # the usual case: one publisher, no gap
+            streams[0] = seq
+            return 0
+        below = [i for i, last in enumerate(streams) if last < seq]
         if not below:                                   # a new publisher, or one restarted
             self._streams.append(seq)
             if len(self._streams) > MAX_STREAMS:

@@ -47,7 +47,7 @@ class WithMessageInfo:
 
     def __call__(self, *args: Any) -> None:
         if len(args) == 1:                 # the EventsExecutor: one (msg, info) tuple
-            args = tuple(args[0])
+            args = args[0]
         self.fn(args[0], args[1])
 
 
