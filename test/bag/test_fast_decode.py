@@ -281,3 +281,32 @@ def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
                     np.testing.assert_array_equal(np.asarray(got[key]), np.asarray(value), err_msg=key)
             n += 1
     assert n == 900
+
+
+def test_stream_decoder_columns_are_contiguous_aligned_and_their_own() -> None:
+    """Every numeric column StreamDecoder gives for a kept template (the node's every message) is
+    C-contiguous, aligned and writable, and writing into one changes no other column nor the
+    next message's: the columns are views of one copy per run of fields, and a compiled stage
+    taking them sees the array type it was compiled for (no recompilation in the node)."""
+    bag = THESIS / "case04_test3"
+    store = typestore()
+    raw = fast_decode.read_raw(next(bag.glob("*.mcap")))
+    for kind, (topic, msgtype) in bag_io.INPUT_TOPICS.items():
+        dec = fast_decode.StreamDecoder(topic, msgtype, store)
+        ch = raw[topic]
+        dec.decode(ch.payload(0))                          # the template is made and kept
+        first, second = dec.decode(ch.payload(1)), dec.decode(ch.payload(2))
+        numeric = {p: c for p, c in first.columns.items() if c.dtype != object}
+        assert numeric, kind
+        for path, col in numeric.items():
+            assert col.flags.c_contiguous and col.flags.aligned and col.flags.writeable, (kind, path)
+        before = {p: c.copy() for p, c in numeric.items()}
+        kept = {p: c.copy() for p, c in second.columns.items() if c.dtype != object}
+        for path, col in numeric.items():
+            col[...] = 0 if col.dtype.kind in "iu" else -1.0
+            for other, value in before.items():
+                if other != path:
+                    np.testing.assert_array_equal(numeric[other], value, err_msg=f"{kind}: {path} -> {other}")
+            before[path] = col.copy()
+        for path, value in kept.items():
+            np.testing.assert_array_equal(second.columns[path], value, err_msg=f"{kind}: {path}")
