@@ -210,11 +210,12 @@ SPECS: tuple[ParamSpec, ...] = (
               "publishers (s): a supervisor drops a killed monitor's publisher after it; 0 = none (infinite)",
               read_only=True, low=0.0, high=3600.0),
     ParamSpec("markers_rate_hz", 10.0, "rate of /stability/markers (visualization_msgs/MarkerArray of the "
-              "newest cycle, on a timer off the fast cycle) (Hz); 0 = not published", read_only=True,
+              "newest cycle, on a timer off the fast cycle, made only while the topic has a subscriber) "
+              "(Hz); 0 = not published", read_only=True,
               low=0.0, high=100.0),
     ParamSpec("sensitivity_rate_hz", 10.0, "rate of /stability/margin_sensitivity (MarginSensitivity: "
-              "d margin_min_per_weight / d joint of the newest known cycle, docs/advisor.md) (Hz); "
-              "0 = not published", read_only=True, low=0.0, high=100.0),
+              "d margin_min_per_weight / d joint of the newest known cycle, docs/advisor.md; computed only "
+              "while the topic has a subscriber) (Hz); 0 = not published", read_only=True, low=0.0, high=100.0),
 )
 
 #: PipelineConfig field (ConfigError.field prefix) -> node parameter.

@@ -413,19 +413,30 @@ class StabilityMonitor(LifecycleNode):
             if key == outputs.MARGIN_KEY:
                 self._send(key, payload)
 
+    def _listened(self, key: str) -> bool:
+        """Whether the publisher `key` exists and has a subscriber: the markers and the sensitivity
+        are computed only then (lazy, as image_transport's publishers: ~0.6 and ~2.7 ms each on
+        the cycle's thread, for nobody otherwise)."""
+        pub = self._pubs.get(key)
+        return pub is not None and pub.get_subscription_count() > 0
+
     def _publish_markers(self) -> None:
-        """/stability/markers of the newest cycle, at markers_rate_hz (nothing new: nothing sent)."""
+        """/stability/markers of the newest cycle, at markers_rate_hz while subscribed (nothing new:
+        nothing sent)."""
         result, self._marker_result = self._marker_result, None
-        if result is None or not self._active or "markers" not in self._pubs:
+        if result is None or not self._active or not self._listened("markers"):
             return
         values = cycle_markers(result, self.settings.pipeline.levels)
         self._pubs["markers"].publish(marker_array(values, conv.time_msg(result.stamp_ns),
                                                    self.settings["frame_id"]))
 
     def _publish_sensitivity(self) -> None:
-        """/stability/margin_sensitivity of the newest cycle, at sensitivity_rate_hz (nothing new: nothing sent)."""
-        msg = self._advisor.sensitivity_msg(self._cycles.latest) if self._advisor is not None else None
-        if msg is not None and self._active and "margin_sensitivity" in self._pubs:
+        """/stability/margin_sensitivity of the newest cycle, at sensitivity_rate_hz while subscribed
+        (nothing new: nothing sent)."""
+        if self._advisor is None or not self._active or not self._listened("margin_sensitivity"):
+            return
+        msg = self._advisor.sensitivity_msg(self._cycles.latest)
+        if msg is not None:
             self._pubs["margin_sensitivity"].publish(msg)
 
     def _on_advise(self, req: AdviseConfiguration.Request, res: AdviseConfiguration.Response) -> Any:
