@@ -163,3 +163,55 @@ def test_package_xml_declares_every_ros_interface_the_package_imports() -> None:
     assert {"builtin_interfaces", "rcl_interfaces", "sensor_msgs", "rover_stability_msgs"} <= imported
     wanted = imported | {"rclpy", "lifecycle_msgs"}
     assert wanted <= depends, f"missing exec_depend: {sorted(wanted - depends)}"
+
+
+_NO_RUN_TIME_COMPILE = r"""
+import dataclasses, importlib, json, sys
+from pathlib import Path
+
+import numba
+from numba.core.registry import CPUDispatcher
+
+from rover_stability.model import kernel_cache
+from rover_stability.model.rover_model import RoverModel
+from rover_stability.model.rover_parameters import load_params
+from rover_stability.tools.bench import engine_figures
+from rover_stability.tools.evaluate import run_bag
+
+bag = Path(sys.argv[1])
+params = load_params()
+for convention in ("physical", "thesis"):
+    run_bag(bag, convention=convention)                                 # the batch, parallel kernel
+run_bag(bag, overrides={"attitude_source": "kinematic", "terrain_source": "topic"})
+small = kernel_cache.warm_input(100)                                    # below the parallel threshold
+for convention in ("physical", "thesis"):
+    model = RoverModel(params, convention)
+    model.evaluate(small)
+    model.evaluate(dataclasses.replace(small, attitude=None))
+steps = engine_figures.input_steps(120, params)                         # the node's engine, per cycle
+for overrides in ({}, {"attitude_source": "kinematic"}, {"convention": "thesis"}):
+    engine_figures.time_cycles(overrides, steps, 10)
+modules = [f"rover_stability.model.{m}" for m in kernel_cache._COMPILED_MODULES] + [
+    f"rover_stability.{layer}.{m}" for layer, m in kernel_cache._COMPILED_ELSEWHERE]
+misses = {}
+for name in modules:
+    for attr, obj in vars(importlib.import_module(name)).items():
+        if isinstance(obj, CPUDispatcher):
+            n = sum(obj.stats.cache_misses.values())
+            if n:
+                misses[f"{name}.{attr}"] = [str(s) for s in obj.stats.cache_misses]
+print(json.dumps(misses))
+"""
+
+
+def test_the_product_compiles_nothing_at_run_time(run_python: Callable[..., subprocess.CompletedProcess[str]],
+                                                   tmp_path: Path) -> None:
+    """Every compiled function the node and evaluate call (batch and per cycle, both conventions,
+    the kinematic attitude, short and long inputs) was compiled by make setup for the argument
+    types they pass: not one cache miss in the installed copy (a miss is a compile, seconds, in the
+    middle of a node's cycles)."""
+    import json
+
+    bag = REPO_ROOT / "bags" / "thesis" / "case04_test3"
+    result = run_python(_NO_RUN_TIME_COMPILE, str(bag), cwd=tmp_path, env={"PYTHONPATH": ""}, timeout=300)
+    assert json.loads(result.stdout.strip().splitlines()[-1]) == {}

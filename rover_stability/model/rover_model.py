@@ -491,6 +491,8 @@ class RoverModel:
         table, derived = np.empty((n, _N_TAKE)), np.empty((n, compiled.N_DERIVED))
         flags = np.empty((n, compiled.N_FLAGS), np.uint8)
         weight = self.params.weight
+        # C-contiguous (the one compiled signature: the serial kernel's n-sample table is strided)
+        rows, in_contact = np.ascontiguousarray(rows), np.ascontiguousarray(in_contact)
         compiled.finish_rows(rows, in_contact, _FINISH_INDEX, _N_TAKE, self.convention == "thesis", weight,
                              stab.TIPPING_TOLERANCE * weight, table, derived, flags)
         records = (np.frombuffer(table, _ROW_RECORD), np.frombuffer(derived, _DERIVED_RECORD),

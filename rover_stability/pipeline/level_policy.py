@@ -185,10 +185,12 @@ _I64, _F64, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(np.bool_)
 
 
 def _column(a: Any, dtype: np.dtype[Any]) -> np.ndarray:
-    """a as a C-contiguous array of dtype (itself when it is one: the compiled signature)."""
-    if type(a) is np.ndarray and a.dtype is dtype and a.flags.c_contiguous:
+    """a as a writable C-contiguous array of dtype (itself when it is one): the one signature the
+    kernel is compiled for (a read-only or strided array would compile another, seconds, at run
+    time)."""
+    if type(a) is np.ndarray and a.dtype is dtype and a.flags.c_contiguous and a.flags.writeable:
         return a
-    return np.ascontiguousarray(a, dtype=dtype)
+    return np.array(a, dtype=dtype, order="C")
 
 
 def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig

@@ -40,7 +40,8 @@ def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tole
     names: list[tuple[str, ...]] = [()] * len(inp)
     if model.backend == "numba":               # compiled (output_kernel.lifted_rows, the same arithmetic)
         lifted = np.empty(inp.ground_height.shape, dtype=bool)
-        if not _lifted_rows()(out.contact_points, inp.ground_height, float(tolerance), lifted):
+        # (C-contiguous: the one compiled signature; a batch's columns may be strided)
+        if not _lifted_rows()(out.contact_points, np.ascontiguousarray(inp.ground_height), float(tolerance), lifted):
             return inp, out, names
     else:
         lifted = lifted_wheels(contact_clearance(out.contact_points[..., 2], inp.ground_height), tolerance)
