@@ -63,7 +63,7 @@ from visualization_msgs.msg import MarkerArray
 
 from rover_stability.advisor.configuration_advisor import unknown
 from rover_stability.model.kernel_cache import warm_step
-from rover_stability.model.kernel_runtime import load_numba_targets
+from rover_stability.model.kernel_runtime import load_numba_targets, release_compiler_pages
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.config import TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
@@ -174,6 +174,7 @@ class StabilityMonitor(LifecycleNode):
             self._sync = StampSynchronizer(settings["sync_timeout"])
             if self._advisor is not None:        # the advisor on the new engine's model and settings
                 self._advisor = AdvisorEndpoints(self.engine.pipeline.model, settings)
+            release_compiler_pages()             # what the new engine's kernels touched of LLVM
             self.get_logger().info("parameters changed: pipeline restarted")
         return SetParametersResult(successful=True)
 
@@ -237,11 +238,13 @@ class StabilityMonitor(LifecycleNode):
         # from now on (hundreds of thousands, mostly numba's), so no cycle waits tens of ms for one
         gc.collect()
         gc.freeze()
+        # the kernels are loaded: numba's LLVM is not run again, its pages go back (~65 MB of VmRSS)
+        released_mb = release_compiler_pages()
         self.get_logger().info(
             f"configured: rover '{s.rover.name}' (g = {s.rover.gravity} m/s^2), attitude from "
             f"{s['attitude_source']}, acceleration from {s['acceleration_source']}, convention "
             f"{s['convention']}, criterion {s.pipeline.criterion_name}, cycle {s['cycle_mode']}, "
-            f"sync {s['sync_policy']}")
+            f"sync {s['sync_policy']}; {released_mb:.0f} MB of compiler pages released")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         ret = super().on_activate(state)

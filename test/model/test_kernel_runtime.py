@@ -1,14 +1,18 @@
 """model/kernel_runtime.load_numba_targets: numba started without scipy.linalg and coverage, the
-cached kernels still run and give the same numbers, and both imports work again afterwards.
+cached kernels still run and give the same numbers, and both imports work again afterwards;
+release_compiler_pages: LLVM's pages leave the resident set and a kernel run afterwards (also one
+compiled anew, which runs LLVM again) gives the same numbers.
 
 In a fresh interpreter (this test process has imported numba and scipy already), with the
 package imported from the same place as here."""
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
 
+from rover_stability.model.kernel_runtime import COMPILER_LIBRARY, _clean_mappings
 from rover_stability.ros.node_process import module_env
 
 _SCRIPT = r"""
@@ -25,8 +29,21 @@ out = model.step(warm_input(1).sample(0))
 loaded = {name: name in sys.modules for name in ("scipy.linalg", "coverage", "numba.np.arraymath")}
 hidden_left = [n for n in kernel_runtime.HIDDEN_IMPORTS if n in sys.modules and sys.modules[n] is None]
 import scipy.linalg  # importable again
+
+def resident_mb():
+    smaps = open("/proc/self/smaps").read()
+    return sum(r for _s, _e, r in kernel_runtime._clean_mappings(smaps, kernel_runtime.COMPILER_LIBRARY)) / 2**20
+
+before = resident_mb()
+released = kernel_runtime.release_compiler_pages()
+after = resident_mb()
+again_out = model.step(warm_input(1).sample(0))
+import numba, numpy as np
+fresh = numba.njit(lambda x: np.sqrt(x) + 1.0)(4.0)      # a new compile: LLVM runs from its released pages
 print(json.dumps({"started": started, "again": again, "backend": model.backend, "loaded": loaded,
-                  "hidden_left": hidden_left, "margin": out.margin_min.tolist()}))
+                  "hidden_left": hidden_left, "margin": out.margin_min.tolist(),
+                  "llvm_mb_before": before, "released_mb": released, "llvm_mb_after": after,
+                  "margin_after_release": again_out.margin_min.tolist(), "fresh": fresh}))
 """
 
 
@@ -37,8 +54,14 @@ def _run(script: str) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+@functools.cache
+def _lean() -> dict:
+    """The script's figures (one fresh interpreter for the tests that read them)."""
+    return _run(_SCRIPT)
+
+
 def test_numba_starts_without_scipy_linalg_and_the_kernel_gives_the_same_margin() -> None:
-    lean = _run(_SCRIPT)
+    lean = _lean()
     assert lean["started"] is True and lean["again"] is False
     assert lean["backend"] == "numba"
     assert lean["loaded"] == {"scipy.linalg": False, "coverage": False, "numba.np.arraymath": True}
@@ -48,3 +71,43 @@ def test_numba_starts_without_scipy_linalg_and_the_kernel_gives_the_same_margin(
                                  "import scipy.linalg, numba.np.arraymath; started = True"))
     assert plain["loaded"]["scipy.linalg"] is True
     assert lean["margin"] == plain["margin"]
+
+
+def test_compiler_pages_are_released_and_the_kernels_still_give_the_same_margin() -> None:
+    lean = _lean()
+    assert lean["llvm_mb_before"] > 20.0           # starting numba and loading a kernel touched LLVM
+    assert abs(lean["released_mb"] - lean["llvm_mb_before"]) < 1.0
+    assert lean["llvm_mb_after"] < 2.0
+    assert lean["margin_after_release"] == lean["margin"]
+    assert lean["fresh"] == 3.0
+
+
+_SMAPS = """\
+7f0000000000-7f0000004000 r--p 00000000 08:01 11 /venv/llvmlite/binding/libllvmlite.so
+Rss:                  16 kB
+Anonymous:             0 kB
+7f0000004000-7f0000010000 r-xp 00004000 08:01 11 /venv/llvmlite/binding/libllvmlite.so
+Rss:                  48 kB
+Anonymous:             0 kB
+7f0000010000-7f0000012000 r--p 00010000 08:01 11 /venv/llvmlite/binding/libllvmlite.so
+Rss:                   8 kB
+Anonymous:             8 kB
+7f0000012000-7f0000013000 rw-p 00012000 08:01 11 /venv/llvmlite/binding/libllvmlite.so
+Rss:                   4 kB
+Anonymous:             0 kB
+7f0000013000-7f0000014000 r-xp 00000000 08:01 12 /usr/lib/libc.so.6
+Rss:                   4 kB
+Anonymous:             0 kB
+7f0000014000-7f0000015000 r-xp 00000000 00:00 0
+Rss:                   4 kB
+Anonymous:             0 kB
+7f0000015000-7f0000016000 r--p 00000000 08:01 11 /venv/llvmlite/binding/libllvmlite.so
+Rss:                   0 kB
+Anonymous:             0 kB
+"""
+
+
+def test_only_the_clean_unwritable_resident_mappings_of_the_library_are_chosen() -> None:
+    # written (relocated) pages, writable mappings, other files and anonymous memory are kept
+    assert _clean_mappings(_SMAPS, COMPILER_LIBRARY) == [
+        (0x7f0000000000, 0x7f0000004000, 16 * 1024), (0x7f0000004000, 0x7f0000010000, 48 * 1024)]
