@@ -6,11 +6,16 @@ input gets no message or loses more than ``loss_warn_fraction`` of its messages 
 ros/input_losses.py) and ``stability_monitor: stability`` (cycles, UNKNOWN
 cycles, compute time per cycle, IMU-vs-kinematic tilt discrepancy, level, reason and the terrain
 source of the latest cycle: topic or support_plane).
+
+Beside them, the node's log: :class:`WarningThrottle` decides which warning about a kind of
+problem is due (at most one per ``warning_throttle`` s per kind).
 """
 from __future__ import annotations
 
 import math
+import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -23,6 +28,10 @@ from rover_stability.pipeline.stamps import seconds
 from rover_stability.ros.input_losses import LossCounter, losing
 
 HARDWARE_ID = "rover_stability"
+#: Kinds of problem WarningThrottle remembers (the least recently logged is forgotten first).
+MAX_WARNING_KINDS = 256
+#: The numbers in a reason (so "stamp went backwards by 0.004 s" and "... by 0.01 s" are one kind).
+_NUMBER = re.compile(r"-?\d+(\.\d+)?(e-?\d+)?")
 _DIAG_LEVEL: dict[int, bytes] = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ALARM: DiagnosticStatus.ERROR,
                UNKNOWN: DiagnosticStatus.STALE}
 
@@ -140,3 +149,37 @@ def build(now_ns: int, period: float, inputs: dict[str, InputStats], cycles: Cyc
     cycles.unknown = 0
     cycles.compute = []
     return DiagnosticArray(header=header, status=[status_in, status_st])
+
+
+class WarningThrottle:
+    """Which warnings about bad input are due: at most one per `period_s` (monotonic wall time)
+    per kind of problem, a kind being the reason with its numbers replaced (:meth:`kind`); a
+    new kind is due at once.
+
+    The node asks before it calls the logger, because rclpy's own throttling
+    (``throttle_duration_sec``) decides only after it has located the call site through the
+    Python stack, which costs ~0.8 ms per call here, suppressed or not: a warning on every
+    cycle of bad input (an UNKNOWN cycle at 500 Hz) would take most of the cycle's time."""
+
+    def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.period_s = float(period_s)
+        self._clock = clock
+        self._logged_at: dict[str, float] = {}   # kind -> when last logged, least recent first
+
+    @staticmethod
+    def kind(reason: str) -> str:
+        """The kind of problem of `reason`: its numbers replaced by '#'."""
+        return _NUMBER.sub("#", reason)
+
+    def due(self, kind: str) -> bool:
+        """Whether a warning of `kind` may be logged now (then it counts as logged)."""
+        now = self._clock()
+        last = self._logged_at.get(kind)
+        if last is not None and now - last < self.period_s:
+            return False
+        if last is not None:
+            del self._logged_at[kind]             # to the end: the most recently logged
+        elif len(self._logged_at) >= MAX_WARNING_KINDS:
+            del self._logged_at[next(iter(self._logged_at))]
+        self._logged_at[kind] = now
+        return True

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import functools
 import gc
-import re
 import sys
 from collections.abc import Callable
 from typing import Any, Optional
@@ -133,6 +132,7 @@ class StabilityMonitor(LifecycleNode):
         self._inputs: dict[str, diag.InputStats] = {k: diag.InputStats() for k in MessageKind}
         self._cycles = diag.CycleStats()
         self._loggers: dict[str, RcutilsLogger] = {}
+        self._throttle = diag.WarningThrottle(self.settings["warning_throttle"])
         self._warned_unknown = False
         self._time_jumps_logged = 0
         self._marker_result: Optional[CycleResult] = None      # newest cycle not yet drawn
@@ -167,6 +167,7 @@ class StabilityMonitor(LifecycleNode):
         except ParameterValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.settings = settings
+        self._throttle.period_s = settings["warning_throttle"]
         if self.engine is not None:
             # the engine restarts (estimators, buffers, level monitor) with the new values
             self.engine = PipelineEngine(settings)
@@ -335,7 +336,8 @@ class StabilityMonitor(LifecycleNode):
         for refused in out.refused:
             self._inputs[refused.kind].refused()
             self._warn(refused.reason, f"bad {refused.kind} message: {refused.reason}")
-        self._publish(out.messages, out.results)
+        if out.messages or out.results:      # an IMU or terrain message alone: nothing to send
+            self._publish(out.messages, out.results)
 
     def _log_time_jump(self) -> None:
         """Log each jump back in time once (pipeline/time_jump.py; /diagnostics counts them)."""
@@ -365,7 +367,8 @@ class StabilityMonitor(LifecycleNode):
             return fn()
         except Exception as exc:  # noqa: BLE001 - the node must not die on input
             reason = f"internal error in {what}: {type(exc).__name__}: {exc}"
-            self.get_logger().error(reason, throttle_duration_sec=self.settings["warning_throttle"])
+            if self._throttle.due(diag.WarningThrottle.kind(f"internal error in {what}: {type(exc).__name__}")):
+                self.get_logger().error(reason)
             engine = self.engine
             stamp = engine.latest_joint_stamp if engine is not None else None
             if stamp is None:
@@ -395,7 +398,6 @@ class StabilityMonitor(LifecycleNode):
             return
         for key, payload in self._encoder.encode_values(messages, self.settings["frame_id"]):
             self._send(key, payload)
-        s = self.settings
         for result in results:
             self._cycles.add(result)
             self._marker_result = result
@@ -403,8 +405,8 @@ class StabilityMonitor(LifecycleNode):
                 self._warn(result.reason, f"stability UNKNOWN: {result.reason}")
                 self._warned_unknown = True
             elif result.level != UNKNOWN and self._warned_unknown:
-                self._logger_for("recovered").info("inputs good again: stability known",
-                                                   throttle_duration_sec=s["warning_throttle"])
+                if self._throttle.due("recovered"):
+                    self._logger_for("recovered").info("inputs good again: stability known")
                 self._warned_unknown = False
 
     def _publish_inactive(self) -> None:
@@ -462,9 +464,7 @@ class StabilityMonitor(LifecycleNode):
 
     # --- throttled warnings ------------------------------------------------------------------------
     def _logger_for(self, key: str) -> RcutilsLogger:
-        """One logger object per kind of problem: rclpy throttles per logger object and call
-        site, so a new kind of problem is reported at once and a repeated one once per
-        warning_throttle seconds."""
+        """One logger object per kind of problem (the node's name)."""
         logger = self._loggers.get(key)
         if logger is None:
             logger = rclpy.logging.get_logger(self.get_logger().name)
@@ -473,8 +473,13 @@ class StabilityMonitor(LifecycleNode):
         return logger
 
     def _warn(self, reason: str, text: str) -> None:
-        key = re.sub(r"-?\d+(\.\d+)?(e-?\d+)?", "#", reason)
-        self._logger_for(key).warning(text, throttle_duration_sec=self.settings["warning_throttle"])
+        """Log `text` unless a warning of the same kind of problem (`reason` without its numbers)
+        was logged in the last warning_throttle seconds (diagnostics.WarningThrottle: a new kind
+        at once, a repeated one once per period; asked before rclpy, whose own throttling costs
+        ~0.8 ms per call)."""
+        key = diag.WarningThrottle.kind(reason)
+        if self._throttle.due(key):
+            self._logger_for(key).warning(text)
 
 
 # --- entry point ------------------------------------------------------------------------------------
