@@ -58,6 +58,7 @@ from rover_stability.pipeline.monitor_settings import ParameterValueError
 from rover_stability.results import authentication as auth
 from rover_stability.results.qos import state_qos
 from rover_stability.ros.conversions import stamp_ns_of, time_msg
+from rover_stability.ros.diagnostics import WarningThrottle
 from rover_stability.ros.parameters import descriptor
 from rover_stability.ros.qos import STATE_QOS, reliable_qos, to_rclpy
 from rover_stability.ros.spinner import run_lifecycle_node
@@ -137,6 +138,7 @@ class StabilitySupervisor(LifecycleNode):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self._throttles: dict[str, WarningThrottle] = {}
         for spec in SPECS:
             try:
                 self.declare_parameter(spec.name, spec.default, descriptor(spec))
@@ -248,7 +250,7 @@ class StabilitySupervisor(LifecycleNode):
         if gate is not None:
             verdict = gate.check(data)
             if not verdict.accepted:
-                self.get_logger().warning(verdict.reason, throttle_duration_sec=2.0)
+                self._warn("refused", 2.0, verdict.reason)
                 if gate_key == "margin":
                     self.governor.on_refused(verdict.reason)
                 return None
@@ -257,7 +259,7 @@ class StabilitySupervisor(LifecycleNode):
         try:
             return deserialize_message(data, cls)
         except Exception as exc:  # noqa: BLE001 - bad bytes from any participant must not end the node
-            self.get_logger().warning(f"{gate_key}: not a {cls.__name__}: {exc}", throttle_duration_sec=2.0)
+            self._warn("malformed", 2.0, f"{gate_key}: not a {cls.__name__}: {exc}")
             if gate is not None:
                 gate.refused[Refusal.MALFORMED] += 1
             return None
@@ -277,11 +279,19 @@ class StabilitySupervisor(LifecycleNode):
         self._lost_publishers = int(info.not_alive_count)
 
     def _on_incompatible(self, info: QoSRequestedIncompatibleQoSInfo) -> None:
-        self.get_logger().error(
-            f"a publisher on {self.settings['margin_topic']} offers an incompatible QoS (policy "
-            f"{qos_policy_name_from_kind(info.last_policy_kind)}): it is not heard; a margin publisher must offer "
-            f"RELIABLE, TRANSIENT_LOCAL and a liveliness lease of at most liveliness_lease = "
-            f"{self.settings['liveliness_lease']:g} s (the monitor's liveliness_lease)", throttle_duration_sec=5.0)
+        if self._throttles.setdefault("incompatible", WarningThrottle(5.0)).due("incompatible"):
+            self.get_logger().error(
+                f"a publisher on {self.settings['margin_topic']} offers an incompatible QoS (policy "
+                f"{qos_policy_name_from_kind(info.last_policy_kind)}): it is not heard; a margin publisher must "
+                f"offer RELIABLE, TRANSIENT_LOCAL and a liveliness lease of at most liveliness_lease = "
+                f"{self.settings['liveliness_lease']:g} s (the monitor's liveliness_lease)")
+
+    def _warn(self, site: str, period_s: float, text: str) -> None:
+        """A warning from call site `site`, at most one per period_s (diagnostics.WarningThrottle,
+        asked before rclpy: its throttle_duration_sec costs ~0.8 ms per call, suppressed or not,
+        on every refused margin)."""
+        if self._throttles.setdefault(site, WarningThrottle(period_s)).due(site):
+            self.get_logger().warning(text)
 
     def _on_margin(self, msg: StabilityMargin) -> None:
         was = self._decision.action if self._decision is not None else None
