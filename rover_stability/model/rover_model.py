@@ -99,7 +99,8 @@ class ModelInput:
     linear_acceleration: Optional[np.ndarray] = None
 
     def __len__(self) -> int:
-        return int(np.shape(self.joint_position)[0])
+        jp = self.joint_position
+        return jp.shape[0] if type(jp) is np.ndarray else int(np.shape(jp)[0])
 
     @staticmethod
     def concatenate(parts: Sequence[ModelInput]) -> ModelInput:

@@ -22,6 +22,7 @@ from rover_stability.bag.bag_io import column_payloads
 from rover_stability.pipeline.input_stage import MAP_KINDS, MessageKind
 from rover_stability.pipeline.payloads import pipeline_message
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+from rover_stability.pipeline.stamps import NS_PER_S
 from rover_stability.results import messages as outputs
 
 if TYPE_CHECKING:
@@ -55,6 +56,14 @@ class EngineOutput:
     refused: list[Refused] = field(default_factory=list)
 
 
+def _stamps(decoded: DecodedTopic) -> list[int]:
+    """The header stamps (ns) of decoded rows as Python ints: DecodedTopic.stamp_ns's values
+    from the two header columns' lists (no int64 arrays for the usual one row: ~2 us per input)."""
+    c = decoded.columns
+    return [sec * NS_PER_S + nanosec
+            for sec, nanosec in zip(c["header.stamp.sec"].tolist(), c["header.stamp.nanosec"].tolist())]
+
+
 class PipelineEngine:
     """See the module docstring. settings: the node's (its rover, pipeline configuration and
     the output settings: convention, joint names, criterion)."""
@@ -82,7 +91,7 @@ class PipelineEngine:
                 if problem:
                     refused.append(Refused(kind, stamp, problem))
                 continue
-            stamps = decoded.stamp_ns.tolist()
+            stamps = _stamps(decoded)
             for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
                 if kind == MessageKind.JOINT_STATES:
                     problem = p.on_joint_state(stamp, **payload)
