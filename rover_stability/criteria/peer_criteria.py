@@ -105,6 +105,7 @@ import numpy as np
 from rover_stability.criteria import time_to_tip_kernel as ttk
 from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.frames import WHEELS
+from rover_stability.model.kernel_runtime import kernel_array
 
 #: Physical wheel indices in frames.WHEELS order (rf, rr, lf, lr).
 RF, RR, LF, LR = (WHEELS.index(w) for w in ("rf", "rr", "lf", "lr"))
@@ -192,15 +193,18 @@ def hull_wheels(out: CriteriaInput, support: np.ndarray) -> np.ndarray:
     return hull
 
 
+_F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)
+
+
 def _kernel_arrays(out: CriteriaInput, support: np.ndarray | None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """The kernel's arrays of `out` and a support set, checked: contact points, surface normals
     ((N, 4, 3), or (1, 4, 3) vertical ones for every sample), centre of mass, applied force and
     moment, the weight and the support (N, 4) bool (default all four wheels)."""
-    P = np.ascontiguousarray(out.contact_points, dtype=np.float64)           # (N, 4, 3)
-    c = np.ascontiguousarray(out.centre_of_mass, dtype=np.float64)           # (N, 3)
-    F = np.ascontiguousarray(out.applied_force, dtype=np.float64)            # (N, 3)
-    Mo = np.ascontiguousarray(out.applied_moment, dtype=np.float64)          # (N, 3)
+    P = kernel_array(out.contact_points, _F64)                               # (N, 4, 3)
+    c = kernel_array(out.centre_of_mass, _F64)                               # (N, 3)
+    F = kernel_array(out.applied_force, _F64)                                # (N, 3)
+    Mo = kernel_array(out.applied_moment, _F64)                              # (N, 3)
     W = float(out.weight)
     n = P.shape[0] if P.ndim else 0
     if P.shape != (n, 4, 3) or c.shape != (n, 3) or F.shape != (n, 3) or Mo.shape != (n, 3):
@@ -212,12 +216,12 @@ def _kernel_arrays(out: CriteriaInput, support: np.ndarray | None
     if normals is None:
         nrm = _compiled().VERTICAL_NORMALS
     else:
-        nrm = np.ascontiguousarray(normals, dtype=np.float64)
+        nrm = kernel_array(normals, _F64)
         if nrm.shape != (n, 4, 3):
             raise ValueError(f"criteria: surface_normals must have shape ({n}, 4, 3), got {nrm.shape}")
     if support is None:
         support = np.ones((n, 4), dtype=np.bool_)
-    support = np.ascontiguousarray(support, dtype=np.bool_)
+    support = kernel_array(support, _BOOL)
     if support.shape != (n, 4):
         raise ValueError(f"criteria: support must have shape ({n}, 4), got {support.shape}")
     return P, nrm, c, F, Mo, W, support

@@ -14,15 +14,29 @@ Two of the modules it imports then cost memory and serve no cached kernel:
 :func:`load_numba_targets` imports numba and initialises its CPU target with those two imports
 hidden (``sys.modules[name] = None`` for the duration; each only when not imported already), then
 unhides them. The node calls it before it builds its model (``model_backend`` numba or auto).
+
+:func:`kernel_array`: an argument as a compiled kernel takes it (C-contiguous, one dtype), without
+a conversion when it is one already (the per-cycle wrappers' arguments usually are).
 """
 from __future__ import annotations
 
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
 
 #: Imports hidden while numba starts (see the module docstring).
 HIDDEN_IMPORTS: tuple[str, ...] = ("scipy.linalg", "coverage")
+
+
+def kernel_array(a: Any, dtype: np.dtype[Any]) -> np.ndarray:
+    """`a` as a C-contiguous array of `dtype` (an np.dtype instance): `a` itself when it is one
+    (no np.ascontiguousarray call, ~0.5 us each in a one-cycle wrapper), else converted."""
+    if type(a) is np.ndarray and a.dtype is dtype and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=dtype)
 
 
 @contextmanager

@@ -18,13 +18,13 @@ pipeline/reference/level_policy.py.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria import time_to_tip_kernel as ttk
 from rover_stability.model import frames as fr
+from rover_stability.model.kernel_runtime import kernel_array
 from rover_stability.model.margins import ALARM, OK, WARN
 from rover_stability.model.rover_model import ModelOutput
 from rover_stability.model.support import pair_name
@@ -184,13 +184,6 @@ def _params(config: PipelineConfig, physical: bool, weight: float) -> np.ndarray
 _I64, _F64, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(np.bool_)
 
 
-def _column(a: Any, dtype: np.dtype[Any]) -> np.ndarray:
-    """a as a C-contiguous array of dtype (itself when it is one: the compiled signature)."""
-    if type(a) is np.ndarray and a.dtype is dtype and a.flags.c_contiguous:
-        return a
-    return np.ascontiguousarray(a, dtype=dtype)
-
-
 def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig
                    ) -> tuple[np.ndarray, np.ndarray]:
     """The driving criterion's minimum over the edges of every sample and its edge: (value (k,)
@@ -210,14 +203,14 @@ def decide(t_ns: np.ndarray, out: ModelOutput, peers: crit.CriteriaOutput, resta
     restarts before that cycle (it follows an UNKNOWN one). Returns the result and the state
     after the last cycle: ``state`` itself, advanced in place (no copy per cycle; keep an earlier
     one with PolicyState.copy)."""
-    t_ns = _column(t_ns, _I64)
+    t_ns = kernel_array(t_ns, _I64)
     k = t_ns.shape[0]
     criterion = config.criterion
     if criterion == Criterion.THESIS:
         values = out.margin_min_per_weight.reshape(-1, 1)
     else:
-        values = _column(getattr(peers, _PEER_FIELDS[criterion]), _F64)
-    restart = _column(restart, _BOOL)
+        values = kernel_array(getattr(peers, _PEER_FIELDS[criterion]), _F64)
+    restart = kernel_array(restart, _BOOL)
     edge, margin_min, tipping, count = out.min_edge, out.margin_min, out.tipping, out.support_count
     if not (values.shape[0] == restart.shape[0] == edge.shape[0] == margin_min.shape[0] == tipping.shape[0]
             == count.shape[0] == k):          # (the kernel reads k rows of each, unchecked)

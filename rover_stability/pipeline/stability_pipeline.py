@@ -42,6 +42,7 @@ from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
+from rover_stability.model.kernel_runtime import kernel_array
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
@@ -73,9 +74,13 @@ _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _row(a: Any) -> np.ndarray:
-    """A record's (k,) values as a (1, k) float row (ModelInput's one sample)."""
-    return np.asarray(a, dtype=float)[None, :]
+    """A record's (k,) values as a (1, k) float row (ModelInput's one sample; a view of the
+    record's array when it is a contiguous float64 one, as the input stage's are)."""
+    return kernel_array(a, _F64)[None, :]
 
 
 #: A pipeline message: (kind, header stamp in ns, payload).
