@@ -46,6 +46,7 @@ import numpy as np
 
 from rover_stability.bag.typestore import typestore
 from rover_stability.model import frames as fr
+from rover_stability.pipeline.input_kernel import IMU_RAW_COLUMNS
 from rover_stability.pipeline.input_stage import KIND_ORDER, STEP_ORDER
 from rover_stability.pipeline.payloads import payload_of
 from rover_stability.pipeline.stamps import split_ns, stamp_ns
@@ -520,6 +521,23 @@ def column_payloads(kind: str, a: Any) -> list[dict[str, Any]]:
         return [{"ground_height": gh[i], "slope_longitudinal": sl[i], "slope_lateral": sla[i], "contact_hint": hint[i]}
                 for i in range(n)]
     raise ValueError(f"unknown message kind {kind!r}")
+
+
+#: The decoded Imu columns of input_kernel.imu_rows' raw row, in its order (input_stage.imu_row's):
+#: the orientation (x, y, z, w), the angular velocity and the linear acceleration (x, y, z, body
+#: frame); orientation_covariance[0] follows.
+_IMU_RAW_COLUMNS = (tuple(f"orientation.{k}" for k in "xyzw") + tuple(f"angular_velocity.{k}" for k in "xyz")
+                    + tuple(f"linear_acceleration.{k}" for k in "xyz"))
+
+
+def imu_raw_rows(a: Any) -> np.ndarray:
+    """The raw rows (n, input_kernel.IMU_RAW_COLUMNS) float64 of a :class:`fast_decode.DecodedTopic`
+    of sensor_msgs/Imu: what input_stage.imu_row writes from :func:`column_payloads`' payload of
+    each row (the same values), for InputStage.on_imu_raw (the node's IMU without a payload)."""
+    c = a.columns
+    values = [c[name].tolist() for name in _IMU_RAW_COLUMNS]
+    values.append(c["orientation_covariance"][:, 0].tolist())
+    return np.array(list(zip(*values)), dtype=np.float64).reshape(len(a), IMU_RAW_COLUMNS)
 
 
 # --- reading into arrays -----------------------------------------------------------------------

@@ -550,6 +550,21 @@ class InputStage:
         raw = np.empty((1, kern.IMU_RAW_COLUMNS))
         err = imu_row(orientation_xyzw, orientation_covariance0, angular_velocity_body, linear_acceleration_body,
                       raw[0])
+        return self._imu_step(stamp_ns, raw, err)
+
+    def on_imu_raw(self, stamp_ns: int, raw: np.ndarray) -> str:
+        """`on_imu` of a sample whose fields are numeric and of their sizes already: raw (1,
+        input_kernel.IMU_RAW_COLUMNS) float64, C-contiguous and writeable, the row `imu_row`
+        writes (bag_io.imu_raw_rows of a decoded message: the node's IMU, without a payload)."""
+        stamp_ns = int(stamp_ns)
+        err = self._refuse_backwards(self._imu, ImuRecord, stamp_ns)
+        if err is not None:
+            return reason_text((err,))
+        return self._imu_step(stamp_ns, raw, None)
+
+    def _imu_step(self, stamp_ns: int, raw: np.ndarray, err: Optional[Reason]) -> str:
+        """`on_imu` after the stamp guard: the sample's raw row (1, IMU_RAW_COLUMNS) and the reason
+        its fields were refused (None when they were not) into the compiled IMU step and the buffer."""
         self._imu.guard.accept(stamp_ns)     # a bad sample also holds its place in time
         if err is None:
             out = np.empty((1, kern.IMU_COLUMNS))

@@ -141,6 +141,11 @@ class StabilityPipeline:
         return self.inputs.on_imu(stamp_ns, orientation_xyzw, orientation_covariance0, angular_velocity_body,
                                   linear_acceleration_body)
 
+    def on_imu_raw(self, stamp_ns: int, raw: np.ndarray) -> str:
+        """See InputStage.on_imu_raw (after the time-jump check)."""
+        self._check_time(MessageKind.IMU, stamp_ns)
+        return self.inputs.on_imu_raw(stamp_ns, raw)
+
     def on_terrain(self, stamp_ns: int, ground_height: Any, slope_longitudinal: Any,
                    slope_lateral: Any, contact_hint: Any) -> str:
         """See InputStage.on_terrain (after the time-jump check)."""

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
 
-from rover_stability.bag.bag_io import column_payloads
+from rover_stability.bag.bag_io import column_payloads, imu_raw_rows
 from rover_stability.pipeline.input_stage import MAP_KINDS, MessageKind
 from rover_stability.pipeline.payloads import pipeline_message
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
@@ -92,6 +92,13 @@ class PipelineEngine:
                     refused.append(Refused(kind, stamp, problem))
                 continue
             stamps = _stamps(decoded)
+            if kind == MessageKind.IMU:          # numeric fields of their sizes: the raw rows, no payloads
+                raws = imu_raw_rows(decoded)
+                for i, stamp in enumerate(stamps):
+                    problem = p.on_imu_raw(stamp, raws[i:i + 1])
+                    if problem:
+                        refused.append(Refused(kind, stamp, problem))
+                continue
             for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
                 if kind == MessageKind.JOINT_STATES:
                     problem = p.on_joint_state(stamp, **payload)
@@ -100,8 +107,7 @@ class PipelineEngine:
                     if cycle_at is None:
                         results.append(p.cycle(stamp))
                 else:
-                    handler = p.on_imu if kind == MessageKind.IMU else p.on_terrain
-                    problem = handler(stamp, **payload)
+                    problem = p.on_terrain(stamp, **payload)
                     if problem:
                         refused.append(Refused(kind, stamp, problem))
         for now in cycle_at or ():

@@ -17,6 +17,8 @@ from conftest import REPO_ROOT
 
 from rover_stability.bag import bag_io, fast_decode
 from rover_stability.bag.typestore import typestore
+from rover_stability.pipeline.input_kernel import IMU_RAW_COLUMNS
+from rover_stability.pipeline.input_stage import imu_row
 
 THESIS = REPO_ROOT / "bags" / "thesis"
 BAGS = sorted(p for p in THESIS.iterdir() if (p / "metadata.yaml").is_file())
@@ -258,7 +260,8 @@ def test_stream_decoder_equals_rosbags_on_irregular_layouts(one_template: bool, 
 
 def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
     """bag_io.column_payloads of a stream-decoded message equals payload_of of the rosbags message
-    (the pipeline gets the same payload from the node's bytes as from a decoded message)."""
+    (the pipeline gets the same payload from the node's bytes as from a decoded message), and
+    bag_io.imu_raw_rows the raw row input_stage.imu_row makes of that payload."""
     from rosbags.rosbag2 import Reader
 
     bag = tmp_path / "irregular"
@@ -267,12 +270,18 @@ def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
     kinds = {topic: kind for kind, (topic, _) in bag_io.INPUT_TOPICS.items()}
     decoders = {topic: fast_decode.StreamDecoder(topic, msgtype, store)
                 for topic, msgtype in bag_io.INPUT_TOPICS.values()}
-    n = 0
+    n = n_imu = 0
     with Reader(bag) as reader:
         for conn, _t, raw in reader.messages():
             kind = kinds[conn.topic]
-            got, = bag_io.column_payloads(kind, decoders[conn.topic].decode(bytes(raw)))
+            decoded = decoders[conn.topic].decode(bytes(raw))
+            got, = bag_io.column_payloads(kind, decoded)
             want = bag_io.payload_of(kind, store.deserialize_cdr(raw, conn.msgtype))
+            if kind == "imu":                  # the node's IMU row (on_imu_raw) is imu_row's of the payload
+                row = np.full(IMU_RAW_COLUMNS, -1.0)
+                assert imu_row(**want, row=row) is None
+                np.testing.assert_array_equal(bag_io.imu_raw_rows(decoded), row[None, :])
+                n_imu += 1
             assert got.keys() == want.keys()
             for key, value in want.items():
                 if key == "names":
@@ -280,7 +289,7 @@ def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
                 else:
                     np.testing.assert_array_equal(np.asarray(got[key]), np.asarray(value), err_msg=key)
             n += 1
-    assert n == 900
+    assert n == 900 and n_imu > 0
 
 
 def test_stream_decoder_columns_are_contiguous_aligned_and_their_own() -> None:
