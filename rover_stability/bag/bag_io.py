@@ -540,6 +540,18 @@ def imu_raw_rows(a: Any) -> np.ndarray:
     return np.array(list(zip(*values)), dtype=np.float64).reshape(len(a), IMU_RAW_COLUMNS)
 
 
+def terrain_rows_of(a: Any) -> np.ndarray:
+    """The rows (n, 4, 4) float64 of a :class:`fast_decode.DecodedTopic` of TerrainContact
+    (ground_height, slope_longitudinal, slope_lateral, contact_hint; physical wheel order): what
+    input_stage.terrain_row writes from :func:`column_payloads`' payload of each row (the same
+    values), for InputStage.on_terrain_rows (the node's terrain without a payload)."""
+    c = a.columns
+    rows = np.empty((len(a), 4, 4))
+    rows[:, 0], rows[:, 1], rows[:, 2] = c["ground_height"], c["slope_longitudinal"], c["slope_lateral"]
+    rows[:, 3] = c["contact_hint"]
+    return rows
+
+
 # --- reading into arrays -----------------------------------------------------------------------
 @dataclass
 class InputArrays:

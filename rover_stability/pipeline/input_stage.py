@@ -588,6 +588,21 @@ class InputStage:
             return reason_text((err,))
         rows = np.empty((1, 4, 4))
         err = terrain_row(ground_height, slope_longitudinal, slope_lateral, contact_hint, rows[0])
+        return self._terrain_step(stamp_ns, rows, err)
+
+    def on_terrain_rows(self, stamp_ns: int, rows: np.ndarray) -> str:
+        """`on_terrain` of a sample whose fields are numeric and of their sizes already: rows (1, 4,
+        4) float64, C-contiguous and writeable, the row `terrain_row` writes (bag_io.terrain_rows_of
+        a decoded message: the node's terrain, without a payload)."""
+        stamp_ns = int(stamp_ns)
+        err = self._refuse_backwards(self._terrain, TerrainRecord, stamp_ns)
+        if err is not None:
+            return reason_text((err,))
+        return self._terrain_step(stamp_ns, rows, None)
+
+    def _terrain_step(self, stamp_ns: int, rows: np.ndarray, err: Optional[Reason]) -> str:
+        """`on_terrain` after the stamp guard: the sample's rows (1, 4, 4) and the reason its fields
+        were refused (None when they were not) into the compiled terrain checks and the buffer."""
         self._terrain.guard.accept(stamp_ns)
         if err is None:
             kern.terrain_rows(rows, self._terrain_status)

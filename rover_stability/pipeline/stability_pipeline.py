@@ -152,6 +152,11 @@ class StabilityPipeline:
         self._check_time(MessageKind.TERRAIN, stamp_ns)
         return self.inputs.on_terrain(stamp_ns, ground_height, slope_longitudinal, slope_lateral, contact_hint)
 
+    def on_terrain_rows(self, stamp_ns: int, rows: np.ndarray) -> str:
+        """See InputStage.on_terrain_rows (after the time-jump check)."""
+        self._check_time(MessageKind.TERRAIN, stamp_ns)
+        return self.inputs.on_terrain_rows(stamp_ns, rows)
+
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
         """See InputStage.on_grid_map."""
         return self.inputs.on_grid_map(stamp_ns, **fields)

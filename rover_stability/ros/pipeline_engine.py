@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
 
-from rover_stability.bag.bag_io import column_payloads, imu_raw_rows
+from rover_stability.bag.bag_io import column_payloads, imu_raw_rows, terrain_rows_of
 from rover_stability.pipeline.input_stage import MAP_KINDS, MessageKind
 from rover_stability.pipeline.payloads import pipeline_message
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
@@ -92,24 +92,21 @@ class PipelineEngine:
                     refused.append(Refused(kind, stamp, problem))
                 continue
             stamps = _stamps(decoded)
-            if kind == MessageKind.IMU:          # numeric fields of their sizes: the raw rows, no payloads
-                raws = imu_raw_rows(decoded)
+            if kind != MessageKind.JOINT_STATES:  # numeric fields of their sizes: the stages' rows, no payloads
+                imu = kind == MessageKind.IMU
+                rows = imu_raw_rows(decoded) if imu else terrain_rows_of(decoded)
+                take_rows = p.on_imu_raw if imu else p.on_terrain_rows
                 for i, stamp in enumerate(stamps):
-                    problem = p.on_imu_raw(stamp, raws[i:i + 1])
+                    problem = take_rows(stamp, rows[i:i + 1])
                     if problem:
                         refused.append(Refused(kind, stamp, problem))
                 continue
             for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
-                if kind == MessageKind.JOINT_STATES:
-                    problem = p.on_joint_state(stamp, **payload)
-                    if problem and not problem.startswith("estimating"):
-                        refused.append(Refused(kind, stamp, problem))
-                    if cycle_at is None:
-                        results.append(p.cycle(stamp))
-                else:
-                    problem = p.on_terrain(stamp, **payload)
-                    if problem:
-                        refused.append(Refused(kind, stamp, problem))
+                problem = p.on_joint_state(stamp, **payload)
+                if problem and not problem.startswith("estimating"):
+                    refused.append(Refused(kind, stamp, problem))
+                if cycle_at is None:
+                    results.append(p.cycle(stamp))
         for now in cycle_at or ():
             results.append(p.cycle(int(now)))
         return EngineOutput(self.outputs(results), results, refused)

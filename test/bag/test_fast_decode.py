@@ -18,7 +18,7 @@ from conftest import REPO_ROOT
 from rover_stability.bag import bag_io, fast_decode
 from rover_stability.bag.typestore import typestore
 from rover_stability.pipeline.input_kernel import IMU_RAW_COLUMNS
-from rover_stability.pipeline.input_stage import imu_row
+from rover_stability.pipeline.input_stage import imu_row, terrain_row
 
 THESIS = REPO_ROOT / "bags" / "thesis"
 BAGS = sorted(p for p in THESIS.iterdir() if (p / "metadata.yaml").is_file())
@@ -261,7 +261,7 @@ def test_stream_decoder_equals_rosbags_on_irregular_layouts(one_template: bool, 
 def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
     """bag_io.column_payloads of a stream-decoded message equals payload_of of the rosbags message
     (the pipeline gets the same payload from the node's bytes as from a decoded message), and
-    bag_io.imu_raw_rows the raw row input_stage.imu_row makes of that payload."""
+    bag_io.imu_raw_rows / terrain_rows_of the rows input_stage.imu_row / terrain_row make of it."""
     from rosbags.rosbag2 import Reader
 
     bag = tmp_path / "irregular"
@@ -270,7 +270,7 @@ def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
     kinds = {topic: kind for kind, (topic, _) in bag_io.INPUT_TOPICS.items()}
     decoders = {topic: fast_decode.StreamDecoder(topic, msgtype, store)
                 for topic, msgtype in bag_io.INPUT_TOPICS.values()}
-    n = n_imu = 0
+    n = n_imu = n_terrain = 0
     with Reader(bag) as reader:
         for conn, _t, raw in reader.messages():
             kind = kinds[conn.topic]
@@ -282,6 +282,11 @@ def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
                 assert imu_row(**want, row=row) is None
                 np.testing.assert_array_equal(bag_io.imu_raw_rows(decoded), row[None, :])
                 n_imu += 1
+            elif kind == "terrain":            # and its terrain rows (on_terrain_rows) terrain_row's
+                rows = np.full((4, 4), -1.0)
+                assert terrain_row(**want, row=rows) is None
+                np.testing.assert_array_equal(bag_io.terrain_rows_of(decoded), rows[None])
+                n_terrain += 1
             assert got.keys() == want.keys()
             for key, value in want.items():
                 if key == "names":
@@ -289,7 +294,7 @@ def test_stream_decoder_payloads_equal_payload_of(tmp_path: Path) -> None:
                 else:
                     np.testing.assert_array_equal(np.asarray(got[key]), np.asarray(value), err_msg=key)
             n += 1
-    assert n == 900 and n_imu > 0
+    assert n == 900 and n_imu > 0 and n_terrain > 0
 
 
 def test_stream_decoder_columns_are_contiguous_aligned_and_their_own() -> None:
