@@ -4,10 +4,11 @@ the cycles' output messages out (:meth:`PipelineEngine.run`).
 Today it is the per-cycle pipeline behind a thin adapter: a decoded joint state becomes the
 pipeline's payload (bag_io.column_payloads, as evaluate's InputArrays.payloads), a decoded IMU or
 terrain sample the rows the input stage's compiled step takes (bag_io.imu_raw_rows,
-terrain_rows_of: the same values, no payload), a joint state runs :meth:`StabilityPipeline.cycle` at its stamp, and each cycle's CycleResult becomes its
-messages' values (results/messages.cycle_values: the one mapping, from which evaluate's output
-columns are made too; for one cycle ~20 us, where its output columns,
-message_columns.columns_from_cycles, cost ~0.4 ms). The node calls only :meth:`PipelineEngine.run`
+terrain_rows_of: the same values, no payload), a joint state runs :meth:`StabilityPipeline.cycle`
+at its stamp, and each cycle's CycleResult becomes its messages' values
+(results/messages.cycle_values: the one mapping, from which evaluate's output columns are made
+too; for one cycle ~20 us, where its output columns, message_columns.columns_from_cycles, cost
+~0.4 ms). The node calls only :meth:`PipelineEngine.run`
 (and :meth:`outputs` for the UNKNOWN margins it makes itself) and hands the messages to
 ros/conversions.OutputEncoder, so an engine with the same entry point replaces this class
 without touching the node's edge or its publishing (an engine that gives output columns:
