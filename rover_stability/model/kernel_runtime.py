@@ -24,6 +24,11 @@ cache (``madvise(MADV_DONTNEED)``): only mappings of that library that cannot be
 no private copy of a page (``Anonymous: 0 kB`` in /proc/self/smaps), so every page is the file's
 and a later use (a new engine after a parameter change, a kernel compiled anew) reads it back
 from the page cache (a minor fault), unchanged.
+
+:func:`kernel_array`: an argument as a compiled kernel takes it (C-contiguous, writable, one
+dtype: the one signature make setup compiles; a read-only or strided array would compile
+another, seconds, at run time), without a conversion when it is one already (the per-cycle
+wrappers' arguments usually are).
 """
 from __future__ import annotations
 
@@ -34,6 +39,9 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 #: Imports hidden while numba starts (see the module docstring).
 HIDDEN_IMPORTS: tuple[str, ...] = ("scipy.linalg", "coverage")
@@ -43,6 +51,14 @@ COMPILER_LIBRARY = "libllvmlite.so"
 _MADV_DONTNEED = 4
 #: A mapping's line in /proc/PID/smaps: "start-end perms offset dev inode [path]".
 _MAPPING = re.compile(r"^([0-9a-f]+)-([0-9a-f]+) (\S{4}) \S+ \S+ \S+\s*(.*)$")
+
+
+def kernel_array(a: Any, dtype: np.dtype[Any]) -> np.ndarray:
+    """`a` as a C-contiguous array of `dtype` (an np.dtype instance): `a` itself when it is one
+    (no np.ascontiguousarray call, ~0.5 us each in a one-cycle wrapper), else converted."""
+    if type(a) is np.ndarray and a.dtype is dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=dtype, order="C")
 
 
 @contextmanager

@@ -550,6 +550,21 @@ class InputStage:
         raw = np.empty((1, kern.IMU_RAW_COLUMNS))
         err = imu_row(orientation_xyzw, orientation_covariance0, angular_velocity_body, linear_acceleration_body,
                       raw[0])
+        return self._imu_step(stamp_ns, raw, err)
+
+    def on_imu_raw(self, stamp_ns: int, raw: np.ndarray) -> str:
+        """`on_imu` of a sample whose fields are numeric and of their sizes already: raw (1,
+        input_kernel.IMU_RAW_COLUMNS) float64, C-contiguous and writeable, the row `imu_row`
+        writes (bag_io.imu_raw_rows of a decoded message: the node's IMU, without a payload)."""
+        stamp_ns = int(stamp_ns)
+        err = self._refuse_backwards(self._imu, ImuRecord, stamp_ns)
+        if err is not None:
+            return reason_text((err,))
+        return self._imu_step(stamp_ns, raw, None)
+
+    def _imu_step(self, stamp_ns: int, raw: np.ndarray, err: Optional[Reason]) -> str:
+        """`on_imu` after the stamp guard: the sample's raw row (1, IMU_RAW_COLUMNS) and the reason
+        its fields were refused (None when they were not) into the compiled IMU step and the buffer."""
         self._imu.guard.accept(stamp_ns)     # a bad sample also holds its place in time
         if err is None:
             out = np.empty((1, kern.IMU_COLUMNS))
@@ -573,6 +588,21 @@ class InputStage:
             return reason_text((err,))
         rows = np.empty((1, 4, 4))
         err = terrain_row(ground_height, slope_longitudinal, slope_lateral, contact_hint, rows[0])
+        return self._terrain_step(stamp_ns, rows, err)
+
+    def on_terrain_rows(self, stamp_ns: int, rows: np.ndarray) -> str:
+        """`on_terrain` of a sample whose fields are numeric and of their sizes already: rows (1, 4,
+        4) float64, C-contiguous and writeable, the row `terrain_row` writes (bag_io.terrain_rows_of
+        a decoded message: the node's terrain, without a payload)."""
+        stamp_ns = int(stamp_ns)
+        err = self._refuse_backwards(self._terrain, TerrainRecord, stamp_ns)
+        if err is not None:
+            return reason_text((err,))
+        return self._terrain_step(stamp_ns, rows, None)
+
+    def _terrain_step(self, stamp_ns: int, rows: np.ndarray, err: Optional[Reason]) -> str:
+        """`on_terrain` after the stamp guard: the sample's rows (1, 4, 4) and the reason its fields
+        were refused (None when they were not) into the compiled terrain checks and the buffer."""
         self._terrain.guard.accept(stamp_ns)
         if err is None:
             kern.terrain_rows(rows, self._terrain_status)

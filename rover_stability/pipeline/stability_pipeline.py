@@ -42,6 +42,7 @@ from rover_stability.criteria import peer_criteria as crit
 from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
+from rover_stability.model.kernel_runtime import kernel_array
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
@@ -73,9 +74,13 @@ _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _row(a: Any) -> np.ndarray:
-    """A record's (k,) values as a (1, k) float row (ModelInput's one sample)."""
-    return np.asarray(a, dtype=float)[None, :]
+    """A record's (k,) values as a (1, k) float row (ModelInput's one sample; a view of the
+    record's array when it is a contiguous float64 one, as the input stage's are)."""
+    return kernel_array(a, _F64)[None, :]
 
 
 #: A pipeline message: (kind, header stamp in ns, payload).
@@ -136,11 +141,21 @@ class StabilityPipeline:
         return self.inputs.on_imu(stamp_ns, orientation_xyzw, orientation_covariance0, angular_velocity_body,
                                   linear_acceleration_body)
 
+    def on_imu_raw(self, stamp_ns: int, raw: np.ndarray) -> str:
+        """See InputStage.on_imu_raw (after the time-jump check)."""
+        self._check_time(MessageKind.IMU, stamp_ns)
+        return self.inputs.on_imu_raw(stamp_ns, raw)
+
     def on_terrain(self, stamp_ns: int, ground_height: Any, slope_longitudinal: Any,
                    slope_lateral: Any, contact_hint: Any) -> str:
         """See InputStage.on_terrain (after the time-jump check)."""
         self._check_time(MessageKind.TERRAIN, stamp_ns)
         return self.inputs.on_terrain(stamp_ns, ground_height, slope_longitudinal, slope_lateral, contact_hint)
+
+    def on_terrain_rows(self, stamp_ns: int, rows: np.ndarray) -> str:
+        """See InputStage.on_terrain_rows (after the time-jump check)."""
+        self._check_time(MessageKind.TERRAIN, stamp_ns)
+        return self.inputs.on_terrain_rows(stamp_ns, rows)
 
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:
         """See InputStage.on_grid_map."""

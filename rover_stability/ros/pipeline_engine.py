@@ -1,12 +1,14 @@
 """The node's one computation between decode and encode, ROS-free: decoded input columns in,
 the cycles' output messages out (:meth:`PipelineEngine.run`).
 
-Today it is the per-cycle pipeline behind a thin adapter: each decoded input becomes the
-pipeline's payload (bag_io.column_payloads, as evaluate's InputArrays.payloads), a joint state
-runs :meth:`StabilityPipeline.cycle` at its stamp, and each cycle's CycleResult becomes its
-messages' values (results/messages.cycle_values: the one mapping, from which evaluate's output
-columns are made too; for one cycle ~20 us, where its output columns,
-message_columns.columns_from_cycles, cost ~0.4 ms). The node calls only :meth:`PipelineEngine.run`
+Today it is the per-cycle pipeline behind a thin adapter: a decoded joint state becomes the
+pipeline's payload (bag_io.column_payloads, as evaluate's InputArrays.payloads), a decoded IMU or
+terrain sample the rows the input stage's compiled step takes (bag_io.imu_raw_rows,
+terrain_rows_of: the same values, no payload), a joint state runs :meth:`StabilityPipeline.cycle`
+at its stamp, and each cycle's CycleResult becomes its messages' values
+(results/messages.cycle_values: the one mapping, from which evaluate's output columns are made
+too; for one cycle ~20 us, where its output columns, message_columns.columns_from_cycles, cost
+~0.4 ms). The node calls only :meth:`PipelineEngine.run`
 (and :meth:`outputs` for the UNKNOWN margins it makes itself) and hands the messages to
 ros/conversions.OutputEncoder, so an engine with the same entry point replaces this class
 without touching the node's edge or its publishing (an engine that gives output columns:
@@ -18,10 +20,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
 
-from rover_stability.bag.bag_io import column_payloads
+from rover_stability.bag.bag_io import column_payloads, imu_raw_rows, terrain_rows_of
 from rover_stability.pipeline.input_stage import MAP_KINDS, MessageKind
 from rover_stability.pipeline.payloads import pipeline_message
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+from rover_stability.pipeline.stamps import NS_PER_S
 from rover_stability.results import messages as outputs
 
 if TYPE_CHECKING:
@@ -55,6 +58,14 @@ class EngineOutput:
     refused: list[Refused] = field(default_factory=list)
 
 
+def _stamps(decoded: DecodedTopic) -> list[int]:
+    """The header stamps (ns) of decoded rows as Python ints: DecodedTopic.stamp_ns's values
+    from the two header columns' lists (no int64 arrays for the usual one row: ~2 us per input)."""
+    c = decoded.columns
+    return [sec * NS_PER_S + nanosec
+            for sec, nanosec in zip(c["header.stamp.sec"].tolist(), c["header.stamp.nanosec"].tolist())]
+
+
 class PipelineEngine:
     """See the module docstring. settings: the node's (its rover, pipeline configuration and
     the output settings: convention, joint names, criterion)."""
@@ -82,19 +93,22 @@ class PipelineEngine:
                 if problem:
                     refused.append(Refused(kind, stamp, problem))
                 continue
-            stamps = decoded.stamp_ns.tolist()
-            for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
-                if kind == MessageKind.JOINT_STATES:
-                    problem = p.on_joint_state(stamp, **payload)
-                    if problem and not problem.startswith("estimating"):
-                        refused.append(Refused(kind, stamp, problem))
-                    if cycle_at is None:
-                        results.append(p.cycle(stamp))
-                else:
-                    handler = p.on_imu if kind == MessageKind.IMU else p.on_terrain
-                    problem = handler(stamp, **payload)
+            stamps = _stamps(decoded)
+            if kind != MessageKind.JOINT_STATES:  # numeric fields of their sizes: the stages' rows, no payloads
+                imu = kind == MessageKind.IMU
+                rows = imu_raw_rows(decoded) if imu else terrain_rows_of(decoded)
+                take_rows = p.on_imu_raw if imu else p.on_terrain_rows
+                for i, stamp in enumerate(stamps):
+                    problem = take_rows(stamp, rows[i:i + 1])
                     if problem:
                         refused.append(Refused(kind, stamp, problem))
+                continue
+            for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
+                problem = p.on_joint_state(stamp, **payload)
+                if problem and not problem.startswith("estimating"):
+                    refused.append(Refused(kind, stamp, problem))
+                if cycle_at is None:
+                    results.append(p.cycle(stamp))
         for now in cycle_at or ():
             results.append(p.cycle(int(now)))
         return EngineOutput(self.outputs(results), results, refused)
