@@ -7,6 +7,8 @@ shared by the front and rear legs of that side), four shoulders and four wheels.
 """
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -227,21 +229,31 @@ def default_config_path() -> Path:
 def load_params(path: str | Path | None = None, gravity: float | None = None) -> RoverParams:
     """Load rover parameters from a YAML file (default config/rover.yaml).
 
-    `gravity` overrides the file's value (e.g. 9.81 for Earth).
+    `gravity` overrides the file's value (e.g. 9.81 for Earth). The file is read on every call
+    (an edited file counts); its parse and validation (~1 ms) are remembered by path, text and
+    gravity, and every call gets its own copy (the arrays are never shared between callers).
     """
-    import yaml  # PyYAML: config files are YAML (ROS params files too)
-
     p = Path(path) if path is not None else default_config_path()
     try:
-        doc = yaml.load(p.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # libyaml: faster
+        text = p.read_text()
     except FileNotFoundError as exc:
         raise ParameterError(f"rover parameter file not found: {p}") from exc
+    return copy.deepcopy(_params_from_text(str(p), text, gravity))
+
+
+@functools.lru_cache(maxsize=16)
+def _params_from_text(path: str, text: str, gravity: float | None) -> RoverParams:
+    """load_params of the file `path` holding `text` (cached: not to be changed, load_params copies)."""
+    import yaml  # PyYAML: config files are YAML (ROS params files too)
+
+    try:
+        doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # libyaml: faster
     except yaml.YAMLError as exc:
-        raise ParameterError(f"rover parameter file {p} is not valid YAML: {exc}") from exc
+        raise ParameterError(f"rover parameter file {path} is not valid YAML: {exc}") from exc
     if gravity is not None:
         doc = dict(doc)
         doc["rover"] = dict(doc["rover"], gravity=gravity)
     try:
         return params_from_dict(doc)
     except ParameterError as exc:
-        raise ParameterError(f"{p}: {exc}") from exc
+        raise ParameterError(f"{path}: {exc}") from exc

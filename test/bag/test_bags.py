@@ -282,3 +282,9 @@ def test_staged_output_never_leaves_a_half_written_directory(tmp_path: Path) -> 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and (final / "whole").is_file()
     with pytest.raises(bagio.BagError, match="exists"):
         bagio.StagedOutput(final)
+    with bagio.StagedOutput(final, replace=True) as staged:            # replace: swapped, the old removed
+        staged.staging.mkdir()
+        (staged.staging / "new").write_text("y")
+        assert (final / "whole").is_file()
+        staged.commit()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and sorted(p.name for p in final.iterdir()) == ["new"]

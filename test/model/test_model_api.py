@@ -182,6 +182,26 @@ def test_missing_key_and_zero_weight() -> None:
     assert p.gravity == 9.81 and abs(p.weight - 12 * 9.81) < 1e-12
 
 
+def test_load_params_copies_and_rereads(tmp_path: Path) -> None:
+    """load_params remembers a file's parse, but every call gets its own arrays and an edited
+    file (or a bad one) counts at once."""
+    path = tmp_path / "rover.yaml"
+    doc = _doc()
+    path.write_text(yaml.safe_dump(doc))
+    a, b = load_params(path), load_params(path)
+    assert a.masses is not b.masses and a.inertia is not b.inertia
+    a.masses[0] = 99.0
+    assert load_params(path).masses[0] == doc["rover"]["masses"]["m0"]
+    doc["rover"]["masses"]["m0"] = 3.0
+    path.write_text(yaml.safe_dump(doc))
+    assert load_params(path).masses[0] == 3.0
+    path.write_text("rover: [")
+    with pytest.raises(ParameterError, match="not valid YAML"):
+        load_params(path)
+    with pytest.raises(ParameterError, match="not found"):
+        load_params(tmp_path / "missing.yaml")
+
+
 def test_default_parameters_match_the_thesis() -> None:
     p = params()
     assert p.total_mass == 12.0 and p.gravity == 3.63
