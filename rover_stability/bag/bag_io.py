@@ -379,11 +379,26 @@ def _check_connection(where: str, topic: str, conn: Any, expected: str, store: T
     if conn.msgtype != expected:
         raise BagError(f"{where}: topic {topic} has type {conn.msgtype}, expected {expected}")
     digest = getattr(conn, "digest", "") or ""
-    if digest.startswith("RIHS01_") and digest != store.hash_rihs01(conn.msgtype):
+    if digest.startswith("RIHS01_") and digest != _type_hash(store, conn.msgtype):
         raise BagError(
             f"{where}: topic {topic} records {conn.msgtype} with type hash {digest}, which "
-            f"differs from this package's definition ({store.hash_rihs01(conn.msgtype)})"
+            f"differs from this package's definition ({_type_hash(store, conn.msgtype)})"
         )
+
+
+#: (id of a typestore, msgtype) -> (that store, its RIHS01 hash of msgtype): rosbags computes the
+#: hash from the type's definition on every call (~0.1 ms), evaluate checks every input topic.
+_TYPE_HASHES: dict[tuple[int, str], tuple[Typestore, str]] = {}
+
+
+def _type_hash(store: Typestore, msgtype: str) -> str:
+    """store.hash_rihs01(msgtype), remembered per store (a type's definition in a store does not
+    change: rosbags refuses to register a different one under the same name)."""
+    hit = _TYPE_HASHES.get((id(store), msgtype))
+    if hit is None or hit[0] is not store:
+        hit = (store, store.hash_rihs01(msgtype))
+        _TYPE_HASHES[(id(store), msgtype)] = hit
+    return hit[1]
 
 
 def _selected_connections(path: Path, topics: dict[str, str] | None, store: Typestore,
@@ -712,9 +727,11 @@ def read_input_arrays(path: Path, *, topics: dict[str, str] | None = None, store
         kind = kind_of_topic[topic]
         decoded = fd.concatenate(pieces)
         ns = decoded.stamp_ns
-        order = np.argsort(ns, kind="stable")
-        arrays[kind] = decoded.take(order)
-        stamps[kind] = ns[order]
+        if ns.size > 1 and bool(np.any(ns[1:] < ns[:-1])):
+            order = np.argsort(ns, kind="stable")
+            decoded, ns = decoded.take(order), ns[order]
+        arrays[kind] = decoded                   # (already in stamp order: no copy)
+        stamps[kind] = ns
         counts[kind] = len(decoded)
     for kind in required:
         if counts[kind] == 0:

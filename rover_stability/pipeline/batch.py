@@ -186,23 +186,24 @@ def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray) -> 
     names = js.columns["name"]
     wanted = [config.joint_names[j] for j in fr.JOINTS]
     pos_c, vel_c = np.asarray(js.columns["position"], float), np.asarray(js.columns["velocity"], float)
-    npos, nvel = js.counts["position"].tolist(), js.counts["velocity"].tolist()
     rows = np.zeros((n, kern.JOINT_COLUMNS))
     meta = np.zeros((n, 2), np.int64)
-    layouts: dict[tuple[tuple[str, ...], int, int], list[int]] = {}
-    last: Any = None
-    for i in range(n):                   # group the rows by layout (a recording has one or a few)
-        nm = names[i]
-        if nm is not last:
-            key_names, last = tuple(nm), nm
-        layouts.setdefault((key_names, npos[i], nvel[i]), []).append(i)
+    # group the rows by layout (a recording has one or a few): by runs of rows sharing one name
+    # object (the decoder gives the rows of one template the same tuple) and the same counts
+    npos_a, nvel_a = js.counts["position"], js.counts["velocity"]
+    ids = np.fromiter(map(id, names), dtype=np.int64, count=n)
+    starts = np.flatnonzero(np.concatenate([[n > 0], (ids[1:] != ids[:-1]) | (npos_a[1:] != npos_a[:-1])
+                                            | (nvel_a[1:] != nvel_a[:-1])])).tolist()
+    layouts: dict[tuple[tuple[str, ...], int, int], list[tuple[int, int]]] = {}
+    for a, b in zip(starts, starts[1:] + [n]):
+        layouts.setdefault((tuple(names[a]), int(npos_a[a]), int(nvel_a[a])), []).append((a, b))
     pre: dict[int, Reason] = {}
-    for (key, n_position, n_velocity), members in layouts.items():
+    for (key, n_position, n_velocity), runs in layouts.items():
         index = _joint_index(list(key), wanted)
         err = joint_layout(key, n_position, n_velocity, index)
-        group = np.array(members, dtype=np.intp)
+        group = np.concatenate([np.arange(a, b, dtype=np.intp) for a, b in runs])
         if err is not None:
-            pre.update((i, err) for i in members)
+            pre.update((i, err) for i in group.tolist())
             meta[group, 0] = kern.JOINT_PRE_REFUSED
             continue
         assert index[2] is not None
