@@ -542,9 +542,16 @@ def float_rows(block: np.ndarray) -> list[str]:
         text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)
     except TypeError:                                        # e.g. a byte-swapped array
         text = orjson.dumps(block.tolist())
-    # orjson writes NaN (and +-inf) as null: empty, as a NaN cell is; then the inf and the repr
-    # band cells are mended in their rows
-    rows = text.decode("ascii").replace("null", "")[2:-2].split("],[")
+    # orjson writes NaN (and +-inf) as null: empty, as a NaN cell is (replaced in the rows that
+    # have one: usually a few, a pass over the whole text costs as much as the split); then the
+    # inf and the repr band cells are mended in their rows
+    body = text.decode("ascii")[2:-2]
+    nulls = np.flatnonzero((nan | np.isinf(block)).any(axis=1))
+    few = nulls.size <= n // 8
+    rows = (body if few else body.replace("null", "")).split("],[")
+    if few:
+        for i in nulls.tolist():
+            rows[i] = rows[i].replace("null", "")
     with np.errstate(invalid="ignore"):
         mag = np.abs(block)
         mend = np.isinf(block) | ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1]))

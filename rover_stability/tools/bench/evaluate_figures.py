@@ -29,7 +29,9 @@ Evaluate (bag :data:`EVALUATE_BAG`, Example 1: 4 001 cycles at 20 Hz; each figur
 ``--short``: the same figures on the first :data:`SHORT_BAG_S` s of the same scenario (601
 cycles at 20 Hz: still above the parallel kernel's 512 samples), generated into a temporary
 bag by bag.thesis_bags.generate_bags, one warm-up run of ``evaluate --no-bag`` and then each
-figure once (no best-of, no warm-up per figure).
+figure the best of :data:`SHORT_REPEATS` runs (no warm-up per figure; the two cycle-by-cycle
+figures once): one run of ~12 ms is mostly the scheduler's noise on a shared machine, five cost
+~0.3 s.
 
 Fleet (``--fleet``; the 30 thesis bags, --no-bag): ``fleet_bags``, ``fleet_cycles``, wall time
 ``fleet_jobs1_s``, ``fleet_jobs2_s`` (two processes) and ``fleet_cluster2_s`` (a real Dask
@@ -48,6 +50,8 @@ from typing import Any
 
 EVALUATE_BAG = "case04_test3"
 REPEATS = 3
+#: --short: each figure the best of this many runs (those the full run times once: once).
+SHORT_REPEATS = 5
 #: --short: the first SHORT_BAG_S seconds of EVALUATE_BAG's scenario.
 SHORT_BAG_S = 30.0
 
@@ -96,7 +100,8 @@ def short_bag(folder: Path) -> Path:
 
 
 def bench_evaluate_short(log: Callable[[str], None] = print) -> dict[str, float]:
-    """bench_evaluate on :func:`short_bag` (a temporary folder), each figure once (--short)."""
+    """bench_evaluate on :func:`short_bag` (a temporary folder), each figure the best of
+    SHORT_REPEATS runs (--short)."""
     with tempfile.TemporaryDirectory(prefix="rover_stability_bench_short_") as folder:
         return bench_evaluate(log, bag=short_bag(Path(folder) / "bags"), short=True)
 
@@ -104,7 +109,7 @@ def bench_evaluate_short(log: Callable[[str], None] = print) -> dict[str, float]
 def bench_evaluate(log: Callable[[str], None] = print, *, bag: Path | None = None,
                    short: bool = False) -> dict[str, float]:
     """The evaluate figures on `bag` (default: EVALUATE_BAG of bags/thesis); short: one warm-up
-    run of evaluate --no-bag, then each figure once."""
+    run of evaluate --no-bag, then each figure the best of SHORT_REPEATS runs without warm-up."""
     from rover_stability.bag import bag_io
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
@@ -118,7 +123,8 @@ def bench_evaluate(log: Callable[[str], None] = print, *, bag: Path | None = Non
     out: dict[str, float] = {"evaluate_cycles": float(n)}
     tmp = Path(tempfile.mkdtemp(prefix="rover_stability_bench_"))
     counter = iter(range(10**6))
-    best: Callable[..., float] = (lambda fn, repeats=REPEATS: _best(fn, 1, warmup=False)) if short else _best
+    best: Callable[..., float] = ((lambda fn, repeats=REPEATS: _best(fn, SHORT_REPEATS if repeats > 1 else 1,
+                                                                  warmup=False)) if short else _best)
     try:
         def evaluate(**kw: Any) -> None:
             evaluate_bag(bag, tmp / f"run{next(counter)}", **kw)
@@ -165,7 +171,7 @@ def bench_evaluate(log: Callable[[str], None] = print, *, bag: Path | None = Non
 
 def _no_bag_parts(bag: Path, arrays: Any, settings: Any, tmp: Path,
                   best: Callable[..., float] = _best) -> dict[str, float]:
-    """Each part of evaluate --no-bag alone (ms, best of REPEATS; --short: once): settings,
+    """Each part of evaluate --no-bag alone (ms, best of REPEATS; --short: of SHORT_REPEATS): settings,
     decode, batch (and the model call inside it), table, csv."""
     from rover_stability.bag import bag_io
     from rover_stability.model.rover_model import RoverModel
