@@ -222,7 +222,11 @@ class ResultTable:
                     raise ValueError(f"column {name!r} is missing")
                 continue
             if name in TEXT_COLUMNS:
-                arr = np.array([str(v) for v in value], dtype=object)
+                if isinstance(value, np.ndarray) and value.dtype == object and value.ndim == 1 \
+                        and set(map(type, value.tolist())) <= {str}:
+                    arr = value.copy()                       # already text (the batch's): no str() per cell
+                else:
+                    arr = np.array([str(v) for v in value], dtype=object)
             else:
                 arr = np.asarray(value, dtype=np.uint8 if name == "level" else np.float64)
             if arr.ndim != 1:
