@@ -644,9 +644,12 @@ def float_cells(values: np.ndarray) -> list[str]:
         cells = text.decode("ascii")[1:-1].split(",")
         with np.errstate(invalid="ignore"):
             mag = np.abs(arr)
-            odd = ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1])) | np.isinf(arr)
-        for i in np.flatnonzero(odd).tolist():
+            band = (mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1])
+        for i in np.flatnonzero(band).tolist():
             cells[i] = repr(float(arr[i]))
+        for value, text_of in ((math.inf, repr(math.inf)), (-math.inf, repr(-math.inf))):
+            for i in np.flatnonzero(arr == value).tolist():  # (time_to_tip: many +inf)
+                cells[i] = text_of
     for i in np.flatnonzero(nan).tolist():
         cells[i] = ""
     return cells
