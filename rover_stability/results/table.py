@@ -222,7 +222,11 @@ class ResultTable:
                     raise ValueError(f"column {name!r} is missing")
                 continue
             if name in TEXT_COLUMNS:
-                arr = np.array([str(v) for v in value], dtype=object)
+                if isinstance(value, np.ndarray) and value.dtype == object and value.ndim == 1 \
+                        and set(map(type, value.tolist())) <= {str}:
+                    arr = value.copy()                       # already text (the batch's): no str() per cell
+                else:
+                    arr = np.array([str(v) for v in value], dtype=object)
             else:
                 arr = np.asarray(value, dtype=np.uint8 if name == "level" else np.float64)
             if arr.ndim != 1:
@@ -542,9 +546,16 @@ def float_rows(block: np.ndarray) -> list[str]:
         text = orjson.dumps(block, option=orjson.OPT_SERIALIZE_NUMPY)
     except TypeError:                                        # e.g. a byte-swapped array
         text = orjson.dumps(block.tolist())
-    # orjson writes NaN (and +-inf) as null: empty, as a NaN cell is; then the inf and the repr
-    # band cells are mended in their rows
-    rows = text.decode("ascii").replace("null", "")[2:-2].split("],[")
+    # orjson writes NaN (and +-inf) as null: empty, as a NaN cell is (replaced in the rows that
+    # have one: usually a few, a pass over the whole text costs as much as the split); then the
+    # inf and the repr band cells are mended in their rows
+    body = text.decode("ascii")[2:-2]
+    nulls = np.flatnonzero((nan | np.isinf(block)).any(axis=1))
+    few = nulls.size <= n // 8
+    rows = (body if few else body.replace("null", "")).split("],[")
+    if few:
+        for i in nulls.tolist():
+            rows[i] = rows[i].replace("null", "")
     with np.errstate(invalid="ignore"):
         mag = np.abs(block)
         mend = np.isinf(block) | ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1]))
@@ -633,9 +644,12 @@ def float_cells(values: np.ndarray) -> list[str]:
         cells = text.decode("ascii")[1:-1].split(",")
         with np.errstate(invalid="ignore"):
             mag = np.abs(arr)
-            odd = ((mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1])) | np.isinf(arr)
-        for i in np.flatnonzero(odd).tolist():
+            band = (mag >= _REPR_BAND[0]) & (mag < _REPR_BAND[1])
+        for i in np.flatnonzero(band).tolist():
             cells[i] = repr(float(arr[i]))
+        for value, text_of in ((math.inf, repr(math.inf)), (-math.inf, repr(-math.inf))):
+            for i in np.flatnonzero(arr == value).tolist():  # (time_to_tip: many +inf)
+                cells[i] = text_of
     for i in np.flatnonzero(nan).tolist():
         cells[i] = ""
     return cells
