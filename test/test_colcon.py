@@ -1,12 +1,13 @@
 """The colcon workspace build, the way a ROS user builds the two packages (docs/guide/monitor.md,
 "In a colcon workspace"): the repository cloned into ``ws/src/rover_stability``, colcon from PyPI (pinned,
-in the venv) lists ``rover_stability_msgs`` and ``grid_map_msgs`` (msg_defs/*, ament_cmake) and ``rover_stability``
-and builds the first and the last (ament_python) into ``ws/install`` against the pinned wheels (grid_map_msgs
-from the underlay, the venv, as a mapping stack has it), and the node started from that
-install space's setup script (``install/setup.sh``) imports both packages from there and
-publishes margins equal to the model's.
+in the venv) lists ``rover_stability_msgs`` and ``grid_map_msgs`` (msg_defs/*, ament_cmake) and ``rover_stability``,
+builds ``rover_stability`` (ament_python) into ``ws/install`` against the underlay (the venv, where make setup
+built the two message packages with the same CMakeLists), and the node started from that install space's
+setup script (``install/setup.sh``) imports the package from there and publishes margins equal to the
+model's. The message package's own colcon build (its CMake and rosidl steps, ~1 min of both cores: what
+make setup runs too) is the ``exhaustive`` test at the end.
 
-One workspace per test session (the build is the slow part, ~1 min). The node runs the numpy
+One workspace per test session (the build is the slow part). The node runs the numpy
 backend: the install space has no compiled kernel cache, and compiling it is not what is tested.
 """
 from __future__ import annotations
@@ -46,23 +47,26 @@ def _colcon_env(ws: Path) -> dict[str, str]:
     return env
 
 
-@pytest.fixture(scope="session")
-def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    ws = tmp_path_factory.mktemp("colcon_ws")
+def _build(ws: Path, base_paths: list[str], *selection: str) -> Path:
+    """The clone in ws/src, colcon build of the packages found in `base_paths` that `selection`
+    (colcon's own options) selects, against the venv as the underlay."""
     shutil.copytree(REPO_ROOT, ws / "src" / "rover_stability", ignore=_IGNORE, symlinks=True)
-    env = _colcon_env(ws)
     start = time.monotonic()
     r = subprocess.run(
-        [str(COLCON), "--log-base", "log", "build", "--base-paths", *BASE_PATHS,
-         # grid_map_msgs is on this underlay (make setup built it into the venv), as it is on a
-         # stack that maps its terrain: ignored, as a user with it on the underlay does (~40 s)
-         "--packages-ignore", "grid_map_msgs",
+        [str(COLCON), "--log-base", "log", "build", "--base-paths", *base_paths, *selection,
          "--event-handlers", "console_direct+", "--cmake-args", "-DBUILD_TESTING=OFF",
          f"-DPython3_EXECUTABLE={sys.executable}"],
-        cwd=ws, env=env, capture_output=True, text=True, timeout=900, check=False)
-    print(f"\ncolcon build: {time.monotonic() - start:.1f} s")
+        cwd=ws, env=_colcon_env(ws), capture_output=True, text=True, timeout=900, check=False)
+    print(f"\ncolcon build {' '.join(selection)}: {time.monotonic() - start:.1f} s")
     assert r.returncode == 0, f"colcon build failed:\n{r.stdout[-6000:]}\n{r.stderr[-3000:]}"
     return ws
+
+
+@pytest.fixture(scope="session")
+def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """rover_stability built by colcon; both message packages from the underlay (make setup built
+    them into the venv), as on a stack that has them already."""
+    return _build(tmp_path_factory.mktemp("colcon_ws"), ["src/rover_stability"])   # finds rover_stability alone
 
 
 def test_colcon_list_needs_both_base_paths(workspace: Path) -> None:
@@ -80,16 +84,32 @@ def _sourced(ws: Path, command: str) -> list[str]:
     return ["sh", "-c", f". '{ws}/install/setup.sh' && {command}"]
 
 
-def test_install_space_provides_both_packages(workspace: Path) -> None:
+def _imported_from(ws: Path) -> list[str]:
     code = ("import rover_stability, rover_stability_msgs.msg as m; "
             "print(rover_stability.__file__); print(m.__file__)")
-    r = subprocess.run(_sourced(workspace, f"'{sys.executable}' -c '{code}'"), env=_colcon_env(workspace),
-                       cwd=workspace, capture_output=True, text=True, timeout=120, check=False)
+    r = subprocess.run(_sourced(ws, f"'{sys.executable}' -c '{code}'"), env=_colcon_env(ws),
+                       cwd=ws, capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 0, r.stderr
-    paths = r.stdout.split()
+    return r.stdout.split()
+
+
+def test_install_space_provides_the_package_over_the_underlay(workspace: Path) -> None:
+    paths = _imported_from(workspace)
     assert paths[0].startswith(str(workspace / "install" / "rover_stability")), paths
-    assert paths[1].startswith(str(workspace / "install" / "rover_stability_msgs")), paths
+    assert paths[1].startswith(str(VENV_BIN.parent)), paths             # the underlay's messages
     assert (workspace / "install" / "rover_stability" / "share" / "rover_stability" / "config" / "rover.yaml").is_file()
+
+
+@pytest.mark.exhaustive
+def test_colcon_builds_the_message_package_too(tmp_path: Path) -> None:
+    """Both packages built by colcon (grid_map_msgs ignored: on this underlay, as on a stack that
+    maps its terrain): the install space provides rover_stability_msgs with its libraries."""
+    ws = _build(tmp_path / "ws", BASE_PATHS, "--packages-ignore", "grid_map_msgs")
+    paths = _imported_from(ws)
+    assert paths[0].startswith(str(ws / "install" / "rover_stability")), paths
+    assert paths[1].startswith(str(ws / "install" / "rover_stability_msgs")), paths
+    libs = ws / "install" / "rover_stability_msgs" / "lib"
+    assert sorted(libs.glob("librover_stability_msgs__rosidl_typesupport_*.so")), sorted(libs.iterdir())
 
 
 def test_node_from_the_install_space_publishes_margins(workspace: Path, rclpy_context, tmp_path: Path) -> None:
@@ -160,9 +180,9 @@ def test_node_from_the_install_space_publishes_margins(workspace: Path, rclpy_co
             while time.monotonic() < t_end:
                 ex.spin_once(timeout_sec=0.01)
         spin_until(lambda: len(got) >= 5, 30.0, "5 margins")
-        # the running node loaded the install space's message libraries, not the venv's
+        # the running node is the install space's package (its message libraries the underlay's)
         maps = Path(f"/proc/{proc.pid}/maps").read_text()
-        assert str(workspace / "install" / "rover_stability_msgs" / "lib") in maps
+        assert str(VENV_BIN.parent / "lib") in maps and "librover_stability_msgs" in maps
     finally:
         ex.shutdown()
         node.destroy_node()
