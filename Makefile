@@ -80,9 +80,7 @@ $(DEPS_STAMP):
 	$(PYTHON) -m venv $(VENV)
 	$(VPIP) install -q -r requirements/bootstrap.txt
 	# --no-build-isolation: sdists (empy) build against the pinned setuptools/wheel above.
-	# --no-compile: no bytecode for the ~100 wheels' every module (about half of this step's
-	# ~70 s); Python writes it for the modules a process imports, on their first import.
-	$(VPIP) install --no-compile --no-build-isolation -r requirements/lock.txt
+	$(VPIP) install --no-build-isolation -r requirements/lock.txt
 	$(VPIP) check
 	$(VPY) tools/lockfile.py check --lock requirements/lock.txt --also requirements/bootstrap.txt
 	mkdir -p $(STAMPS)
