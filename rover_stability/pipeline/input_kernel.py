@@ -42,6 +42,15 @@ JOINT_STATE_INTS, JOINT_STATE_FLOATS = 3, (2, 12)
 
 
 @nb.njit(**_JIT)
+def _first_not_finite(rows: np.ndarray, i: int, start: int, count: int) -> int:
+    """The first k < count with rows[i, start + k] not finite, or -1."""
+    for k in range(count):
+        if not math.isfinite(rows[i, start + k]):
+            return k
+    return -1
+
+
+@nb.njit(**_JIT)
 def joint_rows(stamps: np.ndarray, rows: np.ndarray, meta: np.ndarray, state_i: np.ndarray, state_f: np.ndarray,
                time_constant: float, max_gap: float) -> None:
     """m joint states in arrival order: stamps (m,) int64 ns; rows (m, JOINT_COLUMNS) float64;
@@ -65,19 +74,12 @@ def joint_rows(stamps: np.ndarray, rows: np.ndarray, meta: np.ndarray, state_i: 
         if meta[i, 0] != JOINT_OK:
             meta[i, 0] = JOINT_PRE_REFUSED
             continue
-        bad = -1
-        for k in range(12):
-            if not math.isfinite(rows[i, J_POSITION + k]):
-                bad = k
-                break
+        bad = _first_not_finite(rows, i, J_POSITION, 12)
         if bad >= 0:
             meta[i, 0] = JOINT_POSITION_NOT_FINITE
             meta[i, 1] = bad
             continue
-        for k in range(12):
-            if not math.isfinite(rows[i, J_VELOCITY + k]):
-                bad = k
-                break
+        bad = _first_not_finite(rows, i, J_VELOCITY, 12)
         if bad >= 0:
             meta[i, 0] = JOINT_VELOCITY_NOT_FINITE
             meta[i, 1] = bad
