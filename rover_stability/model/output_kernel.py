@@ -28,7 +28,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from rover_stability.model.kernel import _JIT_NO_NRT
+from rover_stability.model.kernel import _JIT_NO_NRT, _fmin
 
 #: Integers of `index` after its n_take table rows: edges, support, residual, margin, critical
 #: rows (21), rectangle pairs (4), thesis leg of each physical wheel (4).
@@ -80,7 +80,7 @@ def finish_rows(rows: np.ndarray, in_contact: np.ndarray, index: np.ndarray, n_t
         if thesis:
             mmin = rows[index[m0], i]
             for k in range(1, 4):
-                mmin = min(mmin, rows[index[m0 + k], i])
+                mmin = _fmin(mmin, rows[index[m0 + k], i])        # numpy's: a NaN side stays NaN
             min_edge = 0
             for k in range(4):
                 if rows[index[m0 + k], i] <= mmin + tie:
@@ -140,7 +140,7 @@ def lifted_rows(contact_points: np.ndarray, ground_height: np.ndarray, tolerance
     for i in range(n):
         low = np.inf
         for w in range(4):
-            low = min(low, contact_points[i, w, 2] - ground_height[i, w])
+            low = _fmin(low, contact_points[i, w, 2] - ground_height[i, w])   # a NaN wheel: all NaN
         for w in range(4):
             off = (contact_points[i, w, 2] - ground_height[i, w]) - low > tolerance
             lifted[i, w] = off

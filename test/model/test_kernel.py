@@ -488,7 +488,16 @@ def test_compiled_finish_equals_the_numpy_finish(convention: str) -> None:
         table = fastpath.evaluate_rows(kernel_input, m._kernel_params)
         ok = np.flatnonzero(table.status == 0)
         rows, in_contact, case = table.rows[:, ok], table.in_contact[:, ok], table.case[ok]
+        if checked == 0:
+            # a margin or edge margin the model could not compute (NaN) on one sample each, on a
+            # side after the first: the minimum must stay NaN (numpy's), never a finite OK value
+            rows = rows.copy()
+            for j, name in enumerate(("margin", "edge_margin")):
+                cols = rover_model._OUT_TAKE[rover_model._columns(name)]
+                rows[cols[2], j] = np.nan
         compiled, oracle = m._output_compiled(rows, in_contact, case), m._output(rows, in_contact, case)
+        if checked == 0:
+            assert np.isnan(oracle.margin_min[0]) or convention == "physical"
         for f in fields(ModelOutput):
             a, b = getattr(compiled, f.name), getattr(oracle, f.name)
             if f.name in ("weight", "convention"):
@@ -518,6 +527,7 @@ def test_compiled_lifted_wheels_equal_the_numpy_clearance() -> None:
     for inp in random_batches():
         out = m.evaluate(inp)
         ground = inp.ground_height + np.linspace(-0.02, 0.02, 4 * len(inp)).reshape(-1, 4)
+        ground[0, 2] = np.nan               # a wheel without a ground height: no wheel lifted (numpy's)
         for tolerance in (0.0, 1e-3, 0.01, 0.05):
             want = lifted_wheels(contact_clearance(out.contact_points[..., 2], ground), tolerance)
             got = np.empty_like(want)
