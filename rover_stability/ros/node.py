@@ -128,6 +128,7 @@ class StabilityMonitor(LifecycleNode):
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
         self._timers: list[Any] = []
+        self._map_subscribed = False          # the elevation map's and odometry's subscriptions made
         self._sync = StampSynchronizer(self.settings["sync_timeout"])
         self._inputs: dict[str, diag.InputStats] = {k: diag.InputStats() for k in MessageKind}
         self._cycles = diag.CycleStats()
@@ -166,6 +167,13 @@ class StabilityMonitor(LifecycleNode):
             settings = settings_from_values(values)
         except ParameterValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        if (self.engine is not None and not self._map_subscribed
+                and settings.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO)):
+            # the map and odometry subscriptions are made at configure: without them every cycle
+            # would wait for a map that never comes (grid_map) or silently use the plane (auto)
+            return SetParametersResult(successful=False, reason=(
+                f"terrain_source {settings.pipeline.terrain_source}: the elevation map and odometry "
+                "subscriptions are made when the node configures; set it before, or reconfigure the node"))
         self.settings = settings
         self._throttle.period_s = settings["warning_throttle"]
         if self.engine is not None:
@@ -176,6 +184,9 @@ class StabilityMonitor(LifecycleNode):
             if self._advisor is not None:        # the advisor on the new engine's model and settings
                 self._advisor = AdvisorEndpoints(self.engine.pipeline.model, settings)
             release_compiler_pages()             # what the new engine's kernels touched of LLVM
+            gc.unfreeze()                        # the old engine's objects collectable, the new frozen
+            gc.collect()
+            gc.freeze()
             self.get_logger().info("parameters changed: pipeline restarted")
         return SetParametersResult(successful=True)
 
@@ -229,7 +240,8 @@ class StabilityMonitor(LifecycleNode):
             for kind, cls, topic in ((MessageKind.JOINT_STATES, JointState, "joint_states_topic"),
                                      (MessageKind.IMU, Imu, "imu_topic"),
                                      (MessageKind.TERRAIN, TerrainContact, "terrain_topic"))]
-        if s.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO):   # the elevation map
+        self._map_subscribed = s.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO)
+        if self._map_subscribed:                                                        # the elevation map
             self._subs += [
                 self.create_subscription(cls, s[topic], WithMessageInfo(functools.partial(self._on_message, kind)),
                                          in_qos, raw=True)
@@ -377,7 +389,12 @@ class StabilityMonitor(LifecycleNode):
                 engine.restart_monitors()
                 result = unknown_result(stamp, Reason(ReasonCode.INTERNAL_ERROR,
                                                       detail=f"{what}: {type(exc).__name__}: {exc}"))
-                self._publish(engine.outputs([result]), [result])
+                try:
+                    self._publish(engine.outputs([result]), [result])
+                except Exception as again:  # noqa: BLE001 - the publishing itself failed: keep spinning
+                    if self._throttle.due(f"internal error publishing the UNKNOWN margin: {type(again).__name__}"):
+                        self.get_logger().error(f"internal error publishing the UNKNOWN margin after {what}: "
+                                                f"{type(again).__name__}: {again}")
             return None
 
     # --- outputs ------------------------------------------------------------------------------------

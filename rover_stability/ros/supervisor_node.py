@@ -287,10 +287,11 @@ class StabilitySupervisor(LifecycleNode):
                 f"{self.settings['liveliness_lease']:g} s (the monitor's liveliness_lease)")
 
     def _warn(self, site: str, period_s: float, text: str) -> None:
-        """A warning from call site `site`, at most one per period_s (diagnostics.WarningThrottle,
+        """A warning from call site `site`, at most one per period_s per kind (diagnostics.WarningThrottle,
         asked before rclpy: its throttle_duration_sec costs ~0.8 ms per call, suppressed or not,
         on every refused margin)."""
-        if self._throttles.setdefault(site, WarningThrottle(period_s)).due(site):
+        throttle = self._throttles.setdefault(site, WarningThrottle(period_s))
+        if throttle.due(f"{site}: {WarningThrottle.kind(text)}"):       # per call site and kind of problem
             self.get_logger().warning(text)
 
     def _on_margin(self, msg: StabilityMargin) -> None:

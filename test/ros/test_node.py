@@ -665,11 +665,14 @@ def test_bad_startup_parameter_exits_2(tmp_path: Path, ros_env: dict[str, str]) 
 def test_runtime_parameter_changes_are_validated(
     monitors: Callable[..., Monitor], driver_for: Callable[[Monitor], Driver]
 ) -> None:
-    mon = monitors()
+    mon = monitors(params={"terrain_source": "topic"})
     d = driver_for(mon)
     mon.wait_for_log("active")
     set_params = d.parameter_client(mon.node_name)
 
+    # no map subscriptions on this node: a map source would wait for maps that never come
+    maps = set_params(terrain_source="grid_map")
+    assert not maps[0].successful and "subscriptions" in maps[0].reason
     bad = set_params(level_alarm=0.5)
     assert not bad[0].successful and "level_alarm" in bad[0].reason
     bad = set_params(imu_timeout=-0.5)
