@@ -216,7 +216,12 @@ class StagedOutput:
                 raise BagError(f"{self.final}: exists already; remove it or choose another output")
             old = self.staging.with_name(f"{self.staging.name}.old")
             os.rename(self.final, old)
-        os.rename(self.staging, self.final)
+        try:
+            os.rename(self.staging, self.final)
+        except OSError:
+            if old is not None:               # the old output back under its name
+                os.rename(old, self.final)
+            raise
         self._committed = True
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
