@@ -6,7 +6,7 @@
 #   make main    the demo            make test    the test suite (pytest over test/)
 #   make lock    re-resolve requirements/*.in into requirements/lock.txt
 #
-# Writes nothing outside this directory except pip's cache.
+# Writes nothing outside this directory except pip's cache (uv's is build/uv-cache).
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -21,6 +21,10 @@ ROOT := $(CURDIR)
 VENV := $(ROOT)/.venv
 VPY := $(VENV)/bin/python
 VPIP := $(VPY) -m pip --require-virtualenv
+# uv installs the locked wheels into the venv (its cache inside build/, hard-linked into the venv;
+# pip's find-links, if the machine sets one, passed on; the system's CA bundle, as pip uses).
+UV := UV_CACHE_DIR=$(ROOT)/build/uv-cache UV_NATIVE_TLS=1 UV_NO_PROGRESS=1 \
+  $(if $(PIP_FIND_LINKS),UV_FIND_LINKS=$(PIP_FIND_LINKS)) $(VENV)/bin/uv --quiet
 BUILD := $(ROOT)/build
 STAMPS := $(VENV)/.stamps
 MSG_BUILD := $(BUILD)/msgs
@@ -78,9 +82,13 @@ $(DEPS_STAMP):
 	@echo "== venv: installing the locked dependencies (key $(LOCK_KEY))"
 	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
-	$(VPIP) install -q -r requirements/bootstrap.txt
-	# --no-build-isolation: sdists (empy) build against the pinned setuptools/wheel above.
-	$(VPIP) install --no-build-isolation -r requirements/lock.txt
+	# The installer first (uv, pinned in bootstrap.txt: ~25 s for the lock where pip takes ~70 s),
+	# then the pinned pip/setuptools/wheel, then the lock. --no-build-isolation: sdists (empy) build
+	# against the pinned setuptools/wheel; --compile-bytecode: every module's .pyc written now, as
+	# pip does (without them each process importing numba compiles its sources).
+	$(VPIP) install -q "$$(grep -E '^uv==' requirements/bootstrap.txt)"
+	$(UV) pip install --python $(VPY) -r requirements/bootstrap.txt
+	$(UV) pip install --python $(VPY) --no-build-isolation --compile-bytecode -r requirements/lock.txt
 	$(VPIP) check
 	$(VPY) tools/lockfile.py check --lock requirements/lock.txt --also requirements/bootstrap.txt
 	mkdir -p $(STAMPS)

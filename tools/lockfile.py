@@ -5,7 +5,8 @@ Why not ``pip freeze``: the ROS 2 wheels ship ~30 ``*.egg-info`` folders inside 
 (``rclpy==7.1.5``, ``std_msgs==5.3.6``, ...) that are not PyPI distributions, so ``pip freeze``
 output cannot be installed. This tool uses pip's installation report instead, which lists exactly
 the distributions pip resolved from the index, and checks an installed venv against the lock by
-looking only at distributions that pip installed (their ``INSTALLER`` file says ``pip``).
+looking only at distributions that an installer put there from the index (their ``INSTALLER``
+file says ``pip`` or ``uv``: the Makefile installs uv with pip, then the lock with uv).
 
 Usage (the Makefile's ``lock`` and ``setup`` targets run these):
   python tools/lockfile.py generate --report REPORT.json --out requirements/lock.txt
@@ -69,12 +70,16 @@ def generate(report_path: Path, out_path: Path, inputs: list[str]) -> int:
     return 0
 
 
-def installed_by_pip() -> dict[str, str]:
-    """Distributions of the running interpreter's environment that pip installed."""
+#: The INSTALLER of a distribution installed from the index (the Makefile's pip and uv).
+INDEX_INSTALLERS: frozenset[str] = frozenset({"pip", "uv"})
+
+
+def installed_from_index() -> dict[str, str]:
+    """Distributions of the running interpreter's environment that pip or uv installed."""
     found: dict[str, str] = {}
     for dist in metadata.distributions():
         installer = (dist.read_text("INSTALLER") or "").strip()
-        if installer != "pip":
+        if installer not in INDEX_INSTALLERS:
             continue  # egg-info folders shipped inside ROS wheels, CMake-installed packages
         name = canonical(dist.metadata["Name"])
         if name in OWN_DISTRIBUTIONS:
@@ -93,7 +98,7 @@ def check(lock_path: Path, also: list[Path]) -> int:
                       f"but {version} in {extra}", file=sys.stderr)
                 return 1
             wanted[name] = version
-    have = installed_by_pip()
+    have = installed_from_index()
     problems: list[str] = []
     for name, version in sorted(wanted.items()):
         if name not in have:
