@@ -70,7 +70,7 @@ import functools
 import math
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, fields, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -382,11 +382,7 @@ def _physical_envelope(model: RoverModel, inp: ModelInput, out: ModelOutput, lev
         with np.errstate(all="ignore"):
             return _numpy_physical_envelope(model, inp, out, level, limit)
     values, edges = _physical_rows(model, inp, out, level, limit)
-    e = edges.astype(np.intp)
-    return EnvelopeArrays(
-        ax_min=values[:, 0], ax_max=values[:, 1], ay_min=values[:, 2], ay_max=values[:, 3],
-        ax_min_edge=e[:, 0], ax_max_edge=e[:, 1], ay_min_edge=e[:, 2], ay_max_edge=e[:, 3],
-        measured=values[:, 4:7], level=level, min_edge=e[:, 4], dmargin_dax=values[:, 7], dmargin_day=values[:, 8])
+    return EnvelopeRows(values, edges, level).arrays()
 
 
 @functools.cache
@@ -414,12 +410,42 @@ def _physical_rows(model: RoverModel, inp: ModelInput, out: ModelOutput, level: 
     return values, edges
 
 
-def _cycle_of_rows(values: list[float], edges: list[int], measured: np.ndarray, level: float) -> AccelerationEnvelope:
-    """One cycle's AccelerationEnvelope from its `_physical_rows` (as lists; measured (3,) its
-    own array): the values EnvelopeArrays.cycle gives, without the n-cycle arrays."""
-    return AccelerationEnvelope(AxisEnvelope(values[0], values[1], edges[0], edges[1]),
-                                AxisEnvelope(values[2], values[3], edges[2], edges[3]), measured, level, edges[4],
-                                values[7], values[8])
+class EnvelopeRows(NamedTuple):
+    """The envelopes of n cycles as the compiled closed form writes them (`_physical_rows`):
+    values (n, 9) ax_min, ax_max, ay_min, ay_max, the measured acceleration (3), dmargin_dax,
+    dmargin_day; edges (n, 5) int64 the four bounds' edges and the minimum edge; the level (m).
+    :meth:`cycle` gives one cycle's AccelerationEnvelope without the n-cycle arrays (the node's),
+    :meth:`arrays` all of them as EnvelopeArrays (evaluate's): the same values."""
+
+    values: np.ndarray
+    edges: np.ndarray
+    level: float
+
+    def cycle(self, i: int) -> AccelerationEnvelope:
+        """Cycle i as an AccelerationEnvelope (EnvelopeArrays.cycle's values)."""
+        v, e = self.values[i], self.edges[i].tolist()
+        values = v.tolist()
+        return AccelerationEnvelope(AxisEnvelope(values[0], values[1], e[0], e[1]),
+                                    AxisEnvelope(values[2], values[3], e[2], e[3]), v[4:7].copy(), self.level, e[4],
+                                    values[7], values[8])
+
+    def arrays(self) -> EnvelopeArrays:
+        """Every cycle as EnvelopeArrays (views of the rows)."""
+        values, e = self.values, self.edges.astype(np.intp)
+        return EnvelopeArrays(
+            ax_min=values[:, 0], ax_max=values[:, 1], ay_min=values[:, 2], ay_max=values[:, 3],
+            ax_min_edge=e[:, 0], ax_max_edge=e[:, 1], ay_min_edge=e[:, 2], ay_max_edge=e[:, 3],
+            measured=values[:, 4:7], level=self.level, min_edge=e[:, 4], dmargin_dax=values[:, 7],
+            dmargin_day=values[:, 8])
+
+    @staticmethod
+    def of(env: EnvelopeArrays) -> EnvelopeRows:
+        """EnvelopeArrays (`envelope`'s other branches) as rows."""
+        values = np.column_stack([env.ax_min, env.ax_max, env.ay_min, env.ay_max, env.measured, env.dmargin_dax,
+                                  env.dmargin_day]).reshape(len(env), 9)
+        edges = np.column_stack([env.ax_min_edge, env.ax_max_edge, env.ay_min_edge, env.ay_max_edge,
+                                 env.min_edge]).astype(np.int64).reshape(len(env), 5)
+        return EnvelopeRows(values, edges, env.level)
 
 
 #: Stand-ins for the kernel's absent inputs (never read).
@@ -822,16 +848,36 @@ def acceleration_envelope(model: RoverModel, inp: ModelInput, level: float, *, o
         with np.errstate(all="ignore"):
             out = model.step(one)
     one_out = out if len(out) == 1 else out.sample(0)
-    if model.backend == "numba" and model.convention != Convention.THESIS and level >= 0.0:
-        # `envelope`'s compiled physical branch for one cycle, without the n-cycle arrays
-        values, edges = _physical_rows(model, one, one_out, level, search_limit)
-        return _cycle_of_rows(values[0].tolist(), edges[0].tolist(), values[0, 4:7].copy(), level)
-    return envelope(model, one, one_out, level, search_limit=search_limit).cycle(0)
+    return envelope_rows(model, one, one_out, level, search_limit=search_limit).cycle(0)
+
+
+def envelope_rows(model: RoverModel, inp: ModelInput, out: ModelOutput, level: float, *,
+                  search_limit: float = SEARCH_LIMIT) -> EnvelopeRows:
+    """`envelope` of n cycles as EnvelopeRows: the compiled closed form's rows directly (the
+    numba backend, physical convention: no n-cycle arrays for the node's one cycle), else
+    `envelope`'s arrays as rows. Raises what `envelope` raises."""
+    if model.backend == "numba" and model.convention != Convention.THESIS and level >= 0.0 and len(out):
+        values, edges = _physical_rows(model, inp, out, level, search_limit)
+        return EnvelopeRows(values, edges, level)
+    return EnvelopeRows.of(envelope(model, inp, out, level, search_limit=search_limit))
+
+
+#: The errors that make an envelope unknown (the model's refusals in the thesis convention's walk).
+ENVELOPE_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def cycle_envelopes(model: RoverModel, inp: ModelInput, level: float, out: ModelOutput) -> EnvelopeRows:
+    """The envelopes of k known cycles (the node's one, evaluate's recording): all NaN when they
+    cannot be computed."""
+    try:
+        return envelope_rows(model, inp, out, level)
+    except ENVELOPE_ERRORS:
+        return EnvelopeRows.of(EnvelopeArrays.unknown(len(out), level))
 
 
 def cycle_envelope(model: RoverModel, inp: ModelInput, level: float, out: ModelOutput) -> AccelerationEnvelope:
-    """The envelope of one known cycle (the node's): all NaN when it cannot be computed."""
+    """The envelope of one known cycle: all NaN when it cannot be computed."""
     try:
         return acceleration_envelope(model, inp, level, out=out)
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+    except ENVELOPE_ERRORS:
         return unknown_envelope(level)

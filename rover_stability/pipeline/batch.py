@@ -40,7 +40,7 @@ from typing import Any, TypeVar, overload
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
-from rover_stability.criteria.acceleration_envelope import EnvelopeArrays, envelope
+from rover_stability.criteria.acceleration_envelope import EnvelopeArrays, cycle_envelopes
 from rover_stability.model import frames as fr
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
@@ -64,9 +64,9 @@ from rover_stability.pipeline.input_stage import (
     terrain_reason,
     terrain_reasons,
 )
-from rover_stability.pipeline.level_policy import PolicyState, decide
+from rover_stability.pipeline.known_cycles import MODEL_ERRORS, model_stage, run_known
+from rover_stability.pipeline.level_policy import PolicyState
 from rover_stability.pipeline.map_stage import MapMessage, map_ground, select_maps
-from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.stamps import ns_from_seconds
 from rover_stability.pipeline.terrain_source import (
@@ -426,15 +426,18 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
     model = model if model is not None else RoverModel(params, c.convention, backend=c.model_backend)
     if known.size == 0:                  # not one known cycle: the outputs with no rows
         return _no_known_cycle(model, c, joint_ns, reasons, source_all, start)
+    restart = np.ones(known.size, dtype=bool)        # the policy restarts after an UNKNOWN cycle
+    restart[1:] = np.diff(known) != 1
     try:
-        inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
-    except _MODEL_ERRORS:
+        # the known cycles' stages (pipeline/known_cycles.py: the node's call sequence, k = n)
+        stages, _ = run_known(model, c, inp, joint_ns[known], restart, PolicyState())
+    except MODEL_ERRORS:
         # the cycles the model refuses, each alone (its own message), are UNKNOWN; the rest again
         refused: dict[int, str] = {}
         for j in range(len(inp)):
             try:
-                _model_stage(model, inp.sample(j), c.contact_height_tolerance)
-            except _MODEL_ERRORS as exc:
+                model_stage(model, inp.sample(j), c)
+            except MODEL_ERRORS as exc:
                 refused[j] = str(exc) or type(exc).__name__
         if not refused:
             raise RuntimeError("the model refused the batch but no cycle alone") from None
@@ -447,10 +450,10 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
         inp = ModelInput(**kept)
         if known.size == 0:
             return _no_known_cycle(model, c, joint_ns, reasons, source_all, start)
-        inp, out, lifted, peers = _model_stage(model, inp, c.contact_height_tolerance)
-    restart = np.ones(known.size, dtype=bool)        # the policy restarts after an UNKNOWN cycle
-    restart[1:] = np.diff(known) != 1
-    policy, _ = decide(joint_ns[known], out, peers, restart, PolicyState(), c)
+        restart = np.ones(known.size, dtype=bool)
+        restart[1:] = np.diff(known) != 1
+        stages, _ = run_known(model, c, inp, joint_ns[known], restart, PolicyState())
+    inp, out, lifted, peers, policy, envelope_rows = stages
     level = np.full(n, UNKNOWN, dtype=np.uint8)
     level[known] = policy.level
     ttt = np.full(n, np.nan)
@@ -464,14 +467,11 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             items[i] = policy.reasons(j)
         return items
 
-    envelopes = envelope(model, inp, out, c.levels.alarm) if c.computes_envelope else None
+    envelopes = None if envelope_rows is None else envelope_rows.arrays()
     return BatchResult(lifted=lifted, stamp_ns=joint_ns, level=level, reasons=Lazy(n, reason_items), known=known,
                        output=out, model_input=inp, criteria=peers, time_to_tip=ttt,
                        elapsed=time.perf_counter() - start, envelopes=envelopes, terrain_source=source_all,
                        terrain_notes=notes)
-
-
-_MODEL_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
 
 
 def _no_rows(x: Any) -> Any:
@@ -488,8 +488,8 @@ def _no_known_cycle(model: RoverModel, c: PipelineConfig, joint_ns: np.ndarray, 
     input: its shapes come from one cycle of Conf_0 at rest, kernel_cache.warm_input, cut away)."""
     from rover_stability.model.kernel_cache import warm_input
 
-    inp, out, _lifted, peers = _model_stage(model, warm_input(1), c.contact_height_tolerance)
-    envelopes = envelope(model, inp, out, c.levels.alarm) if c.computes_envelope else None
+    inp, out, _lifted, peers = model_stage(model, warm_input(1), c)
+    envelopes = cycle_envelopes(model, inp, c.levels.alarm, out).arrays() if c.computes_envelope else None
     n = int(joint_ns.shape[0])
     items = [tuple(reasons.get(i, ())) for i in range(n)]
     return BatchResult(lifted=[], stamp_ns=joint_ns, level=np.full(n, UNKNOWN, dtype=np.uint8),
@@ -497,15 +497,6 @@ def _no_known_cycle(model: RoverModel, c: PipelineConfig, joint_ns: np.ndarray, 
                        model_input=_no_rows(inp), criteria=_no_rows(peers), time_to_tip=np.full(n, np.nan),
                        elapsed=time.perf_counter() - start,
                        envelopes=None if envelopes is None else _no_rows(envelopes), terrain_source=source)
-
-
-def _model_stage(model: RoverModel, inp: ModelInput, tolerance: float
-                 ) -> tuple[ModelInput, ModelOutput, list[tuple[str, ...]], crit.CriteriaOutput]:
-    """The model stage and the peer criteria of k cycles (raises what the model raises)."""
-    with np.errstate(all="ignore"):
-        inp, out, lifted = evaluate_with_contact_from_geometry(model, inp, tolerance)
-        peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-    return inp, out, lifted, peers
 
 
 T = TypeVar("T")

@@ -39,7 +39,6 @@ from typing import Any, Optional
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
-from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
 from rover_stability.model.kernel_runtime import kernel_array
@@ -55,9 +54,9 @@ from rover_stability.pipeline.input_stage import (
     JointRecord,
     MessageKind,
 )
-from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
+from rover_stability.pipeline.known_cycles import MODEL_ERRORS, run_known
+from rover_stability.pipeline.level_policy import PolicyState, driving_values
 from rover_stability.pipeline.map_stage import map_ground
-from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import (
     TERRAIN_FIELDS,
@@ -202,29 +201,20 @@ class StabilityPipeline:
                 return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=errors[0])],
                                      None, start, math.nan, source)
         inp = self._model_input(selected.joint, imu, terrain)
+        # the known cycle's stages (pipeline/known_cycles.py: the batch's call sequence, k = 1)
         try:
-            with np.errstate(all="ignore"):
-                inp, out, lifted_rows = evaluate_with_contact_from_geometry(
-                    self.model, inp, self.config.contact_height_tolerance)
-                lifted = lifted_rows[0]
-                peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            known, self.policy_state = run_known(self.model, self.config, inp, np.array([t], dtype=np.int64),
+                                                 _NO_RESTART, self.policy_state)
+        except MODEL_ERRORS as exc:
             return self._unknown(t, [Reason(ReasonCode.MODEL_ERROR, detail=str(exc) or type(exc).__name__)], inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None), source)
-        policy, self.policy_state = decide(np.array([t], dtype=np.int64), out, peers, _NO_RESTART,
-                                           self.policy_state, self.config)
-        level, reasons_, ttt = int(policy.level[0]), policy.reasons(0), float(policy.time_to_tip[0])
-        envelope = self._envelope(inp, out) if self.config.computes_envelope else None
-        return CycleResult(stamp_ns=t, level=level, reasons=reasons_, output=out, model_input=inp,
-                           compute_time=time.perf_counter() - start,
+        inp, out, lifted, peers, policy, envelopes = known
+        return CycleResult(stamp_ns=t, level=int(policy.level[0]), reasons=policy.reasons(0), output=out,
+                           model_input=inp, compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
-                           criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
-                           terrain_source=source, envelope=envelope, terrain_notes=notes)
-
-    def _envelope(self, inp: ModelInput, out: ModelOutput) -> AccelerationEnvelope:
-        """The acceleration envelope of a known cycle (criteria.acceleration_envelope, keeping
-        margin_min_per_weight above levels.alarm); all NaN if the model refuses a probe."""
-        return cycle_envelope(self.model, inp, self.config.levels.alarm, out)
+                           criteria=peers, time_to_tip=float(policy.time_to_tip[0]), lifted_wheels=lifted[0],
+                           terrain_source=source, envelope=None if envelopes is None else envelopes.cycle(0),
+                           terrain_notes=notes)
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
         """level_policy.driving_values of sample 0: (value, edge)."""
