@@ -397,16 +397,23 @@ def _physical_rows(model: RoverModel, inp: ModelInput, out: ModelOutput, level: 
     """The compiled closed form (model/envelope_kernel.envelope_rows) of n cycles: its values
     (n, 9) and edges (n, 5) int64 (ax_min, ax_max, ay_min, ay_max, the measured acceleration (3),
     dmargin_dax, dmargin_day; the four bounds' edges and the minimum edge)."""
-    n = len(out)
+    return _model_rows(model, inp, _c(out.contact_points), _c(out.surface_normals), _c(out.applied_force),
+                       _c(out.applied_moment), _c(out.centre_of_mass), _c(out.edge_margin_per_weight),
+                       _c(out.support, np.bool_), _c(out.attitude), float(out.weight), level, limit)
+
+
+def _model_rows(model: RoverModel, inp: ModelInput, p: np.ndarray, nrm: np.ndarray, F: np.ndarray, M: np.ndarray,
+                com: np.ndarray, edge_mpw: np.ndarray, support: np.ndarray, attitude: np.ndarray, weight: float,
+                level: float, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """`_physical_rows` on the output's arrays as the kernel takes them."""
+    n = p.shape[0]
     values, edges = np.empty((n, 9)), np.empty((n, 5), np.int64)
     la = inp.linear_acceleration
     has_la = la is not None
     a_fwd = _NO_VALUES if has_la else np.ascontiguousarray(_forward_acceleration(model, inp))
-    _envelope_rows()(_c(out.contact_points), _c(out.surface_normals), _c(out.applied_force), _c(out.applied_moment),
-                     _c(out.centre_of_mass), _c(out.edge_margin_per_weight), _c(out.support, np.bool_),
-                     _c(out.attitude), _NO_VECTORS if la is None else _c(la), a_fwd, has_la, float(out.weight),
-                     float(inertial_sign(model.convention) * model.params.total_mass), float(level), float(limit),
-                     NULL_TOLERANCE, values, edges)
+    _envelope_rows()(p, nrm, F, M, com, edge_mpw, support, attitude, _NO_VECTORS if la is None else _c(la), a_fwd,
+                     has_la, weight, float(inertial_sign(model.convention) * model.params.total_mass), float(level),
+                     float(limit), NULL_TOLERANCE, values, edges)
     return values, edges
 
 
@@ -860,6 +867,19 @@ def envelope_rows(model: RoverModel, inp: ModelInput, out: ModelOutput, level: f
         values, edges = _physical_rows(model, inp, out, level, search_limit)
         return EnvelopeRows(values, edges, level)
     return EnvelopeRows.of(envelope(model, inp, out, level, search_limit=search_limit))
+
+
+def model_envelope_rows(model: RoverModel, inp: ModelInput, out: ModelOutput, level: float) -> EnvelopeRows:
+    """`cycle_envelopes` of `model`'s own output on `inp` (the known cycles' stages,
+    pipeline/known_cycles.py): with the numba backend its arrays go to the compiled closed form
+    without the argument conversions (RoverModel's output arrays are C-contiguous and writable of
+    the kernel's dtypes); otherwise cycle_envelopes. All NaN when it cannot be computed."""
+    if model.backend == "numba" and model.convention != Convention.THESIS and level >= 0.0 and len(out):
+        values, edges = _model_rows(model, inp, out.contact_points, out.surface_normals, out.applied_force,
+                                    out.applied_moment, out.centre_of_mass, out.edge_margin_per_weight, out.support,
+                                    out.attitude, out.weight, level, SEARCH_LIMIT)
+        return EnvelopeRows(values, edges, level)
+    return cycle_envelopes(model, inp, level, out)
 
 
 #: The errors that make an envelope unknown (the model's refusals in the thesis convention's walk).

@@ -236,8 +236,22 @@ def criteria(out: CriteriaInput, support: np.ndarray | None = None) -> CriteriaO
     polygon (default all four; pass support_from_hint(inp.contact_hint) for the wheels known to
     be on the ground).
     """
+    return _criteria_rows(*_kernel_arrays(out, support))
+
+
+def model_criteria(out: CriteriaInput, support: np.ndarray) -> CriteriaOutput:
+    """`criteria` of a RoverModel output (ModelOutput) and a support set (n, 4) bool made for it
+    (support_from_hint), without the argument checks: RoverModel's output arrays already are what
+    the kernel takes (C-contiguous, writable float64 of the documented shapes, surface normals
+    included) — the known cycles' stages (pipeline/known_cycles.py) pass them as they are."""
+    return _criteria_rows(out.contact_points, out.surface_normals, out.centre_of_mass, out.applied_force,
+                          out.applied_moment, out.weight, support)
+
+
+def _criteria_rows(P: np.ndarray, nrm: np.ndarray, c: np.ndarray, F: np.ndarray, Mo: np.ndarray, W: float,
+                   support: np.ndarray) -> CriteriaOutput:
+    """criteria_kernel.criteria_rows on the kernel's arrays (`_kernel_arrays`) -> CriteriaOutput."""
     ck = _kernel or _compiled()
-    P, nrm, c, F, Mo, W, support = _kernel_arrays(out, support)
     n = P.shape[0]
     values = np.empty((ck.N_VALUES, n, 4))
     minima = np.empty((ck.N_VALUES, n))

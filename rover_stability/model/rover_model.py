@@ -349,10 +349,11 @@ class RoverModel:
         kernel_input = _kernel_input_of(par, arrays)
         if kernel_input is None:
             return None
-        out = _compiled().evaluate_rows(kernel_input, par)
-        if out.status[0]:
+        # kernel.evaluate_rows' compiled body directly (its KernelOutput fields as a tuple)
+        rows, in_contact, case, status = _compiled().rows_serial(*kernel_input, *par)
+        if status[0]:
             return None
-        return self._output_compiled(out.rows, out.in_contact, out.case)
+        return self._output_compiled(rows, in_contact, case)
 
     def evaluate(self, inp: ModelInput) -> ModelOutput:
         """N samples, vectorised. Raises InputError, AttitudeError or ContactError on bad input.
@@ -821,7 +822,8 @@ def _compiled() -> Any:
     imported once, at the backend's first use (numba loads only then): one cached call per step
     instead of an import statement per function."""
     from rover_stability.model import kernel, output_kernel, rest_pose_kernel
-    return types.SimpleNamespace(evaluate_rows=kernel.evaluate_rows, KernelInput=kernel.KernelInput,
+    return types.SimpleNamespace(evaluate_rows=kernel.evaluate_rows, rows_serial=kernel._rows_serial,
+                                 KernelInput=kernel.KernelInput,
                                  kinematic_attitude_rows=rest_pose_kernel.kinematic_attitude_rows,
                                  finish_rows=output_kernel.finish_rows, N_DERIVED=output_kernel.N_DERIVED,
                                  N_FLAGS=output_kernel.N_FLAGS)

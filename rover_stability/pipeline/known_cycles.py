@@ -28,7 +28,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
-from rover_stability.criteria.acceleration_envelope import EnvelopeRows, cycle_envelopes
+from rover_stability.criteria.acceleration_envelope import EnvelopeRows, model_envelope_rows
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.pipeline.config import PipelineConfig
 from rover_stability.pipeline.level_policy import PolicyResult, PolicyState, decide
@@ -68,7 +68,7 @@ def model_stage(model: RoverModel, inp: ModelInput, config: PipelineConfig) -> M
     1.); raises MODEL_ERRORS."""
     with np.errstate(all="ignore"):
         inp, out, lifted = evaluate_with_contact_from_geometry(model, inp, config.contact_height_tolerance)
-        peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
+        peers = crit.model_criteria(out, crit.support_from_hint(inp.contact_hint))
     return ModelStage(inp, out, lifted, peers)
 
 
@@ -80,5 +80,5 @@ def run_known(model: RoverModel, config: PipelineConfig, inp: ModelInput, t_ns: 
     returned). Raises MODEL_ERRORS from the model stage, before the policy runs."""
     inp, out, lifted, peers = model_stage(model, inp, config)
     policy, state = decide(t_ns, out, peers, restart, state, config)
-    envelopes = cycle_envelopes(model, inp, config.levels.alarm, out) if config.computes_envelope else None
+    envelopes = model_envelope_rows(model, inp, out, config.levels.alarm) if config.computes_envelope else None
     return KnownCycles(inp, out, lifted, peers, policy, envelopes), state

@@ -41,9 +41,9 @@ import numpy as np
 from rover_stability.criteria import peer_criteria as crit
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
-from rover_stability.model.kernel_runtime import kernel_array
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
 from rover_stability.pipeline.input_stage import (
@@ -69,17 +69,21 @@ _NO_TOPIC = {name: np.zeros((1, 4), dtype=np.uint8 if name == "contact_hint" els
 #: cycle_terrain's use_plane of one cycle: the support plane, or the topic's sample.
 _PLANE, _NO_PLANE = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
 _PLANE.flags.writeable = _NO_PLANE.flags.writeable = False
-_NO_RESTART = np.zeros(1, dtype=bool)
-_NO_RESTART.flags.writeable = False
 
 
 _F64 = np.dtype(np.float64)
 
 
-def _row(a: Any) -> np.ndarray:
-    """A record's (k,) values as a (1, k) float row (ModelInput's one sample; a view of the
-    record's array when it is a contiguous float64 one, as the input stage's are)."""
-    return kernel_array(a, _F64)[None, :]
+def _row(a: np.ndarray) -> np.ndarray:
+    """A record's (k,) float64 values as a (1, k) row (ModelInput's one sample): a view."""
+    return a[None]
+
+
+#: The IMU record's columns (input_kernel's IMU_COLUMNS layout) of each ModelInput field.
+_I_ATTITUDE = slice(kern.I_ATTITUDE, kern.I_ATTITUDE + 3)
+_I_ANGULAR_VELOCITY = slice(kern.I_ANGULAR_VELOCITY, kern.I_ANGULAR_VELOCITY + 3)
+_I_ANGULAR_ACCELERATION = slice(kern.I_ANGULAR_ACCELERATION, kern.I_ANGULAR_ACCELERATION + 3)
+_I_LINEAR_ACCELERATION = slice(kern.I_LINEAR_ACCELERATION, kern.I_LINEAR_ACCELERATION + 3)
 
 
 #: A pipeline message: (kind, header stamp in ns, payload).
@@ -102,6 +106,10 @@ class StabilityPipeline:
         self.inputs = InputStage(params, self.config)
         self.policy_state = PolicyState()
         self.time_jumps = TimeJumpDetector(self.config.time_jump_tolerance)
+        self._imu_attitude = self.config.attitude_source == AttitudeSource.IMU
+        #: the level policy's restart flag of a known cycle (never written: the policy reads it)
+        self._no_restart = np.zeros(1, dtype=bool)
+        self._imu_acceleration = self.config.acceleration_source == AccelerationSource.IMU
 
     def _check_time(self, kind: str, stamp_ns: int) -> None:
         """A jump back in time (pipeline/time_jump.py) clears every buffer and estimator state
@@ -204,7 +212,7 @@ class StabilityPipeline:
         # the known cycle's stages (pipeline/known_cycles.py: the batch's call sequence, k = 1)
         try:
             known, self.policy_state = run_known(self.model, self.config, inp, np.array([t], dtype=np.int64),
-                                                 _NO_RESTART, self.policy_state)
+                                                 self._no_restart, self.policy_state)
         except MODEL_ERRORS as exc:
             return self._unknown(t, [Reason(ReasonCode.MODEL_ERROR, detail=str(exc) or type(exc).__name__)], inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None), source)
@@ -231,19 +239,24 @@ class StabilityPipeline:
                      terrain: Mapping[str, np.ndarray]) -> ModelInput:
         """One-sample ModelInput from the joint record, the IMU record and the terrain stage's
         (1, 4) rows (terrain_source.TERRAIN_FIELDS). IMU quantities are used only when the IMU is
-        required (then `imu` is a good, fresh record); otherwise rates are None (zero in the model)."""
+        required (then `imu` is a good, fresh record); otherwise rates are None (zero in the model).
+        The fields are (1, k) views of the records' float64 arrays (the model checks their types
+        and shapes, and copies what its kernel cannot take)."""
         c = self.config
-        frame = imu.frame if c.imu_required and imu is not None else None
-        alpha = imu.angular_acceleration if frame is not None and imu is not None else None
+        row = imu.row if c.imu_required and imu is not None else None
+        if row is None:
+            attitude = angular_velocity = angular_acceleration = linear_acceleration = None
+        else:
+            one = row[None]                      # (1, IMU_COLUMNS): the heading frame's values
+            attitude = one[:, _I_ATTITUDE] if self._imu_attitude else None
+            angular_velocity, angular_acceleration = one[:, _I_ANGULAR_VELOCITY], one[:, _I_ANGULAR_ACCELERATION]
+            linear_acceleration = one[:, _I_LINEAR_ACCELERATION] if self._imu_acceleration else None
+        assert joint.position is not None and joint.velocity is not None and joint.acceleration is not None
         return ModelInput(
             _row(joint.position), _row(joint.velocity), _row(joint.acceleration),
             np.asarray(terrain["ground_height"], dtype=float), np.asarray(terrain["slope_longitudinal"], dtype=float),
             np.asarray(terrain["slope_lateral"], dtype=float), np.asarray(terrain["contact_hint"], dtype=np.uint8),
-            _row(frame.attitude) if frame is not None and c.attitude_source == AttitudeSource.IMU else None,
-            _row(frame.angular_velocity) if frame is not None else None,
-            _row(alpha) if alpha is not None else None,
-            _row(frame.linear_acceleration) if frame is not None and c.acceleration_source == AccelerationSource.IMU
-            else None)
+            attitude, angular_velocity, angular_acceleration, linear_acceleration)
 
     def _discrepancy(self, inp: ModelInput, imu: Optional[ImuRecord], out: Optional[ModelOutput]) -> float:
         """tilt_discrepancy between the IMU attitude and the kinematic one (rad), NaN if either
