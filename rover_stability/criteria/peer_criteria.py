@@ -98,7 +98,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -106,6 +106,9 @@ from rover_stability.criteria import time_to_tip_kernel as ttk
 from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.frames import WHEELS
 from rover_stability.model.kernel_runtime import kernel_array
+
+if TYPE_CHECKING:
+    from rover_stability.model.rover_model import ModelOutput
 
 #: Physical wheel indices in frames.WHEELS order (rf, rr, lf, lr).
 RF, RR, LF, LR = (WHEELS.index(w) for w in ("rf", "rr", "lf", "lr"))
@@ -239,7 +242,7 @@ def criteria(out: CriteriaInput, support: np.ndarray | None = None) -> CriteriaO
     return _criteria_rows(*_kernel_arrays(out, support))
 
 
-def model_criteria(out: CriteriaInput, support: np.ndarray) -> CriteriaOutput:
+def model_criteria(out: ModelOutput, support: np.ndarray) -> CriteriaOutput:
     """`criteria` of a RoverModel output (ModelOutput) and a support set (n, 4) bool made for it
     (support_from_hint), without the argument checks: RoverModel's output arrays already are what
     the kernel takes (C-contiguous, writable float64 of the documented shapes, surface normals

@@ -19,12 +19,12 @@
    order, as run_messages feeds them), UNKNOWN with the pipeline's reasons when missing, older
    than the timeouts or refused; the ground from terrain_source.cycle_terrain (the topic or the
    support plane);
-4. **the model in one batch call** (model_stage.evaluate_with_contact_from_geometry:
-   RoverModel.evaluate, the compiled kernel, parallel from fastpath.PARALLEL_MIN_SAMPLES
-   samples; a cycle the model refuses is UNKNOWN with its message) and the peer criteria in one
-   vectorised call;
-5. **the level policy over every known cycle** (level_policy.decide, the node's own, restarted
-   after every UNKNOWN cycle: the level monitor and the time to tip).
+4. **the known cycles' stages in one call** (known_cycles.run_known, the node's own call
+   sequence with k = the known cycles): the model (model_stage.evaluate_with_contact_from_geometry:
+   RoverModel.evaluate, the compiled kernel, parallel from fastpath.PARALLEL_MIN_SAMPLES samples;
+   a cycle the model refuses is UNKNOWN with its message), the peer criteria, the level policy
+   over every known cycle (level_policy.decide, restarted after every UNKNOWN cycle: the level
+   monitor and the time to tip) and the acceleration envelope.
 
 There is no fallback: every input the per-cycle pipeline takes, the batch takes. A recording
 that jumps back in time runs timeline by timeline (:func:`run_timelines`).
