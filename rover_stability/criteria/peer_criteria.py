@@ -260,6 +260,13 @@ def _criteria_rows(P: np.ndarray, nrm: np.ndarray, c: np.ndarray, F: np.ndarray,
     minima = np.empty((ck.N_VALUES, n))
     ew = np.empty((n, 4, 2), np.int64)
     ck.criteria_rows(P, nrm, c, F, Mo, W, support, values, minima, ew)
+    return criteria_output(values, minima, ew, support)
+
+
+def criteria_output(values: np.ndarray, minima: np.ndarray, ew: np.ndarray, support: np.ndarray) -> CriteriaOutput:
+    """CriteriaOutput of criteria_kernel.criteria_rows' outputs (values (5, n, 4), minima (5, n),
+    ew (n, 4, 2)) and the support set (n, 4) bool they were computed on: views."""
+    ck = _kernel or _compiled()
     return CriteriaOutput(
         force_angle=values[ck.FORCE_ANGLE], force_angle_angle=values[ck.FORCE_ANGLE_ANGLE],
         static_margin=values[ck.STATIC_MARGIN], energy_margin=values[ck.ENERGY_MARGIN],

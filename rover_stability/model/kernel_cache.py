@@ -16,7 +16,8 @@ and those of the later layers' compiled modules, e.g. the peer criteria's
 Runs one sample (``step``) and one batch (``evaluate``, above the threshold of the parallel
 kernel; then the acceleration envelope's kernel, envelope_kernel.py, and the model stage's lifted
 wheels, output_kernel.lifted_rows; then the compiled stages above the model: the input stage's,
-the peer criteria's, the level policy's and the time to tip's, `warm_elsewhere`) of Conf_0 at rest
+the peer criteria's, the level policy's and the time to tip's, and the known cycles' one call,
+pipeline/known_kernel.py, `warm_elsewhere`) of Conf_0 at rest
 (:func:`warm_input`: no scenario needed) in both dynamics conventions, with the attitude given
 and with the kinematic attitude, then each later layer's module's ``warm()``. Prints where the
 package lives, the backend and the time taken; exit code 0, or 1 when the numba backend is not
@@ -46,9 +47,9 @@ _COMPILED_MODULES = ("kernel", "rest_pose_kernel", "envelope_kernel", "output_ke
 #: (remove_cached_kernels), and the modules whose ``warm()`` compiles them, imported by name (this
 #: module may not import those layers: docs/ARCHITECTURE.md).
 _COMPILED_ELSEWHERE = (("criteria", "criteria_kernel"), ("criteria", "time_to_tip_kernel"),
-                       ("pipeline", "level_policy_kernel"), ("pipeline", "input_kernel"))
+                       ("pipeline", "level_policy_kernel"), ("pipeline", "input_kernel"), ("pipeline", "known_kernel"))
 _WARM_UPS = ("rover_stability.criteria.criteria_kernel", "rover_stability.pipeline.level_policy",
-             "rover_stability.pipeline.input_kernel")
+             "rover_stability.pipeline.input_kernel", "rover_stability.pipeline.known_cycles")
 #: Conf_0's shoulders (rad), physical order RF, RR, LF, LR.
 CONF0_SHOULDERS = np.radians([45.0, -45.0, -45.0, 45.0])
 

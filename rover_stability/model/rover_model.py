@@ -335,6 +335,33 @@ class RoverModel:
         check_joint_limits(self.params, sample.joint_position)
         return self.evaluate(sample)
 
+    def kernel_arguments(self, inp: ModelInput) -> tuple[KernelInput, KernelParams] | None:
+        """The compiled kernel's KernelInput and KernelParams for `inp` as `step` (one sample) or
+        `evaluate` (more) would pass them — the numba backend, fields of the validated dtypes and
+        shapes, joints within their limits, a kinematic attitude where there is none — or None
+        where `step` / `evaluate` would not run the kernel directly (then they decide, or raise).
+        For callers that run the model's kernel inside their own compiled code
+        (pipeline/known_kernel.py)."""
+        par = self._kernel_params
+        if par is None:
+            return None
+        if len(inp) == 1:
+            arrays = _one_sample_arrays(inp)
+            if arrays is None or not self._within_limits(inp.joint_position):
+                return None
+        else:
+            plain = inp._validated_fast(check_values=False) if inp.attitude is not None else None
+            if plain is None:
+                return None
+            try:
+                check_joint_limits(self.params, inp.joint_position)
+            except InputError:
+                return None
+            arrays = [None if v is None else _writeable(np.ascontiguousarray(v))
+                      for v in (getattr(plain, name) for name in _WIDTHS)]
+        kernel_input = _kernel_input_of(par, arrays)
+        return None if kernel_input is None else (kernel_input, par)
+
     def _within_limits(self, joint_position: np.ndarray) -> bool:
         """Whether the joints (1, 12) lie within their limits and MAX_JOINT_ANGLE (False for NaN:
         check_joint_limits and the kernel then decide)."""
@@ -497,14 +524,25 @@ class RoverModel:
         rows, in_contact = np.ascontiguousarray(rows), np.ascontiguousarray(in_contact)
         compiled.finish_rows(rows, in_contact, _FINISH_INDEX, _N_TAKE, self.convention == "thesis", weight,
                              stab.TIPPING_TOLERANCE * weight, table, derived, flags)
+        return self.output_of_records(table, derived, flags, case)
+
+    def output_of_records(self, table: np.ndarray, derived: np.ndarray, flags: np.ndarray,
+                          case: np.ndarray) -> ModelOutput:
+        """ModelOutput of the compiled finish's three records (output_kernel.finish_rows' table
+        (n, N_TAKE), derived (n, N_DERIVED), flags (n, N_FLAGS); see `_output_compiled`) and the
+        contact case (n,)."""
+        n = table.shape[0]
         records = (np.frombuffer(table, _ROW_RECORD), np.frombuffer(derived, _DERIVED_RECORD),
                    np.frombuffer(flags, _FLAG_RECORD))
         if n == 1:
-            values = [case if source < 0 else records[source][name] for source, name in _OUTPUT_SOURCES]
+            # each record's fields in one C-level call, then in ModelOutput's order (_OUTPUT_ORDER)
+            got = (*_RECORD_FIELDS[0](records[0]), *_RECORD_FIELDS[1](records[1]), *_RECORD_FIELDS[2](records[2]),
+                   case)
+            values = [got[i] for i in _OUTPUT_ORDER]
         else:
             values = [case if source < 0 else np.ascontiguousarray(records[source][name])
                       for source, name in _OUTPUT_SOURCES]
-        return ModelOutput(*values, weight, self.convention)  # type: ignore[arg-type,call-arg]
+        return ModelOutput(*values, self.params.weight, self.convention)  # type: ignore[call-arg]
 
     def _finish(self, out: dict[str, np.ndarray], in_contact: np.ndarray, case: np.ndarray) -> ModelOutput:
         """ModelOutput from the table's fields (REP 103, physical order): the margins by
@@ -709,6 +747,15 @@ def _output_sources() -> tuple[tuple[int, str], ...]:
 
 
 _OUTPUT_SOURCES = _output_sources()
+#: Per record (0 the table's, 1 the derived, 2 the flags) a getter of its fields that ModelOutput
+#: takes (in _OUTPUT_SOURCES order), and where each of ModelOutput's per-sample fields is in their
+#: concatenation with the contact case last (`output_of_records`).
+_RECORD_NAMES = tuple(tuple(name for source, name in _OUTPUT_SOURCES if source == k) for k in range(3))
+_RECORD_FIELDS = tuple(operator.itemgetter(*names) for names in _RECORD_NAMES)
+_OUTPUT_ORDER = tuple(
+    sum(len(_RECORD_NAMES[j]) for j in range(3)) if source < 0
+    else sum(len(_RECORD_NAMES[j]) for j in range(source)) + _RECORD_NAMES[source].index(name)
+    for source, name in _OUTPUT_SOURCES)
 
 
 def _columns(name: str) -> slice:
@@ -723,6 +770,12 @@ def _columns(name: str) -> slice:
 _FINISH_NAMES = ("edge_margin", "support", "balance_residual", "margin", "critical_moments")
 _FINISH_INDEX = np.concatenate([_OUT_TAKE] + [_OUT_TAKE[_columns(name)] for name in _FINISH_NAMES]
                                + [sp.RECTANGLE_PAIRS, fr.THESIS_TO_PHYSICAL]).astype(np.int64)
+#: For compiled code that finishes the kernel's rows itself (pipeline/known_kernel.py): finish_rows'
+#: index and n_take, and the first output-table column of contact_points, surface_normals,
+#: centre_of_mass, applied_force, applied_moment and attitude (ModelOutput's columns in the record).
+FINISH_INDEX, N_TAKE = _FINISH_INDEX, _N_TAKE
+OUTPUT_COLUMNS = np.array([_OUT_FIELDS[name][0] for name in ("contact_points", "surface_normals", "centre_of_mass",
+                                                              "applied_force", "applied_moment", "attitude")], np.int64)
 #: Wheel pairs (support.PAIRS) in the thesis's leg order, for the table's edge_margin rows.
 _THESIS_PAIRS = fr.PHYSICAL_TO_THESIS[sp.PAIRS]
 #: EDGES index of each support.PAIRS index (and of NO_EDGE at 255): NO_EDGE for the diagonals.

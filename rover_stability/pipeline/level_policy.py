@@ -184,6 +184,27 @@ def _params(config: PipelineConfig, physical: bool, weight: float) -> np.ndarray
 _I64, _F64, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(np.bool_)
 
 
+def params_of(config: PipelineConfig, physical: bool, weight: float) -> np.ndarray:
+    """level_policy_kernel.params_array of a configuration (cached; what decide passes)."""
+    return _params(config, physical, weight)
+
+
+def driving_row(config: PipelineConfig) -> int:
+    """The row of criteria_kernel.criteria_rows' values that holds the configured criterion per
+    edge, or -1 for the thesis criterion (margin_min_per_weight; known_kernel.THESIS_CRITERION)."""
+    if config.criterion == Criterion.THESIS:
+        return -1
+    return int(getattr(crit._compiled(), _PEER_FIELDS[config.criterion].upper()))
+
+
+def room_for(state: PolicyState, k: int) -> PolicyState:
+    """`state` with room in its time-to-tip window for k more samples (in place; as decide)."""
+    ints, window = state.ints, state.window
+    if ints[lpk.COUNT] + k > window.shape[1]:
+        state.window = ttk.room(window, int(ints[lpk.HEAD]), int(ints[lpk.COUNT]), k)
+    return state
+
+
 def driving_values(out: ModelOutput, peers: crit.CriteriaOutput, config: PipelineConfig
                    ) -> tuple[np.ndarray, np.ndarray]:
     """The driving criterion's minimum over the edges of every sample and its edge: (value (k,)

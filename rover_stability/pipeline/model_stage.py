@@ -50,8 +50,7 @@ def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tole
     # only the samples where a lifted wheel is not hinted NO_CONTACT yet run again (elsewhere the
     # hints, hence the output, stay as they are)
     rows = np.flatnonzero((lifted & (inp.contact_hint != HINT_NO_CONTACT)).any(axis=1))
-    for j in np.flatnonzero(lifted.any(axis=1)).tolist():
-        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
+    names = lifted_names(lifted)
     if rows.size == 0:
         return inp, out, names
     hint = inp.contact_hint.copy()
@@ -68,3 +67,11 @@ def evaluate_with_contact_from_geometry(model: RoverModel, inp: ModelInput, tole
                 continue
             getattr(out, f.name)[rows] = getattr(again, f.name)
     return inp, out, names
+
+
+def lifted_names(lifted: np.ndarray) -> list[tuple[str, ...]]:
+    """Per sample the labels (physical, "RF" ...) of the lifted wheels (k, 4) bool."""
+    names: list[tuple[str, ...]] = [()] * lifted.shape[0]
+    for j in np.flatnonzero(lifted.any(axis=1)).tolist():
+        names[j] = tuple(w.upper() for w, off in zip(fr.WHEELS, lifted[j]) if off)
+    return names
