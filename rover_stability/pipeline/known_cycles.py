@@ -65,9 +65,9 @@ from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geom
 #: What the model stage raises on input it refuses (InputError, AttitudeError, ContactError are
 #: ValueErrors; a degenerate solve an ArithmeticError or LinAlgError).
 MODEL_ERRORS = (ValueError, ArithmeticError, np.linalg.LinAlgError)
-_I64, _F64, _BOOL = np.dtype(np.int64), np.dtype(np.float64), np.dtype(np.bool_)
-#: Stand-ins for known_rows' linear_acceleration and a_forward where they are not read.
-_NO_VECTORS, _NO_VALUES = np.zeros((1, 3)), np.zeros(1)
+_I64, _BOOL = np.dtype(np.int64), np.dtype(np.bool_)
+#: Stand-in for known_rows' a_forward where it is not read.
+_NO_VALUES = np.zeros(1)
 
 
 class ModelStage(NamedTuple):
@@ -156,11 +156,14 @@ def _model_rows(model: RoverModel, inp: ModelInput) -> tuple[np.ndarray, np.ndar
     k cycles as RoverModel would compute them (serial, parallel from kernel.PARALLEL_MIN_SAMPLES),
     or None where RoverModel would not run the kernel directly (RoverModel.kernel_arguments)."""
     arguments = model.kernel_arguments(inp)
-    if arguments is None:
-        return None
-    kernel_input, par = arguments
+    return None if arguments is None else _kernel_rows(*arguments, len(inp))
+
+
+def _kernel_rows(kernel_input: Any, par: Any, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The model kernel on its arguments (RoverModel.kernel_arguments) of k cycles: serial, or on
+    numba's threads from kernel.PARALLEL_MIN_SAMPLES (RoverModel.evaluate's rule)."""
     fastpath = _kernel().model
-    if len(inp) >= fastpath.PARALLEL_MIN_SAMPLES:
+    if k >= fastpath.PARALLEL_MIN_SAMPLES:
         return tuple(fastpath.evaluate_rows_parallel(kernel_input, par))
     return fastpath._rows_serial(*kernel_input, *par)
 
@@ -178,10 +181,11 @@ def _compiled_known(model: RoverModel, config: PipelineConfig, inp: ModelInput, 
     envelope = config.computes_envelope
     if model.backend != "numba" or (envelope and not level >= 0.0):
         return None
-    model_rows = _model_rows(model, inp)
-    if model_rows is None:
+    arguments = model.kernel_arguments(inp)
+    if arguments is None:
         return None
-    rows, in_contact, case, status = model_rows
+    kernel_input = arguments[0]
+    rows, in_contact, case, status = _kernel_rows(*arguments, len(inp))
     kk = _kernel()
     k = len(inp)
     t_ns = kernel_array(t_ns, _I64)
@@ -196,11 +200,10 @@ def _compiled_known(model: RoverModel, config: PipelineConfig, inp: ModelInput, 
     ints_out, flags_out, reals_out = np.empty((2, k), np.int64), np.empty((2, k), np.bool_), np.empty((2, k))
     env_values, env_edges = np.empty((k, 9)), np.empty((k, 5), np.int64)
     weight, tipping, tolerance, row, params, scale = _constants(model, config)
-    la = inp.linear_acceleration
-    has_la = la is not None
-    la = _NO_VECTORS if la is None else kernel_array(la, _F64)
+    # the model's own input arrays (C-contiguous, writable: RoverModel.kernel_arguments)
+    la, has_la = kernel_input.linear_acceleration, kernel_input.has_linear_acceleration
+    ground = kernel_input.ground_height
     a_forward = (_NO_VALUES if has_la or not envelope else np.ascontiguousarray(_forward_acceleration(model, inp)))
-    ground = kernel_array(inp.ground_height, _F64)
     room_for(state, k)
 
     def later_stages(check_lifted: bool) -> int:
