@@ -1,4 +1,4 @@
-"""The known cycles' stages in one compiled call (known_cycles.run_known -> known_kernel.known_rows)
+"""The known cycles' stages after the model in one compiled call (known_cycles.run_known -> known_kernel.known_rows)
 give the bits of the stages called one by one (the oracle: known_cycles.model_stage, i.e.
 model_stage.evaluate_with_contact_from_geometry and peer_criteria.model_criteria, then
 level_policy.decide and acceleration_envelope.model_envelope_rows): every field of the model
