@@ -98,7 +98,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -106,6 +106,9 @@ from rover_stability.criteria import time_to_tip_kernel as ttk
 from rover_stability.model.attitude import HINT_NO_CONTACT
 from rover_stability.model.frames import WHEELS
 from rover_stability.model.kernel_runtime import kernel_array
+
+if TYPE_CHECKING:
+    from rover_stability.model.rover_model import ModelOutput
 
 #: Physical wheel indices in frames.WHEELS order (rf, rr, lf, lr).
 RF, RR, LF, LR = (WHEELS.index(w) for w in ("rf", "rr", "lf", "lr"))
@@ -236,13 +239,34 @@ def criteria(out: CriteriaInput, support: np.ndarray | None = None) -> CriteriaO
     polygon (default all four; pass support_from_hint(inp.contact_hint) for the wheels known to
     be on the ground).
     """
+    return _criteria_rows(*_kernel_arrays(out, support))
+
+
+def model_criteria(out: ModelOutput, support: np.ndarray) -> CriteriaOutput:
+    """`criteria` of a RoverModel output (ModelOutput) and a support set (n, 4) bool made for it
+    (support_from_hint), without the argument checks: RoverModel's output arrays already are what
+    the kernel takes (C-contiguous, writable float64 of the documented shapes, surface normals
+    included) — the known cycles' stages (pipeline/known_cycles.py) pass them as they are."""
+    return _criteria_rows(out.contact_points, out.surface_normals, out.centre_of_mass, out.applied_force,
+                          out.applied_moment, out.weight, support)
+
+
+def _criteria_rows(P: np.ndarray, nrm: np.ndarray, c: np.ndarray, F: np.ndarray, Mo: np.ndarray, W: float,
+                   support: np.ndarray) -> CriteriaOutput:
+    """criteria_kernel.criteria_rows on the kernel's arrays (`_kernel_arrays`) -> CriteriaOutput."""
     ck = _kernel or _compiled()
-    P, nrm, c, F, Mo, W, support = _kernel_arrays(out, support)
     n = P.shape[0]
     values = np.empty((ck.N_VALUES, n, 4))
     minima = np.empty((ck.N_VALUES, n))
     ew = np.empty((n, 4, 2), np.int64)
     ck.criteria_rows(P, nrm, c, F, Mo, W, support, values, minima, ew)
+    return criteria_output(values, minima, ew, support)
+
+
+def criteria_output(values: np.ndarray, minima: np.ndarray, ew: np.ndarray, support: np.ndarray) -> CriteriaOutput:
+    """CriteriaOutput of criteria_kernel.criteria_rows' outputs (values (5, n, 4), minima (5, n),
+    ew (n, 4, 2)) and the support set (n, 4) bool they were computed on: views."""
+    ck = _kernel or _compiled()
     return CriteriaOutput(
         force_angle=values[ck.FORCE_ANGLE], force_angle_angle=values[ck.FORCE_ANGLE_ANGLE],
         static_margin=values[ck.STATIC_MARGIN], energy_margin=values[ck.ENERGY_MARGIN],

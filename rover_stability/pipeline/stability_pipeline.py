@@ -39,12 +39,11 @@ from typing import Any, Optional
 import numpy as np
 
 from rover_stability.criteria import peer_criteria as crit
-from rover_stability.criteria.acceleration_envelope import AccelerationEnvelope, cycle_envelope
 from rover_stability.model import frames as fr
 from rover_stability.model.attitude import kinematic_attitude, tilt_discrepancy
-from rover_stability.model.kernel_runtime import kernel_array
 from rover_stability.model.rover_model import ModelInput, ModelOutput, RoverModel
 from rover_stability.model.rover_parameters import RoverParams
+from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
 from rover_stability.pipeline.input_stage import (
@@ -55,9 +54,9 @@ from rover_stability.pipeline.input_stage import (
     JointRecord,
     MessageKind,
 )
-from rover_stability.pipeline.level_policy import PolicyState, decide, driving_values
+from rover_stability.pipeline.known_cycles import MODEL_ERRORS, run_known
+from rover_stability.pipeline.level_policy import PolicyState, driving_values
 from rover_stability.pipeline.map_stage import map_ground
-from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode
 from rover_stability.pipeline.terrain_source import (
     TERRAIN_FIELDS,
@@ -70,17 +69,21 @@ _NO_TOPIC = {name: np.zeros((1, 4), dtype=np.uint8 if name == "contact_hint" els
 #: cycle_terrain's use_plane of one cycle: the support plane, or the topic's sample.
 _PLANE, _NO_PLANE = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
 _PLANE.flags.writeable = _NO_PLANE.flags.writeable = False
-_NO_RESTART = np.zeros(1, dtype=bool)
-_NO_RESTART.flags.writeable = False
 
 
 _F64 = np.dtype(np.float64)
 
 
-def _row(a: Any) -> np.ndarray:
-    """A record's (k,) values as a (1, k) float row (ModelInput's one sample; a view of the
-    record's array when it is a contiguous float64 one, as the input stage's are)."""
-    return kernel_array(a, _F64)[None, :]
+def _row(a: np.ndarray) -> np.ndarray:
+    """A record's (k,) float64 values as a (1, k) row (ModelInput's one sample): a view."""
+    return a[None]
+
+
+#: The IMU record's columns (input_kernel's IMU_COLUMNS layout) of each ModelInput field.
+_I_ATTITUDE = slice(kern.I_ATTITUDE, kern.I_ATTITUDE + 3)
+_I_ANGULAR_VELOCITY = slice(kern.I_ANGULAR_VELOCITY, kern.I_ANGULAR_VELOCITY + 3)
+_I_ANGULAR_ACCELERATION = slice(kern.I_ANGULAR_ACCELERATION, kern.I_ANGULAR_ACCELERATION + 3)
+_I_LINEAR_ACCELERATION = slice(kern.I_LINEAR_ACCELERATION, kern.I_LINEAR_ACCELERATION + 3)
 
 
 #: A pipeline message: (kind, header stamp in ns, payload).
@@ -103,6 +106,10 @@ class StabilityPipeline:
         self.inputs = InputStage(params, self.config)
         self.policy_state = PolicyState()
         self.time_jumps = TimeJumpDetector(self.config.time_jump_tolerance)
+        self._imu_attitude = self.config.attitude_source == AttitudeSource.IMU
+        #: the level policy's restart flag of a known cycle (never written: the policy reads it)
+        self._no_restart = np.zeros(1, dtype=bool)
+        self._imu_acceleration = self.config.acceleration_source == AccelerationSource.IMU
 
     def _check_time(self, kind: str, stamp_ns: int) -> None:
         """A jump back in time (pipeline/time_jump.py) clears every buffer and estimator state
@@ -202,29 +209,20 @@ class StabilityPipeline:
                 return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=errors[0])],
                                      None, start, math.nan, source)
         inp = self._model_input(selected.joint, imu, terrain)
+        # the known cycle's stages (pipeline/known_cycles.py: the batch's call sequence, k = 1)
         try:
-            with np.errstate(all="ignore"):
-                inp, out, lifted_rows = evaluate_with_contact_from_geometry(
-                    self.model, inp, self.config.contact_height_tolerance)
-                lifted = lifted_rows[0]
-                peers = crit.criteria(out, crit.support_from_hint(inp.contact_hint))
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            known, self.policy_state = run_known(self.model, self.config, inp, np.array([t], dtype=np.int64),
+                                                 self._no_restart, self.policy_state)
+        except MODEL_ERRORS as exc:
             return self._unknown(t, [Reason(ReasonCode.MODEL_ERROR, detail=str(exc) or type(exc).__name__)], inp, start,
                                  functools.partial(self._discrepancy, inp, imu, None), source)
-        policy, self.policy_state = decide(np.array([t], dtype=np.int64), out, peers, _NO_RESTART,
-                                           self.policy_state, self.config)
-        level, reasons_, ttt = int(policy.level[0]), policy.reasons(0), float(policy.time_to_tip[0])
-        envelope = self._envelope(inp, out) if self.config.computes_envelope else None
-        return CycleResult(stamp_ns=t, level=level, reasons=reasons_, output=out, model_input=inp,
-                           compute_time=time.perf_counter() - start,
+        inp, out, lifted, peers, policy, envelopes = known
+        return CycleResult(stamp_ns=t, level=int(policy.level[0]), reasons=policy.reasons(0), output=out,
+                           model_input=inp, compute_time=time.perf_counter() - start,
                            attitude_discrepancy=functools.partial(self._discrepancy, inp, imu, out),
-                           criteria=peers, time_to_tip=ttt, lifted_wheels=lifted,
-                           terrain_source=source, envelope=envelope, terrain_notes=notes)
-
-    def _envelope(self, inp: ModelInput, out: ModelOutput) -> AccelerationEnvelope:
-        """The acceleration envelope of a known cycle (criteria.acceleration_envelope, keeping
-        margin_min_per_weight above levels.alarm); all NaN if the model refuses a probe."""
-        return cycle_envelope(self.model, inp, self.config.levels.alarm, out)
+                           criteria=peers, time_to_tip=float(policy.time_to_tip[0]), lifted_wheels=lifted[0],
+                           terrain_source=source, envelope=None if envelopes is None else envelopes.cycle(0),
+                           terrain_notes=notes)
 
     def driving_value(self, out: ModelOutput, peers: crit.CriteriaOutput) -> tuple[float, int]:
         """level_policy.driving_values of sample 0: (value, edge)."""
@@ -241,19 +239,24 @@ class StabilityPipeline:
                      terrain: Mapping[str, np.ndarray]) -> ModelInput:
         """One-sample ModelInput from the joint record, the IMU record and the terrain stage's
         (1, 4) rows (terrain_source.TERRAIN_FIELDS). IMU quantities are used only when the IMU is
-        required (then `imu` is a good, fresh record); otherwise rates are None (zero in the model)."""
+        required (then `imu` is a good, fresh record); otherwise rates are None (zero in the model).
+        The fields are (1, k) views of the records' float64 arrays (the model checks their types
+        and shapes, and copies what its kernel cannot take)."""
         c = self.config
-        frame = imu.frame if c.imu_required and imu is not None else None
-        alpha = imu.angular_acceleration if frame is not None and imu is not None else None
+        row = imu.row if c.imu_required and imu is not None else None
+        if row is None:
+            attitude = angular_velocity = angular_acceleration = linear_acceleration = None
+        else:
+            one = row[None]                      # (1, IMU_COLUMNS): the heading frame's values
+            attitude = one[:, _I_ATTITUDE] if self._imu_attitude else None
+            angular_velocity, angular_acceleration = one[:, _I_ANGULAR_VELOCITY], one[:, _I_ANGULAR_ACCELERATION]
+            linear_acceleration = one[:, _I_LINEAR_ACCELERATION] if self._imu_acceleration else None
+        assert joint.position is not None and joint.velocity is not None and joint.acceleration is not None
         return ModelInput(
             _row(joint.position), _row(joint.velocity), _row(joint.acceleration),
             np.asarray(terrain["ground_height"], dtype=float), np.asarray(terrain["slope_longitudinal"], dtype=float),
             np.asarray(terrain["slope_lateral"], dtype=float), np.asarray(terrain["contact_hint"], dtype=np.uint8),
-            _row(frame.attitude) if frame is not None and c.attitude_source == AttitudeSource.IMU else None,
-            _row(frame.angular_velocity) if frame is not None else None,
-            _row(alpha) if alpha is not None else None,
-            _row(frame.linear_acceleration) if frame is not None and c.acceleration_source == AccelerationSource.IMU
-            else None)
+            attitude, angular_velocity, angular_acceleration, linear_acceleration)
 
     def _discrepancy(self, inp: ModelInput, imu: Optional[ImuRecord], out: Optional[ModelOutput]) -> float:
         """tilt_discrepancy between the IMU attitude and the kinematic one (rad), NaN if either
