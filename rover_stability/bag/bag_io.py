@@ -561,9 +561,14 @@ def imu_raw_rows(a: Any) -> np.ndarray:
     of sensor_msgs/Imu: what input_stage.imu_row writes from :func:`column_payloads`' payload of
     each row (the same values), for InputStage.on_imu_raw (the node's IMU without a payload)."""
     c = a.columns
-    values = [c[name].tolist() for name in _IMU_RAW_COLUMNS]
-    values.append(c["orientation_covariance"][:, 0].tolist())
-    return np.array(list(zip(*values)), dtype=np.float64).reshape(len(a), IMU_RAW_COLUMNS)
+    if len(a) == 1:                 # the node's one message: its values in one list (no Python list per field)
+        return np.array([[c[name][0] for name in _IMU_RAW_COLUMNS] + [c["orientation_covariance"][0, 0]]],
+                        dtype=np.float64)
+    rows = np.empty((len(a), IMU_RAW_COLUMNS))
+    for k, name in enumerate(_IMU_RAW_COLUMNS):
+        rows[:, k] = c[name]
+    rows[:, IMU_RAW_COLUMNS - 1] = c["orientation_covariance"][:, 0]
+    return rows
 
 
 def terrain_rows_of(a: Any) -> np.ndarray:
@@ -572,10 +577,10 @@ def terrain_rows_of(a: Any) -> np.ndarray:
     input_stage.terrain_row writes from :func:`column_payloads`' payload of each row (the same
     values), for InputStage.on_terrain_rows (the node's terrain without a payload)."""
     c = a.columns
-    rows = np.empty((len(a), 4, 4))
-    rows[:, 0], rows[:, 1], rows[:, 2] = c["ground_height"], c["slope_longitudinal"], c["slope_lateral"]
-    rows[:, 3] = c["contact_hint"]
-    return rows
+    fields = (c["ground_height"], c["slope_longitudinal"], c["slope_lateral"], c["contact_hint"])
+    if len(a) == 1:                 # the node's one message: its four (1, 4) rows in one concatenation
+        return np.concatenate(fields, dtype=np.float64).reshape(1, 4, 4)
+    return np.stack(fields, axis=1, dtype=np.float64)
 
 
 # --- reading into arrays -----------------------------------------------------------------------

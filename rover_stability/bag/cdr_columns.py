@@ -509,37 +509,15 @@ def _flat(v: Any) -> list[Any]:
     return v.tolist() if type(v) is np.ndarray and v.ndim == 1 else np.asarray(v).reshape(-1).tolist()
 
 
-def _sequence_bytes(v: Any, leaf: Leaf, path: str) -> bytes:
-    """A numeric sequence leaf's elements as bytes (a float64 array as it is; else _numeric)."""
-    if type(v) is np.ndarray and v.dtype == _F8 and leaf.dtype == "<f8" and v.ndim == 1:
-        return v.tobytes()
-    return _numeric(v, leaf, path).reshape(-1).tobytes()
-
-
-_F8 = np.dtype("<f8")
-
-
-class _Run(NamedTuple):
-    """Consecutive fixed-size leaves (scalars, fixed arrays) of a layout: one struct write at
-    `offset` (their alignment padding included: zeros); items: (index into the message's
-    values, count or 0 for a scalar). A tuple: unpacked per message on the node's hot path."""
-
-    offset: int
-    packer: struct.Struct
-    items: tuple[tuple[int, int], ...]
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """One layout of a StreamEncoder: the template payload, the runs of fixed-size leaves and
-    the variable parts rewritten per message: (index into the values, leaf, absolute offset of
-    the data: a string's first byte, a sequence's first element; its size in bytes, fixed by
-    the layout's key)."""
+class _Layout(NamedTuple):
+    """One layout of a StreamEncoder: pack(L) -> the message's bytes from its leaf values L (one
+    ``struct.pack`` over the whole payload: the layout's constant bytes, i.e. the encapsulation
+    header, alignment padding, string lengths and sequence counts and the string sequences,
+    as the template payload has them, between the values of its scalars, fixed arrays, strings
+    and numeric sequences); template: the layout's first payload (encode's)."""
 
     template: bytes
-    runs: tuple[_Run, ...]
-    variable: tuple[tuple[int, Leaf, int, int], ...]
-    fill: Callable[[bytearray, Any], None]
+    pack: Callable[[Sequence[Any]], bytes]
 
 
 class StreamEncoder:
@@ -549,12 +527,14 @@ class StreamEncoder:
     A message's layout is fixed by its string lengths, sequence counts and string-sequence
     contents. The first message of a layout is encoded by :func:`encode` (m = 1), which also
     gives where each leaf lands (``positions``); that payload is kept as the layout's template,
-    with one ``struct`` packer per run of fixed-size leaves (alignment padding as zero pad
-    bytes). A later message of the same layout is the template with those runs, its sequences'
-    elements and its strings written at encode's offsets; lengths, counts and padding stay the
-    template's (test_cdr_columns compares the bytes with encode's on every output message of
-    the thesis bags). A value struct refuses (an integer out of its field's range, a non-integer
-    for an integer field) is encoded by encode, which raises its ValueError naming the field."""
+    and one ``struct`` format is made for the whole message: the template's bytes where they
+    are the layout's (header, padding, lengths, counts, string sequences), the leaf's struct
+    code where a value goes (a string: its UTF-8 bytes, ``Ns``; a numeric sequence: ``Nd``...,
+    its count the layout's). A later message of the same layout is one ``pack`` of its values
+    (test_cdr_columns compares the bytes with encode's on every output message of the thesis
+    bags). A value struct refuses (an integer out of its field's range, a non-integer for an
+    integer field, a wrong array length) is encoded by encode, which raises its ValueError
+    naming the field."""
 
     def __init__(self, store: Typestore, msgtype: str) -> None:
         self.store = store
@@ -588,12 +568,10 @@ class StreamEncoder:
         lay = self._layouts.get(key)
         if lay is None:
             return self._new_layout(key, values)
-        buf = bytearray(lay.template)
         try:
-            lay.fill(buf, values)
+            return lay.pack(values)
         except (struct.error, TypeError, ValueError, OverflowError):
             return self._encoded(values)[0]       # encode's bytes, or its ValueError
-        return bytes(buf)
 
     def _encoded(self, values: Sequence[Any]) -> tuple[bytes, dict[str, np.ndarray]]:
         """encode (m = 1) of one message: its payload and the leaves' positions."""
@@ -613,53 +591,63 @@ class StreamEncoder:
 
     def _new_layout(self, key: tuple[Any, ...], values: Sequence[Any]) -> bytes:
         payload, positions = self._encoded(values)
+        if len(self._layouts) >= MAX_STREAM_LAYOUTS:
+            self._layouts.clear()
+        self._layouts[key] = _Layout(payload, self._packer(payload, positions, values))
+        return payload
+
+    def _packer(self, payload: bytes, positions: dict[str, np.ndarray], values: Sequence[Any]
+                ) -> Callable[[Sequence[Any]], bytes]:
+        """The layout's writer pack(L): one struct.pack of the whole payload, the template's
+        bytes between the values (zero pad bytes ``x`` where they are zeros, else constant
+        ``Ns`` arguments), each scalar as its code, each fixed array and numeric sequence as
+        ``N<code>`` of its items (through ``_flat``), each string as ``Ns`` of its UTF-8 bytes.
+        Generated source, one call, so a message costs no loop over its leaves."""
         head = ENCAPSULATION_LE.size
-        runs: list[_Run] = []
-        variable: list[tuple[int, Leaf, int, int]] = []
-        fmt, items, start, end = "<", [], -1, -1     # the open run: its format, items, start, end
+        fmt, args, env = ["<"], [], {"_flat": _flat}
+        cur = 0                                       # the payload's bytes up to cur are placed
+
+        def constant(upto: int) -> None:
+            nonlocal cur
+            if upto > cur:
+                chunk = payload[cur:upto]
+                if chunk.count(0) == len(chunk):
+                    fmt.append(f"{len(chunk)}x")
+                else:
+                    env[f"C{len(env)}"] = chunk
+                    fmt.append(f"{len(chunk)}s")
+                    args.append(f"C{len(env) - 1}")
+            cur = max(cur, upto)
+
         for i, leaf in enumerate(self.leaves):
             at = head + int(positions[leaf.path][0])
             if leaf.kind in (SCALAR, ARRAY):
-                size = np.dtype(leaf.dtype).itemsize
-                if start < 0:
-                    start = end = at
                 code = "?" if leaf.boolean else _STRUCT_CODES[str(leaf.dtype)]
-                fmt += f"{at - end}x" * (at > end) + (f"{leaf.count}{code}" if leaf.kind == ARRAY else code)
-                items.append((i, leaf.count if leaf.kind == ARRAY else 0))
-                end = at + size * max(leaf.count, 1)
-                continue
-            if start >= 0:
-                runs.append(_Run(start, struct.Struct(fmt), tuple(items)))
-                fmt, items, start, end = "<", [], -1, -1
-            if leaf.kind == STRING:
-                variable.append((i, leaf, at + 4, len(values[i].encode())))
-            elif leaf.kind == SEQUENCE:
-                variable.append((i, leaf, at, len(values[i]) * np.dtype(leaf.dtype).itemsize))
-        if start >= 0:
-            runs.append(_Run(start, struct.Struct(fmt), tuple(items)))
-        if len(self._layouts) >= MAX_STREAM_LAYOUTS:
-            self._layouts.clear()
-        self._layouts[key] = _Layout(payload, tuple(runs), tuple(variable), self._fill(runs, variable))
-        return payload
-
-    def _fill(self, runs: list[_Run], variable: list[tuple[int, Leaf, int, int]]) -> Callable[[bytearray, Any], None]:
-        """The layout's writer fill(buf, L): every run packed by its struct (an array's items
-        through ``_flat``), every string and sequence written at its offset (a sequence through
-        ``_sequence_bytes``; its length is the layout's). Generated source, one statement per
-        write, so a message costs no loop over its leaves."""
-        env: dict[str, Any] = {"_flat": _flat, "_sequence_bytes": _sequence_bytes}
-        lines: list[str] = []
-        for j, run in enumerate(runs):
-            env[f"P{j}"] = run.packer.pack_into
-            args = ", ".join(f"*_flat(L[{i}])" if count else f"L[{i}]" for i, count in run.items)
-            lines.append(f"P{j}(buf, {run.offset}, {args})")
-        for i, leaf, offset, size in variable:
-            if leaf.kind == STRING:
-                lines.append(f"buf[{offset}:{offset + size}] = L[{i}].encode()")
-            else:
-                env[f"S{i}"] = (leaf, f"{self.msgtype}.{leaf.path}")
-                lines.append(f"buf[{offset}:{offset + size}] = _sequence_bytes(L[{i}], *S{i})")
-        return _compiled("fill", "buf, L", lines or ["pass"], env)
+                constant(at)
+                if leaf.kind == ARRAY:
+                    fmt.append(f"{leaf.count}{code}")
+                    args.append(f"*_flat(L[{i}])")
+                else:
+                    fmt.append(code)
+                    args.append(f"L[{i}]")
+                cur = at + np.dtype(leaf.dtype).itemsize * max(leaf.count, 1)
+            elif leaf.kind == STRING:
+                size = len(values[i].encode())
+                constant(at + 4)                      # its length (the layout's) included
+                fmt.append(f"{size}s")
+                args.append(f"L[{i}].encode()")
+                cur = at + 4 + size
+            elif leaf.kind == SEQUENCE and len(values[i]):
+                count = len(values[i])
+                code = "?" if leaf.boolean else _STRUCT_CODES[str(leaf.dtype)]
+                constant(at)                          # its count (the layout's) included
+                fmt.append(f"{count}{code}")
+                args.append(f"*_flat(L[{i}])")
+                cur = at + np.dtype(leaf.dtype).itemsize * count
+            # an empty sequence, a string sequence or array: the layout's bytes (the template's)
+        constant(len(payload))
+        env["P"] = struct.Struct("".join(fmt)).pack
+        return _compiled("pack", "L", [f"return P({', '.join(args)})"], env)  # type: ignore[no-any-return]
 
 
 def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:

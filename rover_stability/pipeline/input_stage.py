@@ -223,7 +223,7 @@ _JOINT_INDEX_CACHE_SIZE = 64
 _JointIndex = tuple[Optional[Reason], Optional[Reason], Optional[np.ndarray]]
 
 
-def _joint_index(names: list[str], wanted: list[str]) -> _JointIndex:
+def _joint_index(names: Sequence[str], wanted: list[str]) -> _JointIndex:
     """(duplicate-name reason, missing-joint reason, indices into `names` of `wanted` (the
     JointState names of frames.JOINTS, in that order)); a reason is None when there is none, the
     indices None when a joint is missing."""
@@ -255,7 +255,7 @@ def joint_layout(names: Sequence[str], n_position: int, n_velocity: int, index: 
     return missing
 
 
-def map_joints(names: list[str], position: Any, velocity: Any, index: _JointIndex, row: np.ndarray
+def map_joints(names: Sequence[str], position: Any, velocity: Any, index: _JointIndex, row: np.ndarray
                ) -> Optional[Reason]:
     """A JointState's numeric fields and :func:`joint_layout`: None and the positions and
     velocities in frames.JOINTS order written into row[J_POSITION:J_POSITION + 12] and
@@ -452,9 +452,13 @@ class InputStage:
         self._odometry: _Selector[OdometryRecord] = _Selector("odometry", c.buffer_duration, c.terrain_timeout)
         self._names = [c.joint_names[j] for j in fr.JOINTS]      # product joint -> JointState name
         self._joint_index_cache: dict[tuple[str, ...], _JointIndex] = {}
-        self._last_names: Optional[list[str]] = None          # the last name list seen and its index
+        self._last_names: Optional[tuple[str, ...]] = None    # the last name list seen and its index
         self._last_index: _JointIndex = (None, None, None)
         self._joint_meta = np.zeros((1, 2), np.int64)
+        # the configuration's derived values select reads every cycle (the configuration is frozen)
+        self._imu_required = c.imu_required
+        self._support_plane_possible = c.support_plane_possible
+        self._terrain_source = c.terrain_source
 
     # --- what has arrived ------------------------------------------------------------------------
     def latest_stamp(self, kind: str) -> Optional[int]:
@@ -492,7 +496,8 @@ class InputStage:
         """A sensor_msgs/JointState (names, positions in rad, velocities in rad/s, any order,
         extra joints ignored). Returns "" or the reason the next cycle will be UNKNOWN."""
         stamp_ns = int(stamp_ns)
-        names = list(names)
+        if type(names) is not tuple:
+            names = tuple(names)
         rows = np.empty((1, kern.JOINT_COLUMNS))
         meta = self._joint_meta
         pre = map_joints(names, position, velocity, self._joint_index(names), rows[0])
@@ -516,17 +521,16 @@ class InputStage:
                                                if status == kern.JOINT_OK else None), error=error)
         return "" if error is None else reason_text((error,))
 
-    def _joint_index(self, names: list[str]) -> _JointIndex:
+    def _joint_index(self, names: tuple[str, ...]) -> _JointIndex:
         """`_joint_index` cached per name list (a driver sends the same one every time)."""
-        if names == self._last_names:            # the same names as the last message (the usual case)
+        if names is self._last_names or names == self._last_names:   # the last message's (the usual case)
             return self._last_index
-        key = tuple(names)
-        found = self._joint_index_cache.get(key)
+        found = self._joint_index_cache.get(names)
         if found is None:
             found = _joint_index(names, self._names)
             if len(self._joint_index_cache) >= _JOINT_INDEX_CACHE_SIZE:
                 self._joint_index_cache.clear()
-            self._joint_index_cache[key] = found
+            self._joint_index_cache[names] = found
         self._last_names, self._last_index = names, found
         return found
 
@@ -571,10 +575,11 @@ class InputStage:
             self._stamp[0] = stamp_ns
             state = self._angular_filter
             kern.imu_rows(self._stamp, raw, self._imu_constants, state.ints, state.floats, out, self._imu_status)
-            err = imu_reason(int(self._imu_status[0]), float(out[0, kern.I_NORM]))
-            if err is None:
+            status = self._imu_status.item()
+            if status == kern.IMU_OK:
                 self._imu.append(stamp_ns, ImuRecord(out[0]))
                 return ""
+            err = imu_reason(status, float(out[0, kern.I_NORM]))
         self._imu.append(stamp_ns, ImuRecord(error=err))
         return reason_text((err,))
 
@@ -709,12 +714,17 @@ class InputStage:
             elif age > c.joint_timeout:
                 reasons.append(Reason(ReasonCode.JOINT_STATES_STALE, "", age, c.joint_timeout))
         imu, imu_err = self._imu.select(t)
-        if imu_err is not None and c.imu_required:
+        if imu_err is not None and self._imu_required:
             reasons.append(imu_err)
         terrain, terrain_err = self._terrain.select(t)
-        emap, odom, map_err, refuse = self.map_inputs(t, terrain_err)
-        used = choose(c.terrain_source, terrain_err is None, c.support_plane_possible, emap is not None)
-        reasons.extend(terrain_reasons(c.terrain_source, used, refuse, terrain_err, map_err))
+        source = self._terrain_source
+        if source == TerrainSource.TOPIC and terrain_err is None:    # the usual case: the topic's sample
+            used = USED_TOPIC
+            emap, odom = None, None
+        else:
+            emap, odom, map_err, refuse = self.map_inputs(t, terrain_err)
+            used = choose(source, terrain_err is None, self._support_plane_possible, emap is not None)
+            reasons.extend(terrain_reasons(source, used, refuse, terrain_err, map_err))
         if used != USED_TOPIC:
             terrain = None
         if used != USED_GRID_MAP:

@@ -67,9 +67,9 @@ from rover_stability.pipeline.terrain_source import (
 from rover_stability.pipeline.time_jump import TimeJumpDetector
 
 _NO_TOPIC = {name: np.zeros((1, 4), dtype=np.uint8 if name == "contact_hint" else float) for name in TERRAIN_FIELDS}
-#: cycle_terrain's use_plane of one cycle: the support plane, or the topic's sample.
-_PLANE, _NO_PLANE = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
-_PLANE.flags.writeable = _NO_PLANE.flags.writeable = False
+#: cycle_terrain's use_plane of one cycle: the support plane.
+_PLANE = np.ones(1, dtype=bool)
+_PLANE.flags.writeable = False
 _NO_RESTART = np.zeros(1, dtype=bool)
 _NO_RESTART.flags.writeable = False
 
@@ -189,15 +189,17 @@ class StabilityPipeline:
                 return self._unknown(t, [error], None, start, math.nan, source)
             assert ground is not None
             terrain = {name: getattr(ground, name)[None, :] for name in TERRAIN_FIELDS}
+        elif record is not None:
+            # the topic's sample: its (4, 4) row (terrain_source.TERRAIN_FIELDS' order) as the
+            # cycle's (1, 4) rows, one copy (cycle_terrain's rows where use_plane is False)
+            assert record.row is not None
+            row = record.row.copy()
+            terrain = {"ground_height": row[0:1], "slope_longitudinal": row[1:2], "slope_lateral": row[2:3],
+                       "contact_hint": row[3:4].astype(np.uint8)}
         else:
-            # the topic's sample as (1, 4) rows, or the support plane under the wheels from the
-            # joints and the IMU attitude, when chosen
-            use_plane = record is None
-            topic = (_NO_TOPIC if use_plane
-                     else {name: np.asarray(getattr(record, name))[None, :] for name in TERRAIN_FIELDS})
-            attitude = imu.frame.attitude[None, :] if use_plane and imu is not None and imu.frame is not None else None
-            terrain, errors = cycle_terrain(self.params, _PLANE if use_plane else _NO_PLANE, topic,
-                                            selected.joint.position[None, :], attitude)
+            # the support plane under the wheels from the joints and the IMU attitude
+            attitude = imu.frame.attitude[None, :] if imu is not None and imu.frame is not None else None
+            terrain, errors = cycle_terrain(self.params, _PLANE, _NO_TOPIC, selected.joint.position[None, :], attitude)
             if errors:
                 return self._unknown(t, [Reason(ReasonCode.SUPPORT_PLANE_ERROR, detail=errors[0])],
                                      None, start, math.nan, source)

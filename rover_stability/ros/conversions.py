@@ -118,10 +118,12 @@ def _leaf_sources(key: str, encoder: StreamEncoder) -> list[Any]:
     return sources
 
 
+_SHAPE3 = (3,)
+
+
 def _vec3(v: Any) -> list[float]:
-    """A VEC3 value's x, y, z as floats."""
-    return v.tolist() if type(v) is np.ndarray and v.shape == (3,) and v.dtype.kind == "f" else \
-        [float(v[0]), float(v[1]), float(v[2])]
+    """A VEC3 value's x, y, z as numbers (a (3,) array's items, else float of each of three)."""
+    return v.tolist() if type(v) is np.ndarray and v.shape == _SHAPE3 else [float(v[0]), float(v[1]), float(v[2])]
 
 
 def _leaves_function(key: str, sources: list[Any]) -> Callable[..., list[Any]]:
@@ -168,8 +170,11 @@ class OutputEncoder:
         the given order (messages.cycle_values: publish order)."""
         out: list[tuple[str, bytes]] = []
         encoders, leaves = self._encoders, self._leaves
+        last, sec, nanosec = None, 0, 0
         for key, stamp_ns, values in messages:
-            sec, nanosec = stamps.split_ns(stamp_ns)
+            if stamp_ns != last:                 # a cycle's messages share its stamp
+                sec, nanosec = stamps.split_ns(stamp_ns)
+                last = stamp_ns
             out.append((key, encoders[key].payload(leaves[key](values, sec, nanosec, frame_id))))
         return out
 

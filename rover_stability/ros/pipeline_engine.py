@@ -20,7 +20,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Optional
 
-from rover_stability.bag.bag_io import column_payloads, imu_raw_rows, terrain_rows_of
+import numpy as np
+
+from rover_stability.bag.bag_io import imu_raw_rows, terrain_rows_of
 from rover_stability.pipeline.input_stage import MAP_KINDS, MessageKind
 from rover_stability.pipeline.payloads import pipeline_message
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
@@ -58,12 +60,17 @@ class EngineOutput:
     refused: list[Refused] = field(default_factory=list)
 
 
+_SEC, _NANOSEC = "header.stamp.sec", "header.stamp.nanosec"
+
+
 def _stamps(decoded: DecodedTopic) -> list[int]:
     """The header stamps (ns) of decoded rows as Python ints: DecodedTopic.stamp_ns's values
-    from the two header columns' lists (no int64 arrays for the usual one row: ~2 us per input)."""
+    from the two header columns (one row, the node's usual case: two items, no int64 arrays)."""
     c = decoded.columns
-    return [sec * NS_PER_S + nanosec
-            for sec, nanosec in zip(c["header.stamp.sec"].tolist(), c["header.stamp.nanosec"].tolist())]
+    sec, nanosec = c[_SEC], c[_NANOSEC]
+    if sec.shape[0] == 1:
+        return [sec.item() * NS_PER_S + nanosec.item()]
+    return [s * NS_PER_S + ns for s, ns in zip(sec.tolist(), nanosec.tolist())]
 
 
 class PipelineEngine:
@@ -94,21 +101,33 @@ class PipelineEngine:
                     refused.append(Refused(kind, stamp, problem))
                 continue
             stamps = _stamps(decoded)
-            if kind != MessageKind.JOINT_STATES:  # numeric fields of their sizes: the stages' rows, no payloads
-                imu = kind == MessageKind.IMU
-                rows = imu_raw_rows(decoded) if imu else terrain_rows_of(decoded)
-                take_rows = p.on_imu_raw if imu else p.on_terrain_rows
+            if kind == MessageKind.JOINT_STATES:
+                # the columns straight into the input stage (no payload dict): names (a tuple per
+                # row), positions and velocities (views of their counted entries)
+                c, counts = decoded.columns, decoded.counts
+                names = c["name"]
+                pos, vel = np.asarray(c["position"], dtype=float), np.asarray(c["velocity"], dtype=float)
+                npos, nvel = counts["position"].tolist(), counts["velocity"].tolist()
                 for i, stamp in enumerate(stamps):
-                    problem = take_rows(stamp, rows[i:i + 1])
-                    if problem:
+                    problem = p.on_joint_state(stamp, names[i], pos[i, :npos[i]], vel[i, :nvel[i]])
+                    if problem and not problem.startswith("estimating"):
                         refused.append(Refused(kind, stamp, problem))
+                    if cycle_at is None:
+                        results.append(p.cycle(stamp))
                 continue
-            for stamp, payload in zip(stamps, column_payloads(kind, decoded)):
-                problem = p.on_joint_state(stamp, **payload)
-                if problem and not problem.startswith("estimating"):
+            # IMU, terrain: numeric fields of their sizes, the stages' rows
+            imu = kind == MessageKind.IMU
+            rows = imu_raw_rows(decoded) if imu else terrain_rows_of(decoded)
+            take_rows = p.on_imu_raw if imu else p.on_terrain_rows
+            if len(stamps) == 1:
+                problem = take_rows(stamps[0], rows)
+                if problem:
+                    refused.append(Refused(kind, stamps[0], problem))
+                continue
+            for i, stamp in enumerate(stamps):
+                problem = take_rows(stamp, rows[i:i + 1])
+                if problem:
                     refused.append(Refused(kind, stamp, problem))
-                if cycle_at is None:
-                    results.append(p.cycle(stamp))
         for now in cycle_at or ():
             results.append(p.cycle(int(now)))
         return EngineOutput(self.outputs(results), results, refused)
