@@ -163,19 +163,22 @@ def _margin_values(result: CycleResult, s: OutputSettings, sequence: int = 0) ->
 
 def _margin_of(result: CycleResult, s: OutputSettings, sequence: int,
                edges: tuple[tuple[str, ...], np.ndarray, np.ndarray] | None, reason: str) -> tuple[Any, ...]:
-    """`_margin_values` with the cycle's `_support_edges` (None when UNKNOWN) and reason text."""
+    """`_margin_values` with the cycle's `_support_edges` (None when UNKNOWN) and reason text
+    (one tuple display: the node's per-cycle path)."""
     out = result.output
-    tail = (_time_to_tip(result), int(result.level), reason) + reason_fields(result.reasons) + (
-        str(s.criterion), str(s.convention))
-    source = (str(getattr(result, "terrain_source", "")),) + publication_values(sequence)
+    code, reason_edge, reason_value = reason_fields(result.reasons)
+    ttt, level, source = _time_to_tip(result), int(result.level), str(getattr(result, "terrain_source", ""))
     if out is None or edges is None:
-        return (_NAN4, _NAN4, math.nan, math.nan, 0, "") + tail + ("", (), _EMPTY, _EMPTY, "", False) + source
+        return (_NAN4, _NAN4, math.nan, math.nan, 0, "", ttt, level, reason, code, reason_edge, reason_value,
+                str(s.criterion), str(s.convention), "", (), _EMPTY, _EMPTY, "", False, source, int(sequence), 0,
+                _NO_AUTH_CODE)
     edge = int(out.min_edge[0])
     names, em, empw = edges
     pair = _PAIR_NAMES_OR_NONE[out.margin_min_edge[0]]
-    return ((out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]),
-             float(out.margin_min_per_weight[0]), edge, EDGES[edge] if edge < len(EDGES) else pair) + tail
-            + (_support_name(out), names, em, empw, pair, bool(out.tipping[0])) + source)
+    return (out.margin[0], out.margin_per_weight[0], float(out.margin_min[0]), float(out.margin_min_per_weight[0]),
+            edge, EDGES[edge] if edge < len(EDGES) else pair, ttt, level, reason, code, reason_edge, reason_value,
+            str(s.criterion), str(s.convention), _support_name(out), names, em, empw, pair, bool(out.tipping[0]),
+            source, int(sequence), 0, _NO_AUTH_CODE)
 
 
 def reason_fields(reasons: Sequence[Reason]) -> tuple[int, str, float]:
@@ -285,7 +288,7 @@ def _limits_values(result: CycleResult, s: OutputSettings, sequence: int = 0) ->
     x, y = env.x, env.y
     return (float(x.lo), float(x.hi), float(y.lo), float(y.hi), edge_name(x.edge_lo), edge_name(x.edge_hi),
             edge_name(y.edge_lo), edge_name(y.edge_hi), env.measured, float(env.level), edge_name(env.min_edge),
-            float(env.slope_x), float(env.slope_y)) + publication_values(sequence)
+            float(env.slope_x), float(env.slope_y), int(sequence), 0, _NO_AUTH_CODE)
 
 
 #: key -> value function (result, settings) -> the values of MESSAGE_FIELDS[key], in that order.
