@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -520,23 +520,26 @@ class StreamDecoder:
         self.topic = topic
         self.msgtype = msgtype
         self.store = store
-        #: payload length -> [(template, layout byte ranges, the first payload's bytes, its reading)]
-        self._templates: dict[int, list[tuple[_Template, list[tuple[int, int]], bytes, _Reading]]] = {}
+        #: payload length -> [(template, same(payload): whether a payload has the template's layout
+        #: bytes (those of its first payload), its reading)]
+        self._templates: dict[int, list[tuple[_Template, Callable[[bytes], bool], _Reading]]] = {}
 
     def _match(self, payload: bytes) -> tuple[_Template, _Reading] | None:
         kept = self._templates.get(len(payload))
         if kept is None:
             kept = self._templates[len(payload)] = []
-        for template, spans, first, reading in kept:
-            if all(payload[a:b] == first[a:b] for a, b in spans):
+        for template, same, reading in kept:
+            if same(payload):
                 return template, reading
         if len(kept) >= MAX_TEMPLATES:
             return None
         t = _template_of(self.store, self.msgtype, payload)
         if t is None:
             return None
-        reading = _Reading(_field_runs(t), {path: np.full(1, c, dtype=np.int64) for path, c in t.counts.items()})
-        kept.append((t, _ranges(t.layout), payload, reading))
+        runs = _field_runs(t)
+        counts = {path: np.full(1, c, dtype=np.int64) for path, c in t.counts.items()}
+        reading = _Reading(runs, counts, _builder(t, runs, counts))
+        kept.append((t, _same_layout(_ranges(t.layout), payload), reading))
         return t, reading
 
     def decode(self, payload: bytes, log_time_ns: int = 0) -> DecodedTopic:
@@ -547,18 +550,7 @@ class StreamDecoder:
             one = np.zeros(1, dtype=np.int64)
             raw = RawChannel(self.topic, buffer, one + log_time_ns, one, one + len(payload))
             return decode_topic(raw, self.msgtype, self.store)
-        t, reading = match
-        columns: dict[str, np.ndarray] = {}
-        for dtype, offset, total, fields in reading.runs:
-            values = np.frombuffer(payload, dtype=dtype, count=total, offset=offset).copy()
-            for path, start, count, view in fields:
-                col = values[start:start + 1] if count is None else values[start:start + count].reshape(1, count)
-                columns[path] = col if view is None else col.view(view)
-        for path, value in t.strings.items():
-            holder = np.empty(1, dtype=object)
-            holder[0] = value
-            columns[path] = holder
-        counts = {path: c.copy() for path, c in reading.counts.items()}
+        columns, counts = match[1].build(payload)
         return DecodedTopic(self.topic, self.msgtype, np.array([log_time_ns], dtype=np.int64), columns, counts)
 
 
@@ -569,10 +561,57 @@ _FieldRun = tuple[str, int, int, list[tuple[str, int, "int | None", "str | None"
 
 
 class _Reading(NamedTuple):
-    """How a StreamDecoder reads one template: its _FieldRuns and its count columns (copied per message)."""
+    """How a StreamDecoder reads one template: its _FieldRuns, its count columns (copied per
+    message) and build(payload) -> (columns, counts) of one message (:func:`_builder`)."""
 
     runs: list[_FieldRun]
     counts: dict[str, np.ndarray]
+    build: Callable[[bytes], tuple[dict[str, np.ndarray], dict[str, np.ndarray]]]
+
+
+def _same_layout(spans: list[tuple[int, int]], first: bytes) -> Callable[[bytes], bool]:
+    """same(payload): whether payload[a:b] == first[a:b] for every layout byte range [a, b) of
+    `spans` (generated source: one comparison per range, no loop)."""
+    env: dict[str, Any] = {f"B{k}": first[a:b] for k, (a, b) in enumerate(spans)}
+    test = " and ".join(f"p[{a}:{b}] == B{k}" for k, (a, b) in enumerate(spans)) or "True"
+    exec(compile(f"def same(p):\n    return {test}\n", "<fast_decode.StreamDecoder same>", "exec"), env)  # noqa: S102
+    return env["same"]  # type: ignore[no-any-return]
+
+
+def _builder(t: _Template, runs: list[_FieldRun], counts: dict[str, np.ndarray]
+             ) -> Callable[[bytes], tuple[dict[str, np.ndarray], dict[str, np.ndarray]]]:
+    """build(payload) -> (columns, counts) of one payload of template `t`: per run one
+    frombuffer copy, each numeric field a view of its run ((1,) or (1, count); an integer
+    field of another signedness a dtype view), each string column a fresh (1,) object array
+    holding the template's value, each count column a copy. Generated source (one statement per
+    run and field, as cdr_columns.StreamEncoder's writers), so a message costs no loop over its
+    fields; the columns are in decode_topic's order (the runs' fields, then the strings)."""
+    env: dict[str, Any] = {"_frombuffer": np.frombuffer, "_empty": np.empty, "_object": object}
+    lines: list[str] = []
+    items: list[str] = []
+    for r, (dtype, offset, total, fields) in enumerate(runs):
+        env[f"D{r}"] = np.dtype(dtype)
+        lines.append(f"v{r} = _frombuffer(p, D{r}, {total}, {offset}).copy()")
+        for path, start, count, view in fields:
+            expr = (f"v{r}[{start}:{start + 1}]" if count is None
+                    else f"v{r}[{start}:{start + count}].reshape(1, {count})")
+            if view is not None:
+                env[f"W{len(env)}"] = np.dtype(view)
+                expr += f".view(W{len(env) - 1})"
+            items.append(f"{path!r}: {expr}")
+    for k, (path, value) in enumerate(t.strings.items()):
+        env[f"S{k}"] = value
+        lines.append(f"h{k} = _empty(1, _object)")
+        lines.append(f"h{k}[0] = S{k}")
+        items.append(f"{path!r}: h{k}")
+    count_items = []
+    for k, (path, c) in enumerate(counts.items()):
+        env[f"N{k}"] = c
+        count_items.append(f"{path!r}: N{k}.copy()")
+    lines.append(f"return {{{', '.join(items)}}}, {{{', '.join(count_items)}}}")
+    source = "def build(p):\n" + "".join(f"    {line}\n" for line in lines)
+    exec(compile(source, "<fast_decode.StreamDecoder build>", "exec"), env)  # noqa: S102 - our own source
+    return env["build"]  # type: ignore[no-any-return]
 
 
 def _field_runs(t: _Template) -> list[_FieldRun]:
