@@ -604,7 +604,9 @@ class StreamEncoder:
         ``N<code>`` of its items (through ``_flat``), each string as ``Ns`` of its UTF-8 bytes.
         Generated source, one call, so a message costs no loop over its leaves."""
         head = ENCAPSULATION_LE.size
-        fmt, args, env = ["<"], [], {"_flat": _flat}
+        fmt: list[str] = ["<"]
+        args: list[str] = []
+        env: dict[str, Any] = {"_flat": _flat}
         cur = 0                                       # the payload's bytes up to cur are placed
 
         def constant(upto: int) -> None:
@@ -647,7 +649,7 @@ class StreamEncoder:
             # an empty sequence, a string sequence or array: the layout's bytes (the template's)
         constant(len(payload))
         env["P"] = struct.Struct("".join(fmt)).pack
-        return _compiled("pack", "L", [f"return P({', '.join(args)})"], env)  # type: ignore[no-any-return]
+        return _compiled("pack", "L", [f"return P({', '.join(args)})"], env)
 
 
 def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:

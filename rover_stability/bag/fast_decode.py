@@ -575,7 +575,7 @@ def _same_layout(spans: list[tuple[int, int]], first: bytes) -> Callable[[bytes]
     env: dict[str, Any] = {f"B{k}": first[a:b] for k, (a, b) in enumerate(spans)}
     test = " and ".join(f"p[{a}:{b}] == B{k}" for k, (a, b) in enumerate(spans)) or "True"
     exec(compile(f"def same(p):\n    return {test}\n", "<fast_decode.StreamDecoder same>", "exec"), env)  # noqa: S102
-    return env["same"]  # type: ignore[no-any-return]
+    return env["same"]
 
 
 def _builder(t: _Template, runs: list[_FieldRun], counts: dict[str, np.ndarray]
@@ -611,7 +611,7 @@ def _builder(t: _Template, runs: list[_FieldRun], counts: dict[str, np.ndarray]
     lines.append(f"return {{{', '.join(items)}}}, {{{', '.join(count_items)}}}")
     source = "def build(p):\n" + "".join(f"    {line}\n" for line in lines)
     exec(compile(source, "<fast_decode.StreamDecoder build>", "exec"), env)  # noqa: S102 - our own source
-    return env["build"]  # type: ignore[no-any-return]
+    return env["build"]
 
 
 def _field_runs(t: _Template) -> list[_FieldRun]:

@@ -421,9 +421,8 @@ class _Selector(Generic[R]):
     def select(self, t_ns: int) -> tuple[Optional[R], Optional[Reason]]:
         buf = self.buffer
         self._t[0] = t_ns
-        ns, usable, lo, hi = buf.window()
-        kern.select_rows(ns, usable, lo, hi, self._t, self.timeout, False, self._out, self._age)
-        j, status = self._out[0].tolist()
+        kern.select_rows(*buf.window(), self._t, self.timeout, False, self._out, self._age)
+        j, status = self._out.tolist()[0]
         if status == kern.SELECT_OK:
             return buf.at(j), None
         if status == kern.SELECT_REFUSED:
@@ -580,6 +579,7 @@ class InputStage:
                 self._imu.append(stamp_ns, ImuRecord(out[0]))
                 return ""
             err = imu_reason(status, float(out[0, kern.I_NORM]))
+            assert err is not None                  # a status other than OK has a reason
         self._imu.append(stamp_ns, ImuRecord(error=err))
         return reason_text((err,))
 
