@@ -497,6 +497,49 @@ def test_random_messages_serialise_as_rosbags(msgtype: str) -> None:
         assert ours[i] == expected, (i, ours[i].hex(), expected.hex())
 
 
+@pytest.mark.parametrize("msgtype", ["test_msgs/msg/Tricky", "sensor_msgs/msg/JointState",
+                                     "rover_stability_msgs/msg/StabilityMargin",
+                                     "rover_stability_msgs/msg/AccelerationLimits"])
+def test_stream_encoder_packs_random_messages_as_rosbags(msgtype: str) -> None:
+    """StreamEncoder's one pack per layout: random messages (strings with a two-byte character,
+    empty and non-empty sequences, fixed arrays of messages), each encoded on its own layout, then
+    again with every number redrawn (the same layout: the pack path), then with a string of the
+    same character count but one more UTF-8 byte (a new layout, never the old one's bytes) equal
+    rosbags' serialisation of the same values."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from rover_stability.bag.typestore import msg_types
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(msg_types())
+    store.register(get_types_from_msg(TRICKY_MSG, "test_msgs/msg/Tricky"))
+    rng = np.random.default_rng(abs(hash(msgtype)) % 2**32)
+    enc = cc.StreamEncoder(store, msgtype)
+    leaves = enc.leaves
+
+    def encoded(row: dict[str, Any]) -> bytes:
+        values = [tuple(row[leaf.path]) if leaf.kind in (cc.STRING_ARRAY, cc.STRING_SEQUENCE) else row[leaf.path]
+                  for leaf in leaves]
+        return enc.payload(values)
+
+    def rosbags_bytes(row: dict[str, Any]) -> bytes:
+        return bytes(store.serialize_cdr(_rosbags_message(store, msgtype, row), msgtype))
+
+    strings = [leaf.path for leaf in leaves if leaf.kind == cc.STRING]
+    for _ in range(25):
+        row = {leaf.path: _random_value(rng, leaf) for leaf in leaves}
+        again = {leaf.path: (row[leaf.path] if leaf.kind in (cc.STRING, cc.STRING_ARRAY, cc.STRING_SEQUENCE) else
+                             _random_value(rng, leaf) if leaf.kind != cc.SEQUENCE else
+                             _random_value(rng, cc.Leaf(leaf.path, cc.ARRAY, leaf.dtype, len(row[leaf.path]),
+                                                        leaf.boolean)))
+                 for leaf in leaves}
+        wider = dict(again)
+        if strings and again[strings[0]]:      # the same characters but the first, a two-byte one
+            wider[strings[0]] = "\u00e9" + again[strings[0]][1:]
+        for r in (row, again, wider):
+            assert encoded(r) == rosbags_bytes(r)
+
+
 def test_columns_are_checked_against_the_message_definition() -> None:
     store = typestore()
     msgtype = "rover_stability_msgs/msg/NormalForces"
