@@ -518,6 +518,8 @@ class _Layout(NamedTuple):
 
     template: bytes
     pack: Callable[[Sequence[Any]], bytes]
+    #: pack_from(*arguments): the same bytes from the encoder's `sources` (StreamEncoder.payload_from)
+    pack_from: Callable[..., bytes]
 
 
 class StreamEncoder:
@@ -534,9 +536,16 @@ class StreamEncoder:
     (test_cdr_columns compares the bytes with encode's on every output message of the thesis
     bags). A value struct refuses (an integer out of its field's range, a non-integer for an
     integer field, a wrong array length) is encoded by encode, which raises its ValueError
-    naming the field."""
+    naming the field.
 
-    def __init__(self, store: Typestore, msgtype: str) -> None:
+    sources, arguments: where a caller's message values are, for :meth:`payload_from`: per leaf
+    (layout order) a Python expression of its value over the names of `arguments` (e.g.
+    ``v[3][0]`` for the x of a Vector3 field given as the fourth value of ``v``), so the caller
+    makes no leaf list per message (ros/conversions.OutputEncoder: a message's values of
+    results/messages.MESSAGE_FIELDS and its header's parts)."""
+
+    def __init__(self, store: Typestore, msgtype: str, *, sources: Optional[Sequence[str]] = None,
+                 arguments: str = "L") -> None:
         self.store = store
         self.msgtype = msgtype
         self.leaves = layout(store, msgtype)
@@ -544,11 +553,23 @@ class StreamEncoder:
         #: (leaf index, kind) of the variable-length leaves: a layout's key is, per such leaf, a
         #: sequence's length, a string's length in UTF-8, a string sequence's strings
         self._variable_kinds = tuple((i, leaf.kind) for i, leaf in enumerate(self.leaves) if leaf.kind in _VARIABLE)
-        self._key: Callable[[Sequence[Any]], tuple[Any, ...]] = _compiled(
-            "key", "L", ["return (" + "".join(f"len(L[{i}])," if kind == SEQUENCE else f"len(L[{i}].encode()),"
-                                             if kind == STRING else f"L[{i}]," for i, kind in self._variable_kinds)
-                         + ")"], {})
+        self._items = tuple(f"L[{i}]" for i in range(len(self.leaves)))
+        self._key: Callable[[Sequence[Any]], tuple[Any, ...]] = self._key_function(self._items, "L")
+        self._sources = self._items if sources is None else tuple(sources)
+        if len(self._sources) != len(self.leaves):
+            raise ValueError(f"{msgtype}: {len(self._sources)} sources for {len(self.leaves)} leaves")
+        self._arguments = "L" if sources is None else arguments
+        self._key_from: Callable[..., tuple[Any, ...]] = self._key_function(self._sources, self._arguments)
+        self._leaves_from: Callable[..., list[Any]] = _compiled(
+            "leaves", self._arguments, [f"return [{', '.join(self._sources)}]"], {})
         self._layouts: dict[tuple[Any, ...], _Layout] = {}
+
+    def _key_function(self, items: Sequence[str], arguments: str) -> Callable[..., tuple[Any, ...]]:
+        """key(arguments): a message's layout key (per variable-length leaf: a sequence's length,
+        a string's length in UTF-8, a string sequence's strings) from the leaf expressions `items`."""
+        return _compiled("key", arguments, ["return (" + "".join(
+            f"len({items[i]})," if kind == SEQUENCE else f"len({items[i]}.encode())," if kind == STRING
+            else f"{items[i]}," for i, kind in self._variable_kinds) + ")"], {})
 
     def payloads(self, columns: Mapping[str, Column], m: int) -> list[bytes]:
         """The CDR bytes of each of the m messages of `columns` (encode's columns)."""
@@ -573,6 +594,18 @@ class StreamEncoder:
         except (struct.error, TypeError, ValueError, OverflowError):
             return self._encoded(values)[0]       # encode's bytes, or its ValueError
 
+    def payload_from(self, *arguments: Any) -> bytes:
+        """:meth:`payload` of the message whose leaf values the constructor's `sources` give
+        from `arguments` (no leaf list made, but for a new layout or a value struct refuses)."""
+        key = self._key_from(*arguments)
+        lay = self._layouts.get(key)
+        if lay is None:
+            return self._new_layout(key, self._leaves_from(*arguments))
+        try:
+            return lay.pack_from(*arguments)
+        except (struct.error, TypeError, ValueError, OverflowError):
+            return self._encoded(self._leaves_from(*arguments))[0]
+
     def _encoded(self, values: Sequence[Any]) -> tuple[bytes, dict[str, np.ndarray]]:
         """encode (m = 1) of one message: its payload and the leaves' positions."""
         row: dict[str, Column] = {}
@@ -593,12 +626,16 @@ class StreamEncoder:
         payload, positions = self._encoded(values)
         if len(self._layouts) >= MAX_STREAM_LAYOUTS:
             self._layouts.clear()
-        self._layouts[key] = _Layout(payload, self._packer(payload, positions, values))
+        pack = self._packer(payload, positions, values, self._items, "L")
+        pack_from = pack if self._sources is self._items else self._packer(payload, positions, values,
+                                                                            self._sources, self._arguments)
+        self._layouts[key] = _Layout(payload, pack, pack_from)
         return payload
 
-    def _packer(self, payload: bytes, positions: dict[str, np.ndarray], values: Sequence[Any]
-                ) -> Callable[[Sequence[Any]], bytes]:
-        """The layout's writer pack(L): one struct.pack of the whole payload, the template's
+    def _packer(self, payload: bytes, positions: dict[str, np.ndarray], values: Sequence[Any],
+                items: Sequence[str], arguments: str) -> Callable[..., bytes]:
+        """The layout's writer pack(arguments) (a leaf's value: its expression of `items`; the
+        leaf list L for :meth:`payload`): one struct.pack of the whole payload, the template's
         bytes between the values (zero pad bytes ``x`` where they are zeros, else constant
         ``Ns`` arguments), each scalar as its code, each fixed array and numeric sequence as
         ``N<code>`` of its items (through ``_flat``), each string as ``Ns`` of its UTF-8 bytes.
@@ -628,28 +665,28 @@ class StreamEncoder:
                 constant(at)
                 if leaf.kind == ARRAY:
                     fmt.append(f"{leaf.count}{code}")
-                    args.append(f"*_flat(L[{i}])")
+                    args.append(f"*_flat({items[i]})")
                 else:
                     fmt.append(code)
-                    args.append(f"L[{i}]")
+                    args.append(items[i])
                 cur = at + np.dtype(leaf.dtype).itemsize * max(leaf.count, 1)
             elif leaf.kind == STRING:
                 size = len(values[i].encode())
                 constant(at + 4)                      # its length (the layout's) included
                 fmt.append(f"{size}s")
-                args.append(f"L[{i}].encode()")
+                args.append(f"{items[i]}.encode()")
                 cur = at + 4 + size
             elif leaf.kind == SEQUENCE and len(values[i]):
                 count = len(values[i])
                 code = "?" if leaf.boolean else _STRUCT_CODES[str(leaf.dtype)]
                 constant(at)                          # its count (the layout's) included
                 fmt.append(f"{count}{code}")
-                args.append(f"*_flat(L[{i}])")
+                args.append(f"*_flat({items[i]})")
                 cur = at + np.dtype(leaf.dtype).itemsize * count
             # an empty sequence, a string sequence or array: the layout's bytes (the template's)
         constant(len(payload))
         env["P"] = struct.Struct("".join(fmt)).pack
-        return _compiled("pack", "L", [f"return P({', '.join(args)})"], env)
+        return _compiled("pack", arguments, [f"return P({', '.join(args)})"], env)
 
 
 def serialize(store: Typestore, msgtype: str, columns: Mapping[str, Column], m: int) -> list[bytes]:

@@ -16,13 +16,11 @@ No computation beyond copying values; nothing here imports rclpy except the Time
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from rover_stability.bag.bag_io import INPUT_TOPICS, MAP_TOPICS
-from rover_stability.bag.cdr_columns import StreamEncoder
+from rover_stability.bag.cdr_columns import Leaf, StreamEncoder, layout
 from rover_stability.bag.fast_decode import DecodedTopic, StreamDecoder
 from rover_stability.bag.typestore import typestore
 from rover_stability.pipeline import stamps
@@ -92,63 +90,30 @@ class InputDecoder:
         return stamps.stamp_ns(decoded.header.stamp.sec, decoded.header.stamp.nanosec)
 
 
-#: Where a leaf of an output message comes from: the header's sec, nanosec or frame_id, or
-#: (index into MESSAGE_FIELDS[key], None for the field itself or the axis of a VEC3 field).
-_SEC, _NANOSEC, _FRAME = "sec", "nanosec", "frame_id"
-_HEADER_LEAVES = {"header.stamp.sec": _SEC, "header.stamp.nanosec": _NANOSEC, "header.frame_id": _FRAME}
+#: The header's leaves as StreamEncoder.payload_from's arguments.
+_HEADER_LEAVES = {"header.stamp.sec": "sec", "header.stamp.nanosec": "nanosec", "header.frame_id": "frame_id"}
 
 
-def _leaf_sources(key: str, encoder: StreamEncoder) -> list[Any]:
-    """For each leaf of output `key` (the encoder's layout order): where its value comes from."""
+def _leaf_sources(key: str, leaves: Sequence[Leaf]) -> list[str]:
+    """For each leaf of output `key` (cdr_columns.layout order) the expression of its value over
+    StreamEncoder.payload_from's arguments ``v, sec, nanosec, frame_id`` (v: the message's values
+    of MESSAGE_FIELDS[key]): a header part, a field ``v[i]``, a VEC3 field's axis ``v[i][a]``."""
     fields = outputs.MESSAGE_FIELDS[key]
     index = {name: i for i, (name, _kind) in enumerate(fields)}
-    sources: list[Any] = []
-    for leaf in encoder.leaves:
+    sources: list[str] = []
+    for leaf in leaves:
         if leaf.path in _HEADER_LEAVES:
             sources.append(_HEADER_LEAVES[leaf.path])
         elif leaf.path in index:
-            sources.append((index[leaf.path], None))
+            sources.append(f"v[{index[leaf.path]}]")
         else:
             name, _, axis = leaf.path.rpartition(".")
-            if name not in index or fields[index[name]][1] != outputs.VEC3:
+            if name not in index or fields[index[name]][1] != outputs.VEC3 or axis not in "xyz":
                 raise TypeError(f"{key}: leaf {leaf.path} is no field of messages.MESSAGE_FIELDS[{key!r}]")
-            sources.append((index[name], "xyz".index(axis)))
+            sources.append(f"v[{index[name]}][{'xyz'.index(axis)}]")
     if len(sources) != 3 + sum(3 if kind == outputs.VEC3 else 1 for _name, kind in fields):
         raise TypeError(f"{key}: messages.MESSAGE_FIELDS[{key!r}] and the .msg differ")
     return sources
-
-
-_SHAPE3 = (3,)
-
-
-def _vec3(v: Any) -> list[float]:
-    """A VEC3 value's x, y, z as numbers (a (3,) array's items, else float of each of three)."""
-    return v.tolist() if type(v) is np.ndarray and v.shape == _SHAPE3 else [float(v[0]), float(v[1]), float(v[2])]
-
-
-def _leaves_function(key: str, sources: list[Any]) -> Callable[..., list[Any]]:
-    """leaves(values, sec, nanosec, frame_id) -> the leaf values of output `key` in the
-    encoder's layout order (its _leaf_sources: a header part, a field, a VEC3 field's x, y, z
-    through _vec3): generated source, one list display, so a message costs no loop over its leaves."""
-    items: list[str] = []
-    k = 0
-    while k < len(sources):
-        src = sources[k]
-        if isinstance(src, str):
-            items.append({_SEC: "sec", _NANOSEC: "nanosec", _FRAME: "frame_id"}[src])
-            k += 1
-        elif src[1] is None:
-            items.append(f"v[{src[0]}]")
-            k += 1
-        else:                                # a VEC3 field: its three leaves x, y, z in a row
-            if [s for s in sources[k:k + 3]] != [(src[0], 0), (src[0], 1), (src[0], 2)]:
-                raise TypeError(f"{key}: the axes of field {src[0]} are not x, y, z in a row")
-            items.append(f"*_vec3(v[{src[0]}])")
-            k += 3
-    env: dict[str, Any] = {"_vec3": _vec3}
-    source = f"def leaves(v, sec, nanosec, frame_id):\n    return [{', '.join(items)}]\n"
-    exec(compile(source, f"<conversions.OutputEncoder {key}>", "exec"), env)  # noqa: S102 - our own source
-    return env["leaves"]
 
 
 class OutputEncoder:
@@ -156,26 +121,29 @@ class OutputEncoder:
     output (outputs.OUTPUT_TOPICS key). Two inputs: the values of messages.cycle_values (one
     tuple per message: what the node's engine gives today, :meth:`encode_values`), or output
     columns of whole cycles (results/message_columns.py, as evaluate's outputs bag is written:
-    :meth:`encode`). Either way the leaf values of each message go to StreamEncoder.payload."""
+    :meth:`encode`). Values go to StreamEncoder.payload_from (its sources: the leaves'
+    expressions over a message's values and its header, no leaf list per message), columns'
+    rows to StreamEncoder.payload."""
 
     def __init__(self, store: Typestore | None = None) -> None:
         store = typestore() if store is None else store
-        self._encoders = {key: StreamEncoder(store, msgtype) for key, msgtype in OUTPUT_TYPES.items()}
-        self._sources = {key: _leaf_sources(key, enc) for key, enc in self._encoders.items()}
-        self._leaves = {key: _leaves_function(key, sources) for key, sources in self._sources.items()}
+        self._encoders = {key: StreamEncoder(store, msgtype, sources=_leaf_sources(key, layout(store, msgtype)),
+                                             arguments="v, sec, nanosec, frame_id")
+                          for key, msgtype in OUTPUT_TYPES.items()}
+        self._payload_from = {key: enc.payload_from for key, enc in self._encoders.items()}
 
     def encode_values(self, messages: Iterable[tuple[str, int, Sequence[Any]]], frame_id: str
                       ) -> list[tuple[str, bytes]]:
         """(key, CDR bytes) of each (key, header stamp ns, values of MESSAGE_FIELDS[key]), in
         the given order (messages.cycle_values: publish order)."""
         out: list[tuple[str, bytes]] = []
-        encoders, leaves = self._encoders, self._leaves
+        payload_from = self._payload_from
         last, sec, nanosec = None, 0, 0
         for key, stamp_ns, values in messages:
             if stamp_ns != last:                 # a cycle's messages share its stamp
                 sec, nanosec = stamps.split_ns(stamp_ns)
                 last = stamp_ns
-            out.append((key, encoders[key].payload(leaves[key](values, sec, nanosec, frame_id))))
+            out.append((key, payload_from[key](values, sec, nanosec, frame_id)))
         return out
 
     def encode(self, columns: Mapping[str, TopicColumns]) -> list[tuple[str, bytes]]:
