@@ -4,8 +4,9 @@
   they arrived); :class:`InputDecoder` decodes them with the column decoder ``evaluate`` uses
   (:class:`rover_stability.bag.fast_decode.StreamDecoder`: decode_topic's templates kept
   across messages), into one-row :class:`~rover_stability.bag.fast_decode.DecodedTopic`
-  columns; :func:`rover_stability.bag.bag_io.column_payloads` turns those into the pipeline's
-  payloads (the same function as evaluate's InputArrays.payloads).
+  columns, which ros/pipeline_engine.PipelineEngine.run gives the input stage as they are (the
+  joint state's names, positions and velocities; the IMU's and the terrain's values as the rows
+  of their compiled steps, bag_io.imu_raw_rows, terrain_rows_of).
 * Out: :class:`OutputEncoder` serializes each cycle's messages (the values of
   results/messages.cycle_values, the one mapping evaluate's output columns are made from) with
   the encoder of evaluate's outputs bag (:class:`rover_stability.bag.cdr_columns.StreamEncoder`:

@@ -1,10 +1,12 @@
 """The node's one computation between decode and encode, ROS-free: decoded input columns in,
 the cycles' output messages out (:meth:`PipelineEngine.run`).
 
-Today it is the per-cycle pipeline behind a thin adapter: a decoded joint state becomes the
-pipeline's payload (bag_io.column_payloads, as evaluate's InputArrays.payloads), a decoded IMU or
-terrain sample the rows the input stage's compiled step takes (bag_io.imu_raw_rows,
-terrain_rows_of: the same values, no payload), a joint state runs :meth:`StabilityPipeline.cycle`
+Today it is the per-cycle pipeline behind a thin adapter, no payloads made: a decoded joint
+state's columns go to the input stage as they are (its names, the decoder's tuple; its counted
+positions and velocities as views: InputStage.on_joint_state), a decoded IMU or terrain sample
+as the rows the input stage's compiled step takes (bag_io.imu_raw_rows, terrain_rows_of: the
+same values as evaluate's payloads give), the stamps as ints from the two header columns; a
+joint state runs :meth:`StabilityPipeline.cycle`
 at its stamp, and each cycle's CycleResult becomes its messages' values
 (results/messages.cycle_values: the one mapping, from which evaluate's output columns are made
 too; for one cycle ~20 us, where its output columns, message_columns.columns_from_cycles, cost
