@@ -19,12 +19,22 @@ from typing import Any
 import msg_values
 import numpy as np
 import yaml
+from conftest import package_env
 
 from rover_stability.bag.typestore import typestore
 
-#: Run the CLI in a child: ``[sys.executable, "-c", CLI, *args]`` (the venv's python, so the
-#: ROS wheels' bootstrap applies; PYTHONPATH is inherited).
+#: Run the CLI in a child: :func:`cli_command` (the venv's python, so the ROS wheels' bootstrap
+#: applies; PYTHONPATH is inherited).
 CLI = "import sys; from rover_stability.cli.main import main; sys.exit(main())"
+
+
+def cli_command(*args: Any) -> list[str]:
+    """``[sys.executable, -P, -c, CLI, *args]``: -P keeps the working directory (the repository root
+    under ``make test``) off sys.path, so the child imports the copy of rover_stability its
+    environment names (conftest.package_env), not the source tree in the cwd, whose numba kernels a
+    fresh clone has not compiled (about a minute of CPU in the first child that needs them)."""
+    return [sys.executable, "-P", "-c", CLI, *map(str, args)]
+
 
 Trees = dict[str, list[tuple[int, dict[str, Any]]]]
 
@@ -32,7 +42,7 @@ Trees = dict[str, list[tuple[int, dict[str, Any]]]]
 def run_cli(args: list[str], env: Mapping[str, str], timeout: float = 300.0,
             cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     """``rover-stability ARGS`` in a child process (text output captured, no check)."""
-    return subprocess.run([sys.executable, "-c", CLI, *map(str, args)], env=dict(env), cwd=cwd,
+    return subprocess.run(cli_command(*args), env=package_env(env), cwd=cwd,
                           capture_output=True, text=True, timeout=timeout, check=False)
 
 

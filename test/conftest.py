@@ -20,7 +20,7 @@ Fixtures:
   ``spawn_python(code_or_script, *args, cwd=None) -> Popen[str]``  killed at teardown
 
 Helpers (plain functions, importable as ``from conftest import ...``):
-  :func:`domain_id_for`, :func:`unique_name`, :func:`child_env`, :func:`python_command`,
+  :func:`domain_id_for`, :func:`unique_name`, :func:`child_env`, :func:`package_env`, :func:`python_command`,
   :data:`REPO_ROOT`, :data:`TEST_DIR`.
 
 Child processes always run with ``sys.executable``, this venv's python: the ROS wheels'
@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 import pytest
 
 from rover_stability.ros import dds_environment
+from rover_stability.ros.node_process import PACKAGE_ROOT, module_env
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -82,14 +83,25 @@ def unique_name(prefix: str) -> str:
     return f"{prefix}_{os.getpid()}_{uuid.uuid4().hex[:8]}"
 
 
+def package_env(env: Mapping[str, str]) -> dict[str, str]:
+    """``env`` for a child that must import the copy of rover_stability this process imported:
+    when that copy is a source tree, its root first on PYTHONPATH (``node_process.module_env``;
+    not twice); an installed copy is found on its own."""
+    if str(PACKAGE_ROOT) in env.get("PYTHONPATH", "").split(os.pathsep):
+        return dict(env)
+    return module_env(env)
+
+
 def child_env(
     domain_id: int | None = None, extra: Mapping[str, str] | None = None
 ) -> dict[str, str]:
-    """Environment for a child process: os.environ with the ROS isolation variables applied.
+    """Environment for a child process: os.environ with the ROS isolation variables applied, and
+    the copy of rover_stability this process imported first on PYTHONPATH when it is a source tree
+    (:func:`package_env`; with :func:`python_command`'s -P the child imports that copy).
 
     ``domain_id`` defaults to the current ``ROS_DOMAIN_ID`` (the test's, inside a test).
     """
-    env = dict(os.environ)
+    env = package_env(os.environ)
     dds_environment.localhost_only(env)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -103,11 +115,15 @@ def child_env(
 
 
 def python_command(code_or_script: str | os.PathLike[str], *args: str) -> list[str]:
-    """``[sys.executable, script, *args]`` for a .py path, else ``[sys.executable, -c, code]``."""
+    """``[sys.executable, script, *args]`` for a .py path (its folder, test/, is sys.path[0]), else
+    ``[sys.executable, -P, -c, code]``: -P keeps the working directory (the repository root under
+    ``make test``) off sys.path, so the child imports the same rover_stability as this process
+    (with :func:`child_env`), not the source tree in the cwd, whose numba kernels a fresh clone has
+    not compiled (about a minute of CPU in the first child that needs them)."""
     text = os.fspath(code_or_script)
     if text.endswith(".py") and Path(text).is_file():
         return [sys.executable, text, *args]
-    return [sys.executable, "-c", text, *args]
+    return [sys.executable, "-P", "-c", text, *args]
 
 
 @pytest.fixture(autouse=True)
@@ -214,11 +230,15 @@ def spawn_python(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.P
                 stream.close()
 
 
-# --- a real Dask cluster on localhost, shared by the session -----------------------------------
-@pytest.fixture(scope="session")
+# --- a real Dask cluster on localhost, shared by the tests of a module ---------------------------
+#: Module scope, not session: one cluster per session as long as one module uses it (test_fleet;
+#: ``--dist loadfile`` runs a module on one worker), stopped after that module's last test. Kept
+#: to the session's end it idled for minutes on a busy machine: the scheduler's and the workers'
+#: heartbeats took ~34 s of CPU in one `make test`.
+@pytest.fixture(scope="module")
 def dask_scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """The address of a real ``dask scheduler`` with two ``dask worker`` processes (one thread
-    each, no nanny), all bound to 127.0.0.1 and started once per session
+    each, no nanny), all bound to 127.0.0.1 and started once per module that uses it
     (rover_stability.tools.dask_cluster.local_cluster: own process groups, SIGTERM then SIGKILL
     at teardown). The workers import the installed package (``make setup`` installs it)."""
     from rover_stability.tools.dask_cluster import local_cluster

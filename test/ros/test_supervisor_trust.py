@@ -18,7 +18,6 @@ import base64
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -26,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from bag_helpers import CLI
+from bag_helpers import cli_command
 from conftest import unique_name
 from test_node import JOINTS, imu_msg, joint_msg, terrain_msg
 
@@ -284,7 +283,7 @@ def test_a_replay_next_to_the_real_monitor(tmp_path: Path, rig: Rig, ok_bag: Pat
         rig.wait(lambda: len(rig.sessions()) == 1 and rig.last_state() is not None
                  and "UNKNOWN" in rig.last_state().reason, 60.0, "the real monitor's UNKNOWN margins", sup, real)
         real_session = rig.sessions()[0]
-        replay = subprocess.Popen([sys.executable, "-c", CLI, "replay", str(ok_bag), "--with-node"], env=ros_env,
+        replay = subprocess.Popen(cli_command("replay", ok_bag, "--with-node"), env=ros_env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         t_replay = rig.wait(lambda: len(rig.sessions()) == 2 and any(
             lvl == 0 for _, s, _, lvl in list(rig.margins) if s == rig.sessions()[1]), 90.0,

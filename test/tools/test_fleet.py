@@ -1,6 +1,6 @@
 """``rover-stability evaluate BAG [BAG ...] --out OUTDIR``: the fleet on processes (--jobs) and on
 a real Dask cluster (a ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1, the
-session fixture ``dask_scheduler``), fleet.csv, a failing bag, the progress bar.
+conftest fixture ``dask_scheduler``), fleet.csv, a failing bag, the progress bar.
 
 References: each bag's single-bag evaluation (rover_stability.tools.evaluate.evaluate_bag, the
 path `evaluate BAG --out DIR` always took) and its CSV read back; the fleet row's numbers are

@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -19,8 +18,8 @@ import numpy as np
 import pytest
 import yaml
 from bag_helpers import (
-    CLI,
     assert_bags_close,
+    cli_command,
     cli_in_process,
     mcap_trees,
     messages_in_stream,
@@ -256,8 +255,8 @@ def test_interrupted_replay_leaves_a_readable_recording(bags: dict[str, Path], t
     from rover_stability.results import messages as outputs
 
     rec = tmp_path / "cut"
-    process = subprocess.Popen([sys.executable, "-c", CLI, "replay", str(bags["long"]), "--fast", "--with-node",
-                                "--record", str(rec)], env=ros_env, stdout=subprocess.PIPE,
+    process = subprocess.Popen(cli_command("replay", bags["long"], "--fast", "--with-node",
+                                           "--record", rec), env=ros_env, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     try:
         # wait until the recording has complete chunks on disk, readable while it is written
@@ -328,8 +327,8 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
     from rover_stability.results.table import load_results
 
     rec = tmp_path / "killed"
-    process = subprocess.Popen([sys.executable, "-c", CLI, "replay", str(bags["long"]), "--fast", "--with-node",
-                                "--record", str(rec)], env=ros_env, stdout=subprocess.PIPE,
+    process = subprocess.Popen(cli_command("replay", bags["long"], "--fast", "--with-node",
+                                           "--record", rec), env=ros_env, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
