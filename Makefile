@@ -162,8 +162,11 @@ _pytest:
 	@mkdir -p $(ROS_HOME) $(MPLCONFIGDIR)
 	@# -P: the tests import the installed package (make setup reinstalled it after any change and
 	@# compiled its kernels), never the source tree in the cwd: one kernel cache, no second warm-up.
-	@# -n: pytest-xdist workers (most tests wait on processes and DDS discovery).
-	@rc=0; $(VPY) -P -m pytest -n $(PYTEST_WORKERS) --basetemp=$(BUILD)/pytest $(PYTEST_ARGS) test || rc=$$?; \
+	@# -n: pytest-xdist workers (most tests wait on processes and DDS discovery); loadfile: a module's
+	@# tests run on one worker (its module fixtures are built once); no reorder: the modules go out
+	@# longest first, in the order test/conftest.py gave them (docs/testing.md).
+	@rc=0; $(VPY) -P -m pytest -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder \
+	  --basetemp=$(BUILD)/pytest $(PYTEST_ARGS) test || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: FAILED, pytest collected no test" >&2; exit 1; fi; \
 	exit $$rc
 

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pytest
+import scheduling
 
 from rover_stability.ros import dds_environment
 from rover_stability.ros.node_process import PACKAGE_ROOT, module_env
@@ -259,3 +260,20 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         fixtures = set(getattr(item, "fixturenames", ()))
         if fixtures & _DDS_FIXTURES or ros_dir in Path(str(item.path)).parents:
             item.add_marker(pytest.mark.ros)
+
+
+class _LongestModulesFirst:
+    """The modules longest first (test/scheduling.py): ``make test``'s workers take them in this
+    order (``--dist loadfile --no-loadscope-reorder``). trylast: after pytest's own reordering (the
+    variants of parametrized fixtures) and the deselection."""
+
+    @pytest.hookimpl(trylast=True)
+    def pytest_collection_modifyitems(self, items: list[pytest.Item]) -> None:
+        text = (scheduling.DURATIONS_FILE.read_text(encoding="utf-8")
+                if scheduling.DURATIONS_FILE.is_file() else "")
+        order = scheduling.longest_modules_first([item.nodeid for item in items], scheduling.read_durations(text))
+        items[:] = [items[i] for i in order]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.pluginmanager.register(_LongestModulesFirst(), "rover_stability_longest_modules_first")
