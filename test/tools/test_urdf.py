@@ -13,7 +13,6 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-import yourdfpy
 from bag_helpers import cli_in_process
 from model_helpers import random_states
 
@@ -116,6 +115,8 @@ def test_urdf_structure_through_pinocchio(params, pin_model):
 
 
 def test_urdf_parses_with_yourdfpy(urdf_text, params):
+    import yourdfpy  # here, not at collection: it imports trimesh (~1 s in every xdist worker)
+
     robot = yourdfpy.URDF.load(_as_file(urdf_text), build_scene_graph=True, load_meshes=False)
     assert robot.validate()
     assert robot.base_link == "base_link"
