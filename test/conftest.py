@@ -26,7 +26,12 @@ Helpers (plain functions, importable as ``from conftest import ...``):
 Child processes always run with ``sys.executable``, this venv's python: the ROS wheels'
 bootstrapper (.pth) has set LD_LIBRARY_PATH for it and marks that with
 ``_ROS_WHEELS_BOOTSTRAP_COMPLETE=1``, which children inherit; a python of another venv would
-then start without its bootstrap and fail to load the ROS libraries.
+then start without its bootstrap and fail to load the ROS libraries. And they import the
+rover_stability this process imported (:func:`python_command`'s -P, :func:`package_env`), never
+the source tree that happens to be their cwd (docs/testing.md).
+
+Scheduling (docs/testing.md): ``make test`` runs each module on one xdist worker (``--dist
+loadfile``), the modules longest first (:class:`_LongestModulesFirst`, test/scheduling.py).
 """
 
 from __future__ import annotations

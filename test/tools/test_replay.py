@@ -380,10 +380,10 @@ def test_a_killed_recording_is_recovered_by_reindex(bags: dict[str, Path], tmp_p
 
 def test_replay_without_a_node_fails_clearly(bags: dict[str, Path], tmp_path: Path,
                                              ros_env: dict[str, str]) -> None:
-    result = run_cli(["replay", bags["tiny"], "--fast", "--record", tmp_path / "rec", "--startup-timeout", "3"],
+    result = run_cli(["replay", bags["tiny"], "--fast", "--record", tmp_path / "rec", "--startup-timeout", "1"],
                      ros_env, timeout=120)
     assert result.returncode == 1
-    assert "no stability_monitor matched within 3 s" in result.stderr and "/joint_states" in result.stderr
+    assert "no stability_monitor matched within 1 s" in result.stderr and "/joint_states" in result.stderr
     assert "Traceback" not in result.stderr
     assert list(tmp_path.iterdir()) == []
 
