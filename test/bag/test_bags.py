@@ -84,32 +84,40 @@ def test_bag_holds_the_scenario_series(name: str) -> None:
             ns = tree["header"]["stamp"]["sec"] * 10**9 + tree["header"]["stamp"]["nanosec"]
             assert ns == logtime == stamps[k], (topic, k)
     def close(got: Any, want: np.ndarray, what: str) -> None:
-        # the bag holds the series' float64 values; a regeneration with a refactored model may
-        # differ in the last bits, hence the tolerance
-        np.testing.assert_allclose(np.asarray(got, dtype=float), want, atol=1e-9, rtol=1e-12, err_msg=what)
+        """Every sample's values (one row per message) within the tolerance, like
+        np.testing.assert_allclose, naming the first sample that differs. The bag holds the
+        series' float64 values; a regeneration with a refactored model may differ in the last
+        bits, hence the tolerance. (One comparison per field: 32 000 assert_allclose calls took
+        most of this test's time.)"""
+        got = np.asarray(got, dtype=float)
+        assert got.shape == want.shape, (what, got.shape, want.shape)
+        bad = ~np.isclose(got, want, atol=1e-9, rtol=1e-12, equal_nan=True).reshape(len(got), -1).all(axis=1)
+        first = int(np.argmax(bad))
+        assert not bad.any(), f"{what} {first}: {got[first]} != {want[first]}"
 
+    imu = [tree for _, tree in trees["/imu/data"]]
+    terrain = [tree for _, tree in trees["/terrain"]]
+    js = [tree for _, tree in trees["/joint_states"]]
+    for key, series_key in (("orientation", "imu_orientation"), ("angular_velocity", "imu_angular_velocity"),
+                            ("linear_acceleration", "imu_linear_acceleration")):
+        axes = "xyzw" if key == "orientation" else "xyz"
+        close([[m[key][c] for c in axes] for m in imu], getattr(series, series_key), key)
+    for key in ("ground_height", "slope_longitudinal", "slope_lateral"):
+        close([m[key] for m in terrain], getattr(series, key), key)
+    close([m["position"] for m in js], series.joint_position, "position")
+    close([m["velocity"] for m in js], series.joint_velocity, "velocity")
+    covariances = {key: np.diag([var] * 3).reshape(9).tolist() for key, var in (
+        ("orientation_covariance", 1e-6), ("angular_velocity_covariance", 1e-8),
+        ("linear_acceleration_covariance", 1e-6))}
     for k in range(n):
-        imu = trees["/imu/data"][k][1]
-        assert imu["header"]["frame_id"] == "base_link"
-        q, w, a = imu["orientation"], imu["angular_velocity"], imu["linear_acceleration"]
-        close([q["x"], q["y"], q["z"], q["w"]], series.imu_orientation[k], f"orientation {k}")
-        close([w["x"], w["y"], w["z"]], series.imu_angular_velocity[k], f"angular_velocity {k}")
-        close([a["x"], a["y"], a["z"]], series.imu_linear_acceleration[k], f"linear_acceleration {k}")
-        for key, var in (("orientation_covariance", 1e-6), ("angular_velocity_covariance", 1e-8),
-                         ("linear_acceleration_covariance", 1e-6)):
-            assert imu[key] == np.diag([var] * 3).reshape(9).tolist()
-        terrain = trees["/terrain"][k][1]
-        assert terrain["header"]["frame_id"] == "odom"
-        close(terrain["ground_height"], series.ground_height[k], f"ground_height {k}")
-        close(terrain["slope_longitudinal"], series.slope_longitudinal[k], f"slope_longitudinal {k}")
-        close(terrain["slope_lateral"], series.slope_lateral[k], f"slope_lateral {k}")
-        assert terrain["contact_hint"] == series.contact_hint[k].tolist()
-        js = trees["/joint_states"][k][1]
-        assert js["header"]["frame_id"] == ""
-        assert js["name"] == list(JOINTS)
-        close(js["position"], series.joint_position[k], f"position {k}")
-        close(js["velocity"], series.joint_velocity[k], f"velocity {k}")
-        assert js["effort"] == []
+        assert imu[k]["header"]["frame_id"] == "base_link", k
+        for key, expected in covariances.items():
+            assert imu[k][key] == expected, (key, k)
+        assert terrain[k]["header"]["frame_id"] == "odom", k
+        assert terrain[k]["contact_hint"] == series.contact_hint[k].tolist(), k
+        assert js[k]["header"]["frame_id"] == "", k
+        assert js[k]["name"] == list(JOINTS), k
+        assert js[k]["effort"] == [], k
     if name == "case06_test2":
         # Touch 1011: the thesis's right rear wheel, physically the LEFT rear (frames.py), is
         # known to be off the ground
