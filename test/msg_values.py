@@ -158,6 +158,12 @@ def _to_tree_node(store: Any, kind: Any, detail: Any, value: Any) -> Any:
     if kind == Nodetype.NAME:
         return to_tree(store, detail, value)
     (sub_kind, sub_detail), _length = detail
+    if sub_kind == Nodetype.BASE:
+        if sub_detail[0] in ("float32", "float64"):
+            # [float(v) for v in value] in one call (float32 widens exactly): whole bags of trees
+            # spent most of their time here
+            return np.asarray(value, dtype=np.float64).tolist()
+        return [_scalar(sub_detail[0], item) for item in value]
     return [_to_tree_node(store, sub_kind, sub_detail, item) for item in value]
 
 
