@@ -121,10 +121,7 @@ def test_node_on_an_elevation_map_equals_evaluate_and_the_terrain_topic(
     hole_from = t0 + round(HOLE_S * 1e9)
     messages = [m for m in map_messages(bag_msgs, CASE, TEST, res=0.04, hole=1, hole_from_ns=hole_from)
                 if m[0] != "terrain"]
-    # sync_timeout 1 s (the suite's 0.1): on a loaded machine the odometry of the first step can
-    # come later than 0.1 s after its joint state, which the node then runs without it
-    # ("no odometry received"), where evaluate, reading the bag, has it
-    mon = monitors(params={"terrain_source": "grid_map", "sync_timeout": 1.0})
+    mon = monitors(params={"terrain_source": "grid_map"})
     d = driver_for(mon)
     margins, diagnostics = _drive(mon, d, messages)
     n = sum(k == "joint_states" for k, _, _ in messages)
