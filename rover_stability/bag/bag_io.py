@@ -47,7 +47,8 @@ import numpy as np
 from rover_stability.bag.typestore import typestore
 from rover_stability.model import frames as fr
 from rover_stability.pipeline.input_kernel import IMU_RAW_COLUMNS
-from rover_stability.pipeline.input_stage import KIND_ORDER, STEP_ORDER
+from rover_stability.pipeline.input_stage import KIND_ORDER, MAP_KINDS, STEP_ORDER
+from rover_stability.pipeline.map_stage import MapInputs
 from rover_stability.pipeline.payloads import payload_of
 from rover_stability.pipeline.stamps import split_ns, stamp_ns
 
@@ -484,39 +485,42 @@ def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Type
 
 
 def read_map_messages(path: Path, *, topics: dict[str, str] | None = None,
-                      store: Typestore | None = None) -> list[tuple[str, int, dict[str, Any]]]:
+                      store: Typestore | None = None) -> MapInputs:
     """The grid map and odometry messages of a bag (:data:`MAP_TOPICS`; topics: kind -> topic to
-    use instead) as pipeline messages (kind, header stamp ns, payload), sorted by stamp; empty
-    when the bag has neither topic. Raises BagError naming the file and topic."""
+    use instead) as pipeline messages (kind, header stamp ns, payload) in arrival order (log time;
+    stable: equal log times keep the reader's order), with their log times; empty when the bag
+    has neither topic. Raises BagError naming the file and topic."""
     store = typestore() if store is None else store
     bag = bag_directory(path)
     where = f"{bag} ({_files_of(bag)})"
     wanted = {kind: (topics or {}).get(kind, MAP_TOPICS[kind][0]) for kind in MAP_TOPICS}
     kind_of_topic = {topic: kind for kind, topic in wanted.items()}
     out: list[tuple[str, int, dict[str, Any]]] = []
+    log: list[int] = []
     listed = _listed_topics(bag)
     if listed is not None and not listed & set(kind_of_topic):
-        return out                 # no map topic (rosbags' Reader would take ~0.1 s to say so)
+        return MapInputs()         # no map topic (rosbags' Reader would take ~0.1 s to say so)
     reader = open_reader(bag)
     try:
         selected = [c for c in reader.connections if c.topic in kind_of_topic]
         for conn in selected:
             _check_connection(where, conn.topic, conn, MAP_TOPICS[kind_of_topic[conn.topic]][1], store)
         if not selected:
-            return out
+            return MapInputs()
         topic = ""
         try:
-            for conn, _logtime, data in reader.messages(connections=selected):
+            for conn, logtime, data in reader.messages(connections=selected):
                 topic = conn.topic
                 msg: Any = store.deserialize_cdr(data, conn.msgtype)
                 kind = kind_of_topic[topic]
                 out.append((kind, stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), payload_of(kind, msg)))
+                log.append(int(logtime))
         except Exception as exc:
             raise _reading_failed(where, wanted, len(out), topic, exc) from None
     finally:
         reader.close()
-    out.sort(key=lambda m: m[1])
-    return out
+    order = np.argsort(np.array(log, dtype=np.int64), kind="stable")
+    return MapInputs([out[i] for i in order.tolist()], np.array(log, dtype=np.int64)[order])
 
 
 def column_payloads(kind: str, a: Any) -> list[dict[str, Any]]:
@@ -583,11 +587,11 @@ def terrain_rows_of(a: Any) -> np.ndarray:
 class InputArrays:
     """The input messages of a bag as columns (:class:`fast_decode.DecodedTopic`), per kind.
 
-    Each kind's rows are sorted by header stamp (stable: equal stamps keep the reader's order),
-    i.e. the kind's messages in the order of :class:`InputBag`. path, where, topics, counts as
-    in InputBag; arrays: kind -> DecodedTopic (kinds absent from the bag are missing);
-    stamp_ns: kind -> (n,) int64 header stamps; fallback: messages rosbags decoded because no
-    column layout fitted them (0 for a regular bag)."""
+    Each kind's rows are in arrival order: by log time (stable: equal log times keep the reader's
+    order), the order a node subscribed to the recording receives them (:data:`ARRIVAL_KINDS`).
+    path, where, topics, counts as in InputBag; arrays: kind -> DecodedTopic (kinds absent from
+    the bag are missing); stamp_ns: kind -> (n,) int64 header stamps; fallback: messages rosbags
+    decoded because no column layout fitted them (0 for a regular bag)."""
 
     path: Path
     where: str
@@ -613,23 +617,35 @@ class InputArrays:
         a = self.arrays.get(kind)
         return [] if a is None else column_payloads(kind, a)
 
+    def _arrival(self, maps: MapInputs | None = None) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+        """Every message of the recording (the inputs, and `maps`) in arrival order
+        (:data:`ARRIVAL_KINDS`): (kinds present, in ARRIVAL_KINDS order; which (m,) index into
+        them; row (m,) the row of its kind; order (m,) the arrival order of the concatenation)."""
+        kinds = [kind for kind in ARRIVAL_KINDS if kind in self.arrays or (maps and kind == _MAPS)]
+        logs, ranks = [], []
+        for kind in kinds:
+            log = np.asarray(maps.log_ns if kind == _MAPS and maps else self.arrays[kind].log_time_ns, dtype=np.int64)
+            logs.append(log)
+            ranks.append(np.full(log.shape[0], KIND_ORDER[MAP_KINDS[0]] if kind == _MAPS else KIND_ORDER[kind]))
+        sizes = [x.shape[0] for x in logs]
+        which = np.concatenate([np.full(k, j) for j, k in enumerate(sizes)]) if sizes else np.zeros(0, np.intp)
+        row = np.concatenate([np.arange(k) for k in sizes]) if sizes else np.zeros(0, np.intp)
+        log = np.concatenate(logs) if logs else np.zeros(0, np.int64)
+        rank = np.concatenate(ranks) if ranks else np.zeros(0, np.int64)
+        order = np.lexsort((rank, log))           # by log time, then kind rank; stable (kinds' order)
+        return kinds, which, row, order
+
     def timelines(self, tolerance: float) -> dict[str, np.ndarray]:
         """kind -> (n,) the timeline of each row (0, then 1 after the first jump back in time,
-        ...: pipeline/time_jump.py applied in recording order, i.e. by log time, imu and terrain
-        before joint_states at equal log times, as a node receives them)."""
+        ...: pipeline/time_jump.py applied in arrival order, :data:`ARRIVAL_KINDS`)."""
         from rover_stability.pipeline.stamps import ns_from_seconds
         from rover_stability.pipeline.time_jump import timelines
 
-        kinds = [kind for kind in STEP_ORDER if kind in self.arrays]
         out = {kind: np.zeros(len(self.arrays[kind]), dtype=np.int64) for kind in self.arrays}
+        kinds, which, row, order = self._arrival()
         if not kinds:
             return out
-        log = np.concatenate([np.asarray(self.arrays[k].log_time_ns, dtype=np.int64) for k in kinds])
-        rank = np.concatenate([np.full(len(self.arrays[k]), KIND_ORDER[k]) for k in kinds])
         stamp = np.concatenate([np.asarray(self.stamp_ns[k], dtype=np.int64) for k in kinds])
-        which = np.concatenate([np.full(len(self.arrays[k]), j) for j, k in enumerate(kinds)])
-        row = np.concatenate([np.arange(len(self.arrays[k])) for k in kinds])
-        order = np.lexsort((rank, log))          # by log time, then kind rank; stable
         s = stamp[order]
         # no stamp more than the tolerance behind the newest before it: no jump (the detector's
         # newest stamp is then the running maximum), every message on timeline 0
@@ -641,21 +657,43 @@ class InputArrays:
             out[kind][row[order][mine]] = line[mine]
         return out
 
-    def pipeline_messages(self, timelines: dict[str, np.ndarray] | None = None
-                          ) -> list[tuple[str, int, dict[str, Any]]]:
-        """(kind, stamp ns, payload) for StabilityPipeline.run_messages, in the order of
-        InputBag.pipeline_messages (by stamp, imu and terrain before joint_states); with
-        `timelines` (:meth:`timelines`), timeline by timeline, each in that order."""
-        keyed = []
-        for kind in STEP_ORDER:
-            if kind not in self.arrays:
-                continue
-            ns = self.stamp_ns[kind].tolist()
-            line = timelines[kind].tolist() if timelines is not None else [0] * len(ns)
-            for i, payload in enumerate(self.payloads(kind)):
-                keyed.append((line[i], ns[i], KIND_ORDER[kind], kind, payload))
-        keyed.sort(key=lambda m: (m[0], m[1], m[2]))
-        return [(kind, ns, payload) for _l, ns, _r, kind, payload in keyed]
+    def map_timelines(self, timelines: dict[str, np.ndarray], maps: MapInputs) -> np.ndarray:
+        """(m,) the timeline of each map message (`timelines`: :meth:`timelines`): the one current
+        when it arrives (:data:`ARRIVAL_KINDS`; a map message never jumps itself: the node checks
+        the joint states, IMU and terrain for jumps, and drops its maps at one)."""
+        kinds, which, row, order = self._arrival(maps)
+        out = np.zeros(len(maps), dtype=np.int64)
+        line = 0
+        for j, r in zip(which[order].tolist(), row[order].tolist()):
+            if kinds[j] == _MAPS:
+                out[r] = line
+            else:
+                line = int(timelines[kinds[j]][r])
+        return out
+
+    def pipeline_messages(self, maps: MapInputs | None = None) -> list[tuple[str, int, dict[str, Any]]]:
+        """(kind, stamp ns, payload) for StabilityPipeline.run_messages: every input message and
+        the map messages `maps` in arrival order (:data:`ARRIVAL_KINDS`), the order a node
+        subscribed to the recording receives them."""
+        kinds, which, row, order = self._arrival(maps)
+        listed: list[list[tuple[str, int, Any]]] = []
+        for kind in kinds:
+            if kind == _MAPS:
+                assert maps is not None
+                listed.append([(str(k), int(ns), p) for k, ns, p in maps.messages])
+            else:
+                ns = self.stamp_ns[kind].tolist()
+                listed.append([(kind, ns[i], payload) for i, payload in enumerate(self.payloads(kind))])
+        return [listed[j][r] for j, r in zip(which[order].tolist(), row[order].tolist())]
+
+
+_MAPS = "maps"
+#: The arrival order of a recording's messages, the order a node subscribed to it receives them
+#: (evaluate's per-cycle pipeline and its batch, and the jumps back in time, follow it): by log
+#: time; at equal log times imu, terrain and the map messages before joint_states (KIND_ORDER),
+#: then in this order of the kinds (the map messages, grid map and odometry, one list: _MAPS),
+#: then a kind's own order (the reader's).
+ARRIVAL_KINDS: tuple[str, ...] = (*STEP_ORDER[:-1], _MAPS, STEP_ORDER[-1])
 
 
 def _metadata(bag: Path) -> Any:
@@ -761,12 +799,11 @@ def read_input_arrays(path: Path, *, topics: dict[str, str] | None = None, store
     for topic, pieces in parts.items():
         kind = kind_of_topic[topic]
         decoded = fd.concatenate(pieces)
-        ns = decoded.stamp_ns
-        if ns.size > 1 and bool(np.any(ns[1:] < ns[:-1])):
-            order = np.argsort(ns, kind="stable")
-            decoded, ns = decoded.take(order), ns[order]
-        arrays[kind] = decoded                   # (already in stamp order: no copy)
-        stamps[kind] = ns
+        log = decoded.log_time_ns
+        if log.size > 1 and bool(np.any(log[1:] < log[:-1])):
+            decoded = decoded.take(np.argsort(log, kind="stable"))
+        arrays[kind] = decoded                   # (already in arrival order: no copy)
+        stamps[kind] = decoded.stamp_ns
         counts[kind] = len(decoded)
     for kind in required:
         if counts[kind] == 0:

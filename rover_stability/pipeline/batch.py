@@ -14,9 +14,11 @@
 2. **causal estimators, the node's own functions over the whole recording**: inside those
    steps (joint_rows, imu_rows; their state starts fresh here, the node calls them one message
    at a time with its state);
-3. **selection**: per joint state the latest IMU and terrain sample at or before it
-   (input_kernel.select_rows, the node's selection, over every cycle; the samples in stamp
-   order, as run_messages feeds them), UNKNOWN with the pipeline's reasons when missing, older
+3. **selection**: per joint state the latest IMU and terrain sample at or before it among
+   those received before it (input_kernel.select_received, the node's selection, over every
+   cycle, each among the samples the node's buffer held when it ran: every input in arrival
+   order, log time, as the node receives them and run_messages is fed them, the stamp guard
+   the node's, _stamp_guard), UNKNOWN with the pipeline's reasons when missing, older
    than the timeouts or refused; the ground from terrain_source.cycle_terrain (the topic or the
    support plane);
 4. **the model in one batch call** (model_stage.evaluate_with_contact_from_geometry:
@@ -49,6 +51,7 @@ from rover_stability.pipeline import input_kernel as kern
 from rover_stability.pipeline.config import AccelerationSource, AttitudeSource, PipelineConfig, TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult
 from rover_stability.pipeline.estimation import (
+    BUFFER_MAX_LEN,
     AngularFilterState,
     JointFilterState,
     imu_constants,
@@ -65,7 +68,7 @@ from rover_stability.pipeline.input_stage import (
     terrain_reasons,
 )
 from rover_stability.pipeline.level_policy import PolicyState, decide
-from rover_stability.pipeline.map_stage import MapMessage, map_ground, select_maps
+from rover_stability.pipeline.map_stage import MapInputs, map_ground, select_maps
 from rover_stability.pipeline.model_stage import evaluate_with_contact_from_geometry
 from rover_stability.pipeline.reasons import Reason, ReasonCode, reason_text
 from rover_stability.pipeline.stamps import ns_from_seconds
@@ -77,6 +80,9 @@ from rover_stability.pipeline.terrain_source import (
     choose,
     cycle_terrain,
 )
+
+#: No map messages (run_batch's and run_timelines' default).
+_NO_MAPS = MapInputs()
 
 
 @dataclass
@@ -159,12 +165,16 @@ def seconds(ns: np.ndarray) -> np.ndarray:
     return np.asarray(ns, dtype=np.int64).astype(np.float64) * 1e-9
 
 
-def _backwards(ns: np.ndarray) -> np.ndarray:
-    """(m,) bool: the rows of a stamp-sorted input the stamp guard refuses (a stamp not after the
-    previous row's, which the guard accepted or which repeats it)."""
-    out = np.zeros(ns.shape[0], dtype=bool)
-    out[1:] = ns[1:] <= ns[:-1]
-    return out
+def _stamp_guard(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The node's stamp guard (input_stage.StampGuard) over a kind's samples in arrival order
+    ns (m,) int64: (refused (m,) bool: a stamp not after the last accepted one; buffered (m,)
+    int64: the stamp each sample holds in the input's buffer, its own, or the last accepted one
+    for a refused sample, which the guard records there). The last accepted stamp before a row
+    is the running maximum of the stamps before it (a refused stamp never exceeds it)."""
+    buffered = np.maximum.accumulate(ns) if ns.size else ns.copy()
+    refused = np.zeros(ns.shape[0], dtype=bool)
+    refused[1:] = ns[1:] <= buffered[:-1]
+    return refused, np.ascontiguousarray(buffered, dtype=np.int64)
 
 
 @dataclass
@@ -223,7 +233,7 @@ def _joint_arrays(arrays: Any, config: PipelineConfig, joint_ns: np.ndarray) -> 
 
 @dataclass
 class _Imu:
-    stamp_ns: np.ndarray          # (m,) int64
+    stamp_ns: np.ndarray          # (m,) int64 the stamps as held in the buffer (_stamp_guard)
     attitude: np.ndarray          # (m, 3) REP roll, pitch, yaw (NaN rows: refused samples)
     angular_velocity: np.ndarray  # (m, 3) heading frame
     linear_acceleration: np.ndarray
@@ -232,10 +242,10 @@ class _Imu:
 
 
 def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
-    """Every IMU sample through the node's step at once (input_kernel.imu_rows from a fresh
-    state over the rows the stamp guard passes: checks, mounting, heading frame, angular
-    acceleration, lever arm); the refused ones' reasons: a repeated stamp (the guard), or
-    input_stage.imu_reason of the step's status."""
+    """Every IMU sample, in arrival order, through the node's step at once (input_kernel.imu_rows
+    from a fresh state over the rows the stamp guard passes: checks, mounting, heading frame,
+    angular acceleration, lever arm); the refused ones' reasons: a stamp not after the last
+    accepted one (the guard, _stamp_guard), or input_stage.imu_reason of the step's status."""
     imu = arrays.arrays["imu"]
     c = imu.columns
     ns = np.asarray(arrays.stamp_ns["imu"], dtype=np.int64)
@@ -244,7 +254,7 @@ def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
                   np.asarray(c["orientation_covariance"], float).reshape(m, -1)[:, 0],
                   np.column_stack([np.asarray(c[f"angular_velocity.{k}"], float) for k in "xyz"]).reshape(m, 3),
                   np.column_stack([np.asarray(c[f"linear_acceleration.{k}"], float) for k in "xyz"]).reshape(m, 3))
-    backwards = _backwards(ns)
+    backwards, buffered = _stamp_guard(ns)
     rows = np.flatnonzero(~backwards)
     constants = imu_constants(config.imu_mounting, params.gravity, config.quaternion_tolerance, config.max_stamp_gap)
     out = np.full((m, kern.IMU_COLUMNS), np.nan)
@@ -256,56 +266,72 @@ def _imu(arrays: Any, params: RoverParams, config: PipelineConfig) -> _Imu:
     refused: dict[int, Reason] = {}
     for i in np.flatnonzero(~good).tolist():
         if backwards[i]:
-            refused[i] = Reason(ReasonCode.IMU_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
+            refused[i] = Reason(ReasonCode.IMU_BACKWARDS, "", int(ns[i]), int(buffered[i]))
             continue
         err = imu_reason(int(status[i]), float(frames[np.searchsorted(rows, i), kern.I_NORM]))
         assert err is not None
         refused[i] = err
-    return _Imu(ns, out[:, kern.I_ATTITUDE:kern.I_ATTITUDE + 3],
+    return _Imu(buffered, out[:, kern.I_ATTITUDE:kern.I_ATTITUDE + 3],
                 out[:, kern.I_ANGULAR_VELOCITY:kern.I_ANGULAR_VELOCITY + 3],
                 out[:, kern.I_LINEAR_ACCELERATION:kern.I_LINEAR_ACCELERATION + 3],
                 out[:, kern.I_ANGULAR_ACCELERATION:kern.I_ANGULAR_ACCELERATION + 3], refused)
 
 
-def _terrain(arrays: Any) -> tuple[dict[str, np.ndarray], dict[int, Reason]]:
-    """The terrain samples' columns and the refused ones' reasons: a repeated stamp (the guard),
-    or input_stage.terrain_reason of the node's check over every sample at once
-    (input_kernel.terrain_rows)."""
+def _terrain(arrays: Any) -> tuple[dict[str, np.ndarray], dict[int, Reason], np.ndarray]:
+    """The terrain samples' columns (arrival order), the refused ones' reasons: a stamp not after
+    the last accepted one (the guard, _stamp_guard), or input_stage.terrain_reason of the node's
+    check over every sample at once (input_kernel.terrain_rows); and the stamps as held in the
+    buffer (_stamp_guard)."""
     ter = arrays.arrays["terrain"]
     ns = np.asarray(arrays.stamp_ns["terrain"], dtype=np.int64)
     rows = np.stack([np.asarray(ter.columns[name], dtype=float).reshape(-1, 4) for name in TERRAIN_FIELDS], axis=1)
     status = np.empty((rows.shape[0], 3), np.int64)
     kern.terrain_rows(rows, status)
-    backwards = _backwards(ns)
+    backwards, buffered = _stamp_guard(ns)
     good = ~backwards & (status[:, 0] == kern.TERRAIN_OK)
     refused: dict[int, Reason] = {}
     for i in np.flatnonzero(~good).tolist():
         if backwards[i]:
-            refused[i] = Reason(ReasonCode.TERRAIN_BACKWARDS, "", int(ns[i]), int(ns[i - 1]))
+            refused[i] = Reason(ReasonCode.TERRAIN_BACKWARDS, "", int(ns[i]), int(buffered[i]))
             continue
         err = terrain_reason(status[i], rows[i])
         assert err is not None
         refused[i] = err
     cols = {name: rows[:, f] for f, name in enumerate(TERRAIN_FIELDS)}
     cols["contact_hint"] = np.where(good[:, None], cols["contact_hint"], 0).astype(np.uint8)
-    return cols, refused
+    return cols, refused, buffered
 
 
-def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: float,
-            refused: dict[int, Reason]) -> tuple[np.ndarray, dict[int, Reason]]:
-    """Index of the latest sample at or before each joint state ((n,), -1 none) and the
-    pipeline's reason where there is no fresh good one (input_kernel.select_rows, the node's
-    selection, over every cycle at once; the samples arrive in stamp order, as run_messages
-    feeds them): none, too old, or the selected sample's refusal (`refused`: sample row -> its
-    reason)."""
-    sample_ns = np.ascontiguousarray(sample_ns, dtype=np.int64)
-    usable = np.ones(sample_ns.shape[0], dtype=np.bool_)
+def _windows(buffered: np.ndarray, sample_log: np.ndarray, joint_log: np.ndarray, duration: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The node's buffer (estimation.StampedBuffer) of one input when each cycle ran: (lo, hi)
+    (n,) int64, the samples lo <= j < hi it held then. hi: those received before the cycle (logged
+    before its joint state, or at its log time: they come first, KIND_ORDER); lo: after the
+    buffer's pruning to `duration` s behind the newest (one older sample kept) and to
+    StampedBuffer's max_len samples."""
+    hi = np.searchsorted(sample_log, joint_log, side="right").astype(np.int64)
+    newest = buffered[np.maximum(hi - 1, 0)] if buffered.size else np.zeros(hi.shape, np.int64)
+    pruned = np.searchsorted(buffered[1:], newest - ns_from_seconds(duration), side="left").astype(np.int64)
+    lo = np.maximum(np.minimum(pruned, np.maximum(hi - 1, 0)), hi - BUFFER_MAX_LEN)
+    return np.ascontiguousarray(np.maximum(lo, 0)), np.ascontiguousarray(hi)
+
+
+def _select(kind: str, buffered: np.ndarray, sample_log: np.ndarray, joint_ns: np.ndarray, joint_log: np.ndarray,
+            config: PipelineConfig, timeout: float, refused: dict[int, Reason]) -> tuple[np.ndarray, dict[int, Reason]]:
+    """Index of the sample each cycle selects ((n,), -1 none) and the pipeline's reason where
+    there is no fresh good one (input_kernel.select_received: the node's selection, each cycle
+    among the samples its buffer held when it ran, _windows): none, too old, or the selected
+    sample's refusal (`refused`: sample row -> its reason). buffered: the samples' stamps as the
+    buffer holds them (_stamp_guard), in arrival order (their log times sample_log)."""
+    buffered = np.ascontiguousarray(buffered, dtype=np.int64)
+    usable = np.ones(buffered.shape[0], dtype=np.bool_)
     usable[list(refused)] = False
     n = joint_ns.shape[0]
     out = np.empty((n, 2), np.int64)
     age = np.empty(n)
-    kern.select_rows(sample_ns, usable, 0, sample_ns.shape[0], np.ascontiguousarray(joint_ns, dtype=np.int64),
-                     float(timeout), True, out, age)
+    lo, hi = _windows(buffered, np.asarray(sample_log, dtype=np.int64), joint_log, config.buffer_duration)
+    kern.select_received(buffered, usable, lo, hi, np.ascontiguousarray(joint_ns, dtype=np.int64), float(timeout),
+                         out, age)
     reasons: dict[int, Reason] = {}
     for i in np.flatnonzero(out[:, 1] != kern.SELECT_OK).tolist():
         status = int(out[i, 1])
@@ -318,16 +344,18 @@ def _select(kind: str, sample_ns: np.ndarray, joint_ns: np.ndarray, timeout: flo
 
 # --- the whole recording -------------------------------------------------------------------------
 def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
-              model: RoverModel | None = None, *, maps: Sequence[MapMessage] = ()) -> BatchResult:
-    """The cycles of `arrays` (bag_io.InputArrays) as the per-cycle pipeline gives them (see the
-    module docstring); maps: the recording's grid map and odometry messages
-    (bag_io.read_map_messages), used under terrain_source grid_map or auto (pipeline/map_stage).
-    ValueError without joint states (a bag reader requires them)."""
+              model: RoverModel | None = None, *, maps: MapInputs = _NO_MAPS) -> BatchResult:
+    """The cycles of `arrays` (bag_io.InputArrays: each kind's rows in arrival order, one
+    timeline) as the per-cycle pipeline fed them in arrival order gives them (see the module
+    docstring); maps: the recording's grid map and odometry messages (bag_io.read_map_messages),
+    used under terrain_source grid_map or auto (pipeline/map_stage). ValueError without joint
+    states (a bag reader requires them)."""
     start = time.perf_counter()
     c = config
     if "joint_states" not in arrays.arrays:
         raise ValueError("run_batch: no joint states")
     joint_ns = np.asarray(arrays.stamp_ns["joint_states"], dtype=np.int64)
+    joint_log = np.asarray(arrays.arrays["joint_states"].log_time_ns, dtype=np.int64)
     n = joint_ns.size
     joints = _joint_arrays(arrays, c, joint_ns)
     position, velocity, acc = joints.position, joints.velocity, joints.acceleration
@@ -346,21 +374,22 @@ def run_batch(arrays: Any, params: RoverParams, config: PipelineConfig,
             add(i, Reason(ReasonCode.NO_IMU))
     elif c.imu_required:
         imu = _imu(arrays, params, c)
-        imu_idx, imu_refusals = _select("imu", arrays.stamp_ns["imu"], joint_ns, c.imu_timeout, imu.refused)
+        imu_idx, imu_refusals = _select("imu", imu.stamp_ns, arrays.arrays["imu"].log_time_ns, joint_ns, joint_log, c,
+                                        c.imu_timeout, imu.refused)
         for i, r in sorted(imu_refusals.items()):
             add(i, r)
     has_topic = "terrain" in arrays.arrays
-    terrain, ter_refused = (_terrain(arrays) if has_topic
-                            else ({name: np.zeros((0, 4)) for name in TERRAIN_FIELDS}, {}))
-    ter_ns = arrays.stamp_ns["terrain"] if has_topic else np.zeros(0, dtype=np.int64)
-    ter_idx, ter_reason = _select("terrain", ter_ns, joint_ns, c.terrain_timeout, ter_refused)
+    terrain, ter_refused, ter_ns = (_terrain(arrays) if has_topic else (
+        {name: np.zeros((0, 4)) for name in TERRAIN_FIELDS}, {}, np.zeros(0, dtype=np.int64)))
+    ter_log = arrays.arrays["terrain"].log_time_ns if has_topic else np.zeros(0, dtype=np.int64)
+    ter_idx, ter_reason = _select("terrain", ter_ns, ter_log, joint_ns, joint_log, c, c.terrain_timeout, ter_refused)
     # as InputStage.select, per cycle: the choice depends only on whether the topic is fresh
     plane = c.support_plane_possible
     stale = sorted(ter_reason)
     selection = None
     if c.terrain_source == TerrainSource.GRID_MAP or (c.terrain_source == TerrainSource.AUTO and maps):
         # the map inputs cycle by cycle (map_stage: the input stage's own intake and choice)
-        selection = select_maps(params, c, maps, joint_ns, ter_reason)
+        selection = select_maps(params, c, maps, joint_ns, joint_log, ter_reason)
         source = np.empty(n, dtype=object)
         for i in range(n):
             source[i] = choose(c.terrain_source, i not in ter_reason, plane, selection.maps[i] is not None)
@@ -564,13 +593,19 @@ def _concatenate_rows(parts: Sequence[Any]) -> Any:
 
 
 def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverParams, config: PipelineConfig,
-                  model: RoverModel | None = None, *, maps: Sequence[MapMessage] = ()) -> BatchResult:
+                  model: RoverModel | None = None, *, maps: MapInputs = _NO_MAPS,
+                  map_timelines: np.ndarray | None = None) -> BatchResult:
     """The cycles of a recording that jumps back in time (time_jump.py; `timelines`: kind ->
     (n,) the timeline of each row, bag_io.InputArrays.timelines): run_batch over each timeline
     from a fresh state, as the pipeline restarts on a jump, the results one after the other.
-    maps (bag_io.read_map_messages, by stamp): each timeline gets those stamped from its first
-    input's stamp minus terrain_timeout to its last joint state's."""
+    maps (bag_io.read_map_messages, arrival order) with their timelines `map_timelines` (m,)
+    (bag_io.InputArrays.map_timelines: the one current when each arrived; the node drops its
+    maps at a jump): each timeline gets its own."""
     model = model if model is not None else RoverModel(params, config.convention, backend=config.model_backend)
+    if map_timelines is None:
+        if len(maps):
+            raise ValueError("run_timelines: map messages need their timelines (InputArrays.map_timelines)")
+        map_timelines = np.zeros(0, dtype=np.int64)
     count = 1 + max(int(t.max()) for t in timelines.values() if t.size)
     parts = []
     for line in range(count):
@@ -579,10 +614,7 @@ def run_timelines(arrays: Any, timelines: dict[str, np.ndarray], params: RoverPa
             continue                                         # no cycle on this timeline
         sub = _Rows({kind: a.take(rows[kind]) for kind, a in arrays.arrays.items()},
                     {kind: np.asarray(arrays.stamp_ns[kind])[rows[kind]] for kind in arrays.arrays})
-        first = min(int(v.min()) for v in sub.stamp_ns.values() if v.size)
-        last = int(sub.stamp_ns["joint_states"].max())
-        low = first - ns_from_seconds(config.terrain_timeout)
-        parts.append(run_batch(sub, params, config, model, maps=[m for m in maps if low <= int(m[1]) <= last]))
+        parts.append(run_batch(sub, params, config, model, maps=maps.take(np.flatnonzero(map_timelines == line))))
     if not parts:
         raise ValueError("run_timelines: no joint states")
     return concatenate(parts)

@@ -213,6 +213,10 @@ class ImuFrameSample:
 T = TypeVar("T")
 
 
+#: StampedBuffer's default bound on the samples kept (the input stage's buffers).
+BUFFER_MAX_LEN = 20000
+
+
 class StampedBuffer(Generic[T]):
     """Samples ordered by stamp (ns, appended in non-decreasing stamp order), pruned to
     `duration` s behind the newest (one older sample is kept so that a lookup just behind still
@@ -220,7 +224,7 @@ class StampedBuffer(Generic[T]):
     are int64 / bool arrays (:attr:`stamps`, :attr:`usable`: input_kernel.select_rows reads them);
     the items a list beside them."""
 
-    def __init__(self, duration: float, max_len: int = 20000) -> None:
+    def __init__(self, duration: float, max_len: int = BUFFER_MAX_LEN) -> None:
         self.duration = float(duration)
         self._duration_ns = ns_from_seconds(duration)
         self.max_len = int(max_len)

@@ -10,7 +10,8 @@ the same bits: test_input_kernel checks n at once against one at a time, toleran
   angular acceleration (backward difference of omega_world) and the lever arm;
 * :func:`terrain_rows`: a TerrainContact's finiteness and contact-hint checks;
 * :func:`select_rows`: the selection at a cycle's stamp: the latest sample stamped at or before
-  it, within its timeout, or the reason why not.
+  it, within its timeout, or the reason why not (:func:`select_received`: the same, each cycle
+  among the samples it had received: a recording in arrival order).
 
 Each writes a status code per row (the ``*_OK`` ... constants below); input_stage.py words the
 reasons from them (the one wording, pipeline/reasons.py). The plain numpy oracles are in
@@ -265,6 +266,34 @@ SELECT_OK, SELECT_MISSING, SELECT_NOT_BEFORE, SELECT_STALE, SELECT_REFUSED = ran
 
 
 @nb.njit(**_JIT)
+def _select_one(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t: int, timeout: float,
+                stamp_order: bool, out: np.ndarray, age: np.ndarray, i: int) -> None:
+    """select_rows' selection of cycle i at stamp t among the samples lo <= j < hi."""
+    a, b = lo, hi                       # bisect_right
+    while a < b:
+        mid = (a + b) // 2
+        if t < sample_ns[mid]:
+            b = mid
+        else:
+            a = mid + 1
+    j = a - 1
+    age[i] = np.nan
+    if j < lo:
+        out[i, 0] = -1
+        out[i, 1] = SELECT_MISSING if (hi == lo or stamp_order) else SELECT_NOT_BEFORE
+        return
+    out[i, 0] = j
+    seconds = float(t - sample_ns[j]) * 1e-9
+    age[i] = seconds
+    if seconds > timeout:
+        out[i, 1] = SELECT_STALE
+    elif not usable[j]:
+        out[i, 1] = SELECT_REFUSED
+    else:
+        out[i, 1] = SELECT_OK
+
+
+@nb.njit(**_JIT)
 def select_rows(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t_ns: np.ndarray, timeout: float,
                 stamp_order: bool, out: np.ndarray, age: np.ndarray) -> None:
     """The selection of n cycles at stamps t_ns (n,) int64 among the samples lo <= j < hi of
@@ -274,29 +303,17 @@ def select_rows(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t_n
     exactly those stamped at or before it), NOT_BEFORE (none at or before t), STALE (its age
     (t - stamp) * 1e-9 s in age (n,) above timeout s), REFUSED (the sample was refused), OK."""
     for i in range(t_ns.shape[0]):
-        t = t_ns[i]
-        a, b = lo, hi                   # bisect_right
-        while a < b:
-            mid = (a + b) // 2
-            if t < sample_ns[mid]:
-                b = mid
-            else:
-                a = mid + 1
-        j = a - 1
-        age[i] = np.nan
-        if j < lo:
-            out[i, 0] = -1
-            out[i, 1] = SELECT_MISSING if (hi == lo or stamp_order) else SELECT_NOT_BEFORE
-            continue
-        out[i, 0] = j
-        seconds = float(t - sample_ns[j]) * 1e-9
-        age[i] = seconds
-        if seconds > timeout:
-            out[i, 1] = SELECT_STALE
-        elif not usable[j]:
-            out[i, 1] = SELECT_REFUSED
-        else:
-            out[i, 1] = SELECT_OK
+        _select_one(sample_ns, usable, lo, hi, t_ns[i], timeout, stamp_order, out, age, i)
+
+
+@nb.njit(**_JIT)
+def select_received(sample_ns: np.ndarray, usable: np.ndarray, lo: np.ndarray, hi: np.ndarray, t_ns: np.ndarray,
+                    timeout: float, out: np.ndarray, age: np.ndarray) -> None:
+    """select_rows of each cycle i among the samples it has received, lo[i] <= j < hi[i] ((n,)
+    int64 each: a buffer's window when the cycle ran; sample_ns non-decreasing): a recording's
+    cycles in arrival order (pipeline/batch), each as the node's buffer holds the samples then."""
+    for i in range(t_ns.shape[0]):
+        _select_one(sample_ns, usable, lo[i], hi[i], t_ns[i], timeout, False, out, age, i)
 
 
 def warm() -> None:
@@ -311,3 +328,5 @@ def warm() -> None:
     terrain_rows(np.zeros((2, 4, 4)), np.empty((2, 3), np.int64))
     select_rows(np.zeros(2, np.int64), np.ones(2, np.bool_), 0, 2, np.zeros(1, np.int64), 0.1, False,
                 np.empty((1, 2), np.int64), np.empty(1))
+    select_received(np.zeros(2, np.int64), np.ones(2, np.bool_), np.zeros(1, np.int64), np.full(1, 2, np.int64),
+                    np.zeros(1, np.int64), 0.1, np.empty((1, 2), np.int64), np.empty(1))

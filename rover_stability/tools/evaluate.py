@@ -2,7 +2,8 @@
 
 The bag's /joint_states, /imu/data and /terrain (bagio.read_input_arrays: the fast column-wise
 decode, same values as rosbags) become pipeline messages in
-stamp order, :meth:`StabilityPipeline.run_messages` runs them with the node's configuration
+arrival order (log time, the order a node subscribed to the recording receives them:
+bag_io.ARRIVAL_KINDS), :meth:`StabilityPipeline.run_messages` runs them with the node's configuration
 (config/stability_monitor.yaml through the node's own parameter validation,
 ros/parameters.settings_from_values; ``convention`` overridable), and DIR receives
 
@@ -216,8 +217,9 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     dmargin_d_<joint> columns (Evaluation.sensitivity_columns)."""
     from rover_stability.pipeline.batch import run_batch, run_timelines
     from rover_stability.pipeline.config import TerrainSource
+    from rover_stability.pipeline.map_stage import MapInputs
     from rover_stability.pipeline.monitor_settings import input_topics, node_settings
-    from rover_stability.pipeline.stability_pipeline import StabilityPipeline, sort_messages
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -233,24 +235,21 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     inputs = bagio.read_input_arrays(bag, topics=input_topics(settings), required=required)
     # an elevation map and odometry (terrain_source grid_map, or auto): pipeline/map_stage
     maps = (bagio.read_map_messages(bag, topics=input_topics(settings))
-            if settings.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) else [])
+            if settings.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) else MapInputs())
     decoded = time.perf_counter()
-    timelines = inputs.timelines(settings.pipeline.time_jump_tolerance)
-    jumps = any(t.size and int(t.max()) > 0 for t in timelines.values())
-    if jumps:       # a recording that jumps back in time: the cycles timeline by timeline
-        stamps = [ns for kind, ns, _ in inputs.pipeline_messages(timelines) if kind == "joint_states"]
-    else:
-        stamps = inputs.joint_stamps_ns()
+    # one cycle per joint state, in arrival order (log time: bag_io.ARRIVAL_KINDS), as the node
+    stamps = inputs.joint_stamps_ns()
     if method == "batch":
-        batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline, maps=maps) if jumps
+        timelines = inputs.timelines(settings.pipeline.time_jump_tolerance)
+        jumps = any(t.size and int(t.max()) > 0 for t in timelines.values())
+        batch = (run_timelines(inputs, timelines, settings.rover, settings.pipeline, maps=maps,
+                               map_timelines=inputs.map_timelines(timelines, maps)) if jumps
                  else run_batch(inputs, settings.rover, settings.pipeline, maps=maps))
         return Evaluation(inputs=inputs, settings=settings, cycles=_LazyCycles(batch), stamps_ns=stamps,
                           elapsed=time.perf_counter() - decoded, decode_elapsed=decoded - start,
                           batch=batch, method="batch", sensitivity=sensitivity)
-    messages = inputs.pipeline_messages(timelines if jumps else None)
-    if maps:
-        messages = sort_messages(messages + maps)
-    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(messages)
+    # every message in the order the node receives them (the pipeline finds the jumps itself)
+    cycles = StabilityPipeline(settings.rover, settings.pipeline).run_messages(inputs.pipeline_messages(maps))
     elapsed = time.perf_counter() - decoded
     if len(cycles) != len(stamps):  # run_messages gives one result per joint state
         raise RuntimeError(f"pipeline gave {len(cycles)} cycles for {len(stamps)} joint states")
