@@ -205,10 +205,10 @@ def hints_contact(messages):
 
 
 
-def write_map_bag(path: Path, messages, store) -> None:
+def write_map_bag(path: Path, messages, store, log_ns=None) -> None:
     """A rosbag2 MCAP bag of pipeline messages (joint states, IMU and terrain from their payloads,
     the map and odometry as GridMap and Odometry; a topic only for the kinds present), through
-    rosbags."""
+    rosbags; log time = header stamp, or log_ns (one per message)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from rover_stability.pipeline.stamps import split_ns
@@ -273,5 +273,6 @@ def write_map_bag(path: Path, messages, store) -> None:
     topics = {k: v for k, v in {**bag_io.INPUT_TOPICS, **bag_io.MAP_TOPICS}.items() if k in kinds}
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {k: writer.add_connection(t, m, typestore=store) for k, (t, m) in topics.items()}
-        for kind, ns, p in messages:
-            writer.write(conns[kind], ns, store.serialize_cdr(encode(kind, ns, p), topics[kind][1]))
+        for i, (kind, ns, p) in enumerate(messages):
+            log = ns if log_ns is None else int(log_ns[i])
+            writer.write(conns[kind], log, store.serialize_cdr(encode(kind, ns, p), topics[kind][1]))
