@@ -199,7 +199,8 @@ def decide(t_ns: np.ndarray, out: ModelOutput, peers: crit.CriteriaOutput, resta
            state: PolicyState, config: PipelineConfig) -> tuple[PolicyResult, PolicyState]:
     """Levels and times to tip of k known cycles in order: t_ns (k,) int64 their joint-state
     stamps (non-decreasing; a repeated stamp, the node's timer cycle, is not fed to the time to
-    tip again), out / peers their model outputs and peer criteria, restart (k,) bool: the policy
+    tip again: it repeats the last prediction, or gives 0 when its driving value is <= 0), out /
+    peers their model outputs and peer criteria, restart (k,) bool: the policy
     restarts before that cycle (it follows an UNKNOWN one). Returns the result and the state
     after the last cycle: ``state`` itself, advanced in place (no copy per cycle; keep an earlier
     one with PolicyState.copy)."""

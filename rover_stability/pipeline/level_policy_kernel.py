@@ -8,7 +8,8 @@ Per cycle, in order (level_policy's module docstring states the rules):
    is finite; the thesis criterion passes its minimum (k, 1) and the model's edge;
 2. the time to tip (criteria/time_to_tip_kernel.py: `push`, `predict`), fed with the cycles whose
    stamp is after the last one fed since the last restart (a repeated stamp repeats the last
-   prediction); a cycle without support predicts 0 and restarts it after itself;
+   prediction, or gives 0, "now", when its value is <= 0: a supervisor never reads a time left
+   beside a crossed margin); a cycle without support predicts 0 and restarts it after itself;
 3. the early warning (the prediction below time_to_tip_warn feeds the monitor the warn threshold)
    and the support flag (physical convention: tipping or fewer than three carrying wheels);
 4. the level monitor: model/margins.LevelMonitor's thresholds, hysteresis and minimum duration
@@ -159,8 +160,10 @@ def decide_rows(t_ns: np.ndarray, values: np.ndarray, model_edge: np.ndarray, ma
             last_ns = t_ns[j]
             head, count = ttk.push(window, head, count, tj, value, span)
             prev = ttk.predict(window, head, count, value, cfg)
+        # a repeated stamp repeats the last prediction, but 0 ("now") where its value has crossed
+        ttt = 0.0 if value <= 0.0 else prev
         # 3. the early warning and the support
-        early = early_on and prev < ttt_warn
+        early = early_on and ttt < ttt_warn
         support = physical and (tipping[j] or support_count[j] < 3)
         # 4. the level monitor
         if no_support:
@@ -191,7 +194,7 @@ def decide_rows(t_ns: np.ndarray, values: np.ndarray, model_edge: np.ndarray, ma
         ints_out[1, j] = edge
         flags_out[0, j] = early
         flags_out[1, j] = support
-        reals_out[0, j] = prev
+        reals_out[0, j] = ttt
         reals_out[1, j] = value
     ints[LEVEL] = level
     ints[PENDING] = pending

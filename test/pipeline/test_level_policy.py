@@ -137,6 +137,25 @@ def test_hysteresis_and_min_duration_by_hand() -> None:
                                   WARN, OK]
 
 
+def test_a_repeated_stamp_past_the_crossing_says_now() -> None:
+    """The timer cycle mode repeats a joint-state stamp (a newer IMU sample can change its
+    value): it is not fed to the time to tip again and repeats the last prediction, but where its
+    value has crossed (<= 0) the time to tip is 0, "now", never the time left before the crossing
+    (the level says ALARM beside it); the next value above 0 repeats the last prediction again."""
+    ms = 1_000_000
+    ns = np.array([0, 10, 20, 30, 40, 40, 40, 40], dtype=np.int64) * ms
+    value = np.array([0.10, 0.09, 0.08, 0.07, 0.06, -0.01, 0.0, 0.055])
+    out, peers = _scripted(value)                # the driving value is `value` for both criteria
+    for criterion in (Criterion.THESIS, Criterion.DYNAMIC_MARGIN):
+        config = PipelineConfig(criterion=criterion, time_to_tip_window=1.0)
+        for split in (1, 8):
+            got = _compare(ns, out, peers, np.zeros(8, bool), config, split=split)
+        # the five samples on the line falling 1 m/s: 0.06 m left at 0.04 s, zero 0.06 s later
+        assert got.time_to_tip[4] == pytest.approx(0.06, rel=1e-9)
+        assert got.time_to_tip[5] == got.time_to_tip[6] == 0.0 and got.level[5] == got.level[6] == ALARM
+        assert got.time_to_tip[7] == got.time_to_tip[4]
+
+
 def test_restarts_and_missing_support_equal_the_oracle() -> None:
     ns, value = _crossings(k=300, seed=5)
     value = value.copy()

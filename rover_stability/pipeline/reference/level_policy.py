@@ -89,7 +89,8 @@ def decide(t_ns: np.ndarray, out: Any, peers: Any, restart: np.ndarray, state: R
                 state.time_to_tip = _fit_one((tw - t) / ttc.window, vw, ttc)
             else:
                 state.time_to_tip = math.inf
-        ttt = state.time_to_tip
+        # a repeated stamp repeats the last prediction, but 0 ("now") where its value has crossed
+        ttt = 0.0 if value <= 0.0 else state.time_to_tip
         early = bool(early_on and ttt < c.time_to_tip_warn)
         support = bool(physical and (bool(out.tipping[j]) or int(out.support_count[j]) < 3))
         if no_support:
