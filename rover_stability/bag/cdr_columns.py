@@ -646,19 +646,23 @@ class StreamEncoder:
         """The layout's writer fill(buf, L): every run packed by its struct (an array's items
         through ``_flat``), every string and sequence written at its offset (a sequence through
         ``_sequence_bytes``; its length is the layout's). Generated source, one statement per
-        write, so a message costs no loop over its leaves."""
+        write, so a message costs no loop over its leaves. A string or sequence whose bytes are not
+        the layout's size (a sequence value of another shape) raises ValueError (payload then
+        falls back to encode)."""
         env: dict[str, Any] = {"_flat": _flat, "_sequence_bytes": _sequence_bytes}
         lines: list[str] = []
         for j, run in enumerate(runs):
             env[f"P{j}"] = run.packer.pack_into
             args = ", ".join(f"*_flat(L[{i}])" if count else f"L[{i}]" for i, count in run.items)
             lines.append(f"P{j}(buf, {run.offset}, {args})")
+        if variable:            # through a memoryview: bytes of another size raise (a bytearray grows)
+            lines.append("V = memoryview(buf)")
         for i, leaf, offset, size in variable:
             if leaf.kind == STRING:
-                lines.append(f"buf[{offset}:{offset + size}] = L[{i}].encode()")
+                lines.append(f"V[{offset}:{offset + size}] = L[{i}].encode()")
             else:
                 env[f"S{i}"] = (leaf, f"{self.msgtype}.{leaf.path}")
-                lines.append(f"buf[{offset}:{offset + size}] = _sequence_bytes(L[{i}], *S{i})")
+                lines.append(f"V[{offset}:{offset + size}] = _sequence_bytes(L[{i}], *S{i})")
         return _compiled("fill", "buf, L", lines or ["pass"], env)
 
 

@@ -231,6 +231,27 @@ def test_stream_encoder_refuses_what_encode_refuses() -> None:
         enc.payloads(columns(3, [1.0, 2.0, 3.0]), 1)
 
 
+def test_stream_encoder_refuses_bytes_of_another_size_for_a_layout() -> None:
+    """A value whose length fits a kept layout but whose bytes do not (a sequence given as a 2-D
+    array: its len is the layout's count, its elements twice as many) is not written over the
+    template (a bytearray slice would grow the payload: a count that lies about its elements):
+    the generated writer raises and the message is encode's, as a fresh encoder gives it."""
+    store = typestore()
+    msgtype = "sensor_msgs/msg/JointState"
+    enc = cc.StreamEncoder(store, msgtype)
+    assert [leaf.path for leaf in enc.leaves] == ["header.stamp.sec", "header.stamp.nanosec", "header.frame_id",
+                                                  "name", "position", "velocity", "effort"]
+    two = np.array([1.0, 2.0])
+    enc.payload([1, 2, "base", ("a", "b"), two, two + 2.0, two + 4.0])         # the layout: 2 of each
+    square = np.array([[1.0, 2.0], [3.0, 4.0]])                                  # len 2, four elements
+    values = [1, 2, "base", ("a", "b"), square, two + 2.0, two + 4.0]
+    payload = enc.payload(values)
+    assert payload == cc.StreamEncoder(store, msgtype).payload(values)           # encode's bytes
+    msg = store.deserialize_cdr(payload, msgtype)
+    assert msg.position.tolist() == [1.0, 2.0, 3.0, 4.0] and msg.velocity.tolist() == [3.0, 4.0]
+    assert msg.effort.tolist() == [5.0, 6.0]
+
+
 # --- the bag -----------------------------------------------------------------------------------
 def _reference_bag(ev: Evaluation, path: Path, source: str) -> None:
     """The outputs bag as evaluate wrote it before: rosbags' Writer, one message at a time."""
