@@ -47,13 +47,11 @@ import sys
 from collections.abc import Callable
 from typing import Any, Optional
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from grid_map_msgs.msg import GridMap
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
@@ -132,7 +130,6 @@ class StabilityMonitor(LifecycleNode):
         self._sync = StampSynchronizer(self.settings["sync_timeout"])
         self._inputs: dict[str, diag.InputStats] = {k: diag.InputStats() for k in MessageKind}
         self._cycles = diag.CycleStats()
-        self._loggers: dict[str, RcutilsLogger] = {}
         self._throttle = diag.WarningThrottle(self.settings["warning_throttle"])
         self._warned_unknown = False
         self._time_jumps_logged = 0
@@ -423,7 +420,7 @@ class StabilityMonitor(LifecycleNode):
                 self._warned_unknown = True
             elif result.level != UNKNOWN and self._warned_unknown:
                 if self._throttle.due("recovered"):
-                    self._logger_for("recovered").info("inputs good again: stability known")
+                    self.get_logger().info("inputs good again: stability known")
                 self._warned_unknown = False
 
     def _publish_inactive(self) -> None:
@@ -480,23 +477,15 @@ class StabilityMonitor(LifecycleNode):
         self._pubs["diagnostics"].publish(arr)
 
     # --- throttled warnings ------------------------------------------------------------------------
-    def _logger_for(self, key: str) -> RcutilsLogger:
-        """One logger object per kind of problem (the node's name)."""
-        logger = self._loggers.get(key)
-        if logger is None:
-            logger = rclpy.logging.get_logger(self.get_logger().name)
-            if len(self._loggers) < 256:
-                self._loggers[key] = logger
-        return logger
-
     def _warn(self, reason: str, text: str) -> None:
         """Log `text` unless a warning of the same kind of problem (`reason` without its numbers)
         was logged in the last warning_throttle seconds (diagnostics.WarningThrottle: a new kind
         at once, a repeated one once per period; asked before rclpy, whose own throttling costs
-        ~0.8 ms per call)."""
+        ~0.8 ms per call). One logger, the node's: a logger per kind of problem would only be
+        another table of the kinds beside the throttle's (rclpy's loggers of one name are one)."""
         key = diag.WarningThrottle.kind(reason)
         if self._throttle.due(key):
-            self._logger_for(key).warning(text)
+            self.get_logger().warning(text)
 
 
 # --- entry point ------------------------------------------------------------------------------------
