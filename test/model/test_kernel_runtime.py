@@ -31,18 +31,30 @@ hidden_left = [n for n in kernel_runtime.HIDDEN_IMPORTS if n in sys.modules and 
 import scipy.linalg  # importable again
 
 def resident_mb():
-    smaps = open("/proc/self/smaps").read()
-    return sum(r for _s, _e, r in kernel_runtime._clean_mappings(smaps, kernel_runtime.COMPILER_LIBRARY)) / 2**20
+    # the test's own count (not the code under test's filter): the resident and the anonymous
+    # (private, copied-on-write) MB of every mapping of the LLVM library, writable or not
+    rss = anonymous = 0
+    mine = False
+    for line in open("/proc/self/smaps"):
+        head = line.split()
+        if head and not head[0].endswith(":"):                  # a mapping's line: range perms ... path
+            mine = len(head) >= 6 and head[5].rsplit("/", 1)[-1].startswith("libllvmlite")
+        elif mine and head[0] == "Rss:":
+            rss += int(head[1])
+        elif mine and head[0] == "Anonymous:":
+            anonymous += int(head[1])
+    return rss / 1024, anonymous / 1024
 
-before = resident_mb()
+before, _ = resident_mb()
 released = kernel_runtime.release_compiler_pages()
-after = resident_mb()
+after, anonymous_after = resident_mb()
 again_out = model.step(warm_input(1).sample(0))
 import numba, numpy as np
 fresh = numba.njit(lambda x: np.sqrt(x) + 1.0)(4.0)      # a new compile: LLVM runs from its released pages
 print(json.dumps({"started": started, "again": again, "backend": model.backend, "loaded": loaded,
                   "hidden_left": hidden_left, "margin": out.margin_min.tolist(),
                   "llvm_mb_before": before, "released_mb": released, "llvm_mb_after": after,
+                  "llvm_anonymous_mb_after": anonymous_after,
                   "margin_after_release": again_out.margin_min.tolist(), "fresh": fresh}))
 """
 
@@ -75,9 +87,12 @@ def test_numba_starts_without_scipy_linalg_and_the_kernel_gives_the_same_margin(
 
 def test_compiler_pages_are_released_and_the_kernels_still_give_the_same_margin() -> None:
     lean = _lean()
-    assert lean["llvm_mb_before"] > 20.0           # starting numba and loading a kernel touched LLVM
-    assert abs(lean["released_mb"] - lean["llvm_mb_before"]) < 1.0
-    assert lean["llvm_mb_after"] < 2.0
+    # the library's whole resident set, counted by the test: starting numba and loading a kernel
+    # touched LLVM; the release takes what it reports out of it, and leaves little but the
+    # library's private (relocated, written) pages, which madvise cannot give back
+    assert lean["released_mb"] > 20.0
+    assert abs((lean["llvm_mb_before"] - lean["llvm_mb_after"]) - lean["released_mb"]) < 1.0
+    assert lean["llvm_mb_after"] < lean["llvm_anonymous_mb_after"] + 2.0
     assert lean["margin_after_release"] == lean["margin"]
     assert lean["fresh"] == 3.0
 
