@@ -166,15 +166,14 @@ def seconds(ns: np.ndarray) -> np.ndarray:
 
 
 def _stamp_guard(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The node's stamp guard (input_stage.StampGuard) over a kind's samples in arrival order
-    ns (m,) int64: (refused (m,) bool: a stamp not after the last accepted one; buffered (m,)
-    int64: the stamp each sample holds in the input's buffer, its own, or the last accepted one
-    for a refused sample, which the guard records there). The last accepted stamp before a row
-    is the running maximum of the stamps before it (a refused stamp never exceeds it)."""
-    buffered = np.maximum.accumulate(ns) if ns.size else ns.copy()
-    refused = np.zeros(ns.shape[0], dtype=bool)
-    refused[1:] = ns[1:] <= buffered[:-1]
-    return refused, np.ascontiguousarray(buffered, dtype=np.int64)
+    """The node's stamp guard over a kind's samples in arrival order ns (m,) int64, from a fresh
+    state (input_kernel.guard_rows): (refused (m,) bool: a stamp not after the last accepted
+    one; buffered (m,) int64: the stamp each sample holds in the input's buffer, its own, or the
+    last accepted one for a refused sample, where the guard records the refusal)."""
+    m = ns.shape[0]
+    refused, buffered = np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.int64)
+    kern.guard_rows(np.ascontiguousarray(ns, dtype=np.int64), np.zeros(2, np.int64), buffered, refused)
+    return refused, buffered
 
 
 @dataclass
@@ -302,17 +301,17 @@ def _terrain(arrays: Any) -> tuple[dict[str, np.ndarray], dict[int, Reason], np.
     return cols, refused, buffered
 
 
-def _windows(buffered: np.ndarray, sample_log: np.ndarray, joint_log: np.ndarray, duration: float
-             ) -> tuple[np.ndarray, np.ndarray]:
+def _windows(buffered: np.ndarray, sample_log: np.ndarray, joint_log: np.ndarray, duration: float,
+             max_len: int = BUFFER_MAX_LEN) -> tuple[np.ndarray, np.ndarray]:
     """The node's buffer (estimation.StampedBuffer) of one input when each cycle ran: (lo, hi)
     (n,) int64, the samples lo <= j < hi it held then. hi: those received before the cycle (logged
     before its joint state, or at its log time: they come first, KIND_ORDER); lo: after the
-    buffer's pruning to `duration` s behind the newest (one older sample kept) and to
-    StampedBuffer's max_len samples."""
+    buffer's pruning to `duration` s behind the newest (one older sample kept) and to max_len
+    samples (StampedBuffer's)."""
     hi = np.searchsorted(sample_log, joint_log, side="right").astype(np.int64)
     newest = buffered[np.maximum(hi - 1, 0)] if buffered.size else np.zeros(hi.shape, np.int64)
     pruned = np.searchsorted(buffered[1:], newest - ns_from_seconds(duration), side="left").astype(np.int64)
-    lo = np.maximum(np.minimum(pruned, np.maximum(hi - 1, 0)), hi - BUFFER_MAX_LEN)
+    lo = np.maximum(np.minimum(pruned, np.maximum(hi - 1, 0)), hi - max_len)
     return np.ascontiguousarray(np.maximum(lo, 0)), np.ascontiguousarray(hi)
 
 

@@ -3,6 +3,8 @@ state carried explicitly between calls (the ``zi`` pattern of scipy.signal.lfilt
 calls it with one message, evaluate, pipeline/batch.py, with a whole recording, and both give
 the same bits: test_input_kernel checks n at once against one at a time, tolerance 0).
 
+* :func:`stamp_refused`: the stamp guard's rule (every input's); :func:`guard_rows` the guard of
+  a buffered input over a recording;
 * :func:`joint_rows`: a joint state's stamp guard, its finiteness check and the joint-
   acceleration filter (estimation.joint_accelerations states the filter);
 * :func:`imu_rows`: a REP 145 IMU sample's checks, its mounting (model/imu_mounting.py), the
@@ -43,6 +45,34 @@ JOINT_STATE_INTS, JOINT_STATE_FLOATS = 3, (2, 12)
 
 
 @nb.njit(**_JIT)
+def stamp_refused(stamp_ns: int, has_last: bool, last_ns: int) -> bool:
+    """The stamp guard's rule, the one for every input (the node's input_stage.StampGuard per
+    message, joint_rows, guard_rows): a stamp not after the last accepted one (last_ns, when
+    has_last) of the same input is refused."""
+    return has_last and not stamp_ns > last_ns
+
+
+@nb.njit(**_JIT)
+def guard_rows(stamps: np.ndarray, state: np.ndarray, buffered: np.ndarray, refused: np.ndarray) -> None:
+    """The stamp guard of a buffered input (IMU, terrain) over m samples in arrival order: stamps
+    (m,) int64 ns; state (2,) int64 [has a last accepted stamp, that stamp], advanced in place;
+    out: refused (m,) bool (stamp_refused) and buffered (m,) int64, the stamp each sample holds
+    in the input's buffer: its own, or for a refused one the last accepted stamp (where the node
+    records the refusal, input_stage.InputStage._refuse_backwards). Every sample the guard passes
+    is accepted, a bad one too (it holds its place in time)."""
+    for i in range(stamps.shape[0]):
+        ns = stamps[i]
+        if stamp_refused(ns, state[0] == 1, state[1]):
+            refused[i] = True
+            buffered[i] = state[1]
+        else:
+            refused[i] = False
+            buffered[i] = ns
+            state[0] = 1
+            state[1] = ns
+
+
+@nb.njit(**_JIT)
 def _first_not_finite(rows: np.ndarray, i: int, start: int, count: int) -> int:
     """The first k < count with rows[i, start + k] not finite, or -1."""
     for k in range(count):
@@ -68,7 +98,7 @@ def joint_rows(stamps: np.ndarray, rows: np.ndarray, meta: np.ndarray, state_i: 
         rows[i, J_GAP] = np.nan
         for k in range(12):
             rows[i, J_ACCELERATION + k] = np.nan
-        if state_i[0] == 1 and not ns > state_i[1]:
+        if stamp_refused(ns, state_i[0] == 1, state_i[1]):
             meta[i, 0] = JOINT_BACKWARDS
             meta[i, 1] = state_i[1]
             continue
@@ -319,6 +349,8 @@ def select_received(sample_ns: np.ndarray, usable: np.ndarray, lo: np.ndarray, h
 def warm() -> None:
     """Compile (or load from the cache) every function of this module for its argument types
     (model/kernel_cache.warm calls it, so `make setup` fills the cache)."""
+    stamp_refused(0, False, 0)
+    guard_rows(np.zeros(2, np.int64), np.zeros(2, np.int64), np.empty(2, np.int64), np.empty(2, np.bool_))
     joint_rows(np.zeros(2, np.int64), np.zeros((2, JOINT_COLUMNS)), np.zeros((2, 2), np.int64),
                np.zeros(JOINT_STATE_INTS, np.int64), np.zeros(JOINT_STATE_FLOATS), 0.0, 0.5)
     raw = np.zeros((2, IMU_RAW_COLUMNS))

@@ -89,8 +89,14 @@ _CODES: dict[str, tuple[ReasonCode, ...]] = {
 _MISSING, _NOT_BEFORE, _STALE, _BACKWARDS, _NOT_NUMERIC, _WRONG_SIZE, _NOT_FINITE = range(7)
 
 
+#: input_kernel.stamp_refused as written (numba's py_func): the one rule, run by Python for one
+#: message (~0.15 us; a call into the compiled version costs ~0.9 us), compiled over a recording.
+_stamp_refused = kern.stamp_refused.py_func
+
+
 class StampGuard:
-    """Refuses a stamp that is not after the last accepted one of the same input (one per kind)."""
+    """Refuses a stamp that is not after the last accepted one of the same input (one per kind;
+    the rule: input_kernel.stamp_refused, which pipeline/batch applies to a recording)."""
 
     def __init__(self, kind: str) -> None:
         self.kind = kind
@@ -99,7 +105,7 @@ class StampGuard:
     def check(self, stamp_ns: int) -> Optional[Reason]:
         """None when `stamp_ns` may be accepted, else the reason ("<kind> stamp went backwards ...")."""
         last = self.last_accepted
-        if last is not None and not stamp_ns > last:
+        if last is not None and _stamp_refused(stamp_ns, True, last):
             return Reason(_CODES[self.kind][_BACKWARDS], "", stamp_ns, last)
         return None
 

@@ -162,6 +162,69 @@ def test_select_rows_is_the_latest_at_or_before_within_the_timeout() -> None:
     assert set(block[:, 1].tolist()) == {kern.SELECT_MISSING}
 
 
+def _arrival_stamps(m: int, seed: int) -> np.ndarray:
+    """m stamps (ns) in arrival order: 100 Hz with late ones, repeats and runs behind the newest."""
+    rng = np.random.default_rng(seed)
+    ns = (np.arange(m) * 10_000_000 + rng.integers(0, 3_000_000, m)).astype(np.int64)
+    late = rng.random(m) < 0.08
+    ns[late] -= rng.integers(0, 60_000_000, int(late.sum()))        # up to 6 steps late
+    ns[rng.random(m) < 0.03] = 0
+    ns[1:][ns[1:] == 0] = ns[:-1][ns[1:] == 0]                       # repeats
+    return ns
+
+
+def test_guard_rows_is_the_nodes_stamp_guard() -> None:
+    """The batch's stamp guard over a recording in arrival order (guard_rows) == the node's
+    StampGuard fed one message at a time as the input stage feeds it (check; accept what it
+    passes; a refusal held at the last accepted stamp) == in blocks; a late sample after a later
+    one is refused even when it is after the message before it."""
+    from rover_stability.pipeline.input_stage import StampGuard
+
+    ns = _arrival_stamps(2000, 4)
+    refused, buffered = np.empty(ns.size, np.bool_), np.empty(ns.size, np.int64)
+    kern.guard_rows(ns, np.zeros(2, np.int64), buffered, refused)
+    guard = StampGuard("imu")
+    for i, stamp in enumerate(ns.tolist()):
+        err = guard.check(stamp)
+        assert (err is not None) == refused[i], i
+        if err is None:
+            guard.accept(stamp)
+        assert buffered[i] == guard.last_accepted, i
+    assert np.all(np.diff(buffered) >= 0) and 50 < refused.sum() < 500
+    assert np.any(refused[1:] & (ns[1:] > ns[:-1]))                  # after the previous one, refused
+    state = np.zeros(2, np.int64)
+    parts_r, parts_b = np.empty(ns.size, np.bool_), np.empty(ns.size, np.int64)
+    for a in range(0, ns.size, 37):
+        kern.guard_rows(ns[a:a + 37], state, parts_b[a:a + 37], parts_r[a:a + 37])
+    assert np.array_equal(parts_r, refused) and np.array_equal(parts_b, buffered)
+
+
+@pytest.mark.parametrize(("duration", "max_len"), [(0.05, 20000), (10.0, 7)])
+def test_the_batch_windows_are_the_nodes_buffer_when_each_cycle_ran(duration: float, max_len: int) -> None:
+    """pipeline/batch._windows: the samples a StampedBuffer holds when each cycle runs (pruned
+    to `duration` behind the newest, one older kept, and to max_len), for cycles arriving among
+    the samples (log times), equal the buffer's own window then."""
+    from rover_stability.pipeline.batch import _windows
+
+    rng = np.random.default_rng(5)
+    m = 600
+    buffered = np.sort(rng.integers(0, 3 * S, m)).astype(np.int64)
+    buffered[100:104] = buffered[100]                                # refusals held at one stamp
+    sample_log = np.sort(rng.integers(0, 3 * S, m)).astype(np.int64)
+    joint_log = np.sort(rng.integers(-S // 10, 3 * S + S // 10, 400)).astype(np.int64)
+    lo, hi = _windows(buffered, sample_log, joint_log, duration, max_len)
+    buf: StampedBuffer[int] = StampedBuffer(duration, max_len=max_len)
+    k = 0
+    for i, t in enumerate(joint_log.tolist()):
+        while k < m and sample_log[k] <= t:                          # received before the cycle
+            buf.append(int(buffered[k]), k)
+            k += 1
+        _ns, _ok, a, b = buf.window()
+        assert (hi[i], lo[i] if len(buf) else 0) == (k, buf.item(0) if len(buf) else 0), i
+        assert b - a == hi[i] - lo[i]
+    assert len(set((hi - lo).tolist())) > 3
+
+
 def test_stamped_buffer_arrays_follow_its_items_through_pruning_and_compaction() -> None:
     buf: StampedBuffer[int] = StampedBuffer(0.5, max_len=150)
     for k in range(1000):
