@@ -270,3 +270,58 @@ def write_irregular_output_bag_inputs(path: Path) -> None:
         out.append((kind, ns, msg))
     qos = [bag_io.input_qos()]
     bag_io.write_bag(path, [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER], out)
+
+
+MS = 1_000_000
+
+
+def _restamped(msg: Any, ns: int) -> Any:
+    """A copy of a rosbags message with the header stamp `ns`."""
+    import copy
+
+    from rover_stability.pipeline.stamps import split_ns
+
+    out = copy.deepcopy(msg)
+    out.header.stamp.sec, out.header.stamp.nanosec = split_ns(ns)
+    return out
+
+
+def write_late_bag(path: Path) -> list[tuple[int, str, int, Any]]:
+    """Example 1 from 108 s, 1.6 s at 50 Hz, with messages logged after later ones (log time !=
+    stamp): the IMU of step 10 after step 13's joint state; the IMU of step 30 and a copy stamped
+    10 ms later right after step 31's IMU (both behind the last accepted stamp, the second after
+    the first: the guard compares with the last accepted stamp, not the previous message); the
+    terrain of step 50 right after step 51's; the joint state of step 60 after step 61's.
+    Returns (log time, kind, stamp, message) in the order written."""
+    from rover_stability.bag import bag_io
+    from rover_stability.bag.thesis_bags import slice_series
+    from rover_stability.model.rover_parameters import load_params
+    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
+
+    series = slice_series(generate(get_scenario(4, 3), load_params(), 50.0), 108.0, 109.6)
+    steps: list[list[tuple[str, int, Any]]] = []
+    for kind, ns, msg in bag_io.scenario_messages(series):
+        if kind == "imu":
+            steps.append([])
+        steps[-1].append((kind, ns, msg))
+    held = {(10, "imu"): (13, "joint_states"), (30, "imu"): (31, "imu"), (50, "terrain"): (51, "terrain"),
+            (60, "joint_states"): (61, "joint_states")}
+    after: dict[tuple[int, str], list[tuple[str, int, Any]]] = {}
+    for (k, kind), where in held.items():
+        ns, msg = next((s, m) for kd, s, m in steps[k] if kd == kind)
+        after.setdefault(where, []).append((kind, ns, msg))
+        if (k, kind) == (30, "imu"):
+            after[where].append((kind, ns + 10 * MS, _restamped(msg, ns + 10 * MS)))
+    written = []
+    for k, step in enumerate(steps):
+        for kind, ns, msg in step:
+            if (k, kind) in held:
+                continue
+            written.append((ns, kind, ns, msg))
+            # after a joint state: logged 1 ns later (at its log time it would come before it)
+            log = ns + (kind == "joint_states")
+            written.extend((log, kd, s, m) for kd, s, m in after.get((k, kind), []))
+    qos = [bag_io.input_qos()]
+    topics = [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER]
+    bag_io.write_bag(path, topics, [(kind, log, msg) for log, kind, _s, msg in written])
+    return written

@@ -297,13 +297,14 @@ def write_scenario_bag(series: ScenarioSeries, path: Path, rate_hz: float) -> di
 @dataclass(frozen=True)
 class BagMessage:
     """One input message: kind (pipeline kind), header stamp (ns), message type, the decoded
-    rosbags message and its serialized CDR bytes (as stored in the bag)."""
+    rosbags message, its serialized CDR bytes (as stored in the bag) and its log time (ns)."""
 
     kind: str
     stamp_ns: int
     msgtype: str
     msg: Any
     data: bytes
+    log_time_ns: int
 
 
 @dataclass
@@ -311,8 +312,9 @@ class InputBag:
     """The input messages of a bag.
 
     path: the bag directory; where: the bag and its file(s), for messages; topics: kind ->
-    topic; messages: sorted by header stamp, imu and terrain before joint_states at equal stamps
-    (the order of pipeline.sort_messages, on integer ns stamps); counts: per kind."""
+    topic; messages: in arrival order (:data:`ARRIVAL_KINDS`: by log time, imu and terrain before
+    joint_states at equal log times; InputArrays.pipeline_messages' order), which is stamp order
+    in a bag this module writes (log time = header stamp); counts: per kind."""
 
     path: Path
     where: str
@@ -460,7 +462,7 @@ def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Type
         counts = {kind: 0 for kind in STEP_ORDER}
         topic = ""
         try:
-            for conn, _logtime, data in reader.messages(connections=selected):
+            for conn, logtime, data in reader.messages(connections=selected):
                 topic = conn.topic
                 kind = kind_of_topic[topic]
                 try:
@@ -469,7 +471,7 @@ def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Type
                     raise BagError(f"{where}: topic {topic}: message {counts[kind]} cannot be decoded "
                                    f"as {conn.msgtype}: {exc}") from None
                 ns = stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-                out.append(BagMessage(kind, ns, conn.msgtype, msg, bytes(data)))
+                out.append(BagMessage(kind, ns, conn.msgtype, msg, bytes(data), int(logtime)))
                 counts[kind] += 1
         except BagError:
             raise
@@ -480,7 +482,7 @@ def read_inputs(path: Path, *, topics: dict[str, str] | None = None, store: Type
     for kind in required:
         if counts[kind] == 0:
             raise BagError(f"{where}: topic {wanted[kind]} has no messages")
-    out.sort(key=lambda m: (m.stamp_ns, KIND_ORDER[m.kind]))  # stable: keeps a kind's own order
+    out.sort(key=lambda m: (m.log_time_ns, KIND_ORDER[m.kind], ARRIVAL_KINDS.index(m.kind)))  # stable
     return InputBag(path=bag, where=where, topics=wanted, messages=out, counts=counts)
 
 

@@ -3,8 +3,11 @@
 
 * Inputs: the bag's /joint_states, /imu/data and /terrain (bagio.read_inputs), published as
   the bag's serialized messages (header stamps unchanged) with RELIABLE, VOLATILE, keep-last
-  :data:`REPLAY_DEPTH` QoS, one time step at a time in the order imu, terrain, joint_states.
-* Pacing: ``--rate R`` publishes each step at its recorded stamp scaled to R x real time;
+  :data:`REPLAY_DEPTH` QoS, in the bag's arrival order (log time, imu and terrain before
+  joint_states at equal log times: evaluate's order, bag_io.ARRIVAL_KINDS), one time step (the
+  messages up to and with a joint state) at a time.
+* Pacing: ``--rate R`` publishes each step at its log time (the recorded arrival; the header
+  stamp in the bags this package writes) scaled to R x real time;
   ``--fast`` publishes a step, then waits for that cycle's /stability/margin (flow control:
   nothing is dropped, as fast as the node computes).
 * ``--with-node`` starts ``stability_monitor`` (node_process.NodeProcess) with the params file
@@ -404,14 +407,14 @@ def _publish_steps(
 ) -> list[int]:
     """Publish every time step (paced or flow-controlled); returns the joint stamps published."""
     published: list[int] = []
-    first = inputs.first_stamp_ns
+    first = min(m.log_time_ns for m in inputs.messages)
     start = time.monotonic()
     timeouts_in_a_row = 0
     for step in inputs.steps():
         if stop.set:
             break
         if not opts.fast:
-            target = start + (step[-1].stamp_ns - first) / 1e9 / opts.rate
+            target = start + (step[-1].log_time_ns - first) / 1e9 / opts.rate
             while not stop.set and (left := target - time.monotonic()) > 0:
                 time.sleep(min(left, 0.05))
             if stop.set:

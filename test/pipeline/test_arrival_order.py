@@ -8,68 +8,19 @@ them by their log times (the per-cycle pipeline the replay test ties to the node
 """
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from bag_helpers import MS, write_late_bag
 from test_batch_evaluate import assert_same_evaluation
 
-from rover_stability.bag import bag_io
 from rover_stability.pipeline.payloads import payload_of
 from rover_stability.pipeline.stability_pipeline import StabilityPipeline
-from rover_stability.pipeline.stamps import split_ns
 from rover_stability.tools.evaluate import run_bag
 
-MS = 1_000_000
 #: the kinds' rank at equal log times (a joint state runs the cycle: its inputs first)
 RANK = {"imu": 0, "terrain": 0, "grid_map": 0, "odometry": 0, "joint_states": 1}
-
-
-def _restamped(msg: Any, ns: int) -> Any:
-    out = copy.deepcopy(msg)
-    out.header.stamp.sec, out.header.stamp.nanosec = split_ns(ns)
-    return out
-
-
-def _late_bag(path: Path) -> list[tuple[int, str, int, Any]]:
-    """Example 1 from 108 s, 3 s at 50 Hz, with messages logged after later ones (log time !=
-    stamp): the IMU of step 20 after step 23's joint state; the IMU of step 60 and a copy stamped
-    10 ms later right after step 61's IMU (both behind the last accepted stamp, the second after
-    the first: the guard compares with the last accepted stamp, not the previous message); the
-    terrain of step 100 right after step 101's; the joint state of step 120 after step 121's.
-    Returns (log time, kind, stamp, message) in the order written."""
-    from rover_stability.bag.thesis_bags import slice_series
-    from rover_stability.model.rover_parameters import load_params
-    from rover_stability.scenarios.thesis_scenarios import generate, get_scenario
-
-    series = slice_series(generate(get_scenario(4, 3), load_params(), 50.0), 108.0, 111.0)
-    steps: list[list[tuple[str, int, Any]]] = []
-    for kind, ns, msg in bag_io.scenario_messages(series):
-        if kind == "imu":
-            steps.append([])
-        steps[-1].append((kind, ns, msg))
-    held = {(20, "imu"): (23, "joint_states"), (60, "imu"): (61, "imu"), (100, "terrain"): (101, "terrain"),
-            (120, "joint_states"): (121, "joint_states")}
-    after: dict[tuple[int, str], list[tuple[str, int, Any]]] = {}
-    for (k, kind), where in held.items():
-        ns, msg = next((s, m) for kd, s, m in steps[k] if kd == kind)
-        after.setdefault(where, []).append((kind, ns, msg))
-        if (k, kind) == (60, "imu"):
-            after[where].append((kind, ns + 10 * MS, _restamped(msg, ns + 10 * MS)))
-    written = []
-    for k, step in enumerate(steps):
-        for kind, ns, msg in step:
-            if (k, kind) in held:
-                continue
-            written.append((ns, kind, ns, msg))
-            # after a joint state: logged 1 ns later (at its log time it would come before it)
-            log = ns + (kind == "joint_states")
-            written.extend((log, kd, s, m) for kd, s, m in after.get((k, kind), []))
-    qos = [bag_io.input_qos()]
-    topics = [(kind, *bag_io.INPUT_TOPICS[kind], qos) for kind in bag_io.STEP_ORDER]
-    bag_io.write_bag(path, topics, [(kind, log, msg) for log, kind, _s, msg in written])
-    return written
 
 
 def _step_ns(written: list[tuple[int, str, int, Any]], k: int) -> int:
@@ -86,7 +37,7 @@ def _node_order(written: list[tuple[int, str, int, Any]]) -> list[tuple[str, int
 
 def test_late_messages_are_taken_in_arrival_order(tmp_path: Path) -> None:
     bag = tmp_path / "late"
-    written = _late_bag(bag)
+    written = write_late_bag(bag)
     batch = run_bag(bag)
     cycle = run_bag(bag, method="cycle")
     assert_same_evaluation(batch, cycle)
@@ -98,17 +49,17 @@ def test_late_messages_are_taken_in_arrival_order(tmp_path: Path) -> None:
             assert c.output is not None
             np.testing.assert_array_equal(c.output.margin_min_per_weight, r.output.margin_min_per_weight)
             np.testing.assert_array_equal(c.model_input.angular_acceleration, r.model_input.angular_acceleration)
-    # the cycles in arrival order: step 121's joint state before step 120's, which is refused
+    # the cycles in arrival order: step 61's joint state before step 60's, which is refused
     stamps = [ns for _log, kind, ns, _m in sorted(written, key=lambda m: (m[0], RANK[m[1]])) if kind == "joint_states"]
     assert [c.stamp_ns for c in batch.cycles] == stamps and stamps != sorted(stamps)
     reasons = [c.reason for c in batch.cycles]
     assert sum(r.startswith("joint_states stamp went backwards") for r in reasons) == 1
-    # the IMU of step 60 and its copy are refused behind step 61's: step 61's cycle selects the
-    # refusal the guard records at that stamp; the late terrain likewise at step 101, where the
+    # the IMU of step 30 and its copy are refused behind step 31's: step 31's cycle selects the
+    # refusal the guard records at that stamp; the late terrain likewise at step 51, where the
     # support plane stands in (terrain_source auto)
     assert sum(r.startswith("imu stamp went backwards") for r in reasons) == 1
     plane = [c.stamp_ns for c in batch.cycles if c.terrain_source == "support_plane"]
-    assert plane == [next(ns for _log, kind, ns, _m in written if kind == "terrain" and ns > _step_ns(written, 100))]
+    assert plane == [next(ns for _log, kind, ns, _m in written if kind == "terrain" and ns > _step_ns(written, 50))]
     assert sum(c.level != 3 for c in batch.cycles) == len(reasons) - 3
 
 

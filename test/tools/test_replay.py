@@ -32,6 +32,7 @@ from bag_helpers import (
     stamp_ns,
     write_bag_without,
     write_irregular_output_bag_inputs,
+    write_late_bag,
 )
 
 from rover_stability.bag.thesis_bags import generate_bags
@@ -203,6 +204,23 @@ def _assert_recording_is_evaluates_bytes(rec: Path, offline: Path) -> None:
         for i, (a, b) in enumerate(zip(live, payloads)):
             body = len(b) - tail
             assert a[:body] == b[:body] and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
+
+
+def test_replay_of_late_messages_through_the_node_equals_evaluate(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    """A bag whose log order is not its stamp order (bag_helpers.write_late_bag: a late IMU,
+    terrain and joint state): the replay publishes it in arrival order, as a recorder received
+    it, and the live node's recording is evaluate's outputs bag (which takes the messages in the
+    same order) byte for byte, the late messages' refusals included."""
+    bag = tmp_path / "late"
+    write_late_bag(bag)
+    evaluate_bag(bag, tmp_path / "eval")
+    rec = tmp_path / "rec"
+    result = run_cli(["replay", bag, "--fast", "--with-node", "--record", rec], ros_env, timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    _assert_recording_is_evaluates_bytes(rec, tmp_path / "eval" / "outputs")
+    reasons = [tree["reason"] for _t, tree in rosbags_trees(rec)["/stability/margin"]]
+    assert sum(r.startswith("imu stamp went backwards") for r in reasons) == 1
+    assert sum(r.startswith("joint_states stamp went backwards") for r in reasons) == 1
 
 
 @pytest.mark.exhaustive

@@ -9,7 +9,7 @@ from rover_stability.cli.main import register
 
 DESCRIPTION = (
     "Publish an input bag's /joint_states, /imu/data and /terrain over DDS (RELIABLE) to a "
-    "stability_monitor node, paced by the recorded stamps (--rate R x real time) or with flow "
+    "stability_monitor node, paced by the recorded log times (--rate R x real time) or with flow "
     "control (--fast: one time step, then wait for its /stability/margin); --with-node starts "
     "the node (sync_policy stamp) and stops it at the end; --record OUT records every "
     "/stability/* topic (markers included) and /diagnostics into the new MCAP bag OUT as they "
