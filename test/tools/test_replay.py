@@ -206,6 +206,7 @@ def _assert_recording_is_evaluates_bytes(rec: Path, offline: Path) -> None:
             assert a[:body] == b[:body] and a[len(b):] == bytes(len(a) - len(b)) and len(a) - len(b) < 4, (topic, i)
 
 
+@pytest.mark.exhaustive          # ~9 s; the default run checks the node's stand-in (test_arrival_order)
 def test_replay_of_late_messages_through_the_node_equals_evaluate(tmp_path: Path, ros_env: dict[str, str]) -> None:
     """A bag whose log order is not its stamp order (bag_helpers.write_late_bag: a late IMU,
     terrain and joint state): the replay publishes it in arrival order, as a recorder received
