@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from model_helpers import params as params_rover
 from model_helpers import run
 
 from rover_stability.criteria import peer_criteria as crit
@@ -154,6 +155,30 @@ def test_a_repeated_stamp_past_the_crossing_says_now() -> None:
         assert got.time_to_tip[4] == pytest.approx(0.06, rel=1e-9)
         assert got.time_to_tip[5] == got.time_to_tip[6] == 0.0 and got.level[5] == got.level[6] == ALARM
         assert got.time_to_tip[7] == got.time_to_tip[4]
+
+
+def test_the_timer_cycle_says_now_once_a_newer_imu_sample_crosses_the_margin() -> None:
+    """The per-cycle pipeline in the timer mode (StabilityPipeline.cycle at a later time, the same
+    latest joint state): a newer IMU sample stamped at the joint state's stamp, with 40 m/s^2 of
+    lateral specific force, turns that cycle's margin negative; the cycle repeats the joint stamp,
+    so the time to tip is not fed again, and it says 0 beside the ALARM."""
+    from test_time_jump import FLAT, IMU, JOINT
+
+    from rover_stability.pipeline.stability_pipeline import StabilityPipeline
+
+    p = StabilityPipeline(params_rover(), PipelineConfig())
+    dt = 20_000_000
+    t = 10 * dt
+    for k in range(11):
+        p.on_imu(k * dt - dt // 2, **IMU)
+        p.on_terrain(k * dt, **FLAT)
+        p.on_joint_state(k * dt, **JOINT)
+        before = p.cycle(k * dt)
+    assert before.level == OK and before.time_to_tip == math.inf and before.stamp_ns == t
+    p.on_imu(t, **dict(IMU, linear_acceleration_body=[0.0, 40.0, 3.63]))
+    after = p.cycle(t + dt // 2)                                  # the timer, before the next joint state
+    assert after.stamp_ns == t and after.output is not None and float(after.output.margin_min[0]) < 0.0
+    assert after.level == ALARM and after.time_to_tip == 0.0
 
 
 def test_restarts_and_missing_support_equal_the_oracle() -> None:
