@@ -3,6 +3,8 @@ state carried explicitly between calls (the ``zi`` pattern of scipy.signal.lfilt
 calls it with one message, evaluate, pipeline/batch.py, with a whole recording, and both give
 the same bits: test_input_kernel checks n at once against one at a time, tolerance 0).
 
+* :func:`stamp_refused`: the stamp guard's rule (every input's); :func:`guard_rows` the guard of
+  a buffered input over a recording;
 * :func:`joint_rows`: a joint state's stamp guard, its finiteness check and the joint-
   acceleration filter (estimation.joint_accelerations states the filter);
 * :func:`imu_rows`: a REP 145 IMU sample's checks, its mounting (model/imu_mounting.py), the
@@ -10,7 +12,8 @@ the same bits: test_input_kernel checks n at once against one at a time, toleran
   angular acceleration (backward difference of omega_world) and the lever arm;
 * :func:`terrain_rows`: a TerrainContact's finiteness and contact-hint checks;
 * :func:`select_rows`: the selection at a cycle's stamp: the latest sample stamped at or before
-  it, within its timeout, or the reason why not.
+  it, within its timeout, or the reason why not (:func:`select_received`: the same, each cycle
+  among the samples it had received: a recording in arrival order).
 
 Each writes a status code per row (the ``*_OK`` ... constants below); input_stage.py words the
 reasons from them (the one wording, pipeline/reasons.py). The plain numpy oracles are in
@@ -42,6 +45,34 @@ JOINT_STATE_INTS, JOINT_STATE_FLOATS = 3, (2, 12)
 
 
 @nb.njit(**_JIT)
+def stamp_refused(stamp_ns: int, has_last: bool, last_ns: int) -> bool:
+    """The stamp guard's rule, the one for every input (the node's input_stage.StampGuard per
+    message, joint_rows, guard_rows): a stamp not after the last accepted one (last_ns, when
+    has_last) of the same input is refused."""
+    return has_last and not stamp_ns > last_ns
+
+
+@nb.njit(**_JIT)
+def guard_rows(stamps: np.ndarray, state: np.ndarray, buffered: np.ndarray, refused: np.ndarray) -> None:
+    """The stamp guard of a buffered input (IMU, terrain) over m samples in arrival order: stamps
+    (m,) int64 ns; state (2,) int64 [has a last accepted stamp, that stamp], advanced in place;
+    out: refused (m,) bool (stamp_refused) and buffered (m,) int64, the stamp each sample holds
+    in the input's buffer: its own, or for a refused one the last accepted stamp (where the node
+    records the refusal, input_stage.InputStage._refuse_backwards). Every sample the guard passes
+    is accepted, a bad one too (it holds its place in time)."""
+    for i in range(stamps.shape[0]):
+        ns = stamps[i]
+        if stamp_refused(ns, state[0] == 1, state[1]):
+            refused[i] = True
+            buffered[i] = state[1]
+        else:
+            refused[i] = False
+            buffered[i] = ns
+            state[0] = 1
+            state[1] = ns
+
+
+@nb.njit(**_JIT)
 def _first_not_finite(rows: np.ndarray, i: int, start: int, count: int) -> int:
     """The first k < count with rows[i, start + k] not finite, or -1."""
     for k in range(count):
@@ -67,7 +98,7 @@ def joint_rows(stamps: np.ndarray, rows: np.ndarray, meta: np.ndarray, state_i: 
         rows[i, J_GAP] = np.nan
         for k in range(12):
             rows[i, J_ACCELERATION + k] = np.nan
-        if state_i[0] == 1 and not ns > state_i[1]:
+        if stamp_refused(ns, state_i[0] == 1, state_i[1]):
             meta[i, 0] = JOINT_BACKWARDS
             meta[i, 1] = state_i[1]
             continue
@@ -265,6 +296,34 @@ SELECT_OK, SELECT_MISSING, SELECT_NOT_BEFORE, SELECT_STALE, SELECT_REFUSED = ran
 
 
 @nb.njit(**_JIT)
+def _select_one(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t: int, timeout: float,
+                stamp_order: bool, out: np.ndarray, age: np.ndarray, i: int) -> None:
+    """select_rows' selection of cycle i at stamp t among the samples lo <= j < hi."""
+    a, b = lo, hi                       # bisect_right
+    while a < b:
+        mid = (a + b) // 2
+        if t < sample_ns[mid]:
+            b = mid
+        else:
+            a = mid + 1
+    j = a - 1
+    age[i] = np.nan
+    if j < lo:
+        out[i, 0] = -1
+        out[i, 1] = SELECT_MISSING if (hi == lo or stamp_order) else SELECT_NOT_BEFORE
+        return
+    out[i, 0] = j
+    seconds = float(t - sample_ns[j]) * 1e-9
+    age[i] = seconds
+    if seconds > timeout:
+        out[i, 1] = SELECT_STALE
+    elif not usable[j]:
+        out[i, 1] = SELECT_REFUSED
+    else:
+        out[i, 1] = SELECT_OK
+
+
+@nb.njit(**_JIT)
 def select_rows(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t_ns: np.ndarray, timeout: float,
                 stamp_order: bool, out: np.ndarray, age: np.ndarray) -> None:
     """The selection of n cycles at stamps t_ns (n,) int64 among the samples lo <= j < hi of
@@ -274,34 +333,24 @@ def select_rows(sample_ns: np.ndarray, usable: np.ndarray, lo: int, hi: int, t_n
     exactly those stamped at or before it), NOT_BEFORE (none at or before t), STALE (its age
     (t - stamp) * 1e-9 s in age (n,) above timeout s), REFUSED (the sample was refused), OK."""
     for i in range(t_ns.shape[0]):
-        t = t_ns[i]
-        a, b = lo, hi                   # bisect_right
-        while a < b:
-            mid = (a + b) // 2
-            if t < sample_ns[mid]:
-                b = mid
-            else:
-                a = mid + 1
-        j = a - 1
-        age[i] = np.nan
-        if j < lo:
-            out[i, 0] = -1
-            out[i, 1] = SELECT_MISSING if (hi == lo or stamp_order) else SELECT_NOT_BEFORE
-            continue
-        out[i, 0] = j
-        seconds = float(t - sample_ns[j]) * 1e-9
-        age[i] = seconds
-        if seconds > timeout:
-            out[i, 1] = SELECT_STALE
-        elif not usable[j]:
-            out[i, 1] = SELECT_REFUSED
-        else:
-            out[i, 1] = SELECT_OK
+        _select_one(sample_ns, usable, lo, hi, t_ns[i], timeout, stamp_order, out, age, i)
+
+
+@nb.njit(**_JIT)
+def select_received(sample_ns: np.ndarray, usable: np.ndarray, lo: np.ndarray, hi: np.ndarray, t_ns: np.ndarray,
+                    timeout: float, out: np.ndarray, age: np.ndarray) -> None:
+    """select_rows of each cycle i among the samples it has received, lo[i] <= j < hi[i] ((n,)
+    int64 each: a buffer's window when the cycle ran; sample_ns non-decreasing): a recording's
+    cycles in arrival order (pipeline/batch), each as the node's buffer holds the samples then."""
+    for i in range(t_ns.shape[0]):
+        _select_one(sample_ns, usable, lo[i], hi[i], t_ns[i], timeout, False, out, age, i)
 
 
 def warm() -> None:
     """Compile (or load from the cache) every function of this module for its argument types
     (model/kernel_cache.warm calls it, so `make setup` fills the cache)."""
+    stamp_refused(0, False, 0)
+    guard_rows(np.zeros(2, np.int64), np.zeros(2, np.int64), np.empty(2, np.int64), np.empty(2, np.bool_))
     joint_rows(np.zeros(2, np.int64), np.zeros((2, JOINT_COLUMNS)), np.zeros((2, 2), np.int64),
                np.zeros(JOINT_STATE_INTS, np.int64), np.zeros(JOINT_STATE_FLOATS), 0.0, 0.5)
     raw = np.zeros((2, IMU_RAW_COLUMNS))
@@ -311,3 +360,5 @@ def warm() -> None:
     terrain_rows(np.zeros((2, 4, 4)), np.empty((2, 3), np.int64))
     select_rows(np.zeros(2, np.int64), np.ones(2, np.bool_), 0, 2, np.zeros(1, np.int64), 0.1, False,
                 np.empty((1, 2), np.int64), np.empty(1))
+    select_received(np.zeros(2, np.int64), np.ones(2, np.bool_), np.zeros(1, np.int64), np.full(1, 2, np.int64),
+                    np.zeros(1, np.int64), 0.1, np.empty((1, 2), np.int64), np.empty(1))
