@@ -115,3 +115,69 @@ def test_parameter_errors_name_values_as_a_user_types_them() -> None:
     text = str(err.value)
     assert "must be one of topic, support_plane, grid_map, auto;" in text, text
     assert "<" not in text and "TerrainSource" not in text, text
+
+
+def _defined_names() -> tuple[dict[str, list[set[str]]], dict[str, list[set[str]]]]:
+    """From the package's source (ast, nothing imported): per module stem the names its top level
+    defines or imports, per class name the members its body defines or its methods assign on self."""
+    import ast
+
+    modules: dict[str, list[set[str]]] = {}
+    classes: dict[str, list[set[str]]] = {}
+    for path in (REPO_ROOT / "rover_stability").rglob("*.py"):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        top: set[str] = set()
+        for node in tree.body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                top.add(node.name)
+            elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                top.update(n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name))
+            elif isinstance(node, (ast.Import, ast.ImportFrom)):
+                top.update((a.asname or a.name).split(".")[0] for a in node.names)
+            if isinstance(node, ast.ClassDef):
+                members: set[str] = set()
+                for n in ast.walk(node):
+                    if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                        members.add(n.name)
+                    elif isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name):
+                        members.add(n.target.id)
+                    elif isinstance(n, ast.Assign):
+                        members.update(t.id for t in n.targets if isinstance(t, ast.Name))
+                    elif (isinstance(n, ast.Attribute) and isinstance(n.ctx, ast.Store)
+                          and isinstance(n.value, ast.Name) and n.value.id == "self"):
+                        members.add(n.attr)
+                classes.setdefault(node.name, []).append(members)
+        modules.setdefault(path.stem, []).append(top)
+    return modules, classes
+
+
+#: A backticked code reference: [dir/]module.name[.member][()] or Class.member[()].
+_CODE_REFERENCE = re.compile(r"^(?:[a-z_]+/)*([A-Za-z_]\w*)\.([A-Za-z_]\w*)(?:\.([A-Za-z_]\w*))?(?:\(\))?$")
+_FILE_ENDINGS = frozenset(("py", "md", "html", "msg", "yaml", "json", "csv", "txt", "toml", "mcap", "srv"))
+
+
+def test_code_names_in_the_docs_exist() -> None:
+    """Every backticked `module.name` (a module of the package by its file name, e.g.
+    `batch._stamp_guard`, `pipeline/known_kernel.known_rows`) and `Class.member` in the docs and
+    the README names something the package's source defines (a stale name: the doc describes code
+    that is gone). Names of neither a module nor a class of the package are not checked."""
+    modules, classes = _defined_names()
+    stale = []
+    for path in _documents():
+        for span in re.findall(r"`([^`\n]+)`", path.read_text(encoding="utf-8")):
+            ref = _CODE_REFERENCE.match(span.strip())
+            if ref is None or ref.group(2) in _FILE_ENDINGS:
+                continue
+            first, second, third = ref.groups()
+            if first in modules:
+                found = any(second in top for top in modules[first])
+                if found and third and second in classes:
+                    found = any(third in members for members in classes[second])
+            elif first in classes:
+                found = any(second in members for members in classes[first])
+            else:
+                continue
+            if not found:
+                stale.append(f"{path.relative_to(REPO_ROOT)}: `{span}`")
+    assert not stale, "names no source defines:\n" + "\n".join(stale)
