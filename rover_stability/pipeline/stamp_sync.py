@@ -3,7 +3,11 @@
 Under ``sync_policy: stamp`` the node holds each joint state (FIFO) until every input the cycle
 needs (terrain, and the IMU when it is required) has a message stamped at or after it, or until
 ``timeout`` seconds of wall time passed; the cycles then see the same inputs as an offline
-StabilityPipeline.run_messages over the same messages, whatever the arrival order across topics.
+StabilityPipeline.run_messages over the same messages, whatever the arrival order across topics,
+as long as the recording's own log order is its stamp order: evaluate takes a recording in its
+arrival order (log time), and a sample logged after a joint state it is stamped before, which the
+guard accepts, reaches a held joint state here but not evaluate's cycle (a known difference:
+test/pipeline/test_stamp_sync_arrival.py).
 """
 from __future__ import annotations
 
