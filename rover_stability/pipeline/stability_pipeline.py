@@ -300,9 +300,10 @@ class StabilityPipeline:
         return self.cycle(stamp_ns) if kind == MessageKind.JOINT_STATES else None
 
     def run_messages(self, messages: Iterable[Message]) -> list[CycleResult]:
-        """Offline use: (kind, stamp ns, payload) messages sorted by stamp, imu and terrain before
-        joint_states at equal stamps (see :func:`sort_messages`); each joint state gives exactly
-        one CycleResult, in order."""
+        """Offline use: (kind, stamp ns, payload) messages in the order a node receives them
+        (evaluate: a recording's arrival order, bag_io.InputArrays.pipeline_messages; a list in
+        stamp order: :func:`sort_messages`); each joint state gives exactly one CycleResult, in
+        order."""
         results = []
         for kind, stamp_ns, payload in messages:
             r = self.feed(kind, stamp_ns, payload)
