@@ -37,7 +37,7 @@ import os
 import secrets
 import shutil
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
@@ -47,7 +47,7 @@ import numpy as np
 from rover_stability.bag.typestore import typestore
 from rover_stability.model import frames as fr
 from rover_stability.pipeline.input_kernel import IMU_RAW_COLUMNS
-from rover_stability.pipeline.input_stage import KIND_ORDER, MAP_KINDS, STEP_ORDER
+from rover_stability.pipeline.input_stage import KIND_ORDER, MAP_KINDS, STEP_ORDER, MessageKind
 from rover_stability.pipeline.map_stage import MapInputs
 from rover_stability.pipeline.payloads import payload_of
 from rover_stability.pipeline.stamps import split_ns, stamp_ns
@@ -623,6 +623,52 @@ class InputArrays:
         """The pipeline payloads (as :func:`payload_of`) of a kind's rows, in order."""
         a = self.arrays.get(kind)
         return [] if a is None else column_payloads(kind, a)
+
+    def held_by_stamp_sync(self, config: Any, timeout: float, maps: MapInputs | None = None) -> InputArrays:
+        """These inputs with each joint state's log time moved to when a node under
+        ``sync_policy: stamp`` (sync_timeout `timeout` s) runs it (stamp_sync.release_log_times:
+        once every input it waits for, InputStage.required_kinds, has a message stamped at or
+        after it): evaluate's arrival order then is that node's order of work, on a recording whose
+        inputs came late as on one logged in stamp order. config: the PipelineConfig; maps: the
+        recording's map messages. A recording that jumps back in time is left as it is (the node's
+        newest stamps restart at a jump)."""
+        from rover_stability.pipeline.config import TerrainSource
+        from rover_stability.pipeline.stamp_sync import release_log_times
+        from rover_stability.pipeline.terrain_source import topic_required
+
+        js = self.arrays.get("joint_states")
+        if js is None or not len(js) or any(t.size and int(t.max()) > 0
+                                            for t in self.timelines(config.time_jump_tolerance).values()):
+            return self
+        always = int(np.iinfo(np.int64).min)
+
+        def stream(kind: str) -> tuple[np.ndarray, np.ndarray]:
+            if kind in MAP_KINDS:
+                m = maps if maps is not None else MapInputs()
+                rows = [i for i, msg in enumerate(m.messages) if msg[0] == kind]
+                return (np.array([int(m.messages[i][1]) for i in rows], dtype=np.int64),
+                        np.asarray(m.log_ns, dtype=np.int64)[rows])
+            if kind not in self.arrays:
+                return np.zeros(0, np.int64), np.zeros(0, np.int64)
+            return (np.asarray(self.stamp_ns[kind], dtype=np.int64),
+                    np.asarray(self.arrays[kind].log_time_ns, dtype=np.int64))
+
+        def first_log(kind: str) -> int:
+            logs = stream(kind)[1]
+            return int(logs[0]) if logs.size else int(np.iinfo(np.int64).max)
+
+        waits: list[tuple[np.ndarray, np.ndarray, int]] = []
+        if config.imu_required:
+            waits.append((*stream(MessageKind.IMU), always))
+        if topic_required(config.terrain_source, config.support_plane_possible, False):
+            waits.append((*stream(MessageKind.TERRAIN), always))
+        elif topic_required(config.terrain_source, config.support_plane_possible, True):
+            waits.append((*stream(MessageKind.TERRAIN), first_log(MessageKind.TERRAIN)))
+        if config.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO):
+            since = always if config.terrain_source == TerrainSource.GRID_MAP else first_log(MessageKind.GRID_MAP)
+            waits.extend((*stream(kind), since) for kind in MAP_KINDS)
+        held = release_log_times(self.stamp_ns["joint_states"], js.log_time_ns, waits, timeout)
+        return replace(self, arrays={**self.arrays, "joint_states": replace(js, log_time_ns=held)})
 
     def _arrival(self, maps: MapInputs | None = None) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
         """Every message of the recording (the inputs, and `maps`) in arrival order

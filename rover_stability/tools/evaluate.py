@@ -218,7 +218,7 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     from rover_stability.pipeline.batch import run_batch, run_timelines
     from rover_stability.pipeline.config import TerrainSource
     from rover_stability.pipeline.map_stage import MapInputs
-    from rover_stability.pipeline.monitor_settings import input_topics, node_settings
+    from rover_stability.pipeline.monitor_settings import SyncPolicy, input_topics, node_settings
     from rover_stability.pipeline.stability_pipeline import StabilityPipeline
 
     if method not in METHODS:
@@ -236,6 +236,10 @@ def run_bag(bag: Path, *, convention: str | None = None, params_file: Path | Non
     # an elevation map and odometry (terrain_source grid_map, or auto): pipeline/map_stage
     maps = (bagio.read_map_messages(bag, topics=input_topics(settings))
             if settings.pipeline.terrain_source in (TerrainSource.GRID_MAP, TerrainSource.AUTO) else MapInputs())
+    if settings["sync_policy"] == SyncPolicy.STAMP:
+        # a node under sync_policy stamp runs a joint state once its inputs have arrived
+        # (pipeline/stamp_sync.py): its log time becomes that time, the order of work the node's
+        inputs = inputs.held_by_stamp_sync(settings.pipeline, float(settings["sync_timeout"]), maps)
     decoded = time.perf_counter()
     # one cycle per joint state, in arrival order (log time: bag_io.ARRIVAL_KINDS), as the node
     stamps = inputs.joint_stamps_ns()
