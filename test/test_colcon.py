@@ -62,11 +62,41 @@ def _build(ws: Path, base_paths: list[str], *selection: str) -> Path:
     return ws
 
 
+def _reuse_kernel_cache(ws: Path) -> int:
+    """The venv's compiled kernels (make setup's) for the install space's copy of the package:
+    numba checks a cached kernel against its source file's modification time and size only, so
+    the venv's cache files serve the install space's identical sources once those carry the venv's
+    times. A node from the install space then starts without compiling (a colcon install's first
+    start compiles ~60 s of kernels otherwise: docs/guide/monitor.md). Returns the files copied."""
+    import filecmp
+
+    import rover_stability
+
+    venv_pkg = Path(rover_stability.__file__).parent            # the installed package (python -P)
+    installed = sorted((ws / "install" / "rover_stability" / "lib").glob("python3*/site-packages/rover_stability"))
+    assert len(installed) == 1, installed
+    copied = 0
+    for cached in sorted(venv_pkg.rglob("__pycache__/*.nb[ic]")):
+        source = cached.parent.parent / (cached.name.split(".")[0] + ".py")
+        target = installed[0] / source.relative_to(venv_pkg)
+        if not (source.is_file() and target.is_file() and filecmp.cmp(source, target, shallow=False)):
+            continue
+        st = source.stat()
+        os.utime(target, ns=(st.st_atime_ns, st.st_mtime_ns))
+        (target.parent / "__pycache__").mkdir(exist_ok=True)
+        shutil.copy2(cached, target.parent / "__pycache__" / cached.name)
+        copied += 1
+    return copied
+
+
 @pytest.fixture(scope="session")
 def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """rover_stability built by colcon; both message packages from the underlay (make setup built
-    them into the venv), as on a stack that has them already."""
-    return _build(tmp_path_factory.mktemp("colcon_ws"), ["src/rover_stability"])   # finds rover_stability alone
+    them into the venv), as on a stack that has them already; the venv's compiled kernels reused
+    (_reuse_kernel_cache)."""
+    ws = _build(tmp_path_factory.mktemp("colcon_ws"), ["src/rover_stability"])   # finds rover_stability alone
+    assert _reuse_kernel_cache(ws) > 0
+    return ws
 
 
 def test_colcon_list_needs_both_base_paths(workspace: Path) -> None:
