@@ -890,8 +890,14 @@ def test_shipped_config_latest_sync(monitors: Callable[..., Monitor], driver_for
     def inputs_status(arr: Any) -> Any:
         return next(st for st in arr.status if st.name == "stability_monitor: inputs")
 
-    d.spin_until(lambda: any(int({kv.key: kv.value for kv in inputs_status(a).values}["joint_states lost"]) > 0
-                             for a in d.received["diagnostics"][seen:]), 10.0, "diagnostics counting lost joint states")
+    def counts(arr: Any) -> tuple[int, int]:
+        values = {kv.key: kv.value for kv in inputs_status(arr).values}
+        return int(values["joint_states received"]), int(values["joint_states lost"])
+
+    # until a diagnostics counts the whole burst (a loaded node may publish one mid-burst first:
+    # the messages after its last received one are not counted yet)
+    d.spin_until(lambda: any(counts(a)[1] > 0 and sum(counts(a)) >= burst + 1
+                             for a in d.received["diagnostics"][seen:]), 20.0, "diagnostics counting the burst")
     later = [inputs_status(a) for a in d.received["diagnostics"][seen:]]
     warned = [st for st in later if "messages lost in the last period: joint_states" in st.message]
     from diagnostic_msgs.msg import DiagnosticStatus
