@@ -111,9 +111,15 @@ class StabilityPipeline:
         self._no_restart = np.zeros(1, dtype=bool)
         self._imu_acceleration = self.config.acceleration_source == AccelerationSource.IMU
 
-    def _check_time(self, kind: str, stamp_ns: int) -> None:
+    def starts_new_timeline(self, stamp_ns: int) -> bool:
+        """Whether a message stamped `stamp_ns` (ns) arriving now would be a jump back in time."""
+        return self.time_jumps.jumps(int(stamp_ns))
+
+    def check_time(self, kind: str, stamp_ns: int) -> None:
         """A jump back in time (pipeline/time_jump.py) clears every buffer and estimator state
-        and the level policy's; the message then starts the new timeline."""
+        and the level policy's; the message then starts the new timeline. Called by every on_*
+        with a time check (the arrival order); the node's stamp sync calls it for a joint state
+        when it arrives and holds it, and takes it in later with ``time_checked``."""
         if self.time_jumps.check(kind, int(stamp_ns)) is not None:
             self.inputs = InputStage(self.params, self.config)
             self.policy_state = PolicyState()
@@ -136,32 +142,36 @@ class StabilityPipeline:
         """The inputs a cycle needs besides the joint state: ('imu', 'terrain') or ('terrain',)."""
         return self.inputs.required_kinds()
 
-    def on_joint_state(self, stamp_ns: int, names: Sequence[str], position: Any, velocity: Any) -> str:
-        """See InputStage.on_joint_state (after the time-jump check)."""
-        self._check_time(MessageKind.JOINT_STATES, stamp_ns)
+    def on_joint_state(self, stamp_ns: int, names: Sequence[str], position: Any, velocity: Any, *,
+                       time_checked: bool = False) -> str:
+        """See InputStage.on_joint_state (after the time-jump check, unless `time_checked`: the
+        check was made when it arrived, :meth:`check_time`; a joint state held by the node's stamp
+        sync is taken in after inputs that arrived after it, whose stamps are no jump for it)."""
+        if not time_checked:
+            self.check_time(MessageKind.JOINT_STATES, stamp_ns)
         return self.inputs.on_joint_state(stamp_ns, names, position, velocity)
 
     def on_imu(self, stamp_ns: int, orientation_xyzw: Any, orientation_covariance0: float,
                angular_velocity_body: Any, linear_acceleration_body: Any) -> str:
         """See InputStage.on_imu (after the time-jump check)."""
-        self._check_time(MessageKind.IMU, stamp_ns)
+        self.check_time(MessageKind.IMU, stamp_ns)
         return self.inputs.on_imu(stamp_ns, orientation_xyzw, orientation_covariance0, angular_velocity_body,
                                   linear_acceleration_body)
 
     def on_imu_raw(self, stamp_ns: int, raw: np.ndarray) -> str:
         """See InputStage.on_imu_raw (after the time-jump check)."""
-        self._check_time(MessageKind.IMU, stamp_ns)
+        self.check_time(MessageKind.IMU, stamp_ns)
         return self.inputs.on_imu_raw(stamp_ns, raw)
 
     def on_terrain(self, stamp_ns: int, ground_height: Any, slope_longitudinal: Any,
                    slope_lateral: Any, contact_hint: Any) -> str:
         """See InputStage.on_terrain (after the time-jump check)."""
-        self._check_time(MessageKind.TERRAIN, stamp_ns)
+        self.check_time(MessageKind.TERRAIN, stamp_ns)
         return self.inputs.on_terrain(stamp_ns, ground_height, slope_longitudinal, slope_lateral, contact_hint)
 
     def on_terrain_rows(self, stamp_ns: int, rows: np.ndarray) -> str:
         """See InputStage.on_terrain_rows (after the time-jump check)."""
-        self._check_time(MessageKind.TERRAIN, stamp_ns)
+        self.check_time(MessageKind.TERRAIN, stamp_ns)
         return self.inputs.on_terrain_rows(stamp_ns, rows)
 
     def on_grid_map(self, stamp_ns: int, **fields: Any) -> str:

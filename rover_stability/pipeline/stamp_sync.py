@@ -4,6 +4,12 @@ Under ``sync_policy: stamp`` the node holds each joint state (FIFO) until every 
 needs (terrain, and the IMU when it is required) has a message stamped at or after it, or until
 ``timeout`` seconds of wall time passed; the cycles then see the same inputs as an offline
 StabilityPipeline.run_messages over the same messages, whatever the arrival order across topics.
+
+A held joint state is taken in after inputs that arrived while it waited, so its time-jump check
+(pipeline/time_jump.py: arrival order) is made when it arrives, not when it is released (else a
+held joint state older than those inputs by more than time_jump_tolerance, e.g. a probe before
+a replay, would clear the buffers the replay's first cycles need); a message that is a jump
+first releases every held joint state (:meth:`StampSynchronizer.flush`: the old timeline's).
 """
 from __future__ import annotations
 
@@ -43,4 +49,11 @@ class StampSynchronizer:
             if not ready and self._clock() - arrived < self.timeout:
                 return
             self._held.popleft()
+            yield stamp, payload
+
+    def flush(self) -> Iterator[tuple[int, Any]]:
+        """Yield (stamp ns, payload) of every held joint state, oldest first, ready or not (before
+        a jump back in time: their inputs will not come on the new timeline)."""
+        while self._held:
+            stamp, payload, _arrived = self._held.popleft()
             yield stamp, payload

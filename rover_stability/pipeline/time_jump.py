@@ -45,10 +45,15 @@ class TimeJumpDetector:
         self.count = 0
         self.last: Optional[TimeJump] = None
 
+    def jumps(self, stamp_ns: int) -> bool:
+        """Whether a message stamped `stamp_ns` (ns) would start a new timeline (nothing changed)."""
+        return self.newest_ns is not None and stamp_ns < self.newest_ns - self.tolerance_ns
+
     def check(self, kind: str, stamp_ns: int) -> Optional[TimeJump]:
         """Feed one message's stamp (ns); the TimeJump when it starts a new timeline, else None."""
         newest = self.newest_ns
-        if newest is not None and stamp_ns < newest - self.tolerance_ns:
+        if self.jumps(stamp_ns):
+            assert newest is not None
             jump = TimeJump(str(kind), int(stamp_ns), newest)
             self.newest_ns = int(stamp_ns)
             self.count += 1

@@ -64,7 +64,7 @@ from rover_stability.model.kernel_runtime import load_numba_targets, release_com
 from rover_stability.model.margins import UNKNOWN
 from rover_stability.pipeline.config import TerrainSource
 from rover_stability.pipeline.cycle_result import CycleResult, unknown_result
-from rover_stability.pipeline.input_stage import MessageKind
+from rover_stability.pipeline.input_stage import MAP_KINDS, MessageKind
 from rover_stability.pipeline.monitor_settings import (
     NODE_NAME,
     SPECS,
@@ -324,6 +324,8 @@ class StabilityMonitor(LifecycleNode):
         stamp = conv.InputDecoder.stamp_ns(decoded)
         self._inputs[kind].arrived(stamp, sequence_of(info))
         s = self.settings
+        if len(self._sync) and kind not in MAP_KINDS and engine.starts_new_timeline(stamp):
+            self._drain(flush=True)          # a jump back in time: the held joint states end the old timeline
         if kind != MessageKind.JOINT_STATES:
             self._guard(kind, lambda: self._run([(kind, decoded)]))
             if len(self._sync):
@@ -333,14 +335,18 @@ class StabilityMonitor(LifecycleNode):
         elif s["sync_policy"] == SyncPolicy.LATEST:
             self._guard("cycle", lambda: self._run([(kind, decoded)]))
         else:
+            # the time-jump check in arrival order, now: it is taken in later, after the inputs
+            # that arrive while it waits (pipeline/stamp_sync.py)
+            self._guard("joint_states", lambda: engine.check_time(kind, stamp))
             self._sync.hold(stamp, decoded)
             self._drain()
 
-    def _run(self, inputs: list[tuple[str, Any]], cycle_at: Optional[tuple[int, ...]] = None) -> None:
+    def _run(self, inputs: list[tuple[str, Any]], cycle_at: Optional[tuple[int, ...]] = None, *,
+             time_checked: bool = False) -> None:
         """The node's one computation (PipelineEngine.run: decoded inputs -> the cycles'
         messages) and the publication of its outputs."""
         assert self.engine is not None
-        out = self.engine.run(inputs, cycle_at=cycle_at)
+        out = self.engine.run(inputs, cycle_at=cycle_at, time_checked=time_checked)
         self._log_time_jump()
         for refused in out.refused:
             self._inputs[refused.kind].refused()
@@ -355,13 +361,17 @@ class StabilityMonitor(LifecycleNode):
             self._time_jumps_logged = jumps.count
             self.get_logger().warning(jumps.last.describe())
 
-    def _drain(self) -> None:
-        """Process held joint states (FIFO) whose inputs have arrived or whose wait timed out."""
+    def _drain(self, *, flush: bool = False) -> None:
+        """Process held joint states (FIFO) whose inputs have arrived or whose wait timed out
+        (with `flush` every one: before a jump back in time). Their time-jump check was made when
+        they arrived (_on_message)."""
         engine = self.engine
         if not self._active or engine is None:
             return
-        for _stamp, decoded in self._sync.release(engine.latest_stamp, engine.required_kinds()):
-            self._guard("cycle", functools.partial(self._run, [(MessageKind.JOINT_STATES, decoded)]))
+        held = self._sync.flush() if flush else self._sync.release(engine.latest_stamp, engine.required_kinds())
+        for _stamp, decoded in held:
+            self._guard("cycle", functools.partial(self._run, [(MessageKind.JOINT_STATES, decoded)],
+                                                   time_checked=True))
 
     def _on_cycle_timer(self) -> None:
         if not self._active or self.engine is None:

@@ -86,11 +86,13 @@ class PipelineEngine:
                                                       settings.pipeline.criterion_name)
 
     def run(self, inputs: Sequence[tuple[str, DecodedTopic]], *,
-            cycle_at: Optional[Sequence[int]] = None) -> EngineOutput:
+            cycle_at: Optional[Sequence[int]] = None, time_checked: bool = False) -> EngineOutput:
         """Feed `inputs` ((kind, decoded rows; a map kind's message) in arrival order); with cycle_at None every joint
         state runs a cycle at its stamp, else the joint states are only taken in and one cycle
-        runs at each time of cycle_at (ns; the timer mode) after them. Never raises on bad
-        data (refused inputs are reported, their cycles UNKNOWN with the reason)."""
+        runs at each time of cycle_at (ns; the timer mode) after them. time_checked: the joint
+        states' time-jump check was made when they arrived (:meth:`check_time`; the stamp sync's
+        held joint states). Never raises on bad data (refused inputs are reported, their cycles
+        UNKNOWN with the reason)."""
         p = self.pipeline
         results: list[CycleResult] = []
         refused: list[Refused] = []
@@ -111,7 +113,8 @@ class PipelineEngine:
                 pos, vel = np.asarray(c["position"], dtype=float), np.asarray(c["velocity"], dtype=float)
                 npos, nvel = counts["position"].tolist(), counts["velocity"].tolist()
                 for i, stamp in enumerate(stamps):
-                    problem = p.on_joint_state(stamp, names[i], pos[i, :npos[i]], vel[i, :nvel[i]])
+                    problem = p.on_joint_state(stamp, names[i], pos[i, :npos[i]], vel[i, :nvel[i]],
+                                               time_checked=time_checked)
                     if problem and not problem.startswith("estimating"):
                         refused.append(Refused(kind, stamp, problem))
                     if cycle_at is None:
@@ -143,6 +146,15 @@ class PipelineEngine:
     def latest_joint_stamp(self) -> Optional[int]:
         """Stamp (ns) of the latest joint state taken in (accepted or not)."""
         return self.pipeline.latest_joint_stamp
+
+    def starts_new_timeline(self, stamp_ns: int) -> bool:
+        """Whether an input stamped `stamp_ns` (ns) arriving now is a jump back in time."""
+        return self.pipeline.starts_new_timeline(stamp_ns)
+
+    def check_time(self, kind: str, stamp_ns: int) -> None:
+        """The time-jump check of an input at its arrival (StabilityPipeline.check_time): the
+        stamp sync's for a joint state it holds (then run with ``time_checked``)."""
+        self.pipeline.check_time(kind, stamp_ns)
 
     def required_kinds(self) -> tuple[str, ...]:
         """The inputs a cycle needs besides the joint state."""

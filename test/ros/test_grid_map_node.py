@@ -121,7 +121,7 @@ def test_node_on_an_elevation_map_equals_evaluate_and_the_terrain_topic(
     hole_from = t0 + round(HOLE_S * 1e9)
     messages = [m for m in map_messages(bag_msgs, CASE, TEST, res=0.04, hole=1, hole_from_ns=hole_from)
                 if m[0] != "terrain"]
-    mon = monitors(params={"terrain_source": "grid_map"})
+    mon = monitors(params={"terrain_source": "grid_map", "sync_timeout": 1.0})
     d = driver_for(mon)
     margins, diagnostics = _drive(mon, d, messages)
     n = sum(k == "joint_states" for k, _, _ in messages)
