@@ -335,9 +335,7 @@ class StabilityMonitor(LifecycleNode):
         elif s["sync_policy"] == SyncPolicy.LATEST:
             self._guard("cycle", lambda: self._run([(kind, decoded)]))
         else:
-            # the time-jump check in arrival order, now: it is taken in later, after the inputs
-            # that arrive while it waits (pipeline/stamp_sync.py)
-            self._guard("joint_states", lambda: engine.check_time(kind, stamp))
+            self._guard("joint_states", functools.partial(self._check_time, kind, stamp))
             self._sync.hold(stamp, decoded)
             self._drain()
 
@@ -353,6 +351,13 @@ class StabilityMonitor(LifecycleNode):
             self._warn(refused.reason, f"bad {refused.kind} message: {refused.reason}")
         if out.messages or out.results:      # an IMU or terrain message alone: nothing to send
             self._publish(out.messages, out.results)
+
+    def _check_time(self, kind: str, stamp: int) -> None:
+        """The time-jump check of a joint state the stamp sync holds, in arrival order, now: it is
+        taken in later, after the inputs that arrive while it waits (pipeline/stamp_sync.py)."""
+        assert self.engine is not None
+        self.engine.check_time(kind, stamp)
+        self._log_time_jump()
 
     def _log_time_jump(self) -> None:
         """Log each jump back in time once (pipeline/time_jump.py; /diagnostics counts them)."""
