@@ -7,6 +7,12 @@ recording, :func:`release_log_times` gives the same rule's times over the whole 
 with sync_policy stamp moves each joint state to the log time that node runs it
 (bag_io.InputArrays.held_by_stamp_sync), so its order of work is that node's, a sample logged
 after a joint state it is stamped before included (test/pipeline/test_stamp_sync_arrival.py).
+
+A held joint state is taken in after inputs that arrived while it waited, so its time-jump check
+(pipeline/time_jump.py: arrival order) is made when it arrives, not when it is released (else a
+held joint state older than those inputs by more than time_jump_tolerance, e.g. a probe before
+a replay, would clear the buffers the replay's first cycles need); a message that is a jump
+first releases every held joint state (:meth:`StampSynchronizer.flush`: the old timeline's).
 """
 from __future__ import annotations
 
@@ -50,6 +56,13 @@ class StampSynchronizer:
             if not ready and self._clock() - arrived < self.timeout:
                 return
             self._held.popleft()
+            yield stamp, payload
+
+    def flush(self) -> Iterator[tuple[int, Any]]:
+        """Yield (stamp ns, payload) of every held joint state, oldest first, ready or not (before
+        a jump back in time: their inputs will not come on the new timeline)."""
+        while self._held:
+            stamp, payload, _arrived = self._held.popleft()
             yield stamp, payload
 
 
