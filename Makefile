@@ -139,7 +139,7 @@ $(PKG_STAMP): $(DEPS_STAMP)
 	$(SITE_LOCK) $(VPIP) install -q --no-deps --no-build-isolation --use-pep517 .
 	rm -rf $(BUILD)/lib $(BUILD)/bdist.* rover_stability.egg-info
 	@echo "== rover_stability: compiling the model's kernels into the installed package's cache"
-	cd $(BUILD) && $(VPY) -m rover_stability.model.kernel_cache --fresh
+	cd $(BUILD) && $(VPY) -m rover_stability.model.kernel_cache --fresh --jobs 2
 	touch $@
 
 # --- run ---------------------------------------------------------------------------------------

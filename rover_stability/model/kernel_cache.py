@@ -68,14 +68,31 @@ def warm_input(n: int = WARM_SAMPLES) -> ModelInput:
                       angular_acceleration=z3, linear_acceleration=a)
 
 
-def warm(params: RoverParams | None = None) -> tuple[str, float]:
+#: warm's parts: every kernel; the model's parallel kernel alone; every kernel but that one.
+PARTS = ("all", "parallel", "serial")
+
+
+def warm(params: RoverParams | None = None, *, part: str = "all") -> tuple[str, float]:
     """Run every kernel once (one step and one batch, attitude given and kinematic, both
-    conventions); returns (backend, seconds)."""
+    conventions); returns (backend, seconds). part (PARTS): "parallel" compiles only the model's
+    parallel kernel (kernel.evaluate_rows_parallel, ~30 % of the compile), "serial" every other
+    kernel (its batches below kernel.PARALLEL_MIN_SAMPLES): `main --jobs 2` runs the two side by
+    side, so make setup's compile takes the second core where the message build leaves it idle."""
+    from rover_stability.model.kernel import PARALLEL_MIN_SAMPLES, evaluate_rows_parallel
+
+    if part not in PARTS:
+        raise ValueError(f"part must be one of {PARTS}, got {part!r}")
     params = load_params() if params is None else params
-    series = warm_input()
+    series = warm_input() if part == "all" else warm_input(PARALLEL_MIN_SAMPLES // 2)
     without_attitude = dataclasses.replace(series, attitude=None)
     t0 = time.perf_counter()
     backend = ""
+    if part == "parallel":
+        model = RoverModel(params, "physical")
+        arguments = model.kernel_arguments(warm_input())
+        if arguments is not None:                    # the numba backend
+            evaluate_rows_parallel(*arguments)
+        return model.backend, time.perf_counter() - t0
     for convention in ("physical", "thesis"):
         model = RoverModel(params, convention)
         backend = model.backend
@@ -149,17 +166,35 @@ def remove_cached_kernels() -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import subprocess
+
     import rover_stability
 
     parser = argparse.ArgumentParser(
         prog="python -m rover_stability.model.kernel_cache", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--fresh", action="store_true", help="remove the cached kernels first (compile anew)")
+    parser.add_argument("--jobs", type=int, choices=(1, 2), default=1,
+                        help="2: the model's parallel kernel compiled in a second process beside the rest")
+    parser.add_argument("--part", choices=PARTS, default="all", help=argparse.SUPPRESS)   # --jobs 2's processes
     args = parser.parse_args(argv)
+    start = time.perf_counter()
     removed = remove_cached_kernels() if args.fresh else []
-    backend, seconds = warm()
+    second = None
+    part = args.part
+    if args.jobs == 2 and part == "all":
+        second = subprocess.Popen([sys.executable, "-m", "rover_stability.model.kernel_cache", "--part", "parallel"])
+        part = "serial"
+    backend, _seconds = warm(part=part)
+    if second is not None and second.wait() != 0:
+        print(f"rover_stability.model.kernel_cache: the parallel kernel's process failed ({second.returncode})",
+              file=sys.stderr)
+        return 1
     fresh = f" (fresh: {len(removed)} cached files removed)" if args.fresh else ""
-    print(f"rover_stability.model.kernel_cache: {rover_stability.__file__}: backend {backend}, {seconds:.1f} s{fresh}")
+    jobs = " in two processes" if second is not None else ""
+    seconds = time.perf_counter() - start
+    print(f"rover_stability.model.kernel_cache: {rover_stability.__file__}: backend {backend}, {seconds:.1f} s"
+          f"{jobs}{fresh}")
     return 0 if backend == "numba" else 1
 
 
