@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from rover_stability.model.frames import REP_AXES_TO_THESIS
-from rover_stability.model.kernel import _JIT, _balance, _cross, _dot, _edge_margins
+from rover_stability.model.kernel import _JIT, _balance, _cross, _dot, _edge_margins, _gram_adjugate, _null_component
 from rover_stability.model.support import PAIRS
 
 #: Conditions per cycle: 6 edges (support.PAIRS), 6 wheel pairs (np.triu_indices(4, 1)), 4 wheels.
@@ -33,8 +33,6 @@ N_CONDITIONS = 16
 _PAIRS = np.ascontiguousarray(PAIRS, np.int64)
 _PAIR_I = np.ascontiguousarray(np.triu_indices(4, 1)[0], np.int64)
 _PAIR_J = np.ascontiguousarray(np.triu_indices(4, 1)[1], np.int64)
-_MINOR_COLUMNS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], np.int64)
-_MINOR_SIGN = np.array([1.0, -1.0, 1.0, -1.0])
 _AXES = np.ascontiguousarray(REP_AXES_TO_THESIS, np.int64)
 
 
@@ -142,15 +140,7 @@ def envelope_rows(p: np.ndarray, nrm: np.ndarray, F: np.ndarray, M: np.ndarray, 
             if length != length:
                 possible = False
         if possible and count >= 3:
-            for r in range(3):
-                for q in range(3):
-                    AAt[r, q] = ((A[r, 0] * A[q, 0] + A[r, 1] * A[q, 1]) + A[r, 2] * A[q, 2]) + A[r, 3] * A[q, 3]
-            for r in range(3):
-                r1, r2 = (r + 1) % 3, (r + 2) % 3
-                adj[0, r] = AAt[1, r1] * AAt[2, r2] - AAt[2, r1] * AAt[1, r2]
-                adj[1, r] = AAt[2, r1] * AAt[0, r2] - AAt[0, r1] * AAt[2, r2]
-                adj[2, r] = AAt[0, r1] * AAt[1, r2] - AAt[1, r1] * AAt[0, r2]
-            det = (AAt[0, 0] * adj[0, 0] + AAt[1, 0] * adj[1, 0]) + AAt[2, 0] * adj[2, 0]
+            det = _gram_adjugate(A, AAt, adj)
             if abs(det) < 1e-18:
                 possible = False
             else:
@@ -161,12 +151,7 @@ def envelope_rows(p: np.ndarray, nrm: np.ndarray, F: np.ndarray, M: np.ndarray, 
                         N0[load, w] = (A[0, w] * x[0] + A[1, w] * x[1]) + A[2, w] * x[2]
                 vn = 0.0
                 for w in range(4):
-                    for r in range(3):
-                        c0[r] = A[r, _MINOR_COLUMNS[w, 0]]
-                        c1[r] = A[r, _MINOR_COLUMNS[w, 1]]
-                        c2[r] = A[r, _MINOR_COLUMNS[w, 2]]
-                    _cross(c1, c2, x)
-                    v[w] = _MINOR_SIGN[w] * _dot(c0, x)
+                    v[w] = _null_component(A, w, c0, c1, c2, x)
                     vn += v[w] * v[w]
                 vn = math.sqrt(vn)
                 for w in range(4):

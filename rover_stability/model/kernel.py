@@ -386,6 +386,35 @@ def _tipping(A: np.ndarray, b: np.ndarray, length: float, allowed: np.ndarray, e
 
 
 @nb.njit(**_JIT_NO_NRT)
+def _gram_adjugate(A: np.ndarray, AAt: np.ndarray, adj: np.ndarray) -> float:
+    """The support plane's balance A (3, 4): AAt = A A^T (3, 3), adj its adjugate (adj[:, i] =
+    AAt[:, i+1] x AAt[:, i+2]); returns det(A A^T). The one place of this arithmetic (the
+    contact solve here and the envelope's feasibility, envelope_kernel.py)."""
+    for i in range(3):
+        for j in range(3):
+            AAt[i, j] = ((A[i, 0] * A[j, 0] + A[i, 1] * A[j, 1]) + A[i, 2] * A[j, 2]) + A[i, 3] * A[j, 3]
+    for i in range(3):
+        c1, c2 = (i + 1) % 3, (i + 2) % 3
+        adj[0, i] = AAt[1, c1] * AAt[2, c2] - AAt[2, c1] * AAt[1, c2]
+        adj[1, i] = AAt[2, c1] * AAt[0, c2] - AAt[0, c1] * AAt[2, c2]
+        adj[2, i] = AAt[0, c1] * AAt[1, c2] - AAt[1, c1] * AAt[0, c2]
+    return (AAt[0, 0] * adj[0, 0] + AAt[1, 0] * adj[1, 0]) + AAt[2, 0] * adj[2, 0]
+
+
+@nb.njit(**_JIT_NO_NRT)
+def _null_component(A: np.ndarray, w: int, c0: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+                    x: np.ndarray) -> float:
+    """Wheel w's component of the (unnormalised) null vector of A (3, 4): its signed 3x3 minor
+    (_MINOR_COLUMNS, _MINOR_SIGN). c0, c1, c2, x: (3,) scratch."""
+    for r in range(3):
+        c0[r] = A[r, _MINOR_COLUMNS[w, 0]]
+        c1[r] = A[r, _MINOR_COLUMNS[w, 1]]
+        c2[r] = A[r, _MINOR_COLUMNS[w, 2]]
+    _cross(c1, c2, x)
+    return _MINOR_SIGN[w] * _dot(c0, x)
+
+
+@nb.njit(**_JIT_NO_NRT)
 def _solve_general(A: np.ndarray, b: np.ndarray, length: float, allowed: np.ndarray, edges: np.ndarray,
                    have_edges: bool, p: np.ndarray, n: np.ndarray, F: np.ndarray, Mc: np.ndarray,
                    nu: np.ndarray, N: np.ndarray, cands: np.ndarray, s: np.ndarray) -> bool:
@@ -395,16 +424,7 @@ def _solve_general(A: np.ndarray, b: np.ndarray, length: float, allowed: np.ndar
     have_edges). Writes N (4,); False where the numpy path raises ContactError.
     cands, s: scratch (s rows 0-10)."""
     AAt, adj = s[5:8], s[8:11]
-    for i in range(3):
-        for j in range(3):
-            AAt[i, j] = ((A[i, 0] * A[j, 0] + A[i, 1] * A[j, 1]) + A[i, 2] * A[j, 2]) + A[i, 3] * A[j, 3]
-    # adj[:, i] = AAt[:, i+1] x AAt[:, i+2]
-    for i in range(3):
-        c1, c2 = (i + 1) % 3, (i + 2) % 3
-        adj[0, i] = AAt[1, c1] * AAt[2, c2] - AAt[2, c1] * AAt[1, c2]
-        adj[1, i] = AAt[2, c1] * AAt[0, c2] - AAt[0, c1] * AAt[2, c2]
-        adj[2, i] = AAt[0, c1] * AAt[1, c2] - AAt[1, c1] * AAt[0, c2]
-    det = (AAt[0, 0] * adj[0, 0] + AAt[1, 0] * adj[1, 0]) + AAt[2, 0] * adj[2, 0]
+    det = _gram_adjugate(A, AAt, adj)
     if abs(det) < 1e-18:
         return False
     y, N0, v, c0, c1, c2, x, ratio = s[5, 3:6], s[6, 3:7], s[7, 3:7], s[8, 3:6], s[9, 3:6], s[10, 3:6], s[4], s[3]
@@ -412,12 +432,7 @@ def _solve_general(A: np.ndarray, b: np.ndarray, length: float, allowed: np.ndar
         y[i] = ((adj[i, 0] * b[0] + adj[i, 1] * b[1]) + adj[i, 2] * b[2]) / det
     for w in range(4):
         N0[w] = (A[0, w] * y[0] + A[1, w] * y[1]) + A[2, w] * y[2]
-        for r in range(3):
-            c0[r] = A[r, _MINOR_COLUMNS[w, 0]]
-            c1[r] = A[r, _MINOR_COLUMNS[w, 1]]
-            c2[r] = A[r, _MINOR_COLUMNS[w, 2]]
-        _cross(c1, c2, x)
-        v[w] = _MINOR_SIGN[w] * _dot(c0, x)
+        v[w] = _null_component(A, w, c0, c1, c2, x)
     vn = math.sqrt(((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]) + v[3] * v[3])
     for w in range(4):
         v[w] = v[w] / vn
